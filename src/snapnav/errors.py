@@ -1,0 +1,60 @@
+"""One error family for snapnav.
+
+Every error snapnav raises on purpose derives from :class:`SnapnavError`, so a caller can catch the
+whole family with one clause and still tell the kinds apart. Messages say what was wrong and what
+was expected (shape, dtype, range), never just "invalid input".
+"""
+
+from __future__ import annotations
+
+
+class SnapnavError(Exception):
+    """Base class of every error snapnav raises on purpose."""
+
+
+class InputError(SnapnavError, ValueError):
+    """An argument has the wrong shape, dtype, size or value (empty image, NaN depth, …)."""
+
+
+class ImageError(InputError):
+    """An image cannot be used: empty, wrong dtype, wrong number of dimensions or channels."""
+
+
+class DepthError(InputError):
+    """A depth image cannot be used: wrong size or dtype, or values that are not finite."""
+
+
+class CameraModelError(InputError):
+    """Camera intrinsics or extrinsics that are not physical (non-positive focal length, …)."""
+
+
+class ConfigError(SnapnavError, ValueError):
+    """A configuration value or file is invalid; the message names the key and the constraint."""
+
+
+class MapError(SnapnavError):
+    """A path map file cannot be used."""
+
+
+class NotAMapError(MapError):
+    """The file is not a snapnav path map (foreign SQLite file, random bytes, empty file)."""
+
+
+class CorruptMapError(MapError):
+    """The file is a snapnav map but damaged (truncated, flipped bytes, missing rows)."""
+
+
+class MapVersionError(MapError):
+    """The map was written by a newer snapnav whose format this version cannot read."""
+
+
+class MapWriteError(MapError):
+    """Writing the map failed (read-only location, full disk); the map is left as it was."""
+
+
+class StateError(SnapnavError, RuntimeError):
+    """A call that the current state does not allow (repeat before a map is loaded, …)."""
+
+
+class FrameError(InputError):
+    """A camera frame is unusable as a whole: timestamps out of order or repeated, not finite."""
