@@ -1,0 +1,187 @@
+"""Configuration of the arbiter (thesis ch. 6): one frozen dataclass per stage.
+
+Every constant of every stage lives here, validated on construction with a :class:`ConfigError`
+that names the field and the constraint. Thesis values are the defaults where the thesis gives
+them (k5 = 30, k6 = 0.45 of eq. 6.1); the other defaults are snapnav's and each says why.
+
+>>> cfg = ArbiterConfig(limits=LimitsConfig(max_vx_mps=0.3))
+>>> cfg.limits.max_vx_mps, cfg.theta_first.k5
+(0.3, 30.0)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+from snapnav.errors import ConfigError
+
+
+def _check(
+    obj: object, *, positive: tuple[str, ...] = (), non_negative: tuple[str, ...] = ()
+) -> None:
+    """Raise :class:`ConfigError` unless the named float fields are finite and in range."""
+    cls = type(obj).__name__
+    for f in fields(obj):  # type: ignore[arg-type]
+        value = getattr(obj, f.name)
+        if f.name not in positive and f.name not in non_negative:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{cls}.{f.name} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{cls}.{f.name} must be finite, got {value!r}")
+        if f.name in positive and not value > 0:
+            raise ConfigError(f"{cls}.{f.name} must be > 0, got {value!r}")
+        if f.name in non_negative and not value >= 0:
+            raise ConfigError(f"{cls}.{f.name} must be >= 0, got {value!r}")
+        object.__setattr__(obj, f.name, float(value))
+
+
+@dataclass(frozen=True)
+class SparseCorrectionConfig:
+    """Sparse y-offset correction with its integral (thesis 6.1.1).
+
+    ``cθ ← clip(cθ + ki·clip(vy, k1), k2)`` once per new successful homing result, then
+    ``ωz ← ωz + cθ·clip(k3·vx, k4)`` on every tick. The thesis gives no values; snapnav's:
+
+    - ``k1 = 0.2`` m/s: one homing result can push the integral by at most ki·k1, so a single
+      outlier (homing twists spike when matches are wrong, 6.1.2) cannot swing the heading.
+    - ``ki = 0.1`` (rad/s)/(m/s) per homing result: at the thesis's ~10 Hz snapshot rate and
+      vy ≥ k1 the correction grows by 0.2 rad/s per second, reaching k2 in 1.5 s — slow enough
+      that the robot turns a few degrees before vy (which falls as it turns) is re-measured.
+    - ``k2 = 0.3`` rad/s: below k6 = 0.45 of theta first, so the correction alone never stops the
+      robot (cvx(0.3) = 0.989); turning towards the path must not halt driving along it.
+    - ``k3 = 2.0`` s/m, ``k4 = 1.0``: full correction at vx ≥ 0.5 m/s (the default speed limit),
+      fading linearly to zero as vx → 0 near the snapshot, so visual homing can remove the θ
+      error before arrival (the thesis's reason 2 for scaling by vx).
+    """
+
+    ki: float = 0.1
+    k1: float = 0.2
+    k2: float = 0.3
+    k3: float = 2.0
+    k4: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check(self, positive=("k1", "k3", "k4"), non_negative=("ki", "k2"))
+
+
+@dataclass(frozen=True)
+class DenseCorrectionConfig:
+    """Dense y-offset correction (thesis 6.2.2): ``cθ ← clip(k7·vx·vy, k8)``, ``ωz ← ωz + cθ``.
+
+    Computed after the sum of recorded and homing twists (6.2.1). The thesis gives no values:
+
+    - ``k7 = 3.0`` rad·s/m²: at a typical 0.3 m/s with vy = 0.1 m/s (a homing gain of 1 makes vy
+      the y offset in metres per second) the robot turns towards the path at 0.09 rad/s.
+    - ``k8 = 0.3`` rad/s: below k6 = 0.45, for the same reason as the sparse k2.
+    """
+
+    k7: float = 3.0
+    k8: float = 0.3
+
+    def __post_init__(self) -> None:
+        _check(self, non_negative=("k7", "k8"))
+
+
+@dataclass(frozen=True)
+class ThetaFirstConfig:
+    """Correct theta first (thesis 6.1.3, eq. 6.1): ``vx ← vx·cvx(ωz)``,
+    ``cvx(ωz) = 1 / (1 + exp(k5·(|ωz| − k6)))``; thesis values k5 = 30 s/rad, k6 = 0.45 rad/s."""
+
+    k5: float = 30.0
+    k6: float = 0.45
+
+    def __post_init__(self) -> None:
+        _check(self, positive=("k5",), non_negative=("k6",))
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """Rate limits and absolute clipping (thesis 6.1.2) of the two controllable components.
+
+    The thesis gives no values; the defaults suit a small indoor differential-drive robot:
+    0.5 m/s and 1.0 rad/s top speeds, 0.5 m/s² (0 → top speed in 1 s) and 2.0 rad/s².
+    ``max_dt_s`` caps the time step used for rate limiting (default 0.5 s): after a long gap
+    between calls the command still changes gradually instead of jumping.
+    """
+
+    max_vx_mps: float = 0.5
+    max_wz_radps: float = 1.0
+    max_ax_mps2: float = 0.5
+    max_alpha_radps2: float = 2.0
+    max_dt_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check(
+            self,
+            positive=("max_vx_mps", "max_wz_radps", "max_ax_mps2", "max_alpha_radps2", "max_dt_s"),
+        )
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Operator dead-man, homing watchdog, dense blind driving and stop ramps (snapnav's).
+
+    - ``operator_timeout_s = 0.5``: an operator command counts for this long after it arrived
+      (teleop nodes publish at 10–50 Hz; 0.5 s tolerates a few lost messages).
+    - ``watchdog_s = 1.0``, ``watchdog_ramp_s = 0.5``: without a successful homing result the
+      sparse command (and the dense homing term) is scaled down linearly from
+      ``watchdog_s − watchdog_ramp_s`` to exactly zero at ``watchdog_s`` after the last one —
+      10 snapshot periods at the thesis's ~10 Hz.
+    - ``dense_blind_s = 2.0``: dense/reverse keep driving on the recorded feed-forward alone for
+      this long after the last successful homing, then ramp to zero over ``stop_ramp_s``
+      (at 0.3 m/s, 0.6 m driven blind).
+    - ``stop_ramp_s = 0.5``: the ramp to zero of STOP mode, of a failed sparse homing, of TEACH
+      without an operator and after dense blind driving.
+    - ``max_stalled_ticks = 20``: if the stamps do not advance for this many consecutive calls
+      the arbiter cannot time anything, so the autonomous command is zeroed at once.
+    """
+
+    operator_timeout_s: float = 0.5
+    watchdog_s: float = 1.0
+    watchdog_ramp_s: float = 0.5
+    dense_blind_s: float = 2.0
+    stop_ramp_s: float = 0.5
+    max_stalled_ticks: int = 20
+
+    def __post_init__(self) -> None:
+        _check(
+            self,
+            positive=("operator_timeout_s", "watchdog_s", "watchdog_ramp_s", "stop_ramp_s"),
+            non_negative=("dense_blind_s",),
+        )
+        if self.watchdog_ramp_s > self.watchdog_s:
+            raise ConfigError(
+                f"SafetyConfig.watchdog_ramp_s ({self.watchdog_ramp_s}) must be <= watchdog_s "
+                f"({self.watchdog_s}): the ramp ends at watchdog_s"
+            )
+        n = self.max_stalled_ticks
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ConfigError(f"SafetyConfig.max_stalled_ticks must be an int >= 1, got {n!r}")
+
+
+@dataclass(frozen=True)
+class ArbiterConfig:
+    """All arbiter constants, one group per stage; change one with ``dataclasses.replace``."""
+
+    sparse: SparseCorrectionConfig = field(default_factory=SparseCorrectionConfig)
+    dense: DenseCorrectionConfig = field(default_factory=DenseCorrectionConfig)
+    theta_first: ThetaFirstConfig = field(default_factory=ThetaFirstConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+
+    def __post_init__(self) -> None:
+        expected = {
+            "sparse": SparseCorrectionConfig,
+            "dense": DenseCorrectionConfig,
+            "theta_first": ThetaFirstConfig,
+            "limits": LimitsConfig,
+            "safety": SafetyConfig,
+        }
+        for name, cls in expected.items():
+            value = getattr(self, name)
+            if not isinstance(value, cls):
+                raise ConfigError(
+                    f"ArbiterConfig.{name} must be a {cls.__name__}, got {type(value).__name__}"
+                )
