@@ -271,7 +271,9 @@ def to_plain(value: Any) -> Any:
 
 
 # -- field documentation (for the commented default file) ----------------------------------------
-_ATTR_LINE = re.compile(r"^(\s*)([A-Za-z_][A-Za-z0-9_]*)\s*(?:\([^)]*\))?:\s*(.*)$")
+_ATTR_LINE = re.compile(
+    r"^(\s*)([A-Za-z_][A-Za-z0-9_]*(?:\s*,\s*[A-Za-z_][A-Za-z0-9_]*)*)\s*(?:\([^)]*\))?:\s*(.*)$"
+)
 
 
 def _bullet_items(lines: list[str]) -> list[str]:
@@ -317,34 +319,44 @@ def field_docs(cls: type) -> dict[str, str]:
         for name in re.findall(r"``([A-Za-z_][A-Za-z0-9_]*)(?:\s*=[^`]*)?``", head):
             if name in names:
                 docs[name] = item
-    in_attrs, current, indent = False, "", 0
+    in_attrs, indent = False, 0
+    current: list[str] = []
     for line in lines:
         if re.match(r"^\s*(Attributes|Fields|Parameters):\s*$", line):
-            in_attrs, current = True, ""
+            in_attrs, current = True, []
             continue
         if not in_attrs:
             continue
         if not line.strip():
-            current = ""
+            current = []
             continue
         m = _ATTR_LINE.match(line)
-        if m and m.group(2) in names and (not current or len(m.group(1)) <= indent):
-            current, indent = m.group(2), len(m.group(1))
-            docs[current] = m.group(3).strip()
+        entry = [n.strip() for n in m.group(2).split(",")] if m else []
+        if m and all(n in names for n in entry) and (not current or len(m.group(1)) <= indent):
+            current, indent = entry, len(m.group(1))
+            for name in current:
+                docs[name] = m.group(3).strip()
         elif current and len(line) - len(line.lstrip()) > indent:
-            docs[current] = f"{docs[current]} {line.strip()}".strip()
+            for name in current:
+                docs[name] = f"{docs[name]} {line.strip()}".strip()
         elif not line.startswith(" "):
             in_attrs = False
     for f in dataclasses.fields(cls):
         if "doc" in f.metadata:
             docs[f.name] = str(f.metadata["doc"])
-    return {k: v.replace("``", "`") for k, v in docs.items()}
+    return {k: _plain_rst(v) for k, v in docs.items()}
+
+
+def _plain_rst(text: str) -> str:
+    """Docstring markup made readable in a YAML comment (``x`` → `x`, :func:`~a.b` → `b`)."""
+    text = re.sub(r":[a-z]+:`~?(?:[A-Za-z_][\w.]*\.)?([^`]+)`", r"`\1`", text)
+    return text.replace("``", "`")
 
 
 def class_summary(cls: type) -> str:
     """The first paragraph of a class's docstring, on one line."""
     paragraph = inspect.cleandoc(cls.__doc__ or "").split("\n\n", 1)[0]
-    return " ".join(paragraph.split()).replace("``", "`")
+    return _plain_rst(" ".join(paragraph.split()))
 
 
 def _scalar(value: Any) -> str:
