@@ -18,7 +18,7 @@ from snapnav.arbiter.config import (
     SparseCorrectionConfig,
     ThetaFirstConfig,
 )
-from snapnav.arbiter.robots import RobotCommand, RobotModel, Unicycle
+from snapnav.arbiter.robots import Boat, BoatModel, DiffDrive, RobotCommand, RobotModel, Unicycle
 from snapnav.arbiter.stages import (
     Planar,
     SparseCorrection,
@@ -39,7 +39,10 @@ __all__ = [
     "ArbiterInput",
     "ArbiterMode",
     "ArbiterOutput",
+    "Boat",
+    "BoatModel",
     "DenseCorrectionConfig",
+    "DiffDrive",
     "LimitsConfig",
     "Planar",
     "RobotCommand",
