@@ -1,0 +1,185 @@
+"""Bags without ROS: a run written as a ROS 1 / ROS 2 bag and read back as frames and commands."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from snapnav.bags import (
+    BagError,
+    OperatorCommand,
+    PoseSample,
+    RunBagWriter,
+    RunReader,
+    RunTopics,
+    as_pose_matrix,
+    matrix_to_quaternion,
+    quaternion_to_matrix,
+    write_run_bag,
+)
+from snapnav.camera import DepthModel, kinect_camera
+from snapnav.frame import Frame
+from snapnav.ros.convert import JoyMapping, seconds_to_sec_nsec, to_image_fields
+
+CAM = kinect_camera().with_(width=64, height=48, cx=31.5, cy=23.5, fx=60.0, fy=60.0)
+
+
+def synthetic_frames(n: int = 6, t0: float = 10.0, dt: float = 0.1) -> list[Frame]:
+    rng = np.random.default_rng(1)
+    frames = []
+    for i in range(n):
+        image = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+        depth = np.full((48, 64), 1.0 + 0.1 * i, np.float32)
+        depth[0, 0] = np.nan  # a missing measurement
+        frames.append(Frame(image=image, stamp=t0 + dt * i, depth=depth))
+    return frames
+
+
+@pytest.mark.parametrize("name", ["run_ros2", "run.bag", "run_mcap"])
+def test_round_trip(tmp_path: Path, name: str) -> None:
+    frames = synthetic_frames()
+    commands = [(f.stamp - 0.01, [0.2, 0, 0, 0, 0, 0.05 * i]) for i, f in enumerate(frames)]
+    poses = [(f.stamp, (0.02 * i, 0.01, 0.1 * i)) for i, f in enumerate(frames)]
+    storage: Any = "mcap" if "mcap" in name else "sqlite3"
+    counts = write_run_bag(tmp_path / name, frames, commands, poses, CAM, storage=storage)
+    assert counts == {"image": 6, "depth": 6, "camera_info": 6, "cmd": 6, "pose": 6}
+    with RunReader(tmp_path / name) as run:
+        cam = run.camera(T_robot_camera=CAM.T_robot_camera, depth=CAM.depth)
+        events = list(run.events())
+    assert cam is not None
+    assert cam.to_dict() == CAM.to_dict()
+    got_frames = [e for e in events if isinstance(e, Frame)]
+    got_cmds = [e for e in events if isinstance(e, OperatorCommand)]
+    got_poses = [e for e in events if isinstance(e, PoseSample)]
+    assert [f.stamp for f in got_frames] == pytest.approx([f.stamp for f in frames], abs=1e-9)
+    for a, b in zip(got_frames, frames, strict=True):
+        np.testing.assert_array_equal(a.image, b.image)
+        assert a.depth is not None
+        assert b.depth is not None
+        np.testing.assert_allclose(a.depth[1:, 1:], b.depth[1:, 1:])
+        assert a.depth[0, 0] == 0.0  # missing stays missing (0 m is below every depth range)
+    assert len(got_cmds) == 6
+    np.testing.assert_allclose(got_cmds[3].twist, [0.2, 0, 0, 0, 0, 0.15])  # type: ignore[arg-type]
+    assert got_poses[4].xy_yaw == pytest.approx((0.08, 0.01, 0.4))
+    stamps = [e.stamp for e in events]  # the stream is in time order
+    assert stamps == sorted(stamps)
+
+
+def test_depth_pairing_tolerance_and_size(tmp_path: Path) -> None:
+    frames = synthetic_frames(4)
+    path = tmp_path / "run"
+    with RunBagWriter(path, CAM) as w:
+        for i, f in enumerate(frames):
+            w.write_frame(Frame(image=f.image, stamp=f.stamp))  # images only
+            if i == 0:
+                continue  # frame 0 gets no depth at all
+            offset = 0.02 if i != 2 else 0.07  # frame 2's depth is too far off in time
+            w.write_depth(f.stamp + offset, np.full((48, 64), float(i), np.float32))
+        late = frames[-1].stamp + 0.3
+        w.write_frame(Frame(image=frames[0].image, stamp=late))
+        w.write_depth(late, np.ones((10, 10), np.float32))  # not registered to the image
+    with RunReader(path, depth_tolerance_s=0.05) as run:
+        got = list(run.frames())
+        stats = run.stats
+    assert [f.depth is not None for f in got] == [False, True, False, True, False]
+    assert got[1].depth is not None
+    assert float(got[1].depth[0, 0]) == 1.0
+    assert stats.depth_size_mismatch == 1
+    assert stats.frames_with_depth == 2
+
+
+def test_ros1_rgb8_joy_and_out_of_order_frames(tmp_path: Path) -> None:
+    """A foreign ROS 1 bag: rgb8 images, a Joy topic, a repeated image stamp."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    Image, Joy = ts.types["sensor_msgs/msg/Image"], ts.types["sensor_msgs/msg/Joy"]
+    Header, Time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    rgb = np.zeros((4, 6, 3), np.uint8)
+    rgb[..., 0] = 255  # pure red
+    f = to_image_fields(rgb, "rgb8")
+    path = tmp_path / "foreign.bag"
+
+    def header(t: float) -> Any:
+        sec, nsec = seconds_to_sec_nsec(t)
+        return Header(seq=0, stamp=Time(sec=sec, nanosec=nsec), frame_id="cam")
+
+    with Writer(path) as w:
+        ci = w.add_connection("/usb_cam/image_raw", Image.__msgtype__, typestore=ts)
+        cj = w.add_connection("/joy", Joy.__msgtype__, typestore=ts)
+        for t in (1.0, 1.1, 1.1, 1.2):
+            msg = Image(header=header(t), height=4, width=6, encoding="rgb8", is_bigendian=0,
+                        step=f.step, data=np.frombuffer(f.data, np.uint8))  # fmt: skip
+            w.write(ci, round(t * 1e9), ts.serialize_ros1(msg, Image.__msgtype__))
+        for t, button in ((1.05, 1), (1.15, 0)):
+            joy = Joy(header=header(t), axes=np.array([0.0, 1.0], np.float32),
+                      buttons=np.array([0, 0, 0, 0, button], np.int32))  # fmt: skip
+            w.write(cj, round(t * 1e9), ts.serialize_ros1(joy, Joy.__msgtype__))
+    topics = RunTopics(image="/usb_cam/image_raw", depth=None, camera_info=None, cmd=None,
+                       joy="/joy", pose=None)  # fmt: skip
+    with RunReader(path, topics, joy=JoyMapping(scale_linear_mps=0.3)) as run:
+        events = list(run.events())
+        assert run.camera() is None
+        assert run.stats.frames_out_of_order == 1
+    frames = [e for e in events if isinstance(e, Frame)]
+    assert len(frames) == 3
+    np.testing.assert_array_equal(frames[0].image[0, 0], [0, 0, 255])  # BGR now
+    cmds = [e for e in events if isinstance(e, OperatorCommand)]
+    assert cmds[0].twist is not None
+    assert cmds[0].twist[0] == pytest.approx(0.3)
+    assert cmds[1].twist is None  # dead-man released
+    assert [type(e).__name__ for e in events] == [
+        "Frame", "OperatorCommand", "Frame", "OperatorCommand", "Frame",
+    ]  # fmt: skip
+
+
+def test_errors(tmp_path: Path) -> None:
+    with pytest.raises(BagError, match="does not exist"):
+        RunReader(tmp_path / "nope").open()
+    path = tmp_path / "run"
+    write_run_bag(path, synthetic_frames(2), camera=CAM)
+    with pytest.raises(BagError, match=r"image topic '/cam' is not in bag .*/camera/rgb/image_raw"):
+        RunReader(path, RunTopics(image="/cam")).open()
+    with pytest.raises(BagError, match="carries sensor_msgs/msg/CameraInfo, expected"):
+        RunReader(path, RunTopics(image="/camera/rgb/camera_info")).open()
+    with pytest.raises(BagError, match="cmd topic '/cmd_vel' is not in bag"):
+        RunReader(path, strict=True).open()
+    with RunReader(path) as run:  # not strict: absent optional streams are noted
+        assert any("cmd topic" in note for note in run.stats.notes)
+    with pytest.raises(BagError, match="exists already"):
+        write_run_bag(path, [])
+    with pytest.raises(BagError, match="not open"):
+        list(RunReader(path).events())
+
+
+def test_uint16_depth_is_written_in_metres(tmp_path: Path) -> None:
+    cam = CAM.with_(depth=DepthModel(scale=0.001))
+    depth_mm = np.full((48, 64), 1500, np.uint16)
+    frame = Frame(image=np.zeros((48, 64), np.uint8), stamp=1.0, depth=depth_mm)
+    write_run_bag(tmp_path / "run", [frame], camera=cam, depth_encoding="16UC1")
+    with RunReader(tmp_path / "run") as run:
+        (got,) = list(run.frames())
+    assert got.depth is not None
+    np.testing.assert_allclose(got.depth, 1.5)
+    assert got.image.ndim == 2
+
+
+def test_pose_helpers() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        R = quaternion_to_matrix(*q)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+        back = np.array(matrix_to_quaternion(R))
+        assert np.allclose(back, q) or np.allclose(back, -q)
+    T = as_pose_matrix((1.0, 2.0, math.pi / 2))
+    np.testing.assert_allclose(T[:2, :2], [[0, -1], [1, 0]], atol=1e-12)
+    assert PoseSample(0.0, T).xy_yaw == pytest.approx((1.0, 2.0, math.pi / 2))
+    with pytest.raises(ValueError, match="pose must be"):
+        as_pose_matrix((1.0, 2.0))
