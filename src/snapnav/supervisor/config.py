@@ -1,0 +1,212 @@
+"""Every constant of the supervisor, in frozen and validated dataclasses with documented defaults.
+
+All magnitude thresholds are in the units of :func:`snapnav.homing_result.homing_magnitude`
+(m = ‖(v_x, v_y, ℓ·ω_z)‖/λ, a pose error in metres-equivalent): one definition, used for node
+creation, arrival, the lag test, localization and the double check.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from snapnav.errors import ConfigError
+from snapnav.homing_result import DEFAULT_MAGNITUDE_LENGTH_M
+
+ArrivalMethod = Literal["threshold", "flattening"]
+
+
+def _positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{name} must be a positive finite number, got {value!r}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value >= 0.0):
+        raise ConfigError(f"{name} must be a non-negative finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class LocalizationConfig:
+    """How the curve of magnitudes to every node is read (thesis 5.3, 8.1).
+
+    Attributes:
+        median_window: width (odd, ≥ 1; 1 disables) of the median filter run over the curve
+            before taking minima, so that a few spurious low magnitudes (thesis fig. 8.1) do not
+            win. Failed homings are +∞ and stay +∞ unless most of a window is finite.
+        min_separation_nodes: the second candidate must be at least this many nodes from the
+            best (0 disables the test).
+        ridge_ratio: the filtered curve between the two candidates must rise to at least
+            ``ridge_ratio ×`` the larger of their filtered magnitudes: a separate valley, not the
+            slope of the best one (1.0 disables the test).
+        refine_radius: after the filtered minimum is found, the raw minimum within ± this many
+            nodes is reported (None: half the median window).
+        max_magnitude: a best candidate whose filtered magnitude exceeds this is no localization
+            (``inf`` accepts any finite one).
+    """
+
+    median_window: int = 5
+    min_separation_nodes: int = 20
+    ridge_ratio: float = 1.5
+    refine_radius: int | None = None
+    max_magnitude: float = math.inf
+
+    def __post_init__(self) -> None:
+        if self.median_window < 1 or self.median_window % 2 == 0:
+            raise ConfigError(f"median_window must be odd and ≥ 1, got {self.median_window}")
+        if self.min_separation_nodes < 0:
+            raise ConfigError(f"min_separation_nodes must be ≥ 0, got {self.min_separation_nodes}")
+        if not (math.isfinite(self.ridge_ratio) and self.ridge_ratio >= 1.0):
+            raise ConfigError(f"ridge_ratio must be finite and ≥ 1.0, got {self.ridge_ratio}")
+        if self.refine_radius is not None and self.refine_radius < 0:
+            raise ConfigError(f"refine_radius must be ≥ 0 or None, got {self.refine_radius}")
+        if not self.max_magnitude > 0.0:
+            raise ConfigError(f"max_magnitude must be positive, got {self.max_magnitude}")
+
+    @property
+    def radius(self) -> int:
+        """The refinement radius in nodes."""
+        return self.median_window // 2 if self.refine_radius is None else self.refine_radius
+
+
+@dataclass(frozen=True)
+class SparseConfig:
+    """The sparse variant: few nodes, each inside the catchment area of the one before (5.1.1,
+    5.2.1).
+
+    Attributes:
+        new_node_magnitude: teach stores a new node when the magnitude to the last node exceeds
+            this (and the sparse recording on the way out during a double-checked repeat does).
+        min_node_features: a view with fewer keypoints is never stored as a node (a black frame
+            would break the chain).
+        arrival: ``"threshold"`` (thesis 5.2.1, Vardy item 3: magnitude below
+            ``arrival_magnitude``) or ``"flattening"`` (Vardy item 4: the time derivative of the
+            triangle-filtered sum of magnitudes below ``flatten_rate``).
+        arrival_magnitude: the threshold method's arrival threshold.
+        flatten_rate: the flattening method's threshold on d/dt of the filtered ∫m dt, which has
+            the units of a magnitude.
+        double_check_after_nodes: nodes advanced from the localized start before the double check.
+        double_check_tolerance_nodes: the double check accepts a localization this close to the
+            expected node.
+        localization: how the magnitude curve is read; sparse neighbours differ a lot, so the
+            median window is short and the separation small.
+    """
+
+    new_node_magnitude: float = 0.35
+    min_node_features: int = 10
+    arrival: ArrivalMethod = "flattening"
+    arrival_magnitude: float = 0.08
+    flatten_rate: float = 0.08
+    double_check_after_nodes: int = 3
+    double_check_tolerance_nodes: int = 1
+    localization: LocalizationConfig = field(
+        default_factory=lambda: LocalizationConfig(
+            median_window=3, min_separation_nodes=2, ridge_ratio=1.25
+        )
+    )
+
+    def __post_init__(self) -> None:
+        _positive("sparse.new_node_magnitude", self.new_node_magnitude)
+        _positive("sparse.arrival_magnitude", self.arrival_magnitude)
+        _positive("sparse.flatten_rate", self.flatten_rate)
+        if self.arrival not in ("threshold", "flattening"):
+            raise ConfigError(
+                f"sparse.arrival must be 'threshold' or 'flattening', got {self.arrival!r}"
+            )
+        if self.arrival_magnitude >= self.new_node_magnitude:
+            raise ConfigError(
+                "sparse.arrival_magnitude must be below sparse.new_node_magnitude "
+                f"({self.arrival_magnitude} ≥ {self.new_node_magnitude}): a node must be "
+                "reachable from where the previous one was stored"
+            )
+        if self.min_node_features < 0:
+            raise ConfigError(f"sparse.min_node_features must be ≥ 0, got {self.min_node_features}")
+        if self.double_check_after_nodes < 1 or self.double_check_tolerance_nodes < 0:
+            raise ConfigError("sparse double check needs after_nodes ≥ 1 and tolerance ≥ 0")
+
+
+@dataclass(frozen=True)
+class DenseConfig:
+    """The dense variant: every frame a node, played back like a video (5.1.2, 5.2.2).
+
+    Attributes:
+        pause_magnitude: playback pauses when the magnitude exceeds this **and** the homing
+            vector points the way of the recorded command (the robot lags behind).
+        resume_magnitude: a paused playback resumes when the magnitude falls below this
+            (≤ ``pause_magnitude``: the gap is hysteresis against chattering).
+        pause_timeout_s: a pause longer than this stops the run in LOST (the robot cannot catch
+            up).
+        finish_magnitude: after the last node's time the feed-forward ends and the robot homes
+            on the last node until the magnitude falls below this …
+        finish_timeout_s: … or this much time has passed; then FINISHED (or, at the end of a
+            reversal, the restart).
+        double_check_after_nodes: nodes advanced from the localized start before the double
+            check (thesis: 20).
+        double_check_tolerance_nodes: the double check accepts a localization this close to the
+            expected node.
+        localization: how the magnitude curve is read.
+    """
+
+    pause_magnitude: float = 0.25
+    resume_magnitude: float = 0.15
+    pause_timeout_s: float = 10.0
+    finish_magnitude: float = 0.05
+    finish_timeout_s: float = 3.0
+    double_check_after_nodes: int = 20
+    double_check_tolerance_nodes: int = 10
+    localization: LocalizationConfig = field(default_factory=LocalizationConfig)
+
+    def __post_init__(self) -> None:
+        _positive("dense.pause_magnitude", self.pause_magnitude)
+        _positive("dense.resume_magnitude", self.resume_magnitude)
+        _positive("dense.pause_timeout_s", self.pause_timeout_s)
+        _positive("dense.finish_magnitude", self.finish_magnitude)
+        _non_negative("dense.finish_timeout_s", self.finish_timeout_s)
+        if self.resume_magnitude > self.pause_magnitude:
+            raise ConfigError(
+                "dense.resume_magnitude must not exceed dense.pause_magnitude "
+                f"({self.resume_magnitude} > {self.pause_magnitude})"
+            )
+        if self.double_check_after_nodes < 1 or self.double_check_tolerance_nodes < 0:
+            raise ConfigError("dense double check needs after_nodes ≥ 1 and tolerance ≥ 0")
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """The supervisor's options (thesis ch. 5). Variant-specific ones sit in ``sparse``/``dense``.
+
+    Attributes:
+        double_check: localize again after N nodes of a localized start and recover if wrong
+            (thesis 5.3); a repeat started without localization is never double-checked.
+        double_check_window_nodes: the double check compares against the nodes within ± this
+            many of the expected one (None: the whole map, as the thesis does).
+        double_check_settle_s: time the robot is held stopped before the double check's frame.
+        lost_after_s: homing failing without interruption for this long stops the run in LOST.
+        direction_length_m: ℓ weighing ω_z in the lag test's dot product of the planar parts
+            (v_x, v_y, ℓ·ω_z) of the homing vector and the recorded command; the magnitude's ℓ.
+        event_log_size: the bounded event log keeps this many events.
+    """
+
+    sparse: SparseConfig = field(default_factory=SparseConfig)
+    dense: DenseConfig = field(default_factory=DenseConfig)
+    double_check: bool = True
+    double_check_window_nodes: int | None = None
+    double_check_settle_s: float = 0.3
+    lost_after_s: float = 2.0
+    direction_length_m: float = DEFAULT_MAGNITUDE_LENGTH_M
+    event_log_size: int = 256
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.sparse, SparseConfig) or not isinstance(self.dense, DenseConfig):
+            raise ConfigError("SupervisorConfig.sparse/.dense must be SparseConfig/DenseConfig")
+        if self.double_check_window_nodes is not None and self.double_check_window_nodes < 0:
+            raise ConfigError(
+                "double_check_window_nodes must be ≥ 0 or None, "
+                f"got {self.double_check_window_nodes}"
+            )
+        _non_negative("double_check_settle_s", self.double_check_settle_s)
+        _positive("lost_after_s", self.lost_after_s)
+        _non_negative("direction_length_m", self.direction_length_m)
+        if self.event_log_size < 1:
+            raise ConfigError(f"event_log_size must be ≥ 1, got {self.event_log_size}")

@@ -1,0 +1,155 @@
+"""Following a sequence of nodes: the dense video-player clock and the sparse arrival chain
+(thesis 5.2), shared by the forward repeat and the reverse recovery (5.3).
+
+Dense (5.2.2): node *j* of a sequence becomes current at playback time σ_j (σ_0 = 0). Playback
+time runs with the stamps passed in, from the moment playback starts, minus the time it was held:
+a held (paused) playback keeps its node, and the time spent held shifts every later node. After
+``end`` the feed-forward ends and the robot homes on the last node.
+
+The lag test (5.2.2): the robot lags when the homing magnitude exceeds the pause threshold **and**
+the homing vector points the way of the recorded command — a positive dot product of the planar
+parts (v_x, v_y, ℓ·ω_z). A robot that is ahead, or beside the path, gets a large magnitude
+pointing elsewhere and must not stop the video. A failed homing has no direction and never pauses.
+
+Sparse (5.2.1): the nodes of a sequence are homed to one after the other; an
+:class:`~snapnav.supervisor.arrival.ArrivalDetector` decides when each is reached.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from snapnav.errors import InputError
+from snapnav.homing_result import HomingResult
+from snapnav.supervisor.arrival import ArrivalDetector
+
+FloatArray = NDArray[np.float64]
+
+
+def planar_dot(a: FloatArray, b: FloatArray, length_m: float) -> float:
+    """(a_vx·b_vx + a_vy·b_vy + ℓ²·a_ωz·b_ωz) of two twists (6,)."""
+    return float(a[0] * b[0] + a[1] * b[1] + (length_m**2) * a[5] * b[5])
+
+
+def is_lagging(
+    homing: HomingResult | None, recorded_twist: FloatArray, pause_magnitude: float, length_m: float
+) -> bool:
+    """The dense lag test (thesis 5.2.2): magnitude above ``pause_magnitude`` and the homing
+    vector in the direction of the recorded command."""
+    if homing is None or not homing.ok or not homing.magnitude > pause_magnitude:
+        return False
+    return planar_dot(homing.twist_robot, recorded_twist, length_m) > 0.0
+
+
+def has_caught_up(homing: HomingResult | None, resume_magnitude: float) -> bool:
+    """A paused playback resumes when the magnitude falls below ``resume_magnitude``."""
+    return homing is not None and homing.ok and homing.magnitude < resume_magnitude
+
+
+class DensePlayback:
+    """The video-player clock over a node sequence with start times ``times`` (L,), σ_0 = 0.
+
+    >>> p = DensePlayback([0.0, 0.1, 0.2], end=0.2, start_stamp=10.0)
+    >>> p.index(10.15), p.hold(10.15), p.index(11.0), p.release(11.0), p.index(11.1)
+    (1, None, 1, None, 2)
+    """
+
+    def __init__(self, times: ArrayLike, end: float, start_stamp: float) -> None:
+        t = np.asarray(times, dtype=np.float64).reshape(-1)
+        if t.size == 0 or t[0] != 0.0 or np.any(np.diff(t) < 0.0) or not np.all(np.isfinite(t)):
+            raise InputError("playback times must start at 0 and not decrease")
+        if not end >= t[-1]:
+            raise InputError(f"playback end {end} precedes the last node's time {t[-1]}")
+        self.times = t
+        self.end = float(end)
+        self.start_stamp = float(start_stamp)
+        self.held_total = 0.0
+        self._held_since: float | None = None
+        self._ended_at: float | None = None
+
+    @property
+    def held(self) -> bool:
+        return self._held_since is not None
+
+    @property
+    def held_since(self) -> float | None:
+        return self._held_since
+
+    def position(self, stamp: float) -> float:
+        """Playback time at ``stamp``: elapsed time minus the time held."""
+        now = self._held_since if self._held_since is not None else stamp
+        return now - self.start_stamp - self.held_total
+
+    def index(self, stamp: float) -> int:
+        """The current position in the sequence at ``stamp``."""
+        j = int(np.searchsorted(self.times, self.position(stamp), side="right")) - 1
+        return min(max(j, 0), self.times.shape[0] - 1)
+
+    def ended(self, stamp: float) -> bool:
+        """True once playback time reached ``end``; remembers the first stamp it did."""
+        if self.position(stamp) >= self.end:
+            if self._ended_at is None:
+                self._ended_at = stamp
+            return True
+        return False
+
+    @property
+    def ended_at(self) -> float | None:
+        return self._ended_at
+
+    def hold(self, stamp: float) -> None:
+        if self._held_since is None:
+            self._held_since = stamp
+
+    def release(self, stamp: float) -> None:
+        if self._held_since is not None:
+            self.held_total += max(0.0, stamp - self._held_since)
+            self._held_since = None
+
+
+class SparseFollower:
+    """Position in a sparse node sequence of ``length`` nodes, advanced on arrival."""
+
+    def __init__(self, length: int, detector: ArrivalDetector) -> None:
+        if length < 1:
+            raise InputError("a sparse sequence needs at least one node")
+        self.length = length
+        self.detector = detector
+        self.position = 0
+        detector.reset()
+
+    @property
+    def at_last(self) -> bool:
+        return self.position == self.length - 1
+
+    def arrived(self, stamp: float, magnitude: float) -> bool:
+        """Feed the magnitude to the current node; True when it is reached (not advanced yet)."""
+        return self.detector.update(stamp, magnitude)
+
+    def advance(self) -> None:
+        self.position = min(self.position + 1, self.length - 1)
+        self.detector.reset()
+
+
+def reverse_times(stamps: ArrayLike, end_stamp: float) -> tuple[FloatArray, float]:
+    """Start times and end of the reversed playback of a recording (thesis 5.3).
+
+    Recorded node k (stamp t_k, command c_k applied until t_{k+1}; t_{m+1} = ``end_stamp``, when
+    recording stopped) is undone by driving −c_k while homing to node k, during reverse time
+    [T − t_{k+1}, T − t_k), T = ``end_stamp``. Sequence position j is node m − j, so
+    σ_j = T − t_{m+1−j} and the reversal ends at T − t_0.
+
+    >>> reverse_times([0.0, 1.0, 3.0], 4.0)
+    (array([0., 1., 3.]), 4.0)
+    """
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    if t.size == 0:
+        raise InputError("nothing was recorded to reverse")
+    if not end_stamp >= t[-1] or not math.isfinite(end_stamp):
+        raise InputError(f"recording end {end_stamp} precedes its last node {t[-1]}")
+    nxt = np.append(t[1:], end_stamp)  # t_{k+1}
+    sigma = (end_stamp - nxt)[::-1].copy()
+    return sigma, float(end_stamp - t[0])

@@ -1,0 +1,199 @@
+"""Dense repeat (thesis 5.2.2): playback with the recorded stamps, lag pause and resume, end."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from snapnav.supervisor import (
+    DenseConfig,
+    Drive,
+    Supervisor,
+    SupervisorConfig,
+    SupervisorState,
+    SupervisorStep,
+    Trigger,
+)
+from synthetic_world import homing_fail, homing_ok, scripted_path
+
+T0 = 100.0  # playback starts here; frames come half a period after each node's time
+FWD = (0.3, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def start(n: int = 30, **dense: float) -> Supervisor:
+    sup = Supervisor("dense", SupervisorConfig(dense=DenseConfig(**dense)))  # type: ignore[arg-type]
+    sup.start_repeat(T0, scripted_path(n, 0.1, FWD), localize=False)
+    return sup
+
+
+def tick(
+    sup: Supervisor, t: float, m: float = 0.01, twist: tuple[float, ...] | None = None
+) -> SupervisorStep:
+    target = sup.target(t)
+    step = sup.update(t, homing_ok(m, twist))
+    assert target is None or target.index == step.node_index or step.node_index is None
+    return step
+
+
+def frame(k: int) -> float:
+    return T0 + 0.1 * k + 0.05
+
+
+def test_start_without_localization_is_repeating_at_node_zero() -> None:
+    sup = Supervisor("dense")
+    events = sup.start_repeat(0.0, scripted_path(5), localize=False)
+    assert sup.state is SupervisorState.REPEATING
+    assert events[0].trigger is Trigger.START_REPEAT
+    t = sup.target(0.01)
+    assert t is not None
+    assert t.index == 0
+    assert t.from_map
+
+
+def test_playback_advances_with_the_recorded_stamps() -> None:
+    sup = start()
+    indices = [tick(sup, frame(k)).node_index for k in range(10)]
+    assert indices == list(range(10))
+
+
+def test_playback_follows_uneven_stamps_like_a_video() -> None:
+    from snapnav import kinect_camera
+    from snapnav.path import MapMetadata, Path
+    from synthetic_world import tiny_view
+
+    path = Path(MapMetadata(camera=kinect_camera()))
+    for s in (0.0, 0.1, 0.5, 0.6):
+        path.append(tiny_view(), s, FWD)
+    sup = Supervisor("dense")
+    sup.start_repeat(10.0, path, localize=False)
+    seen = [tick(sup, 10.0 + t).node_index for t in (0.05, 0.15, 0.3, 0.45, 0.55, 0.65)]
+    assert seen == [0, 1, 1, 1, 2, 3]
+
+
+def test_recorded_command_is_the_feed_forward() -> None:
+    path = scripted_path(5, 0.1, FWD)
+    sup = Supervisor("dense")
+    sup.start_repeat(T0, path, localize=False)
+    step = tick(sup, frame(2))
+    assert step.drive is Drive.DENSE
+    np.testing.assert_allclose(step.recorded_twist, FWD)
+
+
+def test_lag_pauses_and_catching_up_resumes_with_the_clock_shifted() -> None:
+    sup = start(pause_magnitude=0.25, resume_magnitude=0.15)
+    for k in range(5):
+        tick(sup, frame(k))
+    step = tick(sup, frame(5), m=0.4)  # far behind, homing says "forward" like the command
+    assert step.state is SupervisorState.PAUSED
+    assert step.held
+    assert step.events[0].trigger is Trigger.LAGGING
+    np.testing.assert_allclose(step.recorded_twist, FWD)  # still driving node 5's command
+    # held: the node stays while the robot catches up, also between the two thresholds
+    for k, m in zip(
+        range(6, 16), [0.4, 0.35, 0.3, 0.24, 0.2, 0.18, 0.16, 0.16, 0.16, 0.16], strict=False
+    ):
+        step = tick(sup, frame(k), m=m)
+        assert step.state is SupervisorState.PAUSED
+        assert step.node_index == 5
+    step = tick(sup, frame(16), m=0.1)
+    assert step.state is SupervisorState.REPEATING
+    assert step.events[0].trigger is Trigger.CAUGHT_UP
+    # paused from frame 5 to frame 16 (1.1 s): the video resumes at node 5, not at node 16
+    assert tick(sup, frame(17)).node_index == 6
+
+
+def test_a_large_magnitude_against_the_recorded_direction_does_not_pause() -> None:
+    sup = start(pause_magnitude=0.25)
+    tick(sup, frame(0))
+    ahead = tick(sup, frame(1), m=0.5, twist=(-0.5, 0, 0, 0, 0, 0))  # robot ahead: go back
+    assert ahead.state is SupervisorState.REPEATING
+    beside = tick(sup, frame(2), m=0.5, twist=(0, 0.5, 0, 0, 0, 0))  # beside the path
+    assert beside.state is SupervisorState.REPEATING
+    behind = tick(sup, frame(3), m=0.5, twist=(0.4, 0.3, 0, 0, 0, 0))
+    assert behind.state is SupervisorState.PAUSED
+
+
+def test_a_small_magnitude_in_the_recorded_direction_does_not_pause() -> None:
+    sup = start(pause_magnitude=0.25)
+    step = tick(sup, frame(0), m=0.2, twist=(0.2, 0, 0, 0, 0, 0))
+    assert step.state is SupervisorState.REPEATING
+
+
+def test_a_failed_homing_has_no_direction_and_does_not_pause() -> None:
+    sup = start()
+    step = sup.update(frame(0), homing_fail())
+    assert step.state is SupervisorState.REPEATING
+
+
+def test_turning_in_place_lag_counts_the_weighted_yaw() -> None:
+    path = scripted_path(10, 0.1, (0.0, 0, 0, 0, 0, 0.5))
+    sup = Supervisor("dense", SupervisorConfig(dense=DenseConfig(pause_magnitude=0.25)))
+    sup.start_repeat(T0, path, localize=False)
+    step = tick(sup, frame(0), m=0.4, twist=(0, 0, 0, 0, 0, 0.8))
+    assert step.state is SupervisorState.PAUSED
+
+
+def test_a_pause_that_never_catches_up_ends_lost() -> None:
+    sup = start(pause_timeout_s=1.0)
+    tick(sup, frame(0), m=0.5)
+    assert sup.state is SupervisorState.PAUSED
+    for k in range(1, 12):
+        step = tick(sup, frame(k), m=0.5)
+    assert step.state is SupervisorState.LOST
+    assert step.events[-1].trigger is Trigger.PAUSE_TIMEOUT
+    assert step.drive is Drive.STOP
+
+
+def test_homing_failing_for_too_long_ends_lost() -> None:
+    sup = Supervisor("dense", SupervisorConfig(lost_after_s=0.5))
+    sup.start_repeat(T0, scripted_path(30), localize=False)
+    for k in range(5):
+        assert sup.update(frame(k), homing_fail()).state is SupervisorState.REPEATING
+    tick(sup, frame(5))  # one good homing resets the timer
+    states = [sup.update(frame(k), homing_fail()).state for k in range(6, 12)]
+    assert states[:5] == [SupervisorState.REPEATING] * 5
+    assert states[5] is SupervisorState.LOST
+    assert "homing failed" in sup.log.last()[0].reason
+
+
+def test_end_of_playback_homes_on_the_last_node_then_finishes() -> None:
+    sup = start(n=5, finish_magnitude=0.05)
+    for k in range(5):
+        tick(sup, frame(k), m=0.2)
+    step = tick(sup, frame(6), m=0.2)  # past the last stamp: settling, no feed-forward
+    assert step.state is SupervisorState.REPEATING
+    assert step.node_index == 4
+    np.testing.assert_allclose(step.recorded_twist, 0.0)
+    step = tick(sup, frame(7), m=0.03)
+    assert step.state is SupervisorState.FINISHED
+    assert step.events[0].trigger is Trigger.END_OF_PATH
+    assert step.drive is Drive.STOP
+    assert sup.target(frame(8)) is None
+
+
+def test_settling_on_the_last_node_times_out_into_finished() -> None:
+    sup = start(n=3, finish_magnitude=0.01, finish_timeout_s=0.5)
+    states = [tick(sup, frame(k), m=0.2).state for k in range(12)]
+    assert states[-1] is SupervisorState.FINISHED
+    assert "timed out" in sup.log.last()[0].reason
+
+
+def test_node_changed_flags_each_new_node_once() -> None:
+    sup = start()
+    flags = [tick(sup, T0 + t).node_changed for t in (0.01, 0.05, 0.11, 0.15, 0.21)]
+    assert flags == [True, False, True, False, True]
+
+
+@pytest.mark.parametrize("field", ["pause_magnitude", "finish_magnitude"])
+def test_config_rejects_non_positive_thresholds(field: str) -> None:
+    from snapnav.errors import ConfigError
+
+    with pytest.raises(ConfigError):
+        DenseConfig(**{field: 0.0})  # type: ignore[arg-type]
+
+
+def test_resume_above_pause_is_rejected() -> None:
+    from snapnav.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="resume"):
+        DenseConfig(pause_magnitude=0.2, resume_magnitude=0.3)
