@@ -32,6 +32,7 @@ from snapnav.arbiter import (
     planar_reduction,
     ramp_down,
     rate_limit,
+    stop_envelope,
     theta_first,
     theta_first_coefficient,
 )
@@ -202,6 +203,15 @@ def test_ramp_down() -> None:
     assert ramp_down(0.75, 0.5, 0.5) == pytest.approx(0.5)
     assert ramp_down(1.0, 0.5, 0.5) == 0.0
     assert ramp_down(math.inf, 0.5, 0.5) == 0.0
+
+
+def test_stop_envelope_bounds_by_a_fraction_of_the_limits() -> None:
+    lim = LimitsConfig(max_vx_mps=0.5, max_wz_radps=1.0)
+    cmd, reason = stop_envelope(Planar(0.4, 0.1, -0.8), 0.5, lim)
+    assert cmd == Planar(0.25, 0.1, -0.5)
+    assert reason
+    assert stop_envelope(Planar(0.1, 0.0, 0.2), 0.5, lim) == (Planar(0.1, 0.0, 0.2), "")
+    assert stop_envelope(Planar(0.1, 0.0, 0.2), 0.0, lim)[0] == Planar(0.0, 0.0, 0.0)
 
 
 # -- time ---------------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from snapnav.arbiter.stages import (
     planar_reduction,
     ramp_down,
     rate_limit,
+    stop_envelope,
     theta_first,
     theta_first_coefficient,
 )
@@ -60,6 +61,7 @@ __all__ = [
     "planar_reduction",
     "ramp_down",
     "rate_limit",
+    "stop_envelope",
     "theta_first",
     "theta_first_coefficient",
 ]

@@ -11,7 +11,8 @@
 4. theta first (6.1.3, eq. 6.1);
 5. rate limiting and clipping (6.1.2);
 6. stop envelope: watchdog (no successful homing), failed homing, dense blind driving,
-   STOP mode, TEACH without operator — each a linear ramp reaching exactly zero on time;
+   STOP mode, TEACH without operator — each a bound on |vx|, |ωz| falling linearly from the
+   limits to exactly zero on time;
 7. operator priority with a dead-man timeout;
 8. the robot model (diff drive wheel speeds, boat thrusts), then a final finiteness/limits check.
 
@@ -48,6 +49,7 @@ from snapnav.arbiter.stages import (
     planar_reduction,
     ramp_down,
     rate_limit,
+    stop_envelope,
     theta_first,
 )
 from snapnav.errors import ConfigError, InputError
@@ -245,9 +247,9 @@ class Arbiter:
         cmd, reason = clip_limits(cmd, lim)
         note("clip", reason)
         source = "autonomy"
-        if factor < 1.0 or stop_stage:
-            cmd = cmd.scaled(factor)
-            note(stop_stage, f"{stop_reason} (× {factor:.3g})")
+        if stop_stage:
+            cmd, reason = stop_envelope(cmd, factor, lim)
+            note(stop_stage, f"{stop_reason}: {reason or f'bound {factor:.3g} × the limits'}")
             source = "stop"
 
         op_fresh = operator_now or (

@@ -8,7 +8,7 @@ arbiter records as a note. Sign conventions (robot frame R, DESIGN.md): x forwar
 The chain, in order (see ``docs/arbiter.md``)::
 
     planar_reduction → [fuse (dense)] → sparse/dense correction → theta_first
-        → rate_limit → clip_limits → stop envelope (ramp_down) → operator → robot
+        → rate_limit → clip_limits → stop_envelope (ramp_down) → operator → robot
 """
 
 from __future__ import annotations
@@ -233,11 +233,9 @@ def clip_limits(cmd: Planar, limits: LimitsConfig) -> StageOut:
 
 
 def ramp_down(age_s: float, start_s: float, ramp_s: float) -> float:
-    """A linear stop envelope: 1 until ``age_s = start_s``, exactly 0 from ``start_s + ramp_s``.
+    """A linear stop factor: 1 until ``age_s = start_s``, exactly 0 from ``start_s + ramp_s``.
 
-    ``factor = clip01(1 − (age_s − start_s) / ramp_s)``; an infinite age gives 0. The arbiter
-    multiplies the sent command by it, so the command reaches exactly zero on time whatever the
-    rate limits (a ramp, not a jump, when called at least every few hundredths of ramp_s).
+    ``factor = clip01(1 − (age_s − start_s) / ramp_s)``; an infinite age gives 0.
 
     >>> ramp_down(0.0, 0.5, 0.5), ramp_down(0.75, 0.5, 0.5), ramp_down(1.0, 0.5, 0.5)
     (1.0, 0.5, 0.0)
@@ -246,3 +244,22 @@ def ramp_down(age_s: float, start_s: float, ramp_s: float) -> float:
     if math.isnan(x):
         return 0.0
     return max(0.0, min(1.0, x))
+
+
+def stop_envelope(cmd: Planar, factor: float, limits: LimitsConfig) -> StageOut:
+    """Ramp to zero: |vx| ≤ factor·max_vx_mps, |ωz| ≤ factor·max_wz_radps.
+
+    With ``factor`` from :func:`ramp_down` the bound falls linearly from the limits to exactly
+    zero, so the command reaches zero on time whatever the rate limits, decelerating at most at
+    max/ramp (a ramp, not a jump). A bound rather than a scale: the arbiter rate limits from the
+    command it sent, and a scale would compound from one call to the next.
+
+    >>> stop_envelope(Planar(0.4, 0.0, -0.2), 0.5, LimitsConfig())[0]
+    Planar(vx=0.25, vy=0.0, wz=-0.2)
+    """
+    out = Planar(
+        clip(cmd.vx, factor * limits.max_vx_mps), cmd.vy, clip(cmd.wz, factor * limits.max_wz_radps)
+    )
+    if out == cmd:
+        return cmd, ""
+    return out, f"bounded to {factor:.3g} × the limits"
