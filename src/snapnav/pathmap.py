@@ -515,6 +515,11 @@ def _check_header(file: FilePath, *, allow_journal: bool = False) -> int:
     page_size = 65536 if page_size == 1 else page_size
     if page_size < 512 or page_size & (page_size - 1):
         raise CorruptMapError(f"{file}: damaged header (page size {page_size})")
+    wal = _sidecars(file)[0]
+    if head[18] == 2 and wal.exists() and wal.stat().st_size > 0:
+        # A WAL-mode map with its log (a teach run in progress or killed, even mid-checkpoint):
+        # pages may live in the log only, so the size of the file itself proves nothing.
+        return int(version)
     if st.st_size % page_size:
         raise CorruptMapError(
             f"{file}: truncated or damaged: {st.st_size} bytes is not a whole number of "
