@@ -23,6 +23,7 @@ FWD = (0.3, 0.0, 0.0, 0.0, 0.0, 0.0)
 def start(n: int = 30, **dense: float) -> Supervisor:
     sup = Supervisor("dense", SupervisorConfig(dense=DenseConfig(**dense)))  # type: ignore[arg-type]
     sup.start_repeat(T0, scripted_path(n, 0.1, FWD), localize=False)
+    sup.update(T0, homing_ok(0.01))  # the playback clock starts at the first tick
     return sup
 
 
@@ -65,7 +66,8 @@ def test_playback_follows_uneven_stamps_like_a_video() -> None:
     for s in (0.0, 0.1, 0.5, 0.6):
         path.append(tiny_view(), s, FWD)
     sup = Supervisor("dense")
-    sup.start_repeat(10.0, path, localize=False)
+    sup.start_repeat(9.0, path, localize=False)
+    assert tick(sup, 10.0).node_index == 0  # the clock starts at the first tick, not at the start
     seen = [tick(sup, 10.0 + t).node_index for t in (0.05, 0.15, 0.3, 0.45, 0.55, 0.65)]
     assert seen == [0, 1, 1, 1, 2, 3]
 
@@ -74,6 +76,7 @@ def test_recorded_command_is_the_feed_forward() -> None:
     path = scripted_path(5, 0.1, FWD)
     sup = Supervisor("dense")
     sup.start_repeat(T0, path, localize=False)
+    tick(sup, T0)
     step = tick(sup, frame(2))
     assert step.drive is Drive.DENSE
     np.testing.assert_allclose(step.recorded_twist, FWD)
@@ -181,7 +184,7 @@ def test_settling_on_the_last_node_times_out_into_finished() -> None:
 def test_node_changed_flags_each_new_node_once() -> None:
     sup = start()
     flags = [tick(sup, T0 + t).node_changed for t in (0.01, 0.05, 0.11, 0.15, 0.21)]
-    assert flags == [True, False, True, False, True]
+    assert flags == [False, False, True, False, True]  # node 0 was flagged by start()'s tick
 
 
 @pytest.mark.parametrize("field", ["pause_magnitude", "finish_magnitude"])

@@ -2,9 +2,10 @@
 (thesis 5.2), shared by the forward repeat and the reverse recovery (5.3).
 
 Dense (5.2.2): node *j* of a sequence becomes current at playback time σ_j (σ_0 = 0). Playback
-time runs with the stamps passed in, from the moment playback starts, minus the time it was held:
-a held (paused) playback keeps its node, and the time spent held shifts every later node. After
-``end`` the feed-forward ends and the robot homes on the last node.
+time runs with the stamps passed in, from the first tick of the playback (not from the call that
+set it up: a localization over many nodes may take seconds), minus the time it was held: a held
+(paused) playback keeps its node, and the time spent held shifts every later node. After ``end``
+the feed-forward ends and the robot homes on the last node.
 
 The lag test (5.2.2): the robot lags when the homing magnitude exceeds the pause threshold **and**
 the homing vector points the way of the recorded command — a positive dot product of the planar
@@ -52,12 +53,15 @@ def has_caught_up(homing: HomingResult | None, resume_magnitude: float) -> bool:
 class DensePlayback:
     """The video-player clock over a node sequence with start times ``times`` (L,), σ_0 = 0.
 
-    >>> p = DensePlayback([0.0, 0.1, 0.2], end=0.2, start_stamp=10.0)
-    >>> p.index(10.15), p.hold(10.15), p.index(11.0), p.release(11.0), p.index(11.1)
+    The clock starts at the first :meth:`tick`; :meth:`release_at_next_tick` ends a hold at the
+    next tick (after a double check, whose localization may take a while).
+
+    >>> p = DensePlayback([0.0, 0.1, 0.2], end=0.2)
+    >>> p.tick(10.0); p.index(10.15), p.hold(10.15), p.index(11.0), p.release(11.0), p.index(11.1)
     (1, None, 1, None, 2)
     """
 
-    def __init__(self, times: ArrayLike, end: float, start_stamp: float) -> None:
+    def __init__(self, times: ArrayLike, end: float) -> None:
         t = np.asarray(times, dtype=np.float64).reshape(-1)
         if t.size == 0 or t[0] != 0.0 or np.any(np.diff(t) < 0.0) or not np.all(np.isfinite(t)):
             raise InputError("playback times must start at 0 and not decrease")
@@ -65,21 +69,28 @@ class DensePlayback:
             raise InputError(f"playback end {end} precedes the last node's time {t[-1]}")
         self.times = t
         self.end = float(end)
-        self.start_stamp = float(start_stamp)
+        self.start_stamp: float | None = None
         self.held_total = 0.0
         self._held_since: float | None = None
+        self._release_pending = False
         self._ended_at: float | None = None
+
+    def tick(self, stamp: float) -> None:
+        """Called once per tick before the queries: starts the clock, ends a pending hold."""
+        if self.start_stamp is None:
+            self.start_stamp = stamp
+        if self._release_pending:
+            self._release_pending = False
+            self.release(stamp)
 
     @property
     def held(self) -> bool:
         return self._held_since is not None
 
-    @property
-    def held_since(self) -> float | None:
-        return self._held_since
-
     def position(self, stamp: float) -> float:
-        """Playback time at ``stamp``: elapsed time minus the time held."""
+        """Playback time at ``stamp``: elapsed time minus the time held (0 before the start)."""
+        if self.start_stamp is None:
+            return 0.0
         now = self._held_since if self._held_since is not None else stamp
         return now - self.start_stamp - self.held_total
 
@@ -90,7 +101,7 @@ class DensePlayback:
 
     def ended(self, stamp: float) -> bool:
         """True once playback time reached ``end``; remembers the first stamp it did."""
-        if self.position(stamp) >= self.end:
+        if self.start_stamp is not None and self.position(stamp) >= self.end:
             if self._ended_at is None:
                 self._ended_at = stamp
             return True
@@ -108,6 +119,9 @@ class DensePlayback:
         if self._held_since is not None:
             self.held_total += max(0.0, stamp - self._held_since)
             self._held_since = None
+
+    def release_at_next_tick(self) -> None:
+        self._release_pending = True
 
 
 class SparseFollower:

@@ -427,14 +427,14 @@ class Supervisor:
         )
         if self.variant == "dense":
             times = self._stamps[start:] - self._stamps[start]
-            self._playback = DensePlayback(times, float(times[-1]), stamp)
+            self._playback = DensePlayback(times, float(times[-1]))
         else:
             self._follower = SparseFollower(self._n_nodes - start, make_arrival(self.config.sparse))
         self._last_node = start
 
     def _resume_forward(self, stamp: float) -> None:
         if self._playback is not None:
-            self._playback.release(stamp)
+            self._playback.release_at_next_tick()
         if self._follower is not None:
             # the arrival that triggered the check counts: go on to the next node, or finish
             if self._follower.at_last:
@@ -468,7 +468,7 @@ class Supervisor:
         if self.variant == "dense":
             end = self._dc_since if self._dc_since is not None else stamp
             sigma, t_end = reverse_times([r.stamp for r in rec], max(end, rec[-1].stamp))
-            self._playback = DensePlayback(sigma, t_end, stamp)
+            self._playback = DensePlayback(sigma, t_end)
             self._follower = None
         else:
             self._follower = SparseFollower(len(rec), make_arrival(self.config.sparse))
@@ -558,6 +558,7 @@ class Supervisor:
     def _tick_dense(self, stamp: float, homing: HomingResult | None) -> SupervisorStep:
         pb = self._playback
         assert pb is not None
+        pb.tick(stamp)
         cfg = self.config.dense
         if self._state is S.PAUSED:
             if has_caught_up(homing, cfg.resume_magnitude):
@@ -642,6 +643,7 @@ class Supervisor:
     def _tick_dense_reverse(self, stamp: float, homing: HomingResult | None) -> SupervisorStep:
         pb = self._playback
         assert pb is not None
+        pb.tick(stamp)
         cfg = self.config.dense
         k = self._reverse_node(stamp)
         if pb.ended(stamp):
