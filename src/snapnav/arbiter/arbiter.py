@@ -392,7 +392,8 @@ class Arbiter:
         vx_c, wz_c = clip(vx, lim.max_vx_mps), clip(wz, lim.max_wz_radps)
         if abs(vx_c - vx) > 1e-9 or abs(wz_c - wz) > 1e-9:
             note("safety", "robot model exceeded the limits: clipped")
-        self._sent = Planar(vx_c, 0.0, wz_c)
+        self._sent = Planar(vx_c + 0.0, 0.0, wz_c + 0.0)  # + 0.0 turns -0.0 into 0.0
+        actuators = actuators + 0.0
         actuators.setflags(write=False)
         twist = self._sent.to_twist()
         twist.setflags(write=False)
