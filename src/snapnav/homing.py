@@ -461,7 +461,7 @@ def geometric_prefilter(
         else:
             model, mask = cv2.findFundamentalMat(src, dst, params)
     except cv2.error as exc:
-        lines = str(exc).strip().splitlines()
+        lines = [line.strip(" \"'") for line in str(exc).strip().splitlines()]
         return f"USAC {kind} estimator raised: {lines[-1] if lines else exc!r}"
     if model is None or mask is None or np.size(model) == 0:
         return f"USAC {kind} estimator found no model"
