@@ -1,0 +1,185 @@
+"""The snapnav ROS 1 node (rospy): homing, supervisor and arbiter in one process.
+
+Run it with the project's Python (the venv), which reaches Debian's rospy packages through
+``/usr/lib/python3/dist-packages`` appended to ``sys.path`` here, at the ROS edge only and after
+the venv's own packages, so the venv's NumPy and OpenCV are the ones loaded::
+
+    python -m snapnav.ros.ros1_node _config:=snapnav.yaml _map:=hallway.snapmap
+
+Subscribed: ``~image_topic`` (sensor_msgs/Image, default ``/camera/rgb/image_raw``),
+``~depth_topic`` (``/camera/depth/image_raw``; empty to disable), ``~camera_info_topic``
+(``/camera/rgb/camera_info``), ``~joy_topic`` (sensor_msgs/Joy, ``/joy``) and
+``~operator_cmd_topic`` (geometry_msgs/Twist, ``/teleop/cmd_vel``). Published: ``~cmd_topic``
+(geometry_msgs/Twist, ``/cmd_vel``), ``~state`` (std_msgs/String), ``~node_index``
+(std_msgs/Int32), ``~homing_magnitude`` (std_msgs/Float32). Services: ``~start_teach``,
+``~stop_teach``, ``~stop`` (std_srvs/Trigger), ``~start_repeat`` (std_srvs/SetBool: ``data`` true
+localizes first). Everything else is :class:`snapnav.ros.adapter.NavigatorAdapter`; see
+``docs/ros.md``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+DIST_PACKAGES = "/usr/lib/python3/dist-packages"
+
+
+def import_rospy() -> Any:
+    """Import rospy from Debian's packages, appending (never prepending) their path."""
+    if DIST_PACKAGES not in sys.path:
+        sys.path.append(DIST_PACKAGES)
+    import rospy
+
+    return rospy
+
+
+def _params(rospy: Any) -> dict[str, Any]:
+    from snapnav.ros.adapter import AdapterParams
+
+    defaults = AdapterParams()
+    return {
+        "image_topic": rospy.get_param("~image_topic", "/camera/rgb/image_raw"),
+        "depth_topic": rospy.get_param("~depth_topic", "/camera/depth/image_raw"),
+        "camera_info_topic": rospy.get_param("~camera_info_topic", "/camera/rgb/camera_info"),
+        "joy_topic": rospy.get_param("~joy_topic", "/joy"),
+        "operator_cmd_topic": rospy.get_param("~operator_cmd_topic", "/teleop/cmd_vel"),
+        "cmd_topic": rospy.get_param("~cmd_topic", "/cmd_vel"),
+        "config": rospy.get_param("~config", ""),
+        "autostart": rospy.get_param("~autostart", ""),
+        "adapter": AdapterParams(
+            map_path=str(rospy.get_param("~map", defaults.map_path)),
+            rate_hz=float(rospy.get_param("~rate_hz", defaults.rate_hz)),
+            image_timeout_s=float(rospy.get_param("~image_timeout_s", defaults.image_timeout_s)),
+            operator_timeout_s=float(
+                rospy.get_param("~operator_timeout_s", defaults.operator_timeout_s)
+            ),
+            depth_tolerance_s=float(
+                rospy.get_param("~depth_tolerance_s", defaults.depth_tolerance_s)
+            ),
+            use_camera_info=bool(rospy.get_param("~use_camera_info", defaults.use_camera_info)),
+            publish_when_idle=bool(
+                rospy.get_param("~publish_when_idle", defaults.publish_when_idle)
+            ),
+        ),
+    }
+
+
+def _settings(config: str) -> Any:
+    from snapnav.config import Settings, read_config
+
+    if config:
+        return read_config(config)
+    navigator_module = importlib.import_module("snapnav.navigator")
+    return Settings(camera=None, navigator=navigator_module.NavigatorConfig())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    rospy = import_rospy()
+    from geometry_msgs.msg import Twist
+    from sensor_msgs.msg import CameraInfo, Image, Joy
+    from std_msgs.msg import Float32, Int32, String
+    from std_srvs.srv import SetBool, SetBoolResponse, Trigger, TriggerResponse
+
+    from snapnav.errors import SnapnavError
+    from snapnav.ros.adapter import NavigatorAdapter
+    from snapnav.ros.convert import fill_twist
+
+    rospy.init_node("snapnav", argv=list(argv) if argv is not None else sys.argv)
+    p = _params(rospy)
+    try:
+        settings = _settings(p["config"])
+        adapter = NavigatorAdapter(settings, p["adapter"], clock=rospy.get_time)
+    except SnapnavError as exc:
+        rospy.logfatal(f"snapnav: {exc}")
+        return 2
+
+    big = 2**24  # room for a full image in the socket buffer: no queueing behind a partial one
+    rospy.Subscriber(p["image_topic"], Image, adapter.on_image, queue_size=1, buff_size=big)
+    if p["depth_topic"]:
+        rospy.Subscriber(p["depth_topic"], Image, adapter.on_depth, queue_size=1, buff_size=big)
+    if p["camera_info_topic"]:
+        info_cb = _guarded(rospy, adapter.on_camera_info)
+        rospy.Subscriber(p["camera_info_topic"], CameraInfo, info_cb, queue_size=1)
+    if p["joy_topic"]:
+        rospy.Subscriber(p["joy_topic"], Joy, _guarded(rospy, adapter.on_joy), queue_size=10)
+    if p["operator_cmd_topic"]:
+        rospy.Subscriber(
+            p["operator_cmd_topic"], Twist, _guarded(rospy, adapter.on_operator_twist),
+            queue_size=10,
+        )  # fmt: skip
+    cmd_pub = rospy.Publisher(p["cmd_topic"], Twist, queue_size=1)
+    state_pub = rospy.Publisher("~state", String, queue_size=1, latch=True)
+    index_pub = rospy.Publisher("~node_index", Int32, queue_size=1)
+    magnitude_pub = rospy.Publisher("~homing_magnitude", Float32, queue_size=1)
+
+    def trigger(fn: Any) -> Any:
+        def handle(_req: Any) -> Any:
+            ok, message = fn()
+            (rospy.loginfo if ok else rospy.logwarn)(f"snapnav: {message}")
+            return TriggerResponse(success=ok, message=message)
+
+        return handle
+
+    def start_repeat(req: Any) -> Any:
+        ok, message = adapter.start_repeat(localize=bool(req.data))
+        (rospy.loginfo if ok else rospy.logwarn)(f"snapnav: {message}")
+        return SetBoolResponse(success=ok, message=message)
+
+    rospy.Service("~start_teach", Trigger, trigger(adapter.start_teach))
+    rospy.Service("~stop_teach", Trigger, trigger(adapter.stop_teach))
+    rospy.Service("~stop", Trigger, trigger(adapter.stop))
+    rospy.Service("~start_repeat", SetBool, start_repeat)
+
+    if p["autostart"] in ("repeat", "localize"):
+        ok, message = adapter.start_repeat(localize=p["autostart"] == "localize")
+        (rospy.loginfo if ok else rospy.logerr)(f"snapnav: autostart: {message}")
+
+    period = 1.0 / p["adapter"].rate_hz
+    last_state = None
+    rospy.loginfo(
+        f"snapnav: listening on {p['image_topic']}, commanding {p['cmd_topic']} "
+        f"(map {p['adapter'].map_path})"
+    )
+    try:
+        while not rospy.is_shutdown():
+            out = adapter.tick(block_s=period)
+            for line in out.log:
+                rospy.logwarn(f"snapnav: {line}")
+            if out.publish:
+                cmd_pub.publish(fill_twist(Twist(), out.twist))
+            state = f"{out.mode.value}:{out.state}"
+            if state != last_state:
+                state_pub.publish(String(data=state))
+                last_state = state
+            index_pub.publish(Int32(data=out.node_index))
+            magnitude_pub.publish(Float32(data=out.magnitude))
+    except rospy.ROSInterruptException:
+        pass
+    finally:
+        _, message = adapter.stop()
+        adapter.close()
+        with contextlib.suppress(rospy.ROSException):
+            cmd_pub.publish(Twist())  # a last zero command, if the connection still stands
+        rospy.loginfo(f"snapnav: shut down ({message})")
+    return 0
+
+
+def _guarded(rospy: Any, fn: Any) -> Any:
+    """A callback that logs bad messages instead of raising into rospy's thread."""
+    from snapnav.errors import SnapnavError
+
+    def callback(msg: Any) -> None:
+        try:
+            fn(msg)
+        except SnapnavError as exc:
+            rospy.logwarn_throttle(5.0, f"snapnav: ignored a message: {exc}")
+
+    return callback
+
+
+if __name__ == "__main__":
+    sys.exit(main())
