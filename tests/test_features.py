@@ -1,0 +1,271 @@
+"""Feature detection and ``describe``: registry, input checks, depth per keypoint, distortion."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from snapnav import CameraModel, DepthModel, FailureReason, View
+from snapnav.errors import ConfigError, DepthError, ImageError
+from snapnav.features import (
+    Detector,
+    FeatureConfig,
+    create_detector,
+    describe,
+    detector_names,
+    register_detector,
+    sample_depth,
+)
+from snapnav.homing import VisualHoming
+
+W, H = 320, 240
+
+
+@pytest.fixture
+def cam() -> CameraModel:
+    return CameraModel(fx=300.0, fy=300.0, cx=159.5, cy=119.5, width=W, height=H,
+                       depth=DepthModel(0.5, 4.0, 3.0, 0.001))  # fmt: skip
+
+
+@pytest.fixture
+def texture() -> NDArray[np.uint8]:
+    """A 240×320 grey image of random rectangles and discs: plenty of corners, deterministic."""
+    rng = np.random.default_rng(0)
+    img = np.full((H, W), 128, np.uint8)
+    for _ in range(120):
+        x, y = (int(v) for v in rng.integers(0, [W, H]))
+        c = int(rng.integers(0, 256))
+        if rng.random() < 0.5:
+            w, h = (int(v) for v in rng.integers(6, 40, 2))
+            cv2.rectangle(img, (x, y), (x + w, y + h), c, -1)
+        else:
+            cv2.circle(img, (x, y), int(rng.integers(4, 20)), c, -1)
+    return img
+
+
+def test_registry_has_the_four_detectors() -> None:
+    assert {"brisk", "orb", "akaze", "sift"} <= set(detector_names())
+    assert FeatureConfig().type == "brisk"
+
+
+@pytest.mark.parametrize("name", ["brisk", "orb", "akaze", "sift"])
+def test_each_detector_describes(name: str, cam: CameraModel, texture: NDArray[np.uint8]) -> None:
+    view = describe(texture, camera=cam, config=FeatureConfig(type=name))
+    assert view.feature_type == name
+    assert view.n > 20
+    assert view.uv.shape == (view.n, 2)
+    assert view.descriptors.shape[0] == view.n
+    assert view.is_binary == (name != "sift")
+    assert np.all(cam.in_image(view.uv))
+    assert not view.depth_valid.any()
+    np.testing.assert_array_equal(view.depth_m, 3.0)
+
+
+def test_register_a_custom_detector(cam: CameraModel, texture: NDArray[np.uint8]) -> None:
+    def fast_brief(params: Mapping[str, Any], max_features: int | None) -> Detector:
+        det: Detector = cv2.ORB.create(nfeatures=max_features or 200, **params)
+        return det
+
+    register_detector("test-orb200", fast_brief)
+    assert "test-orb200" in detector_names()
+    view = describe(texture, camera=cam, config=FeatureConfig(type="test-orb200"))
+    assert 0 < view.n <= 200
+    assert view.feature_type == "test-orb200"
+
+
+def test_detectors_are_cached_per_configuration() -> None:
+    a = create_detector(FeatureConfig(type="orb", params={"nfeatures": 300}))
+    b = create_detector(FeatureConfig(type="orb", params={"nfeatures": 300}))
+    c = create_detector(FeatureConfig(type="orb", params={"nfeatures": 301}))
+    assert a is b
+    assert a is not c
+
+
+def test_unknown_type_and_bad_params_raise_config_error() -> None:
+    with pytest.raises(ConfigError, match="unknown feature type"):
+        create_detector(FeatureConfig(type="surf"))
+    with pytest.raises(ConfigError, match="cannot create"):
+        create_detector(FeatureConfig(type="brisk", params={"no_such_option": 1}))
+    with pytest.raises(ConfigError):
+        FeatureConfig(max_features=0)
+
+
+def test_max_features_keeps_the_strongest(cam: CameraModel, texture: NDArray[np.uint8]) -> None:
+    full = describe(texture, camera=cam)
+    capped = describe(texture, camera=cam, config=FeatureConfig(max_features=25))
+    assert full.n > 25
+    assert capped.n == 25
+    threshold = np.sort(full.response)[-25]
+    assert capped.response.min() >= threshold
+
+
+def test_bgr_is_converted_to_grey(cam: CameraModel, texture: NDArray[np.uint8]) -> None:
+    bgr = np.dstack([texture] * 3)
+    a, b = describe(texture, camera=cam), describe(bgr, camera=cam)
+    np.testing.assert_array_equal(a.uv, b.uv)
+    np.testing.assert_array_equal(a.descriptors, b.descriptors)
+
+
+def test_stamp_is_copied(cam: CameraModel, texture: NDArray[np.uint8]) -> None:
+    assert describe(texture, camera=cam, stamp=12.5).stamp == 12.5
+
+
+@pytest.mark.parametrize(
+    ("image", "match"),
+    [
+        (np.zeros((0, 0), np.uint8), "empty"),
+        (np.zeros((H, W), np.float32), "uint8"),
+        (np.zeros((H, W), np.uint16), "uint8"),
+        (np.zeros((H, W, 4), np.uint8), "shape"),
+        (np.zeros((H, W, 3, 1), np.uint8), "shape"),
+        (np.zeros((H // 2, W), np.uint8), "camera model"),
+    ],
+)
+def test_bad_images_raise(image: NDArray[Any], match: str, cam: CameraModel) -> None:
+    with pytest.raises(ImageError, match=match):
+        describe(image, camera=cam)
+
+
+def test_non_array_image_raises(cam: CameraModel) -> None:
+    with pytest.raises(ImageError, match="numpy array"):
+        describe([[0, 1], [2, 3]], camera=cam)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("depth", "match"),
+    [
+        (np.ones((H, W // 2), np.float32), "shape"),
+        (np.ones((H, W), np.int32), "dtype"),
+        (np.ones((H, W), np.uint8), "dtype"),
+    ],
+)
+def test_bad_depth_raises(
+    depth: NDArray[Any], match: str, cam: CameraModel, texture: NDArray[np.uint8]
+) -> None:
+    with pytest.raises(DepthError, match=match):
+        describe(texture, depth, camera=cam)
+
+
+def test_black_and_uniform_images_give_empty_views(cam: CameraModel) -> None:
+    for value in (0, 200):
+        view = describe(np.full((H, W), value, np.uint8), camera=cam)
+        assert view.n == 0
+        assert view.descriptors.shape == (0, 64)
+    sift = describe(np.zeros((H, W), np.uint8), camera=cam, config=FeatureConfig(type="sift"))
+    assert sift.descriptors.dtype == np.float32
+
+
+def test_black_image_homing_is_too_few_features(
+    cam: CameraModel, texture: NDArray[np.uint8]
+) -> None:
+    homing = VisualHoming(cam)
+    result = homing.home(homing.describe(np.zeros((H, W), np.uint8)), homing.describe(texture))
+    assert not result.ok
+    assert result.reason is FailureReason.TOO_FEW_FEATURES
+    assert result.n_current_features == 0
+
+
+def test_float_depth_in_metres(cam: CameraModel, texture: NDArray[np.uint8]) -> None:
+    depth = np.full((H, W), 2.0, np.float32)
+    depth[:, W // 2 :] = 3.5
+    view = describe(texture, depth, camera=cam)
+    assert view.depth_valid.all()
+    left = view.uv[:, 0] < W // 2 - 3
+    right = view.uv[:, 0] > W // 2 + 3
+    np.testing.assert_allclose(view.depth_m[left], 2.0)
+    np.testing.assert_allclose(view.depth_m[right], 3.5)
+    assert view.fallback_fraction == 0.0
+
+
+def test_uint16_depth_is_scaled(cam: CameraModel, texture: NDArray[np.uint8]) -> None:
+    depth = np.full((H, W), 1500, np.uint16)  # millimetres, camera scale 0.001
+    view = describe(texture, depth, camera=cam)
+    np.testing.assert_allclose(view.depth_m, 1.5)
+    assert view.depth_valid.all()
+
+
+def test_missing_and_out_of_range_depth_fall_back(
+    cam: CameraModel, texture: NDArray[np.uint8]
+) -> None:
+    depth = np.full((H, W), 2.0, np.float64)
+    depth[: H // 4] = np.nan  # Kinect: no measurement
+    depth[H // 4 : H // 2] = 0.0  # OpenNI: no measurement
+    depth[H // 2 : 3 * H // 4] = 9.0  # beyond max_m
+    view = describe(texture, depth, camera=cam)
+    v = view.uv[:, 1]
+    missing = v < H / 2 - 3
+    far = (v > H / 2 + 3) & (v < 3 * H / 4 - 3)
+    good = v > 3 * H / 4 + 3
+    assert not view.depth_valid[missing | far].any()
+    np.testing.assert_array_equal(view.depth_m[missing | far], 3.0)
+    assert view.depth_valid[good].all()
+    np.testing.assert_allclose(view.depth_m[good], 2.0)
+    assert 0.0 < view.fallback_fraction < 1.0
+
+
+@pytest.mark.parametrize("fill", [np.nan, np.inf, 0.0])
+def test_all_missing_depth_is_all_fallback(
+    fill: float, cam: CameraModel, texture: NDArray[np.uint8]
+) -> None:
+    view = describe(texture, np.full((H, W), fill, np.float32), camera=cam)
+    assert view.n > 0
+    assert view.fallback_fraction == 1.0
+    np.testing.assert_array_equal(view.depth_m, cam.depth.fallback_m)
+
+
+def test_depth_median_ignores_holes_and_outliers(cam: CameraModel) -> None:
+    depth = np.full((20, 20), 2.0, np.float32)
+    depth[9, 9] = np.nan
+    depth[10, 10] = 0.0
+    depth[9, 10] = 3.9  # a single outlier within range
+    d, ok = sample_depth(depth, np.array([[10.0, 10.0], [0.0, 0.0], [19.4, 19.4]]), cam)
+    np.testing.assert_allclose(d, 2.0)
+    assert ok.all()
+
+
+def test_depth_median_of_even_count_is_the_mean_of_the_middle_two(cam: CameraModel) -> None:
+    depth = np.full((5, 5), np.nan, np.float32)
+    depth[0, 0], depth[4, 4] = 1.0, 2.0
+    d, ok = sample_depth(depth, np.array([[2.0, 2.0]]), cam)
+    assert ok[0]
+    assert d[0] == pytest.approx(1.5)
+
+
+def test_distorted_keypoints_are_undistorted(texture: NDArray[np.uint8]) -> None:
+    plain = CameraModel(fx=300.0, fy=300.0, cx=159.5, cy=119.5, width=W, height=H)
+    dist = plain.with_(distortion=(-0.25, 0.08, 0.0, 0.0))
+    a, b = describe(texture, camera=plain), describe(texture, camera=dist)
+    np.testing.assert_array_equal(a.descriptors, b.descriptors)
+    expected = cv2.undistortPoints(a.uv.reshape(-1, 1, 2), dist.K, np.array(dist.distortion),
+                                   P=dist.K).reshape(-1, 2)  # fmt: skip
+    np.testing.assert_allclose(b.uv, expected, atol=1e-9)
+    far = np.hypot(a.uv[:, 0] - 159.5, a.uv[:, 1] - 119.5) > 100
+    assert np.all(np.hypot(*(b.uv - a.uv)[far].T) > 0.5)  # barrel distortion moves edges out
+
+
+def test_depth_is_sampled_at_the_raw_position(texture: NDArray[np.uint8]) -> None:
+    """The depth image is registered to the raw image, so undistortion must not shift sampling."""
+    cam = CameraModel(fx=300.0, fy=300.0, cx=159.5, cy=119.5, width=W, height=H,
+                      distortion=(-0.3, 0.1, 0.0, 0.0))  # fmt: skip
+    depth = np.full((H, W), 1.0, np.float32)
+    depth[:, : W // 2] = 2.0
+    view = describe(texture, depth, camera=cam)
+    raw = describe(texture, camera=cam.with_(distortion=()))
+    np.testing.assert_array_equal(
+        view.depth_m[np.abs(raw.uv[:, 0] - W / 2) > 3],
+        np.where(raw.uv[:, 0] < W / 2, 2.0, 1.0)[np.abs(raw.uv[:, 0] - W / 2) > 3],
+    )
+
+
+def test_view_round_trip_types(cam: CameraModel, texture: NDArray[np.uint8]) -> None:
+    view = describe(texture, camera=cam)
+    assert isinstance(view, View)
+    assert view.uv.dtype == np.float64
+    assert view.size.dtype == view.angle.dtype == view.response.dtype == np.float32
+    assert view.octave.dtype == np.int32
+    assert view.depth_m.dtype == np.float64
