@@ -202,8 +202,9 @@ def _decode_uv(blob: bytes, n: int) -> NDArray[np.float64]:
     u0, v0, su, sv = struct.unpack_from("<iiBB", blob)
     if su > _MAX_UV_SHIFT or sv > _MAX_UV_SHIFT:
         raise ValueError(f"keypoint position shift {su}, {sv} exceeds {_MAX_UV_SHIFT}")
-    q = np.frombuffer(blob, dtype="<u2", count=2 * n, offset=10).reshape(n, 2)
-    uv: NDArray[np.float64] = q / np.array([2.0**su, 2.0**sv]) + np.array([u0, v0], np.float64)
+    uv = np.frombuffer(blob, dtype="<u2", count=2 * n, offset=10).reshape(n, 2).astype(np.float64)
+    uv *= np.array([2.0**-su, 2.0**-sv])  # exact: powers of two
+    uv += np.array([u0, v0], np.float64)
     return uv
 
 
@@ -272,8 +273,8 @@ def _encode_descriptors(desc: NDArray[Any]) -> tuple[str, bytes]:
 
 
 def _decode_descriptors(codec: str, blob: bytes, n: int, width: int) -> NDArray[Any]:
-    if codec == "u1":
-        return np.frombuffer(blob, dtype=np.uint8, count=n * width).reshape(n, width).copy()
+    if codec == "u1":  # no copy: a read-only array over the row's bytes (most of a map's memory)
+        return np.frombuffer(blob, dtype=np.uint8, count=n * width).reshape(n, width)
     if codec == "f4u1":
         u1 = np.frombuffer(blob, dtype=np.uint8, count=n * width).reshape(n, width)
         return u1.astype(np.float32)
@@ -759,10 +760,19 @@ class PathMap:
     def views(self) -> list[View]:
         """The views of all nodes in order, read with one query (no thumbnails)."""
         sql = f"{_SELECT_VIEW} WHERE idx < ? ORDER BY idx"
-        rows = self._query(sql, (len(self),), "reading all views")
-        if len(rows) != len(self):
-            raise CorruptMapError(f"{self._file}: {len(rows)} nodes readable, {len(self)} expected")
-        return [self._decode_row_view(r) for r in rows]
+        views = []
+        try:
+            with self._lock:
+                # row by row, so each row's small BLOBs are freed while the next is decoded
+                for row in self._live().execute(sql, (len(self),)):
+                    views.append(self._decode_row_view(row))
+        except _DB_ERRORS as exc:
+            raise _read_error(self._file, exc, "reading all views") from exc
+        if len(views) != len(self):
+            raise CorruptMapError(
+                f"{self._file}: {len(views)} nodes readable, {len(self)} expected"
+            )
+        return views
 
     def keypoint_counts(self) -> NDArray[np.int64]:
         """Keypoints per node (N,), read without decoding any view."""
