@@ -86,7 +86,7 @@ def test_office_has_features_and_a_feature_poor_stretch() -> None:
         poor = r.render(pose(cam, 6.4, 3.0, math.pi / 2))
     assert rich.rgb.shape == (480, 640, 3)
     assert n_brisk(rich.rgb) > 500
-    assert n_brisk(poor.rgb) < n_brisk(rich.rgb) / 5
+    assert n_brisk(poor.rgb) < n_brisk(rich.rgb) / 3  # a plain wall: only the floor has texture
     valid = (rich.depth_m >= 0.5) & (rich.depth_m <= 4.0)
     assert 0.2 < valid.mean() < 1.0  # the far wall (6.4 m) lies beyond the Kinect's range
 

@@ -414,7 +414,7 @@ class Boat:
     # -- state ----------------------------------------------------------------------------------
     @property
     def pose(self) -> Pose2D:
-        return Pose2D(self._s.x, self._s.y, self._s.yaw)
+        return Pose2D(float(self._s.x), float(self._s.y), float(self._s.yaw))
 
     @property
     def stamp(self) -> float:

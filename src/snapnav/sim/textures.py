@@ -124,15 +124,35 @@ def paint(
     return np.clip(np.asarray(color, np.float32)[None, None, :] * f, 0, 255).astype(np.uint8)
 
 
-def floor_tiles(size_px: int = 512, seed: int = 1, contrast: float = 0.25) -> RGB:
-    """A low-contrast floor (gravel photograph pulled towards grey-beige), tileable enough."""
-    g = np.asarray(
-        cv2.resize(_photo_cached("gravel"), (size_px, size_px), interpolation=cv2.INTER_AREA),
-        np.float32,
-    )
+def floor_tiles(
+    width_px: int = 1024, height_px: int = 1024, seed: int = 1, tile_px: int = 96,
+    contrast: float = 1.0,
+) -> RGB:  # fmt: skip
+    """A non-repeating floor: random crops of the gravel and grass photographs, rotated by
+    multiples of 90°, in ``tile_px`` squares, pulled towards a beige-grey by ``contrast``.
+
+    Map it once over the whole floor (``texrepeat`` 1, not uniform): a small texture repeated
+    every metre would give the matcher identical features in many places.
+    """
+    rng = np.random.default_rng(seed)
     base = np.array([150, 140, 125], np.float32)
-    f = base + contrast * (g - float(g.mean()))
-    return np.clip(f, 0, 255).astype(np.uint8)
+    out = np.empty((height_px, width_px, 3), np.float32)
+    for y in range(0, height_px, tile_px):
+        for x in range(0, width_px, tile_px):
+            src = _photo_cached(("gravel", "grass")[int(rng.integers(2))])
+            size = int(rng.integers(tile_px, 2 * tile_px + 1))
+            y0 = int(rng.integers(0, src.shape[0] - size + 1))
+            x0 = int(rng.integers(0, src.shape[1] - size + 1))
+            crop = np.rot90(src[y0 : y0 + size, x0 : x0 + size], int(rng.integers(4)))
+            tile = np.asarray(
+                cv2.resize(np.ascontiguousarray(crop), (tile_px, tile_px)), np.float32
+            )
+            h, w = min(tile_px, height_px - y), min(tile_px, width_px - x)
+            shade = float(rng.uniform(0.85, 1.15))
+            out[y : y + h, x : x + w] = shade * (
+                base + contrast * (tile[:h, :w] - float(tile.mean()))
+            )
+    return np.clip(out, 0, 255).astype(np.uint8)
 
 
 def water(size_px: int = 512, seed: int = 2) -> RGB:

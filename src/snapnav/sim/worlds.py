@@ -105,10 +105,18 @@ class SceneBuilder:
             f'rgb2="{_f(*horizon)}" width="256" height="1536"/>'
         )
 
-    def lighting(self, ambient: float, headlight: float) -> None:
-        """Uniform headlight lighting (no shadows): ambient and diffuse intensity (0–1)."""
+    def lighting(self, ambient: float, headlight: float, overhead: float = 0.0) -> None:
+        """Lighting without shadows: ambient, a headlight at the camera and (``overhead`` > 0) a
+        directional light from straight above, intensities 0–1. The overhead light lights floors
+        and leaves all vertical walls alike (twin walls stay twins)."""
         self._ambient = (ambient,) * 3
         self._headlight_diffuse = (headlight,) * 3
+        if overhead > 0:
+            self._body_xml.append(
+                f'<light name="overhead" directional="true" dir="0 0 -1" pos="0 0 10" '
+                f'diffuse="{_f(overhead, overhead, overhead)}" specular="0 0 0" '
+                'castshadow="false"/>'
+            )
 
     # -- geometry ---------------------------------------------------------------------------------
     def _name(self, prefix: str) -> str:
@@ -238,8 +246,8 @@ def office() -> World:
     """Indoor room for the U-shaped teach path (≈13 m); see the module docstring."""
     W, H, Z = 7.6, 6.8, 2.5
     sb = SceneBuilder("office", extent_m=10.0, far_m=40.0)
-    sb.lighting(ambient=0.4, headlight=0.5)
-    floor = sb.material("floor", textures.floor_tiles(), texrepeat=(0.5, 0.5), texuniform=True)
+    sb.lighting(ambient=0.4, headlight=0.45, overhead=0.45)
+    floor = sb.material("floor", textures.floor_tiles(int(W * 128), int(H * 128), seed=15))
     ceiling = sb.material("ceiling", textures.paint(64, 64, (235, 235, 235)))
     sb.floor(floor, (W / 2, H / 2), (W / 2, H / 2))
     sb.ceiling(ceiling, (W / 2, H / 2), (W / 2, H / 2), Z)
@@ -266,7 +274,7 @@ def office() -> World:
 def twin_walls() -> World:
     """Two identical textured walls in a plain room (thesis fig. 7.4); see the module docstring."""
     sb = SceneBuilder("twin_walls", extent_m=12.0, far_m=40.0)
-    sb.lighting(ambient=0.4, headlight=0.5)
+    sb.lighting(ambient=0.4, headlight=0.45, overhead=0.45)
     floor = sb.material("floor", textures.paint(128, 128, (150, 146, 140), seed=5, shading=0.02))
     grey = sb.material("grey", textures.paint(256, 128, (200, 200, 198), seed=6, shading=0.02))
     sb.floor(floor, (2.0, -2.0), (8.0, 8.0))
@@ -319,8 +327,8 @@ def harbor() -> World:
 def mini() -> World:
     """A 4 m × 3 m room with three textured walls: the seconds-long CI closed loop."""
     sb = SceneBuilder("mini", extent_m=5.0, far_m=20.0)
-    sb.lighting(ambient=0.4, headlight=0.5)
-    floor = sb.material("floor", textures.floor_tiles(), texrepeat=(0.5, 0.5), texuniform=True)
+    sb.lighting(ambient=0.4, headlight=0.45, overhead=0.45)
+    floor = sb.material("floor", textures.floor_tiles(512, 384, seed=55))
     sb.floor(floor, (2.0, 0.0), (2.0, 1.5))
     front = _mosaic_material(sb, "front", 3.0, 2.0, seed=51)
     left = _mosaic_material(sb, "left", 4.0, 2.0, seed=52)

@@ -1,0 +1,166 @@
+"""Ground-truth metrics of a repeat run against the taught path (pure functions).
+
+Trajectories are arrays of planar poses, N×3 ``(x, y, ψ)`` in the world frame (m, rad); the taught
+path is the teach run's trajectory, M×3, used as a polyline of M − 1 segments.
+
+For a pose p with position q, the nearest point of the polyline is found over all segments
+(projection clamped to each segment). Then
+
+- lateral error e_lat: the signed distance to it, positive when q lies to the *left* of the path's
+  direction (e_lat = t × (q − q_near), t the unit tangent of that segment);
+- heading error e_ψ = wrap(ψ − ψ_path), ψ_path = atan2(t_y, t_x) of that segment;
+- progress s: the arc length of the nearest point along the path (0 … L).
+
+A run *completed* when the navigator reported the end of the path and the final position lies
+within ``completion_radius_m`` of the path's last pose.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.errors import InputError
+
+FloatArray = NDArray[np.float64]
+
+
+def _poses(a: Any, name: str) -> FloatArray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3) or arr.shape[0] == 0:
+        raise InputError(f"{name} must be N×3 (x, y, yaw) or N×2, got shape {arr.shape}")
+    return arr
+
+
+@dataclass(frozen=True)
+class PathProjection:
+    """Per pose: signed lateral error (m), heading error (rad; NaN without yaw), progress (m)."""
+
+    lateral_m: FloatArray
+    heading_rad: FloatArray
+    progress_m: FloatArray
+    path_length_m: float
+
+
+def path_length(path: Any) -> float:
+    """Length of the polyline through the path's positions (m)."""
+    p = _poses(path, "path")[:, :2]
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def project_onto_path(trajectory: Any, path: Any) -> PathProjection:
+    """Nearest-point projection of every trajectory pose onto the path polyline (module docs)."""
+    traj = _poses(trajectory, "trajectory")
+    pth = _poses(path, "path")
+    q = traj[:, :2]
+    a = pth[:-1, :2]
+    d = np.diff(pth[:, :2], axis=0)
+    seg_len = np.linalg.norm(d, axis=1)
+    keep = seg_len > 1e-9
+    if not np.any(keep):  # a path that does not move: distance to its point
+        diff = q - pth[0, :2]
+        dist = np.linalg.norm(diff, axis=1)
+        nan = np.full(len(q), np.nan)
+        return PathProjection(dist, nan, np.zeros(len(q)), 0.0)
+    a, d, seg_len = a[keep], d[keep], seg_len[keep]
+    cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+    t = d / seg_len[:, None]
+    # (N, S) projections, clamped to each segment
+    rel = q[:, None, :] - a[None, :, :]
+    s = np.clip(np.einsum("nsk,sk->ns", rel, t), 0.0, seg_len[None, :])
+    near = a[None, :, :] + s[..., None] * t[None, :, :]
+    dist2 = np.sum((q[:, None, :] - near) ** 2, axis=2)
+    best = np.argmin(dist2, axis=1)
+    idx = np.arange(len(q))
+    off = q - near[idx, best]
+    tb = t[best]
+    lateral = tb[:, 0] * off[:, 1] - tb[:, 1] * off[:, 0]
+    progress = cum[best] + s[idx, best]
+    if traj.shape[1] == 3:
+        psi_path = np.arctan2(tb[:, 1], tb[:, 0])
+        heading = np.arctan2(np.sin(traj[:, 2] - psi_path), np.cos(traj[:, 2] - psi_path))
+    else:
+        heading = np.full(len(q), np.nan)
+    return PathProjection(lateral, heading, progress, float(cum[-1]))
+
+
+def rms(x: Any) -> float:
+    """Root mean square of the finite values (NaN if there are none)."""
+    v = np.asarray(x, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    return float(np.sqrt(np.mean(v * v))) if v.size else math.nan
+
+
+@dataclass(frozen=True)
+class RepeatMetrics:
+    """Ground-truth figures of one repeat run (SI units; see the module docstring)."""
+
+    lateral_rms_m: float
+    lateral_max_m: float
+    lateral_rms_settled_m: float  # after the first ``settle_m`` of progress
+    heading_rms_rad: float
+    heading_max_rad: float
+    final_position_error_m: float
+    final_heading_error_rad: float
+    progress_fraction: float  # the farthest progress reached, over the path length
+    completed: bool
+    finished: bool  # the navigator reported the end of the path
+    duration_s: float
+    path_length_m: float
+    nodes: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def repeat_metrics(
+    trajectory: Any,
+    path: Any,
+    stamps: Any,
+    finished: bool,
+    nodes: int,
+    completion_radius_m: float = 0.3,
+    settle_m: float = 1.0,
+) -> RepeatMetrics:
+    """All :class:`RepeatMetrics` of a repeat ``trajectory`` (N×3) against the taught ``path``."""
+    traj = _poses(trajectory, "trajectory")
+    pth = _poses(path, "path")
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    if t.shape[0] != traj.shape[0]:
+        raise InputError(f"need one stamp per pose: {t.shape[0]} stamps, {traj.shape[0]} poses")
+    proj = project_onto_path(traj, pth)
+    final_err = float(np.linalg.norm(traj[-1, :2] - pth[-1, :2]))
+    if traj.shape[1] == 3 and pth.shape[1] == 3:
+        dpsi = traj[-1, 2] - pth[-1, 2]
+        final_heading = float(abs(math.atan2(math.sin(dpsi), math.cos(dpsi))))
+    else:
+        final_heading = math.nan
+    settled = proj.progress_m >= settle_m
+    length = proj.path_length_m
+    return RepeatMetrics(
+        lateral_rms_m=rms(proj.lateral_m),
+        lateral_max_m=float(np.max(np.abs(proj.lateral_m))),
+        lateral_rms_settled_m=rms(proj.lateral_m[settled]) if np.any(settled) else math.nan,
+        heading_rms_rad=rms(proj.heading_rad),
+        heading_max_rad=float(np.nanmax(np.abs(proj.heading_rad)))
+        if np.any(np.isfinite(proj.heading_rad))
+        else math.nan,
+        final_position_error_m=final_err,
+        final_heading_error_rad=final_heading,
+        progress_fraction=float(np.max(proj.progress_m) / length) if length > 0 else math.nan,
+        completed=bool(finished and final_err <= completion_radius_m),
+        finished=bool(finished),
+        duration_s=float(t[-1] - t[0]) if t.size > 1 else 0.0,
+        path_length_m=length,
+        nodes=int(nodes),
+    )
+
+
+def basin_fraction(completed: Any) -> float:
+    """Share of completed runs in a basin-of-attraction grid (any shape of booleans)."""
+    c = np.asarray(completed, dtype=bool)
+    return float(c.mean()) if c.size else math.nan

@@ -1,0 +1,483 @@
+"""The scenario runner: teach a path with a scripted operator, repeat it in closed loop, measure.
+
+One simulated camera frame at a time, at the scenario's ``camera_hz``:
+
+1. the robot's true pose T_world_robot (from the dynamics) and T_robot_camera place the camera;
+2. the world is rendered (RGB + depth) and passed through the sensor model → a :class:`Frame`;
+3. the navigator gets the frame (teach: with the operator's joystick twist) and returns a step
+   whose command is applied to the dynamics for 1/``camera_hz`` seconds (zero-order hold).
+
+The boat takes the navigator's actuator values (thrusts in N) when it provides two, so that the
+navigator's own thrust allocation is what is being tested; the ground robot takes the twist
+(its dynamics model wheels and slip itself).
+
+Teach feeds the *same* frames to one navigator per variant, so sparse and dense maps are learned
+from the same drive (as in thesis 7.1). Each repeat uses a fresh navigator, starts at rest at its
+start pose at t = 0 and ends on FINISHED or LOST or after the time limit (scenario
+``time_limit_factor`` × teach duration + 20 s). Metrics: :mod:`snapnav.sim.metrics`.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.camera import CameraModel
+from snapnav.frame import Frame
+from snapnav.path import MapMetadata, Path, RobotType, Variant
+from snapnav.sim import render
+from snapnav.sim.dynamics import Boat, RobotDynamics, make_dynamics
+from snapnav.sim.metrics import RepeatMetrics, repeat_metrics
+from snapnav.sim.operator import Operator
+from snapnav.sim.poses import Pose2D
+from snapnav.sim.scenarios import Scenario
+from snapnav.sim.sensors import RGBDSensor, SensorConfig
+from snapnav.sim.worlds import make_world
+
+FloatArray = NDArray[np.float64]
+
+#: Progress callback: (label, sim seconds done, sim seconds expected at most).
+Progress = Callable[[str, float, float], None]
+
+
+class NavigatorLike(Protocol):
+    """What the runner uses of :class:`snapnav.Navigator`."""
+
+    def start_teach(self, store: Any) -> Any: ...
+
+    def teach_step(self, frame: Frame, operator_twist: FloatArray) -> Any: ...
+
+    def stop_teach(self) -> Any: ...
+
+    def start_repeat(self, path: Any, *args: Any, **kwargs: Any) -> Any: ...
+
+    def step(self, frame: Frame, operator_twist: FloatArray | None = None) -> Any: ...
+
+
+#: Builds a navigator for (camera, variant, robot).
+NavigatorFactory = Callable[[CameraModel, Variant, RobotType], NavigatorLike]
+
+
+def default_navigator(camera: CameraModel, variant: Variant, robot: RobotType) -> NavigatorLike:
+    """``snapnav.Navigator(camera, NavigatorConfig(variant=variant, robot=robot))``."""
+    from snapnav.navigator import Navigator, NavigatorConfig
+
+    nav: NavigatorLike = Navigator(camera, NavigatorConfig(variant=variant, robot=robot))
+    return nav
+
+
+def state_name(state: Any) -> str:
+    """Upper-case name of a supervisor state (enum or string)."""
+    return str(getattr(state, "name", state)).upper()
+
+
+# --------------------------------------------------------------------------------------------------
+# The simulation: world, renderer, sensor, dynamics
+# --------------------------------------------------------------------------------------------------
+
+
+class Simulation:
+    """One scenario's world with its renderer, sensor and robot dynamics. Close when done."""
+
+    def __init__(
+        self, scenario: Scenario, sensor: SensorConfig | None = None, seed: int = 0
+    ) -> None:
+        self.scenario = scenario
+        self.camera = scenario.camera
+        self.model = render.compile_world(make_world(scenario.world))
+        self.renderer = render.WorldRenderer(self.model, scenario.camera)
+        self.sensor = RGBDSensor(scenario.camera, sensor or scenario.sensor)
+        self.dynamics: RobotDynamics = make_dynamics(scenario.robot, scenario.water, seed)
+        self.dt_s = 1.0 / scenario.camera_hz
+
+    def place(self, pose: Pose2D) -> None:
+        """Put the robot at rest at ``pose`` and reset the camera's exposure."""
+        self.dynamics.reset(pose)
+        self.sensor.reset()
+
+    def T_world_camera(self) -> FloatArray:
+        T: FloatArray = self.dynamics.T_world_robot() @ self.camera.T_robot_camera
+        return T
+
+    def capture(self, stamp: float) -> Frame:
+        """Render and sense one frame at the robot's current pose."""
+        out = self.renderer.render(self.T_world_camera())
+        return self.sensor.measure(
+            out.rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate
+        )
+
+    def actuate(self, command: Any, fallback_twist: FloatArray | None = None) -> None:
+        """Apply a navigator command (``.twist_robot``, ``.actuators``) for one frame period."""
+        dyn = self.dynamics
+        twist = getattr(command, "twist_robot", None) if command is not None else None
+        if twist is None:
+            twist = fallback_twist if fallback_twist is not None else np.zeros(6)
+        actuators = getattr(command, "actuators", None) if command is not None else None
+        if isinstance(dyn, Boat) and actuators is not None and np.size(actuators) == 2:
+            a = np.asarray(actuators, dtype=np.float64)
+            dyn.step_thrust(float(a[0]), float(a[1]), self.dt_s)
+        else:
+            dyn.step(np.asarray(twist, dtype=np.float64), self.dt_s)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------------------------------
+# Logs
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class EventRecord:
+    """A navigator event with the robot's true pose at that moment."""
+
+    stamp: float
+    trigger: str
+    source: str
+    target: str
+    node_index: int | None
+    reason: str
+    pose: tuple[float, float, float]
+
+
+@dataclass
+class RunLog:
+    """Per-frame ground truth and navigator outputs of one teach or repeat run."""
+
+    label: str
+    stamps: list[float] = field(default_factory=list)
+    poses: list[tuple[float, float, float]] = field(default_factory=list)
+    states: list[str] = field(default_factory=list)
+    node_index: list[int | None] = field(default_factory=list)
+    magnitude: list[float] = field(default_factory=list)
+    inliers: list[int] = field(default_factory=list)
+    command: list[tuple[float, float]] = field(default_factory=list)
+    gain: list[float] = field(default_factory=list)
+    events: list[EventRecord] = field(default_factory=list)
+    transitions: list[tuple[float, float, float]] = field(default_factory=list)
+
+    def pose_array(self) -> FloatArray:
+        return np.asarray(self.poses, dtype=np.float64).reshape(-1, 3)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "label": self.label, "stamps": self.stamps, "poses": self.poses,
+            "states": self.states, "node_index": self.node_index,
+            "magnitude": [None if not math.isfinite(m) else m for m in self.magnitude],
+            "inliers": self.inliers, "command": self.command, "gain": self.gain,
+            "events": [e.__dict__ for e in self.events], "transitions": self.transitions,
+        }  # fmt: skip
+
+
+def _pose_tuple(p: Pose2D) -> tuple[float, float, float]:
+    return (float(p.x), float(p.y), float(p.yaw))
+
+
+def _record(log: RunLog, sim: Simulation, stamp: float, step: Any) -> None:
+    pose = _pose_tuple(sim.dynamics.pose)
+    log.stamps.append(stamp)
+    log.poses.append(pose)
+    log.states.append(state_name(getattr(step, "state", "")))
+    node = getattr(step, "node_index", None)
+    log.node_index.append(None if node is None else int(node))
+    homing = getattr(step, "homing", None)
+    log.magnitude.append(float(homing.magnitude) if homing is not None else math.nan)
+    log.inliers.append(int(homing.n_inliers) if homing is not None else 0)
+    cmd = getattr(getattr(step, "command", None), "twist_robot", None)
+    c = np.zeros(6) if cmd is None else np.asarray(cmd, dtype=np.float64)
+    log.command.append((float(c[0]), float(c[5])))
+    log.gain.append(sim.sensor.gain)
+    for e in getattr(step, "events", ()) or ():
+        node_e = getattr(e, "node_index", None)
+        log.events.append(
+            EventRecord(
+                stamp=float(getattr(e, "stamp", stamp)),
+                trigger=str(getattr(getattr(e, "trigger", ""), "value", getattr(e, "trigger", ""))),
+                source=state_name(getattr(e, "source", "")),
+                target=state_name(getattr(e, "target", "")),
+                node_index=None if node_e is None else int(node_e),
+                reason=str(getattr(e, "reason", "")),
+                pose=pose,
+            )
+        )
+
+
+# --------------------------------------------------------------------------------------------------
+# Teach
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class TeachResult:
+    """The teach drive and, per variant, the learned path and where its nodes were stored."""
+
+    log: RunLog
+    paths: dict[str, Any]
+    node_poses: dict[str, list[tuple[float, float, float]]]
+    duration_s: float
+
+    def path_poses(self) -> FloatArray:
+        """The taught trajectory (N×3), the reference for every metric."""
+        return self.log.pose_array()
+
+
+def teach(
+    sim: Simulation,
+    variants: Sequence[Variant],
+    factory: NavigatorFactory = default_navigator,
+    progress: Progress | None = None,
+) -> TeachResult:
+    """Drive the scenario's script once, teaching one navigator per variant on the same frames."""
+    sc = sim.scenario
+    operator = Operator(sc.script)
+    sim.place(sc.start)
+    navs: dict[str, NavigatorLike] = {}
+    stores: dict[str, Path] = {}
+    node_poses: dict[str, list[tuple[float, float, float]]] = {}
+    for v in variants:
+        navs[v] = factory(sc.camera, v, sc.robot)
+        stores[v] = Path(MapMetadata(camera=sc.camera, variant=v, robot=sc.robot, name=sc.name))
+        navs[v].start_teach(stores[v])
+        node_poses[v] = []
+    log = RunLog("teach")
+    k = 0
+    while True:
+        t = k * sim.dt_s
+        if operator.done(t):
+            break
+        frame = sim.capture(t)
+        joystick = operator.command(t)
+        first: Any = None
+        for name, nav in navs.items():
+            before = len(stores[name])
+            step = nav.teach_step(frame, joystick)
+            if len(stores[name]) > before:
+                node_poses[name].append(_pose_tuple(sim.dynamics.pose))
+            if first is None:
+                first = step
+        _record(log, sim, t, first)
+        sim.actuate(getattr(first, "command", None), fallback_twist=joystick)
+        if progress is not None:
+            progress("teach", t, operator.duration_s)
+        k += 1
+    paths: dict[str, Any] = {}
+    for name, nav in navs.items():
+        returned = nav.stop_teach()
+        paths[name] = (
+            returned if hasattr(returned, "view") and hasattr(returned, "__len__") else stores[name]
+        )
+    return TeachResult(log, paths, node_poses, k * sim.dt_s)
+
+
+# --------------------------------------------------------------------------------------------------
+# Repeat
+# --------------------------------------------------------------------------------------------------
+
+
+def _start_repeat(nav: NavigatorLike, path: Any, stamp: float) -> None:
+    try:
+        params = inspect.signature(nav.start_repeat).parameters
+    except (TypeError, ValueError):  # pragma: no cover - builtins
+        params = {}  # type: ignore[assignment]
+    kwargs: dict[str, Any] = {}
+    if "localize" in params:
+        kwargs["localize"] = True
+    if "stamp" in params:
+        kwargs["stamp"] = stamp
+    nav.start_repeat(path, **kwargs)
+
+
+@dataclass
+class RepeatResult:
+    """One repeat run: its log, metrics and what the localization did."""
+
+    label: str
+    variant: str
+    start: Pose2D
+    log: RunLog
+    metrics: RepeatMetrics
+    localization_curve: list[float] | None = None
+
+    def events(self, trigger: str) -> list[EventRecord]:
+        return [e for e in self.log.events if e.trigger == trigger]
+
+    def summary(self) -> dict[str, Any]:
+        d = self.metrics.to_dict()
+        d.update(
+            label=self.label, variant=self.variant,
+            start=[self.start.x, self.start.y, self.start.yaw],
+            final_state=self.log.states[-1] if self.log.states else "",
+            localized_node=next(
+                (e.node_index for e in self.log.events if e.trigger == "localized"), None
+            ),
+            double_check_failed=bool(self.events("double_check_failed")),
+            double_check_passed=bool(self.events("double_check_passed")),
+            reverse_done=bool(self.events("reverse_done")),
+        )  # fmt: skip
+        return d
+
+
+def localization_curve(camera: CameraModel, frame: Frame, path: Any) -> list[float]:
+    """Homing magnitude from ``frame`` to every node of ``path`` (thesis fig. 5.1/5.2); +∞ fails."""
+    from snapnav.homing import VisualHoming
+
+    homing = VisualHoming(camera)
+    view = homing.describe(frame.image, frame.depth)
+    return [float(homing.home(view, path.view(i)).magnitude) for i in range(len(path))]
+
+
+def repeat(
+    sim: Simulation,
+    path: Any,
+    reference: FloatArray,
+    variant: Variant,
+    start: Pose2D,
+    time_limit_s: float,
+    factory: NavigatorFactory = default_navigator,
+    label: str = "",
+    progress: Progress | None = None,
+    with_localization_curve: bool = False,
+    completion_radius_m: float = 0.3,
+) -> RepeatResult:
+    """Repeat ``path`` from ``start`` and measure against ``reference`` (the taught poses, N×3)."""
+    sc = sim.scenario
+    label = label or variant
+    nav = factory(sc.camera, variant, sc.robot)
+    sim.place(start)
+    _start_repeat(nav, path, 0.0)
+    log = RunLog(label)
+    curve: list[float] | None = None
+    last_node: int | None = None
+    k = 0
+    while True:
+        t = k * sim.dt_s
+        frame = sim.capture(t)
+        if with_localization_curve and curve is None:
+            curve = localization_curve(sc.camera, frame, path)
+        step = nav.step(frame)
+        _record(log, sim, t, step)
+        node = log.node_index[-1]
+        state = log.states[-1]
+        if node is not None and last_node is not None and node != last_node:
+            log.transitions.append(log.poses[-1])
+        last_node = node if node is not None else last_node
+        if progress is not None:
+            progress(label, t, time_limit_s)
+        if state in ("FINISHED", "LOST") or t >= time_limit_s:
+            break
+        sim.actuate(getattr(step, "command", None))
+        k += 1
+    finished = log.states[-1] == "FINISHED"
+    metrics = repeat_metrics(
+        log.pose_array(), reference, log.stamps, finished, len(path), completion_radius_m
+    )
+    return RepeatResult(label, variant, start, log, metrics, curve)
+
+
+def time_limit(scenario: Scenario, teach_duration_s: float) -> float:
+    """The repeat time limit: ``time_limit_factor`` × the teach duration + 20 s."""
+    return scenario.time_limit_factor * teach_duration_s + 20.0
+
+
+def repeat_start(scenario: Scenario, lateral_m: float = 0.0, heading_rad: float = 0.0) -> Pose2D:
+    """Where a repeat starts: the scenario's ``repeat_start`` or the teach start, then offset."""
+    base = scenario.repeat_start or scenario.start
+    return base.offset(lateral_m=lateral_m, heading_rad=heading_rad)
+
+
+# --------------------------------------------------------------------------------------------------
+# Whole scenarios
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ScenarioResult:
+    """A teach run and its repeats."""
+
+    scenario: Scenario
+    teach: TeachResult
+    repeats: list[RepeatResult]
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "scenario": self.scenario.name,
+            "robot": self.scenario.robot,
+            "teach_duration_s": self.teach.duration_s,
+            "nodes": {v: len(p) for v, p in self.teach.paths.items()},
+            "repeats": [r.summary() for r in self.repeats],
+        }
+
+
+def run_scenario(
+    scenario: Scenario,
+    variants: Sequence[Variant] = ("dense", "sparse"),
+    offsets: Iterable[tuple[float, float]] = ((0.0, 0.0),),
+    factory: NavigatorFactory = default_navigator,
+    progress: Progress | None = None,
+    with_localization_curve: bool = True,
+    sensor: SensorConfig | None = None,
+) -> ScenarioResult:
+    """Teach ``scenario`` once, then repeat every variant from every (lateral m, heading rad)."""
+    with Simulation(scenario, sensor) as sim:
+        taught = teach(sim, variants, factory, progress)
+        reference = taught.path_poses()
+        limit = time_limit(scenario, taught.duration_s)
+        results: list[RepeatResult] = []
+        for lat, head in offsets:
+            for v in variants:
+                label = (
+                    v
+                    if (lat, head) == (0.0, 0.0)
+                    else f"{v} {lat:+.2f} m {math.degrees(head):+.0f}°"
+                )
+                results.append(
+                    repeat(
+                        sim, taught.paths[v], reference, v, repeat_start(scenario, lat, head),
+                        limit, factory, label, progress,
+                        with_localization_curve=with_localization_curve and not results,
+                    )
+                )  # fmt: skip
+    return ScenarioResult(scenario, taught, results)
+
+
+def run_basin(
+    sim: Simulation,
+    taught: TeachResult,
+    lateral_m: Sequence[float],
+    heading_rad: Sequence[float],
+    variant: Variant = "dense",
+    factory: NavigatorFactory = default_navigator,
+    progress: Progress | None = None,
+) -> list[RepeatResult]:
+    """Repeat from every start offset of a grid (lateral × heading) with the same taught path."""
+    reference = taught.path_poses()
+    limit = time_limit(sim.scenario, taught.duration_s)
+    out = []
+    for lat in lateral_m:
+        for head in heading_rad:
+            label = f"basin {lat:+.2f} m {math.degrees(head):+.0f}°"
+            out.append(
+                repeat(
+                    sim, taught.paths[variant], reference, variant,
+                    repeat_start(sim.scenario, lat, head), limit, factory, label, progress,
+                )
+            )  # fmt: skip
+    return out
+
+
+def summaries(results: Iterable[RepeatResult]) -> list[Mapping[str, Any]]:
+    """JSON-ready summaries of several repeats."""
+    return [r.summary() for r in results]

@@ -1,0 +1,137 @@
+"""The named scenarios: a world, a robot, its camera, the operator's teach script and the starts.
+
+=============  ==========  ==================================================================
+scenario       robot       teach path
+=============  ==========  ==================================================================
+``office``     diff_drive  U-shaped loop of ≈13 m at 0.3 m/s (4.2 m, left arc r = 1 m, 2.4 m,
+                           left arc, 3 m) past photo walls, objects and a plain stretch
+``twin_walls`` diff_drive  towards wall 1, right turn, towards wall 2 (closer), left turn,
+                           past a poster (thesis fig. 7.5); repeat starts 1.1 m before wall 1
+``harbor``     boat        S-curve of ≈13 m at 0.4 m/s from open water into the boathouse
+``mini``       diff_drive  1.6 m straight towards a photo wall (CI: seconds long, 320×240)
+=============  ==========  ==================================================================
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+from snapnav.camera import CameraModel, DepthModel, kinect_camera
+from snapnav.errors import InputError
+from snapnav.path import RobotType
+from snapnav.sim.dynamics import Water
+from snapnav.sim.operator import Segment, arc, straight
+from snapnav.sim.poses import Pose2D
+from snapnav.sim.sensors import SensorConfig
+
+
+def ground_camera() -> CameraModel:
+    """The Kinect on the ground robot: 0.1 m ahead of the axle, 0.3 m above the floor."""
+    return kinect_camera((0.1, 0.0, 0.3))
+
+
+def half_resolution(cam: CameraModel) -> CameraModel:
+    """The same camera at 320×240 (same field of view)."""
+    return cam.with_(
+        fx=cam.fx / 2, fy=cam.fy / 2, cx=(cam.width / 2 - 1) / 2, cy=(cam.height / 2 - 1) / 2,
+        width=cam.width // 2, height=cam.height // 2,
+    )  # fmt: skip
+
+
+def boat_camera() -> CameraModel:
+    """The camera on the catamaran: 0.3 m ahead, 0.5 m above the water; 10 m fallback depth
+    (thesis 7.2: a constant of 10 m is sensible towards the boathouse)."""
+    cam = kinect_camera((0.3, 0.0, 0.5))
+    return cam.with_(depth=DepthModel(0.5, 4.0, 10.0))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything needed to teach and repeat in one world.
+
+    ``repeat_start`` overrides where repeats start (default: the teach start, moved by the
+    offset); ``water`` is the boat's environment; ``time_limit_factor`` bounds a repeat to
+    that many times the teach duration plus 20 s.
+    """
+
+    name: str
+    world: str
+    robot: RobotType
+    camera: CameraModel
+    start: Pose2D
+    script: tuple[Segment, ...]
+    camera_hz: float = 10.0
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    water: Water = field(default_factory=Water.calm)
+    repeat_start: Pose2D | None = None
+    time_limit_factor: float = 3.0
+    description: str = ""
+
+    def with_(self, **changes: object) -> Scenario:
+        """A copy with some fields changed."""
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+
+def office() -> Scenario:
+    v = 0.3
+    return Scenario(
+        name="office", world="office", robot="diff_drive", camera=ground_camera(),
+        start=Pose2D(1.2, 1.2, 0.0),
+        script=(
+            straight(4.2, v), arc(math.pi / 2, 1.0, v), straight(2.4, v),
+            arc(math.pi / 2, 1.0, v), straight(3.0, v),
+        ),
+        description="indoor U-shaped path of about 13 m",
+    )  # fmt: skip
+
+
+def twin_walls() -> Scenario:
+    return Scenario(
+        name="twin_walls", world="twin_walls", robot="diff_drive", camera=ground_camera(),
+        start=Pose2D(0.0, 0.0, 0.0),
+        script=(
+            straight(1.5, 0.25), arc(-math.pi / 2, 0.5, 0.2), straight(3.7, 0.25),
+            arc(math.pi / 2, 0.5, 0.2), straight(2.0, 0.25),
+        ),
+        repeat_start=Pose2D(1.8, 0.0, 0.0),
+        description="two identical walls; the repeat starts closer to wall 1 than taught",
+    )  # fmt: skip
+
+
+def harbor() -> Scenario:
+    v = 0.4
+    return Scenario(
+        name="harbor", world="harbor", robot="boat", camera=boat_camera(),
+        start=Pose2D(0.0, -1.0, 0.0),
+        script=(
+            straight(1.0, v), arc(0.35, 6.0, v), arc(-0.35, 6.0, v), straight(8.0, v),
+        ),
+        description="boat from open water into the boathouse, about 13 m",
+    )  # fmt: skip
+
+
+def mini() -> Scenario:
+    return Scenario(
+        name="mini", world="mini", robot="diff_drive", camera=half_resolution(ground_camera()),
+        start=Pose2D(0.5, 0.0, 0.0), script=(straight(1.6, 0.25),),
+        time_limit_factor=2.5, description="1.6 m straight towards a photo wall (CI)",
+    )  # fmt: skip
+
+
+#: The scenarios by name.
+SCENARIOS: dict[str, Callable[[], Scenario]] = {
+    "office": office,
+    "twin_walls": twin_walls,
+    "harbor": harbor,
+    "mini": mini,
+}
+
+
+def make_scenario(name: str) -> Scenario:
+    """The scenario ``name`` (one of :data:`SCENARIOS`)."""
+    try:
+        return SCENARIOS[name]()
+    except KeyError:
+        raise InputError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}") from None

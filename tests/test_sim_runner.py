@@ -1,0 +1,121 @@
+"""The scenario runner's mechanics, with a navigator double that replays the taught commands.
+
+(The closed loop with the real navigator is tests/test_closed_loop.py.)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+
+from snapnav.camera import CameraModel
+from snapnav.frame import Frame
+from snapnav.sim.operator import Operator, Segment, arc, straight
+from snapnav.sim.runner import Simulation, repeat, repeat_start, teach, time_limit
+from snapnav.sim.scenarios import SCENARIOS, make_scenario
+from snapnav.view import View
+
+
+@dataclass
+class Command:
+    twist_robot: np.ndarray
+    actuators: np.ndarray | None = None
+
+
+@dataclass
+class Step:
+    command: Command
+    state: str
+    node_index: int | None
+    homing: Any = None
+    events: tuple[Any, ...] = ()
+
+
+@dataclass
+class ReplayNavigator:
+    """Teach: store one (empty) node per frame with its command. Repeat: replay them blind."""
+
+    camera: CameraModel
+    store: Any = None
+    commands: list[np.ndarray] = field(default_factory=list)
+    k: int = 0
+
+    def start_teach(self, store: Any) -> None:
+        self.store = store
+
+    def teach_step(self, frame: Frame, operator_twist: np.ndarray) -> Step:
+        self.store.append(View.empty("brisk", 320, 240), frame.stamp, operator_twist)
+        return Step(Command(operator_twist), "TEACHING", len(self.store) - 1)
+
+    def stop_teach(self) -> None:
+        return None
+
+    def start_repeat(self, path: Any, localize: bool = True) -> None:
+        self.commands = [path.command(i) for i in range(len(path))]
+        self.k = 0
+
+    def step(self, frame: Frame, operator_twist: np.ndarray | None = None) -> Step:
+        if self.k >= len(self.commands):
+            return Step(Command(np.zeros(6)), "FINISHED", len(self.commands) - 1)
+        self.k += 1
+        return Step(Command(self.commands[self.k - 1]), "REPEATING", self.k - 1)
+
+
+def replay_factory(camera: CameraModel, variant: str, robot: str) -> ReplayNavigator:
+    return ReplayNavigator(camera)
+
+
+def test_operator_script_is_smooth_and_ends_at_rest() -> None:
+    op = Operator([straight(1.0, 0.5), arc(math.pi / 2, 1.0, 0.5)], smoothing_s=0.3, stop_s=1.0)
+    assert op.duration_s == pytest.approx(2.0 + math.pi + 1.0)
+    assert op.command(0.0)[0] < 0.05  # the stick starts from rest
+    assert op.command(1.9)[0] == pytest.approx(0.5, abs=1e-3)
+    assert op.command(4.5)[5] == pytest.approx(0.5, abs=1e-2)
+    assert np.all(op.command(op.duration_s) == 0)
+    assert op.done(op.duration_s)
+    with pytest.raises(ValueError, match="segment"):
+        Operator([Segment(0.0, 1.0)])
+
+
+def test_scenarios_are_complete() -> None:
+    for name in SCENARIOS:
+        sc = make_scenario(name)
+        assert sc.script
+        assert sc.camera_hz > 0
+    assert repeat_start(make_scenario("twin_walls")).x == pytest.approx(1.8)
+    assert repeat_start(make_scenario("mini"), 0.2, 0.1).y == pytest.approx(0.2)
+
+
+def test_teach_and_blind_replay_in_the_mini_world() -> None:
+    sc = make_scenario("mini")
+    seen: list[str] = []
+    with Simulation(sc) as sim:
+        taught = teach(
+            sim, ["dense"], replay_factory, progress=lambda label, t, total: seen.append(label)
+        )
+        n = len(taught.paths["dense"])
+        assert n == len(taught.log.stamps) == len(taught.node_poses["dense"])
+        assert taught.duration_s == pytest.approx(Operator(sc.script).duration_s, abs=0.11)
+        end = taught.log.poses[-1]
+        assert end[0] == pytest.approx(0.5 + 1.6, abs=0.15)  # drove the 1.6 m script
+        result = repeat(
+            sim, taught.paths["dense"], taught.path_poses(), "dense", sc.start,
+            time_limit(sc, taught.duration_s), replay_factory,
+            progress=lambda label, t, total: seen.append(label),
+        )  # fmt: skip
+    m = result.metrics
+    assert result.log.states[-1] == "FINISHED"
+    assert m.finished
+    assert m.nodes == n
+    # replaying blind, the wheel slip (2 %, correlated over 0.5 s) drifts the robot by several
+    # centimetres over 1.6 m: what the visual homing has to correct
+    assert 0.0 < m.lateral_max_m < 0.15
+    assert m.final_position_error_m < 0.2
+    assert m.completed
+    assert "teach" in seen
+    assert "dense" in seen
+    assert result.summary()["final_state"] == "FINISHED"
