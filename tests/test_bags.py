@@ -183,3 +183,98 @@ def test_pose_helpers() -> None:
     assert PoseSample(0.0, T).xy_yaw == pytest.approx((1.0, 2.0, math.pi / 2))
     with pytest.raises(ValueError, match="pose must be"):
         as_pose_matrix((1.0, 2.0))
+
+
+# -- a synthetic run: a textured wall approached by a forward-looking camera ------------------------
+def wall_texture(seed: int = 0, size: int = 1200) -> np.ndarray:
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    img = np.full((size, size), 128, np.uint8)
+    for _ in range(900):
+        c = (int(rng.integers(0, size)), int(rng.integers(0, size)))
+        r, colour = int(rng.integers(4, 30)), int(rng.integers(0, 256))
+        if rng.random() < 0.5:
+            cv2.circle(img, c, r, colour, -1)
+        else:
+            cv2.rectangle(img, c, (c[0] + r, c[1] + r), colour, -1)
+    return cv2.GaussianBlur(img, (3, 3), 0)
+
+
+WALL_CAM = kinect_camera().with_(width=320, height=240, cx=159.5, cy=119.5, fx=300.0, fy=300.0)
+
+
+def wall_view(texture: np.ndarray, z_m: float, x_m: float = 0.0) -> np.ndarray:
+    """The image of a fronto-parallel wall ``z_m`` ahead, camera ``x_m`` to the side."""
+    import cv2
+
+    px_per_m = 200.0  # texture resolution on the wall
+    s = WALL_CAM.fx / (z_m * px_per_m)
+    cx, cy = texture.shape[1] / 2 + x_m * px_per_m, texture.shape[0] / 2
+    M = np.array([[s, 0, WALL_CAM.cx - s * cx], [0, s, WALL_CAM.cy - s * cy]])
+    return cv2.warpAffine(texture, M, (WALL_CAM.width, WALL_CAM.height), flags=cv2.INTER_AREA)
+
+
+def synthetic_run(
+    n: int = 24, speed_mps: float = 0.2, t0: float = 5.0, dt: float = 0.25, x_m: float = 0.0
+) -> tuple[list[Frame], list[tuple[float, list[float]]], list[tuple[float, tuple[float, ...]]]]:
+    """Frames, operator commands and planar ground-truth poses of driving towards a wall."""
+    texture = wall_texture()
+    frames, commands, poses = [], [], []
+    for i in range(n):
+        t = t0 + dt * i
+        z = 5.0 - speed_mps * dt * i
+        frames.append(Frame(image=wall_view(texture, z, x_m), stamp=t,
+                            depth=np.full((240, 320), z, np.float32)))  # fmt: skip
+        commands.append((t - 0.01, [speed_mps, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        poses.append((t, (5.0 - z, -x_m, 0.0)))
+    return frames, commands, poses
+
+
+def test_evaluate_localizes_a_run_and_leaves_the_map_alone(tmp_path: Path) -> None:
+    import csv
+    import hashlib
+    import json
+    from types import SimpleNamespace
+
+    from snapnav.commands.bagtools import evaluate_run
+    from snapnav.config import Settings
+    from snapnav.features import FeatureConfig
+    from snapnav.homing import HomingConfig, VisualHoming
+    from snapnav.path import MapMetadata
+    from snapnav.pathmap import PathMap
+
+    homing_cfg = HomingConfig(features=FeatureConfig(max_features=300))
+    frames, commands, poses = synthetic_run(n=16)
+    # a map of every 3rd frame of the taught run (built directly: no Navigator needed)
+    homing = VisualHoming(WALL_CAM, homing_cfg)
+    map_path = tmp_path / "wall.snapmap"
+    meta = MapMetadata(camera=WALL_CAM, feature_type="brisk")
+    with PathMap.create(map_path, meta) as m:
+        for f in frames[::3]:
+            m.append(homing.describe(f.image, f.depth), stamp=f.stamp, command_twist=commands[0][1])
+    digest = hashlib.sha256(map_path.read_bytes()).hexdigest()
+    # the repeat run: the same approach 5 cm to the side, recorded as a bag
+    rframes, rcommands, rposes = synthetic_run(n=16, x_m=0.05, t0=50.0)
+    bag = tmp_path / "repeat"
+    write_run_bag(bag, rframes, rcommands, rposes, WALL_CAM)
+    settings = Settings(camera=None, navigator=SimpleNamespace(homing=homing_cfg))
+    out = tmp_path / "eval"
+    topics = RunTopics(pose="/ground_truth/pose")
+    summary = evaluate_run(map_path, bag, out, topics, settings, curve_frames=4, window=2)
+    assert hashlib.sha256(map_path.read_bytes()).hexdigest() == digest  # read-only
+    assert summary["frames"] == 16
+    assert summary["localized_fraction"] > 0.9
+    for name in ("localization_curve.csv", "localization_curve.png", "homing_along_run.csv",
+                 "homing_along_run.png", "localization_best.csv", "summary.json"):  # fmt: skip
+        assert (out / name).stat().st_size > 0, name
+    with (out / "homing_along_run.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    nodes = [int(r["node"]) for r in rows]
+    assert nodes[0] == 0
+    assert nodes[-1] == 5  # the last frame is the last node's place
+    assert all(b >= a for a, b in zip(nodes, nodes[1:], strict=False))  # moves along the path
+    assert float(rows[3]["x"]) == pytest.approx(0.15)  # ground truth joined by stamp
+    with (out / "localization_curve.csv").open() as fh:
+        assert len(list(csv.DictReader(fh))) == 4 * 6  # 4 sampled frames × 6 nodes
+    assert json.loads((out / "summary.json").read_text())["nodes"] == 6
