@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 from typing import Any
@@ -185,7 +186,7 @@ def test_pose_helpers() -> None:
         as_pose_matrix((1.0, 2.0))
 
 
-# -- a synthetic run: a textured wall approached by a forward-looking camera ------------------------
+# -- a synthetic run: a textured wall approached by a forward-looking camera --------------
 def wall_texture(seed: int = 0, size: int = 1200) -> np.ndarray:
     import cv2
 
@@ -245,7 +246,7 @@ def test_evaluate_localizes_a_run_and_leaves_the_map_alone(tmp_path: Path) -> No
     from snapnav.pathmap import PathMap
 
     homing_cfg = HomingConfig(features=FeatureConfig(max_features=300))
-    frames, commands, poses = synthetic_run(n=16)
+    frames, commands, _poses = synthetic_run(n=16)
     # a map of every 3rd frame of the taught run (built directly: no Navigator needed)
     homing = VisualHoming(WALL_CAM, homing_cfg)
     map_path = tmp_path / "wall.snapmap"
@@ -273,7 +274,7 @@ def test_evaluate_localizes_a_run_and_leaves_the_map_alone(tmp_path: Path) -> No
     nodes = [int(r["node"]) for r in rows]
     assert nodes[0] == 0
     assert nodes[-1] == 5  # the last frame is the last node's place
-    assert all(b >= a for a, b in zip(nodes, nodes[1:], strict=False))  # moves along the path
+    assert all(b >= a for a, b in itertools.pairwise(nodes))  # moves along the path
     assert float(rows[3]["x"]) == pytest.approx(0.15)  # ground truth joined by stamp
     with (out / "localization_curve.csv").open() as fh:
         assert len(list(csv.DictReader(fh))) == 4 * 6  # 4 sampled frames × 6 nodes
