@@ -30,6 +30,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -56,6 +57,9 @@ from snapnav.errors import ConfigError, InputError
 from snapnav.homing_result import HomingResult
 
 FloatArray = NDArray[np.float64]
+
+#: Records (stage name, reason) when the reason is not empty.
+Note = Callable[[str, str], None]
 
 
 class ArbiterMode(Enum):
@@ -265,7 +269,7 @@ class Arbiter:
 
         return self._send(cmd, dt_int, source, note, notes)
 
-    def _advance(self, inp: ArbiterInput, dt: float, note: Any) -> None:
+    def _advance(self, inp: ArbiterInput, dt: float, note: Note) -> None:
         """Age every held input by dt; handle mode and node changes."""
         if inp.mode is not self._mode:
             if self._sparse.c_theta != 0.0:
@@ -284,7 +288,7 @@ class Arbiter:
         self._failure_age += dt
         self._operator_age += dt
 
-    def _receive(self, inp: ArbiterInput, note: Any) -> bool:
+    def _receive(self, inp: ArbiterInput, note: Note) -> bool:
         """Take this tick's inputs; returns whether a valid operator command arrived."""
         h = inp.homing
         if h is not None:
@@ -320,7 +324,7 @@ class Arbiter:
         return ramp_down(self._homing_age, s.watchdog_s - s.watchdog_ramp_s, s.watchdog_ramp_s)
 
     def _autonomy(
-        self, mode: ArbiterMode, stalled: bool, note: Any
+        self, mode: ArbiterMode, stalled: bool, note: Note
     ) -> tuple[Planar, float, str, str]:
         """The autonomous target and its stop envelope: (target, factor, stage, reason)."""
         s = self.config.safety
@@ -372,7 +376,7 @@ class Arbiter:
         cmd: Planar,
         dt_s: float,
         source: str,
-        note: Any,
+        note: Note,
         notes: list[tuple[str, str]],
     ) -> ArbiterOutput:
         """The robot stage and the final safety check of values and limits."""
