@@ -595,6 +595,7 @@ class PathMap:
         self._writable = writable
         self._lock = threading.RLock()
         self._cache: OrderedDict[int, Node] = OrderedDict()
+        self._format_version = FORMAT_VERSION
         self._stamps = self._read_stamps()
 
     # -- construction --------------------------------------------------------------------------
@@ -679,8 +680,10 @@ class PathMap:
     def _attach(cls, conn: sqlite3.Connection, path: FilePath, *, writable: bool) -> PathMap:
         """Validate an open connection as a snapnav map and wrap it; closes it on failure."""
         try:
-            metadata = _validate(conn, path)
-            return cls(conn, path, metadata, writable=writable)
+            metadata, version = _validate(conn, path)
+            pm = cls(conn, path, metadata, writable=writable)
+            pm._format_version = version
+            return pm
         except BaseException:
             conn.close()
             raise
@@ -695,6 +698,17 @@ class PathMap:
     def file(self) -> FilePath:
         """Where the map is stored."""
         return self._file
+
+    @property
+    def format_version(self) -> int:
+        """The format version of the file (see ``docs/pathmap.md``)."""
+        return self._format_version
+
+    @property
+    def has_log(self) -> bool:
+        """True while committed nodes sit in the ``-wal`` file (a teach run live or killed)."""
+        wal = _sidecars(self._file)[0]
+        return wal.exists() and wal.stat().st_size > 0
 
     @property
     def writable(self) -> bool:
@@ -973,8 +987,8 @@ def _complete(metadata: MapMetadata) -> MapMetadata:
     )  # fmt: skip
 
 
-def _validate(conn: sqlite3.Connection, path: FilePath) -> MapMetadata:
-    """Check an open connection holds an intact snapnav map; return its metadata."""
+def _validate(conn: sqlite3.Connection, path: FilePath) -> tuple[MapMetadata, int]:
+    """Check an open connection holds an intact snapnav map; return its metadata and version."""
     try:
         conn.execute(f"PRAGMA busy_timeout = {_BUSY_TIMEOUT_MS}")
         app_id = conn.execute("PRAGMA application_id").fetchone()[0]
@@ -1007,7 +1021,7 @@ def _validate(conn: sqlite3.Connection, path: FilePath) -> MapMetadata:
             f"{path}: metadata says {values['format']!r} version {values['format_version']}, "
             f"the header says version {version}"
         )
-    return metadata
+    return metadata, int(version)
 
 
 def _refuse_existing(path: FilePath, overwrite: bool) -> None:
