@@ -279,3 +279,85 @@ def test_evaluate_localizes_a_run_and_leaves_the_map_alone(tmp_path: Path) -> No
     with (out / "localization_curve.csv").open() as fh:
         assert len(list(csv.DictReader(fh))) == 4 * 6  # 4 sampled frames × 6 nodes
     assert json.loads((out / "summary.json").read_text())["nodes"] == 6
+
+
+def cli() -> Any:
+    import typer
+
+    from snapnav.commands.bagtools import register
+
+    app = typer.Typer()
+    register(app)
+    return app
+
+
+def test_cli_teach_from_bag_then_evaluate(tmp_path: Path) -> None:
+    """The bag round trip: a run written as a bag, taught from, evaluated against."""
+    pytest.importorskip("snapnav.navigator")
+    from typer.testing import CliRunner
+
+    from snapnav.pathmap import PathMap
+
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text(
+        "variant: sparse\nhoming: {features: {max_features: 300}}\n"
+        "camera: {fx: 300, fy: 300, cx: 159.5, cy: 119.5, width: 320, height: 240}\n"
+    )
+    frames, commands, poses = synthetic_run(n=24)
+    teach_bag = tmp_path / "teach.bag"  # a ROS 1 bag
+    write_run_bag(teach_bag, frames, commands, poses, WALL_CAM)
+    runner = CliRunner()
+    map_path = tmp_path / "wall.snapmap"
+    result = runner.invoke(cli(), [
+        "teach", "--bag", str(teach_bag), "--image-topic", "/camera/rgb/image_raw",
+        "--depth-topic", "/camera/depth/image_raw", "--cmd-topic", "/cmd_vel",
+        "--camera-info-topic", "/camera/rgb/camera_info", "--config", str(cfg),
+        "--out", str(map_path),
+    ])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "taught" in result.output
+    with PathMap.open(map_path) as m:
+        n_nodes = len(m)
+        assert n_nodes >= 2
+        assert m.metadata.variant == "sparse"
+        recorded = [m.command(i)[0] for i in range(n_nodes)]  # the operator's, rate limited
+        assert max(recorded) == pytest.approx(0.2, abs=0.02)
+    again = runner.invoke(cli(), ["teach", "--bag", str(teach_bag), "--out", str(map_path)])
+    assert again.exit_code == 1
+    assert "exists already" in again.output
+
+    rframes, rcommands, rposes = synthetic_run(n=24, x_m=0.05, t0=40.0)
+    repeat_bag = tmp_path / "repeat"  # a ROS 2 bag
+    write_run_bag(repeat_bag, rframes, rcommands, rposes, WALL_CAM)
+    out = tmp_path / "eval"
+    result = runner.invoke(cli(), [
+        "evaluate", "--map", str(map_path), "--bag", str(repeat_bag), "--out", str(out),
+        "--depth-topic", "/camera/depth/image_raw", "--pose-topic", "/ground_truth/pose",
+        "--config", str(cfg), "--curve-frames", "3", "--every", "2",
+    ])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "localized" in result.output
+    assert (out / "homing_along_run.png").stat().st_size > 0
+    assert (out / "localization_curve.png").stat().st_size > 0
+    bad = runner.invoke(cli(), ["evaluate", "--map", str(tmp_path / "no.snapmap"),
+                                "--bag", str(repeat_bag), "--out", str(out)])  # fmt: skip
+    assert bad.exit_code == 1
+
+
+def test_cli_config_default_and_check(tmp_path: Path) -> None:
+    pytest.importorskip("snapnav.navigator")
+    from typer.testing import CliRunner
+
+    runner = CliRunner()
+    target = tmp_path / "snapnav.yaml"
+    result = runner.invoke(cli(), ["config", "--default", "--out", str(target)])
+    assert result.exit_code == 0, result.output
+    assert "arbiter:" in target.read_text()
+    ok = runner.invoke(cli(), ["config", "--check", str(target)])
+    assert ok.exit_code == 0
+    assert "valid" in ok.output
+    target.write_text("arbiter: {limits: {max_vx: 1}}\n")
+    bad = runner.invoke(cli(), ["config", "--check", str(target)])
+    assert bad.exit_code == 1
+    assert "arbiter.limits.max_vx: unknown key (did you mean 'max_vx_mps'?)" in bad.output
+    assert runner.invoke(cli(), ["config"]).exit_code == 1

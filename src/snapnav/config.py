@@ -566,6 +566,23 @@ def load_config(path: str | Path, *, root: type | None = None) -> tuple[CameraMo
     return settings.camera, settings.navigator
 
 
+def map_metadata(camera: CameraModel, navigator: Any, name: str = "") -> Any:
+    """The :class:`snapnav.path.MapMetadata` of a map taught with ``navigator`` (a
+    NavigatorConfig): its camera, detector, variant and robot type."""
+    from snapnav.path import MapMetadata
+
+    homing = getattr(navigator, "homing", None)
+    features = getattr(homing, "features", None)
+    kwargs: dict[str, Any] = {"camera": camera, "name": name}
+    if features is not None:
+        kwargs["feature_type"] = features.type
+        kwargs["feature_params"] = dict(features.params)
+    for key in ("variant", "robot"):
+        if hasattr(navigator, key):
+            kwargs[key] = getattr(navigator, key)
+    return MapMetadata(**kwargs)
+
+
 HEADER = """\
 # snapnav configuration: one file for the CLI (--config), the ROS nodes (~config) and the
 # Python API (snapnav.config.load_config). Every key is optional; a missing key keeps the

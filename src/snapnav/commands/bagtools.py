@@ -103,6 +103,7 @@ def teach_from_bag(
 ) -> dict[str, Any]:
     """Teach a map from a recorded run with the Navigator; returns a summary."""
     from snapnav.bags import OperatorCommand, RunReader
+    from snapnav.config import map_metadata
     from snapnav.frame import Frame
     from snapnav.pathmap import PathMap
 
@@ -112,20 +113,13 @@ def teach_from_bag(
     with RunReader(bag, topics, depth_tolerance_s=depth_tolerance_s, joy=settings.joy) as run:
         camera = _run_camera(run, settings)
         nav = navigator_module.Navigator(camera, settings.navigator)
-        metadata_for = getattr(nav, "map_metadata", None)
-        if callable(metadata_for):
-            metadata = metadata_for()
-        else:
-            from snapnav.path import MapMetadata
-
-            metadata = MapMetadata(camera=camera)
         frames = 0
-        operator: Any = None
-        with PathMap.create(out, metadata) as store:
+        operator = np.zeros(6)  # the command in effect: the latest, zero once released
+        with PathMap.create(out, map_metadata(camera, settings.navigator, bag.name)) as store:
             nav.start_teach(store)
             for event in run.events():
                 if isinstance(event, OperatorCommand):
-                    operator = event.twist
+                    operator = event.twist if event.twist is not None else np.zeros(6)
                 elif isinstance(event, Frame):
                     nav.teach_step(event, operator)
                     frames += 1

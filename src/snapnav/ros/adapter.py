@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.camera import CameraModel, forward_looking_pose
-from snapnav.config import Settings
+from snapnav.config import Settings, map_metadata
 from snapnav.errors import SnapnavError
 from snapnav.frame import Frame
 from snapnav.realtime import LatestFrame
@@ -278,6 +278,8 @@ class NavigatorAdapter:
                 if mode is Mode.TEACH and nav is not None:
                     nav.stop_teach()
                     message += f"; map {self.params.map_path} has {len(store)} nodes"
+                elif nav is not None and callable(getattr(nav, "stop", None)):
+                    nav.stop()
             except SnapnavError as exc:
                 message += f"; stopping teach failed: {exc}"
             finally:
@@ -347,8 +349,9 @@ class NavigatorAdapter:
                 self._last_stamp = stamp
                 try:
                     frame = self._build_frame(stamp, msg)
-                    if mode is Mode.TEACH:
-                        step = nav.teach_step(frame, operator_new)
+                    if mode is Mode.TEACH:  # the operator's command in effect, or stand still
+                        held = self._operator if operator_active else None
+                        step = nav.teach_step(frame, held if held is not None else ZERO)
                     else:
                         step = nav.step(frame, operator_new)
                     twist, source = self._read_step(step), "navigator"
@@ -390,7 +393,10 @@ class NavigatorAdapter:
         state = getattr(step, "state", None)
         self._state = str(getattr(state, "value", state)) if state is not None else self._state
         index = getattr(step, "node_index", None)
-        self._node_index = int(index) if index is not None else -1
+        if index is not None:
+            self._node_index = int(index)
+        elif self.mode is not Mode.TEACH:  # teaching: keep the last stored node's index
+            self._node_index = -1
         homing = getattr(step, "homing", None)
         self._magnitude = float(homing.magnitude) if homing is not None else math.nan
         command = getattr(step, "command", None)
@@ -420,14 +426,7 @@ class _PathMapStore:
     def create(self, path: Path, navigator: Any, camera: CameraModel) -> Any:
         from snapnav.pathmap import PathMap
 
-        metadata_for = getattr(navigator, "map_metadata", None)
-        if callable(metadata_for):
-            metadata = metadata_for()
-        else:
-            from snapnav.path import MapMetadata
-
-            metadata = MapMetadata(camera=camera)
-        return PathMap.create(path, metadata)
+        return PathMap.create(path, map_metadata(camera, getattr(navigator, "config", None)))
 
     def open(self, path: Path) -> Any:
         from snapnav.pathmap import PathMap
