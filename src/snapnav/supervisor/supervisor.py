@@ -189,10 +189,12 @@ class Supervisor:
             return Drive.REVERSE
         return Drive.STOP
 
-    def _check_stamp(self, stamp: float) -> None:
+    def _check_stamp(self, stamp: float, *, new_run: bool = False) -> None:
+        """Stamps must be finite and must not go back within a run; a new run (start_teach,
+        start_repeat, reset) may restart the clock."""
         if not math.isfinite(stamp):
             raise FrameError(f"stamp must be finite, got {stamp}")
-        if stamp < self._last_stamp:
+        if not new_run and stamp < self._last_stamp:
             raise FrameError(f"stamp {stamp} is before the previous one, {self._last_stamp}")
         self._last_stamp = stamp
 
@@ -221,7 +223,7 @@ class Supervisor:
 
     def reset(self, stamp: float, reason: str = "reset") -> tuple[Event, ...]:
         """Back to IDLE from any state (stop everything, forget the run)."""
-        self._check_stamp(stamp)
+        self._check_stamp(stamp, new_run=True)
         self._fire(stamp, Trigger.RESET, reason)
         self._clear_run()
         return self._take_events()
@@ -229,7 +231,7 @@ class Supervisor:
     # -- teach (thesis 5.1) --------------------------------------------------------------------
     def start_teach(self, stamp: float) -> tuple[Event, ...]:
         """Begin recording a path: sparse or dense per ``variant``."""
-        self._check_stamp(stamp)
+        self._check_stamp(stamp, new_run=True)
         self._fire(stamp, Trigger.START_TEACH, f"{self.variant} teach")
         self._clear_run()
         self._rule = (
@@ -286,7 +288,7 @@ class Supervisor:
         Only the stamps and recorded commands are read from ``path`` (once, here); views are
         fetched by the caller for each :class:`Target`.
         """
-        self._check_stamp(stamp)
+        self._check_stamp(stamp, new_run=True)
         n = len(path)
         if n == 0:
             raise InputError("cannot repeat a path with no nodes")

@@ -1,0 +1,493 @@
+"""``Navigator``: the façade for one robot — homing, supervisor and arbiter wired for the loop.
+
+One object per robot and camera. It holds no logic of its own beyond the wiring (the rules live
+in :mod:`snapnav.supervisor` and :mod:`snapnav.arbiter`); per camera frame it describes the image
+once, homes against what the supervisor asks for, steps the supervisor and the arbiter and returns
+the command to send::
+
+    nav = Navigator(camera, NavigatorConfig(variant="dense", robot="diff_drive"))
+    nav.start_teach(path)                         # a Path, or a writable PathMap
+    for frame, joystick in teach_drive:
+        send(nav.teach_step(frame, joystick).command)
+    nav.stop_teach()
+
+    nav.start_repeat(path)                        # localizes on the first frame, then repeats
+    while True:
+        out = nav.step(frame)
+        send(out.command)                         # ArbiterOutput: twist_robot and actuators
+        if out.state in (SupervisorState.FINISHED, SupervisorState.LOST):
+            break
+
+A frame is a :class:`~snapnav.frame.Frame` (image, stamp, optional depth) or an already described
+:class:`~snapnav.view.View` with its ``stamp`` set (from a describe pipeline or a synthetic world).
+
+Robustness at the boundary (never an exception for bad data in the loop):
+
+- a frame whose stamp is not finite, repeats or goes back gets a **stop command** (zero twist and
+  actuators, ``source == "stop"``) and a ``FRAME_REJECTED`` event; the supervisor and the arbiter
+  do not see it, so their clocks stay monotonic;
+- an image that ``describe`` rejects (:class:`~snapnav.errors.InputError`) becomes a failed homing
+  this tick, with a ``DESCRIBE_FAILED`` event: the arbiter's safety stages decide the command
+  (sparse: ramp to a stop; dense: feed-forward for a short while, then stop).
+
+Snapshot views come from the path map and are never recomputed; they are cached once read.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.arbiter import (
+    Arbiter,
+    ArbiterConfig,
+    ArbiterInput,
+    ArbiterMode,
+    ArbiterOutput,
+    Boat,
+    BoatModel,
+    DiffDrive,
+    RobotModel,
+)
+from snapnav.camera import CameraModel
+from snapnav.errors import ConfigError, InputError, StateError
+from snapnav.frame import Frame
+from snapnav.homing import HomingConfig, VisualHoming
+from snapnav.homing_result import FailureReason, HomingResult
+from snapnav.path import PathLike, RobotType, Variant, as_twist
+from snapnav.supervisor import (
+    Drive,
+    Event,
+    LocalizationResult,
+    Supervisor,
+    SupervisorConfig,
+    SupervisorState,
+    Trigger,
+    localize_magnitudes,
+)
+from snapnav.view import View
+
+FloatArray = NDArray[np.float64]
+
+
+class TeachStore(Protocol):
+    """Where teaching writes nodes: a :class:`~snapnav.path.Path` or a writable ``PathMap``."""
+
+    def append(
+        self,
+        view: View,
+        stamp: float,
+        command_twist: Any = ...,
+        thumbnail: NDArray[np.uint8] | None = None,
+    ) -> int: ...
+
+
+@dataclass(frozen=True)
+class DiffDriveParams:
+    """The differential-drive robot model (:class:`snapnav.arbiter.DiffDrive`)."""
+
+    wheel_base_m: float = 0.4
+    max_wheel_mps: float = 0.8
+    max_wheel_accel_mps2: float = 3.0
+
+
+@dataclass(frozen=True)
+class BoatParams:
+    """The differential-thrust boat model (:class:`snapnav.arbiter.Boat`)."""
+
+    model: BoatModel = field(default_factory=BoatModel)
+    surge_gain_per_s: float = 1.0
+    yaw_gain_per_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Everything one :class:`Navigator` needs besides the camera.
+
+    Attributes:
+        variant: ``"dense"`` (every frame a node, recorded commands as feed-forward, thesis
+            5.1.2/5.2.2) or ``"sparse"`` (few nodes, homing from node to node, 5.1.1/5.2.1).
+        robot: ``"diff_drive"`` or ``"boat"``: the arbiter's last stage.
+        homing: visual homing (:class:`snapnav.HomingConfig`).
+        supervisor: thresholds of teach, repeat, localization and recovery.
+        arbiter: the arbiter's stages.
+        diff_drive, boat: the robot model's parameters (the one matching ``robot`` is used).
+        thumbnail_px: (width, height) of the grey thumbnail stored with each taught node for
+            plots (None: none). Only made from :class:`Frame` images.
+    """
+
+    variant: Variant = "dense"
+    robot: RobotType = "diff_drive"
+    homing: HomingConfig = field(default_factory=HomingConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    arbiter: ArbiterConfig = field(default_factory=ArbiterConfig)
+    diff_drive: DiffDriveParams = field(default_factory=DiffDriveParams)
+    boat: BoatParams = field(default_factory=BoatParams)
+    thumbnail_px: tuple[int, int] | None = (80, 60)
+
+    def __post_init__(self) -> None:
+        if self.variant not in ("dense", "sparse"):
+            raise ConfigError(f"variant must be 'dense' or 'sparse', got {self.variant!r}")
+        if self.robot not in ("diff_drive", "boat"):
+            raise ConfigError(f"robot must be 'diff_drive' or 'boat', got {self.robot!r}")
+        if self.thumbnail_px is not None:
+            w, h = self.thumbnail_px
+            if w < 1 or h < 1:
+                raise ConfigError(f"thumbnail_px must be positive, got {self.thumbnail_px}")
+
+
+@dataclass(frozen=True, eq=False)
+class NavigatorStep:
+    """What one frame produced.
+
+    ``command`` is the :class:`~snapnav.arbiter.ArbiterOutput` to send (``twist_robot`` and
+    ``actuators``). ``state`` and ``node_index`` are the supervisor's after this frame
+    (``from_map`` False: an index into the recovery recording while reversing). ``homing`` is the
+    homing result of this frame to its target (None if none was computed). ``events`` are the
+    supervisor events of this frame (transitions and notes). ``localization`` is set on the frame
+    a localization ran. ``stored_node`` (teach) is the index of the node stored at this frame.
+    """
+
+    stamp: float
+    command: ArbiterOutput
+    state: SupervisorState
+    node_index: int | None
+    homing: HomingResult | None
+    events: tuple[Event, ...]
+    drive: Drive = Drive.STOP
+    from_map: bool = True
+    localization: LocalizationResult | None = None
+    stored_node: int | None = None
+
+
+def _make_robot(config: NavigatorConfig) -> RobotModel:
+    if config.robot == "boat":
+        b = config.boat
+        return Boat(b.model, b.surge_gain_per_s, b.yaw_gain_per_s)
+    d = config.diff_drive
+    return DiffDrive(d.wheel_base_m, d.max_wheel_mps, d.max_wheel_accel_mps2)
+
+
+def _thumbnail(image: NDArray[Any], size: tuple[int, int]) -> NDArray[np.uint8] | None:
+    import cv2
+
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    if img.ndim != 2 or img.dtype != np.uint8:
+        return None
+    return np.asarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
+
+
+class Navigator:
+    """Visual teach and repeat for one robot (DESIGN.md ``snapnav.Navigator``).
+
+    ``camera`` is the camera model; ``config`` a :class:`NavigatorConfig`; ``robot_model``
+    overrides the robot model that ``config.robot`` would choose (any
+    :class:`~snapnav.arbiter.RobotModel`).
+    """
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        config: NavigatorConfig | None = None,
+        *,
+        robot_model: RobotModel | None = None,
+    ) -> None:
+        self.camera = camera
+        self.config = config if config is not None else NavigatorConfig()
+        self.homing = VisualHoming(camera, self.config.homing)
+        self.supervisor = Supervisor(self.config.variant, self.config.supervisor)
+        self.robot = robot_model if robot_model is not None else _make_robot(self.config)
+        self.arbiter = Arbiter(self.config.arbiter, self.robot)
+        self._store: TeachStore | None = None
+        self._path: PathLike | None = None
+        self._views: dict[int, View] = {}
+        self._last_stamp = -math.inf
+        self._pending: tuple[str, dict[str, Any]] | None = None  # a start waiting for a stamp
+        self._thumbs: dict[float, NDArray[np.uint8]] = {}
+        self._n_stored = 0
+
+    # -- properties ----------------------------------------------------------------------------
+    @property
+    def state(self) -> SupervisorState:
+        return self.supervisor.state
+
+    @property
+    def path(self) -> PathLike | None:
+        """The path being repeated (None before :meth:`start_repeat`)."""
+        return self._path
+
+    @property
+    def variant(self) -> Variant:
+        return self.config.variant
+
+    # -- the boundary --------------------------------------------------------------------------
+    def _stamp_of(self, frame: Frame | View) -> float:
+        stamp = frame.stamp
+        if stamp is None:
+            raise InputError("a View passed as a frame must have its stamp set")
+        return float(stamp)
+
+    def _bad_stamp(self, stamp: float) -> str:
+        if not math.isfinite(stamp):
+            return f"stamp {stamp} is not finite"
+        if stamp == self._last_stamp:
+            return f"stamp {stamp} repeats the previous frame's"
+        if stamp < self._last_stamp:
+            return f"stamp {stamp} is {self._last_stamp - stamp:.3g} s before the previous frame's"
+        return ""
+
+    def _stop_output(self, reason: str) -> ArbiterOutput:
+        n = len(self.robot.actuator_names)
+        twist, act = np.zeros(6), np.zeros(n)
+        twist.setflags(write=False)
+        act.setflags(write=False)
+        return ArbiterOutput(twist, act, "stop", (("navigator", reason),))
+
+    def _rejected(self, stamp: float, reason: str) -> NavigatorStep:
+        note_stamp = self._last_stamp if math.isfinite(self._last_stamp) else 0.0
+        event = self.supervisor.note(note_stamp, Trigger.FRAME_REJECTED, reason)
+        return NavigatorStep(
+            stamp=stamp,
+            command=self._stop_output(f"frame rejected: {reason}"),
+            state=self.state,
+            node_index=None,
+            homing=None,
+            events=(event,),
+        )
+
+    def _describe(self, frame: Frame | View, stamp: float) -> tuple[View | None, str]:
+        if isinstance(frame, View):
+            return frame, ""
+        try:
+            return self.homing.describe(frame.image, frame.depth, stamp), ""
+        except InputError as exc:
+            return None, str(exc)
+
+    def _begin_pending(self, stamp: float) -> tuple[Event, ...]:
+        if self._pending is None:
+            return ()
+        kind, kw = self._pending
+        self._pending = None
+        if kind == "teach":
+            return self.supervisor.start_teach(stamp)
+        return self.supervisor.start_repeat(stamp, **kw)
+
+    # -- teach (thesis 5.1) --------------------------------------------------------------------
+    def start_teach(self, store: TeachStore, stamp: float | None = None) -> tuple[Event, ...]:
+        """Teach into ``store`` (a :class:`~snapnav.path.Path` or a writable ``PathMap``).
+
+        The supervisor starts at ``stamp`` or, if None, at the first frame's stamp.
+        """
+        if not callable(getattr(store, "append", None)):
+            raise InputError("the teach store must have append(view, stamp, command_twist, …)")
+        self.arbiter.reset()
+        self._store, self._path, self._views, self._thumbs, self._n_stored = store, None, {}, {}, 0
+        self._last_stamp = -math.inf
+        if stamp is None:
+            if self.state not in (SupervisorState.IDLE, SupervisorState.FINISHED,
+                                  SupervisorState.LOST):  # fmt: skip
+                raise StateError(f"start_teach() is not allowed in state {self.state.name}")
+            self._pending = ("teach", {})
+            return ()
+        return self.supervisor.start_teach(stamp)
+
+    def teach_step(self, frame: Frame | View, operator_twist: Any) -> NavigatorStep:
+        """One teach frame: the operator's command goes through the arbiter (TEACH mode) and the
+        frame is stored as a node when the teach rule says so, with the command sent."""
+        stamp = self._stamp_of(frame)
+        if (bad := self._bad_stamp(stamp)) != "":
+            return self._rejected(stamp, bad)
+        self._last_stamp = stamp
+        events = list(self._begin_pending(stamp))
+        if self.state is not SupervisorState.TEACHING or self._store is None:
+            raise StateError(f"teach_step() needs start_teach() first (state {self.state.name})")
+        command = self.arbiter.step(
+            ArbiterInput(stamp, ArbiterMode.TEACH, operator_twist=as_twist(operator_twist))
+        )
+        view, why = self._describe(frame, stamp)
+        homing: HomingResult | None = None
+        stored: int | None = None
+        if view is None:
+            events.append(self.supervisor.note(stamp, Trigger.DESCRIBE_FAILED, why))
+        else:
+            if self.config.thumbnail_px is not None and isinstance(frame, Frame):
+                thumb = _thumbnail(frame.image, self.config.thumbnail_px)
+                if thumb is not None:
+                    self._thumbs = {t: v for t, v in self._thumbs.items() if t >= stamp - 1.0}
+                    self._thumbs[stamp] = thumb
+            ref = self.supervisor.teach_reference
+            if ref is not None:
+                homing = self.homing.home(view, ref)
+            ts = self.supervisor.teach(stamp, view, command.twist_robot, homing)
+            events.extend(ts.events)
+            if ts.store is not None:
+                stored = self._append(ts.store.view, ts.store.stamp, ts.store.command_twist)
+        return NavigatorStep(
+            stamp=stamp,
+            command=command,
+            state=self.state,
+            node_index=stored,
+            homing=homing,
+            events=tuple(events),
+            drive=Drive.TEACH,
+            stored_node=stored,
+        )
+
+    def _append(self, view: View, stamp: float, command: FloatArray) -> int:
+        assert self._store is not None
+        index = self._store.append(view, stamp, command, self._thumbs.get(stamp))
+        self._n_stored += 1
+        return int(index)
+
+    def stop_teach(self, stamp: float | None = None) -> int:
+        """End teaching (sparse may store a final node); returns the number of nodes stored."""
+        if self._pending is not None and self._pending[0] == "teach":
+            self._pending = None
+            return 0
+        at = stamp if stamp is not None else self._last_stamp
+        ts = self.supervisor.stop_teach(at if math.isfinite(at) else 0.0)
+        if ts.store is not None:
+            self._append(ts.store.view, ts.store.stamp, ts.store.command_twist)
+        n = self._n_stored
+        self._store, self._thumbs = None, {}
+        return n
+
+    # -- localize (thesis 5.3) -----------------------------------------------------------------
+    def _node_view(self, index: int) -> View:
+        view = self._views.get(index)
+        if view is None:
+            assert self._path is not None
+            view = self._path.view(index)
+            self._views[index] = view
+        return view
+
+    def _magnitudes(self, view: View, first: int, stop: int) -> FloatArray:
+        out = np.full(stop - first, math.inf)
+        for k, i in enumerate(range(first, stop)):
+            out[k] = self.homing.home(view, self._node_view(i)).magnitude
+        return out
+
+    def localize(self, frame: Frame | View, path: PathLike | None = None) -> LocalizationResult:
+        """Where on ``path`` (default: the path being repeated) the frame was taken: the homing
+        magnitude to every node, median filtered, best and second candidates (thesis 5.3, 8.1).
+        Changes no state. An image that cannot be described gives a failed localization."""
+        if path is not None and path is not self._path:
+            self._path, self._views = path, {}
+        if self._path is None:
+            raise StateError("localize() needs a path: pass one or call start_repeat() first")
+        stamp = self._stamp_of(frame)
+        view, why = self._describe(frame, stamp)
+        cfg = self.supervisor.localization_config
+        if view is None:
+            result = localize_magnitudes(np.full(len(self._path), math.inf), cfg)
+            return LocalizationResult(
+                False, None, None, result.raw, result.filtered, 0, f"bad image: {why}"
+            )
+        return localize_magnitudes(self._magnitudes(view, 0, len(self._path)), cfg)
+
+    # -- repeat (thesis 5.2) -------------------------------------------------------------------
+    def start_repeat(
+        self,
+        path: PathLike,
+        localize: bool = True,
+        *,
+        stamp: float | None = None,
+        start_index: int = 0,
+    ) -> tuple[Event, ...]:
+        """Repeat ``path``: localize on the first frame (``localize``) or start at
+        ``start_index``. The supervisor starts at ``stamp`` or, if None, at the first frame."""
+        if len(path) == 0:
+            raise InputError("cannot repeat a path with no nodes")
+        if self.state not in (SupervisorState.IDLE, SupervisorState.FINISHED,
+                              SupervisorState.LOST):  # fmt: skip
+            raise StateError(f"start_repeat() is not allowed in state {self.state.name}")
+        if path is not self._path:
+            self._views = {}
+        self._path, self._store = path, None
+        self.arbiter.reset()
+        self._last_stamp = -math.inf
+        kw = {"path": path, "localize": localize, "start_index": start_index}
+        if stamp is None:
+            self._pending = ("repeat", kw)
+            return ()
+        self._pending = None
+        return self.supervisor.start_repeat(stamp, path, localize=localize, start_index=start_index)
+
+    def step(self, frame: Frame | View, operator_twist: Any | None = None) -> NavigatorStep:
+        """One repeat frame in, the command to send out (see the module docstring)."""
+        stamp = self._stamp_of(frame)
+        if (bad := self._bad_stamp(stamp)) != "":
+            return self._rejected(stamp, bad)
+        self._last_stamp = stamp
+        events = list(self._begin_pending(stamp))
+        sup = self.supervisor
+        if sup.state is SupervisorState.TEACHING:
+            raise StateError("step() is for repeat; use teach_step() while teaching")
+        operator = (
+            as_twist(operator_twist, "operator_twist") if operator_twist is not None else None
+        )
+        view, why = self._describe(frame, stamp)
+        if view is None:
+            events.append(sup.note(stamp, Trigger.DESCRIBE_FAILED, why))
+        homing: HomingResult | None = None
+        localization: LocalizationResult | None = None
+        request = sup.localization_request(stamp)
+        if request is not None and view is not None:
+            mags = self._magnitudes(view, request.first, request.stop)
+            localization = localize_magnitudes(mags, request.config, first_index=request.first)
+            sstep = sup.feed_localization(stamp, localization)
+        else:
+            target = sup.target(stamp)
+            if target is not None:
+                if view is None:
+                    homing = HomingResult.failure(
+                        FailureReason.TOO_FEW_FEATURES, f"image not usable: {why}"
+                    )
+                else:
+                    tview = (
+                        target.view if target.view is not None else self._node_view(target.index)
+                    )
+                    homing = self.homing.home(view, tview)
+            record_ref = sup.record_reference
+            record_homing = (
+                self.homing.home(view, record_ref)
+                if (record_ref is not None and view is not None)
+                else None
+            )
+            sstep = sup.update(stamp, homing, view, record_homing)
+        events.extend(sstep.events)
+        command = self.arbiter.step(
+            ArbiterInput(
+                stamp,
+                ArbiterMode[sstep.drive.name],
+                homing=homing,
+                recorded_twist=sstep.recorded_twist,
+                operator_twist=operator,
+                node_changed=sstep.node_changed,
+            )
+        )
+        events.extend(sup.commanded(stamp, command.twist_robot))
+        return NavigatorStep(
+            stamp=stamp,
+            command=command,
+            state=sup.state,
+            node_index=sstep.node_index,
+            homing=homing,
+            events=tuple(events),
+            drive=sstep.drive,
+            from_map=sstep.from_map,
+            localization=localization,
+        )
+
+    def stop(self, reason: str = "stopped by the caller") -> tuple[Event, ...]:
+        """Abandon teaching or repeating: back to IDLE (the next command should be a stop)."""
+        self._pending = None
+        self._store = None
+        at = self._last_stamp if math.isfinite(self._last_stamp) else 0.0
+        return self.supervisor.reset(at, reason)
