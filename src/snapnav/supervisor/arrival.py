@@ -105,8 +105,62 @@ class FlatteningArrival:
         return math.isfinite(self._value) and self._value < self.rate
 
 
+class StallArrival:
+    """``inner``'s arrival, or a stall near the node: over the last ``window_s`` the magnitude
+    fell by less than ``progress`` and it is below ``max_magnitude`` (see
+    :class:`~snapnav.supervisor.config.SparseConfig`). Compared are the means of the three newest
+    samples and of the three around ``now − window_s``; a failed homing restarts the window.
+
+    >>> a = StallArrival(ThresholdArrival(0.05), window_s=1.0, progress=0.02, max_magnitude=0.25)
+    >>> [a.update(0.25 * k, 0.2) for k in range(6)]
+    [False, False, False, False, True, True]
+    """
+
+    def __init__(
+        self, inner: ArrivalDetector, window_s: float, progress: float, max_magnitude: float
+    ) -> None:
+        self.inner = inner
+        self.window_s = window_s
+        self.progress = progress
+        self.max_magnitude = max_magnitude
+        self._history: deque[tuple[float, float]] = deque()
+        self.stalled = False
+
+    @property
+    def value(self) -> float:
+        return self.inner.value
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._history.clear()
+        self.stalled = False
+
+    def update(self, stamp: float, magnitude: float) -> bool:
+        arrived = self.inner.update(stamp, magnitude)
+        self.stalled = False
+        if not math.isfinite(magnitude):
+            self._history.clear()
+            return arrived
+        h = self._history
+        h.append((stamp, magnitude))
+        while len(h) > 4 and h[1][0] <= stamp - self.window_s:
+            h.popleft()
+        if arrived or h[0][0] > stamp - self.window_s or len(h) < 4:
+            return arrived
+        samples = list(h)
+        old = sum(m for _, m in samples[:3]) / 3.0
+        new = sum(m for _, m in samples[-3:]) / 3.0
+        self.stalled = new < self.max_magnitude and old - new < self.progress
+        return self.stalled
+
+
 def make_arrival(config: SparseConfig) -> ArrivalDetector:
-    """The detector chosen by ``config.arrival``."""
-    if config.arrival == "threshold":
-        return ThresholdArrival(config.arrival_magnitude)
-    return FlatteningArrival(config.flatten_rate)
+    """The detector chosen by ``config.arrival``, with the stall rule unless disabled."""
+    inner: ArrivalDetector = (
+        ThresholdArrival(config.arrival_magnitude)
+        if config.arrival == "threshold"
+        else FlatteningArrival(config.flatten_rate)
+    )
+    if config.stall_s is None:
+        return inner
+    return StallArrival(inner, config.stall_s, config.stall_progress, config.stall_magnitude)

@@ -86,6 +86,15 @@ class SparseConfig:
         arrival_magnitude: the threshold method's arrival threshold.
         flatten_rate: the flattening method's threshold on d/dt of the filtered ∫m dt, which has
             the units of a magnitude.
+        stall_s: besides either method, a node counts as reached when the robot has stalled
+            near it: over the last ``stall_s`` seconds the magnitude fell by less than
+            ``stall_progress`` and it is below ``stall_magnitude``. A differential-drive robot
+            beside a node cannot remove a pure lateral offset by homing on that node (thesis
+            7.1.1); the next node, ahead, gives it a forward component to steer with. None
+            disables the rule.
+        stall_progress: see ``stall_s`` (magnitude units).
+        stall_magnitude: see ``stall_s``; from this close to node k, node k+1 lies within about
+            ``new_node_magnitude + stall_magnitude``.
         double_check_after_nodes: nodes advanced from the localized start before the double check.
         double_check_tolerance_nodes: the double check accepts a localization this close to the
             expected node.
@@ -98,6 +107,9 @@ class SparseConfig:
     arrival: ArrivalMethod = "flattening"
     arrival_magnitude: float = 0.08
     flatten_rate: float = 0.08
+    stall_s: float | None = 2.0
+    stall_progress: float = 0.02
+    stall_magnitude: float = 0.25
     double_check_after_nodes: int = 3
     double_check_tolerance_nodes: int = 1
     localization: LocalizationConfig = field(
@@ -120,6 +132,10 @@ class SparseConfig:
                 f"({self.arrival_magnitude} ≥ {self.new_node_magnitude}): a node must be "
                 "reachable from where the previous one was stored"
             )
+        if self.stall_s is not None:
+            _positive("sparse.stall_s", self.stall_s)
+        _positive("sparse.stall_progress", self.stall_progress)
+        _positive("sparse.stall_magnitude", self.stall_magnitude)
         if self.min_node_features < 0:
             raise ConfigError(f"sparse.min_node_features must be ≥ 0, got {self.min_node_features}")
         if self.double_check_after_nodes < 1 or self.double_check_tolerance_nodes < 0:

@@ -631,7 +631,10 @@ class Supervisor:
         m = homing.magnitude if (homing is not None and homing.ok) else math.inf
         if fol.arrived(stamp, m):
             value = fol.detector.value
-            self._fire(stamp, Trigger.ARRIVED, f"{self.config.sparse.arrival} {value:.3f}", node)
+            how = "stalled near the node" if getattr(fol.detector, "stalled", False) else "by"
+            self._fire(
+                stamp, Trigger.ARRIVED, f"{how} {self.config.sparse.arrival} {value:.3f}", node
+            )
             if self._check_index is not None and node >= self._check_index:
                 self._enter_double_check(stamp, node)
                 return self._step(arrival_value=value)
