@@ -286,6 +286,8 @@ class Navigator:
         """
         if not callable(getattr(store, "append", None)):
             raise InputError("the teach store must have append(view, stamp, command_twist, …)")
+        if self._pending is not None:
+            raise StateError(f"start_{self._pending[0]}() was already called; call stop() first")
         self.arbiter.reset()
         self._store, self._path, self._views, self._thumbs, self._n_stored = store, None, {}, {}, 0
         self._last_stamp = -math.inf
@@ -404,6 +406,8 @@ class Navigator:
         ``start_index``. The supervisor starts at ``stamp`` or, if None, at the first frame."""
         if len(path) == 0:
             raise InputError("cannot repeat a path with no nodes")
+        if self._pending is not None:
+            raise StateError(f"start_{self._pending[0]}() was already called; call stop() first")
         if self.state not in (SupervisorState.IDLE, SupervisorState.FINISHED,
                               SupervisorState.LOST):  # fmt: skip
             raise StateError(f"start_repeat() is not allowed in state {self.state.name}")

@@ -1,0 +1,229 @@
+"""The Navigator façade: wiring, the boundary (bad stamps, bad images), teach stores, views."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+import snapnav
+from snapnav.errors import ConfigError, InputError, StateError
+from snapnav.frame import Frame
+from snapnav.navigator import Navigator, NavigatorConfig, NavigatorStep
+from snapnav.path import MapMetadata, Node, Path
+from snapnav.supervisor import Drive, SupervisorState, Trigger
+from snapnav.view import View
+from synthetic_world import PointWorld, Unicycle
+
+CAM = snapnav.kinect_camera()
+FWD = (0.3, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def taught_path(n: int = 30, variant: str = "dense") -> tuple[Path, PointWorld]:
+    world = PointWorld(CAM)
+    nav = Navigator(CAM, NavigatorConfig(variant=variant))  # type: ignore[arg-type]
+    path = Path(MapMetadata(camera=CAM, variant=variant))  # type: ignore[arg-type]
+    robot = Unicycle()
+    nav.start_teach(path)
+    for k in range(n):
+        out = nav.teach_step(world.view(*robot.pose, stamp=0.1 * k), FWD)
+        robot.move(out.command.twist_robot[0], out.command.twist_robot[5], 0.1)
+    nav.stop_teach()
+    return path, world
+
+
+class CountingPath:
+    """A PathLike that counts view reads (snapshot views must come from the map, once)."""
+
+    def __init__(self, path: Path) -> None:
+        self.inner = path
+        self.reads: dict[int, int] = {}
+
+    @property
+    def metadata(self) -> MapMetadata:
+        return self.inner.metadata
+
+    def __len__(self) -> int:
+        return len(self.inner)
+
+    def node(self, index: int) -> Node:
+        return self.inner.node(index)
+
+    def view(self, index: int) -> View:
+        self.reads[index] = self.reads.get(index, 0) + 1
+        return self.inner.view(index)
+
+    def command(self, index: int) -> Any:
+        return self.inner.command(index)
+
+    def stamp(self, index: int) -> float:
+        return self.inner.stamp(index)
+
+
+def textured(seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    small = rng.integers(0, 256, (60, 80), dtype=np.uint8)
+    return np.kron(small, np.ones((8, 8), dtype=np.uint8))
+
+
+def test_dense_teach_stores_every_frame_with_the_command_sent() -> None:
+    path, _ = taught_path(20)
+    assert len(path) == 20
+    np.testing.assert_allclose(path.command(5), FWD, atol=1e-9)
+    assert path.stamp(19) == pytest.approx(1.9)
+
+
+def test_teach_from_images_stores_views_and_thumbnails() -> None:
+    nav = Navigator(CAM, NavigatorConfig(variant="dense", thumbnail_px=(40, 30)))
+    path = Path(MapMetadata(camera=CAM))
+    nav.start_teach(path)
+    step = nav.teach_step(Frame(textured(0), 0.0), FWD)
+    assert step.stored_node == 0
+    assert step.drive is Drive.TEACH
+    assert step.command.source == "operator"
+    assert path.view(0).n > 10
+    thumb = path.node(0).thumbnail
+    assert thumb is not None
+    assert thumb.shape == (30, 40)
+    assert nav.stop_teach() == 1
+
+
+def test_teach_into_a_pathmap(tmp_path: Any) -> None:
+    from snapnav.pathmap import PathMap
+
+    world = PointWorld(CAM)
+    store = PathMap.create(tmp_path / "t.snapmap", MapMetadata(camera=CAM))
+    nav = Navigator(CAM)
+    nav.start_teach(store)
+    for k in range(5):
+        nav.teach_step(world.view(0.03 * k, 0.0, 0.0, stamp=0.1 * k), FWD)
+    assert nav.stop_teach() == 5
+    store.close()
+    reopened = PathMap.open(tmp_path / "t.snapmap")
+    assert len(reopened) == 5
+    reopened.close()
+
+
+def test_a_frame_with_a_repeated_or_earlier_stamp_gets_a_stop_command() -> None:
+    path, world = taught_path()
+    nav = Navigator(CAM)
+    nav.start_repeat(path, localize=False)
+    nav.step(world.view(0, 0, 0, stamp=10.0))
+    moving = nav.step(world.view(0.01, 0, 0, stamp=10.1))
+    assert moving.command.source == "autonomy"
+    for stamp in (10.1, 10.05, math.nan):
+        out = nav.step(world.view(0.02, 0, 0, stamp=stamp))
+        assert not out.command.twist_robot.any()
+        assert not out.command.actuators.any()
+        assert out.command.source == "stop"
+        assert out.events[0].trigger is Trigger.FRAME_REJECTED
+        assert out.state is SupervisorState.REPEATING  # not a crash, not a transition
+    out = nav.step(world.view(0.03, 0, 0, stamp=10.2))  # the next good frame goes on
+    assert out.command.source == "autonomy"
+
+
+def test_a_bad_image_is_a_failed_homing_tick_not_an_exception() -> None:
+    path, world = taught_path()
+    nav = Navigator(CAM, NavigatorConfig(variant="dense"))
+    nav.start_repeat(path, localize=False)
+    nav.step(world.view(0, 0, 0, stamp=1.0))
+    bad = Frame(np.zeros((10, 10, 7), np.uint8), 1.1)  # 7 channels: describe rejects it
+    out = nav.step(bad)
+    assert out.homing is not None
+    assert not out.homing.ok
+    assert "image not usable" in out.homing.detail
+    assert out.events[0].trigger is Trigger.DESCRIBE_FAILED
+    assert np.all(np.isfinite(out.command.twist_robot))
+
+
+def test_homing_lost_after_featureless_images_stops_the_run() -> None:
+    nav = Navigator(CAM, NavigatorConfig(variant="sparse", thumbnail_px=None))
+    path = Path(MapMetadata(camera=CAM, variant="sparse"))
+    nav.start_teach(path)
+    nav.teach_step(Frame(textured(0), 0.0), FWD)
+    nav.stop_teach()
+    nav.start_repeat(path, localize=False)
+    out: NavigatorStep | None = None
+    for k in range(40):
+        out = nav.step(Frame(np.zeros((480, 640), np.uint8), 1.0 + 0.1 * k))  # lens cap on
+        if out.state is SupervisorState.LOST:
+            break
+    assert out is not None
+    assert out.state is SupervisorState.LOST
+    assert "homing failed" in out.events[-1].reason
+    assert out.command.source == "stop"
+
+
+def test_snapshot_views_are_read_from_the_map_once() -> None:
+    path, world = taught_path(30)
+    counting = CountingPath(path)
+    nav = Navigator(CAM)
+    nav.start_repeat(counting, localize=True)
+    robot = Unicycle()
+    for k in range(25):
+        out = nav.step(world.view(*robot.pose, stamp=0.1 * k))
+        robot.move(out.command.twist_robot[0], out.command.twist_robot[5], 0.1)
+    assert counting.reads
+    assert max(counting.reads.values()) == 1
+
+
+def test_localize_alone_changes_no_state() -> None:
+    path, world = taught_path(30)
+    nav = Navigator(CAM)
+    result = nav.localize(world.view(0.3, 0.0, 0.0, stamp=0.0), path)
+    assert result.ok
+    assert result.index is not None
+    assert abs(result.index - 10) <= 3  # 0.3 m at 0.3 m/s and 10 Hz
+    assert nav.state is SupervisorState.IDLE
+    assert not nav.localize(Frame(np.zeros((5, 5, 7), np.uint8), 0.0)).ok
+
+
+def test_start_repeat_localizes_on_the_first_frame() -> None:
+    path, world = taught_path(30)
+    nav = Navigator(CAM)
+    nav.start_repeat(path)
+    out = nav.step(world.view(0.45, 0.0, 0.0, stamp=3.0))
+    assert out.localization is not None
+    assert out.state is SupervisorState.REPEATING
+    assert out.node_index is not None
+    assert abs(out.node_index - 15) <= 3
+    assert out.events[0].trigger is Trigger.START_LOCALIZE
+    assert out.command.source == "stop"  # the localization frame itself does not move
+
+
+def test_boat_robot_sends_thrusts() -> None:
+    path, world = taught_path(10)
+    nav = Navigator(CAM, NavigatorConfig(robot="boat"))
+    assert nav.robot.actuator_names == ("thrust_left_N", "thrust_right_N")
+    nav.start_repeat(path, localize=False)
+    out = nav.step(world.view(0, 0, 0, stamp=0.0))
+    assert out.command.actuators.shape == (2,)
+
+
+def test_wrong_calls_raise_state_errors() -> None:
+    path, world = taught_path(5)
+    nav = Navigator(CAM)
+    with pytest.raises(StateError):
+        nav.localize(world.view(0, 0, 0, stamp=0.0))  # no path yet
+    nav.start_teach(Path(MapMetadata(camera=CAM)))
+    with pytest.raises(StateError):
+        nav.step(world.view(0, 0, 0, stamp=0.0))
+    nav.stop()
+    with pytest.raises(InputError):
+        nav.start_repeat(Path(MapMetadata(camera=CAM)))
+    with pytest.raises(InputError):
+        nav.start_teach(object())  # type: ignore[arg-type]
+    nav.start_repeat(path, localize=False)
+    with pytest.raises(StateError):
+        nav.start_repeat(path)
+    with pytest.raises(InputError, match="stamp"):
+        nav.step(world.view(0, 0, 0))  # a View without its stamp
+
+
+def test_config_is_validated() -> None:
+    with pytest.raises(ConfigError):
+        NavigatorConfig(variant="medium")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError):
+        NavigatorConfig(robot="tank")  # type: ignore[arg-type]
