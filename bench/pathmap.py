@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sqlite3
 import statistics
@@ -163,6 +164,7 @@ def main() -> None:
     parser.add_argument("--workdir", type=FilePath, default=None, help="where maps are written")
     args = parser.parse_args()
 
+    load_before = os.getloadavg()[0]  # other work on the machine slows fsync and decoding
     rng = np.random.default_rng(0)
     views = brisk_views(rng)
     desc_bytes = views[0].descriptors.nbytes
@@ -178,6 +180,8 @@ def main() -> None:
         "thumbnail_png_bytes_80x60": thumbnail_bytes(),
         "append": appends,
         "read": read,
+        "load_average_1min_before_after": [round(load_before, 2), round(os.getloadavg()[0], 2)],
+        "cpus": os.cpu_count(),
         "sqlite": sqlite3.sqlite_version,
         "python": platform.python_version(),
         "machine": platform.machine(),

@@ -11,7 +11,7 @@ A map holds two tables (the full description, with every encoding, is in ``docs/
 
 Precision: descriptors, stamps and commands are exact; keypoint positions are fixed-point with
 at most 2⁻⁽ᵏ⁺¹⁾ px error (≤ 0.008 px for a 640×480 image), depth, size and response are float16
-(relative error ≤ 2⁻¹¹), angles are 16-bit (≤ 0.003°). 500 BRISK features cost about 38.7 KB.
+(relative error ≤ 2⁻¹¹), angles are 16-bit (≤ 0.003°). 500 BRISK features cost about 38.9 KB.
 
 Crash safety: writers use WAL with ``synchronous=FULL`` (one fsync of the log per committed
 node), so a node whose :meth:`PathMap.append` returned survives SIGKILL and power loss. A clean
