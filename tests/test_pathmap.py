@@ -659,3 +659,56 @@ def test_full_disk_at_commit(tmp_path: FilePath, rng: np.random.Generator) -> No
     m.close()
     with PathMap.open(file) as r:
         assert len(r) == 1
+
+
+def test_full_disk_while_creating(tmp_path: FilePath, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The disk fills up while the new file is built: no map, no temporary file left behind."""
+    real_connect = sqlite3.connect
+
+    def small_disk(*args: Any, **kwargs: Any) -> sqlite3.Connection:
+        conn = real_connect(*args, **kwargs)
+        conn.execute("PRAGMA max_page_count = 2")  # the schema alone needs more pages
+        return conn
+
+    monkeypatch.setattr(sqlite3, "connect", small_disk)
+    with pytest.raises(MapWriteError, match="full"):
+        PathMap.create(tmp_path / "new.snapmap", metadata())
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_protected_map_cannot_be_resumed(small_map: tuple[FilePath, list[View]]) -> None:
+    file, views = small_map
+    before = file.read_bytes()
+    file.chmod(0o444)
+    immutable = False
+    try:
+        if os.access(file, os.W_OK):  # root ignores modes: make the file immutable instead
+            chattr = shutil.which("chattr")
+            if not chattr or subprocess.run([chattr, "+i", str(file)], check=False).returncode:
+                pytest.skip("cannot write-protect a file here")
+            immutable = True
+        with pytest.raises(MapWriteError, match="for writing"):
+            PathMap.resume(file)
+        with PathMap.open(file) as m:  # reading is still fine
+            assert len(m) == len(views)
+    finally:
+        if immutable:
+            subprocess.run(["chattr", "-i", str(file)], check=True)
+        file.chmod(0o644)
+    assert file.read_bytes() == before
+
+
+def test_interrupted_rollback_write_needs_resume(small_map: tuple[FilePath, list[View]]) -> None:
+    """A -journal beside a finished map means a write was cut short: say how to finish it."""
+    file, views = small_map
+    journal = file.with_name(file.name + "-journal")
+    journal.write_bytes(b"\0" * 512)  # an unfinished (here: empty) rollback journal
+    before = file.read_bytes()
+    with pytest.raises(MapError, match=r"interrupted.*PathMap\.resume"):
+        PathMap.open(file)
+    assert file.read_bytes() == before
+    with PathMap.resume(file):  # SQLite rolls the journal back (an empty one: nothing to undo)
+        pass
+    assert not journal.exists()
+    with PathMap.open(file) as m:
+        assert len(m.views()) == len(views)
