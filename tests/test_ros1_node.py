@@ -3,6 +3,7 @@ rosmaster (``-m ros``; skipped when Debian's rospy is not installed)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -216,3 +217,340 @@ def test_bad_images_do_not_stop_the_loop(tmp_path: Path) -> None:
     adapter.on_depth(depth)
     adapter.on_image(image_msg(2.01))
     assert adapter.tick().source == "navigator"
+
+
+# -- the rospy node on a real rosmaster (loopback) -------------------------------------------------
+DIST_PACKAGES = "/usr/lib/python3/dist-packages"
+VENV_PYTHON = Path(__file__).resolve().parents[1] / ".venv" / "bin" / "python"
+
+
+def _import_rospy() -> Any:
+    import sys
+
+    if DIST_PACKAGES not in sys.path:
+        sys.path.append(DIST_PACKAGES)  # appended: the venv's NumPy and OpenCV stay first
+    try:
+        import rospy
+    except ImportError:
+        return None
+    return rospy
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _stop(proc: Any, timeout_s: float = 10.0) -> None:
+    import signal
+    import subprocess
+
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)  # rospy's clean shutdown
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=timeout_s)
+
+
+@pytest.fixture(scope="module")
+def ros_master(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """A rosmaster on a free loopback port, and this process as a rospy node talking to it."""
+    import os
+    import shutil
+    import subprocess
+    import time
+    import xmlrpc.client
+
+    rospy = _import_rospy()
+    if rospy is None:
+        pytest.skip("rospy is not importable (Debian's python3-rospy is not installed)")
+    rosmaster = shutil.which("rosmaster")
+    if rosmaster is None:
+        pytest.skip("rosmaster is not installed (Debian's python3-rosmaster)")
+    home = tmp_path_factory.mktemp("ros_home")
+    port = _free_port()
+    env = {
+        "ROS_MASTER_URI": f"http://127.0.0.1:{port}", "ROS_HOSTNAME": "127.0.0.1",
+        "ROS_HOME": str(home), "ROS_LOG_DIR": str(home / "log"),
+    }  # fmt: skip
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    log = (home / "rosmaster.log").open("w")
+    master = subprocess.Popen(
+        [rosmaster, "--core", "-p", str(port)], env={**os.environ, **env}, stdout=log,
+        stderr=subprocess.STDOUT, start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 15.0
+        while True:
+            try:
+                xmlrpc.client.ServerProxy(env["ROS_MASTER_URI"]).getPid("/probe")
+                break
+            except OSError:
+                if time.monotonic() > deadline or master.poll() is not None:
+                    raise RuntimeError("rosmaster did not come up") from None
+                time.sleep(0.1)
+        rospy.init_node("snapnav_test", anonymous=True, disable_signals=True)
+        yield SimpleNamespace(rospy=rospy, env={**os.environ, **env}, home=home)
+    finally:
+        if rospy.core.is_initialized():
+            rospy.signal_shutdown("tests done")
+        _stop(master)
+        log.close()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+NODE_CONFIG = """\
+variant: sparse
+homing: {features: {max_features: 300}}
+camera: {fx: 300, fy: 300, cx: 159.5, cy: 119.5, width: 320, height: 240}
+joy: {deadband: 0.0, scale_linear_mps: 0.3, scale_angular_radps: 0.5, deadman_button: 4}
+"""
+
+
+class Harness:
+    """Publishers and recorders of the test side, and the node under test as a subprocess."""
+
+    def __init__(self, master: Any, tmp_path: Path, **params: Any) -> None:
+        import subprocess
+
+        from geometry_msgs.msg import Twist
+        from sensor_msgs.msg import Image, Joy
+        from std_msgs.msg import Float32, Int32, String
+
+        self.rospy = rospy = master.rospy
+        cfg = tmp_path / "snapnav.yaml"
+        cfg.write_text(NODE_CONFIG)
+        self.map_path = params.pop("map_path", tmp_path / "node.snapmap")
+        args = [f"_config:={cfg}", f"_map:={self.map_path}", "_rate_hz:=20.0"]
+        args += [f"_{k}:={v}" for k, v in params.items()]
+        self.log_path = tmp_path / "node.log"
+        self._log = self.log_path.open("w")
+        self.proc = subprocess.Popen(
+            [str(VENV_PYTHON), "-m", "snapnav.ros.ros1_node", "__name:=snapnav", *args],
+            env=master.env, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True,
+        )  # fmt: skip
+        self.cmds: list[tuple[float, Any]] = []
+        self.states: list[str] = []
+        self.indices: list[int] = []
+        self.magnitudes: list[float] = []
+        self._subs = [
+            rospy.Subscriber("/cmd_vel", Twist, lambda m: self.cmds.append((self.now(), m))),
+            rospy.Subscriber("/snapnav/state", String, lambda m: self.states.append(m.data)),
+            rospy.Subscriber("/snapnav/node_index", Int32, lambda m: self.indices.append(m.data)),
+            rospy.Subscriber(
+                "/snapnav/homing_magnitude", Float32, lambda m: self.magnitudes.append(m.data)
+            ),
+        ]
+        self.image_pub = rospy.Publisher("/camera/rgb/image_raw", Image, queue_size=2)
+        self.depth_pub = rospy.Publisher("/camera/depth/image_raw", Image, queue_size=2)
+        self.joy_pub = rospy.Publisher("/joy", Joy, queue_size=10)
+        self.operator_pub = rospy.Publisher("/teleop/cmd_vel", Twist, queue_size=10)
+        try:
+            rospy.wait_for_service("/snapnav/start_teach", timeout=60.0)
+            self.wait(lambda: self.image_pub.get_num_connections() > 0
+                      and self.joy_pub.get_num_connections() > 0 and len(self.cmds) > 0,
+                      15.0, "the node to connect")  # fmt: skip
+        except Exception:
+            self.close()
+            raise
+
+    def now(self) -> float:
+        return float(self.rospy.get_time())
+
+    def wait(self, cond: Any, timeout_s: float, what: str) -> None:
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        while not cond():
+            if self.proc.poll() is not None:
+                raise AssertionError(f"the node exited while waiting for {what}:\n{self.log()}")
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out waiting for {what}:\n{self.log()}")
+            time.sleep(0.02)
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text()[-4000:]
+
+    def call(self, name: str, *args: Any) -> Any:
+        from std_srvs.srv import SetBool, Trigger
+
+        kind = SetBool if name == "start_repeat" else Trigger
+        return self.rospy.ServiceProxy(f"/snapnav/{name}", kind)(*args)
+
+    def publish_frame(self, frame: Any) -> None:
+        from sensor_msgs.msg import Image
+
+        stamp = self.rospy.Time.from_sec(self.now())
+        for pub, array in ((self.image_pub, frame.image), (self.depth_pub, frame.depth)):
+            f = to_image_fields(array)
+            msg = Image(height=f.height, width=f.width, encoding=f.encoding,
+                        is_bigendian=f.is_bigendian, step=f.step, data=f.data)  # fmt: skip
+            msg.header.stamp = stamp
+            pub.publish(msg)
+
+    def start_pump(self, frames: list[Any], period_s: float = 0.1) -> None:
+        """Publish ``frames`` (stamped now, the last one repeated) from a thread until stopped;
+        the node takes the newest, however slow its steps are."""
+        import threading
+
+        self._pumping = threading.Event()
+        self._pumping.set()
+
+        def pump() -> None:
+            i = 0
+            while self._pumping.is_set() and not self.rospy.is_shutdown():
+                self.publish_frame(frames[min(i, len(frames) - 1)])
+                i += 1
+                _sleep(period_s)
+
+        self._pump = threading.Thread(target=pump, daemon=True)
+        self._pump.start()
+
+    def stop_pump(self) -> None:
+        if getattr(self, "_pump", None) is not None:
+            self._pumping.clear()
+            self._pump.join(timeout=5.0)
+            self._pump = None
+
+    def joy(self, forward: float, turn: float, held: bool) -> None:
+        from sensor_msgs.msg import Joy
+
+        self.joy_pub.publish(Joy(axes=[turn, forward], buttons=[0, 0, 0, 0, int(held)]))
+
+    def commands_since(self, t: float) -> list[Any]:
+        return [m for (tt, m) in list(self.cmds) if tt >= t]
+
+    def close(self) -> None:
+        self.stop_pump()
+        for sub in self._subs:
+            sub.unregister()
+        for pub in (self.image_pub, self.depth_pub, self.joy_pub, self.operator_pub):
+            pub.unregister()
+        _stop(self.proc)
+        self._log.close()
+
+
+@pytest.fixture
+def harness(ros_master: Any, tmp_path: Path) -> Any:
+    made: list[Harness] = []
+
+    def start(**params: Any) -> Harness:
+        made.append(Harness(ros_master, tmp_path, **params))
+        return made[-1]
+
+    yield start
+    for h in made:
+        h.close()
+    for h in made:
+        assert h.proc.poll() is not None  # every node the test started is stopped
+
+
+def _sleep(s: float) -> None:
+    import time
+
+    time.sleep(s)
+
+
+@pytest.mark.ros
+def test_ros1_operator_priority_when_idle(harness: Any) -> None:
+    h = harness()
+    t0 = h.now()
+    for _ in range(10):
+        h.joy(forward=1.0, turn=-0.5, held=True)
+        _sleep(0.05)
+    h.wait(lambda: any(m.linear.x > 0.29 for m in h.commands_since(t0)), 5.0, "operator cmd_vel")
+    last = h.commands_since(t0)[-1]
+    assert last.linear.x == pytest.approx(0.3)  # full stick × scale_linear_mps
+    assert last.angular.z == pytest.approx(-0.25)
+    h.joy(forward=1.0, turn=0.0, held=False)  # dead-man released: zero at once
+    t1 = h.now()
+    h.wait(lambda: len(h.commands_since(t1 + 0.1)) > 2, 5.0, "commands after release")
+    assert all(m.linear.x == 0.0 for m in h.commands_since(t1 + 0.1))
+
+
+@pytest.mark.ros
+def test_ros1_teach_run_produces_a_map(harness: Any) -> None:
+    from snapnav.pathmap import PathMap
+    from test_bags import synthetic_run
+
+    h = harness()
+    response = h.call("start_teach")
+    assert response.success, response.message
+    frames, _, _ = synthetic_run(n=20)
+    t0 = h.now()
+    for frame in frames:
+        h.joy(forward=2.0 / 3.0, turn=0.0, held=True)  # 0.2 m/s
+        h.publish_frame(frame)
+        _sleep(0.1)
+    driven = [m.linear.x for m in h.commands_since(t0)]
+    assert max(driven) == pytest.approx(0.2, abs=0.01)  # the operator drives while teaching
+    response = h.call("stop_teach")
+    assert response.success, response.message
+    with PathMap.open(h.map_path) as m:
+        assert len(m) >= 2
+        assert m.metadata.variant == "sparse"
+        assert max(m.command(i)[0] for i in range(len(m))) == pytest.approx(0.2, abs=0.02)
+    assert "teach:teaching" in h.states
+    again = h.call("start_teach")
+    assert not again.success
+    assert "exists already" in again.message
+
+
+@pytest.mark.ros
+def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_path: Path) -> None:
+    from snapnav.bags import RunTopics, write_run_bag
+    from snapnav.commands.bagtools import teach_from_bag
+    from snapnav.config import read_config
+    from test_bags import WALL_CAM, synthetic_run
+
+    teach_bag = tmp_path / "teach"
+    frames, commands, poses = synthetic_run(n=24)
+    write_run_bag(teach_bag, frames, commands, poses, WALL_CAM)
+    cfg = tmp_path / "offline.yaml"
+    cfg.write_text(NODE_CONFIG)
+    map_path = tmp_path / "taught.snapmap"
+    teach_from_bag(teach_bag, map_path, RunTopics(), read_config(cfg))
+
+    h = harness(map_path=map_path, image_timeout_s=0.5)
+    response = h.call("start_repeat", True)
+    assert response.success, response.message
+    repeat, _, _ = synthetic_run(n=24, x_m=0.05)
+    t0 = h.now()
+    h.start_pump(repeat)
+    # replayed frames do not follow the commands, so the robot is told to drive back and forth
+    # towards the snapshots: autonomous (no operator) commands that are not zero
+    h.wait(lambda: any(abs(m.linear.x) > 0.02 for m in h.commands_since(t0)), 30.0,
+           "an autonomous command")  # fmt: skip
+    assert any(s.startswith("repeat:repeating") for s in h.states), h.states
+    h.wait(lambda: any(i >= 0 for i in h.indices), 10.0, "a node index")  # localized
+    assert any(math.isfinite(v) for v in h.magnitudes)
+
+    def operator_seen() -> bool:  # operator priority while repeating (frames keep coming)
+        h.joy(forward=-1.0 / 3.0, turn=1.0, held=True)  # -0.1 m/s, 0.5 rad/s
+        cmds = h.commands_since(h.now() - 0.3)
+        return bool(cmds) and all(
+            m.linear.x == pytest.approx(-0.1) and m.angular.z == pytest.approx(0.5) for m in cmds
+        )
+
+    h.wait(operator_seen, 20.0, "the operator's command to override autonomy")
+    h.joy(forward=0.0, turn=0.0, held=False)
+
+    tripped = h.log().count("stopping the robot")
+    h.stop_pump()  # the camera stops: the watchdog stops the robot
+    h.wait(lambda: h.log().count("stopping the robot") > tripped, 20.0, "the image watchdog")
+    t2 = h.now()
+    _sleep(1.0)
+    after = h.commands_since(t2)
+    assert len(after) >= 5  # cmd_vel keeps coming, at the loop rate
+    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in after)

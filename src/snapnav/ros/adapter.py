@@ -374,7 +374,12 @@ class NavigatorAdapter:
                 if not self._watchdog_tripped:
                     self.stats.watchdog_trips += 1
                     self._watchdog_tripped = True
-                    log.append(f"no image for {now - self._last_frame_t:.2f} s: stopping the robot")
+                    gap = now - self._last_frame_t
+                    log.append(
+                        f"no image for {gap:.2f} s: stopping the robot"
+                        if math.isfinite(gap)
+                        else "no image yet: the robot stands still"
+                    )
             elif mode is Mode.TEACH:
                 twist, source = ZERO.copy(), "hold"  # the operator drives; none: stand still
         with self._lock:
