@@ -666,7 +666,7 @@ def test_full_disk_while_creating(tmp_path: FilePath, monkeypatch: pytest.Monkey
     real_connect = sqlite3.connect
 
     def small_disk(*args: Any, **kwargs: Any) -> sqlite3.Connection:
-        conn = real_connect(*args, **kwargs)
+        conn: sqlite3.Connection = real_connect(*args, **kwargs)
         conn.execute("PRAGMA max_page_count = 2")  # the schema alone needs more pages
         return conn
 
