@@ -490,8 +490,12 @@ def test_damaged_metadata_is_reported(small_map: tuple[FilePath, list[View]]) ->
     at = data.find(b'"hallway"')
     assert at > 0
     file.write_bytes(data[:at] + b'"hallwax"' + data[at + 9 :])
+    damaged = file.read_bytes()
     with pytest.raises(CorruptMapError, match="metadata checksum"):
         PathMap.open(file)
+    with pytest.raises(CorruptMapError, match="metadata checksum"):
+        PathMap.resume(file)  # validated before anything is written
+    assert file.read_bytes() == damaged
 
 
 class Pristine:

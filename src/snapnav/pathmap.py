@@ -659,34 +659,46 @@ class PathMap:
 
     @classmethod
     def _open_writable(cls, path: FilePath) -> PathMap:
+        """Validate the map, then switch it to WAL with ``synchronous=FULL`` for appending."""
         uri = f"file:{quote(str(path.absolute()))}?mode=rw"
-        conn: sqlite3.Connection | None = None
         try:
             conn = sqlite3.connect(uri, uri=True, isolation_level=None, check_same_thread=False)
-            conn.execute(f"PRAGMA busy_timeout = {_BUSY_TIMEOUT_MS}")
+        except _DB_ERRORS as exc:
+            raise MapWriteError(f"{path}: cannot open the map for writing: {exc}") from exc
+        try:
+            metadata, version = _validate(conn, path)  # before anything is written
             mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
             if str(mode).lower() != "wal":
                 raise sqlite3.OperationalError(f"journal mode is {mode}, WAL is needed")
             # WAL + FULL: each commit appends its pages to the log and fsyncs it once, so a
             # committed node survives power loss; NORMAL would survive only a process crash.
             conn.execute("PRAGMA synchronous = FULL")
+            return cls._wrap(conn, path, metadata, version, writable=True)
         except sqlite3.Error as exc:
-            if conn is not None:
-                conn.close()
+            conn.close()
             raise MapWriteError(f"{path}: cannot open the map for writing: {exc}") from exc
-        return cls._attach(conn, path, writable=True)
+        except BaseException:
+            conn.close()
+            raise
 
     @classmethod
     def _attach(cls, conn: sqlite3.Connection, path: FilePath, *, writable: bool) -> PathMap:
         """Validate an open connection as a snapnav map and wrap it; closes it on failure."""
         try:
             metadata, version = _validate(conn, path)
-            pm = cls(conn, path, metadata, writable=writable)
-            pm._format_version = version
-            return pm
+            return cls._wrap(conn, path, metadata, version, writable=writable)
         except BaseException:
             conn.close()
             raise
+
+    @classmethod
+    def _wrap(
+        cls, conn: sqlite3.Connection, path: FilePath, metadata: MapMetadata, version: int,
+        *, writable: bool,
+    ) -> PathMap:  # fmt: skip
+        pm = cls(conn, path, metadata, writable=writable)
+        pm._format_version = version
+        return pm
 
     # -- PathLike ------------------------------------------------------------------------------
     @property
