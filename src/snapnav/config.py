@@ -30,7 +30,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import enum
-import importlib
 import inspect
 import math
 import re
@@ -511,8 +510,9 @@ class Settings:
 
 def _navigator_class() -> type:
     # imported lazily: the navigator façade is heavy (OpenCV) and not needed to read a file
-    cls: type = importlib.import_module("snapnav.navigator").NavigatorConfig
-    return cls
+    from snapnav.navigator import NavigatorConfig
+
+    return NavigatorConfig
 
 
 def parse_config(

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import importlib
 import json
 import math
 from pathlib import Path
@@ -58,8 +57,9 @@ def _settings(config: Path | None) -> Any:
 
     if config is not None:
         return read_config(config)
-    navigator_module = importlib.import_module("snapnav.navigator")
-    return Settings(camera=None, navigator=navigator_module.NavigatorConfig())
+    from snapnav.navigator import NavigatorConfig
+
+    return Settings(camera=None, navigator=NavigatorConfig())
 
 
 def _topics(
@@ -105,14 +105,14 @@ def teach_from_bag(
     from snapnav.bags import OperatorCommand, RunReader
     from snapnav.config import map_metadata
     from snapnav.frame import Frame
+    from snapnav.navigator import Navigator
     from snapnav.pathmap import PathMap
 
-    navigator_module = importlib.import_module("snapnav.navigator")
     if out.exists():
         raise SnapnavError(f"{out} exists already; a map is never overwritten")
     with RunReader(bag, topics, depth_tolerance_s=depth_tolerance_s, joy=settings.joy) as run:
         camera = _run_camera(run, settings)
-        nav = navigator_module.Navigator(camera, settings.navigator)
+        nav = Navigator(camera, settings.navigator)
         frames = 0
         operator = np.zeros(6)  # the command in effect: the latest, zero once released
         with PathMap.create(out, map_metadata(camera, settings.navigator, bag.name)) as store:

@@ -23,7 +23,6 @@ decides *when* to call it and what to do when there is nothing to call it with:
 from __future__ import annotations
 
 import enum
-import importlib
 import math
 import threading
 from collections import deque
@@ -91,6 +90,38 @@ class AdapterParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise SnapnavError(f"parameter {name} must be a positive number, got {v!r}")
+
+
+#: The nodes' parameters and defaults (``~name`` in ROS 1, ``name`` in ROS 2).
+NODE_PARAMETERS: dict[str, Any] = {
+    "image_topic": "/camera/rgb/image_raw",
+    "depth_topic": "/camera/depth/image_raw",  # "" disables depth
+    "camera_info_topic": "/camera/rgb/camera_info",  # "" ignores CameraInfo
+    "joy_topic": "/joy",  # "" disables the joystick
+    "operator_cmd_topic": "/teleop/cmd_vel",  # "" disables operator Twist input
+    "cmd_topic": "/cmd_vel",
+    "config": "",  # snapnav YAML configuration; "" for the defaults
+    "map": AdapterParams.map_path,
+    "rate_hz": AdapterParams.rate_hz,
+    "image_timeout_s": AdapterParams.image_timeout_s,
+    "operator_timeout_s": AdapterParams.operator_timeout_s,
+    "depth_tolerance_s": AdapterParams.depth_tolerance_s,
+    "use_camera_info": AdapterParams.use_camera_info,
+    "publish_when_idle": AdapterParams.publish_when_idle,
+    "autostart": "",  # "", "repeat" (from the first node) or "localize" (localize, then repeat)
+}
+
+
+def adapter_params(values: dict[str, Any]) -> AdapterParams:
+    """:class:`AdapterParams` from node parameter values (keys of :data:`NODE_PARAMETERS`)."""
+    v = {**NODE_PARAMETERS, **values}
+    return AdapterParams(
+        map_path=str(v["map"]), rate_hz=float(v["rate_hz"]),
+        image_timeout_s=float(v["image_timeout_s"]),
+        operator_timeout_s=float(v["operator_timeout_s"]),
+        depth_tolerance_s=float(v["depth_tolerance_s"]),
+        use_camera_info=bool(v["use_camera_info"]), publish_when_idle=bool(v["publish_when_idle"]),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -214,8 +245,9 @@ class NavigatorAdapter:
     def _navigator_for(self, camera: CameraModel) -> Any:
         if self._navigator_factory is not None:
             return self._navigator_factory(camera, self.settings.navigator)
-        navigator_module = importlib.import_module("snapnav.navigator")  # the core façade
-        return navigator_module.Navigator(camera, self.settings.navigator)
+        from snapnav.navigator import Navigator  # lazily: the core façade loads OpenCV
+
+        return Navigator(camera, self.settings.navigator)
 
     def _store_api(self) -> Any:
         if self._map_store is not None:

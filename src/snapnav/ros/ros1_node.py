@@ -20,7 +20,6 @@ localizes first). Everything else is :class:`snapnav.ros.adapter.NavigatorAdapte
 from __future__ import annotations
 
 import contextlib
-import importlib
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -38,34 +37,10 @@ def import_rospy() -> Any:
 
 
 def _params(rospy: Any) -> dict[str, Any]:
-    from snapnav.ros.adapter import AdapterParams
+    from snapnav.ros.adapter import NODE_PARAMETERS, adapter_params
 
-    defaults = AdapterParams()
-    return {
-        "image_topic": rospy.get_param("~image_topic", "/camera/rgb/image_raw"),
-        "depth_topic": rospy.get_param("~depth_topic", "/camera/depth/image_raw"),
-        "camera_info_topic": rospy.get_param("~camera_info_topic", "/camera/rgb/camera_info"),
-        "joy_topic": rospy.get_param("~joy_topic", "/joy"),
-        "operator_cmd_topic": rospy.get_param("~operator_cmd_topic", "/teleop/cmd_vel"),
-        "cmd_topic": rospy.get_param("~cmd_topic", "/cmd_vel"),
-        "config": rospy.get_param("~config", ""),
-        "autostart": rospy.get_param("~autostart", ""),
-        "adapter": AdapterParams(
-            map_path=str(rospy.get_param("~map", defaults.map_path)),
-            rate_hz=float(rospy.get_param("~rate_hz", defaults.rate_hz)),
-            image_timeout_s=float(rospy.get_param("~image_timeout_s", defaults.image_timeout_s)),
-            operator_timeout_s=float(
-                rospy.get_param("~operator_timeout_s", defaults.operator_timeout_s)
-            ),
-            depth_tolerance_s=float(
-                rospy.get_param("~depth_tolerance_s", defaults.depth_tolerance_s)
-            ),
-            use_camera_info=bool(rospy.get_param("~use_camera_info", defaults.use_camera_info)),
-            publish_when_idle=bool(
-                rospy.get_param("~publish_when_idle", defaults.publish_when_idle)
-            ),
-        ),
-    }
+    values = {k: rospy.get_param(f"~{k}", v) for k, v in NODE_PARAMETERS.items()}
+    return {**values, "adapter": adapter_params(values)}
 
 
 def _settings(config: str) -> Any:
@@ -73,8 +48,9 @@ def _settings(config: str) -> Any:
 
     if config:
         return read_config(config)
-    navigator_module = importlib.import_module("snapnav.navigator")
-    return Settings(camera=None, navigator=navigator_module.NavigatorConfig())
+    from snapnav.navigator import NavigatorConfig
+
+    return Settings(camera=None, navigator=NavigatorConfig())
 
 
 def main(argv: Sequence[str] | None = None) -> int:

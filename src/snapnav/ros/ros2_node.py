@@ -1,0 +1,135 @@
+"""The snapnav ROS 2 node (rclpy): the same adapter as the ROS 1 node, wired to rclpy.
+
+Only wiring lives here; message conversion (:mod:`snapnav.ros.convert`) and all behaviour
+(:class:`snapnav.ros.adapter.NavigatorAdapter`) are shared with the ROS 1 node and tested
+without ROS. rclpy is not installable on the development machine, so **this file is not run by
+the test suite** (docs/ros.md says what is tested). Run it in a sourced ROS 2 environment whose
+Python also sees snapnav (e.g. ``pip install`` into a venv created with
+``--system-site-packages``)::
+
+    python -m snapnav.ros.ros2_node --ros-args -p config:=snapnav.yaml -p map:=hallway.snapmap
+
+Parameters, topics and services have the same names as in ROS 1, without the ``~``:
+``image_topic``, ``depth_topic``, ``camera_info_topic``, ``joy_topic``, ``operator_cmd_topic``,
+``cmd_topic``, ``config``, ``map``, ``rate_hz``, ``image_timeout_s``, ``operator_timeout_s``,
+``depth_tolerance_s``, ``use_camera_info``, ``publish_when_idle``, ``autostart``; publishers
+``~/state``, ``~/node_index``, ``~/homing_magnitude``; services ``~/start_teach``,
+``~/stop_teach``, ``~/stop`` (std_srvs/Trigger) and ``~/start_repeat`` (std_srvs/SetBool).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from collections.abc import Sequence
+from typing import Any
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo, Image, Joy
+    from std_msgs.msg import Float32, Int32, String
+    from std_srvs.srv import SetBool, Trigger
+
+    from snapnav.config import Settings, read_config
+    from snapnav.ros.adapter import NODE_PARAMETERS, NavigatorAdapter, adapter_params
+    from snapnav.ros.convert import fill_twist
+
+    rclpy.init(args=list(argv) if argv is not None else sys.argv)
+    node = rclpy.create_node("snapnav")
+    values = {k: node.declare_parameter(k, v).value for k, v in NODE_PARAMETERS.items()}
+    clock = node.get_clock()
+
+    def now() -> float:
+        return float(clock.now().nanoseconds) * 1e-9
+
+    if values["config"]:
+        settings = read_config(values["config"])
+    else:
+        from snapnav.navigator import NavigatorConfig
+
+        settings = Settings(camera=None, navigator=NavigatorConfig())
+    adapter = NavigatorAdapter(settings, adapter_params(values), clock=now)
+    log = node.get_logger()
+
+    def guarded(fn: Any) -> Any:
+        def callback(msg: Any) -> None:
+            try:
+                fn(msg)
+            except Exception as exc:  # a bad message must not kill the executor
+                log.warning(f"snapnav: ignored a message: {exc}")
+
+        return callback
+
+    sensor = qos_profile_sensor_data
+    node.create_subscription(Image, values["image_topic"], adapter.on_image, sensor)
+    if values["depth_topic"]:
+        node.create_subscription(Image, values["depth_topic"], adapter.on_depth, sensor)
+    if values["camera_info_topic"]:
+        node.create_subscription(
+            CameraInfo, values["camera_info_topic"], guarded(adapter.on_camera_info), sensor
+        )
+    if values["joy_topic"]:
+        node.create_subscription(Joy, values["joy_topic"], guarded(adapter.on_joy), 10)
+    if values["operator_cmd_topic"]:
+        node.create_subscription(
+            Twist, values["operator_cmd_topic"], guarded(adapter.on_operator_twist), 10
+        )
+    cmd_pub = node.create_publisher(Twist, values["cmd_topic"], 1)
+    state_pub = node.create_publisher(String, "~/state", 1)
+    index_pub = node.create_publisher(Int32, "~/node_index", 1)
+    magnitude_pub = node.create_publisher(Float32, "~/homing_magnitude", 1)
+
+    def trigger(fn: Any) -> Any:
+        def handle(_req: Any, response: Any) -> Any:
+            response.success, response.message = fn()
+            return response
+
+        return handle
+
+    def start_repeat(req: Any, response: Any) -> Any:
+        response.success, response.message = adapter.start_repeat(localize=bool(req.data))
+        return response
+
+    node.create_service(Trigger, "~/start_teach", trigger(adapter.start_teach))
+    node.create_service(Trigger, "~/stop_teach", trigger(adapter.stop_teach))
+    node.create_service(Trigger, "~/stop", trigger(adapter.stop))
+    node.create_service(SetBool, "~/start_repeat", start_repeat)
+    if values["autostart"] in ("repeat", "localize"):
+        ok, message = adapter.start_repeat(localize=values["autostart"] == "localize")
+        (log.info if ok else log.error)(f"snapnav: autostart: {message}")
+
+    # callbacks on the executor's thread, the control loop on this one (as in ROS 1)
+    spinner = threading.Thread(target=rclpy.spin, args=(node,), daemon=True)
+    spinner.start()
+    period = 1.0 / adapter.params.rate_hz
+    last_state = None
+    try:
+        while rclpy.ok():
+            out = adapter.tick(block_s=period)
+            for line in out.log:
+                log.warning(f"snapnav: {line}")
+            if out.publish:
+                cmd_pub.publish(fill_twist(Twist(), out.twist))
+            state = f"{out.mode.value}:{out.state}"
+            if state != last_state:
+                state_pub.publish(String(data=state))
+                last_state = state
+            index_pub.publish(Int32(data=out.node_index))
+            magnitude_pub.publish(Float32(data=float(out.magnitude)))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        adapter.close()
+        if rclpy.ok():
+            cmd_pub.publish(Twist())
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
