@@ -517,3 +517,18 @@ def test_bad_config_raises(kwargs: dict[str, object]) -> None:
 def test_unknown_feature_type_raises_at_construction() -> None:
     with pytest.raises(ConfigError, match="unknown feature type"):
         VisualHoming(_camera(), HomingConfig(features=FeatureConfig(type="surf")))
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(3, 400), spread=st.floats(5.0, 300.0))
+def test_ibvs_twist_is_the_svd_least_squares_solution(seed: int, n: int, spread: float) -> None:
+    """The einsum-based solver equals LAPACK's SVD least squares (thesis 4.2.4: jacobiSvd)."""
+    rng = np.random.default_rng(seed)
+    cam = _camera()
+    p = rng.normal([320, 240], spread, (n, 2))
+    q = p + rng.normal(0, 20, (n, 2))
+    Z = rng.uniform(0.5, 10.0, n)
+    J = image_jacobian(cam, p, Z)
+    reference, *_ = np.linalg.lstsq(J, 0.7 * (q - p).reshape(-1), rcond=None)
+    np.testing.assert_allclose(ibvs_twist(cam, p, q, Z, gain=0.7), reference, rtol=1e-8,
+                               atol=1e-10 * float(np.abs(reference).max()))  # fmt: skip

@@ -14,10 +14,12 @@ Two exact brute-force backends give the same neighbours (ties aside):
 - ``"opencv"``: ``cv2.batchDistance`` with K = 2, which returns distance and index arrays
   directly (``BFMatcher.knnMatch`` computes the same but returns a list of ``DMatch`` objects
   that must be converted in Python: slower).
-- ``"faiss"``: ``faiss.IndexBinaryFlat`` / ``IndexFlatL2``, about 2× (binary) to 5× (SIFT)
-  faster on this project's benchmark machine for 500–1500 descriptors.
+- ``"faiss"``: ``faiss.IndexBinaryFlat`` / ``IndexFlatL2``: on an idle two-core machine about
+  2× (binary) to 5× (SIFT) faster for 500–1500 descriptors, but its OpenMP threads busy-wait;
+  when other processes load the cores (as on a robot computer) its 95th-percentile matching time
+  went from 3 ms to over 1.5 s in our measurements. Opt-in only.
 
-``"auto"`` (the default) uses faiss when it can be imported and OpenCV otherwise.
+``"auto"`` (the default) is OpenCV; it exists so the default can change without breaking configs.
 """
 
 from __future__ import annotations
@@ -157,16 +159,16 @@ def knn2(
         query: Nq×D descriptors (uint8 binary → Hamming, float32 → L2).
         train: Nt×D descriptors of the same kind, Nt ≥ k.
         k: neighbours per query (1 or 2).
-        backend: ``"auto"``, ``"opencv"`` or ``"faiss"``.
+        backend: ``"auto"`` (= ``"opencv"``), ``"opencv"`` or ``"faiss"``.
 
     Returns:
         ``(distance, index)``, both Nq×k, sorted nearest first.
     """
     binary = _check_descriptors(query, train)
-    faiss = _get_faiss() if backend in ("auto", "faiss") else None
-    if backend == "faiss" and faiss is None:
-        raise ConfigError("matching backend 'faiss' requested but faiss cannot be imported")
-    if faiss is not None:
+    if backend == "faiss":
+        faiss = _get_faiss()
+        if faiss is None:
+            raise ConfigError("matching backend 'faiss' requested but faiss cannot be imported")
         return _knn_faiss(faiss, query, train, k, binary)
     return _knn_opencv(query, train, k, binary)
 
