@@ -215,3 +215,38 @@ def test_field_docs_from_bullets_of_the_real_arbiter_config() -> None:
     assert docs["watchdog_s"] == docs["watchdog_ramp_s"]  # one bullet documents both
     text = dump_config(root=StandIn)
     assert text.count("`watchdog_s = 1.0`") == 1  # written once, above the first field
+
+
+def test_the_real_navigator_config_round_trips(tmp_path: Path) -> None:
+    from snapnav.navigator import NavigatorConfig
+
+    path = tmp_path / "snapnav.yaml"
+    dump_config(path=path)
+    camera, navigator = load_config(path)
+    assert camera is None
+    assert isinstance(navigator, NavigatorConfig)
+    assert to_plain(navigator) == to_plain(NavigatorConfig())
+    path.write_text("variant: sparse\nsupervisor: {sparse: {localization: {median_window: 4}}}\n")
+    with pytest.raises(
+        ConfigError, match=r"supervisor.sparse.localization: median_window must be odd"
+    ):
+        load_config(path)
+    path.write_text("homing: {features: {type: orb, params: {nfeatures: 500}}}\nrobot: boat\n")
+    _, nav = load_config(path)
+    assert nav.homing.features.type == "orb"
+    assert dict(nav.homing.features.params) == {"nfeatures": 500}
+    assert nav.robot == "boat"
+
+
+def test_examples_directory_config_is_valid() -> None:
+    example = Path(__file__).resolve().parents[1] / "examples" / "snapnav.yaml"
+    if not example.exists():
+        pytest.skip("examples/snapnav.yaml not present")
+    camera, navigator = load_config(example)
+    assert camera is not None
+    assert navigator.variant in ("sparse", "dense")
+    from snapnav.camera_io import load_camera_yaml
+
+    info = load_camera_yaml(example.parent / "camera.yaml")
+    assert info.fx == 525.0
+    assert info.depth.scale == 0.001

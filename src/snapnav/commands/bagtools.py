@@ -185,9 +185,12 @@ def evaluate_run(
     from snapnav.supervisor.localize import localize_magnitudes
 
     out.mkdir(parents=True, exist_ok=True)
-    loc_cfg = getattr(getattr(settings.navigator, "supervisor", None), "localization", None)
     with PathMap.open(map_path) as pathmap:
         n_nodes = len(pathmap)
+        # the localization rules of the map's variant (supervisor.sparse / supervisor.dense)
+        supervisor = getattr(settings.navigator, "supervisor", None)
+        variant_cfg = getattr(supervisor, pathmap.metadata.variant, None)
+        loc_cfg = getattr(variant_cfg, "localization", None)
         if n_nodes == 0:
             raise SnapnavError(f"map {map_path} has no nodes")
         homing = _homing_for_map(pathmap, settings)
