@@ -12,7 +12,9 @@ navigator's own thrust allocation is what is being tested; the ground robot take
 (its dynamics model wheels and slip itself).
 
 Teach feeds the *same* frames to one navigator per variant, so sparse and dense maps are learned
-from the same drive (as in thesis 7.1). Each repeat uses a fresh navigator, starts at rest at its
+from the same drive (as in thesis 7.1); with several navigators the frame is described once (by
+the first navigator's ``homing``) and the :class:`~snapnav.view.View` is given to all.
+Each repeat uses a fresh navigator, starts at rest at its
 start pose at t = 0 and ends on FINISHED or LOST or after the time limit (scenario
 ``time_limit_factor`` × teach duration + 20 s). Metrics: :mod:`snapnav.sim.metrics`.
 """
@@ -72,6 +74,21 @@ def default_navigator(camera: CameraModel, variant: Variant, robot: RobotType) -
     return nav
 
 
+def limit_matcher_threads(n: int = 1) -> None:
+    """Run FAISS (the matcher's backend) on ``n`` OpenMP threads.
+
+    On the 2-core CI machine FAISS's default of one thread per core made a 1 663 × 1 663 binary
+    k-NN search take ≈ 680 ms instead of ≈ 20 ms with one thread; the simulator runs one closed
+    loop per process, so one thread is also the fair setting. A process-wide setting: called by
+    :class:`Simulation` (``matcher_threads``), the ``demo``/``sim`` commands and the benchmark.
+    """
+    try:
+        import faiss
+    except ImportError:  # pragma: no cover - faiss is a dependency, OpenCV is the fallback
+        return
+    faiss.omp_set_num_threads(int(n))
+
+
 def state_name(state: Any) -> str:
     """Upper-case name of a supervisor state (enum or string)."""
     return str(getattr(state, "name", state)).upper()
@@ -86,8 +103,14 @@ class Simulation:
     """One scenario's world with its renderer, sensor and robot dynamics. Close when done."""
 
     def __init__(
-        self, scenario: Scenario, sensor: SensorConfig | None = None, seed: int = 0
+        self,
+        scenario: Scenario,
+        sensor: SensorConfig | None = None,
+        seed: int = 0,
+        matcher_threads: int | None = 1,
     ) -> None:
+        if matcher_threads is not None:
+            limit_matcher_threads(matcher_threads)
         self.scenario = scenario
         self.camera = scenario.camera
         self.model = render.compile_world(make_world(scenario.world))
@@ -253,6 +276,9 @@ def teach(
         navs[v].start_teach(stores[v])
         node_poses[v] = []
     log = RunLog("teach")
+    describer = getattr(next(iter(navs.values())), "homing", None) if len(navs) > 1 else None
+    if describer is not None and not callable(getattr(describer, "describe", None)):
+        describer = None
     k = 0
     while True:
         t = k * sim.dt_s
@@ -261,9 +287,12 @@ def teach(
         frame = sim.capture(t)
         joystick = operator.command(t)
         first: Any = None
+        given: Any = frame
+        if describer is not None:
+            given = describer.describe(frame.image, frame.depth, stamp=frame.stamp)
         for name, nav in navs.items():
             before = len(stores[name])
-            step = nav.teach_step(frame, joystick)
+            step = nav.teach_step(given, joystick)
             if len(stores[name]) > before:
                 node_poses[name].append(_pose_tuple(sim.dynamics.pose))
             if first is None:
@@ -365,9 +394,14 @@ def repeat(
     while True:
         t = k * sim.dt_s
         frame = sim.capture(t)
-        if with_localization_curve and curve is None:
-            curve = localization_curve(sc.camera, frame, path)
         step = nav.step(frame)
+        if with_localization_curve and curve is None:
+            loc = getattr(step, "localization", None)
+            raw = getattr(loc, "raw", None)
+            if raw is not None and getattr(loc, "first_index", 0) == 0 and len(raw) == len(path):
+                curve = [float(m) for m in np.asarray(raw)]  # the navigator's own localization
+            else:
+                curve = localization_curve(sc.camera, frame, path)
         _record(log, sim, t, step)
         node = log.node_index[-1]
         state = log.states[-1]

@@ -8,7 +8,7 @@ scenario       robot       teach path
 ``twin_walls`` diff_drive  towards wall 1, right turn, towards wall 2 (closer), left turn,
                            past a poster (thesis fig. 7.5); repeat starts 1.1 m before wall 1
 ``harbor``     boat        S-curve of ≈13 m at 0.4 m/s from open water into the boathouse
-``mini``       diff_drive  1.6 m straight towards a photo wall (CI: seconds long, 320×240)
+``mini``       diff_drive  2.2 m straight towards a photo wall (CI: seconds long, 320×240)
 =============  ==========  ==================================================================
 """
 
@@ -115,8 +115,8 @@ def harbor() -> Scenario:
 def mini() -> Scenario:
     return Scenario(
         name="mini", world="mini", robot="diff_drive", camera=half_resolution(ground_camera()),
-        start=Pose2D(0.5, 0.0, 0.0), script=(straight(1.6, 0.25),),
-        time_limit_factor=2.5, description="1.6 m straight towards a photo wall (CI)",
+        start=Pose2D(0.4, 0.0, 0.0), script=(straight(2.2, 0.25),),
+        time_limit_factor=2.5, description="2.2 m straight towards a photo wall (CI)",
     )  # fmt: skip
 
 

@@ -22,7 +22,10 @@ so a view dominated by a dark boathouse saturates the bright far shore and the o
 ``hunting_amplitude`` adds a slow oscillation g_k·(1 + a·sin(2πt/T)) like a camera searching for
 its exposure.
 
-Image noise: additive Gaussian, σ in grey levels, per channel. Motion blur: a line kernel of
+Image noise: additive Gaussian, σ in grey levels, per channel. For speed both noises are drawn
+from a bank of pre-generated standard-normal fields (seeded), cut out at a random offset with a
+random sign each frame: successive frames get different noise at a fraction of the cost of fresh
+draws (a 640×480 frame: ~5 ms instead of ~80 ms). Motion blur: a line kernel of
 length L = t_exp·(|ω_yaw|·fx + |ω_pitch|·fy) pixels (robot yaw rate and camera pitch rate, rad/s)
 along the image motion, applied before noise.
 """
@@ -116,6 +119,20 @@ class RGBDSensor:
         self._rng = np.random.default_rng(self.config.seed)
         self._gain = 1.0
         self._last_stamp: float | None = None
+        self._banks: dict[tuple[int, ...], NDArray[np.float32]] = {}
+
+    _PAD = 64
+
+    def _noise(self, shape: tuple[int, ...]) -> NDArray[np.float32]:
+        """A standard-normal field of ``shape`` cut from a seeded bank at a random offset."""
+        bank = self._banks.get(shape)
+        if bank is None:
+            big = (shape[0] + self._PAD, shape[1] + self._PAD, *shape[2:])
+            bank = self._rng.standard_normal(big, dtype=np.float32)
+            self._banks[shape] = bank
+        dy, dx = (int(v) for v in self._rng.integers(0, self._PAD, size=2))
+        cut = bank[dy : dy + shape[0], dx : dx + shape[1]]
+        return cut if self._rng.random() < 0.5 else -cut
 
     @property
     def gain(self) -> float:
@@ -132,9 +149,9 @@ class RGBDSensor:
         cfg = self.config.depth
         z = np.asarray(z_m, dtype=np.float64)
         valid = np.isfinite(z) & (z >= cfg.min_m) & (z <= cfg.max_m)
-        if cfg.enabled:
-            sigma = depth_sigma_m(z, cfg)
-            z = z + self._rng.standard_normal(z.shape) * sigma
+        if cfg.enabled and (cfg.sigma0_m > 0 or cfg.k_per_m > 0):
+            sigma = depth_sigma_m(np.where(valid, z, 0.0), cfg)
+            z = z + self._noise(z.shape) * sigma
             if cfg.quantum_m > 0:
                 z = np.round(z / cfg.quantum_m) * cfg.quantum_m
         out = z.astype(np.float32)
@@ -180,9 +197,7 @@ class RGBDSensor:
                     cv2.filter2D(work, -1, blur_kernel(length, math.atan2(ly, lx))), np.float32
                 )
         if cfg.image_noise_sigma > 0:
-            work += self._rng.standard_normal(work.shape, dtype=np.float32) * np.float32(
-                cfg.image_noise_sigma
-            )
+            work += self._noise(work.shape) * np.float32(cfg.image_noise_sigma)
         out = np.clip(work, 0, 255).astype(np.uint8)
         return np.ascontiguousarray(out[:, :, ::-1])
 

@@ -45,6 +45,9 @@ class World:
     assets: Mapping[str, bytes] = field(repr=False)
     extent_m: float
     description: str = ""
+    #: Floor plan for plots: wall segments ((x0, y0), (x1, y1)) and object footprints (polygons).
+    walls: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = ()
+    objects: tuple[tuple[tuple[float, float], ...], ...] = ()
 
 
 def _f(*values: float) -> str:
@@ -68,6 +71,8 @@ class SceneBuilder:
         self._assets: dict[str, bytes] = {}
         self._asset_xml: list[str] = []
         self._body_xml: list[str] = []
+        self._walls: list[tuple[tuple[float, float], tuple[float, float]]] = []
+        self._objects: list[tuple[tuple[float, float], ...]] = []
         self._ambient = (0.35, 0.35, 0.35)
         self._headlight_diffuse = (0.45, 0.45, 0.45)
         self._n = 0
@@ -137,6 +142,7 @@ class SceneBuilder:
         if length <= 0 or z1 <= z0:
             raise InputError(f"degenerate wall {a} → {b}, z {z0}..{z1}")
         tx, ty = (bx - ax) / length, (by - ay) / length
+        self._walls.append(((ax, ay), (bx, by)))
         cx, cy, cz = (ax + bx) / 2, (ay + by) / 2, (z0 + z1) / 2
         self._body_xml.append(
             f'<geom name="{self._name("wall")}" type="plane" pos="{_f(cx, cy, cz)}" '
@@ -171,6 +177,14 @@ class SceneBuilder:
         yaw_rad: float = 0.0,
     ) -> None:
         """A box (centre x, y, z; half sizes), rotated by ``yaw_rad`` about z."""
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        hx, hy = float(half_size[0]), float(half_size[1])
+        self._objects.append(
+            tuple(
+                (float(center[0]) + c * px - s * py, float(center[1]) + s * px + c * py)
+                for px, py in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
+            )
+        )
         self._body_xml.append(
             f'<geom name="{self._name("box")}" type="box" pos="{_f(*center)}" '
             f'euler="0 0 {yaw_rad:.6g}" size="{_f(*half_size)}" material="{material}" '
@@ -181,6 +195,12 @@ class SceneBuilder:
         self, center: Sequence[float], radius: float, half_height: float, material: str
     ) -> None:
         """An upright cylinder."""
+        self._objects.append(
+            tuple(
+                (center[0] + radius * math.cos(a), center[1] + radius * math.sin(a))
+                for a in np.linspace(0, 2 * math.pi, 13)[:-1]
+            )
+        )
         self._body_xml.append(
             f'<geom name="{self._name("cyl")}" type="cylinder" pos="{_f(*center)}" '
             f'size="{_f(radius, half_height)}" material="{material}" contype="0" conaffinity="0"/>'
@@ -215,7 +235,10 @@ class SceneBuilder:
                 "</mujoco>",
             ]
         )
-        return World(self.name, xml, dict(self._assets), e, description)
+        return World(
+            self.name, xml, dict(self._assets), e, description, tuple(self._walls),
+            tuple(self._objects),
+        )  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------------
@@ -253,13 +276,13 @@ def office() -> World:
     sb.ceiling(ceiling, (W / 2, H / 2), (W / 2, H / 2), Z)
     # Clockwise from the origin: west wall (x=0) going north, north wall, east wall, south wall.
     west = _mosaic_material(sb, "west", H, Z, seed=11)
-    north_a = _mosaic_material(sb, "north_a", 4.0, Z, seed=12)
+    north_a = _mosaic_material(sb, "north_a", 5.5, Z, seed=12)
     plain = sb.material("plain", textures.paint(256, 128, (228, 224, 215), seed=3))
     east = _mosaic_material(sb, "east", H, Z, seed=13)
     south = _mosaic_material(sb, "south", W, Z, seed=14)
     sb.wall((0, 0), (0, H), 0, Z, west)
-    sb.wall((0, H), (4.0, H), 0, Z, north_a)
-    sb.wall((4.0, H), (W, H), 0, Z, plain)  # the feature-poor stretch ahead of leg 2
+    sb.wall((0, H), (5.5, H), 0, Z, north_a)
+    sb.wall((5.5, H), (W, H), 0, Z, plain)  # the feature-poor stretch ahead of leg 2
     sb.wall((W, H), (W, 0), 0, Z, east)
     sb.wall((W, 0), (0, 0), 0, Z, south)
     crate = sb.material("crate", textures.photo("chelsea"))

@@ -1,0 +1,163 @@
+"""``snapnav sim SCENARIO``: teach and repeat one simulated scenario and write its report.
+
+    snapnav sim office --variant dense --offset 0.3,10deg --out runs/office
+    snapnav sim harbor --wind 3 --waves 0.25
+    snapnav sim twin_walls
+
+Scenarios: ``office``, ``twin_walls``, ``harbor``, ``mini`` (:mod:`snapnav.sim.scenarios`).
+``--offset LAT,HEADING`` moves the repeat start LAT metres to the left and turns it by HEADING
+(radians, or degrees with a ``deg`` suffix); it may be given several times.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from snapnav.errors import SnapnavError
+
+
+def parse_offset(text: str) -> tuple[float, float]:
+    """``"0.3,10deg"`` → (0.3, 0.1745…); ``"-0.2,0.1"`` → (−0.2, 0.1) (heading in radians)."""
+    try:
+        lat_s, head_s = (p.strip() for p in text.split(","))
+        head = math.radians(float(head_s[:-3])) if head_s.lower().endswith("deg") else float(head_s)
+        return float(lat_s), head
+    except ValueError:
+        raise typer.BadParameter(
+            f"expected LAT,HEADING such as 0.3,10deg or 0.3,0.17 — got {text!r}"
+        ) from None
+
+
+@contextmanager
+def progress_bar(enabled: bool = True) -> Iterator[Any]:
+    """A rich progress bar fed by the runner's ``progress(label, t, total)`` callback."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    if not enabled:
+        yield None
+        return
+    bar = Progress(
+        TextColumn("[bold]{task.description:<28}"), BarColumn(),
+        TextColumn("{task.fields[sim]:>7} sim"), TimeElapsedColumn(),
+    )  # fmt: skip
+    tasks: dict[str, Any] = {}
+    last: list[str] = []
+
+    def update(label: str, t: float, total: float) -> None:
+        if label not in tasks:
+            if last:
+                bar.update(tasks[last[-1]], completed=bar.tasks[tasks[last[-1]]].total)
+            tasks[label] = bar.add_task(label, total=max(total, 1e-6), sim="0.0 s")
+            last.append(label)
+        bar.update(tasks[label], completed=min(t, total), sim=f"{t:.1f} s")
+
+    with bar:
+        yield update
+        if last:
+            bar.update(tasks[last[-1]], completed=bar.tasks[tasks[last[-1]]].total)
+
+
+def run(
+    scenario_name: str,
+    variants: Sequence[str],
+    offsets: Sequence[tuple[float, float]],
+    out: Path,
+    robot: str | None = None,
+    wind_mps: float | None = None,
+    waves_m: float | None = None,
+    show_progress: bool = True,
+    title: str | None = None,
+) -> tuple[Path, dict[str, Any], float]:
+    """Run a scenario and write its report; returns (report path, summary, wall seconds)."""
+    from snapnav.report.simulation import write_report
+    from snapnav.sim.dynamics import Water
+    from snapnav.sim.runner import run_scenario
+    from snapnav.sim.scenarios import boat_camera, ground_camera, make_scenario
+
+    sc = make_scenario(scenario_name)
+    if robot is not None and robot != sc.robot:
+        cam = boat_camera() if robot == "boat" else ground_camera()
+        sc = sc.with_(robot=robot, camera=cam)
+    if wind_mps is not None or waves_m is not None:
+        base = Water.windy(wind_mps if wind_mps is not None else 0.0)
+        sc = sc.with_(
+            water=Water(
+                wind_mps=base.wind_mps, gust_sigma=base.gust_sigma if wind_mps else 0.0,
+                wave_height_m=waves_m if waves_m is not None else 0.0,
+                wave_direction_rad=base.wave_direction_rad,
+            )
+        )  # fmt: skip
+    start = time.perf_counter()
+    with progress_bar(show_progress) as update:
+        result = run_scenario(sc, tuple(variants), offsets, progress=update)  # type: ignore[arg-type]
+    report = write_report(result, out, title=title)
+    return report, result.summary(), time.perf_counter() - start
+
+
+def _table(summary: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{summary['scenario']} ({summary['robot']})")
+    for col in ("run", "completed", "state", "lat RMS cm", "lat max cm", "final cm", "progress"):
+        t.add_column(col, justify="right")
+    for r in summary["repeats"]:
+        t.add_row(
+            r["label"], "yes" if r["completed"] else "no", r["final_state"].lower(),
+            f"{100 * r['lateral_rms_m']:.1f}", f"{100 * r['lateral_max_m']:.1f}",
+            f"{100 * r['final_position_error_m']:.1f}", f"{100 * r['progress_fraction']:.0f} %",
+        )  # fmt: skip
+    Console().print(t)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``snapnav sim`` to the command line."""
+
+    @app.command("sim")
+    def sim(
+        scenario: Annotated[str, typer.Argument(help="office, twin_walls, harbor or mini.")],
+        variant: Annotated[
+            list[str] | None,
+            typer.Option("--variant", help="sparse or dense (repeatable; default both)."),
+        ] = None,
+        robot: Annotated[
+            str | None,
+            typer.Option("--robot", help="diff_drive or boat (default: the scenario's)."),
+        ] = None,
+        offset: Annotated[
+            list[str] | None,
+            typer.Option("--offset", help="Repeat start offset LAT,HEADING (m, rad or …deg)."),
+        ] = None,
+        out: Annotated[Path, typer.Option("--out", help="Report directory.")] = Path("snapnav-sim"),
+        wind: Annotated[
+            float | None, typer.Option("--wind", help="Boat: wind speed in m/s (towards −y).")
+        ] = None,
+        waves: Annotated[
+            float | None, typer.Option("--waves", help="Boat: wave height in m.")
+        ] = None,
+        quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    ) -> None:
+        """Teach and repeat a simulated scenario; write plots, metrics and report.html."""
+        variants = variant or ["dense", "sparse"]
+        for v in variants:
+            if v not in ("dense", "sparse"):
+                raise typer.BadParameter(f"--variant must be sparse or dense, got {v!r}")
+        if robot is not None and robot not in ("diff_drive", "boat"):
+            raise typer.BadParameter(f"--robot must be diff_drive or boat, got {robot!r}")
+        offsets = [parse_offset(o) for o in offset] if offset else [(0.0, 0.0)]
+        try:
+            report, summary, wall = run(
+                scenario, variants, offsets, out, robot, wind, waves, not quiet
+            )
+        except SnapnavError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(2) from exc
+        _table(summary)
+        typer.echo(f"report: {report}  ({wall:.0f} s)")
