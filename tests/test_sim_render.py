@@ -83,7 +83,7 @@ def test_office_has_features_and_a_feature_poor_stretch() -> None:
     model = render.compile_world(worlds.make_world("office"))
     with render.WorldRenderer(model, cam) as r:
         rich = r.render(pose(cam, 1.2, 1.2, 0.0))
-        poor = r.render(pose(cam, 6.4, 3.0, math.pi / 2))
+        poor = r.render(pose(cam, 6.6, 5.0, math.pi / 2))  # facing the plain wall
     assert rich.rgb.shape == (480, 640, 3)
     assert n_brisk(rich.rgb) > 500
     assert n_brisk(poor.rgb) < n_brisk(rich.rgb) / 3  # a plain wall: only the floor has texture

@@ -101,7 +101,7 @@ def test_teach_and_blind_replay_in_the_mini_world() -> None:
         assert n == len(taught.log.stamps) == len(taught.node_poses["dense"])
         assert taught.duration_s == pytest.approx(Operator(sc.script).duration_s, abs=0.11)
         end = taught.log.poses[-1]
-        assert end[0] == pytest.approx(0.5 + 1.6, abs=0.15)  # drove the 1.6 m script
+        assert end[0] == pytest.approx(sc.start.x + 2.2, abs=0.15)  # drove the 2.2 m script
         result = repeat(
             sim, taught.paths["dense"], taught.path_poses(), "dense", sc.start,
             time_limit(sc, taught.duration_s), replay_factory,
