@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,6 +59,7 @@ from snapnav.frame import Frame
 from snapnav.homing import HomingConfig, VisualHoming
 from snapnav.homing_result import FailureReason, HomingResult
 from snapnav.path import PathLike, RobotType, Variant, as_twist
+from snapnav.place_index import PlaceIndex, PlaceIndexConfig
 from snapnav.supervisor import (
     Drive,
     Event,
@@ -118,6 +119,13 @@ class NavigatorConfig:
         diff_drive, boat: the robot model's parameters (the one matching ``robot`` is used).
         thumbnail_px: (width, height) of the grey thumbnail stored with each taught node for
             plots (None: none). Only made from :class:`Frame` images.
+        localization: how the magnitude curve of a localization is computed: ``"exhaustive"``
+            homes against every node in the range (thesis 5.3, the reference); ``"index"`` homes
+            only against a shortlist from the bag-of-words :class:`~snapnav.PlaceIndex` (the
+            other nodes count as +∞); ``"auto"`` uses the index when the range has more than
+            ``exhaustive_max_nodes`` nodes.
+        place_index: the vocabulary and shortlist options of the index.
+        exhaustive_max_nodes: the ``"auto"`` switch-over (homing costs a few ms per node).
     """
 
     variant: Variant = "dense"
@@ -128,8 +136,17 @@ class NavigatorConfig:
     diff_drive: DiffDriveParams = field(default_factory=DiffDriveParams)
     boat: BoatParams = field(default_factory=BoatParams)
     thumbnail_px: tuple[int, int] | None = (80, 60)
+    localization: Literal["auto", "exhaustive", "index"] = "auto"
+    place_index: PlaceIndexConfig = field(default_factory=PlaceIndexConfig)
+    exhaustive_max_nodes: int = 150
 
     def __post_init__(self) -> None:
+        if self.localization not in ("auto", "exhaustive", "index"):
+            raise ConfigError(
+                f"localization must be 'auto', 'exhaustive' or 'index', got {self.localization!r}"
+            )
+        if self.exhaustive_max_nodes < 0:
+            raise ConfigError(f"exhaustive_max_nodes must be ≥ 0, got {self.exhaustive_max_nodes}")
         if self.variant not in ("dense", "sparse"):
             raise ConfigError(f"variant must be 'dense' or 'sparse', got {self.variant!r}")
         if self.robot not in ("diff_drive", "boat"):
@@ -211,6 +228,7 @@ class Navigator:
         self._pending: tuple[str, dict[str, Any]] | None = None  # a start waiting for a stamp
         self._thumbs: dict[float, NDArray[np.uint8]] = {}
         self._n_stored = 0
+        self._index: PlaceIndex | None = None
 
     # -- properties ----------------------------------------------------------------------------
     @property
@@ -369,10 +387,38 @@ class Navigator:
             self._views[index] = view
         return view
 
+    def place_index(self, path: PathLike | None = None) -> PlaceIndex:
+        """The bag-of-words index of ``path`` (default: the current one), built on first use.
+
+        Building reads every node's view once (seconds on a 10,000-node map); call this before
+        driving to keep that time out of the first localization.
+        """
+        if path is not None and path is not self._path:
+            self._path, self._views, self._index = path, {}, None
+        if self._path is None:
+            raise StateError("place_index() needs a path: pass one or call start_repeat() first")
+        if self._index is None:
+            p = self._path
+            views_of = getattr(p, "views", None)
+            views = list(views_of()) if callable(views_of) else [p.view(i) for i in range(len(p))]
+            self._index = PlaceIndex.build(views, self.config.place_index)
+        return self._index
+
+    def _uses_index(self, n: int) -> bool:
+        mode = self.config.localization
+        return mode == "index" or (mode == "auto" and n > self.config.exhaustive_max_nodes)
+
     def _magnitudes(self, view: View, first: int, stop: int) -> FloatArray:
+        """Homing magnitudes (stop − first,) of ``view`` to nodes ``first..stop-1``; +∞ where a
+        homing failed or, with the place index, where a node was not on the shortlist."""
         out = np.full(stop - first, math.inf)
-        for k, i in enumerate(range(first, stop)):
-            out[k] = self.homing.home(view, self._node_view(i)).magnitude
+        if self._uses_index(stop - first) and view.n > 0:
+            verify = self.place_index().shortlist(view).verify
+            nodes = verify[(verify >= first) & (verify < stop)]
+        else:
+            nodes = np.arange(first, stop)
+        for i in nodes:
+            out[int(i) - first] = self.homing.home(view, self._node_view(int(i))).magnitude
         return out
 
     def localize(self, frame: Frame | View, path: PathLike | None = None) -> LocalizationResult:
@@ -380,7 +426,7 @@ class Navigator:
         magnitude to every node, median filtered, best and second candidates (thesis 5.3, 8.1).
         Changes no state. An image that cannot be described gives a failed localization."""
         if path is not None and path is not self._path:
-            self._path, self._views = path, {}
+            self._path, self._views, self._index = path, {}, None
         if self._path is None:
             raise StateError("localize() needs a path: pass one or call start_repeat() first")
         stamp = self._stamp_of(frame)
@@ -412,7 +458,7 @@ class Navigator:
                               SupervisorState.LOST):  # fmt: skip
             raise StateError(f"start_repeat() is not allowed in state {self.state.name}")
         if path is not self._path:
-            self._views = {}
+            self._views, self._index = {}, None
         self._path, self._store = path, None
         self.arbiter.reset()
         self._last_stamp = -math.inf
