@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.camera import CameraModel, DepthModel
-from snapnav.errors import InputError, SnapnavError
+from snapnav.errors import BagError, InputError, SnapnavError
 from snapnav.frame import Frame
 from snapnav.path import as_twist
 from snapnav.ros.convert import (
@@ -53,10 +53,6 @@ from snapnav.ros.convert import (
 )
 
 FloatArray = NDArray[np.float64]
-
-
-class BagError(SnapnavError):
-    """A bag cannot be read or written as a run (missing file or topic, wrong message type)."""
 
 
 # -- value types ---------------------------------------------------------------------------------

@@ -52,6 +52,18 @@ class MapWriteError(MapError):
     """Writing the map failed (read-only location, full disk); the map is left as it was."""
 
 
+class MapNotFoundError(MapError, FileNotFoundError):
+    """The map file does not exist (also a :class:`FileNotFoundError`)."""
+
+
+class MapExistsError(MapWriteError, FileExistsError):
+    """Creating or saving a map refused to replace an existing file."""
+
+
+class BagError(SnapnavError):
+    """A bag cannot be read or written as a run (missing file or topic, wrong message type)."""
+
+
 class StateError(SnapnavError, RuntimeError):
     """A call that the current state does not allow (repeat before a map is loaded, …)."""
 

@@ -59,6 +59,8 @@ from snapnav.errors import (
     CorruptMapError,
     InputError,
     MapError,
+    MapExistsError,
+    MapNotFoundError,
     MapVersionError,
     MapWriteError,
     NotAMapError,
@@ -155,14 +157,6 @@ _DB_ERRORS: Final = (sqlite3.Error, UnicodeDecodeError)
 
 # SQLite primary result codes (sqlite3.h) that sort an error into the right kind.
 _SQLITE_BUSY, _SQLITE_LOCKED, _SQLITE_READONLY, _SQLITE_FULL, _SQLITE_CANTOPEN = 5, 6, 8, 13, 14
-
-
-class MapNotFoundError(MapError, FileNotFoundError):
-    """The map file does not exist (also a :class:`FileNotFoundError`)."""
-
-
-class MapExistsError(MapWriteError, FileExistsError):
-    """:meth:`PathMap.create` or :meth:`PathMap.save` refused to replace an existing file."""
 
 
 # -- encoding of one node ----------------------------------------------------------------------
