@@ -12,7 +12,7 @@ Pre-filter study. The same pipeline with ``prefilter`` = none, homography and fu
 outliers, 0.5 px noise), where the twist error against the outlier-free IBVS twist, the inlier
 precision and recall, failures and time are measured; and (b) the photograph pairs above
 (planar, ground truth known), where the share of inliers within 3 px of the true homography is
-measured.
+measured. A third study localizes along a synthetic corridor for several RANSAC thresholds.
 
     .venv/bin/python bench/homing.py                 # writes bench/results/homing.json
     .venv/bin/python bench/homing.py --frames 20 --no-study      # speed only, quicker
@@ -251,6 +251,33 @@ def study_photos(frames: int, seed: int) -> dict[str, Any]:
     return {"pairs": len(pairs), "results": out}
 
 
+def study_threshold(seed: int) -> dict[str, Any]:
+    """Localization along a 30 m corridor of 3-D points (``tests/synthetic_world.py``, 85 % of
+    keypoints on the fallback depth) for several RANSAC thresholds: for 12 queries offset by
+    ≤ 0.1 m sideways and ≤ 0.05 rad, how far (in 10 cm nodes) the magnitude minimum lies from
+    the true node."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    from synthetic_world import PointWorld
+
+    world = PointWorld(length_m=32.0, half_width_m=1.0, points_per_m2=12.0, noise_px=0.2, seed=3)
+    nodes = {i: world.view(-2.0 + 0.1 * i, 0.0, 0.0) for i in range(300)}
+    rng = np.random.default_rng(seed)
+    queries = []
+    for node in rng.choice(np.arange(50, 250), 12, replace=False):
+        y, th = rng.uniform(-0.1, 0.1), rng.uniform(-0.05, 0.05)
+        queries.append((int(node), world.view(-2.0 + 0.1 * node + 0.03, y, th)))
+    out: dict[str, Any] = {}
+    for px, rel in ((4.0, 0.2), (10.0, 0.3), (20.0, 0.3), (30.0, 0.3), (40.0, 0.3)):
+        cfg = HomingConfig(ransac_threshold_px=px, ransac_threshold_rel=rel)
+        homing = VisualHoming(world.camera, cfg)
+        errors = []
+        for node, q in queries:
+            mags = [homing.home(q, nodes[i]).magnitude for i in range(node - 40, node + 40)]
+            errors.append(abs(int(np.argmin(mags)) - 40))
+        out[f"{px:g}px_{rel:g}rel"] = {"max_node_error": max(errors), "sum_node_error": sum(errors)}
+    return {"queries": len(queries), "results": out}
+
+
 def _machine() -> dict[str, Any]:
     load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
     return {
@@ -288,7 +315,8 @@ def main() -> None:
     if not args.no_study:
         report["prefilter_synthetic"] = study_synthetic(args.trials, args.seed)
         report["prefilter_photos"] = study_photos(max(4, args.frames // 4), args.seed)
-        for study in ("prefilter_synthetic", "prefilter_photos"):
+        report["ransac_threshold_corridor"] = study_threshold(args.seed)
+        for study in ("prefilter_synthetic", "prefilter_photos", "ransac_threshold_corridor"):
             print(study)
             for k, v in report[study]["results"].items():
                 print(f"  {k:12s} {v}")

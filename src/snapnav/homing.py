@@ -341,8 +341,8 @@ def ransac_twist(
     depth: Any,
     *,
     gain: float = 1.0,
-    threshold_px: float = 4.0,
-    threshold_rel: float = 0.2,
+    threshold_px: float = 30.0,
+    threshold_rel: float = 0.3,
     max_iterations: int = 256,
     confidence: float = 0.999,
     seed: int = 0,
@@ -353,9 +353,11 @@ def ransac_twist(
 
     Each hypothesis solves the 6×6 system of 3 random matches, J_s·ν = λ(p*_s − p_s) (eq. 4.5);
     every match i is scored by its residual rᵢ = ‖Jᵢ·ν − λ(p*ᵢ − pᵢ)‖ / λ in pixels and is an
-    inlier if rᵢ ≤ τ, with τ = max(threshold_px, threshold_rel · median‖p* − p‖): the linear
-    model of eq. 4.1 is exact only for small motions, so its error on correct matches grows with
-    the displacement. Hypotheses are solved and scored ``batch`` at a time (one batched solve, one
+    inlier if rᵢ ≤ τ, with τ = max(threshold_px, threshold_rel · median‖p* − p‖). τ is generous
+    on purpose: eq. 4.1 is exact only for small motions and most depths are usually the constant
+    fallback, so correct matches have residuals of tens of pixels; a tight τ makes RANSAC prefer
+    a wrong twist that a subset agrees on (measured in docs/homing.md). RANSAC is here to remove
+    gross mismatches. Hypotheses are solved and scored ``batch`` at a time (one batched solve, one
     matrix product), stopping when the usual bound log(1 − confidence)/log(1 − w³) for the best
     inlier ratio w so far is reached. The best hypothesis is refitted by least squares on its
     inliers until the inlier set stops changing (at most 5 times). Samples whose pixel triangle
@@ -533,8 +535,8 @@ class HomingConfig:
     min_inliers: int = 6
     ransac_max_iterations: int = 256
     ransac_confidence: float = 0.999
-    ransac_threshold_px: float = 4.0
-    ransac_threshold_rel: float = 0.2
+    ransac_threshold_px: float = 30.0
+    ransac_threshold_rel: float = 0.3
     ransac_seed: int = 0
     prefilter: Prefilter = "none"
     prefilter_threshold_px: float = 3.0
