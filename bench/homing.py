@@ -190,7 +190,7 @@ def study_synthetic(trials: int, seed: int) -> dict[str, Any]:
     cases = [_synthetic_case(cam, rng) for _ in range(trials)]
     out: dict[str, Any] = {}
     for prefilter in ("none", "homography", "fundamental"):
-        homing = VisualHoming(cam, HomingConfig(prefilter=prefilter))  # type: ignore[arg-type]
+        homing = VisualHoming(cam, HomingConfig(prefilter=prefilter))
         errs, prec, rec, times, fails = [], [], [], [], 0
         for c in cases:
             good = ~c["outlier"]
@@ -222,7 +222,7 @@ def study_photos(frames: int, seed: int) -> dict[str, Any]:
     pairs = _pairs(frames, seed + 1)
     out: dict[str, Any] = {}
     for prefilter in ("none", "homography", "fundamental"):
-        homing = VisualHoming(cam, HomingConfig(prefilter=prefilter))  # type: ignore[arg-type]
+        homing = VisualHoming(cam, HomingConfig(prefilter=prefilter))
         within, times, fails, inliers = [], [], 0, []
         snap_views: dict[int, Any] = {}
         for snap, cur, Hm in pairs:

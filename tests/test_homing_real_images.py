@@ -44,8 +44,8 @@ def _graf() -> tuple[NDArray[np.uint8], NDArray[np.uint8], NDArray[np.float64]] 
     raw1, raw3, rawH = _find("graf1.png"), _find("graf3.png"), _find("H1to3p.xml")
     if raw1 is None or raw3 is None or rawH is None:
         return None
-    img1 = cv2.imdecode(np.frombuffer(raw1, np.uint8), cv2.IMREAD_COLOR)
-    img3 = cv2.imdecode(np.frombuffer(raw3, np.uint8), cv2.IMREAD_COLOR)
+    img1 = np.asarray(cv2.imdecode(np.frombuffer(raw1, np.uint8), cv2.IMREAD_COLOR), np.uint8)
+    img3 = np.asarray(cv2.imdecode(np.frombuffer(raw3, np.uint8), cv2.IMREAD_COLOR), np.uint8)
     fs = cv2.FileStorage(rawH.decode(), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
     H = np.asarray(fs.getFirstTopLevelNode().mat(), dtype=np.float64)
     fs.release()

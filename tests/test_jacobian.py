@@ -46,7 +46,7 @@ def _move_points(P_camera: FloatArray, twist: FloatArray, t: float) -> FloatArra
 def test_known_values_from_design() -> None:
     cam = _camera()
     J = image_jacobian(cam, np.array([[400.0, 300.0]]), np.array([2.0]))
-    expected = [[-400, 0, 40, 6, -808, 60], [0, -400, 30, 804.5, -6, -80]]
+    expected = np.array([[-400, 0, 40, 6, -808, 60], [0, -400, 30, 804.5, -6, -80]], float)
     np.testing.assert_allclose(J, expected, rtol=0, atol=1e-12)
 
 

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from snapnav.errors import ConfigError, InputError
-from snapnav.matching import MatchConfig, Matches, knn2, match_descriptors
+from snapnav.matching import Backend, MatchConfig, Matches, knn2, match_descriptors
 
 U8 = NDArray[np.uint8]
 
@@ -28,7 +28,8 @@ def _flip_bits(d: U8, n_bits: int, seed: int) -> U8:
 
 
 def _hamming_brute(a: U8, b: U8) -> NDArray[np.int64]:
-    return np.unpackbits(a[:, None, :] ^ b[None, :, :], axis=2).sum(axis=2).astype(np.int64)
+    bits = np.unpackbits(a[:, None, :] ^ b[None, :, :], axis=2)
+    return np.asarray(bits.sum(axis=2), dtype=np.int64)
 
 
 @pytest.mark.parametrize("backend", ["opencv", "faiss"])
@@ -49,8 +50,9 @@ def test_backends_agree_with_brute_force_hamming(nq: int, nt: int, seed: int) ->
     q, t = _binary(nq, seed), _binary(nt, seed + 1)
     D = _hamming_brute(q, t)
     best = np.sort(D, axis=1)[:, :2]
-    for backend in ("opencv", "faiss"):
-        dist, idx = knn2(q, t, 2, backend)  # type: ignore[arg-type]
+    backends: tuple[Backend, ...] = ("opencv", "faiss")
+    for backend in backends:
+        dist, idx = knn2(q, t, 2, backend)
         np.testing.assert_array_equal(dist, best)
         np.testing.assert_array_equal(D[np.arange(nq), idx[:, 0]], best[:, 0])
 
@@ -59,8 +61,9 @@ def test_l2_for_float_descriptors() -> None:
     rng = np.random.default_rng(0)
     train = rng.random((50, 128), dtype=np.float32)
     query = train[::-1] + rng.normal(0, 0.01, (50, 128)).astype(np.float32)
-    for backend in ("opencv", "faiss"):
-        m = match_descriptors(query, train, MatchConfig(backend=backend))  # type: ignore[arg-type]
+    backends: tuple[Backend, ...] = ("opencv", "faiss")
+    for backend in backends:
+        m = match_descriptors(query, train, MatchConfig(backend=backend))
         assert len(m) == 50
         np.testing.assert_array_equal(m.train_idx, 49 - m.query_idx)
         expected = np.linalg.norm(query[m.query_idx] - train[m.train_idx], axis=1)
