@@ -58,7 +58,7 @@ from snapnav.errors import ConfigError, InputError, StateError
 from snapnav.frame import Frame
 from snapnav.homing import HomingConfig, VisualHoming
 from snapnav.homing_result import FailureReason, HomingResult
-from snapnav.path import PathLike, RobotType, Variant, as_twist
+from snapnav.path import PathLike, RobotType, Variant
 from snapnav.place_index import PlaceIndex, PlaceIndexConfig
 from snapnav.supervisor import (
     Drive,
@@ -200,6 +200,17 @@ def _thumbnail(image: NDArray[Any], size: tuple[int, int]) -> NDArray[np.uint8] 
     return np.asarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
 
 
+def _view_fault(view: View) -> str:
+    """Why a View passed as a frame cannot be homed ("" if it can): homing needs finite keypoint
+    positions and finite, positive depths (``describe`` never makes others)."""
+    if not np.all(np.isfinite(view.uv)):
+        return "View.uv holds keypoint positions that are not finite"
+    depth = view.depth_m
+    if not np.all(np.isfinite(depth) & (depth > 0.0)):
+        return "View.depth_m holds depths that are not finite and positive"
+    return ""
+
+
 class Navigator:
     """Visual teach and repeat for one robot (DESIGN.md ``snapnav.Navigator``).
 
@@ -281,7 +292,7 @@ class Navigator:
 
     def _describe(self, frame: Frame | View, stamp: float) -> tuple[View | None, str]:
         if isinstance(frame, View):
-            return frame, ""
+            return (frame, "") if (why := _view_fault(frame)) == "" else (None, why)
         try:
             return self.homing.describe(frame.image, frame.depth, stamp), ""
         except InputError as exc:
@@ -328,8 +339,8 @@ class Navigator:
         if self.state is not SupervisorState.TEACHING or self._store is None:
             raise StateError(f"teach_step() needs start_teach() first (state {self.state.name})")
         command = self.arbiter.step(
-            ArbiterInput(stamp, ArbiterMode.TEACH, operator_twist=as_twist(operator_twist))
-        )
+            ArbiterInput(stamp, ArbiterMode.TEACH, operator_twist=operator_twist)
+        )  # ArbiterInput checks the shape; NaN/inf values are data the arbiter ignores
         view, why = self._describe(frame, stamp)
         homing: HomingResult | None = None
         stored: int | None = None
@@ -479,9 +490,6 @@ class Navigator:
         sup = self.supervisor
         if sup.state is SupervisorState.TEACHING:
             raise StateError("step() is for repeat; use teach_step() while teaching")
-        operator = (
-            as_twist(operator_twist, "operator_twist") if operator_twist is not None else None
-        )
         view, why = self._describe(frame, stamp)
         if view is None:
             events.append(sup.note(stamp, Trigger.DESCRIBE_FAILED, why))
@@ -518,7 +526,7 @@ class Navigator:
                 ArbiterMode[sstep.drive.name],
                 homing=homing,
                 recorded_twist=sstep.recorded_twist,
-                operator_twist=operator,
+                operator_twist=operator_twist,  # shape checked there; NaN/inf ignored
                 node_changed=sstep.node_changed,
             )
         )
