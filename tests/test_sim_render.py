@@ -96,10 +96,10 @@ def test_twin_walls_look_alike_and_harbor_is_far() -> None:
     model = render.compile_world(worlds.make_world("twin_walls"))
     with render.WorldRenderer(model, cam) as r:
         wall1 = r.render(pose(cam, 1.8, 0.0, 0.0)).rgb  # 1.2 m in front of wall 1
-        wall2 = r.render(pose(cam, 2.1, -4.4, -math.pi / 2)).rgb  # 1.2 m in front of wall 2
+        wall2 = r.render(pose(cam, 1.7, -4.4, -math.pi / 2)).rgb  # 1.2 m in front of wall 2
     g1 = cv2.cvtColor(wall1, cv2.COLOR_RGB2GRAY).astype(float)
     g2 = cv2.cvtColor(wall2, cv2.COLOR_RGB2GRAY).astype(float)
-    assert np.corrcoef(g1.ravel(), g2.ravel())[0, 1] > 0.95
+    assert np.corrcoef(g1.ravel(), g2.ravel())[0, 1] > 0.99
     boat_cam = small_camera(0.5)
     model = render.compile_world(worlds.make_world("harbor"))
     with render.WorldRenderer(model, boat_cam) as r:

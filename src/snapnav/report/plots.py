@@ -58,6 +58,10 @@ def floor_plan(
         ax.add_patch(Polygon(np.asarray(poly), closed=True, fc="0.85", ec="0.6", zorder=1))
 
 
+def _wall_points(walls: Sequence[Segment2]) -> list[FloatArray]:
+    return [np.array([[a[0], a[1], 0.0], [b[0], b[1], 0.0]]) for a, b in walls]
+
+
 def _frame_axes(ax: Axes, everything: Sequence[FloatArray], margin: float = 0.6) -> None:
     pts = (
         np.concatenate([p[:, :2] for p in everything if len(p)]) if everything else np.zeros((0, 2))
@@ -105,7 +109,7 @@ def trajectories(
         if len(tr_a):
             ax.plot(tr_a[:, 0], tr_a[:, 1], "x", color="tab:purple", ms=7, mew=1.5,
                     label=f"{label} transitions", zorder=7)  # fmt: skip
-    _frame_axes(ax, drawn)
+    _frame_axes(ax, drawn + _wall_points(walls), margin=0.3)
     ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
@@ -195,7 +199,7 @@ def recovery(
     ax.plot(r[:, 0], r[:, 1], color="tab:blue", lw=1.4, label="playback dense")
     for k, (name, (x, y)) in enumerate(marks.items()):
         ax.plot([x], [y], "o", color=f"C{k + 3}", ms=8, label=name, zorder=6)
-    _frame_axes(ax, [t, r])
+    _frame_axes(ax, [t, r, *_wall_points(walls)], margin=0.3)
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title)
     fig.tight_layout()

@@ -438,10 +438,13 @@ class Boat:
         return self._s.u
 
 
-def make_dynamics(robot: str, water: Water | None = None, seed: int = 0) -> RobotDynamics:
-    """``"diff_drive"`` → :class:`DiffDrive`, ``"boat"`` → :class:`Boat` (in ``water``)."""
+def make_dynamics(
+    robot: str, water: Water | None = None, seed: int = 0, slip_sigma: float = 0.02
+) -> RobotDynamics:
+    """``"diff_drive"`` → :class:`DiffDrive` (with ``slip_sigma``), ``"boat"`` → :class:`Boat`
+    (in ``water``)."""
     if robot == "diff_drive":
-        return DiffDrive(DiffDriveParams(seed=seed))
+        return DiffDrive(DiffDriveParams(seed=seed, slip_sigma=slip_sigma))
     if robot == "boat":
         return Boat(BoatParams(seed=seed), water)
     raise ConfigError(f"unknown robot {robot!r}; choose diff_drive or boat")

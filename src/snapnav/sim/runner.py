@@ -116,7 +116,9 @@ class Simulation:
         self.model = render.compile_world(make_world(scenario.world))
         self.renderer = render.WorldRenderer(self.model, scenario.camera)
         self.sensor = RGBDSensor(scenario.camera, sensor or scenario.sensor)
-        self.dynamics: RobotDynamics = make_dynamics(scenario.robot, scenario.water, seed)
+        self.dynamics: RobotDynamics = make_dynamics(
+            scenario.robot, scenario.water, seed, scenario.slip_sigma
+        )
         self.dt_s = 1.0 / scenario.camera_hz
 
     def place(self, pose: Pose2D) -> None:

@@ -5,8 +5,11 @@ scenario       robot       teach path
 =============  ==========  ==================================================================
 ``office``     diff_drive  U-shaped loop of ≈13 m at 0.3 m/s (4.2 m, left arc r = 1 m, 2.4 m,
                            left arc, 3 m) past photo walls, objects and a plain stretch
-``twin_walls`` diff_drive  towards wall 1, right turn, towards wall 2 (closer), left turn,
-                           past a poster (thesis fig. 7.5); repeat starts 1.1 m before wall 1
+``twin_walls`` diff_drive  towards wall 1 (camera 1.2 m away), turn right on the spot, towards
+                           wall 2 (to 1.05 m), turn left, past a poster (thesis fig. 7.5); the
+                           repeat starts with the camera 1.1 m before wall 1. No wheel slip:
+                           the two approaches must be straight for the views to be twins, as
+                           the thesis's operator drove them deliberately
 ``harbor``     boat        S-curve of ≈13 m at 0.4 m/s from open water into the boathouse
 ``mini``       diff_drive  2.2 m straight towards a photo wall (CI: seconds long, 320×240)
 =============  ==========  ==================================================================
@@ -22,7 +25,7 @@ from snapnav.camera import CameraModel, DepthModel, kinect_camera
 from snapnav.errors import InputError
 from snapnav.path import RobotType
 from snapnav.sim.dynamics import Water
-from snapnav.sim.operator import Segment, arc, straight
+from snapnav.sim.operator import Segment, arc, straight, turn_in_place
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.sensors import SensorConfig
 
@@ -53,7 +56,8 @@ class Scenario:
 
     ``repeat_start`` overrides where repeats start (default: the teach start, moved by the
     offset); ``water`` is the boat's environment; ``time_limit_factor`` bounds a repeat to
-    that many times the teach duration plus 20 s.
+    that many times the teach duration plus 20 s; ``slip_sigma`` is the ground robot's wheel
+    slip.
     """
 
     name: str
@@ -67,6 +71,7 @@ class Scenario:
     water: Water = field(default_factory=Water.calm)
     repeat_start: Pose2D | None = None
     time_limit_factor: float = 3.0
+    slip_sigma: float = 0.02  # the ground robot's wheel slip (DiffDriveParams.slip_sigma)
     description: str = ""
 
     def with_(self, **changes: object) -> Scenario:
@@ -92,10 +97,10 @@ def twin_walls() -> Scenario:
         name="twin_walls", world="twin_walls", robot="diff_drive", camera=ground_camera(),
         start=Pose2D(0.0, 0.0, 0.0),
         script=(
-            straight(1.5, 0.25), arc(-math.pi / 2, 0.5, 0.2), straight(3.7, 0.25),
-            arc(math.pi / 2, 0.5, 0.2), straight(2.0, 0.25),
+            straight(1.7, 0.25), turn_in_place(-math.pi / 2, 0.8), straight(4.45, 0.25),
+            turn_in_place(math.pi / 2, 0.8), straight(2.5, 0.25),
         ),
-        repeat_start=Pose2D(1.8, 0.0, 0.0),
+        repeat_start=Pose2D(1.8, 0.0, 0.0), slip_sigma=0.0,
         description="two identical walls; the repeat starts closer to wall 1 than taught",
     )  # fmt: skip
 

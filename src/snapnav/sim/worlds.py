@@ -129,12 +129,19 @@ class SceneBuilder:
         return f"{prefix}{self._n}"
 
     def wall(
-        self, a: Sequence[float], b: Sequence[float], z0: float, z1: float, material: str
+        self,
+        a: Sequence[float],
+        b: Sequence[float],
+        z0: float,
+        z1: float,
+        material: str,
+        plot: bool = True,
     ) -> None:
         """A vertical textured rectangle from floor point ``a`` to ``b`` (x, y), heights z0..z1.
 
         Its texture reads left to right from ``a`` to ``b`` for a viewer on the right-hand side of
         the direction a → b (so the walls of a room listed clockwise, seen from above, face inward).
+        ``plot`` False leaves it out of the floor plan used by plots.
         """
         ax, ay = float(a[0]), float(a[1])
         bx, by = float(b[0]), float(b[1])
@@ -142,13 +149,28 @@ class SceneBuilder:
         if length <= 0 or z1 <= z0:
             raise InputError(f"degenerate wall {a} → {b}, z {z0}..{z1}")
         tx, ty = (bx - ax) / length, (by - ay) / length
-        self._walls.append(((ax, ay), (bx, by)))
+        if plot:
+            self._walls.append(((ax, ay), (bx, by)))
         cx, cy, cz = (ax + bx) / 2, (ay + by) / 2, (z0 + z1) / 2
         self._body_xml.append(
             f'<geom name="{self._name("wall")}" type="plane" pos="{_f(cx, cy, cz)}" '
             f'xyaxes="{_f(tx, ty, 0, 0, 0, 1)}" size="{_f(length / 2, (z1 - z0) / 2, 0.1)}" '
             f'material="{material}" contype="0" conaffinity="0"/>'
         )
+
+    def poster(
+        self, center: Sequence[float], facing: Sequence[float], width: float, height: float,
+        material: str, z0: float = 0.2,
+    ) -> None:  # fmt: skip
+        """A free-standing panel at ``center`` (x, y) turned to face the point ``facing``."""
+        nx, ny = float(facing[0]) - float(center[0]), float(facing[1]) - float(center[1])
+        norm = math.hypot(nx, ny)
+        if norm <= 0:
+            raise InputError("a poster cannot face its own centre")
+        tx, ty = -ny / norm, nx / norm  # the right-hand side of t is the facing direction
+        a = (center[0] - tx * width / 2, center[1] - ty * width / 2)
+        b = (center[0] + tx * width / 2, center[1] + ty * width / 2)
+        self.wall(a, b, z0, z0 + height, material)
 
     def floor(self, material: str, center: Sequence[float], half_size: Sequence[float]) -> None:
         """A horizontal plane at z = 0 (x, y centre and half sizes), visible from above."""
@@ -250,12 +272,15 @@ PX_PER_M = 200  # texture resolution of walls: about the camera's at 3 m (fx ≈
 
 def _room(
     sb: SceneBuilder, corners_cw: Sequence[tuple[float, float]], height: float,
-    materials: Sequence[str],
+    materials: Sequence[str], plot: bool = True,
 ) -> None:  # fmt: skip
     """Walls along a clockwise polygon (interior on the right of each edge)."""
     n = len(corners_cw)
     for i in range(n):
-        sb.wall(corners_cw[i], corners_cw[(i + 1) % n], 0.0, height, materials[i % len(materials)])
+        sb.wall(
+            corners_cw[i], corners_cw[(i + 1) % n], 0.0, height, materials[i % len(materials)],
+            plot,
+        )  # fmt: skip
 
 
 def _mosaic_material(
@@ -301,13 +326,22 @@ def twin_walls() -> World:
     floor = sb.material("floor", textures.paint(128, 128, (150, 146, 140), seed=5, shading=0.02))
     grey = sb.material("grey", textures.paint(256, 128, (200, 200, 198), seed=6, shading=0.02))
     sb.floor(floor, (2.0, -2.0), (8.0, 8.0))
-    _room(sb, [(-6, -10), (-6, 6), (10, 6), (10, -10)], 3.0, [grey])
+    _room(sb, [(-6, -10), (-6, 6), (10, 6), (10, -10)], 3.0, [grey], plot=False)
     twin = _mosaic_material(sb, "twin", 2.4, 2.0, seed=21)  # one texture, used twice
     # Wall 1 faces -x at x = 3.0; wall 2 faces +y at y = -5.6 (both centred on the taught path).
     sb.wall((3.0, 1.2), (3.0, -1.2), 0.0, 2.0, twin)
-    sb.wall((3.3, -5.6), (0.9, -5.6), 0.0, 2.0, twin)
+    sb.wall((2.9, -5.6), (0.5, -5.6), 0.0, 2.0, twin)
     poster = _mosaic_material(sb, "poster", 3.0, 2.0, seed=22)
     sb.wall((7.5, -3.2), (7.5, -6.2), 0.0, 2.0, poster)
+    # Two *different* panels beside the twins, placed alike relative to each: hidden from the
+    # straight approaches, they come into view as the robot turns left in front of a twin, so
+    # the double check after the turn can tell the walls apart (thesis 5.3, fig. 7.5).
+    panel_a = sb.material("panel_a", textures.mosaic(200, 300, seed=23, names=("coins", "clock")))
+    panel_b = sb.material(
+        "panel_b", textures.mosaic(200, 300, seed=24, names=("chelsea", "astronaut"))
+    )
+    sb.poster((3.25, 1.6), (1.8, 0.0), 1.0, 1.5, panel_a)
+    sb.poster((3.3, -5.85), (1.7, -4.4), 1.0, 1.5, panel_b)
     return sb.build("two identical textured walls in a plain room, to fool localization")
 
 
