@@ -54,6 +54,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 Prefilter = Literal["none", "homography", "fundamental"]
+DepthSource = Literal["current", "current_then_target"]
 
 #: Fewest points of a well-posed 6-DOF solve (2 equations each).
 MIN_POINTS = 3
@@ -528,6 +529,13 @@ class HomingConfig:
         features: the detector (:class:`~snapnav.features.FeatureConfig`).
         match_ratio, cross_check, match_backend: matching options
             (:class:`~snapnav.matching.MatchConfig`).
+        depth_source: where a match's depth Z comes from. ``"current"``: the current view's
+            measurement, else the constant fallback (thesis 4.2.1). ``"current_then_target"``
+            (default): where the current view has no valid depth but the snapshot measured the
+            matched point, the snapshot's depth is used before falling back to the constant —
+            the same 3-D point seen from a nearby pose, off by at most the pose offset along
+            the optical axis, where a constant can be off by metres (thesis 7.2: depth beyond
+            the sensor's range). Only the constant counts in ``fallback_fraction``.
     """
 
     gain: float = 1.0
@@ -547,6 +555,7 @@ class HomingConfig:
     match_ratio: float = DEFAULT_RATIO
     cross_check: bool = False
     match_backend: Backend = "auto"
+    depth_source: DepthSource = "current_then_target"
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -571,6 +580,10 @@ class HomingConfig:
         need(self.min_spread_px >= 0, "min_spread_px must be >= 0")
         need(self.magnitude_length_m > 0, "magnitude_length_m must be > 0")
         need(isinstance(self.features, FeatureConfig), "features must be a FeatureConfig")
+        need(
+            self.depth_source in ("current", "current_then_target"),
+            f"depth_source must be 'current' or 'current_then_target', got {self.depth_source!r}",
+        )
         MatchConfig(self.match_ratio, self.cross_check, None, self.match_backend)  # validates
 
     @property
@@ -646,8 +659,9 @@ class VisualHoming:
         """Homing twist from the current view towards the target (snapshot) view (thesis 4.2).
 
         Matches current → target descriptors, optionally pre-filters by USAC, runs RANSAC on
-        the velocity, solves ν_C = λ·J⁺·(p* − p) on the inliers with the current view's depths,
-        transforms to the robot frame and computes the magnitude.
+        the velocity, solves ν_C = λ·J⁺·(p* − p) on the inliers with the current view's depths
+        (or the snapshot's, see ``HomingConfig.depth_source``), transforms to the robot frame
+        and computes the magnitude.
 
         Returns:
             A :class:`HomingResult`; on failure ``ok`` is False with a :class:`FailureReason`.
@@ -678,6 +692,11 @@ class VisualHoming:
         p_star = target.uv[matches.train_idx]
         Z = current.depth_m[matches.query_idx]
         valid_depth = current.depth_valid[matches.query_idx]
+        if cfg.depth_source == "current_then_target":
+            borrow = ~valid_depth & target.depth_valid[matches.train_idx]
+            if borrow.any():
+                Z = np.where(borrow, target.depth_m[matches.train_idx], Z)
+                valid_depth = valid_depth | borrow
         return self._solve_matches(p, p_star, Z, valid_depth, n_matches, counts)
 
     def home_matches(
