@@ -3,7 +3,7 @@
 The public names (DESIGN.md) are re-exported here; see the README for a tour.
 """
 
-from snapnav import errors
+from snapnav import errors, homing
 from snapnav.arbiter import (
     Arbiter,
     ArbiterConfig,
@@ -16,9 +16,12 @@ from snapnav.arbiter import (
     RobotModel,
 )
 from snapnav.camera import CameraModel, DepthModel, forward_looking_pose, kinect_camera
+from snapnav.errors import SnapnavError
+from snapnav.features import FeatureConfig, describe, detector_names, register_detector
 from snapnav.frame import Frame
 from snapnav.homing import HomingConfig, VisualHoming
 from snapnav.homing_result import FailureReason, HomingResult, homing_magnitude
+from snapnav.matching import MatchConfig, Matches, match_descriptors
 from snapnav.navigator import Navigator, NavigatorConfig, NavigatorStep
 from snapnav.path import MapMetadata, Node, Path, PathLike
 from snapnav.pathmap import PathMap
@@ -45,11 +48,14 @@ __all__ = [
     "DepthModel",
     "DiffDrive",
     "FailureReason",
+    "FeatureConfig",
     "Frame",
     "HomingConfig",
     "HomingResult",
     "LocalizationResult",
     "MapMetadata",
+    "MatchConfig",
+    "Matches",
     "Navigator",
     "NavigatorConfig",
     "NavigatorStep",
@@ -60,14 +66,20 @@ __all__ = [
     "PlaceIndex",
     "PlaceIndexConfig",
     "RobotModel",
+    "SnapnavError",
     "Supervisor",
     "SupervisorConfig",
     "SupervisorState",
     "View",
     "VisualHoming",
     "__version__",
+    "describe",
+    "detector_names",
     "errors",
     "forward_looking_pose",
+    "homing",
     "homing_magnitude",
     "kinect_camera",
+    "match_descriptors",
+    "register_detector",
 ]
