@@ -101,3 +101,17 @@ def test_empty_query_scores_zero_and_bad_inputs_raise() -> None:
 def test_invalid_config(kwargs: dict[str, int]) -> None:
     with pytest.raises(ConfigError):
         PlaceIndexConfig(**kwargs)
+
+
+def test_numpy_and_faiss_assignment_agree() -> None:
+    from snapnav.place_index import _Level
+
+    rng = np.random.default_rng(5)
+    centroids = rng.integers(0, 256, (32, 64), dtype=np.uint8)
+    level = _Level(centroids, binary=True)
+    small = rng.integers(0, 256, (300, 64), dtype=np.uint8)  # the NumPy popcount path
+    _, ref = level.index.search(small, 1)
+    np.testing.assert_array_equal(level.assign(small), ref[:, 0])
+    big = rng.integers(0, 256, (_Level.SMALL // 32 + 10, 64), dtype=np.uint8)  # the faiss path
+    d = np.unpackbits(big[:, None, :] ^ centroids[None, :, :], axis=2).sum(axis=2)
+    np.testing.assert_array_equal(d[np.arange(len(big)), level.assign(big)], d.min(axis=1))

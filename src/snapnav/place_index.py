@@ -24,7 +24,8 @@ not I/O, so this module belongs to the pure core.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,15 +41,23 @@ IntArray = NDArray[np.int64]
 
 @dataclass(frozen=True)
 class PlaceIndexConfig:
-    """Options of the vocabulary and the shortlist (defaults measured in ``bench/localize.py``)."""
+    """Options of the vocabulary and the shortlist (defaults measured in ``bench/localize.py``).
+
+    ``neighbourhood`` widens each shortlisted node by ± that many nodes; it is at least the
+    localization's median window plus its refinement radius (5 // 2 + 2 + 2), so that around the
+    best node the filtered curve is the same as exhaustive homing would give. ``threads`` caps
+    faiss's OpenMP threads while the index trains and searches: on two cores shared with OpenCV,
+    more threads spin against each other and were seen to make a query 10× slower.
+    """
 
     branching: int = 32
     depth: int = 2
     train_sample: int = 60_000
     kmeans_iterations: int = 10
     seed: int = 0
-    shortlist: int = 8
-    neighbourhood: int = 2
+    shortlist: int = 6
+    neighbourhood: int = 6
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if not 2 <= self.branching <= 4096:
@@ -59,10 +68,23 @@ class PlaceIndexConfig:
             raise ConfigError("place index train_sample must be at least branching")
         if self.kmeans_iterations < 1 or self.shortlist < 1 or self.neighbourhood < 0:
             raise ConfigError("kmeans_iterations and shortlist must be ≥ 1, neighbourhood ≥ 0")
+        if self.threads < 1:
+            raise ConfigError(f"place index threads must be ≥ 1, got {self.threads}")
 
     @property
     def n_words(self) -> int:
         return int(self.branching**self.depth)
+
+
+@contextmanager
+def _faiss_threads(n: int) -> Iterator[None]:
+    """Run faiss with at most ``n`` OpenMP threads, restoring the previous setting after."""
+    before = faiss.omp_get_max_threads()
+    faiss.omp_set_num_threads(n)
+    try:
+        yield
+    finally:
+        faiss.omp_set_num_threads(before)
 
 
 def _as_float(desc: NDArray[Any], binary: bool) -> NDArray[np.float32]:
@@ -72,8 +94,17 @@ def _as_float(desc: NDArray[Any], binary: bool) -> NDArray[np.float32]:
 class _Level:
     """One node of the vocabulary tree: its centroids and a faiss index over them."""
 
+    #: Below this many descriptor-centroid pairs NumPy's popcount beats a faiss call.
+    SMALL = 200_000
+
     def __init__(self, centroids: NDArray[np.generic], binary: bool) -> None:
         self.centroids = centroids
+        self.binary = binary
+        self._c64 = (
+            np.ascontiguousarray(centroids).view(np.uint64)
+            if binary and centroids.shape[1] % 8 == 0
+            else None
+        )
         if binary:
             self.index: Any = faiss.IndexBinaryFlat(centroids.shape[1] * 8)
         else:
@@ -81,6 +112,10 @@ class _Level:
         self.index.add(np.ascontiguousarray(centroids))
 
     def assign(self, desc: NDArray[np.generic]) -> IntArray:
+        if self._c64 is not None and desc.shape[0] * self._c64.shape[0] <= self.SMALL:
+            d64 = np.ascontiguousarray(desc).view(np.uint64)
+            dist = np.bitwise_count(d64[:, None, :] ^ self._c64[None, :, :]).sum(axis=2)
+            return np.asarray(dist.argmin(axis=1), dtype=np.int64)
         _, idx = self.index.search(np.ascontiguousarray(desc), 1)
         return np.asarray(idx[:, 0], dtype=np.int64)
 
@@ -110,7 +145,8 @@ class Vocabulary:
             pick = rng.choice(descriptors.shape[0], config.train_sample, replace=False)
             descriptors = descriptors[np.sort(pick)]
         levels: dict[tuple[int, ...], _Level] = {}
-        cls._split((), descriptors, config, binary, levels, rng)
+        with _faiss_threads(config.threads):
+            cls._split((), descriptors, config, binary, levels, rng)
         return cls(levels, config, binary)
 
     @classmethod
@@ -149,6 +185,10 @@ class Vocabulary:
             return np.zeros(0, np.int64)
         if (descriptors.dtype == np.uint8) != self.binary:
             raise InputError("descriptors' kind (binary/float) differs from the vocabulary's")
+        with _faiss_threads(self.config.threads):
+            return self._words(descriptors)
+
+    def _words(self, descriptors: NDArray[np.generic]) -> IntArray:
         k = self.config.branching
         word = np.zeros(descriptors.shape[0], np.int64)
         groups: list[tuple[tuple[int, ...], NDArray[np.intp]]] = [
