@@ -209,6 +209,7 @@ class Arbiter:
         self._clock = StampClock()
         self._sparse.reset()
         self._mode: ArbiterMode | None = None
+        self._from_mode: ArbiterMode | None = None  # the mode before the current one
         self._mode_age = 0.0
         self._homing: Planar | None = None  # the last successful homing, planar
         self._homing_age = math.inf  # since the last successful homing
@@ -274,7 +275,7 @@ class Arbiter:
         if inp.mode is not self._mode:
             if self._sparse.c_theta != 0.0:
                 note("sparse_correction", "integral reset: mode changed")
-            self._mode = inp.mode
+            self._from_mode, self._mode = self._mode, inp.mode
             self._mode_age = 0.0
             self._sparse.reset()
             self._recorded = None
@@ -323,6 +324,19 @@ class Arbiter:
         s = self.config.safety
         return ramp_down(self._homing_age, s.watchdog_s - s.watchdog_ramp_s, s.watchdog_ramp_s)
 
+    def _carried_factor(self) -> float:
+        """The stop bound the autonomous mode before STOP would impose now: entering STOP never
+        loosens a bound already falling (dense blind driving, a failed sparse homing)."""
+        s = self.config.safety
+        if self._from_mode in (ArbiterMode.DENSE, ArbiterMode.REVERSE):
+            return ramp_down(self._homing_age, s.dense_blind_s, s.stop_ramp_s)
+        if self._from_mode is ArbiterMode.SPARSE:
+            w = self._watchdog_factor()
+            if self._failure_age < self._homing_age:
+                return min(ramp_down(self._failure_age, 0.0, s.stop_ramp_s), w)
+            return w
+        return 1.0
+
     def _autonomy(
         self, mode: ArbiterMode, stalled: bool, note: Note
     ) -> tuple[Planar, float, str, str]:
@@ -332,7 +346,8 @@ class Arbiter:
         if stalled:
             return zero, 0.0, "clock", f"stamps stalled for {self._clock.stalled} calls: stop"
         if mode is ArbiterMode.STOP:
-            return zero, ramp_down(self._mode_age, 0.0, s.stop_ramp_s), "stop", "stop mode"
+            f = min(ramp_down(self._mode_age, 0.0, s.stop_ramp_s), self._carried_factor())
+            return zero, f, "stop", "stop mode"
         if mode is ArbiterMode.TEACH:
             f = ramp_down(self._operator_age, s.operator_timeout_s, s.stop_ramp_s)
             return zero, f, "teach", "teach: no fresh operator command"
