@@ -294,7 +294,8 @@ class Arbiter:
         h = inp.homing
         if h is not None:
             if not h.ok:
-                self._failure_age = 0.0
+                if self._failure_age >= self._homing_age:  # the first failure since a success
+                    self._failure_age = 0.0  # (later ones must not restart the stop ramp)
                 note("watchdog", f"homing failed ({h.detail or h.reason}): not driven on")
             else:
                 twist, reason = _finite_twist(np.asarray(h.twist_robot, dtype=np.float64), "homing")
