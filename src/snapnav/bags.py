@@ -265,6 +265,8 @@ class RunReader:
             reader.open()
         except (AnyReaderError, OSError, ValueError) as exc:
             raise BagError(f"cannot open bag {self.path}: {exc}") from exc
+        except Exception as exc:  # a damaged file: rosbags' ReaderError, struct.error, Overflow…
+            raise BagError(f"cannot open bag {self.path}: {type(exc).__name__}: {exc}") from exc
         self._reader = reader
         self._conns = {}
         available = {c.topic: c.msgtype for c in reader.connections}
@@ -324,9 +326,14 @@ class RunReader:
         conns = self._conns.get("camera_info")
         if not conns:
             return None
-        for conn, _t, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            return camera_info_to_model(msg, T_robot_camera=T_robot_camera, depth=depth)
+        try:
+            for conn, _t, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                return camera_info_to_model(msg, T_robot_camera=T_robot_camera, depth=depth)
+        except SnapnavError:
+            raise
+        except Exception as exc:  # rosbags' own errors: corrupt data
+            raise BagError(f"cannot read camera info from bag {self.path}: {exc}") from exc
         return None
 
     def events(self) -> Iterator[BagEvent]:
@@ -409,11 +416,11 @@ class RunReader:
                     self.stats.poses += 1
                     pending.append(_Pending(now, PoseSample(stamp, _pose_of(msg)), done=True))
                 yield from drain(False, now)
+            yield from drain(True, math.inf)
         except SnapnavError:
             raise
         except Exception as exc:  # rosbags' own errors: corrupt data, unknown types
             raise BagError(f"cannot read bag {self.path}: {exc}") from exc
-        yield from drain(True, math.inf)
 
     def frames(self) -> Iterator[Frame]:
         """Only the frames of :meth:`events`."""
