@@ -15,6 +15,7 @@ Suites (each teaches once, then repeats with fresh navigators; poses are the sim
     .venv/bin/python bench/closed_loop.py                  # all → results/closed_loop.json
     .venv/bin/python bench/closed_loop.py --quick          # 3 × 3 basin grid
     .venv/bin/python bench/closed_loop.py --suite harbor   # one suite (repeatable)
+    .venv/bin/python bench/closed_loop.py --reports /tmp/cl  # also HTML reports per suite
 
 This is a benchmark, never a test: it asserts nothing and reports what it measured. A run whose
 navigator raised is recorded with its error instead of aborting the suite.
@@ -90,7 +91,40 @@ def summary_of(r: RepeatResult | dict[str, Any], wall_s: float) -> dict[str, Any
     return s
 
 
-def office(grid: tuple[list[float], list[float]], out_dir: Path) -> dict[str, Any]:
+def render_speed(frames: int = 60) -> dict[str, Any]:
+    """Milliseconds per 640×480 frame: render (RGB + depth), the sensor model, and both."""
+    from snapnav.sim.poses import Pose2D
+
+    out: dict[str, Any] = {}
+    for name in ("office", "harbor"):
+        sc = make_scenario(name)
+        with Simulation(sc) as sim:
+            sim.place(sc.start)
+            poses = [
+                sc.start.offset(forward_m=0.02 * k, heading_rad=0.01 * k) for k in range(frames)
+            ]
+            render_ms, sense_ms = [], []
+            for k, p in enumerate(poses):
+                sim.place(Pose2D(p.x, p.y, p.yaw))
+                t0 = time.perf_counter()
+                r = sim.renderer.render(sim.T_world_camera())
+                t1 = time.perf_counter()
+                sim.sensor.measure(r.rgb, r.depth_m, 0.1 * k)
+                t2 = time.perf_counter()
+                render_ms.append(1000 * (t1 - t0))
+                sense_ms.append(1000 * (t2 - t1))
+        out[name] = {
+            "width": sc.camera.width, "height": sc.camera.height, "frames": frames,
+            "render_ms_median": float(np.median(render_ms)),
+            "render_ms_p95": float(np.percentile(render_ms, 95)),
+            "sensor_ms_median": float(np.median(sense_ms)),
+            "frame_ms_median": float(np.median(np.add(render_ms, sense_ms))),
+        }  # fmt: skip
+        log(f"render {name}: {out[name]}")
+    return out
+
+
+def office(grid: tuple[list[float], list[float]], out_dir: Path | None) -> dict[str, Any]:
     sc = make_scenario("office")
     res: dict[str, Any] = {"scenario": "office", "robot": sc.robot}
     cb = progress_printer()
@@ -127,11 +161,14 @@ def office(grid: tuple[list[float], list[float]], out_dir: Path) -> dict[str, An
         "sparse_completes": bool(s.get("completed")),
         "basin_ge_95pct": res["basin"]["completed_fraction"] >= 0.95,
     }
-    write_report(ScenarioResult(sc, taught, runs), out_dir / "office", basin=basin, basin_grid=grid)
+    if out_dir is not None:
+        write_report(
+            ScenarioResult(sc, taught, runs), out_dir / "office", basin=basin, basin_grid=grid
+        )
     return res
 
 
-def twin_walls(out_dir: Path) -> dict[str, Any]:
+def twin_walls(out_dir: Path | None) -> dict[str, Any]:
     sc = make_scenario("twin_walls")
     res: dict[str, Any] = {"scenario": "twin_walls", "robot": sc.robot}
     cb = progress_printer()
@@ -157,12 +194,12 @@ def twin_walls(out_dir: Path) -> dict[str, Any]:
         "completed": bool(res["dense"].get("completed")),
     }
     log(f"twin_walls: {_short(res['dense'])}; true start node {true}, localized {loc}")
-    if isinstance(r, RepeatResult):
+    if isinstance(r, RepeatResult) and out_dir is not None:
         write_report(ScenarioResult(sc, taught, [r]), out_dir / "twin_walls")
     return res
 
 
-def harbor(out_dir: Path) -> dict[str, Any]:
+def harbor(out_dir: Path | None) -> dict[str, Any]:
     sc = make_scenario("harbor")
     res: dict[str, Any] = {"scenario": "harbor", "robot": sc.robot}
     cb = progress_printer()
@@ -200,7 +237,8 @@ def harbor(out_dir: Path) -> dict[str, Any]:
             v: res[f"{v}_wind"].get("progress_fraction") for v in ("dense", "sparse")
         },
     }
-    write_report(ScenarioResult(sc, taught, runs), out_dir / "harbor")
+    if out_dir is not None:
+        write_report(ScenarioResult(sc, taught, runs), out_dir / "harbor")
     return res
 
 
@@ -234,12 +272,14 @@ def _jsonable(x: Any) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--suite", action="append", choices=["office", "twin_walls", "harbor"])
+    ap.add_argument(
+        "--suite", action="append", choices=["render", "office", "twin_walls", "harbor"]
+    )
     ap.add_argument("--quick", action="store_true", help="3 × 3 basin grid instead of 5 × 3")
     ap.add_argument("--out", type=Path, default=RESULTS)
-    ap.add_argument("--reports", type=Path, default=Path("bench/results/closed_loop_reports"))
+    ap.add_argument("--reports", type=Path, default=None, help="also write HTML reports here")
     args = ap.parse_args(argv)
-    suites = args.suite or ["office", "twin_walls", "harbor"]
+    suites = args.suite or ["render", "office", "twin_walls", "harbor"]
     lat = [-0.5, 0.0, 0.5] if args.quick else [-0.5, -0.25, 0.0, 0.25, 0.5]
     head = [math.radians(-20.0), 0.0, math.radians(20.0)]
     started = time.perf_counter()
@@ -255,14 +295,16 @@ def main(argv: list[str] | None = None) -> int:
     for name in suites:
         log(f"suite {name}")
         t0 = time.perf_counter()
-        if name == "office":
+        if name == "render":
+            results[name] = render_speed()
+        elif name == "office":
             results[name] = office((lat, head), args.reports)
         elif name == "twin_walls":
             results[name] = twin_walls(args.reports)
         else:
             results[name] = harbor(args.reports)
         results[name]["suite_wall_s"] = time.perf_counter() - t0
-    for name in ("office", "twin_walls", "harbor"):
+    for name in ("render", "office", "twin_walls", "harbor"):
         if name not in results and name in previous:
             results[name] = previous[name]  # keep suites not re-run
     results["wall_s"] = time.perf_counter() - started
@@ -270,7 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps(_jsonable(results), indent=2) + "\n", encoding="utf-8")
     log(f"wrote {args.out} ({results['wall_s']:.0f} s)")
     for name in suites:
-        log(f"{name} targets: {results[name].get('targets')}")
+        if isinstance(results[name], dict) and "targets" in results[name]:
+            log(f"{name} targets: {results[name]['targets']}")
     return 0
 
 

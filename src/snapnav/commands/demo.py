@@ -4,7 +4,7 @@
 
 A scripted operator drives the ≈13 m U-shaped path once; the dense and the sparse navigator learn
 it from the same frames and each repeats it on its own in closed loop (MuJoCo rendering, Kinect-
-like sensor, differential-drive dynamics with wheel slip). About 3–4 minutes on 2 cores.
+like sensor, differential-drive dynamics with wheel slip). About 2 minutes on 2 cores.
 """
 
 from __future__ import annotations

@@ -37,10 +37,8 @@ COLORS = {"teach": "black", "dense": "tab:blue", "sparse": "tab:orange", "boat":
 
 
 def _color(label: str, k: int) -> str:
-    for key, c in COLORS.items():
-        if label.startswith(key):
-            return c
-    return f"C{(k + 2) % 10}"
+    """The variant's colour for a plain ``dense``/``sparse`` label, else one of a cycle."""
+    return COLORS.get(label, f"C{(k + 2) % 10}")
 
 
 def _arr(poses: Any) -> FloatArray:
@@ -185,20 +183,29 @@ def localization_curve(
 def recovery(
     teach: Any,
     repeat: Any,
-    marks: Mapping[str, tuple[float, float]],
+    marks: Mapping[str, Sequence[float]],
     walls: Sequence[Segment2] = (),
     title: str = "Recovery from a failed localization",
 ) -> Figure:
     """The learned path and a dense playback that localized wrongly, stopped for the double check,
-    reversed and completed (thesis fig. 7.5). ``marks`` name points (start, double check, …)."""
+    reversed and completed (thesis fig. 7.5). ``marks`` name poses (x, y[, ψ]) — start, double
+    check, … — drawn as dots with an arrow for the heading (a turn on the spot shows as arrows
+    at one point)."""
     fig = Figure(figsize=(6.5, 6.5), dpi=100)
     ax = fig.add_subplot()
     floor_plan(ax, walls)
     t, r = _arr(teach), _arr(repeat)
     ax.plot(t[:, 0], t[:, 1], color="black", lw=2.0, label="learned path")
     ax.plot(r[:, 0], r[:, 1], color="tab:blue", lw=1.4, label="playback dense")
-    for k, (name, (x, y)) in enumerate(marks.items()):
-        ax.plot([x], [y], "o", color=f"C{k + 3}", ms=8, label=name, zorder=6)
+    for k, (name, pose) in enumerate(marks.items()):
+        color = f"C{k + 3}"
+        ax.plot([pose[0]], [pose[1]], "o", color=color, ms=8 - 1.5 * k, label=name, zorder=6)
+        if len(pose) > 2:
+            ax.annotate(
+                "", xy=(pose[0] + 0.6 * math.cos(pose[2]), pose[1] + 0.6 * math.sin(pose[2])),
+                xytext=(pose[0], pose[1]), zorder=7,
+                arrowprops={"arrowstyle": "->", "color": color, "lw": 1.8},
+            )  # fmt: skip
     _frame_axes(ax, [t, r, *_wall_points(walls)], margin=0.3)
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title)

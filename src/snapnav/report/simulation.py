@@ -51,15 +51,15 @@ def nearest_node(node_poses: Any, pose: Sequence[float], heading_weight_m: float
     return int(np.argmin(d + heading_weight_m * dpsi))
 
 
-def _marks(r: RepeatResult) -> dict[str, tuple[float, float]]:
-    marks = {"starting position": (r.start.x, r.start.y)}
+def _marks(r: RepeatResult) -> dict[str, tuple[float, ...]]:
+    marks: dict[str, tuple[float, ...]] = {"starting position": (r.start.x, r.start.y, r.start.yaw)}
     for trig, name in (
         ("double_check_due", "double check position"),
         ("reverse_done", "back at the start (reverse done)"),
     ):
         ev = r.events(trig)
         if ev:
-            marks[name] = (ev[0].pose[0], ev[0].pose[1])
+            marks[name] = tuple(ev[0].pose)
     return marks
 
 

@@ -183,3 +183,9 @@ class WorldRenderer:
 def compile_world(world: Any) -> Any:
     """Compile a :class:`snapnav.sim.worlds.World` into a ``mujoco.MjModel``."""
     return mujoco.MjModel.from_xml_string(world.xml, dict(world.assets))
+
+
+def render_views(world: Any, camera: CameraModel, T_world_cameras: list[FloatArray]) -> list[Any]:
+    """Clean RGB renders (H×W×3 uint8) of ``world`` from several camera poses (for docs)."""
+    with WorldRenderer(compile_world(world), camera) as r:
+        return [r.render(T).rgb for T in T_world_cameras]

@@ -10,7 +10,8 @@ scenario       robot       teach path
                            repeat starts with the camera 1.1 m before wall 1. No wheel slip:
                            the two approaches must be straight for the views to be twins, as
                            the thesis's operator drove them deliberately
-``harbor``     boat        S-curve of ≈13 m at 0.4 m/s from open water into the boathouse
+``harbor``     boat        S-curve from open water into the boathouse entrance, ≈13 m (the
+                           stick asks 0.4 m/s; the boat, slowed by drag, makes ≈0.27 m/s)
 ``mini``       diff_drive  2.2 m straight towards a photo wall (CI: seconds long, 320×240)
 =============  ==========  ==================================================================
 """
@@ -111,7 +112,7 @@ def harbor() -> Scenario:
         name="harbor", world="harbor", robot="boat", camera=boat_camera(),
         start=Pose2D(0.0, -1.0, 0.0),
         script=(
-            straight(1.0, v), arc(0.35, 6.0, v), arc(-0.35, 6.0, v), straight(8.0, v),
+            straight(1.0, v), arc(0.35, 6.0, v), arc(-0.35, 6.0, v), straight(14.0, v),
         ),
         description="boat from open water into the boathouse, about 13 m",
     )  # fmt: skip
