@@ -94,16 +94,42 @@ def strip(n_nodes: int) -> NDArray[np.uint8]:
 def query_image(
     strip_img: NDArray[np.uint8], offset_px: float, rng: np.random.Generator
 ) -> NDArray[np.uint8]:
+    """The 640×480 window at ``offset_px`` along the strip, slightly rotated, scaled and noisy."""
+    margin = 64
+    x0 = max(0, int(offset_px) - margin)
+    part = np.ascontiguousarray(strip_img[:, x0 : x0 + W + 2 * margin])  # warpAffine: < 32767 px
     angle = rng.uniform(-2.0, 2.0)
     scale = 1.0 + rng.uniform(-0.03, 0.03)
     M = cv2.getRotationMatrix2D((W / 2, H / 2), angle, scale)
-    M[0, 2] -= offset_px
-    img = cv2.warpAffine(
-        strip_img, M, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
-    )
+    M[0, 2] -= offset_px - x0
+    img = cv2.warpAffine(part, M, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
     noisy = img.astype(np.float64) * rng.uniform(0.8, 1.2) + rng.uniform(-15, 15)
     noisy += rng.normal(0.0, 3.0, img.shape)
     return np.asarray(np.clip(noisy, 0, 255), dtype=np.uint8)
+
+
+def strip_map(
+    n_nodes: int, workdir: FilePath, camera: snapnav.CameraModel, homing_cfg: HomingConfig
+) -> FilePath:
+    """A map file of the first ``n_nodes`` windows of the strip (built once, then cached)."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    file = workdir / f"strip{n_nodes}.snapmap"
+    if file.exists():
+        return file
+    big = strip(n_nodes)
+    nav = Navigator(camera, NavigatorConfig(homing=homing_cfg))
+    meta = MapMetadata(camera=camera, feature_type=homing_cfg.features.type, variant="dense")
+    tmp = file.with_suffix(".partial")
+    tmp.unlink(missing_ok=True)
+    with snapnav.PathMap.create(tmp, meta) as store, Progress() as progress:
+        task = progress.add_task(f"describing {n_nodes} nodes", total=n_nodes)
+        for i in range(n_nodes):
+            x = i * STEP_PX
+            view = nav.homing.describe(np.ascontiguousarray(big[:, x : x + W]), None, i / 30.0)
+            store.append(view, i / 30.0, (0.15, 0, 0, 0, 0, 0))
+            progress.advance(task)
+    tmp.rename(file)
+    return file
 
 
 def _rss_mb() -> float:
@@ -117,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--queries-10k", type=int, default=15, help="queries at 10,000 nodes")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=FilePath, default=RESULTS / "localize.json")
+    ap.add_argument("--workdir", type=FilePath, default=FilePath("/tmp/snapnav-bench"),
+                    help="where the described map is cached between runs")  # fmt: skip
     args = ap.parse_args(argv)
 
     camera = snapnav.CameraModel(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=W, height=H)
@@ -125,21 +153,17 @@ def main(argv: list[str] | None = None) -> int:
     big = strip(n_max)
     rng = np.random.default_rng(args.seed)
     nav_desc = Navigator(camera, NavigatorConfig(homing=homing_cfg))
-    path = Path(MapMetadata(camera=camera, feature_type="brisk"))
+    file = strip_map(n_max, args.workdir, camera, homing_cfg)
+    with snapnav.PathMap.open(file) as stored:
+        path = stored.to_path()
     results: dict[str, Any] = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0],
                     "platform": platform.platform(), "opencv": cv2.__version__,
                     "load_avg_start": os.getloadavg()},
-        "map": {"step_px": STEP_PX, "features": "brisk, max 500"},
+        "map": {"step_px": STEP_PX, "features": "brisk, max 500", "file": str(file)},
         "sizes": {},
     }  # fmt: skip
     with Progress() as progress:
-        task = progress.add_task(f"describing {n_max} nodes", total=n_max)
-        for i in range(n_max):
-            x = i * STEP_PX
-            view = nav_desc.homing.describe(np.ascontiguousarray(big[:, x : x + W]), None, float(i))
-            path.append(view, float(i), (0.3, 0, 0, 0, 0, 0))
-            progress.advance(task)
         for n in sorted(args.sizes):
             sub = Path(path.metadata, [path.node(i) for i in range(n)])
             exhaustive = Navigator(camera, NavigatorConfig(homing=homing_cfg,

@@ -25,7 +25,6 @@ from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
-from rich.progress import track
 
 import snapnav
 from snapnav.features import FeatureConfig
@@ -33,7 +32,7 @@ from snapnav.homing import HomingConfig
 from snapnav.navigator import Navigator, NavigatorConfig
 
 sys.path.insert(0, str(FilePath(__file__).resolve().parent))
-from localize import STEP_PX, W, query_image, strip
+from localize import STEP_PX, W, query_image, strip, strip_map
 
 RESULTS = FilePath(__file__).resolve().parent / "results" / "memory.json"
 CAMERA = snapnav.CameraModel(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=W, height=480)
@@ -47,20 +46,6 @@ def _vm_hwm_mb() -> float:
         if line.startswith("VmHWM:"):
             return int(line.split()[1]) / 1024.0
     return float("nan")
-
-
-def build_map(file: FilePath, n_nodes: int) -> None:
-    big = strip(n_nodes)
-    nav = Navigator(CAMERA, CONFIG)
-    meta = snapnav.MapMetadata(camera=CAMERA, feature_type="brisk", variant="dense")
-    tmp = file.with_suffix(".partial")
-    tmp.unlink(missing_ok=True)
-    with snapnav.PathMap.create(tmp, meta) as store:
-        for i in track(range(n_nodes), description=f"teaching {n_nodes} nodes"):
-            x = i * STEP_PX
-            view = nav.homing.describe(np.ascontiguousarray(big[:, x : x + W]), None, i / 30.0)
-            store.append(view, i / 30.0, (0.15, 0, 0, 0, 0, 0))
-    tmp.rename(file)
 
 
 def repeat_run(file: FilePath, n_frames: int, seed: int) -> dict[str, Any]:
@@ -108,10 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.child is not None:  # the fresh measuring process
         print(json.dumps(repeat_run(args.child, args.frames, args.seed)))
         return 0
-    args.workdir.mkdir(parents=True, exist_ok=True)
-    file = args.workdir / f"strip{args.nodes}.snapmap"
-    if not file.exists():
-        build_map(file, args.nodes)
+    file = strip_map(args.nodes, args.workdir, CAMERA, CONFIG.homing)
     proc = subprocess.run(
         [sys.executable, __file__, "--child", str(file), "--frames", str(args.frames),
          "--seed", str(args.seed)],

@@ -115,3 +115,20 @@ def test_numpy_and_faiss_assignment_agree() -> None:
     big = rng.integers(0, 256, (_Level.SMALL // 32 + 10, 64), dtype=np.uint8)  # the faiss path
     d = np.unpackbits(big[:, None, :] ^ centroids[None, :, :], axis=2).sum(axis=2)
     np.testing.assert_array_equal(d[np.arange(len(big)), level.assign(big)], d.min(axis=1))
+
+
+def test_shortlist_keeps_a_look_alike_second_place() -> None:
+    """Twin stretches (thesis fig. 5.2): the shortlist must hold both, not six neighbours of one."""
+    rng = np.random.default_rng(6)
+    book = rng.integers(0, 256, (1400, 64), dtype=np.uint8)
+    book[800:1100] = _noisy(book[100:400], rng, flips=40, keep=1.0)  # stretch B looks like A
+    # a dense path: node i sees codes 2·i … 2·i + 150, so neighbours share almost everything
+    views = [_view(book[2 * i : 2 * i + 150]) for i in range(625)]
+    query = _view(_noisy(book[200:350], rng, flips=10, keep=0.9))  # node 100; its twin is 450
+    cfg = PlaceIndexConfig(branching=16, depth=2)
+    crowded = PlaceIndex.build(views, PlaceIndexConfig(branching=16, depth=2, separation=0))
+    assert np.ptp(crowded.shortlist(query, k=6).nodes) <= 6  # plain top-k: one stretch only
+    distinct = PlaceIndex.build(views, cfg).shortlist(query, k=6)
+    assert int(distinct.nodes[0]) == 100
+    assert any(abs(int(n) - 450) <= 2 for n in distinct.nodes)
+    assert np.diff(np.sort(distinct.nodes)).min() > cfg.separation

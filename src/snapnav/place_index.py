@@ -14,8 +14,11 @@ Method (a vocabulary tree with TF-IDF scoring, after Nistér & Stewénius 2006 a
    tf_{n,t} = (count of word t in n)/(words in n) and idf_t = ln(N / N_t), N nodes, N_t nodes that
    contain t; vectors are L2-normalised, so the score of a query q against node n is the cosine
    s_n = Σ_t q_t·w_{n,t}, computed over an inverted file (only the query's words are visited).
-3. **Shortlist**: the ``shortlist`` best-scoring nodes, each widened by ±``neighbourhood`` nodes
-   (on a dense path, neighbours look alike and the homing minimum may sit beside the BoW peak).
+3. **Shortlist**: the ``shortlist`` best-scoring *distinct places* — a node is taken only if no
+   better one lies within ±``separation`` nodes (non-maximum suppression along the path), so that
+   one look-alike stretch cannot fill the whole list and hide the second candidate that the
+   double check needs (thesis 5.3, fig. 5.2) — each widened by ±``neighbourhood`` nodes (on a
+   dense path, neighbours look alike and the homing minimum may sit beside the BoW peak).
 
 Nearest-centroid search uses faiss (``IndexBinaryFlat`` / ``IndexFlatL2``), which is computation,
 not I/O, so this module belongs to the pure core.
@@ -57,6 +60,7 @@ class PlaceIndexConfig:
     seed: int = 0
     shortlist: int = 6
     neighbourhood: int = 6
+    separation: int = 12
     threads: int = 1
 
     def __post_init__(self) -> None:
@@ -68,6 +72,8 @@ class PlaceIndexConfig:
             raise ConfigError("place index train_sample must be at least branching")
         if self.kmeans_iterations < 1 or self.shortlist < 1 or self.neighbourhood < 0:
             raise ConfigError("kmeans_iterations and shortlist must be ≥ 1, neighbourhood ≥ 0")
+        if self.separation < 0:
+            raise ConfigError(f"place index separation must be ≥ 0, got {self.separation}")
         if self.threads < 1:
             raise ConfigError(f"place index threads must be ≥ 1, got {self.threads}")
 
@@ -165,8 +171,9 @@ class Vocabulary:
         x = _as_float(desc, binary)
         if x.shape[0] >= k:
             km = faiss.Kmeans(
-                x.shape[1], k, niter=config.kmeans_iterations, seed=int(rng.integers(1 << 30))
-            )
+                x.shape[1], k, niter=config.kmeans_iterations, seed=int(rng.integers(1 << 30)),
+                min_points_per_centroid=1,  # small branches are expected: no warning for them
+            )  # fmt: skip
             km.train(x)
             cf = np.asarray(km.centroids, dtype=np.float32)
         else:  # fewer points than words: repeat them (duplicates simply never win ties)
@@ -218,6 +225,23 @@ class Shortlist:
     nodes: IntArray
     scores: NDArray[np.float64]
     verify: IntArray
+
+
+def _distinct_peaks(scores: NDArray[np.float64], k: int, separation: int) -> IntArray:
+    """Up to ``k`` node indices, best score first, no two within ``separation`` nodes."""
+    order = np.argsort(-scores, kind="stable")
+    if separation == 0:
+        return order[:k].astype(np.int64)
+    taken = np.zeros(scores.shape[0], bool)
+    picked: list[int] = []
+    for i in order[: max(k * (2 * separation + 1), k)]:  # enough to find k distinct places
+        if taken[i]:
+            continue
+        picked.append(int(i))
+        taken[max(0, i - separation) : i + separation + 1] = True
+        if len(picked) == k:
+            break
+    return np.asarray(picked, dtype=np.int64)
 
 
 class PlaceIndex:
@@ -316,8 +340,7 @@ class PlaceIndex:
         """The ``k`` best nodes (default ``config.shortlist``) and the widened set to verify."""
         k = min(k or self.config.shortlist, self.n_nodes)
         s = self.scores(view)
-        top = np.argpartition(-s, k - 1)[:k]
-        top = top[np.argsort(-s[top], kind="stable")].astype(np.int64)
+        top = _distinct_peaks(s, k, self.config.separation)
         h = self.config.neighbourhood
         widened = (top[:, None] + np.arange(-h, h + 1)[None, :]).ravel()
         verify = np.unique(widened[(widened >= 0) & (widened < self.n_nodes)])
