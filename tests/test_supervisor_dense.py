@@ -200,3 +200,37 @@ def test_resume_above_pause_is_rejected() -> None:
 
     with pytest.raises(ConfigError, match="resume"):
         DenseConfig(pause_magnitude=0.2, resume_magnitude=0.3)
+
+
+def test_beside_the_path_is_not_behind_it_along_command_lag() -> None:
+    """A diff-drive robot started beside the path keeps a large sideways magnitude that it cannot
+    remove without driving on: the thesis's magnitude rule pauses it for good, the along-command
+    lag (the default) does not pause it at all."""
+    sideways = (0.1, 0.35, 0.0, 0.0, 0.0, 0.0)  # mostly "go left", a little "go forward"
+    m = float(np.hypot(0.1, 0.35))
+    thesis = start(pause_magnitude=0.25, resume_magnitude=0.15, lag_measure="magnitude",
+                   pause_timeout_s=1.0)  # type: ignore[arg-type]  # fmt: skip
+    default = start(pause_magnitude=0.25, resume_magnitude=0.15, pause_timeout_s=1.0)
+    states_thesis, states_default = [], []
+    for k in range(20):
+        states_thesis.append(tick(thesis, frame(k), m=m, twist=sideways).state)
+        states_default.append(tick(default, frame(k), m=m, twist=sideways).state)
+    assert SupervisorState.PAUSED in states_thesis
+    assert states_thesis[-1] is SupervisorState.LOST
+    assert set(states_default) == {SupervisorState.REPEATING}
+
+
+def test_along_command_lag_still_pauses_a_robot_behind() -> None:
+    sup = start(pause_magnitude=0.25, resume_magnitude=0.15)
+    behind = tick(sup, frame(0), m=0.5, twist=(0.45, 0.2, 0, 0, 0, 0))  # lag 0.45 > 0.25
+    assert behind.state is SupervisorState.PAUSED
+    # caught up along the path while a sideways error remains: resumes
+    step = tick(sup, frame(1), m=0.3, twist=(0.05, 0.3, 0, 0, 0, 0))
+    assert step.state is SupervisorState.REPEATING
+
+
+def test_lag_measure_validated() -> None:
+    from snapnav.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="lag_measure"):
+        DenseConfig(lag_measure="sideways")  # type: ignore[arg-type]

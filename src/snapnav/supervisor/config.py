@@ -151,6 +151,10 @@ class DenseConfig:
             vector points the way of the recorded command (the robot lags behind).
         resume_magnitude: a paused playback resumes when the magnitude falls below this
             (≤ ``pause_magnitude``: the gap is hysteresis against chattering).
+        lag_measure: what the two thresholds compare: ``"along_command"`` (default) the
+            magnitude's component along the recorded command, so that a robot beside the path
+            is not taken for one behind it; ``"magnitude"`` the thesis's magnitude-and-direction
+            rule (see :mod:`snapnav.supervisor.repeat`).
         pause_timeout_s: a pause longer than this stops the run in LOST (the robot cannot catch
             up).
         finish_magnitude: after the last node's time the feed-forward ends and the robot homes
@@ -166,6 +170,7 @@ class DenseConfig:
 
     pause_magnitude: float = 0.25
     resume_magnitude: float = 0.15
+    lag_measure: Literal["along_command", "magnitude"] = "along_command"
     pause_timeout_s: float = 10.0
     finish_magnitude: float = 0.05
     finish_timeout_s: float = 3.0
@@ -179,6 +184,11 @@ class DenseConfig:
         _positive("dense.pause_timeout_s", self.pause_timeout_s)
         _positive("dense.finish_magnitude", self.finish_magnitude)
         _non_negative("dense.finish_timeout_s", self.finish_timeout_s)
+        if self.lag_measure not in ("along_command", "magnitude"):
+            raise ConfigError(
+                f"dense.lag_measure must be 'along_command' or 'magnitude', "
+                f"got {self.lag_measure!r}"
+            )
         if self.resume_magnitude > self.pause_magnitude:
             raise ConfigError(
                 "dense.resume_magnitude must not exceed dense.pause_magnitude "

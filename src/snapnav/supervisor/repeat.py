@@ -7,10 +7,19 @@ set it up: a localization over many nodes may take seconds), minus the time it w
 (paused) playback keeps its node, and the time spent held shifts every later node. After ``end``
 the feed-forward ends and the robot homes on the last node.
 
-The lag test (5.2.2): the robot lags when the homing magnitude exceeds the pause threshold **and**
-the homing vector points the way of the recorded command — a positive dot product of the planar
-parts (v_x, v_y, ℓ·ω_z). A robot that is ahead, or beside the path, gets a large magnitude
-pointing elsewhere and must not stop the video. A failed homing has no direction and never pauses.
+The lag test (5.2.2): the thesis pauses when the homing magnitude exceeds the pause threshold
+**and** the homing vector points the way of the recorded command (a positive dot product of the
+planar parts (v_x, v_y, ℓ·ω_z)), and resumes when the magnitude falls below the resume threshold.
+A differential-drive robot started beside the path cannot remove its sideways error without
+driving on, so with that rule it pauses and never resumes. snapnav's default
+(``lag_measure="along_command"``) measures the lag instead as the magnitude's component along
+the recorded command,
+
+    lag = m · cos∠(h, r) = m · ⟨h, r⟩ / (‖h‖·‖r‖)   (planar parts, weighted by ℓ),
+
+and pauses when lag > pause threshold, resumes when lag < resume threshold: being behind pauses
+the video, being beside the path does not. ``lag_measure="magnitude"`` is the thesis's rule.
+A failed homing has no direction and never pauses.
 
 Sparse (5.2.1): the nodes of a sequence are homed to one after the other; an
 :class:`~snapnav.supervisor.arrival.ArrivalDetector` decides when each is reached.
@@ -35,19 +44,47 @@ def planar_dot(a: FloatArray, b: FloatArray, length_m: float) -> float:
     return float(a[0] * b[0] + a[1] * b[1] + (length_m**2) * a[5] * b[5])
 
 
+def lag_along(homing: HomingResult, recorded_twist: FloatArray, length_m: float) -> float:
+    """m · cos∠(h, r): the homing magnitude's component along the recorded command (0 when
+    either planar part is zero: no direction to lag in)."""
+    h, r = homing.twist_robot, recorded_twist
+    hh, rr = planar_dot(h, h, length_m), planar_dot(r, r, length_m)
+    if not (hh > 0.0 and rr > 0.0 and math.isfinite(homing.magnitude)):
+        return 0.0
+    return homing.magnitude * planar_dot(h, r, length_m) / math.sqrt(hh * rr)
+
+
 def is_lagging(
-    homing: HomingResult | None, recorded_twist: FloatArray, pause_magnitude: float, length_m: float
+    homing: HomingResult | None,
+    recorded_twist: FloatArray,
+    pause_magnitude: float,
+    length_m: float,
+    measure: str = "along_command",
 ) -> bool:
-    """The dense lag test (thesis 5.2.2): magnitude above ``pause_magnitude`` and the homing
-    vector in the direction of the recorded command."""
-    if homing is None or not homing.ok or not homing.magnitude > pause_magnitude:
+    """The dense lag test (thesis 5.2.2, see the module docstring for both measures)."""
+    if homing is None or not homing.ok:
+        return False
+    if measure == "along_command":
+        return lag_along(homing, recorded_twist, length_m) > pause_magnitude
+    if not homing.magnitude > pause_magnitude:
         return False
     return planar_dot(homing.twist_robot, recorded_twist, length_m) > 0.0
 
 
-def has_caught_up(homing: HomingResult | None, resume_magnitude: float) -> bool:
-    """A paused playback resumes when the magnitude falls below ``resume_magnitude``."""
-    return homing is not None and homing.ok and homing.magnitude < resume_magnitude
+def has_caught_up(
+    homing: HomingResult | None,
+    resume_magnitude: float,
+    recorded_twist: FloatArray | None = None,
+    length_m: float = 0.5,
+    measure: str = "magnitude",
+) -> bool:
+    """A paused playback resumes when the lag (``"along_command"``, needs ``recorded_twist``)
+    or the magnitude (``"magnitude"``, the thesis) falls below ``resume_magnitude``."""
+    if homing is None or not homing.ok:
+        return False
+    if measure == "along_command" and recorded_twist is not None:
+        return lag_along(homing, recorded_twist, length_m) < resume_magnitude
+    return homing.magnitude < resume_magnitude
 
 
 class DensePlayback:

@@ -563,13 +563,18 @@ class Supervisor:
         pb.tick(stamp)
         cfg = self.config.dense
         if self._state is S.PAUSED:
-            if has_caught_up(homing, cfg.resume_magnitude):
+            held_node = self._last_node if self._last_node is not None else 0
+            if has_caught_up(
+                homing, cfg.resume_magnitude, self._commands[held_node],
+                self.config.direction_length_m, cfg.lag_measure,
+            ):  # fmt: skip
                 pb.release(stamp)
                 self._pause_since = None
                 assert homing is not None
                 self._fire(
                     stamp, Trigger.CAUGHT_UP,
-                    f"magnitude {homing.magnitude:.3f} < {cfg.resume_magnitude:.3f}",
+                    f"lag ({cfg.lag_measure}) below {cfg.resume_magnitude:.3f}; "
+                    f"magnitude {homing.magnitude:.3f}",
                     self._last_node,
                 )  # fmt: skip
             elif self._pause_since is not None and stamp - self._pause_since > cfg.pause_timeout_s:
@@ -599,14 +604,16 @@ class Supervisor:
                 )  # fmt: skip
             return self._step(node=node, recorded=_ZERO)
         recorded = self._commands[node]
-        if is_lagging(homing, recorded, cfg.pause_magnitude, self.config.direction_length_m):
+        if is_lagging(
+            homing, recorded, cfg.pause_magnitude, self.config.direction_length_m, cfg.lag_measure
+        ):
             assert homing is not None
             pb.hold(stamp)
             self._pause_since = stamp
             self._fire(
                 stamp, Trigger.LAGGING,
-                f"magnitude {homing.magnitude:.3f} > {cfg.pause_magnitude:.3f} in the direction "
-                "of the recorded command",
+                f"lag ({cfg.lag_measure}) above {cfg.pause_magnitude:.3f}; magnitude "
+                f"{homing.magnitude:.3f} in the direction of the recorded command",
                 node,
             )  # fmt: skip
         return self._step(node=node, recorded=recorded, held=pb.held)
@@ -664,12 +671,17 @@ class Supervisor:
             return self._step(node=k, from_map=False, recorded=_ZERO)
         recorded = -self._recovery[k].command_twist
         if pb.held:
-            if has_caught_up(homing, cfg.resume_magnitude):
+            if has_caught_up(
+                homing, cfg.resume_magnitude, recorded, self.config.direction_length_m,
+                cfg.lag_measure,
+            ):  # fmt: skip
                 pb.release(stamp)
                 self._fire(stamp, Trigger.REVERSE_RESUMED, "caught up", k)
                 k = self._reverse_node(stamp)
                 recorded = -self._recovery[k].command_twist
-        elif is_lagging(homing, recorded, cfg.pause_magnitude, self.config.direction_length_m):
+        elif is_lagging(
+            homing, recorded, cfg.pause_magnitude, self.config.direction_length_m, cfg.lag_measure
+        ):
             pb.hold(stamp)
             self._fire(stamp, Trigger.REVERSE_HELD, "lagging behind the reverse playback", k)
         return self._step(node=k, from_map=False, recorded=recorded, held=pb.held)
