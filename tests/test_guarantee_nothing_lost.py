@@ -111,17 +111,21 @@ def teach_and_kill(file: FilePath, delay_s: float) -> list[int]:
     return [int(s) for s in out.split("\n")[:-1]]  # the last piece: empty or unfinished
 
 
-@pytest.fixture(scope="module")
-def reference() -> Path:
-    """The same teach run, in memory: what every node of a killed run must hold."""
-    path = Path(MapMetadata(camera=snapnav.kinect_camera()))
-    teach_run(path, frames=400)
-    return path
+_REFERENCE: list[Path] = []
+
+
+def reference(n: int) -> Path:
+    """The same teach run, in memory, of at least ``n`` nodes: what a killed run must hold."""
+    if not _REFERENCE or len(_REFERENCE[0]) < n:
+        path = Path(MapMetadata(camera=snapnav.kinect_camera()))
+        teach_run(path, frames=max(400, 2 * n))
+        _REFERENCE[:] = [path]
+    return _REFERENCE[0]
 
 
 @pytest.mark.slow
 def test_sigkill_during_a_navigator_teach_run_keeps_every_committed_node(
-    tmp_path: FilePath, reference: Path
+    tmp_path: FilePath,
 ) -> None:
     rng = np.random.default_rng(77)
     total = 0
@@ -133,8 +137,9 @@ def test_sigkill_during_a_navigator_teach_run_keeps_every_committed_node(
         with PathMap.open(file) as m:  # read-only, straight after the kill
             assert len(m) >= len(reported), f"run {run}: lost nodes"
             assert len(m) <= len(reported) + 1  # at most the node being reported
+            want_path = reference(len(m))
             for i in range(len(m)):
-                node, want = m.node(i), reference.node(i)
+                node, want = m.node(i), want_path.node(i)
                 assert node.stamp == want.stamp
                 np.testing.assert_array_equal(node.command_twist, want.command_twist)
                 np.testing.assert_array_equal(node.view.descriptors, want.view.descriptors)
