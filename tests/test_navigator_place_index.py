@@ -67,3 +67,27 @@ def test_place_index_built_once_and_config_checked(long_path: tuple[PointWorld, 
 def test_public_names_reexported() -> None:
     assert snapnav.PlaceIndex is not None
     assert snapnav.NavigatorConfig().localization == "auto"
+
+
+def test_index_walks_from_a_coarse_peak_to_the_homing_minimum(
+    long_path: tuple[PointWorld, Path],
+) -> None:
+    """Even a one-node shortlist with no widening ends at exhaustive homing's best node: the
+    evaluated stretch grows around the best node until it lies well inside."""
+    from snapnav.place_index import PlaceIndexConfig
+
+    world, path = long_path
+    coarse = Navigator(
+        world.camera,
+        NavigatorConfig(
+            localization="index", place_index=PlaceIndexConfig(shortlist=1, neighbourhood=0)
+        ),
+    )
+    exhaustive = _nav(world, "exhaustive")
+    for k, node in enumerate((40, 155, 260)):
+        query = world.view(-2.0 + 0.1 * node + 0.04, 0.05, 0.02, stamp=200.0 + k)
+        fast, ref = coarse.localize(query, path), exhaustive.localize(query, path)
+        assert fast.best is not None
+        assert ref.best is not None
+        assert fast.best.index == ref.best.index
+        assert np.isfinite(fast.raw).sum() < 60  # it homed to a stretch, not the whole map

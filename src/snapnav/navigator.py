@@ -63,6 +63,7 @@ from snapnav.place_index import PlaceIndex, PlaceIndexConfig
 from snapnav.supervisor import (
     Drive,
     Event,
+    LocalizationConfig,
     LocalizationResult,
     Supervisor,
     SupervisorConfig,
@@ -179,6 +180,17 @@ class NavigatorStep:
     from_map: bool = True
     localization: LocalizationResult | None = None
     stored_node: int | None = None
+
+
+def _two_candidates(curve: FloatArray, separation: int) -> list[int]:
+    """The index of the lowest finite value of ``curve`` and of the lowest one more than
+    ``separation`` away from it (those that exist)."""
+    if not np.isfinite(curve).any():
+        return []
+    best = int(np.argmin(curve))
+    rest = curve.copy()
+    rest[max(0, best - separation) : best + separation + 1] = math.inf
+    return [best, int(np.argmin(rest))] if np.isfinite(rest).any() else [best]
 
 
 def _make_robot(config: NavigatorConfig) -> RobotModel:
@@ -419,17 +431,41 @@ class Navigator:
         mode = self.config.localization
         return mode == "index" or (mode == "auto" and n > self.config.exhaustive_max_nodes)
 
-    def _magnitudes(self, view: View, first: int, stop: int) -> FloatArray:
+    def _magnitudes(
+        self, view: View, first: int, stop: int, config: LocalizationConfig
+    ) -> FloatArray:
         """Homing magnitudes (stop − first,) of ``view`` to nodes ``first..stop-1``; +∞ where a
-        homing failed or, with the place index, where a node was not on the shortlist."""
-        out = np.full(stop - first, math.inf)
-        if self._uses_index(stop - first) and view.n > 0:
-            verify = self.place_index().shortlist(view).verify
-            nodes = verify[(verify >= first) & (verify < stop)]
-        else:
-            nodes = np.arange(first, stop)
-        for i in nodes:
-            out[int(i) - first] = self.homing.home(view, self._node_view(int(i))).magnitude
+        homing failed or, with the place index, where a node was not homed to.
+
+        With the index: home to the shortlist's nodes, then grow the evaluated stretch around
+        the best node and around the best one well separated from it until each lies at least
+        ``2·(median_window // 2) + refine radius`` nodes inside it — then the median-filtered
+        curve near both candidates is exactly what exhaustive homing would give, even where the
+        appearance peak sat a few nodes beside the homing minimum.
+        """
+        n = stop - first
+        out = np.full(n, math.inf)
+        done = np.zeros(n, bool)
+
+        def home(local: NDArray[np.intp]) -> None:
+            for i in local:
+                out[i] = self.homing.home(view, self._node_view(first + int(i))).magnitude
+            done[local] = True
+
+        if not (self._uses_index(n) and view.n > 0):
+            home(np.arange(n))
+            return out
+        verify = self.place_index().shortlist(view).verify - first
+        home(verify[(verify >= 0) & (verify < n)].astype(np.intp))
+        margin = 2 * (config.median_window // 2) + config.radius
+        for _ in range(64):  # each round walks at most ``margin`` nodes down a slope
+            missing: set[int] = set()
+            for b in _two_candidates(out, config.min_separation_nodes):
+                lo, hi = max(0, b - margin), min(n, b + margin + 1)
+                missing.update((np.flatnonzero(~done[lo:hi]) + lo).tolist())
+            if not missing:
+                break
+            home(np.array(sorted(missing), dtype=np.intp))
         return out
 
     def localize(self, frame: Frame | View, path: PathLike | None = None) -> LocalizationResult:
@@ -448,7 +484,7 @@ class Navigator:
             return LocalizationResult(
                 False, None, None, result.raw, result.filtered, 0, f"bad image: {why}"
             )
-        return localize_magnitudes(self._magnitudes(view, 0, len(self._path)), cfg)
+        return localize_magnitudes(self._magnitudes(view, 0, len(self._path), cfg), cfg)
 
     # -- repeat (thesis 5.2) -------------------------------------------------------------------
     def start_repeat(
@@ -497,7 +533,7 @@ class Navigator:
         localization: LocalizationResult | None = None
         request = sup.localization_request(stamp)
         if request is not None and view is not None:
-            mags = self._magnitudes(view, request.first, request.stop)
+            mags = self._magnitudes(view, request.first, request.stop, request.config)
             localization = localize_magnitudes(mags, request.config, first_index=request.first)
             sstep = sup.feed_localization(stamp, localization)
         else:
