@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from snapnav.report.simulation import nearest_node, write_report
+from snapnav.report.simulation import jsonable, nearest_node, write_report
 from snapnav.sim import render
 from snapnav.sim.dynamics import Water
 from snapnav.sim.runner import (
@@ -258,18 +258,6 @@ def _short(s: dict[str, Any]) -> str:
     )
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, np.generic):
-        return _jsonable(x.item())
-    return x
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument(
@@ -309,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             results[name] = previous[name]  # keep suites not re-run
     results["wall_s"] = time.perf_counter() - started
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(_jsonable(results), indent=2) + "\n", encoding="utf-8")
+    args.out.write_text(json.dumps(jsonable(results), indent=2) + "\n", encoding="utf-8")
     log(f"wrote {args.out} ({results['wall_s']:.0f} s)")
     for name in suites:
         if isinstance(results[name], dict) and "targets" in results[name]:

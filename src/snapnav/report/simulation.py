@@ -161,17 +161,18 @@ def write_report(
 
     summary = result.summary()
     summary["basin"] = [r.summary() for r in basin]
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2), encoding="utf-8")
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2), encoding="utf-8")
     return page.write(out / "report.html")
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
+    """``x`` with NumPy scalars made Python numbers, tuples lists and non-finite floats None."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, float) and not math.isfinite(x):
         return None
     if isinstance(x, np.generic):
-        return _jsonable(x.item())
+        return jsonable(x.item())
     return x
