@@ -74,6 +74,7 @@ def run(
     waves_m: float | None = None,
     show_progress: bool = True,
     title: str | None = None,
+    record: Path | None = None,
 ) -> tuple[Path, dict[str, Any], float]:
     """Run a scenario and write its report; returns (report path, summary, wall seconds)."""
     from snapnav.report.simulation import write_report
@@ -96,7 +97,13 @@ def run(
         )  # fmt: skip
     start = time.perf_counter()
     with progress_bar(show_progress) as update:
-        result = run_scenario(sc, tuple(variants), offsets, progress=update)  # type: ignore[arg-type]
+        result = run_scenario(
+            sc,
+            tuple(variants),  # type: ignore[arg-type]  # checked by the command
+            offsets,
+            progress=update,
+            record=record,
+        )
     report = write_report(result, out, title=title)
     return report, result.summary(), time.perf_counter() - start
 
@@ -143,6 +150,14 @@ def register(app: typer.Typer) -> None:
             float | None, typer.Option("--waves", help="Boat: wave height in m.")
         ] = None,
         quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+        record: Annotated[
+            Path | None,
+            typer.Option(
+                "--record",
+                help="Also write the run (images, depth, camera info, commands, true poses) "
+                "as a ROS 2 bag here (a ROS 1 bag if it ends in .bag).",
+            ),
+        ] = None,
     ) -> None:
         """Teach and repeat a simulated scenario; write plots, metrics and report.html."""
         variants = variant or ["dense", "sparse"]
@@ -154,10 +169,12 @@ def register(app: typer.Typer) -> None:
         offsets = [parse_offset(o) for o in offset] if offset else [(0.0, 0.0)]
         try:
             report, summary, wall = run(
-                scenario, variants, offsets, out, robot, wind, waves, not quiet
+                scenario, variants, offsets, out, robot, wind, waves, not quiet, record=record
             )
         except SnapnavError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from exc
         _table(summary)
         typer.echo(f"report: {report}  ({wall:.0f} s)")
+        if record is not None:
+            typer.echo(f"recorded run: {record}")

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -465,9 +466,20 @@ def run_scenario(
     progress: Progress | None = None,
     with_localization_curve: bool = True,
     sensor: SensorConfig | None = None,
+    record: str | os.PathLike[str] | None = None,
 ) -> ScenarioResult:
-    """Teach ``scenario`` once, then repeat every variant from every (lateral m, heading rad)."""
-    with Simulation(scenario, sensor) as sim:
+    """Teach ``scenario`` once, then repeat every variant from every (lateral m, heading rad).
+
+    ``record``: also write the whole run (frames, commands, true poses) to this bag
+    (:mod:`snapnav.sim.recording`).
+    """
+    if record is not None:
+        from snapnav.sim.recording import RecordingSimulation
+
+        simulation: Simulation = RecordingSimulation(scenario, sensor, record=record)
+    else:
+        simulation = Simulation(scenario, sensor)
+    with simulation as sim:
         taught = teach(sim, variants, factory, progress)
         reference = taught.path_poses()
         limit = time_limit(scenario, taught.duration_s)
