@@ -2,11 +2,12 @@
 
 A 10,000-node dense map of real BRISK features (at most 500 per node: ``bench/localize.py``'s
 photo strip, a camera sliding 5 px per node) is written once to a map file (cached under
-``--workdir``). Then, in a fresh process — so that nothing of the writing counts — the run that a
-robot would do: open the map read-only, build the place index, localize on the first frame, and
-repeat for ``--frames`` frames. Reported: the time to open the map and read it into the index,
-the first localization's time and node, the steps' latency, and the peak resident memory
-(``VmHWM``) after each phase.
+``--workdir``), with its place index stored in it as ``Navigator.stop_teach`` leaves a map
+taught into a ``PathMap``. Then, in a fresh process — so that nothing of the writing counts —
+the run that a robot would do: open the map read-only, read it into the place index, localize on
+the first frame, and repeat for ``--frames`` frames. Reported: the time to open the map and read
+it into the index, the first localization's time and node, the steps' latency, and the peak
+resident memory (``VmHWM``) after each phase.
 
     .venv/bin/python bench/memory.py            # writes bench/results/memory.json
 
@@ -29,7 +30,8 @@ import numpy as np
 import snapnav
 from snapnav.features import FeatureConfig
 from snapnav.homing import HomingConfig
-from snapnav.navigator import Navigator, NavigatorConfig
+from snapnav.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
+from snapnav.place_index import PlaceIndex
 
 sys.path.insert(0, str(FilePath(__file__).resolve().parent))
 from localize import STEP_PX, W, query_image, strip, strip_map
@@ -94,6 +96,13 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(repeat_run(args.child, args.frames, args.seed)))
         return 0
     file = strip_map(args.nodes, args.workdir, CAMERA, CONFIG.homing)
+    with snapnav.PathMap.open(file) as check:
+        stored = check.read_derived(PLACE_INDEX_KEY) is not None
+    if not stored:  # what Navigator.stop_teach does at the end of a teach run into a PathMap
+        with snapnav.PathMap.resume(file) as m:
+            m.store_derived(
+                PLACE_INDEX_KEY, PlaceIndex.build(m.views(), CONFIG.place_index).to_bytes()
+            )
     proc = subprocess.run(
         [sys.executable, __file__, "--child", str(file), "--frames", str(args.frames),
          "--seed", str(args.seed)],

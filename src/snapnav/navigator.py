@@ -182,6 +182,29 @@ class NavigatorStep:
     stored_node: int | None = None
 
 
+#: Key of the place index among a map's derived data (``PathMap.store_derived``).
+PLACE_INDEX_KEY = "place_index"
+
+
+def _build_index(path: Any, config: PlaceIndexConfig) -> PlaceIndex:
+    views_of = getattr(path, "views", None)
+    views = list(views_of()) if callable(views_of) else [path.view(i) for i in range(len(path))]
+    return PlaceIndex.build(views, config)
+
+
+def _stored_index(path: Any, config: PlaceIndexConfig) -> PlaceIndex | None:
+    """The index a map stores for its current nodes, if any and built with ``config``."""
+    read = getattr(path, "read_derived", None)
+    data = read(PLACE_INDEX_KEY) if callable(read) else None
+    if data is None:
+        return None
+    try:
+        index = PlaceIndex.from_bytes(data, config)
+    except InputError:
+        return None  # another vocabulary configuration or damaged: build afresh
+    return index if index.n_nodes == len(path) else None
+
+
 def _two_candidates(curve: FloatArray, separation: int) -> list[int]:
     """The index of the lowest finite value of ``curve`` and of the lowest one more than
     ``separation`` away from it (those that exist)."""
@@ -382,6 +405,21 @@ class Navigator:
             stored_node=stored,
         )
 
+    def _store_index(self, store: Any) -> None:
+        """Store the place index in a map that can keep it (a ``PathMap``), when localization
+        on a map this large would use it: the map then opens ready to localize."""
+        keep = getattr(store, "store_derived", None)
+        n = len(store) if hasattr(store, "__len__") else 0
+        if not callable(keep) or self.config.localization == "exhaustive" or n == 0:
+            return
+        if self.config.localization == "auto" and n <= self.config.exhaustive_max_nodes:
+            return
+        try:
+            index = _build_index(store, self.config.place_index)
+        except InputError:
+            return  # no features anywhere: nothing to index
+        keep(PLACE_INDEX_KEY, index.to_bytes())
+
     def _append(self, view: View, stamp: float, command: FloatArray) -> int:
         assert self._store is not None
         index = self._store.append(view, stamp, command, self._thumbs.get(stamp))
@@ -398,6 +436,7 @@ class Navigator:
         if ts.store is not None:
             self._append(ts.store.view, ts.store.stamp, ts.store.command_twist)
         n = self._n_stored
+        self._store_index(self._store)
         self._store, self._thumbs = None, {}
         return n
 
@@ -413,18 +452,19 @@ class Navigator:
     def place_index(self, path: PathLike | None = None) -> PlaceIndex:
         """The bag-of-words index of ``path`` (default: the current one), built on first use.
 
-        Building reads every node's view once (seconds on a 10,000-node map); call this before
-        driving to keep that time out of the first localization.
+        A map that stores its index (written by :meth:`stop_teach` into a ``PathMap``) loads it
+        in well under a second; otherwise building reads every node's view once (seconds on a
+        10,000-node map): call this before driving to keep that time out of the first
+        localization.
         """
         if path is not None and path is not self._path:
             self._path, self._views, self._index = path, {}, None
         if self._path is None:
             raise StateError("place_index() needs a path: pass one or call start_repeat() first")
         if self._index is None:
-            p = self._path
-            views_of = getattr(p, "views", None)
-            views = list(views_of()) if callable(views_of) else [p.view(i) for i in range(len(p))]
-            self._index = PlaceIndex.build(views, self.config.place_index)
+            self._index = _stored_index(self._path, self.config.place_index)
+        if self._index is None:
+            self._index = _build_index(self._path, self.config.place_index)
         return self._index
 
     def _uses_index(self, n: int) -> bool:

@@ -880,6 +880,50 @@ class PathMap:
             self._stamps = np.append(self._stamps, stamp)
         return index
 
+    # -- derived data ----------------------------------------------------------------------------
+    def store_derived(self, key: str, data: bytes) -> None:
+        """Store ``data`` computed from the nodes (e.g. the place index) under ``key``.
+
+        Kept in a table of its own, ``derived``, with the node count it was computed for and a
+        CRC-32; :meth:`read_derived` ignores it once more nodes are appended. Committed in one
+        transaction; raises :class:`MapWriteError` like :meth:`append`.
+        """
+        conn = self._live()
+        if not self._writable:
+            raise MapWriteError(f"{self._file}: opened read-only (PathMap.open)")
+        with self._lock:
+            try:
+                conn.execute("BEGIN IMMEDIATE")
+                conn.execute(
+                    "CREATE TABLE IF NOT EXISTS derived (key TEXT PRIMARY KEY NOT NULL, "
+                    "n_nodes INTEGER NOT NULL, crc INTEGER NOT NULL, value BLOB NOT NULL)"
+                )
+                conn.execute(
+                    "INSERT OR REPLACE INTO derived VALUES (?, ?, ?, ?)",
+                    (key, len(self), zlib.crc32(data), sqlite3.Binary(data)),
+                )
+                conn.execute("COMMIT")
+            except sqlite3.Error as exc:
+                if conn.in_transaction:
+                    with contextlib.suppress(sqlite3.Error):
+                        conn.execute("ROLLBACK")
+                raise MapWriteError(f"{self._file}: {key!r} was not written ({exc})") from exc
+
+    def read_derived(self, key: str) -> bytes | None:
+        """The data stored by :meth:`store_derived` under ``key``, or None if there is none, it
+        was computed for another node count, or its CRC does not match (then recompute it)."""
+        conn = self._live()
+        try:
+            row = conn.execute(
+                "SELECT n_nodes, crc, value FROM derived WHERE key = ?", (key,)
+            ).fetchone()
+        except sqlite3.Error:
+            return None  # no such table (older maps), or unreadable: recompute
+        if row is None or row[0] != len(self) or not isinstance(row[2], bytes | memoryview):
+            return None
+        data = bytes(row[2])
+        return data if zlib.crc32(data) == row[1] else None
+
     # -- closing -------------------------------------------------------------------------------
     def close(self) -> None:
         """Close the map. A writable map is first folded into one self-contained file.

@@ -26,7 +26,11 @@ not I/O, so this module belongs to the pure core.
 
 from __future__ import annotations
 
+import dataclasses
+import io
+import json
 import math
+import zipfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -227,6 +231,10 @@ class Shortlist:
     verify: IntArray
 
 
+def _vocabulary_fields(c: PlaceIndexConfig) -> tuple[int, int, int, int, int]:
+    return (c.branching, c.depth, c.train_sample, c.kmeans_iterations, c.seed)
+
+
 def _distinct_peaks(scores: NDArray[np.float64], k: int, separation: int) -> IntArray:
     """Up to ``k`` node indices, best score first, no two within ``separation`` nodes."""
     order = np.argsort(-scores, kind="stable")
@@ -277,6 +285,8 @@ class PlaceIndex:
         self._weight = entry_weight
         self._idf = idf
         self.n_nodes = n_nodes
+        self._words: IntArray = np.zeros(0, np.int64)
+        self._counts: IntArray = np.zeros(0, np.int64)
 
     @classmethod
     def build(
@@ -295,14 +305,18 @@ class PlaceIndex:
             raise InputError("cannot index a path whose nodes have no features")
         all_desc = np.concatenate(nonempty, axis=0)
         vocab = vocabulary or Vocabulary.train(all_desc, config)
-        words = vocab.words(all_desc)
-        node_of = np.repeat(np.arange(len(views), dtype=np.int64), counts)
+        return cls._from_words(vocab, vocab.words(all_desc), counts)
+
+    @classmethod
+    def _from_words(cls, vocab: Vocabulary, words: IntArray, counts: IntArray) -> PlaceIndex:
+        """The TF-IDF inverted file from every descriptor's word (M,) and the per-node counts."""
+        n_nodes = int(counts.shape[0])
+        node_of = np.repeat(np.arange(n_nodes, dtype=np.int64), counts)
         n_words = vocab.n_words
         # unique (node, word) pairs with their counts
         key = node_of * n_words + words
         ukey, cnt = np.unique(key, return_counts=True)
         u_node, u_word = ukey // n_words, ukey % n_words
-        n_nodes = len(views)
         df = np.bincount(u_word, minlength=n_words).astype(np.float64)
         idf = np.where(df > 0, np.log(n_nodes / np.maximum(df, 1.0)), 0.0)
         tf = cnt / np.maximum(counts[u_node], 1)
@@ -311,7 +325,52 @@ class PlaceIndex:
         w = w / np.where(norm > 0, norm, 1.0)[u_node]
         order = np.argsort(u_word, kind="stable")
         ptr = np.searchsorted(u_word[order], np.arange(n_words + 1)).astype(np.int64)
-        return cls(vocab, ptr, u_node[order], w[order], idf, n_nodes)
+        index = cls(vocab, ptr, u_node[order], w[order], idf, n_nodes)
+        index._words, index._counts = words, counts
+        return index
+
+    # -- persistence ---------------------------------------------------------------------------
+    def to_bytes(self) -> bytes:
+        """The index as bytes (NumPy ``.npz``, no pickle): the vocabulary's centroids, every
+        descriptor's word (uint16) and the per-node feature counts — about 1 KB per node with
+        500 features; the inverted file is rebuilt from them in a fraction of a second."""
+        arrays: dict[str, NDArray[Any]] = {
+            "config": np.array(json.dumps(dataclasses.asdict(self.config))),
+            "binary": np.array(self.vocabulary.binary),
+            "words": self._words.astype(
+                np.uint16 if self.vocabulary.n_words <= 65536 else np.int64
+            ),
+            "counts": self._counts.astype(np.int32),
+        }
+        for key, level in self.vocabulary._levels.items():
+            arrays["level:" + ".".join(map(str, key))] = level.centroids
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)  # type: ignore[arg-type]  # keyword names are array names
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes, config: PlaceIndexConfig | None = None) -> PlaceIndex:
+        """Inverse of :meth:`to_bytes`; raises :class:`InputError` if ``data`` is not an index
+        or was built with another vocabulary configuration than ``config`` (default: any)."""
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as z:
+                stored = PlaceIndexConfig(**json.loads(str(z["config"])))
+                binary = bool(z["binary"])
+                words = z["words"].astype(np.int64)
+                counts = z["counts"].astype(np.int64)
+                levels = {
+                    tuple(int(k) for k in name[6:].split(".") if k): _Level(z[name], binary)
+                    for name in z.files
+                    if name.startswith("level:")
+                }
+        except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
+            raise InputError(f"not a stored place index: {exc}") from exc
+        if config is not None and _vocabulary_fields(config) != _vocabulary_fields(stored):
+            raise InputError("the stored place index was built with another vocabulary")
+        if int(counts.sum()) != words.shape[0] or (words.size and words.max() >= stored.n_words):
+            raise InputError("the stored place index is inconsistent")
+        use = config if config is not None else stored
+        return cls._from_words(Vocabulary(levels, use, binary), words, counts)
 
     def _query_vector(self, view: View) -> tuple[IntArray, NDArray[np.float64]]:
         words = self.vocabulary.words(view.descriptors)
