@@ -119,7 +119,7 @@ def test_frames_stop_the_command_ramps_to_zero_within_the_watchdog_time(
     x_stop = None
     previous = math.inf
     while loop.t < last_ok + deadline + 1.0:
-        out = loop.nav.arbiter.step(ArbiterInput(loop.t, mode))  # no frame, no homing
+        out = loop.nav.idle(loop.t).command  # no frame, no homing: the Navigator's idle tick
         age = loop.t - last_ok
         assert np.all(np.isfinite(out.twist_robot))
         assert np.all(np.isfinite(out.actuators))

@@ -275,6 +275,7 @@ class Navigator:
         self._thumbs: dict[float, NDArray[np.uint8]] = {}
         self._n_stored = 0
         self._index: PlaceIndex | None = None
+        self._drive = Drive.STOP  # what the supervisor asked for at the last frame
 
     # -- properties ----------------------------------------------------------------------------
     @property
@@ -607,6 +608,7 @@ class Navigator:
             )
         )
         events.extend(sup.commanded(stamp, command.twist_robot))
+        self._drive = sstep.drive
         return NavigatorStep(
             stamp=stamp,
             command=command,
@@ -617,6 +619,36 @@ class Navigator:
             drive=sstep.drive,
             from_map=sstep.from_map,
             localization=localization,
+        )
+
+    def idle(self, stamp: float, operator_twist: Any | None = None) -> NavigatorStep:
+        """A control tick without a new camera frame (the camera stalled or its driver died).
+
+        The arbiter runs in the mode of the last frame with no new homing result, so its
+        watchdog does what it is for: sparse ramps to zero within ``watchdog_s`` of the last
+        successful homing, dense keeps the recorded feed-forward for ``dense_blind_s`` and
+        then ramps to zero; an operator command still wins at once. The supervisor is not
+        stepped (it has nothing to see). A stamp that is not after the last one gets a stop.
+        """
+        stamp = float(stamp)
+        if (bad := self._bad_stamp(stamp)) != "":
+            return self._rejected(stamp, bad)
+        self._last_stamp = stamp
+        operator = None
+        if operator_twist is not None:
+            op = np.asarray(operator_twist, dtype=np.float64)
+            operator = op if op.shape == (6,) and np.all(np.isfinite(op)) else None
+        teaching = self.state is SupervisorState.TEACHING
+        mode = ArbiterMode.TEACH if teaching else ArbiterMode[self._drive.name]
+        command = self.arbiter.step(ArbiterInput(stamp, mode, operator_twist=operator))
+        return NavigatorStep(
+            stamp=stamp,
+            command=command,
+            state=self.state,
+            node_index=None,
+            homing=None,
+            events=(),
+            drive=Drive.TEACH if teaching else self._drive,
         )
 
     def stop(self, reason: str = "stopped by the caller") -> tuple[Event, ...]:
