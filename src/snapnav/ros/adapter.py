@@ -144,6 +144,32 @@ class TickOutput:
     log: tuple[str, ...] = ()
 
 
+@dataclass(frozen=True)
+class Publishers:
+    """The node's outputs as plain callables, so that the ROS 1 and ROS 2 nodes share one
+    publishing step (:func:`publish_tick`) and only wrap their message types."""
+
+    cmd: Callable[[FloatArray], None]
+    state: Callable[[str], None]
+    node_index: Callable[[int], None]
+    magnitude: Callable[[float], None]
+    warn: Callable[[str], None]
+
+
+def publish_tick(out: TickOutput, pubs: Publishers, last_state: str | None) -> str:
+    """Publish one tick's outputs (the state only when it changed); returns the state sent."""
+    for line in out.log:
+        pubs.warn(f"snapnav: {line}")
+    if out.publish:
+        pubs.cmd(out.twist)
+    state = f"{out.mode.value}:{out.state}"
+    if state != last_state:
+        pubs.state(state)
+    pubs.node_index(out.node_index)
+    pubs.magnitude(float(out.magnitude))
+    return state
+
+
 @dataclass
 class AdapterStats:
     frames: int = 0

@@ -61,7 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from std_srvs.srv import SetBool, SetBoolResponse, Trigger, TriggerResponse
 
     from snapnav.errors import SnapnavError
-    from snapnav.ros.adapter import NavigatorAdapter
+    from snapnav.ros.adapter import NavigatorAdapter, Publishers, publish_tick
     from snapnav.ros.convert import fill_twist
 
     rospy.init_node("snapnav", argv=list(argv) if argv is not None else sys.argv)
@@ -115,24 +115,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         (rospy.loginfo if ok else rospy.logerr)(f"snapnav: autostart: {message}")
 
     period = 1.0 / p["adapter"].rate_hz
-    last_state = None
+    last_state: str | None = None
+    pubs = Publishers(
+        cmd=lambda twist: cmd_pub.publish(fill_twist(Twist(), twist)),
+        state=lambda state: state_pub.publish(String(data=state)),
+        node_index=lambda index: index_pub.publish(Int32(data=index)),
+        magnitude=lambda m: magnitude_pub.publish(Float32(data=m)),
+        warn=rospy.logwarn,
+    )
     rospy.loginfo(
         f"snapnav: listening on {p['image_topic']}, commanding {p['cmd_topic']} "
         f"(map {p['adapter'].map_path})"
     )
     try:
         while not rospy.is_shutdown():
-            out = adapter.tick(block_s=period)
-            for line in out.log:
-                rospy.logwarn(f"snapnav: {line}")
-            if out.publish:
-                cmd_pub.publish(fill_twist(Twist(), out.twist))
-            state = f"{out.mode.value}:{out.state}"
-            if state != last_state:
-                state_pub.publish(String(data=state))
-                last_state = state
-            index_pub.publish(Int32(data=out.node_index))
-            magnitude_pub.publish(Float32(data=out.magnitude))
+            last_state = publish_tick(adapter.tick(block_s=period), pubs, last_state)
     except rospy.ROSInterruptException:
         pass
     finally:

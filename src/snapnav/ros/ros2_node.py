@@ -34,7 +34,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     from std_srvs.srv import SetBool, Trigger
 
     from snapnav.config import Settings, read_config
-    from snapnav.ros.adapter import NODE_PARAMETERS, NavigatorAdapter, adapter_params
+    from snapnav.ros.adapter import (
+        NODE_PARAMETERS,
+        NavigatorAdapter,
+        Publishers,
+        adapter_params,
+        publish_tick,
+    )
     from snapnav.ros.convert import fill_twist
 
     rclpy.init(args=list(argv) if argv is not None else sys.argv)
@@ -105,20 +111,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     spinner = threading.Thread(target=rclpy.spin, args=(node,), daemon=True)
     spinner.start()
     period = 1.0 / adapter.params.rate_hz
-    last_state = None
+    last_state: str | None = None
+    pubs = Publishers(
+        cmd=lambda twist: cmd_pub.publish(fill_twist(Twist(), twist)),
+        state=lambda state: state_pub.publish(String(data=state)),
+        node_index=lambda index: index_pub.publish(Int32(data=index)),
+        magnitude=lambda m: magnitude_pub.publish(Float32(data=m)),
+        warn=log.warning,
+    )
     try:
         while rclpy.ok():
-            out = adapter.tick(block_s=period)
-            for line in out.log:
-                log.warning(f"snapnav: {line}")
-            if out.publish:
-                cmd_pub.publish(fill_twist(Twist(), out.twist))
-            state = f"{out.mode.value}:{out.state}"
-            if state != last_state:
-                state_pub.publish(String(data=state))
-                last_state = state
-            index_pub.publish(Int32(data=out.node_index))
-            magnitude_pub.publish(Float32(data=float(out.magnitude)))
+            last_state = publish_tick(adapter.tick(block_s=period), pubs, last_state)
     except KeyboardInterrupt:
         pass
     finally:
