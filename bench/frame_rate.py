@@ -6,11 +6,11 @@ taught ones (small rotation, scale, gain and noise changes). Three ways of runni
 
 - ``serial``: ``nav.step(Frame)`` — describe and everything else on one thread, one frame at a
   time: the latency of one step.
-- ``pipelined``: ``snapnav.realtime.DescribePipeline`` describes frame t+1 on a worker thread
-  while the caller homes frame t (``nav.step(View)``): the sustained rate on both cores.
+- ``pipelined``: ``snapnav.runtime.realtime.DescribePipeline`` describes frame t+1 on a worker
+  thread while the caller homes frame t (``nav.step(View)``): the sustained rate on both cores.
 - ``camera``: a producer thread delivers frames at the camera's rate (30 Hz, the Kinect's) into
-  ``snapnav.realtime.LatestFrame``; the control loop takes the newest frame each time it is free:
-  frames handled, frames dropped, and the age of each frame when its command was ready.
+  ``snapnav.runtime.realtime.LatestFrame``; the control loop takes the newest frame each time it is
+  free: frames handled, frames dropped, and the age of each frame when its command was ready.
 
 Figures per detector (BRISK defaults, ORB): median and p95 latency, Hz, drops.
 
@@ -36,12 +36,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 import snapnav
-from snapnav.features import FeatureConfig
-from snapnav.homing import HomingConfig
-from snapnav.navigator import Navigator, NavigatorConfig
-from snapnav.path import MapMetadata, Path
-from snapnav.realtime import DescribePipeline, LatestFrame
-from snapnav.view import View
+from snapnav.core.features import FeatureConfig
+from snapnav.core.homing import HomingConfig
+from snapnav.core.navigator import Navigator, NavigatorConfig
+from snapnav.core.path import MapMetadata, TaughtPath
+from snapnav.core.view import View
+from snapnav.runtime.realtime import DescribePipeline, LatestFrame
 
 sys.path.insert(0, str(FilePath(__file__).resolve().parent))
 from localize import STEP_PX, W, query_image, strip
@@ -56,9 +56,9 @@ def _stats(seconds: list[float]) -> dict[str, float]:
 
 
 def _teach(camera: snapnav.CameraModel, cfg: NavigatorConfig, big: NDArray[np.uint8],
-           n_nodes: int) -> Path:  # fmt: skip
+           n_nodes: int) -> TaughtPath:  # fmt: skip
     nav = Navigator(camera, cfg)
-    path = Path(MapMetadata(camera=camera, feature_type=cfg.homing.features.type))
+    path = TaughtPath(MapMetadata(camera=camera, feature_type=cfg.homing.features.type))
     nav.start_teach(path)
     for i in range(n_nodes):
         x = i * STEP_PX

@@ -2,7 +2,7 @@
 
 Targets and mutators are the CI test's (``tests/test_guarantee_bad_files.py``): the map reader
 (``PathMap.open`` and every read) must raise only a ``MapError`` or read back exactly what was
-written; the bag ingestion (``snapnav.bags.RunReader``) of mutated ROS 1, ROS 2 sqlite3 and ROS 2
+written; the bag ingestion (``snapnav.io.bags.RunReader``) of mutated ROS 1, ROS 2 sqlite3 and ROS 2
 mcap bags must raise only a ``SnapnavError``. Anything else is a failure, reported with the
 mutation that caused it.
 
@@ -90,7 +90,7 @@ from pathlib import Path
 sys.path.insert(0, sys.argv[1])
 import atheris
 with atheris.instrument_imports():
-    import snapnav.pathmap, snapnav.bags
+    import snapnav.io.pathmap, snapnav.io.bags
 import test_guarantee_bad_files as targets
 
 target, corpus_dir, work = sys.argv[2], Path(sys.argv[3]), Path(sys.argv[4])

@@ -40,9 +40,10 @@ import numpy as np
 from numpy.typing import NDArray
 from skimage import color, data
 
-from snapnav import CameraModel, forward_looking_pose
-from snapnav.features import FeatureConfig
-from snapnav.homing import HomingConfig, VisualHoming, ibvs_twist
+from snapnav import CameraModel
+from snapnav.core.camera import forward_looking_pose
+from snapnav.core.features import FeatureConfig
+from snapnav.core.homing import HomingConfig, VisualHoming, ibvs_twist
 
 PHOTOS = ("astronaut", "camera", "coffee", "chelsea", "rocket")
 W, H = 640, 480

@@ -41,10 +41,10 @@ from rich.progress import Progress
 from skimage import color, data
 
 import snapnav
-from snapnav.features import FeatureConfig
-from snapnav.homing import HomingConfig
-from snapnav.navigator import Navigator, NavigatorConfig
-from snapnav.path import MapMetadata, Path
+from snapnav.core.features import FeatureConfig
+from snapnav.core.homing import HomingConfig
+from snapnav.core.navigator import Navigator, NavigatorConfig
+from snapnav.core.path import MapMetadata, TaughtPath
 
 W, H, STEP_PX = 640, 480, 5
 PHOTOS = ("astronaut", "camera", "coffee", "chelsea", "rocket", "brick", "grass", "gravel",
@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     }  # fmt: skip
     with Progress() as progress:
         for n in sorted(args.sizes):
-            sub = Path(path.metadata, [path.node(i) for i in range(n)])
+            sub = TaughtPath(path.metadata, [path.node(i) for i in range(n)])
             exhaustive = Navigator(camera, NavigatorConfig(homing=homing_cfg,
                                                            localization="exhaustive"))  # fmt: skip
             indexed = Navigator(camera, NavigatorConfig(homing=homing_cfg, localization="index"))

@@ -28,10 +28,10 @@ from typing import Any
 import numpy as np
 
 import snapnav
-from snapnav.features import FeatureConfig
-from snapnav.homing import HomingConfig
-from snapnav.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
-from snapnav.place_index import PlaceIndex
+from snapnav.core.features import FeatureConfig
+from snapnav.core.homing import HomingConfig
+from snapnav.core.localize.place_index import PlaceIndex
+from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
 
 sys.path.insert(0, str(FilePath(__file__).resolve().parent))
 from localize import STEP_PX, W, query_image, strip, strip_map

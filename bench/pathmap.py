@@ -29,8 +29,8 @@ import numpy as np
 from skimage import color, data
 
 from snapnav import View, kinect_camera
-from snapnav.path import MapMetadata, Path
-from snapnav.pathmap import PathMap
+from snapnav.core.path import MapMetadata, TaughtPath
+from snapnav.io.pathmap import PathMap
 
 N_FEATURES = 500
 PHOTOS = ("camera", "astronaut", "coffee", "chelsea", "rocket", "brick")
@@ -103,7 +103,7 @@ def bench_appends(views: list[View], n: int, workdir: FilePath) -> dict[str, Any
 
 _READ_CHILD = """
 import json, sys, time
-from snapnav.pathmap import PathMap
+from snapnav.io.pathmap import PathMap
 t0 = time.perf_counter()
 with PathMap.open(sys.argv[1]) as m:
     t1 = time.perf_counter()
@@ -120,7 +120,7 @@ def bench_read(views: list[View], n: int, workdir: FilePath, repeats: int) -> di
     map would: memory for the decoded views is fresh, which is most of the cost.
     """
     file = workdir / "big.snapmap"
-    path = Path(MapMetadata(camera=kinect_camera(), name="big"))
+    path = TaughtPath(MapMetadata(camera=kinect_camera(), name="big"))
     for i in range(n):
         path.append(views[i % len(views)], 0.1 * i, (0.3, 0.0, 0.0, 0.0, 0.0, 0.05))
     t0 = time.perf_counter()

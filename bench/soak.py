@@ -2,8 +2,8 @@
 
 A camera thread renders synthetic views of the test suite's point world (``tests/synthetic_world``)
 from the robot's current pose, faster than the loop can use them, into a
-``snapnav.realtime.LatestFrame`` mailbox (newest frame wins; overwritten frames are counted as
-drops). The loop takes the newest frame, steps the Navigator (homing, supervisor, arbiter, robot
+``snapnav.runtime.realtime.LatestFrame`` mailbox (newest frame wins; overwritten frames are counted
+as drops). The loop takes the newest frame, steps the Navigator (homing, supervisor, arbiter, robot
 model) and moves a unicycle robot by the command over the frame's time step. The robot repeats a
 taught dense path over and over: every time a repeat ends (FINISHED, or LOST) it is put back at
 the start and the repeat starts again, localizing on its first frame.
@@ -42,12 +42,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 import snapnav  # noqa: E402
-from snapnav.navigator import Navigator, NavigatorConfig  # noqa: E402
-from snapnav.path import MapMetadata  # noqa: E402
-from snapnav.path import Path as TaughtPath  # noqa: E402
-from snapnav.realtime import LatestFrame  # noqa: E402
-from snapnav.supervisor import SupervisorState  # noqa: E402
-from snapnav.view import View  # noqa: E402
+from snapnav.core.navigator import Navigator, NavigatorConfig  # noqa: E402
+from snapnav.core.path import MapMetadata, TaughtPath  # noqa: E402
+from snapnav.core.supervisor import SupervisorState  # noqa: E402
+from snapnav.core.view import View  # noqa: E402
+from snapnav.runtime.realtime import LatestFrame  # noqa: E402
 from synthetic_world import PointWorld, Unicycle  # noqa: E402
 
 

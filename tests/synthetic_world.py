@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav import CameraModel, FailureReason, HomingResult, View, kinect_camera
-from snapnav.path import MapMetadata, Path
+from snapnav.core.path import MapMetadata, TaughtPath
 
 FloatArray = NDArray[np.float64]
 
@@ -71,10 +71,10 @@ def scripted_path(
     dt: float = 0.1,
     command: Sequence[float] = (0.3, 0.0, 0.0, 0.0, 0.0, 0.0),
     variant: str = "dense",
-) -> Path:
+) -> TaughtPath:
     """A path of ``n`` tiny views at stamps 0, dt, 2·dt, …, each with ``command``."""
     meta = MapMetadata(camera=kinect_camera(), variant=variant)  # type: ignore[arg-type]
-    path = Path(meta)
+    path = TaughtPath(meta)
     for i in range(n):
         path.append(tiny_view(seed=i), i * dt, command)
     return path

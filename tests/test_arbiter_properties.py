@@ -13,18 +13,18 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from snapnav.arbiter import (
+from snapnav.core.arbiter import (
     Arbiter,
     ArbiterConfig,
     ArbiterInput,
     ArbiterMode,
-    Boat,
-    DiffDrive,
+    BoatStage,
+    DiffDriveStage,
     LimitsConfig,
     RobotModel,
     SafetyConfig,
 )
-from snapnav.homing_result import FailureReason, HomingResult
+from snapnav.core.homing.result import FailureReason, HomingResult
 
 PROPERTY = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 EPS_T = 1e-9  # the arbiter's ages are sums of time steps: allow float rounding of the stamps
@@ -109,16 +109,18 @@ class RobotCase:
     def check(self, actuators: np.ndarray) -> None:
         assert actuators.shape == (2,)
         assert np.all(np.isfinite(actuators))
-        if isinstance(self.robot, DiffDrive):
+        if isinstance(self.robot, DiffDriveStage):
             assert np.all(np.abs(actuators) <= self.robot.max_wheel_mps + 1e-12)
-        if isinstance(self.robot, Boat):
+        if isinstance(self.robot, BoatStage):
             m = self.robot.model
             assert np.all(actuators <= m.max_thrust_n + 1e-12)
             assert np.all(actuators >= -m.max_reverse_thrust_n - 1e-12)
 
 
 robots = st.sampled_from(["none", "diff_drive", "boat"]).map(
-    lambda name: RobotCase({"none": None, "diff_drive": DiffDrive(), "boat": Boat()}[name])
+    lambda name: RobotCase(
+        {"none": None, "diff_drive": DiffDriveStage(), "boat": BoatStage()}[name]
+    )
 )
 
 

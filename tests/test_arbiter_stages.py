@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from snapnav.arbiter import (
+from snapnav.core.arbiter import (
     Arbiter,
     ArbiterConfig,
     ArbiterInput,
@@ -36,8 +36,8 @@ from snapnav.arbiter import (
     theta_first,
     theta_first_coefficient,
 )
+from snapnav.core.homing.result import FailureReason, HomingResult, homing_magnitude
 from snapnav.errors import ConfigError, InputError
-from snapnav.homing_result import FailureReason, HomingResult, homing_magnitude
 
 
 def homing(

@@ -10,7 +10,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from snapnav.bags import (
+from snapnav.core.camera import DepthModel, kinect_camera
+from snapnav.core.frame import Frame
+from snapnav.io.bags import (
     BagError,
     OperatorCommand,
     PoseSample,
@@ -22,9 +24,7 @@ from snapnav.bags import (
     quaternion_to_matrix,
     write_run_bag,
 )
-from snapnav.camera import DepthModel, kinect_camera
-from snapnav.frame import Frame
-from snapnav.ros.convert import JoyMapping, seconds_to_sec_nsec, to_image_fields
+from snapnav.io.messages import JoyMapping, seconds_to_sec_nsec, to_image_fields
 
 CAM = kinect_camera().with_(width=64, height=48, cx=31.5, cy=23.5, fx=60.0, fy=60.0)
 
@@ -238,12 +238,12 @@ def test_evaluate_localizes_a_run_and_leaves_the_map_alone(tmp_path: Path) -> No
     import json
     from types import SimpleNamespace
 
-    from snapnav.commands.bagtools import evaluate_run
+    from snapnav.cli.bagtools import evaluate_run
     from snapnav.config import Settings
-    from snapnav.features import FeatureConfig
-    from snapnav.homing import HomingConfig, VisualHoming
-    from snapnav.path import MapMetadata
-    from snapnav.pathmap import PathMap
+    from snapnav.core.features import FeatureConfig
+    from snapnav.core.homing import HomingConfig, VisualHoming
+    from snapnav.core.path import MapMetadata
+    from snapnav.io.pathmap import PathMap
 
     homing_cfg = HomingConfig(features=FeatureConfig(max_features=300))
     frames, commands, _poses = synthetic_run(n=16)
@@ -284,7 +284,7 @@ def test_evaluate_localizes_a_run_and_leaves_the_map_alone(tmp_path: Path) -> No
 def cli() -> Any:
     import typer
 
-    from snapnav.commands.bagtools import register
+    from snapnav.cli.bagtools import register
 
     app = typer.Typer()
     register(app)
@@ -293,10 +293,10 @@ def cli() -> Any:
 
 def test_cli_teach_from_bag_then_evaluate(tmp_path: Path) -> None:
     """The bag round trip: a run written as a bag, taught from, evaluated against."""
-    pytest.importorskip("snapnav.navigator")
+    pytest.importorskip("snapnav.core.navigator")
     from typer.testing import CliRunner
 
-    from snapnav.pathmap import PathMap
+    from snapnav.io.pathmap import PathMap
 
     cfg = tmp_path / "cfg.yaml"
     cfg.write_text(
@@ -345,7 +345,7 @@ def test_cli_teach_from_bag_then_evaluate(tmp_path: Path) -> None:
 
 
 def test_cli_config_default_and_check(tmp_path: Path) -> None:
-    pytest.importorskip("snapnav.navigator")
+    pytest.importorskip("snapnav.core.navigator")
     from typer.testing import CliRunner
 
     runner = CliRunner()

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from snapnav import CameraModel, DepthModel, forward_looking_pose, kinect_camera
-from snapnav.camera import A_RC_FORWARD
-from snapnav.camera_io import load_camera_yaml
+from snapnav import CameraModel, DepthModel, kinect_camera
+from snapnav.core.camera import A_RC_FORWARD, forward_looking_pose
 from snapnav.errors import CameraModelError
+from snapnav.io.camera_yaml import load_camera_yaml
 
 
 def test_forward_looking_rotation_matches_design() -> None:

@@ -13,9 +13,9 @@ from numpy.typing import NDArray
 from typer.testing import CliRunner
 
 from snapnav.cli import _register_all, app
-from snapnav.commands.home import camera_from_size
+from snapnav.cli.home import camera_from_size
 from snapnav.errors import DepthError, ImageError
-from snapnav.imageio import read_depth, read_image
+from snapnav.io.images import read_depth, read_image
 
 W, H = 320, 240
 

@@ -12,9 +12,9 @@ import typer
 from typer.testing import CliRunner
 
 from snapnav import View, kinect_camera
-from snapnav.commands.inspect import register
-from snapnav.path import MapMetadata
-from snapnav.pathmap import FORMAT_VERSION, PathMap
+from snapnav.cli.inspect import register
+from snapnav.core.path import MapMetadata
+from snapnav.io.pathmap import FORMAT_VERSION, PathMap
 from snapnav.report.contact_sheet import evenly_spaced, write_contact_sheet
 
 

@@ -13,8 +13,6 @@ import pytest
 import yaml
 from numpy.typing import NDArray
 
-from snapnav.arbiter.config import ArbiterConfig, LimitsConfig
-from snapnav.camera import kinect_camera
 from snapnav.config import (
     dump_config,
     field_docs,
@@ -24,8 +22,10 @@ from snapnav.config import (
     read_config,
     to_plain,
 )
+from snapnav.core.arbiter.config import ArbiterConfig, LimitsConfig
+from snapnav.core.camera import kinect_camera
 from snapnav.errors import ConfigError
-from snapnav.ros.convert import JoyMapping
+from snapnav.io.messages import JoyMapping
 
 
 class Mode(enum.Enum):
@@ -208,7 +208,7 @@ def test_from_mapping_missing_required() -> None:
 
 
 def test_field_docs_from_bullets_of_the_real_arbiter_config() -> None:
-    from snapnav.arbiter.config import SafetyConfig
+    from snapnav.core.arbiter.config import SafetyConfig
 
     docs = field_docs(SafetyConfig)
     assert docs["operator_timeout_s"].startswith("`operator_timeout_s = 0.5`")
@@ -218,7 +218,7 @@ def test_field_docs_from_bullets_of_the_real_arbiter_config() -> None:
 
 
 def test_the_real_navigator_config_round_trips(tmp_path: Path) -> None:
-    from snapnav.navigator import NavigatorConfig
+    from snapnav.core.navigator import NavigatorConfig
 
     path = tmp_path / "snapnav.yaml"
     dump_config(path=path)
@@ -245,7 +245,7 @@ def test_examples_directory_config_is_valid() -> None:
     camera, navigator = load_config(example)
     assert camera is not None
     assert navigator.variant in ("sparse", "dense")
-    from snapnav.camera_io import load_camera_yaml
+    from snapnav.io.camera_yaml import load_camera_yaml
 
     info = load_camera_yaml(example.parent / "camera.yaml")
     assert info.fx == 525.0

@@ -11,8 +11,7 @@ import pytest
 from numpy.typing import NDArray
 
 from snapnav import CameraModel, DepthModel, FailureReason, View
-from snapnav.errors import ConfigError, DepthError, ImageError
-from snapnav.features import (
+from snapnav.core.features import (
     Detector,
     FeatureConfig,
     create_detector,
@@ -21,7 +20,8 @@ from snapnav.features import (
     register_detector,
     sample_depth,
 )
-from snapnav.homing import VisualHoming
+from snapnav.core.homing import VisualHoming
+from snapnav.errors import ConfigError, DepthError, ImageError
 
 W, H = 320, 240
 

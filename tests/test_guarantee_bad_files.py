@@ -4,9 +4,10 @@ one clear, documented error; fuzzed map files and bag files raise nothing but th
 
 The fuzz targets and mutators live here and are reused by ``bench/fuzz.py`` (which runs many more
 cases): the map reader (``PathMap.open`` and every read) over mutated map files must raise only a
-``MapError``, or read back exactly what was written; the bag ingestion (``snapnav.bags.RunReader``:
-open, camera, every event) over mutated ROS 1 ``.bag`` files and ROS 2 bags (sqlite3 and mcap,
-written with ``snapnav.bags.write_run_bag``) must raise only a ``SnapnavError``.
+``MapError``, or read back exactly what was written; the bag ingestion
+(``snapnav.io.bags.RunReader``: open, camera, every event) over mutated ROS 1 ``.bag`` files and
+ROS 2 bags (sqlite3 and mcap, written with ``snapnav.io.bags.write_run_bag``) must raise only a
+``SnapnavError``.
 """
 
 from __future__ import annotations
@@ -23,8 +24,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from snapnav.bags import RunReader, write_run_bag
-from snapnav.camera import kinect_camera
+from snapnav.core.camera import kinect_camera
+from snapnav.core.frame import Frame
+from snapnav.core.path import MapMetadata
+from snapnav.core.view import View
 from snapnav.errors import (
     BagError,
     CorruptMapError,
@@ -34,10 +37,8 @@ from snapnav.errors import (
     NotAMapError,
     SnapnavError,
 )
-from snapnav.frame import Frame
-from snapnav.path import MapMetadata
-from snapnav.pathmap import FORMAT_VERSION, PathMap
-from snapnav.view import View
+from snapnav.io.bags import RunReader, write_run_bag
+from snapnav.io.pathmap import FORMAT_VERSION, PathMap
 
 # -- the files ------------------------------------------------------------------------------------
 

@@ -23,15 +23,15 @@ import pytest
 from numpy.typing import NDArray
 
 import snapnav
+from snapnav.core.features import FeatureConfig
+from snapnav.core.frame import Frame
+from snapnav.core.homing import HomingConfig, VisualHoming, geometric_prefilter
+from snapnav.core.homing.result import FailureReason
+from snapnav.core.navigator import Navigator, NavigatorConfig, NavigatorStep
+from snapnav.core.path import MapMetadata, TaughtPath, Variant
+from snapnav.core.supervisor import SupervisorState, Trigger
+from snapnav.core.view import View
 from snapnav.errors import DepthError, ImageError, InputError
-from snapnav.features import FeatureConfig
-from snapnav.frame import Frame
-from snapnav.homing import HomingConfig, VisualHoming, geometric_prefilter
-from snapnav.homing_result import FailureReason
-from snapnav.navigator import Navigator, NavigatorConfig, NavigatorStep
-from snapnav.path import MapMetadata, Path, Variant
-from snapnav.supervisor import SupervisorState, Trigger
-from snapnav.view import View
 
 CAM = snapnav.kinect_camera()
 H, W = CAM.height, CAM.width
@@ -115,17 +115,17 @@ def test_nan_or_inf_depth_is_missing_depth_not_an_error(depth_value: float) -> N
 
 
 # -- through the Navigator -------------------------------------------------------------------------
-def dense_path(n: int = 60) -> Path:
+def dense_path(n: int = 60) -> TaughtPath:
     """A dense path along the wall: every node the wall, recorded command 0.3 m/s ahead."""
-    path = Path(MapMetadata(camera=CAM, variant="dense"))
+    path = TaughtPath(MapMetadata(camera=CAM, variant="dense"))
     for i in range(n):
         path.append(good(i * DT), i * DT, RECORDED)
     return path
 
 
-def sparse_path() -> Path:
+def sparse_path() -> TaughtPath:
     """Two sparse nodes ahead of the robot (the wall seen from closer), so homing drives on."""
-    path = Path(MapMetadata(camera=CAM, variant="sparse"))
+    path = TaughtPath(MapMetadata(camera=CAM, variant="sparse"))
     for i, scale in enumerate((1.25, 1.5)):
         path.append(HOMING.describe(zoomed(WALL, scale), None, float(i)), float(i))
     return path
@@ -231,7 +231,7 @@ def test_bad_frames_during_teach() -> None:
     kinds = ["black", "tiny", "uint16", "depth_wrong_size"]
     for variant, expected in (("dense", [0, 3, 4, 6, 8, 9]), ("sparse", [0, 4, 8])):
         nav = Navigator(CAM, NavigatorConfig(variant=variant, homing=HCFG, thumbnail_px=None))
-        path = Path(MapMetadata(camera=CAM, variant=variant))  # type: ignore[arg-type]
+        path = TaughtPath(MapMetadata(camera=CAM, variant=variant))  # type: ignore[arg-type]
         nav.start_teach(path)
         stored, described_failed = [], 0
         for k in range(12):
@@ -301,7 +301,7 @@ def test_degenerate_match_set_makes_usac_raise_and_becomes_a_failed_homing() -> 
     config = NavigatorConfig(
         variant="sparse", homing=HomingConfig(prefilter="fundamental"), thumbnail_px=None
     )
-    path = Path(MapMetadata(camera=CAM, variant="sparse"))
+    path = TaughtPath(MapMetadata(camera=CAM, variant="sparse"))
     path.append(points_view(q), 0.0)
     nav = Navigator(CAM, config)
     nav.start_repeat(path, localize=False)

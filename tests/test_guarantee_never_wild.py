@@ -25,11 +25,11 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import snapnav
-from snapnav.arbiter import ArbiterConfig, LimitsConfig
-from snapnav.frame import Frame
-from snapnav.navigator import Navigator, NavigatorConfig, NavigatorStep
-from snapnav.path import MapMetadata, Path, Variant
-from snapnav.view import View
+from snapnav.core.arbiter import ArbiterConfig, LimitsConfig
+from snapnav.core.frame import Frame
+from snapnav.core.navigator import Navigator, NavigatorConfig, NavigatorStep
+from snapnav.core.path import MapMetadata, TaughtPath, Variant
+from snapnav.core.view import View
 from synthetic_world import PointWorld, Unicycle
 
 CAMERA = snapnav.kinect_camera()
@@ -39,10 +39,10 @@ DT = 0.1
 LIMITS = LimitsConfig(max_vx_mps=0.4, max_wz_radps=0.8, max_ax_mps2=0.8, max_alpha_radps2=3.0)
 
 
-def taught(variant: Variant) -> Path:
+def taught(variant: Variant) -> TaughtPath:
     """A short taught path (3 s of a gentle left curve) in the synthetic world."""
     nav = Navigator(CAMERA, NavigatorConfig(variant=variant))
-    path = Path(MapMetadata(camera=CAMERA, variant=variant))
+    path = TaughtPath(MapMetadata(camera=CAMERA, variant=variant))
     robot = Unicycle()
     nav.start_teach(path)
     for k in range(30):
@@ -52,10 +52,10 @@ def taught(variant: Variant) -> Path:
     return path
 
 
-PATHS: dict[str, Path] = {}
+PATHS: dict[str, TaughtPath] = {}
 
 
-def path_of(variant: Variant) -> Path:
+def path_of(variant: Variant) -> TaughtPath:
     if variant not in PATHS:
         PATHS[variant] = taught(variant)
     return PATHS[variant]
@@ -244,7 +244,7 @@ def test_teach_output_is_finite_and_within_the_limits_with_nan_operator_commands
     and clipped, and what is stored with each node is what was sent."""
     config = NavigatorConfig(variant="dense", arbiter=ArbiterConfig(limits=LIMITS))
     nav = Navigator(CAMERA, config)
-    path = Path(MapMetadata(camera=CAMERA, variant="dense"))
+    path = TaughtPath(MapMetadata(camera=CAMERA, variant="dense"))
     nav.start_teach(path)
     rng = np.random.default_rng(5)
     operators: list[Any] = [

@@ -27,15 +27,15 @@ import numpy as np
 import pytest
 
 import snapnav
-from snapnav.bags import write_run_bag
-from snapnav.camera import CameraModel
+from snapnav.core.camera import CameraModel
+from snapnav.core.features import FeatureConfig
+from snapnav.core.frame import Frame
+from snapnav.core.homing import HomingConfig
+from snapnav.core.navigator import Navigator, NavigatorConfig
+from snapnav.core.path import MapMetadata, TaughtPath
 from snapnav.errors import MapWriteError
-from snapnav.features import FeatureConfig
-from snapnav.frame import Frame
-from snapnav.homing import HomingConfig
-from snapnav.navigator import Navigator, NavigatorConfig
-from snapnav.path import MapMetadata, Path
-from snapnav.pathmap import PathMap
+from snapnav.io.bags import write_run_bag
+from snapnav.io.pathmap import PathMap
 from synthetic_world import PointWorld, Unicycle
 
 TESTS = FilePath(__file__).resolve().parent
@@ -46,7 +46,7 @@ TESTS = FilePath(__file__).resolve().parent
 TEACH_SOURCE = """
 import numpy as np
 import snapnav
-from snapnav.navigator import Navigator, NavigatorConfig
+from snapnav.core.navigator import Navigator, NavigatorConfig
 from synthetic_world import PointWorld, Unicycle
 
 def teach_run(store, report=None, frames=None):
@@ -70,8 +70,8 @@ CHILD_SOURCE = (
     "import sys\nsys.path.insert(0, sys.argv[2])\n"
     + TEACH_SOURCE
     + """
-from snapnav.path import MapMetadata
-from snapnav.pathmap import PathMap
+from snapnav.core.path import MapMetadata
+from snapnav.io.pathmap import PathMap
 
 store = PathMap.create(sys.argv[1], MapMetadata(camera=snapnav.kinect_camera(), name="killed"))
 print("ready", flush=True)
@@ -111,13 +111,13 @@ def teach_and_kill(file: FilePath, delay_s: float) -> list[int]:
     return [int(s) for s in out.split("\n")[:-1]]  # the last piece: empty or unfinished
 
 
-_REFERENCE: list[Path] = []
+_REFERENCE: list[TaughtPath] = []
 
 
-def reference(n: int) -> Path:
+def reference(n: int) -> TaughtPath:
     """The same teach run, in memory, of at least ``n`` nodes: what a killed run must hold."""
     if not _REFERENCE or len(_REFERENCE[0]) < n:
-        path = Path(MapMetadata(camera=snapnav.kinect_camera()))
+        path = TaughtPath(MapMetadata(camera=snapnav.kinect_camera()))
         teach_run(path, frames=max(400, 2 * n))
         _REFERENCE[:] = [path]
     return _REFERENCE[0]

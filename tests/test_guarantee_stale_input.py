@@ -25,12 +25,12 @@ import numpy as np
 import pytest
 
 import snapnav
-from snapnav.arbiter import ArbiterInput, ArbiterMode, ArbiterOutput, RobotModel
-from snapnav.arbiter import Unicycle as NoWheelLimits
-from snapnav.navigator import Navigator, NavigatorConfig, NavigatorStep
-from snapnav.path import MapMetadata, Path, Variant
-from snapnav.supervisor import SupervisorState
-from snapnav.view import View
+from snapnav.core.arbiter import ArbiterInput, ArbiterMode, ArbiterOutput, RobotModel
+from snapnav.core.arbiter import Unicycle as NoWheelLimits
+from snapnav.core.navigator import Navigator, NavigatorConfig, NavigatorStep
+from snapnav.core.path import MapMetadata, TaughtPath, Variant
+from snapnav.core.supervisor import SupervisorState
+from snapnav.core.view import View
 from synthetic_world import PointWorld, Unicycle
 
 CAM = snapnav.kinect_camera()
@@ -40,10 +40,10 @@ CONFIG = NavigatorConfig()
 SAFETY, LIMITS = CONFIG.arbiter.safety, CONFIG.arbiter.limits
 
 
-def teach(variant: Variant) -> Path:
+def teach(variant: Variant) -> TaughtPath:
     """6 s at 0.3 m/s with a gentle left turn in the middle."""
     nav = Navigator(CAM, NavigatorConfig(variant=variant))
-    path = Path(MapMetadata(camera=CAM, variant=variant))
+    path = TaughtPath(MapMetadata(camera=CAM, variant=variant))
     robot = Unicycle()
     nav.start_teach(path)
     for k in range(60):
@@ -55,7 +55,7 @@ def teach(variant: Variant) -> Path:
 
 
 @pytest.fixture(scope="module")
-def paths() -> dict[str, Path]:
+def paths() -> dict[str, TaughtPath]:
     return {"dense": teach("dense"), "sparse": teach("sparse")}
 
 
@@ -84,7 +84,7 @@ class Loop:
 
 
 def start(
-    paths: dict[str, Path], variant: Variant, seconds: float, robot: RobotModel | None = None
+    paths: dict[str, TaughtPath], variant: Variant, seconds: float, robot: RobotModel | None = None
 ) -> Loop:
     """Repeat ``variant`` from 5 cm beside the start for ``seconds`` with good frames."""
     nav = Navigator(CAM, NavigatorConfig(variant=variant), robot_model=robot)
@@ -105,7 +105,7 @@ def speed(command: ArbiterOutput) -> float:
 # -- frames stop arriving --------------------------------------------------------------------------
 @pytest.mark.parametrize("variant", ["dense", "sparse"])
 def test_frames_stop_the_command_ramps_to_zero_within_the_watchdog_time(
-    paths: dict[str, Path], variant: Variant
+    paths: dict[str, TaughtPath], variant: Variant
 ) -> None:
     loop = start(paths, variant, 2.0)
     assert loop.last is not None
@@ -141,7 +141,7 @@ def test_frames_stop_the_command_ramps_to_zero_within_the_watchdog_time(
 # -- homing stops succeeding -----------------------------------------------------------------------
 @pytest.mark.parametrize("variant", ["dense", "sparse"])
 def test_homing_stops_succeeding_the_command_ramps_to_zero(
-    paths: dict[str, Path], variant: Variant
+    paths: dict[str, TaughtPath], variant: Variant
 ) -> None:
     loop = start(paths, variant, 2.0)
     last_ok = loop.last_ok
@@ -188,7 +188,7 @@ def test_homing_stops_succeeding_the_command_ramps_to_zero(
     ids=["stop", "slow_right", "back", "too_fast"],
 )
 def test_operator_touch_yields_at_once(
-    paths: dict[str, Path], variant: Variant, operator: tuple[float, ...]
+    paths: dict[str, TaughtPath], variant: Variant, operator: tuple[float, ...]
 ) -> None:
     """The arbiter's command is the operator's (clipped) on the tick it arrives. (The wheels then
     follow it within their own acceleration limit; see the diff-drive test below.)"""
@@ -225,7 +225,9 @@ def test_operator_touch_yields_at_once(
 
 
 @pytest.mark.parametrize("variant", ["dense", "sparse"])
-def test_operator_touch_on_a_diff_drive_robot(paths: dict[str, Path], variant: Variant) -> None:
+def test_operator_touch_on_a_diff_drive_robot(
+    paths: dict[str, TaughtPath], variant: Variant
+) -> None:
     """With the default diff-drive model the operator wins the same tick (source "operator"); the
     wheel speeds move towards the operator's command at the wheels' acceleration limit and reach
     it as soon as that limit allows (here: within two ticks)."""
@@ -243,7 +245,7 @@ def test_operator_touch_on_a_diff_drive_robot(paths: dict[str, Path], variant: V
         before = wheels
 
 
-def test_operator_yields_at_once_without_frames(paths: dict[str, Path]) -> None:
+def test_operator_yields_at_once_without_frames(paths: dict[str, TaughtPath]) -> None:
     """Frames stopped and the robot ramping down: the joystick still commands at once."""
     loop = start(paths, "dense", 2.0, NoWheelLimits())
     for _ in range(5):

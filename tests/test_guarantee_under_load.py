@@ -1,6 +1,7 @@
 """Guarantee 6 — under load: with frames arriving faster than they can be processed, the loop
-stays real-time: the newest frame wins (``snapnav.realtime.LatestFrame``), drops are counted, and
-the age of the frame being acted on stays bounded instead of growing like a queue's backlog.
+stays real-time: the newest frame wins (``snapnav.runtime.realtime.LatestFrame``), drops are
+counted, and the age of the frame being acted on stays bounded instead of growing like a queue's
+backlog.
 
 A producer thread renders synthetic views of the point world from the robot's current pose as
 fast as it can (stamped with the wall clock); the consumer takes the newest, steps the Navigator
@@ -18,20 +19,20 @@ import time
 import numpy as np
 
 import snapnav
-from snapnav.navigator import Navigator, NavigatorConfig
-from snapnav.path import MapMetadata, Path
-from snapnav.realtime import LatestFrame
-from snapnav.supervisor import SupervisorState, Trigger
-from snapnav.view import View
+from snapnav.core.navigator import Navigator, NavigatorConfig
+from snapnav.core.path import MapMetadata, TaughtPath
+from snapnav.core.supervisor import SupervisorState, Trigger
+from snapnav.core.view import View
+from snapnav.runtime.realtime import LatestFrame
 from synthetic_world import PointWorld, Unicycle
 
 CAM = snapnav.kinect_camera()
 RUN_S = 2.5
 
 
-def taught(world: PointWorld) -> Path:
+def taught(world: PointWorld) -> TaughtPath:
     nav = Navigator(CAM, NavigatorConfig(variant="dense"))
-    path = Path(MapMetadata(camera=CAM, variant="dense"))
+    path = TaughtPath(MapMetadata(camera=CAM, variant="dense"))
     robot = Unicycle()
     nav.start_teach(path)
     for k in range(80):

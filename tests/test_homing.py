@@ -11,10 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
-from snapnav import CameraModel, FailureReason, View, forward_looking_pose
-from snapnav.errors import ConfigError, InputError
-from snapnav.features import FeatureConfig
-from snapnav.homing import (
+from snapnav import CameraModel, FailureReason, View
+from snapnav.core.camera import forward_looking_pose
+from snapnav.core.features import FeatureConfig
+from snapnav.core.homing import (
     HomingConfig,
     VisualHoming,
     camera_to_robot,
@@ -23,7 +23,8 @@ from snapnav.homing import (
     image_jacobian,
     ransac_twist,
 )
-from snapnav.homing_result import homing_magnitude
+from snapnav.core.homing.result import homing_magnitude
+from snapnav.errors import ConfigError, InputError
 
 FloatArray = NDArray[np.float64]
 
@@ -463,7 +464,7 @@ def test_prefilters_on_a_3d_scene_with_outliers() -> None:
 
 
 def test_not_finite_twist_is_a_failure(monkeypatch: pytest.MonkeyPatch) -> None:
-    import snapnav.homing as homing_module
+    import snapnav.core.homing.pipeline as homing_module
 
     cam, p, p_star, Z, _ = _matches_with_outliers(0, outlier_share=0.0)
     monkeypatch.setattr(homing_module, "camera_to_robot", lambda cam, t: np.full(6, np.nan))

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import snapnav
+from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.errors import ConfigError
-from snapnav.homing import HomingConfig, VisualHoming
 from synthetic_world import PointWorld
 
 CAM = snapnav.kinect_camera()

@@ -20,8 +20,8 @@ import pytest
 from numpy.typing import NDArray
 
 from snapnav import CameraModel
-from snapnav.features import FeatureConfig
-from snapnav.homing import HomingConfig, VisualHoming
+from snapnav.core.features import FeatureConfig
+from snapnav.core.homing import HomingConfig, VisualHoming
 
 DOC_ROOT = Path("/usr/share/doc/opencv-doc")
 CAR_ROW = 470  # graf1 rows below this show the car, not the wall

@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from snapnav import CameraModel
+from snapnav.core.homing import image_jacobian, jacobian_condition
 from snapnav.errors import InputError
-from snapnav.homing import image_jacobian, jacobian_condition
 
 FloatArray = NDArray[np.float64]
 

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from snapnav.errors import ConfigError, InputError
-from snapnav.supervisor import (
+from snapnav.core.localize import (
     LocalizationConfig,
     localize_magnitudes,
     median_filter,
     scatter_magnitudes,
 )
+from snapnav.errors import ConfigError, InputError
 
 
 def valley(n: int, centre: int, depth: float, width: float, base: float = 1.5) -> np.ndarray:

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
+from snapnav.core.matching import Backend, MatchConfig, Matches, knn2, match_descriptors
 from snapnav.errors import ConfigError, InputError
-from snapnav.matching import Backend, MatchConfig, Matches, knn2, match_descriptors
 
 U8 = NDArray[np.uint8]
 

@@ -9,22 +9,22 @@ import numpy as np
 import pytest
 
 import snapnav
+from snapnav.core.frame import Frame
+from snapnav.core.navigator import Navigator, NavigatorConfig, NavigatorStep
+from snapnav.core.path import MapMetadata, Node, TaughtPath
+from snapnav.core.supervisor import Drive, SupervisorState, Trigger
+from snapnav.core.view import View
 from snapnav.errors import ConfigError, InputError, StateError
-from snapnav.frame import Frame
-from snapnav.navigator import Navigator, NavigatorConfig, NavigatorStep
-from snapnav.path import MapMetadata, Node, Path
-from snapnav.supervisor import Drive, SupervisorState, Trigger
-from snapnav.view import View
 from synthetic_world import PointWorld, Unicycle
 
 CAM = snapnav.kinect_camera()
 FWD = (0.3, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def taught_path(n: int = 30, variant: str = "dense") -> tuple[Path, PointWorld]:
+def taught_path(n: int = 30, variant: str = "dense") -> tuple[TaughtPath, PointWorld]:
     world = PointWorld(CAM)
     nav = Navigator(CAM, NavigatorConfig(variant=variant))  # type: ignore[arg-type]
-    path = Path(MapMetadata(camera=CAM, variant=variant))  # type: ignore[arg-type]
+    path = TaughtPath(MapMetadata(camera=CAM, variant=variant))  # type: ignore[arg-type]
     robot = Unicycle()
     nav.start_teach(path)
     for k in range(n):
@@ -37,7 +37,7 @@ def taught_path(n: int = 30, variant: str = "dense") -> tuple[Path, PointWorld]:
 class CountingPath:
     """A PathLike that counts view reads (snapshot views must come from the map, once)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: TaughtPath) -> None:
         self.inner = path
         self.reads: dict[int, int] = {}
 
@@ -77,7 +77,7 @@ def test_dense_teach_stores_every_frame_with_the_command_sent() -> None:
 
 def test_teach_from_images_stores_views_and_thumbnails() -> None:
     nav = Navigator(CAM, NavigatorConfig(variant="dense", thumbnail_px=(40, 30)))
-    path = Path(MapMetadata(camera=CAM))
+    path = TaughtPath(MapMetadata(camera=CAM))
     nav.start_teach(path)
     step = nav.teach_step(Frame(textured(0), 0.0), FWD)
     assert step.stored_node == 0
@@ -91,7 +91,7 @@ def test_teach_from_images_stores_views_and_thumbnails() -> None:
 
 
 def test_teach_into_a_pathmap(tmp_path: Any) -> None:
-    from snapnav.pathmap import PathMap
+    from snapnav.io.pathmap import PathMap
 
     world = PointWorld(CAM)
     store = PathMap.create(tmp_path / "t.snapmap", MapMetadata(camera=CAM))
@@ -140,7 +140,7 @@ def test_a_bad_image_is_a_failed_homing_tick_not_an_exception() -> None:
 
 def test_homing_lost_after_featureless_images_stops_the_run() -> None:
     nav = Navigator(CAM, NavigatorConfig(variant="sparse", thumbnail_px=None))
-    path = Path(MapMetadata(camera=CAM, variant="sparse"))
+    path = TaughtPath(MapMetadata(camera=CAM, variant="sparse"))
     nav.start_teach(path)
     nav.teach_step(Frame(textured(0), 0.0), FWD)
     nav.stop_teach()
@@ -207,12 +207,12 @@ def test_wrong_calls_raise_state_errors() -> None:
     nav = Navigator(CAM)
     with pytest.raises(StateError):
         nav.localize(world.view(0, 0, 0, stamp=0.0))  # no path yet
-    nav.start_teach(Path(MapMetadata(camera=CAM)))
+    nav.start_teach(TaughtPath(MapMetadata(camera=CAM)))
     with pytest.raises(StateError):
         nav.step(world.view(0, 0, 0, stamp=0.0))
     nav.stop()
     with pytest.raises(InputError):
-        nav.start_repeat(Path(MapMetadata(camera=CAM)))
+        nav.start_repeat(TaughtPath(MapMetadata(camera=CAM)))
     with pytest.raises(InputError):
         nav.start_teach(object())  # type: ignore[arg-type]
     nav.start_repeat(path, localize=False)

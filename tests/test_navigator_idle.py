@@ -7,14 +7,14 @@ import itertools
 import numpy as np
 
 import snapnav
-from snapnav.navigator import Navigator, NavigatorConfig
-from snapnav.path import MapMetadata, Path
+from snapnav.core.navigator import Navigator, NavigatorConfig
+from snapnav.core.path import MapMetadata, TaughtPath
 from synthetic_world import PointWorld
 
 
 def _repeating(variant: str) -> tuple[Navigator, float]:
     world = PointWorld(seed=2)
-    path = Path(MapMetadata(camera=world.camera))
+    path = TaughtPath(MapMetadata(camera=world.camera))
     for i in range(30):
         path.append(world.view(0.03 * i, 0.0, 0.0, stamp=0.1 * i), 0.1 * i, (0.3, 0, 0, 0, 0, 0))
     nav = Navigator(world.camera, NavigatorConfig(variant=variant))  # type: ignore[arg-type]

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import snapnav
-from snapnav.navigator import Navigator, NavigatorConfig
-from snapnav.path import MapMetadata, Path, Variant
-from snapnav.supervisor import SparseConfig, SupervisorConfig, SupervisorState
+from snapnav.core.navigator import Navigator, NavigatorConfig
+from snapnav.core.path import MapMetadata, TaughtPath, Variant
+from snapnav.core.supervisor import SparseConfig, SupervisorConfig, SupervisorState
 from synthetic_world import PointWorld, Unicycle, distance_to_polyline
 
 DT = 0.1
@@ -36,7 +36,7 @@ def operator(t: float) -> tuple[float, float]:
 
 @dataclass
 class Taught:
-    path: Path
+    path: TaughtPath
     poses: np.ndarray  # (N×3) true pose at every teach frame
     world: PointWorld
 
@@ -45,7 +45,7 @@ def teach(variant: Variant, config: NavigatorConfig | None = None) -> Taught:
     cam = snapnav.kinect_camera()
     world = PointWorld(cam)
     nav = Navigator(cam, config or NavigatorConfig(variant=variant))
-    path = Path(MapMetadata(camera=cam, variant=variant))
+    path = TaughtPath(MapMetadata(camera=cam, variant=variant))
     robot = Unicycle()
     nav.start_teach(path)
     poses = []

@@ -6,21 +6,22 @@ import numpy as np
 import pytest
 
 import snapnav
+from snapnav.core.localize.place_index import PlaceIndex
+from snapnav.core.navigator import Navigator, NavigatorConfig
+from snapnav.core.path import MapMetadata, TaughtPath
 from snapnav.errors import ConfigError
-from snapnav.navigator import Navigator, NavigatorConfig
-from snapnav.path import MapMetadata, Path
 from synthetic_world import PointWorld
 
 
 @pytest.fixture(scope="module")
-def long_path() -> tuple[PointWorld, Path]:
+def long_path() -> tuple[PointWorld, TaughtPath]:
     # A 30 m corridor is mostly beyond a Kinect's 4 m: give the camera long-range depth so that
     # the magnitude curve measures the index, not the constant-depth fallback.
     camera = snapnav.kinect_camera().with_(depth=snapnav.DepthModel(0.5, 40.0, 3.0))
     world = PointWorld(
         camera=camera, length_m=32.0, half_width_m=1.0, points_per_m2=12.0, noise_px=0.2, seed=3
     )
-    path = Path(MapMetadata(camera=world.camera, feature_type="synthetic"))
+    path = TaughtPath(MapMetadata(camera=world.camera, feature_type="synthetic"))
     for i in range(300):  # a straight 30 m corridor, a node every 10 cm
         x = -2.0 + 0.1 * i
         path.append(world.view(x, 0.0, 0.0, stamp=0.1 * i), 0.1 * i, (0.3, 0, 0, 0, 0, 0))
@@ -31,7 +32,7 @@ def _nav(world: PointWorld, mode: str) -> Navigator:
     return Navigator(world.camera, NavigatorConfig(variant="dense", localization=mode))  # type: ignore[arg-type]
 
 
-def test_index_localization_matches_exhaustive(long_path: tuple[PointWorld, Path]) -> None:
+def test_index_localization_matches_exhaustive(long_path: tuple[PointWorld, TaughtPath]) -> None:
     world, path = long_path
     exhaustive, indexed = _nav(world, "exhaustive"), _nav(world, "auto")
     rng = np.random.default_rng(0)
@@ -52,7 +53,9 @@ def test_index_localization_matches_exhaustive(long_path: tuple[PointWorld, Path
     assert agree == 12
 
 
-def test_place_index_built_once_and_config_checked(long_path: tuple[PointWorld, Path]) -> None:
+def test_place_index_built_once_and_config_checked(
+    long_path: tuple[PointWorld, TaughtPath],
+) -> None:
     world, path = long_path
     nav = _nav(world, "index")
     first = nav.place_index(path)
@@ -65,16 +68,16 @@ def test_place_index_built_once_and_config_checked(long_path: tuple[PointWorld, 
 
 
 def test_public_names_reexported() -> None:
-    assert snapnav.PlaceIndex is not None
+    assert PlaceIndex is not None
     assert snapnav.NavigatorConfig().localization == "auto"
 
 
 def test_index_walks_from_a_coarse_peak_to_the_homing_minimum(
-    long_path: tuple[PointWorld, Path],
+    long_path: tuple[PointWorld, TaughtPath],
 ) -> None:
     """Even a one-node shortlist with no widening ends at exhaustive homing's best node: the
     evaluated stretch grows around the best node until it lies well inside."""
-    from snapnav.place_index import PlaceIndexConfig
+    from snapnav.core.localize.place_index import PlaceIndexConfig
 
     world, path = long_path
     coarse = Navigator(

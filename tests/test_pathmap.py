@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from snapnav import View, kinect_camera
+from snapnav.core.path import MapMetadata, PathLike, TaughtPath
 from snapnav.errors import (
     CorruptMapError,
     InputError,
@@ -26,8 +27,7 @@ from snapnav.errors import (
     NotAMapError,
     StateError,
 )
-from snapnav.path import MapMetadata, Path, PathLike
-from snapnav.pathmap import (
+from snapnav.io.pathmap import (
     APPLICATION_ID,
     FORMAT_VERSION,
     MapExistsError,
@@ -225,7 +225,7 @@ def test_saving_a_loaded_map_is_lossless(small_map: tuple[FilePath, list[View]])
     copy = file.with_name("copy.snapmap")
     with PathMap.open(file) as m:
         path = m.to_path()
-    assert isinstance(path, Path)
+    assert isinstance(path, TaughtPath)
     assert len(path) == 6
     PathMap.save(path, copy)
     with PathMap.open(copy) as a, PathMap.open(file) as b:
@@ -238,7 +238,7 @@ def test_saving_a_loaded_map_is_lossless(small_map: tuple[FilePath, list[View]])
 
 
 def test_save_in_memory_path(tmp_path: FilePath, rng: np.random.Generator) -> None:
-    p = Path(metadata(variant="sparse", robot="diff_drive"))
+    p = TaughtPath(metadata(variant="sparse", robot="diff_drive"))
     views = [make_view(rng, 20) for _ in range(4)]
     for i, v in enumerate(views):
         p.append(v, 0.5 * i, [0.2, 0, 0, 0, 0, 0.1 * i])
@@ -590,7 +590,7 @@ def read_only_directory(directory: FilePath) -> Iterator[None]:
 def test_read_only_directory(tmp_path: FilePath, rng: np.random.Generator) -> None:
     ro = tmp_path / "ro"
     ro.mkdir()
-    p = Path(metadata())
+    p = TaughtPath(metadata())
     p.append(make_view(rng, 5), 0.0)
     with read_only_directory(ro):
         with pytest.raises(MapWriteError, match="cannot write") as info:

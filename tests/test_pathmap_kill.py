@@ -18,12 +18,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from snapnav.pathmap import PathMap
+from snapnav.io.pathmap import PathMap
 
 # Shared by the child (run with -c) and this test (exec'd below): node i is fully determined by i.
 NODE_SOURCE = '''
 import numpy as np
-from snapnav.view import View
+from snapnav.core.view import View
 
 def node_content(i):
     """(view, stamp, command) of node i: a small synthetic view seeded by its index."""
@@ -44,8 +44,8 @@ CHILD_SOURCE = (
     + """
 import sys
 from snapnav import kinect_camera
-from snapnav.path import MapMetadata
-from snapnav.pathmap import PathMap
+from snapnav.core.path import MapMetadata
+from snapnav.io.pathmap import PathMap
 
 m = PathMap.create(sys.argv[1], MapMetadata(camera=kinect_camera(), name="killed"))
 print("ready", flush=True)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from snapnav.core.localize.place_index import PlaceIndex, PlaceIndexConfig, Vocabulary
+from snapnav.core.view import View
 from snapnav.errors import ConfigError, InputError
-from snapnav.place_index import PlaceIndex, PlaceIndexConfig, Vocabulary
-from snapnav.view import View
 
 
 def _view(desc: np.ndarray) -> View:
@@ -104,7 +104,7 @@ def test_invalid_config(kwargs: dict[str, int]) -> None:
 
 
 def test_numpy_and_faiss_assignment_agree() -> None:
-    from snapnav.place_index import _Level
+    from snapnav.core.localize.place_index import _Level
 
     rng = np.random.default_rng(5)
     centroids = rng.integers(0, 256, (32, 64), dtype=np.uint8)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import snapnav
+from snapnav.core.localize.place_index import PlaceIndex, PlaceIndexConfig
+from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
 from snapnav.errors import InputError
-from snapnav.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
-from snapnav.place_index import PlaceIndex, PlaceIndexConfig
 from synthetic_world import PointWorld
 from test_place_index import _path_of_places, _view
 

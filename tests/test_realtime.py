@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from snapnav.realtime import DescribePipeline, LatestFrame
+from snapnav.runtime.realtime import DescribePipeline, LatestFrame
 
 
 def test_newest_wins_and_drops_are_counted() -> None:

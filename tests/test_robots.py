@@ -9,15 +9,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from snapnav.arbiter import Arbiter, ArbiterInput, ArbiterMode, RobotModel, Unicycle
-from snapnav.arbiter.robots import Boat, BoatModel, DiffDrive
+from snapnav.core.arbiter import Arbiter, ArbiterInput, ArbiterMode, RobotModel, Unicycle
+from snapnav.core.arbiter.robots import BoatModel, BoatStage, DiffDriveStage
 from snapnav.errors import ConfigError
 
 speeds = st.floats(min_value=-5.0, max_value=5.0, allow_nan=False)
 
 
 def test_models_implement_the_protocol() -> None:
-    for robot in (Unicycle(), DiffDrive(), Boat()):
+    for robot in (Unicycle(), DiffDriveStage(), BoatStage()):
         assert isinstance(robot, RobotModel)
         assert len(robot.actuator_names) == 2
 
@@ -26,7 +26,7 @@ def test_models_implement_the_protocol() -> None:
 
 
 def test_diff_drive_kinematics_round_trip() -> None:
-    robot = DiffDrive(wheel_base_m=0.5)
+    robot = DiffDriveStage(wheel_base_m=0.5)
     assert robot.wheel_speeds(0.5, 1.0) == (0.25, 0.75)
     assert robot.twist(0.25, 0.75) == (0.5, 1.0)
     assert robot.wheel_speeds(0.0, 2.0) == (-0.5, 0.5)  # turning in place
@@ -34,7 +34,7 @@ def test_diff_drive_kinematics_round_trip() -> None:
 
 @given(vx=speeds, wz=speeds)
 def test_diff_drive_saturation_keeps_curvature_and_limits(vx: float, wz: float) -> None:
-    robot = DiffDrive(wheel_base_m=0.4, max_wheel_mps=0.8, max_wheel_accel_mps2=math.inf)
+    robot = DiffDriveStage(wheel_base_m=0.4, max_wheel_mps=0.8, max_wheel_accel_mps2=math.inf)
     cmd = robot.command(vx, wz, 0.1)
     vl, vr = cmd.actuators
     assert max(abs(vl), abs(vr)) <= 0.8 + 1e-12
@@ -51,7 +51,7 @@ def test_diff_drive_saturation_keeps_curvature_and_limits(vx: float, wz: float) 
 
 
 def test_diff_drive_saturation_example_keeps_the_arc() -> None:
-    robot = DiffDrive(wheel_base_m=0.5, max_wheel_mps=1.0, max_wheel_accel_mps2=math.inf)
+    robot = DiffDriveStage(wheel_base_m=0.5, max_wheel_mps=1.0, max_wheel_accel_mps2=math.inf)
     cmd = robot.command(2.0, 2.0, 0.1)  # wheels (1.5, 2.5) → × 0.4
     np.testing.assert_allclose(cmd.actuators, [0.6, 1.0])
     assert cmd.wz_radps / cmd.vx_mps == pytest.approx(1.0)  # curvature 1/m kept
@@ -59,7 +59,7 @@ def test_diff_drive_saturation_example_keeps_the_arc() -> None:
 
 @given(steps=st.lists(st.tuples(speeds, speeds, st.floats(0.0, 0.5)), min_size=1, max_size=30))
 def test_diff_drive_acceleration_limit(steps: list[tuple[float, float, float]]) -> None:
-    robot = DiffDrive(wheel_base_m=0.4, max_wheel_mps=0.8, max_wheel_accel_mps2=2.0)
+    robot = DiffDriveStage(wheel_base_m=0.4, max_wheel_mps=0.8, max_wheel_accel_mps2=2.0)
     prev = np.zeros(2)
     for vx, wz, dt in steps:
         wheels = robot.command(vx, wz, dt).actuators
@@ -69,7 +69,7 @@ def test_diff_drive_acceleration_limit(steps: list[tuple[float, float, float]]) 
 
 
 def test_diff_drive_holds_at_zero_dt_and_resets() -> None:
-    robot = DiffDrive(max_wheel_accel_mps2=1.0)
+    robot = DiffDriveStage(max_wheel_accel_mps2=1.0)
     np.testing.assert_array_equal(robot.command(0.5, 0.0, 0.0).actuators, [0.0, 0.0])
     np.testing.assert_allclose(robot.command(0.5, 0.0, 0.1).actuators, [0.1, 0.1])
     robot.reset()
@@ -82,13 +82,15 @@ def test_diff_drive_holds_at_zero_dt_and_resets() -> None:
 )
 def test_diff_drive_config_errors(kwargs: dict[str, float]) -> None:
     with pytest.raises(ConfigError, match=next(iter(kwargs))):
-        DiffDrive(**kwargs)
+        DiffDriveStage(**kwargs)
 
 
 # -- boat ---------------------------------------------------------------------------------------
 
 
-def simulate(boat: Boat, commands: list[tuple[float, float]], dt: float) -> list[tuple[float, ...]]:
+def simulate(
+    boat: BoatStage, commands: list[tuple[float, float]], dt: float
+) -> list[tuple[float, ...]]:
     """Drive the boat's thrust mapping against its own model; (u, r, T_l, T_r) per step."""
     u = r = 0.0
     out: list[tuple[float, ...]] = []
@@ -100,7 +102,7 @@ def simulate(boat: Boat, commands: list[tuple[float, float]], dt: float) -> list
 
 
 def test_boat_reaches_and_holds_a_commanded_surge_speed() -> None:
-    boat, dt = Boat(), 0.05
+    boat, dt = BoatStage(), 0.05
     trace = simulate(boat, [(0.5, 0.0)] * int(30 / dt), dt)
     u = np.array([s[0] for s in trace])
     settled = u[int(6 / dt) :]
@@ -111,7 +113,7 @@ def test_boat_reaches_and_holds_a_commanded_surge_speed() -> None:
 
 
 def test_boat_reaches_a_yaw_rate_and_stops_again() -> None:
-    boat, dt = Boat(), 0.05
+    boat, dt = BoatStage(), 0.05
     trace = simulate(boat, [(0.0, 0.5)] * 200 + [(0.0, 0.0)] * 200, dt)
     assert trace[199][1] == pytest.approx(0.5, abs=0.005)
     assert trace[199][0] == pytest.approx(0.0, abs=1e-9)  # pure yaw: no surge
@@ -120,7 +122,7 @@ def test_boat_reaches_a_yaw_rate_and_stops_again() -> None:
 
 def test_boat_respects_thrust_and_rate_limits() -> None:
     model = BoatModel(max_thrust_n=20.0, max_reverse_thrust_n=8.0, max_thrust_rate_nps=30.0)
-    boat, dt = Boat(model), 0.05
+    boat, dt = BoatStage(model), 0.05
     rng = np.random.default_rng(1)
     commands = [(float(a), float(b)) for a, b in rng.uniform(-3, 3, size=(400, 2))]
     trace = simulate(boat, commands, dt)
@@ -132,7 +134,7 @@ def test_boat_respects_thrust_and_rate_limits() -> None:
 
 
 def test_boat_allocation_gives_yaw_priority() -> None:
-    boat = Boat(BoatModel(max_thrust_n=30.0, max_reverse_thrust_n=15.0))
+    boat = BoatStage(BoatModel(max_thrust_n=30.0, max_reverse_thrust_n=15.0))
     tl, tr, saturated = boat.allocate(force_n=100.0, moment_nm=4.0)  # differential 10 N
     assert saturated
     assert tr - tl == pytest.approx(10.0)  # the yaw moment is kept
@@ -153,14 +155,14 @@ def test_boat_config_errors() -> None:
     with pytest.raises(ConfigError, match="mass_kg"):
         BoatModel(mass_kg=0.0)
     with pytest.raises(ConfigError, match="surge_gain_per_s"):
-        Boat(surge_gain_per_s=-1.0)
+        BoatStage(surge_gain_per_s=-1.0)
 
 
 # -- in the arbiter -----------------------------------------------------------------------------
 
 
 def test_arbiter_with_diff_drive_sends_wheel_speeds() -> None:
-    robot = DiffDrive(wheel_base_m=0.4, max_wheel_mps=0.8, max_wheel_accel_mps2=math.inf)
+    robot = DiffDriveStage(wheel_base_m=0.4, max_wheel_mps=0.8, max_wheel_accel_mps2=math.inf)
     arb = Arbiter(robot=robot)
     op = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.5])
     out = arb.step(ArbiterInput(0.0, ArbiterMode.TEACH, operator_twist=op))
@@ -169,7 +171,7 @@ def test_arbiter_with_diff_drive_sends_wheel_speeds() -> None:
 
 
 def test_arbiter_with_a_slow_diff_drive_reports_the_wheels_actually_sent() -> None:
-    arb = Arbiter(robot=DiffDrive(max_wheel_accel_mps2=1.0))
+    arb = Arbiter(robot=DiffDriveStage(max_wheel_accel_mps2=1.0))
     op = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
     arb.step(ArbiterInput(0.0, ArbiterMode.TEACH, operator_twist=op))
     out = arb.step(ArbiterInput(0.1, ArbiterMode.TEACH, operator_twist=op))
@@ -179,7 +181,7 @@ def test_arbiter_with_a_slow_diff_drive_reports_the_wheels_actually_sent() -> No
 
 
 def test_arbiter_with_boat_sends_thrusts() -> None:
-    boat = Boat()
+    boat = BoatStage()
     arb = Arbiter(robot=boat)
     op = np.array([0.4, 0.0, 0.0, 0.0, 0.0, 0.0])
     for i in range(200):

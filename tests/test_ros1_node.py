@@ -11,11 +11,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from snapnav.arbiter.config import ArbiterConfig, LimitsConfig
-from snapnav.camera import kinect_camera
 from snapnav.config import Settings
+from snapnav.core.arbiter.config import ArbiterConfig, LimitsConfig
+from snapnav.core.camera import kinect_camera
+from snapnav.io.messages import JoyMapping, camera_info_fields, seconds_to_sec_nsec, to_image_fields
 from snapnav.ros.adapter import AdapterParams, Mode, NavigatorAdapter
-from snapnav.ros.convert import JoyMapping, camera_info_fields, seconds_to_sec_nsec, to_image_fields
 
 CAM = kinect_camera().with_(width=64, height=48, cx=31.5, cy=23.5, fx=60.0, fy=60.0)
 AUTONOMY = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.1])
@@ -481,7 +481,7 @@ def test_ros1_operator_priority_when_idle(harness: Any) -> None:
 
 @pytest.mark.ros
 def test_ros1_teach_run_produces_a_map(harness: Any) -> None:
-    from snapnav.pathmap import PathMap
+    from snapnav.io.pathmap import PathMap
     from test_bags import synthetic_run
 
     h = harness()
@@ -509,9 +509,9 @@ def test_ros1_teach_run_produces_a_map(harness: Any) -> None:
 
 @pytest.mark.ros
 def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_path: Path) -> None:
-    from snapnav.bags import RunTopics, write_run_bag
-    from snapnav.commands.bagtools import teach_from_bag
+    from snapnav.cli.bagtools import teach_from_bag
     from snapnav.config import read_config
+    from snapnav.io.bags import RunTopics, write_run_bag
     from test_bags import WALL_CAM, synthetic_run
 
     teach_bag = tmp_path / "teach"

@@ -12,9 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from snapnav.camera import DepthModel, kinect_camera
+from snapnav.core.camera import DepthModel, kinect_camera
 from snapnav.errors import CameraModelError, ConfigError, DepthError, ImageError, InputError
-from snapnav.ros.convert import (
+from snapnav.io.messages import (
     IMAGE_ENCODINGS,
     JoyMapping,
     camera_info_fields,

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 from typer.testing import CliRunner
 
-from snapnav.bags import RunReader
 from snapnav.cli import _register_all, app
+from snapnav.io.bags import RunReader
 
 
 def test_sim_record_writes_a_bag_that_reads_back_in_order(tmp_path: Path) -> None:

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from snapnav.camera import CameraModel, kinect_camera
+from snapnav.core.camera import CameraModel, kinect_camera
 from snapnav.errors import InputError
 from snapnav.sim import render, worlds
 from snapnav.sim.poses import T_world_robot

@@ -12,12 +12,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from snapnav.camera import CameraModel
-from snapnav.frame import Frame
+from snapnav.core.camera import CameraModel
+from snapnav.core.frame import Frame
+from snapnav.core.view import View
 from snapnav.sim.operator import Operator, Segment, arc, straight
 from snapnav.sim.runner import Simulation, repeat, repeat_start, teach, time_limit
 from snapnav.sim.scenarios import SCENARIOS, make_scenario
-from snapnav.view import View
 
 
 @dataclass

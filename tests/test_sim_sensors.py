@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from snapnav.camera import kinect_camera
+from snapnav.core.camera import kinect_camera
 from snapnav.sim.sensors import (
     AutoExposure,
     DepthNoise,

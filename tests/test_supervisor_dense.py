@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from snapnav.supervisor import (
+from snapnav.core.supervisor import (
     DenseConfig,
     Drive,
     Supervisor,
@@ -59,10 +59,10 @@ def test_playback_advances_with_the_recorded_stamps() -> None:
 
 def test_playback_follows_uneven_stamps_like_a_video() -> None:
     from snapnav import kinect_camera
-    from snapnav.path import MapMetadata, Path
+    from snapnav.core.path import MapMetadata, TaughtPath
     from synthetic_world import tiny_view
 
-    path = Path(MapMetadata(camera=kinect_camera()))
+    path = TaughtPath(MapMetadata(camera=kinect_camera()))
     for s in (0.0, 0.1, 0.5, 0.6):
         path.append(tiny_view(), s, FWD)
     sup = Supervisor("dense")

@@ -7,18 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from snapnav.errors import InputError, StateError
-from snapnav.supervisor import (
+from snapnav.core.localize import LocalizationResult, localize_magnitudes
+from snapnav.core.supervisor import (
     DenseConfig,
     Drive,
-    LocalizationResult,
     SparseConfig,
     Supervisor,
     SupervisorConfig,
     SupervisorState,
     Trigger,
-    localize_magnitudes,
 )
+from snapnav.errors import InputError, StateError
 from synthetic_world import homing_ok, scripted_path, tiny_view
 
 N = 100

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from snapnav.supervisor import (
+from snapnav.core.supervisor import (
     Drive,
     FlatteningArrival,
     SparseConfig,

@@ -8,9 +8,9 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from snapnav.errors import StateError
-from snapnav.homing_result import HomingResult
-from snapnav.supervisor import (
+from snapnav.core.homing.result import HomingResult
+from snapnav.core.localize import localize_magnitudes
+from snapnav.core.supervisor import (
     TRANSITIONS,
     DenseConfig,
     Drive,
@@ -20,9 +20,9 @@ from snapnav.supervisor import (
     SupervisorConfig,
     SupervisorState,
     Trigger,
-    localize_magnitudes,
     next_state,
 )
+from snapnav.errors import StateError
 from synthetic_world import homing_fail, homing_ok, scripted_path, tiny_view
 
 S = SupervisorState

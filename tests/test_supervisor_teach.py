@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from snapnav.errors import FrameError, InputError, StateError
-from snapnav.supervisor import (
+from snapnav.core.supervisor import (
     SparseConfig,
     Supervisor,
     SupervisorConfig,
     SupervisorState,
     Trigger,
 )
+from snapnav.errors import FrameError, InputError, StateError
 from synthetic_world import homing_fail, homing_ok, tiny_view
 
 CMD = np.array([0.2, 0, 0, 0, 0, 0.1])

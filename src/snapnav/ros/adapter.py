@@ -1,18 +1,18 @@
 """What a snapnav ROS node does, without the middleware: the ROS-agnostic adapter.
 
-:class:`NavigatorAdapter` takes messages (duck-typed, converted by :mod:`snapnav.ros.convert`),
+:class:`NavigatorAdapter` takes messages (duck-typed, converted by :mod:`snapnav.io.messages`),
 service calls and a clock, and returns what to publish. The ROS 1 node
 (:mod:`snapnav.ros.ros1_node`) and the ROS 2 node (:mod:`snapnav.ros.ros2_node`) only wire
 subscriptions, publishers and services to it, so everything here is shared and tested without
-ROS. All navigation logic stays in the core (:class:`snapnav.navigator.Navigator`); this class only
-decides *when* to call it and what to do when there is nothing to call it with:
+ROS. All navigation logic stays in the core (:class:`snapnav.core.navigator.Navigator`); this class
+only decides *when* to call it and what to do when there is nothing to call it with:
 
 - **one process, three stages**: homing, supervisor and arbiter run in-process in the Navigator
   (the thesis ran three ROS nodes, ch. 3). No image is copied between processes, there is one
   clock, and one place — :meth:`NavigatorAdapter.tick` — where the image watchdog lives;
 - **newest frame wins**: camera callbacks only store the message
-  (:class:`snapnav.realtime.LatestFrame`); the control loop converts and processes the newest
-  frame, so a slow step drops frames instead of queueing latency;
+  (:class:`snapnav.runtime.realtime.LatestFrame`); the control loop converts and processes the
+  newest frame, so a slow step drops frames instead of queueing latency;
 - **operator priority**: a joystick (dead-man button held) or operator ``cmd_vel`` overrides
   autonomy, passed to the Navigator's arbiter with each frame, and forwarded (clipped to the
   arbiter's limits) even when no frames arrive;
@@ -34,12 +34,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from snapnav.camera import CameraModel, forward_looking_pose
 from snapnav.config import Settings, map_metadata
+from snapnav.core.camera import CameraModel, forward_looking_pose
+from snapnav.core.frame import Frame
 from snapnav.errors import SnapnavError
-from snapnav.frame import Frame
-from snapnav.realtime import LatestFrame
-from snapnav.ros.convert import (
+from snapnav.io.messages import (
     camera_info_to_model,
     depth_to_metres,
     image_to_bgr_or_gray,
@@ -47,6 +46,7 @@ from snapnav.ros.convert import (
     stamp_to_seconds,
     twist_to_array,
 )
+from snapnav.runtime.realtime import LatestFrame
 
 FloatArray = NDArray[np.float64]
 ZERO = np.zeros(6)
@@ -185,7 +185,8 @@ class NavigatorAdapter:
     ``clock()`` returns the node's time in seconds (``rospy.get_time``, the rclpy clock), so
     simulated time works. ``navigator_factory(camera, navigator_config)`` and ``map_store`` (an
     object with ``create(path, navigator, camera)`` and ``open(path)``) are injectable for tests;
-    by default they are :class:`snapnav.navigator.Navigator` and :class:`snapnav.pathmap.PathMap`.
+    by default they are :class:`snapnav.core.navigator.Navigator` and
+    :class:`snapnav.io.pathmap.PathMap`.
     """
 
     def __init__(
@@ -271,7 +272,7 @@ class NavigatorAdapter:
     def _navigator_for(self, camera: CameraModel) -> Any:
         if self._navigator_factory is not None:
             return self._navigator_factory(camera, self.settings.navigator)
-        from snapnav.navigator import Navigator  # lazily: the core façade loads OpenCV
+        from snapnav.core.navigator import Navigator  # lazily: the core façade loads OpenCV
 
         return Navigator(camera, self.settings.navigator)
 
@@ -484,14 +485,14 @@ def _msg_stamp(msg: Any) -> float | None:
 
 
 class _PathMapStore:
-    """Map storage for the adapter: :class:`snapnav.pathmap.PathMap` files."""
+    """Map storage for the adapter: :class:`snapnav.io.pathmap.PathMap` files."""
 
     def create(self, path: Path, navigator: Any, camera: CameraModel) -> Any:
-        from snapnav.pathmap import PathMap
+        from snapnav.io.pathmap import PathMap
 
         return PathMap.create(path, map_metadata(camera, getattr(navigator, "config", None)))
 
     def open(self, path: Path) -> Any:
-        from snapnav.pathmap import PathMap
+        from snapnav.io.pathmap import PathMap
 
         return PathMap.open(path)

@@ -48,7 +48,7 @@ def _settings(config: str) -> Any:
 
     if config:
         return read_config(config)
-    from snapnav.navigator import NavigatorConfig
+    from snapnav.core.navigator import NavigatorConfig
 
     return Settings(camera=None, navigator=NavigatorConfig())
 
@@ -61,8 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from std_srvs.srv import SetBool, SetBoolResponse, Trigger, TriggerResponse
 
     from snapnav.errors import SnapnavError
+    from snapnav.io.messages import fill_twist
     from snapnav.ros.adapter import NavigatorAdapter, Publishers, publish_tick
-    from snapnav.ros.convert import fill_twist
 
     rospy.init_node("snapnav", argv=list(argv) if argv is not None else sys.argv)
     p = _params(rospy)

@@ -1,6 +1,6 @@
 """The snapnav ROS 2 node (rclpy): the same adapter as the ROS 1 node, wired to rclpy.
 
-Only wiring lives here; message conversion (:mod:`snapnav.ros.convert`) and all behaviour
+Only wiring lives here; message conversion (:mod:`snapnav.io.messages`) and all behaviour
 (:class:`snapnav.ros.adapter.NavigatorAdapter`) are shared with the ROS 1 node and tested
 without ROS. rclpy is not installable on the development machine, so **this file is not run by
 the test suite** (docs/ros.md says what is tested). Run it in a sourced ROS 2 environment whose
@@ -34,6 +34,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from std_srvs.srv import SetBool, Trigger
 
     from snapnav.config import Settings, read_config
+    from snapnav.io.messages import fill_twist
     from snapnav.ros.adapter import (
         NODE_PARAMETERS,
         NavigatorAdapter,
@@ -41,7 +42,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         adapter_params,
         publish_tick,
     )
-    from snapnav.ros.convert import fill_twist
 
     rclpy.init(args=list(argv) if argv is not None else sys.argv)
     node = rclpy.create_node("snapnav")
@@ -54,7 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if values["config"]:
         settings = read_config(values["config"])
     else:
-        from snapnav.navigator import NavigatorConfig
+        from snapnav.core.navigator import NavigatorConfig
 
         settings = Settings(camera=None, navigator=NavigatorConfig())
     adapter = NavigatorAdapter(settings, adapter_params(values), clock=now)

@@ -5,7 +5,8 @@ frames — and integrate at a fixed step ``dt_s`` (default 10 ms, semi-implicit 
 midpoint heading). Both expose the same small interface (:class:`RobotDynamics`): ``reset``,
 ``step``, ``pose``, ``T_world_robot``, and the rates the sensor model needs for motion blur.
 
-**Differential drive** (:class:`DiffDrive`, parameters :class:`DiffDriveParams`). Commanded wheel
+**Differential drive** (:class:`DiffDrivePlant`; the robot's :class:`DiffDriveParams` and the
+simulated :class:`DiffDrivePhysics`). Commanded wheel
 speeds from the unicycle command (track b):
 
     v_L* = v − ω·b/2,   v_R* = v + ω·b/2,   clipped to ±v_max (scaled together, so ω/v is kept),
@@ -18,9 +19,9 @@ Slip: each wheel's ground speed is v_i·(1 + s_i), s_i an Ornstein–Uhlenbeck p
 deviation σ_s and correlation time τ_s (s ← s·e^{−Δt/τ} + σ_s·√(1 − e^{−2Δt/τ})·n, n ~ N(0, 1)).
 Body motion: v = (v_R′ + v_L′)/2, ω = (v_R′ − v_L′)/b, x += v·cos(ψ + ω·Δt/2)·Δt, etc.
 
-**Catamaran** (:class:`Boat`, :class:`BoatParams`, environment :class:`Water`). Body velocities
-relative to the water, surge u, sway v, yaw rate r (Fossen's 3-DOF manoeuvring model with diagonal
-added mass and linear + quadratic drag):
+**Catamaran** (:class:`BoatPlant`, :class:`BoatPhysics`, environment :class:`Water`). Body
+velocities relative to the water, surge u, sway v, yaw rate r (Fossen's 3-DOF manoeuvring model
+with diagonal added mass and linear + quadratic drag):
 
     (m + X_a)·u̇ = T_L + T_R + (m + Y_a)·v·r − X_u·u − X_uu·|u|·u + F_wind,x + F_wave,x
     (m + Y_a)·v̇ = −(m + X_a)·u·r − Y_v·v − Y_vv·|v|·v + F_wind,y + F_wave,y
@@ -55,6 +56,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams
 from snapnav.errors import ConfigError
 from snapnav.sim.poses import Pose2D, T_world_robot, wrap_angle
 
@@ -109,30 +111,36 @@ class RobotDynamics(Protocol):
 
 
 @dataclass(frozen=True)
-class DiffDriveParams:
-    """Ground robot parameters (a small indoor robot like the thesis's BIBA)."""
+class DiffDrivePhysics:
+    """What only the simulated ground robot has (a small indoor robot like the thesis's BIBA).
 
-    track_m: float = 0.40
-    max_wheel_mps: float = 0.8
-    max_wheel_accel_mps2: float = 1.0
+    Its geometry and wheel-speed limit are the robot's own :class:`DiffDriveParams`, shared with
+    the arbiter. ``motor_accel_mps2`` is what the simulated motors can do (a_max above), which a
+    real robot's arbiter limit (``DiffDriveParams.max_wheel_accel_mps2``) need not know.
+    """
+
+    motor_accel_mps2: float = 1.0
     slip_sigma: float = 0.02
     slip_tau_s: float = 0.5
     dt_s: float = 0.01
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("track_m", "max_wheel_mps", "max_wheel_accel_mps2", "slip_tau_s", "dt_s"):
+        for name in ("motor_accel_mps2", "slip_tau_s", "dt_s"):
             if not getattr(self, name) > 0:
-                raise ConfigError(f"DiffDriveParams.{name} must be positive")
+                raise ConfigError(f"DiffDrivePhysics.{name} must be positive")
 
 
-class DiffDrive:
+class DiffDrivePlant:
     """Differential-drive ground robot (equations in the module docstring)."""
 
-    def __init__(self, params: DiffDriveParams | None = None) -> None:
-        self.params = params or DiffDriveParams()
-        self.dt_s = self.params.dt_s
-        self._rng = np.random.default_rng(self.params.seed)
+    def __init__(
+        self, robot: DiffDriveParams | None = None, physics: DiffDrivePhysics | None = None
+    ) -> None:
+        self.robot = robot or DiffDriveParams()
+        self.physics = physics or DiffDrivePhysics()
+        self.dt_s = self.physics.dt_s
+        self._rng = np.random.default_rng(self.physics.seed)
         self.reset(Pose2D(0.0, 0.0, 0.0))
 
     def reset(self, pose: Pose2D, stamp: float = 0.0) -> None:
@@ -146,28 +154,28 @@ class DiffDrive:
 
     def wheel_setpoints(self, v: float, w: float) -> FloatArray:
         """(v_L*, v_R*) for a unicycle command, scaled together into ±max_wheel_mps."""
-        p = self.params
-        sp = np.array([v - w * p.track_m / 2, v + w * p.track_m / 2])
+        b, v_max = self.robot.wheel_base_m, self.robot.max_wheel_mps
+        sp = np.array([v - w * b / 2, v + w * b / 2])
         peak = float(np.abs(sp).max())
-        if peak > p.max_wheel_mps:
-            sp *= p.max_wheel_mps / peak
+        if peak > v_max:
+            sp *= v_max / peak
         return sp
 
     def step(self, twist_robot: Any, duration_s: float) -> None:
         """Hold the command (vx, ω_z of a (6,) twist) for ``duration_s``, integrating at dt_s."""
         v_cmd, w_cmd = _command(twist_robot)
-        p = self.params
+        p, track = self.physics, self.robot.wheel_base_m
         sp = self.wheel_setpoints(v_cmd, w_cmd)
         n = max(1, round(duration_s / p.dt_s))
         dt = duration_s / n
-        dv = p.max_wheel_accel_mps2 * dt
+        dv = p.motor_accel_mps2 * dt
         for _ in range(n):
             self.wheel_mps += np.clip(sp - self.wheel_mps, -dv, dv)
             for i in range(2):
                 self._slip[i] = _ou_step(self._slip[i], p.slip_sigma, p.slip_tau_s, dt, self._rng)
             ground = self.wheel_mps * (1.0 + np.clip(self._slip, -0.5, 0.5))
             v = float(ground.mean())
-            w = float((ground[1] - ground[0]) / p.track_m)
+            w = float((ground[1] - ground[0]) / track)
             mid = self._yaw + 0.5 * w * dt
             self._x += v * math.cos(mid) * dt
             self._y += v * math.sin(mid) * dt
@@ -205,8 +213,13 @@ class DiffDrive:
 
 
 @dataclass(frozen=True)
-class BoatParams:
-    """Catamaran parameters (a small ASV like the thesis's Lizhbeth; SI units)."""
+class BoatPhysics:
+    """What only the simulated catamaran has (a small ASV like the thesis's Lizhbeth; SI units).
+
+    The thruster separation d is the robot's own (``BoatParams.model.thruster_separation_m``,
+    shared with the arbiter); the true mass, drag and thrust limit here differ on purpose from the
+    arbiter's :class:`~snapnav.core.arbiter.robots.BoatModel`, which is only a model of them.
+    """
 
     mass_kg: float = 45.0
     inertia_kgm2: float = 12.0
@@ -219,8 +232,7 @@ class BoatParams:
     drag_sway_quad: float = 80.0  # Y_vv
     drag_yaw_lin: float = 8.0  # N_r, N·m·s
     drag_yaw_quad: float = 6.0  # N_rr, N·m·s²
-    thruster_separation_m: float = 0.8  # d
-    max_thrust_n: float = 20.0  # per thruster, forward and reverse
+    thrust_limit_n: float = 20.0  # per thruster, forward and reverse
     wind_area_x_m2: float = 0.35  # C_x·A_x (frontal)
     wind_area_y_m2: float = 0.9  # C_y·A_y (lateral)
     wind_arm_m: float = 0.1  # ℓ_w, centre of lateral pressure ahead of the centre of gravity
@@ -234,9 +246,9 @@ class BoatParams:
 
     def __post_init__(self) -> None:
         if not (self.mass_kg > 0 and self.inertia_kgm2 > 0 and self.dt_s > 0):
-            raise ConfigError("BoatParams: mass, inertia and dt_s must be positive")
-        if not (self.thruster_separation_m > 0 and self.max_thrust_n > 0):
-            raise ConfigError("BoatParams: thruster separation and max thrust must be positive")
+            raise ConfigError("BoatPhysics: mass, inertia and dt_s must be positive")
+        if not self.thrust_limit_n > 0:
+            raise ConfigError("BoatPhysics: the thrust limit must be positive")
 
 
 @dataclass(frozen=True)
@@ -265,13 +277,16 @@ class Water:
         )  # fmt: skip
 
 
-def boat_thrusts(v_cmd: float, w_cmd: float, p: BoatParams) -> tuple[float, float]:
-    """(T_L, T_R) in N that hold (v*, ω*) at steady state in calm water, clipped to ±T_max."""
+def boat_thrusts(
+    v_cmd: float, w_cmd: float, p: BoatPhysics, separation_m: float
+) -> tuple[float, float]:
+    """(T_L, T_R) in N that hold (v*, ω*) at steady state in calm water, clipped to ±T_max;
+    ``separation_m`` is the thruster separation d."""
     total = p.drag_surge_lin * v_cmd + p.drag_surge_quad * abs(v_cmd) * v_cmd
     moment = p.drag_yaw_lin * w_cmd + p.drag_yaw_quad * abs(w_cmd) * w_cmd
-    diff = 2.0 * moment / p.thruster_separation_m  # T_R − T_L
+    diff = 2.0 * moment / separation_m  # T_R − T_L
     tl, tr = (total - diff) / 2.0, (total + diff) / 2.0
-    m = p.max_thrust_n
+    m = p.thrust_limit_n
     return float(np.clip(tl, -m, m)), float(np.clip(tr, -m, m))
 
 
@@ -287,20 +302,27 @@ class _BoatState:
     wave_phases: FloatArray = field(default_factory=lambda: np.zeros(4))
 
 
-class Boat:
+class BoatPlant:
     """Differential-thrust catamaran (equations in the module docstring)."""
 
-    def __init__(self, params: BoatParams | None = None, water: Water | None = None) -> None:
-        self.params = params or BoatParams()
+    def __init__(
+        self,
+        physics: BoatPhysics | None = None,
+        water: Water | None = None,
+        robot: BoatParams | None = None,
+    ) -> None:
+        self.physics = physics or BoatPhysics()
+        self.robot = robot or BoatParams()
+        self.separation_m = self.robot.model.thruster_separation_m
         self.water = water or Water.calm()
-        self.dt_s = self.params.dt_s
-        self._rng = np.random.default_rng(self.params.seed)
+        self.dt_s = self.physics.dt_s
+        self._rng = np.random.default_rng(self.physics.seed)
         self.thrusts = (0.0, 0.0)
         self.reset(Pose2D(0.0, 0.0, 0.0))
 
-    def with_water(self, water: Water) -> Boat:
+    def with_water(self, water: Water) -> BoatPlant:
         """A fresh boat with the same parameters in other water."""
-        return Boat(replace(self.params), water)
+        return BoatPlant(replace(self.physics), water, self.robot)
 
     def reset(self, pose: Pose2D, stamp: float = 0.0) -> None:
         """Place the boat at rest (relative to the water) at ``pose``."""
@@ -310,7 +332,7 @@ class Boat:
 
     def forces(self, thrust_l: float, thrust_r: float) -> FloatArray:
         """Generalised forces (X, Y, N) on the boat now, excluding Coriolis and drag."""
-        p, w, s = self.params, self.water, self._s
+        p, w, s = self.physics, self.water, self._s
         c, sn = math.cos(s.yaw), math.sin(s.yaw)
         # ground velocity in the world frame
         gx = s.u * c - s.v * sn + w.current_mps[0]
@@ -330,18 +352,18 @@ class Boat:
             fy += f * (-sn * dx + c * dy)
             n += p.wave_yaw_sigma_nm * h * float(self._rng.standard_normal())
         return np.array(
-            [fx + thrust_l + thrust_r, fy, n + (thrust_r - thrust_l) * p.thruster_separation_m / 2]
+            [fx + thrust_l + thrust_r, fy, n + (thrust_r - thrust_l) * self.separation_m / 2]
         )
 
     def step(self, twist_robot: Any, duration_s: float) -> None:
         """Hold the command (via :func:`boat_thrusts`) for ``duration_s``, integrating at dt_s."""
         v_cmd, w_cmd = _command(twist_robot)
-        self.step_thrust(*boat_thrusts(v_cmd, w_cmd, self.params), duration_s)
+        self.step_thrust(*boat_thrusts(v_cmd, w_cmd, self.physics, self.separation_m), duration_s)
 
     def step_thrust(self, thrust_l: float, thrust_r: float, duration_s: float) -> None:
         """Apply thrusts (N, clipped to ±T_max) for ``duration_s``."""
-        p, s = self.params, self._s
-        m = p.max_thrust_n
+        p, s = self.physics, self._s
+        m = p.thrust_limit_n
         tl, tr = float(np.clip(thrust_l, -m, m)), float(np.clip(thrust_r, -m, m))
         self.thrusts = (tl, tr)
         mx = p.mass_kg + p.added_mass_surge_kg
@@ -380,7 +402,7 @@ class Boat:
             return 0.0
         w, p = self._omega(), self._s.wave_phases
         return (
-            self.params.roll_per_wave_m
+            self.physics.roll_per_wave_m
             * h
             * (math.sin(w * self._t + p[0]) + 0.3 * math.sin(1.7 * w * self._t + p[1]))
         )
@@ -391,7 +413,7 @@ class Boat:
         if h <= 0:
             return 0.0
         return (
-            self.params.pitch_per_wave_m
+            self.physics.pitch_per_wave_m
             * h
             * math.sin(self._omega() * self._t + self._s.wave_phases[2])
         )
@@ -409,7 +431,9 @@ class Boat:
         if h <= 0:
             return 0.0
         w = self._omega()
-        return self.params.pitch_per_wave_m * h * w * math.cos(w * self._t + self._s.wave_phases[2])
+        return (
+            self.physics.pitch_per_wave_m * h * w * math.cos(w * self._t + self._s.wave_phases[2])
+        )
 
     # -- state ----------------------------------------------------------------------------------
     @property
@@ -441,10 +465,10 @@ class Boat:
 def make_dynamics(
     robot: str, water: Water | None = None, seed: int = 0, slip_sigma: float = 0.02
 ) -> RobotDynamics:
-    """``"diff_drive"`` → :class:`DiffDrive` (with ``slip_sigma``), ``"boat"`` → :class:`Boat`
-    (in ``water``)."""
+    """``"diff_drive"`` → :class:`DiffDrivePlant` (with ``slip_sigma``), ``"boat"`` →
+    :class:`BoatPlant` (in ``water``)."""
     if robot == "diff_drive":
-        return DiffDrive(DiffDriveParams(seed=seed, slip_sigma=slip_sigma))
+        return DiffDrivePlant(physics=DiffDrivePhysics(seed=seed, slip_sigma=slip_sigma))
     if robot == "boat":
-        return Boat(BoatParams(seed=seed), water)
+        return BoatPlant(BoatPhysics(seed=seed), water)
     raise ConfigError(f"unknown robot {robot!r}; choose diff_drive or boat")

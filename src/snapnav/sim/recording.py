@@ -3,7 +3,7 @@
 :class:`RecordingSimulation` is a :class:`~snapnav.sim.runner.Simulation` that writes every frame
 it captures (image, depth, camera info), every command it applies (``geometry_msgs/Twist``) and
 the robot's ground-truth pose (``geometry_msgs/PoseStamped``, world frame) to a ROS 2 bag (or
-ROS 1 if the path ends in ``.bag``) through :class:`snapnav.bags.RunBagWriter`. The teach run and
+ROS 1 if the path ends in ``.bag``) through :class:`snapnav.io.bags.RunBagWriter`. The teach run and
 every repeat follow one another on one clock: each run's stamps are shifted to start one frame
 period after the previous run's last, so the bag's time only moves forward. Use it to test a
 whole pipeline (``snapnav teach --bag``, ``snapnav evaluate``, your own nodes) before touching a
@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from snapnav.bags import RunBagWriter
-from snapnav.frame import Frame
+from snapnav.core.frame import Frame
+from snapnav.io.bags import RunBagWriter
 from snapnav.sim.runner import Simulation
 
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from snapnav.camera import CameraModel
+from snapnav.core.camera import CameraModel
 from snapnav.errors import InputError
 from snapnav.sim._gl import select_backend
 

@@ -13,7 +13,7 @@ navigator's own thrust allocation is what is being tested; the ground robot take
 
 Teach feeds the *same* frames to one navigator per variant, so sparse and dense maps are learned
 from the same drive (as in thesis 7.1); with several navigators the frame is described once (by
-the first navigator's ``homing``) and the :class:`~snapnav.view.View` is given to all.
+the first navigator's ``homing``) and the :class:`~snapnav.core.view.View` is given to all.
 Each repeat uses a fresh navigator, starts at rest at its
 start pose at t = 0 and ends on FINISHED or LOST or after the time limit (scenario
 ``time_limit_factor`` × teach duration + 20 s). Metrics: :mod:`snapnav.sim.metrics`.
@@ -31,11 +31,11 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from snapnav.camera import CameraModel
-from snapnav.frame import Frame
-from snapnav.path import MapMetadata, Path, RobotType, Variant
+from snapnav.core.camera import CameraModel
+from snapnav.core.frame import Frame
+from snapnav.core.path import MapMetadata, RobotType, TaughtPath, Variant
 from snapnav.sim import render
-from snapnav.sim.dynamics import Boat, RobotDynamics, make_dynamics
+from snapnav.sim.dynamics import BoatPlant, RobotDynamics, make_dynamics
 from snapnav.sim.metrics import RepeatMetrics, repeat_metrics
 from snapnav.sim.operator import Operator
 from snapnav.sim.poses import Pose2D
@@ -69,7 +69,7 @@ NavigatorFactory = Callable[[CameraModel, Variant, RobotType], NavigatorLike]
 
 def default_navigator(camera: CameraModel, variant: Variant, robot: RobotType) -> NavigatorLike:
     """``snapnav.Navigator(camera, NavigatorConfig(variant=variant, robot=robot))``."""
-    from snapnav.navigator import Navigator, NavigatorConfig
+    from snapnav.core.navigator import Navigator, NavigatorConfig
 
     nav: NavigatorLike = Navigator(camera, NavigatorConfig(variant=variant, robot=robot))
     return nav
@@ -145,7 +145,7 @@ class Simulation:
         if twist is None:
             twist = fallback_twist if fallback_twist is not None else np.zeros(6)
         actuators = getattr(command, "actuators", None) if command is not None else None
-        if isinstance(dyn, Boat) and actuators is not None and np.size(actuators) == 2:
+        if isinstance(dyn, BoatPlant) and actuators is not None and np.size(actuators) == 2:
             a = np.asarray(actuators, dtype=np.float64)
             dyn.step_thrust(float(a[0]), float(a[1]), self.dt_s)
         else:
@@ -271,11 +271,13 @@ def teach(
     operator = Operator(sc.script)
     sim.place(sc.start)
     navs: dict[str, NavigatorLike] = {}
-    stores: dict[str, Path] = {}
+    stores: dict[str, TaughtPath] = {}
     node_poses: dict[str, list[tuple[float, float, float]]] = {}
     for v in variants:
         navs[v] = factory(sc.camera, v, sc.robot)
-        stores[v] = Path(MapMetadata(camera=sc.camera, variant=v, robot=sc.robot, name=sc.name))
+        stores[v] = TaughtPath(
+            MapMetadata(camera=sc.camera, variant=v, robot=sc.robot, name=sc.name)
+        )
         navs[v].start_teach(stores[v])
         node_poses[v] = []
     log = RunLog("teach")
@@ -364,7 +366,7 @@ class RepeatResult:
 
 def localization_curve(camera: CameraModel, frame: Frame, path: Any) -> list[float]:
     """Homing magnitude from ``frame`` to every node of ``path`` (thesis fig. 5.1/5.2); +∞ fails."""
-    from snapnav.homing import VisualHoming
+    from snapnav.core.homing import VisualHoming
 
     homing = VisualHoming(camera)
     view = homing.describe(frame.image, frame.depth)

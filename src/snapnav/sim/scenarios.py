@@ -22,9 +22,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-from snapnav.camera import CameraModel, DepthModel, kinect_camera
+from snapnav.core.camera import CameraModel, DepthModel, kinect_camera
+from snapnav.core.path import RobotType
 from snapnav.errors import InputError
-from snapnav.path import RobotType
 from snapnav.sim.dynamics import Water
 from snapnav.sim.operator import Segment, arc, straight, turn_in_place
 from snapnav.sim.poses import Pose2D

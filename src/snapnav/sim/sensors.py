@@ -39,9 +39,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from snapnav.camera import CameraModel
+from snapnav.core.camera import CameraModel
+from snapnav.core.frame import Frame
 from snapnav.errors import InputError
-from snapnav.frame import Frame
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,177 @@
+"""``snapnav inspect MAP [--sheet sheet.png] [--json]``: what a path map holds, at a glance.
+
+Prints the map's metadata, node count, duration, features per node, the fraction of keypoints on
+the fallback depth, the ranges of the recorded commands and the file's size per node. Opens the
+map read-only; a file that is not a usable map gives a one-line error and exit code 2.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from snapnav.errors import MapError, SnapnavError
+from snapnav.io.pathmap import PathMap
+
+__all__ = ["register", "summarize"]
+
+_TWIST_NAMES = ("vx", "vy", "vz", "wx", "wy", "wz")
+_EXIT_BAD_MAP = 2
+_EXIT_FAILED = 1
+
+
+def summarize(m: PathMap) -> dict[str, Any]:
+    """A JSON-ready description of a map: metadata, nodes, features, depth, commands, size.
+
+    Reads only the small columns of each node (counts, depth flags, stamps, commands), so it is
+    fast even for maps of many thousand nodes.
+    """
+    md = m.metadata
+    cam = md.camera
+    n = len(m)
+    stamps = m.stamps()
+    counts = m.keypoint_counts()
+    fallback = m.fallback_counts()
+    commands = m.commands()
+    size = m.file.stat().st_size
+    total_kp = int(counts.sum())
+    return {
+        "file": str(m.file),
+        "format_version": m.format_version,
+        "name": md.name,
+        "created": md.created,
+        "variant": md.variant,
+        "robot": md.robot,
+        "feature_type": md.feature_type,
+        "feature_params": md.feature_params,
+        "camera": {k: getattr(cam, k) for k in ("fx", "fy", "cx", "cy", "width", "height")},
+        "extra": md.extra,
+        "nodes": n,
+        "first_stamp_s": float(stamps[0]) if n else None,
+        "duration_s": float(stamps[-1] - stamps[0]) if n else 0.0,
+        "node_rate_hz": float((n - 1) / (stamps[-1] - stamps[0])) if n > 1 else None,
+        "features_per_node": None
+        if n == 0
+        else {
+            "min": int(counts.min()),
+            "median": float(np.median(counts)),
+            "max": int(counts.max()),
+        },
+        "keypoints": total_kp,
+        "fallback_depth_fraction": float(fallback.sum() / total_kp) if total_kp else None,
+        "command_ranges": {
+            name: [float(commands[:, k].min()), float(commands[:, k].max())] if n else None
+            for k, name in enumerate(_TWIST_NAMES)
+        },
+        "thumbnails": len(m.thumbnail_indices()),
+        "file_bytes": size,
+        "bytes_per_node": round(size / n, 1) if n else None,
+        "unfolded_log": m.has_log,
+    }
+
+
+def _print_summary(s: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"path map {s['file']}", show_header=False, title_justify="left")
+    table.add_column("key", style="bold")
+    table.add_column("value")
+    cam = s["camera"]
+    fpn = s["features_per_node"]
+    rows = [
+        ("name", s["name"] or "—"),
+        ("created", s["created"]),
+        ("format", f"version {s['format_version']}"),
+        ("variant / robot", f"{s['variant']} / {s['robot']}"),
+        ("features", f"{s['feature_type']} {json.dumps(s['feature_params'])}"),
+        ("camera", f"{cam['width']}×{cam['height']}, fx={cam['fx']:.1f} fy={cam['fy']:.1f}, "
+                   f"c=({cam['cx']:.1f}, {cam['cy']:.1f})"),
+        ("nodes", str(s["nodes"])),
+        ("duration", f"{s['duration_s']:.2f} s"
+         + (f" ({s['node_rate_hz']:.1f} nodes/s)" if s["node_rate_hz"] else "")),
+        ("features per node", "—" if fpn is None
+         else f"min {fpn['min']}, median {fpn['median']:g}, max {fpn['max']}"),
+        ("fallback depth", "—" if s["fallback_depth_fraction"] is None
+         else f"{100 * s['fallback_depth_fraction']:.1f} % of {s['keypoints']} keypoints"),
+    ]  # fmt: skip
+    for name, rng in s["command_ranges"].items():
+        unit = "m/s" if name.startswith("v") else "rad/s"
+        rows.append(
+            (f"command {name}", "—" if rng is None else f"{rng[0]:+.3f} … {rng[1]:+.3f} {unit}")
+        )
+    rows += [
+        ("thumbnails", str(s["thumbnails"])),
+        ("file size", f"{s['file_bytes'] / 1e6:.2f} MB"
+         + (f", {s['bytes_per_node'] / 1000:.1f} KB per node" if s["bytes_per_node"] else "")),
+    ]  # fmt: skip
+    if s["extra"]:
+        rows.append(("extra", json.dumps(s["extra"])))
+    if s["unfolded_log"]:
+        rows.append(("note", "nodes in the -wal log: a teach run is live or was interrupted"))
+    for k, v in rows:
+        table.add_row(k, v)
+    Console().print(table)
+
+
+def _write_sheet(m: PathMap, out: Path, max_thumbnails: int) -> int:
+    """Write the contact sheet; returns how many thumbnails it shows (0: none in the map)."""
+    from snapnav.report.contact_sheet import evenly_spaced, write_contact_sheet
+
+    picks = evenly_spaced(m.thumbnail_indices(), max_thumbnails) if max_thumbnails > 0 else []
+    thumbs = []
+    for i in picks:
+        thumb = m.node(i).thumbnail
+        if thumb is not None:
+            thumbs.append((i, thumb))
+    if thumbs:
+        title = f"{m.metadata.name or m.file.name}: {len(thumbs)} of {len(m)} nodes"
+        write_contact_sheet(thumbs, out, title=title)
+    return len(thumbs)
+
+
+def _fail(message: str, code: int) -> typer.Exit:
+    typer.echo(f"snapnav inspect: error: {' '.join(message.split())}", err=True)
+    return typer.Exit(code)
+
+
+def inspect_map(
+    map_file: Annotated[Path, typer.Argument(help="The path map file (.snapmap).")],
+    sheet: Annotated[
+        Path | None, typer.Option("--sheet", help="Write a contact sheet of thumbnails (PNG).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    max_thumbnails: Annotated[
+        int, typer.Option("--max-thumbnails", help="Most thumbnails on the sheet (spread evenly).")
+    ] = 100,
+) -> None:
+    """Describe a taught path map: metadata, nodes, features, depth, commands, file size."""
+    try:
+        with PathMap.open(map_file) as m:
+            summary = summarize(m)
+            shown = _write_sheet(m, sheet, max_thumbnails) if sheet is not None else None
+    except MapError as exc:
+        raise _fail(str(exc), _EXIT_BAD_MAP) from None
+    except (SnapnavError, OSError) as exc:
+        raise _fail(str(exc), _EXIT_FAILED) from None
+    if sheet is not None:
+        summary["sheet"] = {"file": str(sheet), "thumbnails": shown} if shown else None
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary)
+        if shown:
+            typer.echo(f"contact sheet of {shown} thumbnails written to {sheet}")
+    if sheet is not None and not shown:
+        raise _fail(
+            f"{map_file}: the map has no thumbnails; no contact sheet written", _EXIT_FAILED
+        )
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``inspect`` to the ``snapnav`` command line."""
+    app.command("inspect")(inspect_map)

@@ -1,1 +1,0 @@
-"""CLI commands, one module each; every module exposes ``register(app: typer.Typer)``."""

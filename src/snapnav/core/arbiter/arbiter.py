@@ -1,0 +1,421 @@
+"""The arbiter (thesis ch. 6): from homing, recorded and operator commands to a safe robot command.
+
+:class:`Arbiter` runs the chain of small stages of :mod:`snapnav.core.arbiter.stages` once per
+:meth:`Arbiter.step`, with time passed in as ``ArbiterInput.stamp`` (the core reads no clock):
+
+1. input safety: NaN/inf twists or homing results count as no input (a note); stamps that are
+   not finite, repeat or go backwards give dt = 0 (a note), never a negative dt;
+2. planar reduction (6.1.1);
+3. SPARSE: y-offset correction with its integral (6.1.1);
+   DENSE/REVERSE: sum of recorded and homing twists (6.2.1), then the dense correction (6.2.2);
+4. theta first (6.1.3, eq. 6.1);
+5. rate limiting and clipping (6.1.2);
+6. stop envelope: watchdog (no successful homing), failed homing, dense blind driving,
+   STOP mode, TEACH without operator — each a bound on |vx|, |ωz| falling linearly from the
+   limits to exactly zero on time;
+7. operator priority with a dead-man timeout;
+8. the robot model (diff drive wheel speeds, boat thrusts), then a final finiteness/limits check.
+
+>>> import numpy as np
+>>> from snapnav.core.homing.result import HomingResult
+>>> arb = Arbiter()
+>>> out = arb.step(ArbiterInput(stamp=0.0, mode=ArbiterMode.SPARSE))
+>>> out.source, out.twist_robot.tolist()
+('stop', [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+>>> out = arb.step(ArbiterInput(stamp=0.1, mode=ArbiterMode.SPARSE, operator_twist=np.zeros(6)))
+>>> out.source
+'operator'
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.arbiter.config import ArbiterConfig
+from snapnav.core.arbiter.robots import RobotModel, Unicycle
+from snapnav.core.arbiter.stages import (
+    Planar,
+    SparseCorrection,
+    clip,
+    clip_limits,
+    dense_correction,
+    fuse,
+    planar_reduction,
+    ramp_down,
+    rate_limit,
+    stop_envelope,
+    theta_first,
+)
+from snapnav.core.homing.result import HomingResult
+from snapnav.errors import ConfigError, InputError
+
+FloatArray = NDArray[np.float64]
+
+#: Records (stage name, reason) when the reason is not empty.
+Note = Callable[[str, str], None]
+
+
+class ArbiterMode(Enum):
+    """What the supervisor asks the arbiter to do this tick."""
+
+    TEACH = "teach"  # the operator drives; without a fresh operator command: ramp to zero
+    SPARSE = "sparse"  # drive on homing alone (thesis 6.1)
+    DENSE = "dense"  # recorded feed-forward plus homing (thesis 6.2)
+    REVERSE = "reverse"  # recovery (thesis 5.3): negated recorded command plus homing, as DENSE
+    STOP = "stop"  # ramp to zero
+
+
+def _frozen_twist(value: Any, name: str) -> FloatArray | None:
+    """A read-only (6,) float64 copy, or None; raises InputError on a wrong shape (NaN allowed)."""
+    if value is None:
+        return None
+    try:
+        t = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"ArbiterInput.{name} must be a (6,) array of numbers: {exc}") from exc
+    if t.shape != (6,):
+        raise InputError(
+            f"ArbiterInput.{name} must have shape (6,) (vx, vy, vz, wx, wy, wz), got {t.shape}"
+        )
+    t.setflags(write=False)
+    return t
+
+
+@dataclass(frozen=True, eq=False)
+class ArbiterInput:
+    """One tick of input to :meth:`Arbiter.step`.
+
+    ``stamp`` (s) is the time of this tick, passed in. ``homing`` is a *new* homing result this
+    tick (or None); ``recorded_twist`` (6,) the dense feed-forward in the robot frame, held until
+    the next one or a mode change; ``operator_twist`` (6,) the operator's command this tick;
+    ``node_changed`` resets the sparse integral. Wrong shapes or types raise :class:`InputError`
+    here (a programming error); NaN/inf *values* are accepted and handled by the arbiter.
+    """
+
+    stamp: float
+    mode: ArbiterMode
+    homing: HomingResult | None = None
+    recorded_twist: FloatArray | None = None
+    operator_twist: FloatArray | None = None
+    node_changed: bool = False
+
+    def __post_init__(self) -> None:
+        try:
+            stamp = float(self.stamp)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"ArbiterInput.stamp must be a number, got {self.stamp!r}") from exc
+        object.__setattr__(self, "stamp", stamp)
+        if not isinstance(self.mode, ArbiterMode):
+            raise InputError(f"ArbiterInput.mode must be an ArbiterMode, got {self.mode!r}")
+        if self.homing is not None and not isinstance(self.homing, HomingResult):
+            raise InputError(
+                f"ArbiterInput.homing must be a HomingResult or None, got {type(self.homing)}"
+            )
+        for name in ("recorded_twist", "operator_twist"):
+            object.__setattr__(self, name, _frozen_twist(getattr(self, name), name))
+        object.__setattr__(self, "node_changed", bool(self.node_changed))
+
+
+@dataclass(frozen=True, eq=False)
+class ArbiterOutput:
+    """The command of one tick.
+
+    ``twist_robot`` (6,) is the command actually sent, (vx, 0, 0, 0, 0, ωz): finite and within
+    the configured limits. ``actuators`` are what the robot model makes of it (diff drive:
+    wheel speeds (v_left_mps, v_right_mps); boat: (thrust_left_N, thrust_right_N); no model:
+    (v_mps, w_radps)). ``source`` is ``"operator"``, ``"autonomy"`` or ``"stop"`` (a stop
+    condition is ramping the command to zero). ``notes`` holds (stage name, reason) for each
+    stage that changed the command.
+    """
+
+    twist_robot: FloatArray
+    actuators: FloatArray
+    source: str
+    notes: tuple[tuple[str, str], ...]
+
+
+def _finite_twist(value: FloatArray | None, name: str) -> tuple[FloatArray | None, str]:
+    """The twist if every component is finite, else None and a reason."""
+    if value is None:
+        return None, ""
+    if not np.all(np.isfinite(value)):
+        return None, f"{name} not finite: ignored"
+    return value, ""
+
+
+class StampClock:
+    """Time steps from passed-in stamps: dt ≥ 0 always.
+
+    A non-finite stamp gives dt = 0 and is forgotten; a repeated stamp gives dt = 0; a stamp
+    going backwards gives dt = 0 and becomes the new reference (a clock reset must not freeze
+    the arbiter until the old time comes round again). ``stalled`` counts consecutive calls in
+    which time did not advance.
+
+    >>> c = StampClock()
+    >>> c.advance(1.0), c.advance(1.5), c.advance(1.25), c.advance(1.75)
+    ((0.0, ''), (0.5, ''), (0.0, 'stamp went back 0.25 s: dt = 0'), (0.5, ''))
+    """
+
+    def __init__(self) -> None:
+        self._last: float | None = None
+        self.stalled = 0
+
+    def advance(self, stamp: float) -> tuple[float, str]:
+        if not math.isfinite(stamp):
+            self.stalled += 1
+            return 0.0, f"stamp {stamp} not finite: dt = 0"
+        last, self._last = self._last, stamp
+        if last is None:
+            return 0.0, ""
+        if stamp > last:
+            self.stalled = 0
+            return stamp - last, ""  # may overflow to inf for absurd stamps; ages tolerate inf
+        self.stalled += 1
+        if stamp == last:
+            return 0.0, "stamp repeated: dt = 0"
+        return 0.0, f"stamp went back {last - stamp:.3g} s: dt = 0"
+
+
+_DEFAULT_CONFIG = ArbiterConfig()
+_AUTONOMOUS = (ArbiterMode.SPARSE, ArbiterMode.DENSE, ArbiterMode.REVERSE)
+
+
+class Arbiter:
+    """The arbiter of thesis ch. 6 as a chain of small stages (see the module docstring).
+
+    ``robot`` is the last stage (:class:`~snapnav.core.arbiter.robots.DiffDriveStage`,
+    :class:`~snapnav.core.arbiter.robots.BoatStage`); None passes (v, ω) through
+    (:class:`Unicycle`).
+    """
+
+    def __init__(self, config: ArbiterConfig = _DEFAULT_CONFIG, robot: RobotModel | None = None):
+        if not isinstance(config, ArbiterConfig):
+            raise ConfigError(f"config must be an ArbiterConfig, got {type(config).__name__}")
+        if robot is not None and not isinstance(robot, RobotModel):
+            raise ConfigError(f"robot must implement RobotModel, got {type(robot).__name__}")
+        self.config = config
+        self.robot: RobotModel = robot if robot is not None else Unicycle()
+        self._sparse = SparseCorrection(config.sparse)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all state: time, held inputs, the sparse integral, the robot model."""
+        self._clock = StampClock()
+        self._sparse.reset()
+        self._mode: ArbiterMode | None = None
+        self._from_mode: ArbiterMode | None = None  # the mode before the current one
+        self._mode_age = 0.0
+        self._homing: Planar | None = None  # the last successful homing, planar
+        self._homing_age = math.inf  # since the last successful homing
+        self._failure_age = math.inf  # since a failed homing newer than the last success
+        self._operator: Planar | None = None
+        self._operator_age = math.inf
+        self._recorded: Planar | None = None
+        self._sent = Planar.zero()
+        self.robot.reset()
+
+    @property
+    def c_theta(self) -> float:
+        """The sparse y-offset integral cθ (rad/s), for plots and logs."""
+        return self._sparse.c_theta
+
+    # -- the chain ------------------------------------------------------------------------------
+
+    def step(self, inp: ArbiterInput) -> ArbiterOutput:
+        """Run one tick of the chain and return the command to send."""
+        notes: list[tuple[str, str]] = []
+
+        def note(stage: str, reason: str) -> None:
+            if reason:
+                notes.append((stage, reason))
+
+        lim = self.config.limits
+        dt, reason = self._clock.advance(inp.stamp)
+        note("clock", reason)
+        dt_int = min(dt, lim.max_dt_s)
+        if dt > lim.max_dt_s:
+            note("clock", f"time step {dt:.3g} s capped to {lim.max_dt_s:g} s for rate limits")
+        stalled = self._clock.stalled >= self.config.safety.max_stalled_ticks
+
+        self._advance(inp, dt, note)
+        operator_now = self._receive(inp, note)
+        target, factor, stop_stage, stop_reason = self._autonomy(inp.mode, stalled, note)
+
+        cmd, reason = rate_limit(target, self._sent, dt_int, lim)
+        note("rate_limit", reason)
+        cmd, reason = clip_limits(cmd, lim)
+        note("clip", reason)
+        source = "autonomy"
+        if stop_stage:
+            cmd, reason = stop_envelope(cmd, factor, lim)
+            note(stop_stage, f"{stop_reason}: {reason or f'bound {factor:.3g} × the limits'}")
+            source = "stop"
+
+        op_fresh = operator_now or (
+            not stalled
+            and self._operator is not None
+            and self._operator_age <= self.config.safety.operator_timeout_s
+        )
+        if op_fresh and self._operator is not None:
+            cmd, reason = clip_limits(self._operator, lim)
+            note("operator", "operator command overrides autonomy")
+            note("clip", reason)
+            source = "operator"
+
+        return self._send(cmd, dt_int, source, note, notes)
+
+    def _advance(self, inp: ArbiterInput, dt: float, note: Note) -> None:
+        """Age every held input by dt; handle mode and node changes."""
+        if inp.mode is not self._mode:
+            if self._sparse.c_theta != 0.0:
+                note("sparse_correction", "integral reset: mode changed")
+            self._from_mode, self._mode = self._mode, inp.mode
+            self._mode_age = 0.0
+            self._sparse.reset()
+            self._recorded = None
+        else:
+            self._mode_age += dt
+        if inp.node_changed:
+            if self._sparse.c_theta != 0.0:
+                note("sparse_correction", "integral reset: node changed")
+            self._sparse.reset()
+        self._homing_age += dt
+        self._failure_age += dt
+        self._operator_age += dt
+
+    def _receive(self, inp: ArbiterInput, note: Note) -> bool:
+        """Take this tick's inputs; returns whether a valid operator command arrived."""
+        h = inp.homing
+        if h is not None:
+            if not h.ok:
+                if self._failure_age >= self._homing_age:  # the first failure since a success
+                    self._failure_age = 0.0  # (later ones must not restart the stop ramp)
+                note("watchdog", f"homing failed ({h.detail or h.reason}): not driven on")
+            else:
+                twist, reason = _finite_twist(np.asarray(h.twist_robot, dtype=np.float64), "homing")
+                if twist is None or twist.shape != (6,) or math.isnan(h.magnitude):
+                    note("input", reason or "homing twist unusable: ignored")
+                else:
+                    planar, reason = planar_reduction(twist)
+                    note("planar", reason)
+                    self._homing, self._homing_age, self._failure_age = planar, 0.0, math.inf
+                    if inp.mode is ArbiterMode.SPARSE:
+                        self._sparse.update(planar.vy)
+        recorded, reason = _finite_twist(inp.recorded_twist, "recorded_twist")
+        note("input", reason)
+        if recorded is not None:
+            self._recorded, reason = planar_reduction(recorded)
+            note("planar", reason)
+        operator, reason = _finite_twist(inp.operator_twist, "operator_twist")
+        note("input", reason)
+        if operator is None:
+            return False
+        planar, reason = planar_reduction(operator)
+        note("planar", reason)
+        self._operator, self._operator_age = planar._replace(vy=0.0), 0.0
+        return True
+
+    def _watchdog_factor(self) -> float:
+        s = self.config.safety
+        return ramp_down(self._homing_age, s.watchdog_s - s.watchdog_ramp_s, s.watchdog_ramp_s)
+
+    def _carried_factor(self) -> float:
+        """The stop bound the autonomous mode before STOP would impose now: entering STOP never
+        loosens a bound already falling (dense blind driving, a failed sparse homing)."""
+        s = self.config.safety
+        if self._from_mode in (ArbiterMode.DENSE, ArbiterMode.REVERSE):
+            return ramp_down(self._homing_age, s.dense_blind_s, s.stop_ramp_s)
+        if self._from_mode is ArbiterMode.SPARSE:
+            w = self._watchdog_factor()
+            if self._failure_age < self._homing_age:
+                return min(ramp_down(self._failure_age, 0.0, s.stop_ramp_s), w)
+            return w
+        return 1.0
+
+    def _autonomy(
+        self, mode: ArbiterMode, stalled: bool, note: Note
+    ) -> tuple[Planar, float, str, str]:
+        """The autonomous target and its stop envelope: (target, factor, stage, reason)."""
+        s = self.config.safety
+        zero = Planar.zero()
+        if stalled:
+            return zero, 0.0, "clock", f"stamps stalled for {self._clock.stalled} calls: stop"
+        if mode is ArbiterMode.STOP:
+            f = min(ramp_down(self._mode_age, 0.0, s.stop_ramp_s), self._carried_factor())
+            return zero, f, "stop", "stop mode"
+        if mode is ArbiterMode.TEACH:
+            f = ramp_down(self._operator_age, s.operator_timeout_s, s.stop_ramp_s)
+            return zero, f, "teach", "teach: no fresh operator command"
+        failed = self._failure_age < self._homing_age
+        w = self._watchdog_factor()
+        if mode is ArbiterMode.SPARSE:
+            if failed:
+                f = min(ramp_down(self._failure_age, 0.0, s.stop_ramp_s), w)
+                return zero, f, "watchdog", "homing failed: stopping"
+            if self._homing is None or w == 0.0:
+                return zero, 0.0, "watchdog", "no successful homing within watchdog_s"
+            cmd, reason = self._sparse.apply(self._homing)
+            note("sparse_correction", reason)
+            cmd, reason = theta_first(cmd, self.config.theta_first)
+            note("theta_first", reason)
+            if w < 1.0:
+                return cmd, w, "watchdog", f"no successful homing for {self._homing_age:.3g} s"
+            return cmd, 1.0, "", ""
+        # DENSE and REVERSE: the supervisor already negated the recorded command for REVERSE.
+        homing = zero
+        if self._homing is not None and not failed and w > 0.0:
+            homing = self._homing.scaled(w)
+            if w < 1.0:
+                note("watchdog", f"homing term × {w:.3g}: no successful homing recently")
+        elif self._homing is not None:
+            note("watchdog", "homing term dropped: failed or stale, feed-forward only")
+        recorded = self._recorded if self._recorded is not None else zero
+        cmd, reason = fuse(recorded, homing)
+        note("fuse", reason)
+        cmd, reason = dense_correction(cmd, self.config.dense)
+        note("dense_correction", reason)
+        cmd, reason = theta_first(cmd, self.config.theta_first)
+        note("theta_first", reason)
+        f = ramp_down(self._homing_age, s.dense_blind_s, s.stop_ramp_s)
+        if f < 1.0:
+            return cmd, f, "dense_blind", f"no successful homing for {self._homing_age:.3g} s"
+        return cmd, 1.0, "", ""
+
+    def _send(
+        self,
+        cmd: Planar,
+        dt_s: float,
+        source: str,
+        note: Note,
+        notes: list[tuple[str, str]],
+    ) -> ArbiterOutput:
+        """The robot stage and the final safety check of values and limits."""
+        lim = self.config.limits
+        if not cmd.is_finite():  # cannot happen by construction; never send it if it does
+            note("safety", "command not finite: zero")
+            cmd, source = Planar.zero(), "stop"
+        rc = self.robot.command(cmd.vx, cmd.wz, dt_s)
+        note("robot", rc.reason)
+        actuators = np.asarray(rc.actuators, dtype=np.float64).copy()
+        vx, wz = float(rc.vx_mps), float(rc.wz_radps)
+        if not (np.all(np.isfinite(actuators)) and math.isfinite(vx) and math.isfinite(wz)):
+            note("safety", "robot model returned non-finite values: zero, model reset")
+            self.robot.reset()
+            actuators = np.zeros_like(actuators)
+            vx, wz, source = 0.0, 0.0, "stop"
+        vx_c, wz_c = clip(vx, lim.max_vx_mps), clip(wz, lim.max_wz_radps)
+        if abs(vx_c - vx) > 1e-9 or abs(wz_c - wz) > 1e-9:
+            note("safety", "robot model exceeded the limits: clipped")
+        self._sent = Planar(vx_c + 0.0, 0.0, wz_c + 0.0)  # + 0.0 turns -0.0 into 0.0
+        actuators = actuators + 0.0
+        actuators.setflags(write=False)
+        twist = self._sent.to_twist()
+        twist.setflags(write=False)
+        return ArbiterOutput(twist, actuators, source, tuple(notes))

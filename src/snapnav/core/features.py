@@ -1,0 +1,389 @@
+"""Feature detection and description: a detector registry and :func:`describe` (thesis 4.2.2).
+
+A *detector* finds keypoints in a grey image and computes one descriptor per keypoint. The thesis
+uses BRISK (Leutenegger et al. 2011) for its speed at SIFT-like matching quality; snapnav keeps it
+as the default and registers ORB, AKAZE and SIFT beside it. Further detectors plug in with
+:func:`register_detector`.
+
+:func:`describe` turns one camera frame (grey or BGR image, optional depth image) into a
+:class:`~snapnav.core.view.View`: keypoint positions (undistorted when the camera has distortion),
+descriptors, and a depth per keypoint sampled robustly from the depth image, with the camera's
+constant fallback depth where there is no valid measurement (thesis 4.2.1).
+
+Accepted inputs (checked at the boundary, :mod:`snapnav.errors` on violation):
+
+- image: ``uint8`` H×W (grey), H×W×1, or H×W×3 (BGR, converted to grey). ``uint16`` and float
+  images are rejected: their brightness scale (10-, 12- or 16-bit; 0–1 or 0–255) cannot be known
+  here and guessing would silently change which features are found — convert them to 8 bit first.
+  H×W must equal the camera model's height×width.
+- depth: H×W (the image's size), ``float32``/``float64`` in metres, or ``uint16`` in the depth
+  model's units (multiplied by ``camera.depth.scale``, e.g. 0.001 for millimetres). NaN, ±inf and
+  0 are *missing* measurements (Kinect, OpenNI), not errors; so is an all-missing depth image.
+
+This module is core: it reads no files and keeps no state besides a cache of constructed detectors.
+"""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Protocol, runtime_checkable
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.camera import CameraModel
+from snapnav.core.view import View
+from snapnav.errors import ConfigError, DepthError, ImageError
+
+__all__ = [
+    "DEFAULT_FEATURE_TYPE",
+    "Detector",
+    "FeatureConfig",
+    "create_detector",
+    "describe",
+    "detector_names",
+    "register_detector",
+    "sample_depth",
+    "to_grey",
+]
+
+#: The thesis's detector (4.2.2).
+DEFAULT_FEATURE_TYPE = "brisk"
+
+#: Half-width of the depth neighbourhood sampled around each keypoint (2 → 5×5 pixels).
+DEPTH_WINDOW_RADIUS = 2
+
+
+@runtime_checkable
+class Detector(Protocol):
+    """What :func:`describe` needs of a detector (OpenCV's ``Feature2D`` satisfies it).
+
+    ``detectAndCompute(grey, None)`` returns N keypoints (``cv2.KeyPoint``) and an N×D descriptor
+    array (None when N = 0); ``descriptorSize()`` gives D and ``descriptorType()`` the OpenCV
+    element type (``cv2.CV_8U`` for binary descriptors, ``cv2.CV_32F`` for SIFT).
+    """
+
+    def detectAndCompute(
+        self, image: NDArray[np.uint8], mask: None
+    ) -> tuple[Sequence[Any], NDArray[Any] | None]: ...
+
+    def descriptorSize(self) -> int: ...
+
+    def descriptorType(self) -> int: ...
+
+
+#: A factory builds a detector from keyword parameters and an optional keypoint budget.
+DetectorFactory = Callable[[Mapping[str, Any], int | None], Detector]
+
+
+@dataclass(frozen=True, eq=False)
+class FeatureConfig:
+    """Which detector to use and how.
+
+    Attributes:
+        type: a registered detector name (:func:`detector_names`): ``"brisk"`` (default, thesis
+            4.2.2), ``"orb"``, ``"akaze"``, ``"sift"``.
+        params: keyword arguments of the OpenCV constructor (``{"thresh": 40}`` for BRISK,
+            ``{"nfeatures": 1000}`` for ORB, …).
+        max_features: keep at most this many keypoints, the strongest by detector response
+            (None: all). ORB and SIFT also get it as their own ``nfeatures`` budget; for BRISK and
+            AKAZE it caps the keypoints after detection, which mainly saves matching time.
+    """
+
+    type: str = DEFAULT_FEATURE_TYPE
+    params: Mapping[str, Any] = field(default_factory=dict)
+    max_features: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.type, str) or not self.type:
+            raise ConfigError(f"FeatureConfig.type must be a detector name, got {self.type!r}")
+        object.__setattr__(self, "type", self.type.lower())
+        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        if self.max_features is not None and (
+            not isinstance(self.max_features, int) or self.max_features < 1
+        ):
+            raise ConfigError(
+                f"FeatureConfig.max_features must be a positive int or None, "
+                f"got {self.max_features!r}"
+            )
+
+    def key(self) -> tuple[Any, ...]:
+        """A hashable identity of the configuration (for caching detectors)."""
+        return (self.type, tuple(sorted(self.params.items())), self.max_features)
+
+
+# -- registry ---------------------------------------------------------------------------------
+
+_REGISTRY: dict[str, DetectorFactory] = {}
+_CACHE: dict[tuple[Any, ...], Detector] = {}
+
+
+def register_detector(name: str, factory: DetectorFactory) -> None:
+    """Register (or replace) a detector factory under ``name`` (case-insensitive).
+
+    ``factory(params, max_features)`` returns a :class:`Detector`; ``max_features`` is a hint that
+    detectors with their own budget (ORB, SIFT) may use — :func:`describe` enforces it anyway.
+    """
+    if not name or not isinstance(name, str):
+        raise ConfigError(f"detector name must be a non-empty string, got {name!r}")
+    _REGISTRY[name.lower()] = factory
+    for key in [k for k in _CACHE if k[0] == name.lower()]:
+        del _CACHE[key]
+
+
+def detector_names() -> tuple[str, ...]:
+    """The registered detector names, sorted."""
+    return tuple(sorted(_REGISTRY))
+
+
+def create_detector(config: FeatureConfig) -> Detector:
+    """A detector for ``config`` (constructed once per distinct configuration, then reused)."""
+    try:
+        key: tuple[Any, ...] | None = config.key()
+        hash(key)
+    except TypeError:
+        key = None  # unhashable parameter values: build a fresh detector
+    if key is not None and key in _CACHE:
+        return _CACHE[key]
+    factory = _REGISTRY.get(config.type)
+    if factory is None:
+        raise ConfigError(
+            f"unknown feature type {config.type!r}; registered: {', '.join(detector_names())}"
+        )
+    try:
+        detector = factory(config.params, config.max_features)
+    except (TypeError, cv2.error) as exc:
+        raise ConfigError(
+            f"cannot create {config.type} detector with params {dict(config.params)}: {exc}"
+        ) from exc
+    if key is not None:
+        _CACHE[key] = detector
+    return detector
+
+
+def _brisk(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    det: Detector = cv2.BRISK.create(**params)
+    return det
+
+
+def _orb(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    kw = dict(params)
+    if max_features is not None:
+        kw.setdefault("nfeatures", max_features)
+    det: Detector = cv2.ORB.create(**kw)
+    return det
+
+
+def _akaze(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    det: Detector = cv2.AKAZE.create(**params)
+    return det
+
+
+def _sift(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    kw = dict(params)
+    if max_features is not None:
+        kw.setdefault("nfeatures", max_features)
+    det: Detector = cv2.SIFT.create(**kw)
+    return det
+
+
+register_detector("brisk", _brisk)
+register_detector("orb", _orb)
+register_detector("akaze", _akaze)
+register_detector("sift", _sift)
+
+
+# -- input checks -----------------------------------------------------------------------------
+
+
+def to_grey(image: NDArray[Any], camera: CameraModel | None = None) -> NDArray[np.uint8]:
+    """Check an image and return it as contiguous H×W ``uint8`` grey.
+
+    Accepts ``uint8`` H×W, H×W×1 and H×W×3 (BGR). Raises :class:`~snapnav.errors.ImageError` for
+    anything else, and when ``camera`` is given and H×W differs from its height×width.
+    """
+    if not isinstance(image, np.ndarray):
+        raise ImageError(f"image must be a numpy array, got {type(image).__name__}")
+    if image.size == 0:
+        raise ImageError(f"image is empty (shape {image.shape})")
+    if image.dtype != np.uint8:
+        raise ImageError(
+            f"image must be uint8 (grey H×W or BGR H×W×3), got dtype {image.dtype}; "
+            "convert 16-bit or float images to 8 bit first"
+        )
+    if image.ndim == 3 and image.shape[2] == 3:
+        grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    elif image.ndim == 3 and image.shape[2] == 1:
+        grey = image[:, :, 0]
+    elif image.ndim == 2:
+        grey = image
+    else:
+        raise ImageError(f"image must be H×W grey or H×W×3 BGR, got shape {image.shape}")
+    if camera is not None and grey.shape != (camera.height, camera.width):
+        raise ImageError(
+            f"image is {grey.shape[1]}×{grey.shape[0]} (W×H) but the camera model is "
+            f"{camera.width}×{camera.height}"
+        )
+    return np.ascontiguousarray(grey)
+
+
+def _check_depth(depth: NDArray[Any], shape: tuple[int, int]) -> NDArray[Any]:
+    """Check a depth image's type, dtype and size against the image's (H, W)."""
+    if not isinstance(depth, np.ndarray):
+        raise DepthError(f"depth must be a numpy array, got {type(depth).__name__}")
+    if depth.dtype not in (np.float32, np.float64, np.uint16):
+        raise DepthError(
+            f"depth must be float32/float64 metres or uint16 (scaled by camera.depth.scale), "
+            f"got dtype {depth.dtype}"
+        )
+    d = depth[:, :, 0] if depth.ndim == 3 and depth.shape[2] == 1 else depth
+    if d.shape != shape:
+        raise DepthError(
+            f"depth image has shape {depth.shape} but the image is {shape[0]}×{shape[1]} (H×W)"
+        )
+    return d
+
+
+# -- depth per keypoint -----------------------------------------------------------------------
+
+
+def sample_depth(
+    depth: NDArray[Any],
+    uv: NDArray[np.float64],
+    camera: CameraModel,
+    radius: int = DEPTH_WINDOW_RADIUS,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Depth Z (metres) at each keypoint: the median of the valid values around it (thesis 4.2.1).
+
+    Args:
+        depth: H×W depth image (float metres, or uint16 times ``camera.depth.scale``).
+        uv: N×2 pixel positions in the depth image (u right, v down).
+        camera: supplies the valid range [min_m, max_m], the scale and the fallback depth.
+        radius: half-width of the square window ((2r+1)² pixels, clipped at the border).
+
+    Returns:
+        ``(depth_m, valid)``, both shape (N,): the median of the window's values that are finite,
+        non-zero and inside the range; ``camera.depth.fallback_m`` where the window holds none.
+        Vectorised: one gather of N×(2r+1)² values and one sort.
+    """
+    n = uv.shape[0]
+    if n == 0:
+        return np.zeros(0), np.zeros(0, dtype=bool)
+    h, w = depth.shape
+    offsets = np.arange(-radius, radius + 1)
+    cols = np.rint(uv[:, 0]).astype(np.intp)[:, None] + offsets[None, :]  # N×k
+    rows = np.rint(uv[:, 1]).astype(np.intp)[:, None] + offsets[None, :]  # N×k
+    np.clip(cols, 0, w - 1, out=cols)
+    np.clip(rows, 0, h - 1, out=rows)
+    window = depth[rows[:, :, None], cols[:, None, :]].reshape(n, -1)  # N×k²
+    metres = window.astype(np.float64)
+    if depth.dtype == np.uint16:
+        metres *= camera.depth.scale
+    ok = camera.depth.valid(metres)  # finite and within [min_m, max_m]; 0 is below min_m
+    count = ok.sum(axis=1)
+    metres[~ok] = np.inf  # sorts invalid values to the end of each row
+    metres.sort(axis=1)
+    lo = np.maximum((count - 1) // 2, 0)
+    hi = np.maximum(count // 2, 0)
+    idx = np.arange(n)
+    with np.errstate(invalid="ignore"):
+        median = 0.5 * (metres[idx, lo] + metres[idx, hi])
+    valid = count > 0
+    depth_m = np.where(valid, median, camera.depth.fallback_m)
+    return depth_m, valid
+
+
+# -- describe ---------------------------------------------------------------------------------
+
+_KEYPOINT_ATTRS = operator.attrgetter("size", "angle", "response", "octave")
+
+
+def _strongest(response: NDArray[np.float64], max_features: int | None) -> NDArray[np.intp] | None:
+    """Indices of the ``max_features`` highest responses in keypoint order (None: keep all)."""
+    if max_features is None or response.shape[0] <= max_features:
+        return None
+    keep = np.argpartition(-response, max_features - 1)[:max_features]
+    return np.sort(keep)
+
+
+def _undistort(uv: NDArray[np.float64], camera: CameraModel) -> NDArray[np.float64]:
+    """Undistorted pixel positions (N×2) of distorted ones (``cv2.undistortPoints``, P = K)."""
+    K = camera.K
+    pts = cv2.undistortPoints(
+        uv.reshape(-1, 1, 2), K, np.asarray(camera.distortion, dtype=np.float64), P=K
+    )
+    return np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+
+
+def describe(
+    image: NDArray[Any],
+    depth: NDArray[Any] | None = None,
+    *,
+    camera: CameraModel,
+    config: FeatureConfig | None = None,
+    stamp: float | None = None,
+    detector: Detector | None = None,
+) -> View:
+    """Detect keypoints, compute descriptors and sample depth: one frame → one :class:`View`.
+
+    Args:
+        image: H×W ``uint8`` grey or H×W×3 ``uint8`` BGR, H×W the camera's height×width.
+        depth: optional H×W depth image registered to ``image`` (float metres or uint16 units
+            of ``camera.depth.scale``); missing values (NaN, inf, 0) and values outside the
+            depth range get ``camera.depth.fallback_m`` (thesis 4.2.1).
+        camera: the camera model (size, intrinsics, distortion, depth model).
+        config: the detector to use (default BRISK, thesis 4.2.2).
+        stamp: capture time in seconds, copied into the view.
+        detector: an already constructed detector to use instead of looking one up for
+            ``config`` (``config.type`` still names the view's feature type).
+
+    Returns:
+        A :class:`View` with N keypoints: ``uv`` (N×2, undistorted if the camera has distortion;
+        depth is sampled at the raw position, where the depth image is registered), descriptors
+        (N×D), ``depth_m`` and ``depth_valid`` (N,). A black or uniform image gives an empty view.
+
+    Raises:
+        ImageError, DepthError: for inputs that cannot be used (see the module docstring).
+    """
+    cfg = config if config is not None else FeatureConfig()
+    grey = to_grey(image, camera)
+    depth_img = None if depth is None else _check_depth(depth, grey.shape)
+    det = detector if detector is not None else create_detector(cfg)
+
+    keypoints, descriptors = det.detectAndCompute(grey, None)
+    if descriptors is None or len(keypoints) == 0:
+        binary = det.descriptorType() == cv2.CV_8U
+        size = det.descriptorSize()
+        return View.empty(cfg.type, camera.width, camera.height, size, binary, stamp)
+
+    # Attribute extraction runs in C (map + attrgetter), not in a Python-level loop.
+    uv_raw = np.asarray(cv2.KeyPoint.convert(keypoints), dtype=np.float64).reshape(-1, 2)
+    attrs = np.array(list(map(_KEYPOINT_ATTRS, keypoints)), dtype=np.float64).reshape(-1, 4)
+    keep = _strongest(attrs[:, 2], cfg.max_features)
+    if keep is not None:
+        uv_raw, attrs, descriptors = uv_raw[keep], attrs[keep], descriptors[keep]
+    if depth_img is None:
+        n = uv_raw.shape[0]
+        depth_m = np.full(n, camera.depth.fallback_m)
+        depth_valid = np.zeros(n, dtype=bool)
+    else:
+        depth_m, depth_valid = sample_depth(depth_img, uv_raw, camera)
+    uv = _undistort(uv_raw, camera) if camera.has_distortion else uv_raw
+    return View(
+        uv=uv,
+        size=attrs[:, 0].astype(np.float32),
+        angle=attrs[:, 1].astype(np.float32),
+        response=attrs[:, 2].astype(np.float32),
+        octave=attrs[:, 3].astype(np.int32),
+        descriptors=np.ascontiguousarray(descriptors),
+        depth_m=depth_m,
+        depth_valid=depth_valid,
+        feature_type=cfg.type,
+        image_width=camera.width,
+        image_height=camera.height,
+        stamp=stamp,
+    )

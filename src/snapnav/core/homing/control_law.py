@@ -1,0 +1,222 @@
+"""The IBVS control law (thesis 4.1, 4.2.4, 4.2.5): image Jacobian, stacked least squares, camera
+to robot frame.
+
+Conventions: camera frame x right, y down, z forward; robot frame x forward, y left, z up; twists
+are (vx, vy, vz, ωx, ωy, ωz), float64 (6,), in m/s and rad/s. Pixel pairs are N×2; stacked
+Jacobians are 2N×6 with rows u₁, v₁, u₂, v₂, …
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.camera import CameraModel
+from snapnav.errors import InputError
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: Fewest points of a well-posed 6-DOF solve (2 equations each).
+MIN_POINTS = 3
+
+
+# -- boundary checks ---------------------------------------------------------------------------
+
+
+def _as_uv(uv: Any, name: str) -> FloatArray:
+    a = np.asarray(uv, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise InputError(f"{name} must be N×2 pixel positions, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{name} must be finite")
+    return a
+
+
+def _as_depth(depth: Any, n: int) -> FloatArray:
+    d = np.asarray(depth, dtype=np.float64)
+    if d.ndim == 0:
+        d = np.full(n, float(d))
+    if d.shape != (n,):
+        raise InputError(f"depth must have shape ({n},) (one Z per point), got {d.shape}")
+    if not np.all(np.isfinite(d)) or np.any(d <= 0.0):
+        raise InputError("depth must be finite and positive (metres along the optical axis)")
+    return d
+
+
+def _as_twist(twist: Any, name: str) -> FloatArray:
+    t = np.asarray(twist, dtype=np.float64)
+    if t.shape != (6,):
+        raise InputError(f"{name} must have shape (6,) (vx, vy, vz, ωx, ωy, ωz), got {t.shape}")
+    return t
+
+
+# -- the control law (thesis 4.1, 4.2.4, 4.2.5) -------------------------------------------------
+
+
+def _jacobian_blocks(cam: CameraModel, uv: FloatArray, Z: FloatArray) -> FloatArray:
+    """Per-point image Jacobians, N×2×6 (unchecked inputs; see :func:`image_jacobian`)."""
+    fx, fy = cam.fx, cam.fy
+    u = uv[:, 0] - cam.cx
+    v = uv[:, 1] - cam.cy
+    n = uv.shape[0]
+    J = np.zeros((n, 2, 6))
+    J[:, 0, 0] = -fx / Z
+    J[:, 0, 2] = u / Z
+    J[:, 0, 3] = u * v / fy
+    J[:, 0, 4] = -(fx * fx + u * u) / fx
+    J[:, 0, 5] = fx * v / fy
+    J[:, 1, 1] = -fy / Z
+    J[:, 1, 2] = v / Z
+    J[:, 1, 3] = (fy * fy + v * v) / fy
+    J[:, 1, 4] = -u * v / fx
+    J[:, 1, 5] = -fy * u / fx
+    return J
+
+
+def image_jacobian(cam: CameraModel, uv: Any, depth: Any) -> FloatArray:
+    """Stacked image Jacobian of N point features (thesis eq. 4.1, 4.2; Corke 2011, §15.2.1).
+
+    With ū = u − cx, v̄ = v − cy and Z the point's depth in the current view, each point gives
+    two rows of ṗ = J·ν_C (the pixel velocity when the camera moves with twist ν_C)::
+
+        [ -fx/Z    0      ū/Z   ū·v̄/fy        -(fx² + ū²)/fx   fx·v̄/fy ]
+        [   0    -fy/Z    v̄/Z   (fy² + v̄²)/fy  -ū·v̄/fx         -fy·ū/fx ]
+
+    Args:
+        cam: intrinsics fx, fy, cx, cy.
+        uv: N×2 pixel positions (u, v) of the points in the current image.
+        depth: (N,) depths Z in metres (or one scalar for all points), positive.
+
+    Returns:
+        (2N×6) float64, rows u₁, v₁, u₂, v₂, …; columns vx, vy, vz, ωx, ωy, ωz (camera frame).
+
+    >>> from snapnav.core.camera import CameraModel
+    >>> cam = CameraModel(fx=800.0, fy=800.0, cx=320.0, cy=240.0, width=640, height=480)
+    >>> image_jacobian(cam, [[400.0, 300.0]], [2.0]).tolist()
+    [[-400.0, 0.0, 40.0, 6.0, -808.0, 60.0], [0.0, -400.0, 30.0, 804.5, -6.0, -80.0]]
+    """
+    p = _as_uv(uv, "uv")
+    Z = _as_depth(depth, p.shape[0])
+    return _jacobian_blocks(cam, p, Z).reshape(-1, 6)
+
+
+def _gram_eig(J: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Column norms (6,), eigenvalues (6,) and eigenvectors (6×6) of the column-scaled Gram matrix.
+
+    With D = diag(column norms) and J_s = J·D⁻¹, the eigenvectors of J_sᵀ·J_s are the right
+    singular vectors of J_s and its eigenvalues the squared singular values. Computed with einsum,
+    not BLAS: OpenBLAS multi-threads the level-2 calls inside LAPACK's least squares for a
+    2N×6 matrix, and on a two-core robot computer its spinning threads then compete with OpenCV's
+    (measured: RANSAC 1.8 → 28 ms per frame under load).
+    """
+    norms = np.sqrt(np.einsum("ki,ki->i", J, J))
+    safe = np.where(norms > 0.0, norms, 1.0)
+    Js = J / safe
+    w, V = np.linalg.eigh(np.einsum("ki,kj->ij", Js, Js))
+    return safe, np.asarray(w, dtype=np.float64), np.asarray(V, dtype=np.float64)
+
+
+def _solve(J: FloatArray, b: FloatArray) -> FloatArray:
+    """Least-squares ν = J⁺·b of J·ν = b (J 2N×6, b 2N), like ``jacobiSvd().solve()`` (4.2.4).
+
+    J⁺ = D⁻¹·V·Σ⁻²·Vᵀ·J_sᵀ from the eigen-decomposition of the column-scaled Gram matrix
+    (:func:`_gram_eig`), singular values below 1e-12 of the largest treated as zero, followed by
+    one step of iterative refinement on the residual, which recovers the accuracy that forming
+    the Gram matrix costs (agrees with ``np.linalg.lstsq`` to ~1e-12 at condition numbers ≤ 1e5).
+    """
+    norms, w, V = _gram_eig(J)
+    keep = w > w[-1] * 1e-24  # σ² > (1e-12·σ_max)²
+    w_inv = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
+
+    def apply(rhs: FloatArray) -> FloatArray:
+        g = np.einsum("ki,k->i", J, rhs) / norms
+        return np.asarray(V @ (w_inv * (V.T @ g)) / norms, dtype=np.float64)
+
+    nu = apply(b)
+    nu = nu + apply(b - np.einsum("ki,i->k", J, nu))
+    return nu
+
+
+def ibvs_twist(
+    cam: CameraModel, current_uv: Any, target_uv: Any, depth: Any, gain: float = 1.0
+) -> FloatArray:
+    """Camera twist that moves the features towards their targets (thesis eq. 4.4–4.6).
+
+    ν_C = λ·J⁺·(p* − p), with J the stacked Jacobian (:func:`image_jacobian`) at the current
+    positions p and depths Z, p* the target (snapshot) positions and λ the gain; J⁺·x is the
+    least-squares solution (SVD), which minimises ‖J·ν_C − λ(p* − p)‖.
+
+    Args:
+        cam: the camera model (intrinsics).
+        current_uv: N×2 positions p in the current image, N ≥ 3.
+        target_uv: N×2 positions p* of the same points in the snapshot image.
+        depth: (N,) depths Z of the points in the current view, metres (or one scalar).
+        gain: λ > 0, in 1/s.
+
+    Returns:
+        ν_C (6,): (vx, vy, vz, ωx, ωy, ωz) in the camera frame, m/s and rad/s.
+
+    >>> from snapnav.core.camera import CameraModel
+    >>> cam = CameraModel(fx=500.0, fy=500.0, cx=320.0, cy=240.0, width=640, height=480)
+    >>> p = np.array([[100.0, 100.0], [500.0, 120.0], [300.0, 400.0], [200.0, 300.0]])
+    >>> nu = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])   # forward at 0.1 m/s, points at Z = 2 m
+    >>> p_star = p + (image_jacobian(cam, p, 2.0) @ nu).reshape(-1, 2)
+    >>> (ibvs_twist(cam, p, p_star, 2.0).round(9) + 0.0).tolist()
+    [0.0, 0.0, 0.1, 0.0, 0.0, 0.0]
+    """
+    p = _as_uv(current_uv, "current_uv")
+    p_star = _as_uv(target_uv, "target_uv")
+    if p.shape != p_star.shape:
+        raise InputError(f"current_uv {p.shape} and target_uv {p_star.shape} differ in shape")
+    if p.shape[0] < MIN_POINTS:
+        raise InputError(f"ibvs_twist needs at least {MIN_POINTS} points, got {p.shape[0]}")
+    if not (gain > 0 and math.isfinite(gain)):
+        raise InputError(f"gain must be positive and finite, got {gain}")
+    Z = _as_depth(depth, p.shape[0])
+    J = _jacobian_blocks(cam, p, Z).reshape(-1, 6)
+    return _solve(J, gain * (p_star - p).reshape(-1))
+
+
+def camera_to_robot(cam: CameraModel, twist_camera: Any) -> FloatArray:
+    """Camera-frame twist → robot-frame twist of the robot origin (thesis 4.2.5, sign corrected).
+
+    ω_R = A_RC·ω_C (eq. 4.8, 4.9) and **v_R = A_RC·v_C − ω_R × r_RC**, with A_RC the rotation
+    from camera to robot frame and r_RC the camera origin in the robot frame (``cam.r_RC``).
+    The rigid-body relation is v_C = v_R + ω × r_RC, so the thesis's eq. 4.10 (printed with a
+    plus sign) would tell a robot that should turn in place to translate by 2·ω × r_RC.
+
+    Args:
+        cam: supplies ``A_RC`` (3×3) and ``r_RC`` (3,) from ``T_robot_camera``.
+        twist_camera: ν_C (6,), (vx, vy, vz, ωx, ωy, ωz) in the camera frame.
+
+    Returns:
+        ν_R (6,) in the robot frame (x forward, y left, z up).
+
+    >>> from snapnav.core.camera import CameraModel, forward_looking_pose
+    >>> cam = CameraModel(fx=500.0, fy=500.0, cx=320.0, cy=240.0, width=640, height=480,
+    ...                   T_robot_camera=forward_looking_pose((0.2, 0.0, 0.3)))
+    >>> nu_C = np.array([-0.2, 0.0, 0.0, 0.0, -1.0, 0.0])   # camera swinging as the robot turns
+    >>> camera_to_robot(cam, nu_C).round(9).tolist()        # turning in place: no translation
+    [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    """
+    t = _as_twist(twist_camera, "twist_camera")
+    A_RC = cam.A_RC
+    w_R = A_RC @ t[3:]
+    v_R = A_RC @ t[:3] - np.cross(w_R, cam.r_RC)
+    return np.concatenate((v_R, w_R))
+
+
+def jacobian_condition(J: FloatArray) -> float:
+    """Condition number of a stacked Jacobian (2N×6) after scaling its columns to unit norm.
+
+    The columns carry different units (pixels per m/s and per rad/s); equilibrating them first
+    makes the number measure geometry (collinear or coincident points → ∞), not units.
+    """
+    if not np.all(np.isfinite(J)) or not np.all(np.einsum("ki,ki->i", J, J) > 0.0):
+        return math.inf
+    _, w, _ = _gram_eig(J)
+    return math.inf if w[0] <= w[-1] * 1e-30 else float(math.sqrt(w[-1] / w[0]))

@@ -1,0 +1,379 @@
+"""Visual homing: :class:`VisualHoming` runs the pipeline of thesis figure 4.1.
+
+    describe (4.2.2) → match (4.2.2) → geometric pre-filter (optional, USAC)
+      → RANSAC on the velocity (4.2.3) → ν_C = λ·J⁺·(p* − p) on the inliers (4.1, 4.2.4)
+      → camera to robot frame (4.2.5) → magnitude
+      (:func:`snapnav.core.homing.result.homing_magnitude`)
+
+The free functions (:mod:`~snapnav.core.homing.control_law`, :mod:`~snapnav.core.homing.ransac`)
+are the API; :class:`VisualHoming` only holds the camera and the options. Every failure of
+:meth:`VisualHoming.home` is a :class:`~snapnav.core.homing.result.HomingResult` with a
+:class:`~snapnav.core.homing.result.FailureReason` and magnitude +∞, never an exception and never
+a zero twist posing as success; only unusable *inputs* raise :class:`~snapnav.errors.InputError`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.camera import CameraModel
+from snapnav.core.features import FeatureConfig, create_detector, describe
+from snapnav.core.homing.control_law import (
+    MIN_POINTS,
+    _as_depth,
+    _as_uv,
+    _jacobian_blocks,
+    _solve,
+    camera_to_robot,
+    jacobian_condition,
+)
+from snapnav.core.homing.ransac import Prefilter, geometric_prefilter, ransac_twist
+from snapnav.core.homing.result import (
+    DEFAULT_MAGNITUDE_LENGTH_M,
+    FailureReason,
+    HomingResult,
+    homing_magnitude,
+)
+from snapnav.core.matching import DEFAULT_RATIO, Backend, MatchConfig, match_descriptors
+from snapnav.core.view import View
+from snapnav.errors import ConfigError, InputError
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+DepthSource = Literal["current", "current_then_target"]
+
+
+# -- configuration and the pipeline -----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class HomingConfig:
+    """Options of visual homing (thesis 4.2).
+
+    Attributes:
+        gain: λ of the control law ν = λ·J⁺·(p* − p) (eq. 4.6), 1/s.
+        min_matches: fewest matches to continue; the thesis requires more than three (4.2).
+        min_inliers: fewest RANSAC inliers for a result; with 3 points per hypothesis, fewer
+            than 6 leaves too little support to tell a right twist from a lucky one.
+        ransac_max_iterations, ransac_confidence: RANSAC's stopping rule (4.2.3).
+        ransac_threshold_px, ransac_threshold_rel: inlier threshold
+            τ = max(px, rel · median displacement), see :func:`ransac_twist`.
+        ransac_seed: seed of RANSAC and of the USAC pre-filter (reproducible results).
+        prefilter: geometric pre-filter before RANSAC: ``"none"``, ``"homography"`` or
+            ``"fundamental"`` (OpenCV USAC MAGSAC++); see docs/homing.md for the measurement
+            behind the default.
+        prefilter_threshold_px: USAC's inlier threshold, pixels.
+        max_condition: largest condition number of the column-scaled inlier Jacobian
+            (:func:`jacobian_condition`) before the geometry counts as degenerate.
+        min_spread_px: smallest standard deviation of the inlier pixels along their minor axis;
+            below it the points are (nearly) collinear or coincident.
+        magnitude_length_m: ℓ of the magnitude
+        (:func:`~snapnav.core.homing.result.homing_magnitude`). features: the detector
+        (:class:`~snapnav.core.features.FeatureConfig`). match_ratio, cross_check, match_backend:
+        matching options
+            (:class:`~snapnav.core.matching.MatchConfig`).
+        depth_source: where a match's depth Z comes from. ``"current"``: the current view's
+            measurement, else the constant fallback (thesis 4.2.1). ``"current_then_target"``
+            (default): where the current view has no valid depth but the snapshot measured the
+            matched point, the snapshot's depth is used before falling back to the constant —
+            the same 3-D point seen from a nearby pose, off by at most the pose offset along
+            the optical axis, where a constant can be off by metres (thesis 7.2: depth beyond
+            the sensor's range). Only the constant counts in ``fallback_fraction``.
+    """
+
+    gain: float = 1.0
+    min_matches: int = 4
+    min_inliers: int = 6
+    ransac_max_iterations: int = 256
+    ransac_confidence: float = 0.999
+    ransac_threshold_px: float = 30.0
+    ransac_threshold_rel: float = 0.3
+    ransac_seed: int = 0
+    prefilter: Prefilter = "none"
+    prefilter_threshold_px: float = 3.0
+    max_condition: float = 1e5
+    min_spread_px: float = 2.0
+    magnitude_length_m: float = DEFAULT_MAGNITUDE_LENGTH_M
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    match_ratio: float = DEFAULT_RATIO
+    cross_check: bool = False
+    match_backend: Backend = "auto"
+    depth_source: DepthSource = "current_then_target"
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, what: str) -> None:
+            if not ok:
+                raise ConfigError(f"HomingConfig: {what}")
+
+        need(self.gain > 0 and math.isfinite(self.gain), f"gain must be > 0, got {self.gain}")
+        need(
+            self.min_matches >= 4, f"min_matches must be >= 4 (thesis: > 3), got {self.min_matches}"
+        )
+        need(self.min_inliers >= MIN_POINTS, f"min_inliers must be >= 3, got {self.min_inliers}")
+        need(self.ransac_max_iterations >= 1, "ransac_max_iterations must be >= 1")
+        need(0.0 < self.ransac_confidence < 1.0, "ransac_confidence must be in (0, 1)")
+        need(self.ransac_threshold_px > 0, "ransac_threshold_px must be > 0")
+        need(self.ransac_threshold_rel >= 0, "ransac_threshold_rel must be >= 0")
+        need(
+            self.prefilter in ("none", "homography", "fundamental"),
+            f"prefilter must be 'none', 'homography' or 'fundamental', got {self.prefilter!r}",
+        )
+        need(self.prefilter_threshold_px > 0, "prefilter_threshold_px must be > 0")
+        need(self.max_condition > 1, "max_condition must be > 1")
+        need(self.min_spread_px >= 0, "min_spread_px must be >= 0")
+        need(self.magnitude_length_m > 0, "magnitude_length_m must be > 0")
+        need(isinstance(self.features, FeatureConfig), "features must be a FeatureConfig")
+        need(
+            self.depth_source in ("current", "current_then_target"),
+            f"depth_source must be 'current' or 'current_then_target', got {self.depth_source!r}",
+        )
+        MatchConfig(self.match_ratio, self.cross_check, None, self.match_backend)  # validates
+
+    @property
+    def match(self) -> MatchConfig:
+        """The matching options as a :class:`~snapnav.core.matching.MatchConfig`."""
+        return MatchConfig(
+            ratio=self.match_ratio, cross_check=self.cross_check, backend=self.match_backend
+        )
+
+
+def _check_views(cam: CameraModel, current: View, target: View) -> None:
+    for name, v in (("current", current), ("target", target)):
+        if not isinstance(v, View):
+            raise InputError(f"{name} must be a View, got {type(v).__name__}")
+        if (v.image_width, v.image_height) != (cam.width, cam.height):
+            raise InputError(
+                f"{name} view is from a {v.image_width}×{v.image_height} image but the camera "
+                f"model is {cam.width}×{cam.height}"
+            )
+    if current.feature_type != target.feature_type:
+        raise InputError(
+            f"views have different feature types: current {current.feature_type!r}, target "
+            f"{target.feature_type!r}; describe both with the same FeatureConfig"
+        )
+    dc, dt = current.descriptors, target.descriptors
+    if dc.dtype != dt.dtype or dc.shape[1] != dt.shape[1]:
+        raise InputError(
+            f"views' descriptors are not comparable: current {dc.shape[1]}×{dc.dtype}, target "
+            f"{dt.shape[1]}×{dt.dtype} (same feature type with different parameters?)"
+        )
+
+
+def _minor_spread(uv: FloatArray) -> float:
+    """Standard deviation (px) of points (N×2) along their minor principal axis."""
+    c = uv - uv.mean(axis=0)
+    cov = np.einsum("ki,kj->ij", c, c) / max(uv.shape[0], 1)
+    return float(math.sqrt(max(float(np.linalg.eigvalsh(cov)[0]), 0.0)))
+
+
+class VisualHoming:
+    """Visual homing with one camera and one configuration (thesis ch. 4).
+
+    >>> import snapnav
+    >>> cam = snapnav.CameraModel(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=640, height=480)
+    >>> homing = VisualHoming(cam)
+    >>> black = np.zeros((480, 640), np.uint8)
+    >>> homing.home(homing.describe(black), homing.describe(black)).reason.name
+    'TOO_FEW_FEATURES'
+    """
+
+    def __init__(self, camera: CameraModel, config: HomingConfig | None = None) -> None:
+        if not isinstance(camera, CameraModel):
+            raise InputError(f"camera must be a CameraModel, got {type(camera).__name__}")
+        self.camera = camera
+        self.config = config if config is not None else HomingConfig()
+        self._detector = create_detector(self.config.features)
+        self._match = self.config.match
+
+    def describe(
+        self, image: NDArray[Any], depth: NDArray[Any] | None = None, stamp: float | None = None
+    ) -> View:
+        """One frame → :class:`View` (:func:`snapnav.core.features.describe` with this camera)."""
+        return describe(
+            image,
+            depth,
+            camera=self.camera,
+            config=self.config.features,
+            stamp=stamp,
+            detector=self._detector,
+        )
+
+    def home(self, current: View, target: View) -> HomingResult:
+        """Homing twist from the current view towards the target (snapshot) view (thesis 4.2).
+
+        Matches current → target descriptors, optionally pre-filters by USAC, runs RANSAC on
+        the velocity, solves ν_C = λ·J⁺·(p* − p) on the inliers with the current view's depths
+        (or the snapshot's, see ``HomingConfig.depth_source``), transforms to the robot frame
+        and computes the magnitude.
+
+        Returns:
+            A :class:`HomingResult`; on failure ``ok`` is False with a :class:`FailureReason`.
+
+        Raises:
+            InputError: views that are not comparable (feature type, descriptor size, image
+                size different from the camera's).
+        """
+        _check_views(self.camera, current, target)
+        cfg = self.config
+        counts = {"n_current_features": current.n, "n_target_features": target.n}
+        if current.n < cfg.min_matches or target.n < cfg.min_matches:
+            return HomingResult.failure(
+                FailureReason.TOO_FEW_FEATURES,
+                f"{current.n} current and {target.n} target features; need {cfg.min_matches}",
+                **counts,
+            )
+        matches = match_descriptors(current.descriptors, target.descriptors, self._match)
+        n_matches = len(matches)
+        if n_matches < cfg.min_matches:
+            return HomingResult.failure(
+                FailureReason.TOO_FEW_MATCHES,
+                f"{n_matches} matches; need {cfg.min_matches}",
+                n_matches=n_matches,
+                **counts,
+            )
+        p = current.uv[matches.query_idx]
+        p_star = target.uv[matches.train_idx]
+        Z = current.depth_m[matches.query_idx]
+        valid_depth = current.depth_valid[matches.query_idx]
+        if cfg.depth_source == "current_then_target":
+            borrow = ~valid_depth & target.depth_valid[matches.train_idx]
+            if borrow.any():
+                Z = np.where(borrow, target.depth_m[matches.train_idx], Z)
+                valid_depth = valid_depth | borrow
+        return self._solve_matches(p, p_star, Z, valid_depth, n_matches, counts)
+
+    def home_matches(
+        self,
+        current_uv: Any,
+        target_uv: Any,
+        depth: Any,
+        depth_valid: Any | None = None,
+    ) -> HomingResult:
+        """Homing from already matched pixel pairs (N×2 each) and current depths (N,).
+
+        The same pipeline as :meth:`home` after matching: pre-filter, RANSAC, solve, transform.
+        ``depth_valid`` (N, bool) marks depths that were measured (default: all fallback).
+        """
+        p = _as_uv(current_uv, "current_uv")
+        p_star = _as_uv(target_uv, "target_uv")
+        if p.shape != p_star.shape:
+            raise InputError(f"current_uv {p.shape} and target_uv {p_star.shape} differ")
+        Z = _as_depth(depth, p.shape[0])
+        valid = (
+            np.zeros(p.shape[0], dtype=bool)
+            if depth_valid is None
+            else np.asarray(depth_valid, dtype=bool).reshape(p.shape[0])
+        )
+        n = p.shape[0]
+        counts = {"n_current_features": n, "n_target_features": n}
+        if n < self.config.min_matches:
+            return HomingResult.failure(
+                FailureReason.TOO_FEW_MATCHES,
+                f"{n} matches; need {self.config.min_matches}",
+                n_matches=n,
+                **counts,
+            )
+        return self._solve_matches(p, p_star, Z, valid, n, counts)
+
+    def _solve_matches(
+        self,
+        p: FloatArray,
+        p_star: FloatArray,
+        Z: FloatArray,
+        depth_valid: BoolArray,
+        n_matches: int,
+        counts: dict[str, int],
+    ) -> HomingResult:
+        cfg, cam = self.config, self.camera
+
+        def fail(reason: FailureReason, detail: str, n_inliers: int = 0) -> HomingResult:
+            return HomingResult.failure(
+                reason, detail, n_matches=n_matches, n_inliers=n_inliers, **counts
+            )
+
+        keep = geometric_prefilter(
+            p,
+            p_star,
+            cfg.prefilter,
+            threshold_px=cfg.prefilter_threshold_px,
+            seed=cfg.ransac_seed,
+        )
+        if isinstance(keep, str):
+            return fail(FailureReason.ESTIMATOR_FAILED, keep)
+        n_kept = int(np.count_nonzero(keep))
+        if n_kept < cfg.min_inliers:
+            return fail(
+                FailureReason.TOO_FEW_INLIERS,
+                f"{cfg.prefilter} pre-filter kept {n_kept} of {n_matches}; need {cfg.min_inliers}",
+                n_kept,
+            )
+        idx = np.flatnonzero(keep)
+        ransac = ransac_twist(
+            cam,
+            p[idx],
+            p_star[idx],
+            Z[idx],
+            gain=cfg.gain,
+            threshold_px=cfg.ransac_threshold_px,
+            threshold_rel=cfg.ransac_threshold_rel,
+            max_iterations=cfg.ransac_max_iterations,
+            confidence=cfg.ransac_confidence,
+            seed=cfg.ransac_seed,
+        )
+        if ransac.twist_camera is None:
+            return fail(
+                FailureReason.DEGENERATE_GEOMETRY,
+                f"no non-degenerate 3-point sample among {idx.size} matches "
+                "(coincident or collinear points)",
+            )
+        inl = idx[ransac.inliers]
+        n_inliers = int(inl.size)
+        if n_inliers < cfg.min_inliers:
+            return fail(
+                FailureReason.TOO_FEW_INLIERS,
+                f"RANSAC kept {n_inliers} of {idx.size} matches; need {cfg.min_inliers}",
+                n_inliers,
+            )
+        p_in, ps_in, Z_in = p[inl], p_star[inl], Z[inl]
+        spread = _minor_spread(p_in)
+        if spread < cfg.min_spread_px:
+            return fail(
+                FailureReason.DEGENERATE_GEOMETRY,
+                f"inlier points are collinear or coincident (minor spread {spread:.2g} px)",
+                n_inliers,
+            )
+        J = _jacobian_blocks(cam, p_in, Z_in).reshape(-1, 6)
+        cond = jacobian_condition(J)
+        if not cond <= cfg.max_condition:
+            return fail(
+                FailureReason.DEGENERATE_GEOMETRY,
+                f"ill-conditioned image Jacobian (condition {cond:.3g} > {cfg.max_condition:.3g})",
+                n_inliers,
+            )
+        b = cfg.gain * (ps_in - p_in).reshape(-1)
+        twist_camera = _solve(J, b)  # eq. 4.6 on exactly the reported inliers
+        twist_robot = camera_to_robot(cam, twist_camera)
+        if not (np.all(np.isfinite(twist_camera)) and np.all(np.isfinite(twist_robot))):
+            return fail(FailureReason.NOT_FINITE, "the solved twist is not finite", n_inliers)
+        r = (np.einsum("ki,i->k", J, twist_camera) - b).reshape(-1, 2)
+        residual_px = float(np.sqrt(np.mean(np.sum(r * r, axis=1)))) / cfg.gain
+        return HomingResult(
+            ok=True,
+            twist_camera=twist_camera,
+            twist_robot=twist_robot,
+            magnitude=homing_magnitude(twist_robot, cfg.gain, cfg.magnitude_length_m),
+            n_matches=n_matches,
+            n_inliers=n_inliers,
+            current_uv=p_in,
+            target_uv=ps_in,
+            fallback_fraction=float(1.0 - np.count_nonzero(depth_valid[inl]) / n_inliers),
+            n_current_features=counts["n_current_features"],
+            n_target_features=counts["n_target_features"],
+            residual_px=residual_px,
+            inlier_depth_m=Z_in,
+        )

@@ -1,0 +1,201 @@
+"""Localization on the taught path from the curve of homing magnitudes (thesis 5.3, 8.1).
+
+The current view is homed to every node (or to a window, or to a shortlist from a place index);
+the magnitude of each homing vector is a distance in appearance. This module turns that curve into
+the most likely node and a second, well-separated candidate, and nothing else: it is a pure
+function of the magnitudes (no homing, no views), so the curve may come from full homing, from a
+descriptor index's shortlist (:func:`scatter_magnitudes`) or from a test script.
+
+Rules:
+
+1. A failed homing is +∞ (infinitely far, 5.3); NaN means "not evaluated" and is treated alike.
+2. The curve is median filtered (8.1: "a median filter could be used to remove the worst
+   outliers"), window ``median_window``, shrinking at the ends of the curve so that the first
+   and last nodes are filtered too. A window where at least half the values are +∞ gives +∞.
+3. **Best**: the minimum of the filtered curve (ties broken by the raw magnitude), then refined to
+   the raw minimum within ± ``refine_radius`` nodes, so the reported node is a real one.
+4. **Second**: the lowest local minimum of the filtered curve that is *well separated* from the
+   best: at least
+   ``min_separation_nodes`` away **and** with a ridge between them, the filtered curve rising to
+   ``ridge_ratio ×`` the larger of the two (each test can be disabled, see
+   :class:`~snapnav.core.supervisor.config.LocalizationConfig`). The ridge test tells a second
+   valley (thesis fig. 5.2, two look-alike places) from the slope of the first one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from snapnav.core.localize.config import LocalizationConfig
+from snapnav.errors import InputError
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One candidate position on the path: the node ``index``, its raw ``magnitude`` and the
+    ``filtered`` magnitude of the valley it was found in."""
+
+    index: int
+    magnitude: float
+    filtered: float
+
+
+@dataclass(frozen=True, eq=False)
+class LocalizationResult:
+    """The outcome of :func:`localize_magnitudes`.
+
+    ``raw`` and ``filtered`` (L,) are the curve before and after the median filter, for the nodes
+    ``first_index … first_index + L − 1``. ``ok`` is False when no node is reachable (every
+    magnitude +∞) or the best is above ``max_magnitude``; ``reason`` says which.
+    """
+
+    ok: bool
+    best: Candidate | None
+    second: Candidate | None
+    raw: FloatArray
+    filtered: FloatArray
+    first_index: int = 0
+    reason: str = ""
+
+    @property
+    def index(self) -> int | None:
+        """The best node's index, or None if localization failed."""
+        return self.best.index if (self.ok and self.best is not None) else None
+
+    @property
+    def indices(self) -> NDArray[np.intp]:
+        """Node index of each curve entry (L,)."""
+        return np.arange(self.first_index, self.first_index + self.raw.shape[0])
+
+    @property
+    def ambiguity(self) -> float:
+        """best / second filtered magnitude, in [0, 1]: near 1 means two equally likely places
+        (0 when there is no second candidate)."""
+        if self.best is None or self.second is None or not math.isfinite(self.second.filtered):
+            return 0.0
+        if self.second.filtered <= 0.0:
+            return 1.0
+        return float(self.best.filtered / self.second.filtered)
+
+
+def _as_curve(magnitudes: ArrayLike) -> FloatArray:
+    m = np.array(magnitudes, dtype=np.float64).reshape(-1)
+    m[np.isnan(m)] = math.inf
+    if np.any(m < 0.0):
+        raise InputError("homing magnitudes must be non-negative (a failure is +inf)")
+    return m
+
+
+def median_filter(values: ArrayLike, window: int) -> FloatArray:
+    """Running median (L,) of ``values`` (L,), window ``window`` (odd), shrinking at both ends;
+    +∞ values count as the largest ones (a window mostly of failures stays +∞).
+
+    >>> median_filter([1.0, 1.0, 0.0, 1.0, 1.0], 3).tolist()   # a single dip is removed
+    [1.0, 1.0, 1.0, 1.0, 1.0]
+    >>> median_filter([0.2, math.inf, 0.1, math.inf, math.inf], 3).tolist()
+    [inf, 0.2, inf, inf, inf]
+    """
+    v = _as_curve(values)
+    if window < 1 or window % 2 == 0:
+        raise InputError(f"median window must be odd and ≥ 1, got {window}")
+    h = window // 2
+    if h == 0 or v.shape[0] == 0:
+        return v.copy()
+    padded = np.concatenate((np.full(h, np.nan), v, np.full(h, np.nan)))
+    windows = np.lib.stride_tricks.sliding_window_view(padded, window)
+    # NaN marks padding (ignored); the mean of two middle values of an even window is +∞ if one
+    # of them is, which keeps failures conservative.
+    with np.errstate(invalid="ignore"):
+        return np.asarray(np.nanmedian(windows, axis=1), dtype=np.float64)
+
+
+def scatter_magnitudes(
+    n_nodes: int, indices: Sequence[int] | ArrayLike, values: ArrayLike
+) -> FloatArray:
+    """A full curve (n_nodes,) from magnitudes of some nodes (a shortlist); the others are +∞."""
+    idx = np.asarray(indices, dtype=np.intp).reshape(-1)
+    val = _as_curve(values)
+    if idx.shape != val.shape:
+        raise InputError(f"{idx.shape[0]} indices but {val.shape[0]} magnitudes")
+    if idx.size and (idx.min() < 0 or idx.max() >= n_nodes):
+        raise InputError(f"node indices must lie in 0..{n_nodes - 1}")
+    curve = np.full(n_nodes, math.inf)
+    curve[idx] = val
+    return curve
+
+
+def _separated(
+    filtered: FloatArray, i: int, j: int, f_i: float, config: LocalizationConfig
+) -> bool:
+    if abs(j - i) < max(config.min_separation_nodes, 1):
+        return False
+    if config.ridge_ratio > 1.0:
+        lo, hi = (i, j) if i < j else (j, i)
+        between = filtered[lo + 1 : hi]
+        ridge = float(between.max()) if between.size else -math.inf
+        if ridge < config.ridge_ratio * max(f_i, float(filtered[j])):
+            return False
+    return True
+
+
+def localize_magnitudes(
+    magnitudes: ArrayLike,
+    config: LocalizationConfig | None = None,
+    *,
+    first_index: int = 0,
+) -> LocalizationResult:
+    """The best and second-best well-separated nodes from a curve of homing magnitudes.
+
+    ``magnitudes`` (L,) are the magnitudes from the current view to the nodes
+    ``first_index … first_index + L − 1`` (+∞ or NaN where homing failed or was not run).
+    Implements thesis 5.3 with the median filter of 8.1; see the module docstring for the rules.
+
+    >>> curve = [2.0, 1.5, 1.0, 0.3, 1.0, 1.5, 2.0, 1.5, 1.0, 0.4, 1.0, 1.5]
+    >>> r = localize_magnitudes(curve, LocalizationConfig(median_window=1, min_separation_nodes=3))
+    >>> r.best.index, r.second.index
+    (3, 9)
+    """
+    cfg = config if config is not None else LocalizationConfig()
+    raw = _as_curve(magnitudes)
+    filtered = median_filter(raw, cfg.median_window)
+    n = raw.shape[0]
+    finite = np.isfinite(filtered)
+    if n == 0 or not finite.any():
+        return LocalizationResult(
+            False, None, None, raw, filtered, first_index,
+            "no node could be homed to (every magnitude is infinite)"
+            if n else "the path has no nodes",
+        )  # fmt: skip
+    order = np.lexsort((raw, filtered))  # filtered ascending, ties by raw
+    i = int(order[0])
+    f_i = float(filtered[i])
+    lo, hi = max(0, i - cfg.radius), min(n, i + cfg.radius + 1)
+    window = raw[lo:hi]
+    k = lo + int(np.argmin(window)) if np.isfinite(window).any() else i
+    best = Candidate(first_index + k, float(raw[k]), f_i)
+    # Second-candidate search: only local minima (non-strict, so plateaus count) of the filtered
+    # curve, lowest first; a point on a slope is never a place of its own.
+    left = np.concatenate(([math.inf], filtered[:-1]))
+    right = np.concatenate((filtered[1:], [math.inf]))
+    is_min = finite & (filtered <= left) & (filtered <= right)
+    second: Candidate | None = None
+    for j in order[1:]:
+        j = int(j)
+        if not finite[j]:
+            break
+        if is_min[j] and _separated(filtered, i, j, f_i, cfg):
+            second = Candidate(first_index + j, float(raw[j]), float(filtered[j]))
+            break
+    if f_i > cfg.max_magnitude:
+        return LocalizationResult(
+            False, best, second, raw, filtered, first_index,
+            f"best filtered magnitude {f_i:.3f} exceeds max_magnitude {cfg.max_magnitude:.3f}",
+        )  # fmt: skip
+    return LocalizationResult(True, best, second, raw, filtered, first_index, "")

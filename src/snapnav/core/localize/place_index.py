@@ -1,0 +1,406 @@
+"""A bag-of-words place index over a taught path: a shortlist of nodes for fast localization.
+
+Localization (thesis 5.3) homes the current view against every snapshot in turn, which grows
+linearly with the map: ~3 ms per homing makes 30 s for 10,000 nodes. The index ranks nodes by
+appearance first, so that full homing runs only on a short list of candidates.
+
+Method (a vocabulary tree with TF-IDF scoring, after Nistér & Stewénius 2006 and DBoW):
+
+1. **Vocabulary**: hierarchical k-means of the map's own descriptors, ``branching`` centroids per
+   level, ``depth`` levels (32² = 1024 words by default). Binary descriptors are clustered as bit
+   vectors in float space and the centroids binarised by majority (Hamming space); float ones
+   (SIFT) in L2. Training uses a fixed-size random sample and a fixed seed: deterministic.
+2. **Weights**: node n's vector has components w_{n,t} = tf_{n,t}·idf_t with
+   tf_{n,t} = (count of word t in n)/(words in n) and idf_t = ln(N / N_t), N nodes, N_t nodes that
+   contain t; vectors are L2-normalised, so the score of a query q against node n is the cosine
+   s_n = Σ_t q_t·w_{n,t}, computed over an inverted file (only the query's words are visited).
+3. **Shortlist**: the ``shortlist`` best-scoring *distinct places* — a node is taken only if no
+   better one lies within ±``separation`` nodes (non-maximum suppression along the path), so that
+   one look-alike stretch cannot fill the whole list and hide the second candidate that the
+   double check needs (thesis 5.3, fig. 5.2) — each widened by ±``neighbourhood`` nodes (on a
+   dense path, neighbours look alike and the homing minimum may sit beside the BoW peak).
+
+Nearest-centroid search uses faiss (``IndexBinaryFlat`` / ``IndexFlatL2``), which is computation,
+not I/O, so this module belongs to the pure core.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import math
+import zipfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import faiss
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.view import View
+from snapnav.errors import ConfigError, InputError
+
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class PlaceIndexConfig:
+    """Options of the vocabulary and the shortlist (defaults measured in ``bench/localize.py``).
+
+    ``neighbourhood`` widens each shortlisted node by ± that many nodes; it is at least the
+    localization's median window plus its refinement radius (5 // 2 + 2 + 2), so that around the
+    best node the filtered curve is the same as exhaustive homing would give. ``threads`` caps
+    faiss's OpenMP threads while the index trains and searches: on two cores shared with OpenCV,
+    more threads spin against each other and were seen to make a query 10× slower.
+    """
+
+    branching: int = 32
+    depth: int = 2
+    train_sample: int = 60_000
+    kmeans_iterations: int = 10
+    seed: int = 0
+    shortlist: int = 6
+    neighbourhood: int = 6
+    separation: int = 12
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if not 2 <= self.branching <= 4096:
+            raise ConfigError(f"place index branching must be in 2..4096, got {self.branching}")
+        if not 1 <= self.depth <= 3:
+            raise ConfigError(f"place index depth must be 1, 2 or 3, got {self.depth}")
+        if self.train_sample < self.branching:
+            raise ConfigError("place index train_sample must be at least branching")
+        if self.kmeans_iterations < 1 or self.shortlist < 1 or self.neighbourhood < 0:
+            raise ConfigError("kmeans_iterations and shortlist must be ≥ 1, neighbourhood ≥ 0")
+        if self.separation < 0:
+            raise ConfigError(f"place index separation must be ≥ 0, got {self.separation}")
+        if self.threads < 1:
+            raise ConfigError(f"place index threads must be ≥ 1, got {self.threads}")
+
+    @property
+    def n_words(self) -> int:
+        return int(self.branching**self.depth)
+
+
+@contextmanager
+def _faiss_threads(n: int) -> Iterator[None]:
+    """Run faiss with at most ``n`` OpenMP threads, restoring the previous setting after."""
+    before = faiss.omp_get_max_threads()
+    faiss.omp_set_num_threads(n)
+    try:
+        yield
+    finally:
+        faiss.omp_set_num_threads(before)
+
+
+def _as_float(desc: NDArray[Any], binary: bool) -> NDArray[np.float32]:
+    return np.unpackbits(desc, axis=1).astype(np.float32) if binary else desc.astype(np.float32)
+
+
+class _Level:
+    """One node of the vocabulary tree: its centroids and a faiss index over them."""
+
+    #: Below this many descriptor-centroid pairs NumPy's popcount beats a faiss call.
+    SMALL = 200_000
+
+    def __init__(self, centroids: NDArray[np.generic], binary: bool) -> None:
+        self.centroids = centroids
+        self.binary = binary
+        self._c64 = (
+            np.ascontiguousarray(centroids).view(np.uint64)
+            if binary and centroids.shape[1] % 8 == 0
+            else None
+        )
+        if binary:
+            self.index: Any = faiss.IndexBinaryFlat(centroids.shape[1] * 8)
+        else:
+            self.index = faiss.IndexFlatL2(centroids.shape[1])
+        self.index.add(np.ascontiguousarray(centroids))
+
+    def assign(self, desc: NDArray[np.generic]) -> IntArray:
+        if self._c64 is not None and desc.shape[0] * self._c64.shape[0] <= self.SMALL:
+            d64 = np.ascontiguousarray(desc).view(np.uint64)
+            dist = np.bitwise_count(d64[:, None, :] ^ self._c64[None, :, :]).sum(axis=2)
+            return np.asarray(dist.argmin(axis=1), dtype=np.int64)
+        _, idx = self.index.search(np.ascontiguousarray(desc), 1)
+        return np.asarray(idx[:, 0], dtype=np.int64)
+
+
+class Vocabulary:
+    """A vocabulary tree of ``branching**depth`` visual words (see the module docstring)."""
+
+    def __init__(
+        self, levels: dict[tuple[int, ...], _Level], config: PlaceIndexConfig, binary: bool
+    ):
+        self._levels = levels
+        self.config = config
+        self.binary = binary
+
+    @property
+    def n_words(self) -> int:
+        return self.config.n_words
+
+    @classmethod
+    def train(cls, descriptors: NDArray[np.generic], config: PlaceIndexConfig) -> Vocabulary:
+        """Hierarchical k-means of M×D descriptors (uint8 binary or float32)."""
+        if descriptors.ndim != 2 or descriptors.shape[0] == 0:
+            raise InputError(f"vocabulary needs M×D descriptors, got shape {descriptors.shape}")
+        binary = descriptors.dtype == np.uint8
+        rng = np.random.default_rng(config.seed)
+        if descriptors.shape[0] > config.train_sample:
+            pick = rng.choice(descriptors.shape[0], config.train_sample, replace=False)
+            descriptors = descriptors[np.sort(pick)]
+        levels: dict[tuple[int, ...], _Level] = {}
+        with _faiss_threads(config.threads):
+            cls._split((), descriptors, config, binary, levels, rng)
+        return cls(levels, config, binary)
+
+    @classmethod
+    def _split(
+        cls,
+        key: tuple[int, ...],
+        desc: NDArray[np.generic],
+        config: PlaceIndexConfig,
+        binary: bool,
+        levels: dict[tuple[int, ...], _Level],
+        rng: np.random.Generator,
+    ) -> None:
+        k = config.branching
+        if desc.shape[0] == 0:  # an empty branch: any centroids will do, nothing lands here
+            desc = np.zeros((1, desc.shape[1]), desc.dtype)
+        x = _as_float(desc, binary)
+        if x.shape[0] >= k:
+            km = faiss.Kmeans(
+                x.shape[1], k, niter=config.kmeans_iterations, seed=int(rng.integers(1 << 30)),
+                min_points_per_centroid=1,  # small branches are expected: no warning for them
+            )  # fmt: skip
+            km.train(x)
+            cf = np.asarray(km.centroids, dtype=np.float32)
+        else:  # fewer points than words: repeat them (duplicates simply never win ties)
+            cf = x[np.arange(k) % x.shape[0]]
+        centroids = np.packbits(cf > 0.5, axis=1) if binary else cf.astype(np.float32)
+        level = _Level(centroids, binary)
+        levels[key] = level
+        if len(key) + 1 < config.depth:
+            assign = level.assign(desc)
+            for child in range(k):
+                cls._split((*key, child), desc[assign == child], config, binary, levels, rng)
+
+    def words(self, descriptors: NDArray[np.generic]) -> IntArray:
+        """Word id (M,) in ``[0, n_words)`` of each of M descriptors."""
+        if descriptors.shape[0] == 0:
+            return np.zeros(0, np.int64)
+        if (descriptors.dtype == np.uint8) != self.binary:
+            raise InputError("descriptors' kind (binary/float) differs from the vocabulary's")
+        with _faiss_threads(self.config.threads):
+            return self._words(descriptors)
+
+    def _words(self, descriptors: NDArray[np.generic]) -> IntArray:
+        k = self.config.branching
+        word = np.zeros(descriptors.shape[0], np.int64)
+        groups: list[tuple[tuple[int, ...], NDArray[np.intp]]] = [
+            ((), np.arange(descriptors.shape[0]))
+        ]
+        for _ in range(self.config.depth):
+            nxt: list[tuple[tuple[int, ...], NDArray[np.intp]]] = []
+            for key, rows in groups:
+                a = self._levels[key].assign(descriptors[rows])
+                word[rows] = word[rows] * k + a
+                if len(key) + 1 < self.config.depth:
+                    order = np.argsort(a, kind="stable")
+                    bounds = np.searchsorted(a[order], np.arange(k + 1))
+                    for child in range(k):
+                        sel = rows[order[bounds[child] : bounds[child + 1]]]
+                        if sel.size:
+                            nxt.append(((*key, child), sel))
+            groups = nxt
+        return word
+
+
+@dataclass(frozen=True)
+class Shortlist:
+    """Ranked candidates of one query: ``nodes`` (K,) best first, their ``scores`` (K,), and the
+    widened, sorted set ``verify`` of node indices to home against."""
+
+    nodes: IntArray
+    scores: NDArray[np.float64]
+    verify: IntArray
+
+
+def _vocabulary_fields(c: PlaceIndexConfig) -> tuple[int, int, int, int, int]:
+    return (c.branching, c.depth, c.train_sample, c.kmeans_iterations, c.seed)
+
+
+def _distinct_peaks(scores: NDArray[np.float64], k: int, separation: int) -> IntArray:
+    """Up to ``k`` node indices, best score first, no two within ``separation`` nodes."""
+    order = np.argsort(-scores, kind="stable")
+    if separation == 0:
+        return order[:k].astype(np.int64)
+    taken = np.zeros(scores.shape[0], bool)
+    picked: list[int] = []
+    for i in order[: max(k * (2 * separation + 1), k)]:  # enough to find k distinct places
+        if taken[i]:
+            continue
+        picked.append(int(i))
+        taken[max(0, i - separation) : i + separation + 1] = True
+        if len(picked) == k:
+            break
+    return np.asarray(picked, dtype=np.int64)
+
+
+class PlaceIndex:
+    """TF-IDF inverted file over the nodes of a path (see the module docstring).
+
+    >>> import numpy as np
+    >>> from snapnav.core.view import View
+    >>> rng = np.random.default_rng(1)
+    >>> def view(d):
+    ...     n = len(d)
+    ...     return View(np.zeros((n, 2)), np.zeros(n, np.float32), np.zeros(n, np.float32),
+    ...                 np.zeros(n, np.float32), np.zeros(n, np.int32), d, np.ones(n),
+    ...                 np.ones(n, bool), "brisk", 640, 480)
+    >>> views = [view(rng.integers(0, 256, (200, 64), dtype=np.uint8)) for _ in range(30)]
+    >>> index = PlaceIndex.build(views, PlaceIndexConfig(branching=8, depth=2))
+    >>> int(index.shortlist(views[17]).nodes[0])
+    17
+    """
+
+    def __init__(
+        self,
+        vocabulary: Vocabulary,
+        word_ptr: IntArray,
+        entry_node: IntArray,
+        entry_weight: NDArray[np.float64],
+        idf: NDArray[np.float64],
+        n_nodes: int,
+    ) -> None:
+        self.vocabulary = vocabulary
+        self.config = vocabulary.config
+        self._ptr = word_ptr
+        self._node = entry_node
+        self._weight = entry_weight
+        self._idf = idf
+        self.n_nodes = n_nodes
+        self._words: IntArray = np.zeros(0, np.int64)
+        self._counts: IntArray = np.zeros(0, np.int64)
+
+    @classmethod
+    def build(
+        cls,
+        views: Sequence[View],
+        config: PlaceIndexConfig | None = None,
+        vocabulary: Vocabulary | None = None,
+    ) -> PlaceIndex:
+        """Index the views of a path (node i = views[i]); trains a vocabulary if none is given."""
+        config = config or PlaceIndexConfig()
+        if len(views) == 0:
+            raise InputError("cannot index a path with no nodes")
+        counts = np.array([v.n for v in views], np.int64)
+        nonempty = [v.descriptors for v in views if v.n]
+        if not nonempty:
+            raise InputError("cannot index a path whose nodes have no features")
+        all_desc = np.concatenate(nonempty, axis=0)
+        vocab = vocabulary or Vocabulary.train(all_desc, config)
+        return cls._from_words(vocab, vocab.words(all_desc), counts)
+
+    @classmethod
+    def _from_words(cls, vocab: Vocabulary, words: IntArray, counts: IntArray) -> PlaceIndex:
+        """The TF-IDF inverted file from every descriptor's word (M,) and the per-node counts."""
+        n_nodes = int(counts.shape[0])
+        node_of = np.repeat(np.arange(n_nodes, dtype=np.int64), counts)
+        n_words = vocab.n_words
+        # unique (node, word) pairs with their counts
+        key = node_of * n_words + words
+        ukey, cnt = np.unique(key, return_counts=True)
+        u_node, u_word = ukey // n_words, ukey % n_words
+        df = np.bincount(u_word, minlength=n_words).astype(np.float64)
+        idf = np.where(df > 0, np.log(n_nodes / np.maximum(df, 1.0)), 0.0)
+        tf = cnt / np.maximum(counts[u_node], 1)
+        w = tf * idf[u_word]
+        norm = np.sqrt(np.bincount(u_node, weights=w * w, minlength=n_nodes))
+        w = w / np.where(norm > 0, norm, 1.0)[u_node]
+        order = np.argsort(u_word, kind="stable")
+        ptr = np.searchsorted(u_word[order], np.arange(n_words + 1)).astype(np.int64)
+        index = cls(vocab, ptr, u_node[order], w[order], idf, n_nodes)
+        index._words, index._counts = words, counts
+        return index
+
+    # -- persistence ---------------------------------------------------------------------------
+    def to_bytes(self) -> bytes:
+        """The index as bytes (NumPy ``.npz``, no pickle): the vocabulary's centroids, every
+        descriptor's word (uint16) and the per-node feature counts — about 1 KB per node with
+        500 features; the inverted file is rebuilt from them in a fraction of a second."""
+        arrays: dict[str, NDArray[Any]] = {
+            "config": np.array(json.dumps(dataclasses.asdict(self.config))),
+            "binary": np.array(self.vocabulary.binary),
+            "words": self._words.astype(
+                np.uint16 if self.vocabulary.n_words <= 65536 else np.int64
+            ),
+            "counts": self._counts.astype(np.int32),
+        }
+        for key, level in self.vocabulary._levels.items():
+            arrays["level:" + ".".join(map(str, key))] = level.centroids
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)  # type: ignore[arg-type]  # keyword names are array names
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes, config: PlaceIndexConfig | None = None) -> PlaceIndex:
+        """Inverse of :meth:`to_bytes`; raises :class:`InputError` if ``data`` is not an index
+        or was built with another vocabulary configuration than ``config`` (default: any)."""
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as z:
+                stored = PlaceIndexConfig(**json.loads(str(z["config"])))
+                binary = bool(z["binary"])
+                words = z["words"].astype(np.int64)
+                counts = z["counts"].astype(np.int64)
+                levels = {
+                    tuple(int(k) for k in name[6:].split(".") if k): _Level(z[name], binary)
+                    for name in z.files
+                    if name.startswith("level:")
+                }
+        except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
+            raise InputError(f"not a stored place index: {exc}") from exc
+        if config is not None and _vocabulary_fields(config) != _vocabulary_fields(stored):
+            raise InputError("the stored place index was built with another vocabulary")
+        if int(counts.sum()) != words.shape[0] or (words.size and words.max() >= stored.n_words):
+            raise InputError("the stored place index is inconsistent")
+        use = config if config is not None else stored
+        return cls._from_words(Vocabulary(levels, use, binary), words, counts)
+
+    def _query_vector(self, view: View) -> tuple[IntArray, NDArray[np.float64]]:
+        words = self.vocabulary.words(view.descriptors)
+        uw, cnt = np.unique(words, return_counts=True)
+        q = cnt / max(view.n, 1) * self._idf[uw]
+        norm = math.sqrt(float(np.dot(q, q)))
+        return uw, (q / norm if norm > 0 else q)
+
+    def scores(self, view: View) -> NDArray[np.float64]:
+        """Cosine similarity (N,) of the query view to every node; zeros for an empty view."""
+        if view.n == 0:
+            return np.zeros(self.n_nodes)
+        uw, q = self._query_vector(view)
+        start, stop = self._ptr[uw], self._ptr[uw + 1]
+        lengths = stop - start
+        total = int(lengths.sum())
+        if total == 0:
+            return np.zeros(self.n_nodes)
+        offsets = np.repeat(start - np.cumsum(lengths) + lengths, lengths) + np.arange(total)
+        contrib = self._weight[offsets] * np.repeat(q, lengths)
+        return np.bincount(self._node[offsets], weights=contrib, minlength=self.n_nodes).astype(
+            np.float64
+        )
+
+    def shortlist(self, view: View, k: int | None = None) -> Shortlist:
+        """The ``k`` best nodes (default ``config.shortlist``) and the widened set to verify."""
+        k = min(k or self.config.shortlist, self.n_nodes)
+        s = self.scores(view)
+        top = _distinct_peaks(s, k, self.config.separation)
+        h = self.config.neighbourhood
+        widened = (top[:, None] + np.arange(-h, h + 1)[None, :]).ravel()
+        verify = np.unique(widened[(widened >= 0) & (widened < self.n_nodes)])
+        return Shortlist(nodes=top, scores=s[top], verify=verify.astype(np.int64))

@@ -1,0 +1,114 @@
+"""The one localization search loop: the homing magnitude of a frame to a stretch of the path.
+
+Thesis 5.3 homes the frame to every node and reads the minima of that curve. On a long path that
+is too slow, so the bag-of-words :class:`~snapnav.core.localize.place_index.PlaceIndex` gives a
+shortlist first and only those nodes are homed to; the rest count as +∞. The evaluated stretch is
+then grown around the best node and around the best one well separated from it until each lies
+at least ``margin = 2·(median_window // 2) + radius`` nodes inside it, so the median-filtered curve
+near both candidates is exactly what exhaustive homing would give.
+
+Every caller that needs a localization curve (the :class:`~snapnav.core.navigator.Navigator`, the
+simulator's report, ``snapnav evaluate``) uses :func:`magnitude_curve`, so they see one curve.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.homing.result import HomingResult
+from snapnav.core.localize.config import LocalizationConfig
+from snapnav.core.localize.place_index import PlaceIndex, PlaceIndexConfig
+from snapnav.core.view import View
+from snapnav.errors import InputError
+
+FloatArray = NDArray[np.float64]
+
+#: Key of the place index among a map's derived data (``PathMap.store_derived``).
+PLACE_INDEX_KEY = "place_index"
+
+
+class Homer(Protocol):
+    """What the search needs of :class:`~snapnav.core.homing.VisualHoming`."""
+
+    def home(self, current: View, target: View) -> HomingResult: ...
+
+
+def build_index(path: Any, config: PlaceIndexConfig) -> PlaceIndex:
+    """A :class:`PlaceIndex` over every node of ``path`` (reads each view once)."""
+    views_of = getattr(path, "views", None)
+    views = list(views_of()) if callable(views_of) else [path.view(i) for i in range(len(path))]
+    return PlaceIndex.build(views, config)
+
+
+def stored_index(path: Any, config: PlaceIndexConfig) -> PlaceIndex | None:
+    """The index a map stores for its current nodes, if any and built with ``config``."""
+    read = getattr(path, "read_derived", None)
+    data = read(PLACE_INDEX_KEY) if callable(read) else None
+    if data is None:
+        return None
+    try:
+        index = PlaceIndex.from_bytes(data, config)
+    except InputError:
+        return None  # another vocabulary configuration or damaged: build afresh
+    return index if index.n_nodes == len(path) else None
+
+
+def two_candidates(curve: FloatArray, separation: int) -> list[int]:
+    """The index of the lowest finite value of ``curve`` and of the lowest one more than
+    ``separation`` away from it (those that exist).
+
+    >>> two_candidates(np.array([3.0, 1.0, 2.0, 5.0, 0.5, 4.0]), 1)
+    [4, 1]
+    """
+    if not np.isfinite(curve).any():
+        return []
+    best = int(np.argmin(curve))
+    rest = curve.copy()
+    rest[max(0, best - separation) : best + separation + 1] = math.inf
+    return [best, int(np.argmin(rest))] if np.isfinite(rest).any() else [best]
+
+
+def magnitude_curve(
+    homing: Homer,
+    view: View,
+    node_view: Callable[[int], View],
+    first: int,
+    stop: int,
+    config: LocalizationConfig,
+    index: Callable[[], PlaceIndex] | None = None,
+) -> FloatArray:
+    """Homing magnitudes (stop − first,) of ``view`` to nodes ``first..stop-1``; +∞ where a
+    homing failed or, with the place index, where a node was not homed to.
+
+    ``node_view(i)`` returns node i's snapshot; ``index`` (None: exhaustive) returns the place
+    index of the whole path, asked for only when it is used.
+    """
+    n = stop - first
+    out = np.full(n, math.inf)
+    done = np.zeros(n, bool)
+
+    def home(local: NDArray[np.intp]) -> None:
+        for i in local:
+            out[i] = homing.home(view, node_view(first + int(i))).magnitude
+        done[local] = True
+
+    if index is None or view.n == 0:
+        home(np.arange(n))
+        return out
+    verify = index().shortlist(view).verify - first
+    home(verify[(verify >= 0) & (verify < n)].astype(np.intp))
+    margin = 2 * (config.median_window // 2) + config.radius
+    for _ in range(64):  # each round walks at most ``margin`` nodes down a slope
+        missing: set[int] = set()
+        for b in two_candidates(out, config.min_separation_nodes):
+            lo, hi = max(0, b - margin), min(n, b + margin + 1)
+            missing.update((np.flatnonzero(~done[lo:hi]) + lo).tolist())
+        if not missing:
+            break
+        home(np.array(sorted(missing), dtype=np.intp))
+    return out

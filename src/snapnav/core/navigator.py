@@ -1,0 +1,577 @@
+"""``Navigator``: the façade for one robot — homing, supervisor and arbiter wired for the loop.
+
+One object per robot and camera. It holds no logic of its own beyond the wiring (the rules live
+in :mod:`snapnav.core.supervisor` and :mod:`snapnav.core.arbiter`); per camera frame it describes
+the image once, homes against what the supervisor asks for, steps the supervisor and the arbiter
+and returns the command to send::
+
+    nav = Navigator(camera, NavigatorConfig(variant="dense", robot="diff_drive"))
+    nav.start_teach(path)                         # a TaughtPath, or a writable PathMap
+    for frame, joystick in teach_drive:
+        send(nav.teach_step(frame, joystick).command)
+    nav.stop_teach()
+
+    nav.start_repeat(path)                        # localizes on the first frame, then repeats
+    while True:
+        out = nav.step(frame)
+        send(out.command)                         # ArbiterOutput: twist_robot and actuators
+        if out.state in (SupervisorState.FINISHED, SupervisorState.LOST):
+            break
+
+A frame is a :class:`~snapnav.core.frame.Frame` (image, stamp, optional depth) or an already
+described :class:`~snapnav.core.view.View` with its ``stamp`` set (from a describe pipeline or a
+synthetic world).
+
+Robustness at the boundary (never an exception for bad data in the loop):
+
+- a frame whose stamp is not finite, repeats or goes back gets a **stop command** (zero twist and
+  actuators, ``source == "stop"``) and a ``FRAME_REJECTED`` event; the supervisor and the arbiter
+  do not see it, so their clocks stay monotonic;
+- an image that ``describe`` rejects (:class:`~snapnav.errors.InputError`) becomes a failed homing
+  this tick, with a ``DESCRIBE_FAILED`` event: the arbiter's safety stages decide the command
+  (sparse: ramp to a stop; dense: feed-forward for a short while, then stop).
+
+Snapshot views come from the path map and are never recomputed; they are cached once read.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.arbiter import (
+    Arbiter,
+    ArbiterConfig,
+    ArbiterInput,
+    ArbiterMode,
+    ArbiterOutput,
+    RobotModel,
+)
+from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams
+from snapnav.core.camera import CameraModel
+from snapnav.core.frame import Frame
+from snapnav.core.homing import HomingConfig, VisualHoming
+from snapnav.core.homing.result import FailureReason, HomingResult
+from snapnav.core.localize import LocalizationConfig, LocalizationResult, localize_magnitudes
+from snapnav.core.localize.place_index import PlaceIndex, PlaceIndexConfig
+from snapnav.core.localize.search import (
+    PLACE_INDEX_KEY,
+    build_index,
+    magnitude_curve,
+    stored_index,
+)
+from snapnav.core.path import PathLike, RobotType, Variant
+from snapnav.core.supervisor import (
+    Drive,
+    Event,
+    Supervisor,
+    SupervisorConfig,
+    SupervisorState,
+    Trigger,
+)
+from snapnav.core.view import View
+from snapnav.errors import ConfigError, InputError, StateError
+
+FloatArray = NDArray[np.float64]
+
+
+class TeachStore(Protocol):
+    """Where teaching writes nodes: a :class:`~snapnav.core.path.Path` or a writable ``PathMap``."""
+
+    def append(
+        self,
+        view: View,
+        stamp: float,
+        command_twist: Any = ...,
+        thumbnail: NDArray[np.uint8] | None = None,
+    ) -> int: ...
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Everything one :class:`Navigator` needs besides the camera.
+
+    Attributes:
+        variant: ``"dense"`` (every frame a node, recorded commands as feed-forward, thesis
+            5.1.2/5.2.2) or ``"sparse"`` (few nodes, homing from node to node, 5.1.1/5.2.1).
+        robot: ``"diff_drive"`` or ``"boat"``: the arbiter's last stage.
+        homing: visual homing (:class:`snapnav.HomingConfig`).
+        supervisor: thresholds of teach, repeat, localization and recovery.
+        arbiter: the arbiter's stages.
+        diff_drive, boat: the robot model's parameters (the one matching ``robot`` is used).
+        thumbnail_px: (width, height) of the grey thumbnail stored with each taught node for
+            plots (None: none). Only made from :class:`Frame` images.
+        localization: how the magnitude curve of a localization is computed: ``"exhaustive"``
+            homes against every node in the range (thesis 5.3, the reference); ``"index"`` homes
+            only against a shortlist from the bag-of-words
+            :class:`~snapnav.core.localize.place_index.PlaceIndex` (the other nodes count as +∞);
+            ``"auto"`` uses the index when the range has more than ``exhaustive_max_nodes`` nodes.
+        place_index: the vocabulary and shortlist options of the index.
+        exhaustive_max_nodes: the ``"auto"`` switch-over (homing costs a few ms per node).
+    """
+
+    variant: Variant = "dense"
+    robot: RobotType = "diff_drive"
+    homing: HomingConfig = field(default_factory=HomingConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    arbiter: ArbiterConfig = field(default_factory=ArbiterConfig)
+    diff_drive: DiffDriveParams = field(default_factory=DiffDriveParams)
+    boat: BoatParams = field(default_factory=BoatParams)
+    thumbnail_px: tuple[int, int] | None = (80, 60)
+    localization: Literal["auto", "exhaustive", "index"] = "auto"
+    place_index: PlaceIndexConfig = field(default_factory=PlaceIndexConfig)
+    exhaustive_max_nodes: int = 150
+
+    def __post_init__(self) -> None:
+        if self.localization not in ("auto", "exhaustive", "index"):
+            raise ConfigError(
+                f"localization must be 'auto', 'exhaustive' or 'index', got {self.localization!r}"
+            )
+        if self.exhaustive_max_nodes < 0:
+            raise ConfigError(f"exhaustive_max_nodes must be ≥ 0, got {self.exhaustive_max_nodes}")
+        if self.variant not in ("dense", "sparse"):
+            raise ConfigError(f"variant must be 'dense' or 'sparse', got {self.variant!r}")
+        if self.robot not in ("diff_drive", "boat"):
+            raise ConfigError(f"robot must be 'diff_drive' or 'boat', got {self.robot!r}")
+        if self.thumbnail_px is not None:
+            w, h = self.thumbnail_px
+            if w < 1 or h < 1:
+                raise ConfigError(f"thumbnail_px must be positive, got {self.thumbnail_px}")
+
+
+@dataclass(frozen=True, eq=False)
+class NavigatorStep:
+    """What one frame produced.
+
+    ``command`` is the :class:`~snapnav.core.arbiter.ArbiterOutput` to send (``twist_robot`` and
+    ``actuators``). ``state`` and ``node_index`` are the supervisor's after this frame
+    (``from_map`` False: an index into the recovery recording while reversing). ``homing`` is the
+    homing result of this frame to its target (None if none was computed). ``events`` are the
+    supervisor events of this frame (transitions and notes). ``localization`` is set on the frame
+    a localization ran. ``stored_node`` (teach) is the index of the node stored at this frame.
+    """
+
+    stamp: float
+    command: ArbiterOutput
+    state: SupervisorState
+    node_index: int | None
+    homing: HomingResult | None
+    events: tuple[Event, ...]
+    drive: Drive = Drive.STOP
+    from_map: bool = True
+    localization: LocalizationResult | None = None
+    stored_node: int | None = None
+
+
+def _make_robot(config: NavigatorConfig) -> RobotModel:
+    return config.boat.stage() if config.robot == "boat" else config.diff_drive.stage()
+
+
+def _thumbnail(image: NDArray[Any], size: tuple[int, int]) -> NDArray[np.uint8] | None:
+    import cv2
+
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    if img.ndim != 2 or img.dtype != np.uint8:
+        return None
+    return np.asarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
+
+
+def _view_fault(view: View) -> str:
+    """Why a View passed as a frame cannot be homed ("" if it can): homing needs finite keypoint
+    positions and finite, positive depths (``describe`` never makes others)."""
+    if not np.all(np.isfinite(view.uv)):
+        return "View.uv holds keypoint positions that are not finite"
+    depth = view.depth_m
+    if not np.all(np.isfinite(depth) & (depth > 0.0)):
+        return "View.depth_m holds depths that are not finite and positive"
+    return ""
+
+
+class Navigator:
+    """Visual teach and repeat for one robot (DESIGN.md ``snapnav.Navigator``).
+
+    ``camera`` is the camera model; ``config`` a :class:`NavigatorConfig`; ``robot_model``
+    overrides the robot model that ``config.robot`` would choose (any
+    :class:`~snapnav.core.arbiter.RobotModel`).
+    """
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        config: NavigatorConfig | None = None,
+        *,
+        robot_model: RobotModel | None = None,
+    ) -> None:
+        self.camera = camera
+        self.config = config if config is not None else NavigatorConfig()
+        self.homing = VisualHoming(camera, self.config.homing)
+        self.supervisor = Supervisor(self.config.variant, self.config.supervisor)
+        self.robot = robot_model if robot_model is not None else _make_robot(self.config)
+        self.arbiter = Arbiter(self.config.arbiter, self.robot)
+        self._store: TeachStore | None = None
+        self._path: PathLike | None = None
+        self._views: dict[int, View] = {}
+        self._last_stamp = -math.inf
+        self._pending: tuple[str, dict[str, Any]] | None = None  # a start waiting for a stamp
+        self._thumbs: dict[float, NDArray[np.uint8]] = {}
+        self._n_stored = 0
+        self._index: PlaceIndex | None = None
+        self._drive = Drive.STOP  # what the supervisor asked for at the last frame
+
+    # -- properties ----------------------------------------------------------------------------
+    @property
+    def state(self) -> SupervisorState:
+        return self.supervisor.state
+
+    @property
+    def path(self) -> PathLike | None:
+        """The path being repeated (None before :meth:`start_repeat`)."""
+        return self._path
+
+    @property
+    def variant(self) -> Variant:
+        return self.config.variant
+
+    # -- the boundary --------------------------------------------------------------------------
+    def _stamp_of(self, frame: Frame | View) -> float:
+        stamp = frame.stamp
+        if stamp is None:
+            raise InputError("a View passed as a frame must have its stamp set")
+        return float(stamp)
+
+    def _bad_stamp(self, stamp: float) -> str:
+        if not math.isfinite(stamp):
+            return f"stamp {stamp} is not finite"
+        if stamp == self._last_stamp:
+            return f"stamp {stamp} repeats the previous frame's"
+        if stamp < self._last_stamp:
+            return f"stamp {stamp} is {self._last_stamp - stamp:.3g} s before the previous frame's"
+        return ""
+
+    def _stop_output(self, reason: str) -> ArbiterOutput:
+        n = len(self.robot.actuator_names)
+        twist, act = np.zeros(6), np.zeros(n)
+        twist.setflags(write=False)
+        act.setflags(write=False)
+        return ArbiterOutput(twist, act, "stop", (("navigator", reason),))
+
+    def _rejected(self, stamp: float, reason: str) -> NavigatorStep:
+        note_stamp = self._last_stamp if math.isfinite(self._last_stamp) else 0.0
+        event = self.supervisor.note(note_stamp, Trigger.FRAME_REJECTED, reason)
+        return NavigatorStep(
+            stamp=stamp,
+            command=self._stop_output(f"frame rejected: {reason}"),
+            state=self.state,
+            node_index=None,
+            homing=None,
+            events=(event,),
+        )
+
+    def _describe(self, frame: Frame | View, stamp: float) -> tuple[View | None, str]:
+        if isinstance(frame, View):
+            return (frame, "") if (why := _view_fault(frame)) == "" else (None, why)
+        try:
+            return self.homing.describe(frame.image, frame.depth, stamp), ""
+        except InputError as exc:
+            return None, str(exc)
+
+    def _begin_pending(self, stamp: float) -> tuple[Event, ...]:
+        if self._pending is None:
+            return ()
+        kind, kw = self._pending
+        self._pending = None
+        if kind == "teach":
+            return self.supervisor.start_teach(stamp)
+        return self.supervisor.start_repeat(stamp, **kw)
+
+    # -- teach (thesis 5.1) --------------------------------------------------------------------
+    def start_teach(self, store: TeachStore, stamp: float | None = None) -> tuple[Event, ...]:
+        """Teach into ``store`` (a :class:`~snapnav.core.path.Path` or a writable ``PathMap``).
+
+        The supervisor starts at ``stamp`` or, if None, at the first frame's stamp.
+        """
+        if not callable(getattr(store, "append", None)):
+            raise InputError("the teach store must have append(view, stamp, command_twist, …)")
+        if self._pending is not None:
+            raise StateError(f"start_{self._pending[0]}() was already called; call stop() first")
+        self.arbiter.reset()
+        self._store, self._path, self._views, self._thumbs, self._n_stored = store, None, {}, {}, 0
+        self._last_stamp = -math.inf
+        if stamp is None:
+            if self.state not in (SupervisorState.IDLE, SupervisorState.FINISHED,
+                                  SupervisorState.LOST):  # fmt: skip
+                raise StateError(f"start_teach() is not allowed in state {self.state.name}")
+            self._pending = ("teach", {})
+            return ()
+        return self.supervisor.start_teach(stamp)
+
+    def teach_step(self, frame: Frame | View, operator_twist: Any) -> NavigatorStep:
+        """One teach frame: the operator's command goes through the arbiter (TEACH mode) and the
+        frame is stored as a node when the teach rule says so, with the command sent."""
+        stamp = self._stamp_of(frame)
+        if (bad := self._bad_stamp(stamp)) != "":
+            return self._rejected(stamp, bad)
+        self._last_stamp = stamp
+        events = list(self._begin_pending(stamp))
+        if self.state is not SupervisorState.TEACHING or self._store is None:
+            raise StateError(f"teach_step() needs start_teach() first (state {self.state.name})")
+        command = self.arbiter.step(
+            ArbiterInput(stamp, ArbiterMode.TEACH, operator_twist=operator_twist)
+        )  # ArbiterInput checks the shape; NaN/inf values are data the arbiter ignores
+        view, why = self._describe(frame, stamp)
+        homing: HomingResult | None = None
+        stored: int | None = None
+        if view is None:
+            events.append(self.supervisor.note(stamp, Trigger.DESCRIBE_FAILED, why))
+        else:
+            if self.config.thumbnail_px is not None and isinstance(frame, Frame):
+                thumb = _thumbnail(frame.image, self.config.thumbnail_px)
+                if thumb is not None:
+                    self._thumbs = {t: v for t, v in self._thumbs.items() if t >= stamp - 1.0}
+                    self._thumbs[stamp] = thumb
+            ref = self.supervisor.teach_reference
+            if ref is not None:
+                homing = self.homing.home(view, ref)
+            ts = self.supervisor.teach(stamp, view, command.twist_robot, homing)
+            events.extend(ts.events)
+            if ts.store is not None:
+                stored = self._append(ts.store.view, ts.store.stamp, ts.store.command_twist)
+        return NavigatorStep(
+            stamp=stamp,
+            command=command,
+            state=self.state,
+            node_index=stored,
+            homing=homing,
+            events=tuple(events),
+            drive=Drive.TEACH,
+            stored_node=stored,
+        )
+
+    def _store_index(self, store: Any) -> None:
+        """Store the place index in a map that can keep it (a ``PathMap``), when localization
+        on a map this large would use it: the map then opens ready to localize."""
+        keep = getattr(store, "store_derived", None)
+        n = len(store) if hasattr(store, "__len__") else 0
+        if not callable(keep) or self.config.localization == "exhaustive" or n == 0:
+            return
+        if self.config.localization == "auto" and n <= self.config.exhaustive_max_nodes:
+            return
+        try:
+            index = build_index(store, self.config.place_index)
+        except InputError:
+            return  # no features anywhere: nothing to index
+        keep(PLACE_INDEX_KEY, index.to_bytes())
+
+    def _append(self, view: View, stamp: float, command: FloatArray) -> int:
+        assert self._store is not None
+        index = self._store.append(view, stamp, command, self._thumbs.get(stamp))
+        self._n_stored += 1
+        return int(index)
+
+    def stop_teach(self, stamp: float | None = None) -> int:
+        """End teaching (sparse may store a final node); returns the number of nodes stored."""
+        if self._pending is not None and self._pending[0] == "teach":
+            self._pending = None
+            return 0
+        at = stamp if stamp is not None else self._last_stamp
+        ts = self.supervisor.stop_teach(at if math.isfinite(at) else 0.0)
+        if ts.store is not None:
+            self._append(ts.store.view, ts.store.stamp, ts.store.command_twist)
+        n = self._n_stored
+        self._store_index(self._store)
+        self._store, self._thumbs = None, {}
+        return n
+
+    # -- localize (thesis 5.3) -----------------------------------------------------------------
+    def _node_view(self, index: int) -> View:
+        view = self._views.get(index)
+        if view is None:
+            assert self._path is not None
+            view = self._path.view(index)
+            self._views[index] = view
+        return view
+
+    def place_index(self, path: PathLike | None = None) -> PlaceIndex:
+        """The bag-of-words index of ``path`` (default: the current one), built on first use.
+
+        A map that stores its index (written by :meth:`stop_teach` into a ``PathMap``) loads it
+        in well under a second; otherwise building reads every node's view once (seconds on a
+        10,000-node map): call this before driving to keep that time out of the first
+        localization.
+        """
+        if path is not None and path is not self._path:
+            self._path, self._views, self._index = path, {}, None
+        if self._path is None:
+            raise StateError("place_index() needs a path: pass one or call start_repeat() first")
+        if self._index is None:
+            self._index = stored_index(self._path, self.config.place_index)
+        if self._index is None:
+            self._index = build_index(self._path, self.config.place_index)
+        return self._index
+
+    def _uses_index(self, n: int) -> bool:
+        mode = self.config.localization
+        return mode == "index" or (mode == "auto" and n > self.config.exhaustive_max_nodes)
+
+    def _magnitudes(
+        self, view: View, first: int, stop: int, config: LocalizationConfig
+    ) -> FloatArray:
+        """Homing magnitudes of ``view`` to nodes ``first..stop-1``
+        (:func:`~snapnav.core.localize.search.magnitude_curve`)."""
+        index = self.place_index if self._uses_index(stop - first) else None
+        return magnitude_curve(self.homing, view, self._node_view, first, stop, config, index)
+
+    def localize(self, frame: Frame | View, path: PathLike | None = None) -> LocalizationResult:
+        """Where on ``path`` (default: the path being repeated) the frame was taken: the homing
+        magnitude to every node, median filtered, best and second candidates (thesis 5.3, 8.1).
+        Changes no state. An image that cannot be described gives a failed localization."""
+        if path is not None and path is not self._path:
+            self._path, self._views, self._index = path, {}, None
+        if self._path is None:
+            raise StateError("localize() needs a path: pass one or call start_repeat() first")
+        stamp = self._stamp_of(frame)
+        view, why = self._describe(frame, stamp)
+        cfg = self.supervisor.localization_config
+        if view is None:
+            result = localize_magnitudes(np.full(len(self._path), math.inf), cfg)
+            return LocalizationResult(
+                False, None, None, result.raw, result.filtered, 0, f"bad image: {why}"
+            )
+        return localize_magnitudes(self._magnitudes(view, 0, len(self._path), cfg), cfg)
+
+    # -- repeat (thesis 5.2) -------------------------------------------------------------------
+    def start_repeat(
+        self,
+        path: PathLike,
+        localize: bool = True,
+        *,
+        stamp: float | None = None,
+        start_index: int = 0,
+    ) -> tuple[Event, ...]:
+        """Repeat ``path``: localize on the first frame (``localize``) or start at
+        ``start_index``. The supervisor starts at ``stamp`` or, if None, at the first frame."""
+        if len(path) == 0:
+            raise InputError("cannot repeat a path with no nodes")
+        if self._pending is not None:
+            raise StateError(f"start_{self._pending[0]}() was already called; call stop() first")
+        if self.state not in (SupervisorState.IDLE, SupervisorState.FINISHED,
+                              SupervisorState.LOST):  # fmt: skip
+            raise StateError(f"start_repeat() is not allowed in state {self.state.name}")
+        if path is not self._path:
+            self._views, self._index = {}, None
+        self._path, self._store = path, None
+        self.arbiter.reset()
+        self._last_stamp = -math.inf
+        kw = {"path": path, "localize": localize, "start_index": start_index}
+        if stamp is None:
+            self._pending = ("repeat", kw)
+            return ()
+        self._pending = None
+        return self.supervisor.start_repeat(stamp, path, localize=localize, start_index=start_index)
+
+    def step(self, frame: Frame | View, operator_twist: Any | None = None) -> NavigatorStep:
+        """One repeat frame in, the command to send out (see the module docstring)."""
+        stamp = self._stamp_of(frame)
+        if (bad := self._bad_stamp(stamp)) != "":
+            return self._rejected(stamp, bad)
+        self._last_stamp = stamp
+        events = list(self._begin_pending(stamp))
+        sup = self.supervisor
+        if sup.state is SupervisorState.TEACHING:
+            raise StateError("step() is for repeat; use teach_step() while teaching")
+        view, why = self._describe(frame, stamp)
+        if view is None:
+            events.append(sup.note(stamp, Trigger.DESCRIBE_FAILED, why))
+        homing: HomingResult | None = None
+        localization: LocalizationResult | None = None
+        request = sup.localization_request(stamp)
+        if request is not None and view is not None:
+            mags = self._magnitudes(view, request.first, request.stop, request.config)
+            localization = localize_magnitudes(mags, request.config, first_index=request.first)
+            sstep = sup.feed_localization(stamp, localization)
+        else:
+            target = sup.target(stamp)
+            if target is not None:
+                if view is None:
+                    homing = HomingResult.failure(
+                        FailureReason.TOO_FEW_FEATURES, f"image not usable: {why}"
+                    )
+                else:
+                    tview = (
+                        target.view if target.view is not None else self._node_view(target.index)
+                    )
+                    homing = self.homing.home(view, tview)
+            record_ref = sup.record_reference
+            record_homing = (
+                self.homing.home(view, record_ref)
+                if (record_ref is not None and view is not None)
+                else None
+            )
+            sstep = sup.update(stamp, homing, view, record_homing)
+        events.extend(sstep.events)
+        command = self.arbiter.step(
+            ArbiterInput(
+                stamp,
+                ArbiterMode[sstep.drive.name],
+                homing=homing,
+                recorded_twist=sstep.recorded_twist,
+                operator_twist=operator_twist,  # shape checked there; NaN/inf ignored
+                node_changed=sstep.node_changed,
+            )
+        )
+        events.extend(sup.commanded(stamp, command.twist_robot))
+        self._drive = sstep.drive
+        return NavigatorStep(
+            stamp=stamp,
+            command=command,
+            state=sup.state,
+            node_index=sstep.node_index,
+            homing=homing,
+            events=tuple(events),
+            drive=sstep.drive,
+            from_map=sstep.from_map,
+            localization=localization,
+        )
+
+    def idle(self, stamp: float, operator_twist: Any | None = None) -> NavigatorStep:
+        """A control tick without a new camera frame (the camera stalled or its driver died).
+
+        The arbiter runs in the mode of the last frame with no new homing result, so its
+        watchdog does what it is for: sparse ramps to zero within ``watchdog_s`` of the last
+        successful homing, dense keeps the recorded feed-forward for ``dense_blind_s`` and
+        then ramps to zero; an operator command still wins at once. The supervisor is not
+        stepped (it has nothing to see). A stamp that is not after the last one gets a stop.
+        """
+        stamp = float(stamp)
+        if (bad := self._bad_stamp(stamp)) != "":
+            return self._rejected(stamp, bad)
+        self._last_stamp = stamp
+        operator = None
+        if operator_twist is not None:
+            op = np.asarray(operator_twist, dtype=np.float64)
+            operator = op if op.shape == (6,) and np.all(np.isfinite(op)) else None
+        teaching = self.state is SupervisorState.TEACHING
+        mode = ArbiterMode.TEACH if teaching else ArbiterMode[self._drive.name]
+        command = self.arbiter.step(ArbiterInput(stamp, mode, operator_twist=operator))
+        return NavigatorStep(
+            stamp=stamp,
+            command=command,
+            state=self.state,
+            node_index=None,
+            homing=None,
+            events=(),
+            drive=Drive.TEACH if teaching else self._drive,
+        )
+
+    def stop(self, reason: str = "stopped by the caller") -> tuple[Event, ...]:
+        """Abandon teaching or repeating: back to IDLE (the next command should be a stop)."""
+        self._pending = None
+        self._store = None
+        at = self._last_stamp if math.isfinite(self._last_stamp) else 0.0
+        return self.supervisor.reset(at, reason)

@@ -1,0 +1,196 @@
+"""Every constant of the supervisor, in frozen and validated dataclasses with documented defaults.
+
+All magnitude thresholds are in the units of :func:`snapnav.core.homing.result.homing_magnitude`
+(m = ‖(v_x, v_y, ℓ·ω_z)‖/λ, a pose error in metres-equivalent): one definition, used for node
+creation, arrival, the lag test, localization and the double check.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from snapnav.core.homing.result import DEFAULT_MAGNITUDE_LENGTH_M
+from snapnav.core.localize.config import LocalizationConfig
+from snapnav.errors import ConfigError
+
+ArrivalMethod = Literal["threshold", "flattening"]
+
+
+def _positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{name} must be a positive finite number, got {value!r}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value >= 0.0):
+        raise ConfigError(f"{name} must be a non-negative finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SparseConfig:
+    """The sparse variant: few nodes, each inside the catchment area of the one before (5.1.1,
+    5.2.1).
+
+    Attributes:
+        new_node_magnitude: teach stores a new node when the magnitude to the last node exceeds
+            this (and the sparse recording on the way out during a double-checked repeat does).
+        min_node_features: a view with fewer keypoints is never stored as a node (a black frame
+            would break the chain).
+        arrival: ``"threshold"`` (thesis 5.2.1, Vardy item 3: magnitude below
+            ``arrival_magnitude``) or ``"flattening"`` (Vardy item 4: the time derivative of the
+            triangle-filtered sum of magnitudes below ``flatten_rate``).
+        arrival_magnitude: the threshold method's arrival threshold.
+        flatten_rate: the flattening method's threshold on d/dt of the filtered ∫m dt, which has
+            the units of a magnitude.
+        stall_s: besides either method, a node counts as reached when the robot has stalled
+            near it: over the last ``stall_s`` seconds the magnitude fell by less than
+            ``stall_progress`` and it is below ``stall_magnitude``. A differential-drive robot
+            beside a node cannot remove a pure lateral offset by homing on that node (thesis
+            7.1.1); the next node, ahead, gives it a forward component to steer with. None
+            disables the rule.
+        stall_progress: see ``stall_s`` (magnitude units).
+        stall_magnitude: see ``stall_s``; from this close to node k, node k+1 lies within about
+            ``new_node_magnitude + stall_magnitude``.
+        double_check_after_nodes: nodes advanced from the localized start before the double check.
+        double_check_tolerance_nodes: the double check accepts a localization this close to the
+            expected node.
+        localization: how the magnitude curve is read; sparse neighbours differ a lot, so the
+            median window is short and the separation small.
+    """
+
+    new_node_magnitude: float = 0.35
+    min_node_features: int = 10
+    arrival: ArrivalMethod = "flattening"
+    arrival_magnitude: float = 0.08
+    flatten_rate: float = 0.08
+    stall_s: float | None = 2.0
+    stall_progress: float = 0.02
+    stall_magnitude: float = 0.25
+    double_check_after_nodes: int = 3
+    double_check_tolerance_nodes: int = 1
+    localization: LocalizationConfig = field(
+        default_factory=lambda: LocalizationConfig(
+            median_window=3, min_separation_nodes=2, ridge_ratio=1.25
+        )
+    )
+
+    def __post_init__(self) -> None:
+        _positive("sparse.new_node_magnitude", self.new_node_magnitude)
+        _positive("sparse.arrival_magnitude", self.arrival_magnitude)
+        _positive("sparse.flatten_rate", self.flatten_rate)
+        if self.arrival not in ("threshold", "flattening"):
+            raise ConfigError(
+                f"sparse.arrival must be 'threshold' or 'flattening', got {self.arrival!r}"
+            )
+        if self.arrival_magnitude >= self.new_node_magnitude:
+            raise ConfigError(
+                "sparse.arrival_magnitude must be below sparse.new_node_magnitude "
+                f"({self.arrival_magnitude} ≥ {self.new_node_magnitude}): a node must be "
+                "reachable from where the previous one was stored"
+            )
+        if self.stall_s is not None:
+            _positive("sparse.stall_s", self.stall_s)
+        _positive("sparse.stall_progress", self.stall_progress)
+        _positive("sparse.stall_magnitude", self.stall_magnitude)
+        if self.min_node_features < 0:
+            raise ConfigError(f"sparse.min_node_features must be ≥ 0, got {self.min_node_features}")
+        if self.double_check_after_nodes < 1 or self.double_check_tolerance_nodes < 0:
+            raise ConfigError("sparse double check needs after_nodes ≥ 1 and tolerance ≥ 0")
+
+
+@dataclass(frozen=True)
+class DenseConfig:
+    """The dense variant: every frame a node, played back like a video (5.1.2, 5.2.2).
+
+    Attributes:
+        pause_magnitude: playback pauses when the magnitude exceeds this **and** the homing
+            vector points the way of the recorded command (the robot lags behind).
+        resume_magnitude: a paused playback resumes when the magnitude falls below this
+            (≤ ``pause_magnitude``: the gap is hysteresis against chattering).
+        lag_measure: what the two thresholds compare: ``"along_command"`` (default) the
+            magnitude's component along the recorded command, so that a robot beside the path
+            is not taken for one behind it; ``"magnitude"`` the thesis's magnitude-and-direction
+            rule (see :mod:`snapnav.core.supervisor.repeat`).
+        pause_timeout_s: a pause longer than this stops the run in LOST (the robot cannot catch
+            up).
+        finish_magnitude: after the last node's time the feed-forward ends and the robot homes
+            on the last node until the magnitude falls below this …
+        finish_timeout_s: … or this much time has passed; then FINISHED (or, at the end of a
+            reversal, the restart).
+        double_check_after_nodes: nodes advanced from the localized start before the double
+            check (thesis: 20).
+        double_check_tolerance_nodes: the double check accepts a localization this close to the
+            expected node.
+        localization: how the magnitude curve is read.
+    """
+
+    pause_magnitude: float = 0.25
+    resume_magnitude: float = 0.15
+    lag_measure: Literal["along_command", "magnitude"] = "along_command"
+    pause_timeout_s: float = 10.0
+    finish_magnitude: float = 0.05
+    finish_timeout_s: float = 3.0
+    double_check_after_nodes: int = 20
+    double_check_tolerance_nodes: int = 10
+    localization: LocalizationConfig = field(default_factory=LocalizationConfig)
+
+    def __post_init__(self) -> None:
+        _positive("dense.pause_magnitude", self.pause_magnitude)
+        _positive("dense.resume_magnitude", self.resume_magnitude)
+        _positive("dense.pause_timeout_s", self.pause_timeout_s)
+        _positive("dense.finish_magnitude", self.finish_magnitude)
+        _non_negative("dense.finish_timeout_s", self.finish_timeout_s)
+        if self.lag_measure not in ("along_command", "magnitude"):
+            raise ConfigError(
+                f"dense.lag_measure must be 'along_command' or 'magnitude', "
+                f"got {self.lag_measure!r}"
+            )
+        if self.resume_magnitude > self.pause_magnitude:
+            raise ConfigError(
+                "dense.resume_magnitude must not exceed dense.pause_magnitude "
+                f"({self.resume_magnitude} > {self.pause_magnitude})"
+            )
+        if self.double_check_after_nodes < 1 or self.double_check_tolerance_nodes < 0:
+            raise ConfigError("dense double check needs after_nodes ≥ 1 and tolerance ≥ 0")
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """The supervisor's options (thesis ch. 5). Variant-specific ones sit in ``sparse``/``dense``.
+
+    Attributes:
+        double_check: localize again after N nodes of a localized start and recover if wrong
+            (thesis 5.3); a repeat started without localization is never double-checked.
+        double_check_window_nodes: the double check compares against the nodes within ± this
+            many of the expected one (None: the whole map, as the thesis does).
+        double_check_settle_s: time the robot is held stopped before the double check's frame.
+        lost_after_s: homing failing without interruption for this long stops the run in LOST.
+        direction_length_m: ℓ weighing ω_z in the lag test's dot product of the planar parts
+            (v_x, v_y, ℓ·ω_z) of the homing vector and the recorded command; the magnitude's ℓ.
+        event_log_size: the bounded event log keeps this many events.
+    """
+
+    sparse: SparseConfig = field(default_factory=SparseConfig)
+    dense: DenseConfig = field(default_factory=DenseConfig)
+    double_check: bool = True
+    double_check_window_nodes: int | None = None
+    double_check_settle_s: float = 0.3
+    lost_after_s: float = 2.0
+    direction_length_m: float = DEFAULT_MAGNITUDE_LENGTH_M
+    event_log_size: int = 256
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.sparse, SparseConfig) or not isinstance(self.dense, DenseConfig):
+            raise ConfigError("SupervisorConfig.sparse/.dense must be SparseConfig/DenseConfig")
+        if self.double_check_window_nodes is not None and self.double_check_window_nodes < 0:
+            raise ConfigError(
+                "double_check_window_nodes must be ≥ 0 or None, "
+                f"got {self.double_check_window_nodes}"
+            )
+        _non_negative("double_check_settle_s", self.double_check_settle_s)
+        _positive("lost_after_s", self.lost_after_s)
+        _non_negative("direction_length_m", self.direction_length_m)
+        if self.event_log_size < 1:
+            raise ConfigError(f"event_log_size must be ≥ 1, got {self.event_log_size}")

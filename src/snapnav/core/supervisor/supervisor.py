@@ -1,0 +1,760 @@
+"""The supervisor state machine (thesis ch. 5): teach, localize, repeat, double check, recover.
+
+The supervisor is pure: it is fed one homing result (or localization result) at a time with the
+time passed in, and answers which node to home to next, the recorded command to feed forward, how
+the arbiter should drive and what happened. It never homes, reads a clock or touches a file; the
+:class:`snapnav.Navigator` does the homing around it. One tick of a repeat is::
+
+    target = sup.target(stamp)                  # which node (a map index, or a recovery view)
+    homing = home(view, target view)
+    extra  = home(view, sup.record_reference)   # only when that is not None (sparse recording)
+    step   = sup.update(stamp, homing, view, extra)
+    command = arbiter(step.drive, homing, step.recorded_twist, …)
+    sup.commanded(stamp, command.twist_robot)   # what was sent: recorded for the way back
+
+and in LOCALIZING, or DOUBLE_CHECK once ``localization_request`` is not None, the magnitudes to
+the requested nodes go to :meth:`Supervisor.feed_localization` instead.
+
+See ``docs/supervisor.md`` for the transition table and diagram.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.homing.result import HomingResult
+from snapnav.core.localize.config import LocalizationConfig
+from snapnav.core.localize.curve import Candidate, LocalizationResult
+from snapnav.core.path import PathLike, Variant
+from snapnav.core.supervisor.arrival import make_arrival
+from snapnav.core.supervisor.config import SupervisorConfig
+from snapnav.core.supervisor.repeat import (
+    DensePlayback,
+    SparseFollower,
+    has_caught_up,
+    is_lagging,
+    reverse_times,
+)
+from snapnav.core.supervisor.states import (
+    Drive,
+    Event,
+    EventLog,
+    SupervisorState,
+    Trigger,
+    next_state,
+)
+from snapnav.core.supervisor.teach import DenseNodeRule, NodeRecord, NodeRule, SparseNodeRule
+from snapnav.core.view import View
+from snapnav.errors import FrameError, InputError, StateError
+
+FloatArray = NDArray[np.float64]
+S = SupervisorState
+_ZERO = np.zeros(6)
+_ZERO.flags.writeable = False
+
+
+@dataclass(frozen=True, eq=False)
+class Target:
+    """The node to home the current view to.
+
+    ``from_map`` True: node ``index`` of the taught path (the caller fetches ``path.view(index)``).
+    False: node ``index`` of the recovery recording, whose ``view`` is given here.
+    """
+
+    index: int
+    from_map: bool
+    view: View | None = None
+
+
+@dataclass(frozen=True)
+class LocalizationRequest:
+    """Home the current view to nodes ``first … stop − 1`` and pass the magnitudes (failed: +∞)
+    through :func:`~snapnav.core.localize.curve.localize_magnitudes` with ``config``
+    (``first_index=first``), then to :meth:`Supervisor.feed_localization`."""
+
+    first: int
+    stop: int
+    config: LocalizationConfig
+    purpose: str  # "start" or "double check"
+    expected_index: int | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class TeachStep:
+    """The answer to one teach frame: the node to store (or None) and the events."""
+
+    store: NodeRecord | None
+    state: SupervisorState
+    events: tuple[Event, ...]
+    n_nodes: int
+
+
+@dataclass(frozen=True, eq=False)
+class SupervisorStep:
+    """The answer to one repeat tick.
+
+    ``node_index`` is the node homed to next (a map index; during REVERSING an index into the
+    recovery recording, ``from_map`` False). ``recorded_twist`` (6,) is the feed-forward command
+    (dense; zero in sparse, at the end of playback and when stopped). ``node_changed`` is True when
+    ``node_index`` differs from the previous step's. ``held`` is True while dense playback is held
+    (PAUSED, or a reverse playback held by the lag test).
+    """
+
+    state: SupervisorState
+    drive: Drive
+    node_index: int | None
+    from_map: bool
+    recorded_twist: FloatArray
+    node_changed: bool
+    events: tuple[Event, ...]
+    localization: LocalizationResult | None = None
+    held: bool = False
+    arrival_value: float = math.nan
+
+
+class Supervisor:
+    """The state machine of thesis ch. 5 for one robot and one variant (``"dense"`` or
+    ``"sparse"``). See the module docstring for the calling sequence."""
+
+    def __init__(self, variant: Variant = "dense", config: SupervisorConfig | None = None) -> None:
+        if variant not in ("dense", "sparse"):
+            raise InputError(f"variant must be 'dense' or 'sparse', got {variant!r}")
+        self.variant: Variant = variant
+        self.config = config if config is not None else SupervisorConfig()
+        self.log = EventLog(self.config.event_log_size)
+        self._state = S.IDLE
+        self._last_stamp = -math.inf
+        self._step_events: list[Event] = []
+        self._clear_run()
+
+    # -- state and bookkeeping -----------------------------------------------------------------
+    def _clear_run(self) -> None:
+        self._rule: NodeRule | None = None  # teach, or the recording on the way out
+        self._n_nodes = 0
+        self._stamps: FloatArray = np.zeros(0)
+        self._commands: FloatArray = np.zeros((0, 6))
+        self._localized = False
+        self._best: Candidate | None = None
+        self._second: Candidate | None = None
+        self._attempt = 0
+        self._start = 0
+        self._check_index: int | None = None
+        self._playback: DensePlayback | None = None
+        self._follower: SparseFollower | None = None
+        self._recording = False
+        self._recovery: list[NodeRecord] = []
+        self._pending: tuple[float, View, HomingResult | None] | None = None
+        self._reverse_end_stamp = 0.0
+        self._fail_since: float | None = None
+        self._pause_since: float | None = None
+        self._dc_since: float | None = None
+        self._last_node: int | None = None
+        self._prev_key: tuple[int | None, bool] | None = None
+
+    @property
+    def state(self) -> SupervisorState:
+        return self._state
+
+    @property
+    def n_nodes(self) -> int:
+        """Nodes of the path being repeated (0 when none is loaded)."""
+        return self._n_nodes
+
+    @property
+    def candidates(self) -> tuple[Candidate | None, Candidate | None]:
+        """The best and second candidate of the start localization."""
+        return self._best, self._second
+
+    @property
+    def attempt(self) -> int:
+        """0 while following the best candidate, 1 after a recovery to the second."""
+        return self._attempt
+
+    @property
+    def recovery(self) -> Sequence[NodeRecord]:
+        """What was recorded since the localized start (the way back for a recovery)."""
+        return tuple(self._recovery)
+
+    @property
+    def drive(self) -> Drive:
+        if self._state is S.TEACHING:
+            return Drive.TEACH
+        if self._state in (S.REPEATING, S.PAUSED):
+            return Drive.DENSE if self.variant == "dense" else Drive.SPARSE
+        if self._state is S.REVERSING:
+            return Drive.REVERSE
+        return Drive.STOP
+
+    def _check_stamp(self, stamp: float, *, new_run: bool = False) -> None:
+        """Stamps must be finite and must not go back within a run; a new run (start_teach,
+        start_repeat, reset) may restart the clock."""
+        if not math.isfinite(stamp):
+            raise FrameError(f"stamp must be finite, got {stamp}")
+        if not new_run and stamp < self._last_stamp:
+            raise FrameError(f"stamp {stamp} is before the previous one, {self._last_stamp}")
+        self._last_stamp = stamp
+
+    def _fire(self, stamp: float, trigger: Trigger, reason: str, node: int | None = None) -> Event:
+        target = next_state(self._state, trigger)
+        if target is None:
+            raise StateError(f"{trigger.value} is not allowed in state {self._state.name}")
+        event = Event(stamp, trigger, self._state, target, reason, node)
+        self._state = target
+        self.log.append(event)
+        self._step_events.append(event)
+        return event
+
+    def _take_events(self) -> tuple[Event, ...]:
+        events = tuple(self._step_events)
+        self._step_events.clear()
+        return events
+
+    def note(self, stamp: float, trigger: Trigger, reason: str, node: int | None = None) -> Event:
+        """Log a note (a trigger with ``is_note``) without changing state; returns the event."""
+        if not trigger.is_note:
+            raise InputError(f"{trigger.value} is a transition, not a note")
+        event = self._fire(stamp, trigger, reason, node)
+        self._step_events.clear()
+        return event
+
+    def reset(self, stamp: float, reason: str = "reset") -> tuple[Event, ...]:
+        """Back to IDLE from any state (stop everything, forget the run)."""
+        self._check_stamp(stamp, new_run=True)
+        self._fire(stamp, Trigger.RESET, reason)
+        self._clear_run()
+        return self._take_events()
+
+    # -- teach (thesis 5.1) --------------------------------------------------------------------
+    def start_teach(self, stamp: float) -> tuple[Event, ...]:
+        """Begin recording a path: sparse or dense per ``variant``."""
+        self._check_stamp(stamp, new_run=True)
+        self._fire(stamp, Trigger.START_TEACH, f"{self.variant} teach")
+        self._clear_run()
+        self._rule = (
+            SparseNodeRule(self.config.sparse) if self.variant == "sparse" else DenseNodeRule()
+        )
+        return self._take_events()
+
+    @property
+    def teach_reference(self) -> View | None:
+        """Sparse teach: the last node's view, to home the current frame to before
+        :meth:`teach` (None: no homing needed — dense, or before node 0)."""
+        if self._state is not S.TEACHING or self._rule is None:
+            return None
+        return self._rule.reference
+
+    def teach(
+        self,
+        stamp: float,
+        view: View,
+        command_twist: FloatArray | Sequence[float],
+        homing: HomingResult | None = None,
+    ) -> TeachStep:
+        """One teach frame: ``view`` with the command sent at ``stamp`` and, in sparse, the homing
+        result from ``view`` to :attr:`teach_reference`. Returns the node to store, if any."""
+        if self._state is not S.TEACHING or self._rule is None:
+            raise StateError(f"teach() needs state TEACHING, not {self._state.name}")
+        self._check_stamp(stamp)
+        decision = self._rule.update(view, stamp, np.asarray(command_twist, np.float64), homing)
+        if self.variant == "sparse" and (decision.store is not None or decision.skipped):
+            trigger = Trigger.NODE_STORED if decision.store is not None else Trigger.NODE_SKIPPED
+            node = self._rule.n_stored - 1 if decision.store is not None else None
+            self._fire(stamp, trigger, decision.reason, node)
+        return TeachStep(decision.store, self._state, self._take_events(), self._rule.n_stored)
+
+    def stop_teach(self, stamp: float) -> TeachStep:
+        """End teaching; sparse may return a final node (the last good frame) to store."""
+        if self._state is not S.TEACHING or self._rule is None:
+            raise StateError(f"stop_teach() needs state TEACHING, not {self._state.name}")
+        self._check_stamp(stamp)
+        decision = self._rule.finish()
+        n = self._rule.n_stored
+        if decision.store is not None:
+            self._fire(stamp, Trigger.NODE_STORED, decision.reason, n - 1)
+        self._fire(stamp, Trigger.STOP_TEACH, f"{n} nodes taught")
+        self._rule = None
+        return TeachStep(decision.store, self._state, self._take_events(), n)
+
+    # -- repeat: start and localization (thesis 5.2, 5.3) --------------------------------------
+    def start_repeat(
+        self, stamp: float, path: PathLike, *, localize: bool = True, start_index: int = 0
+    ) -> tuple[Event, ...]:
+        """Begin a repeat of ``path``: localize first (LOCALIZING), or start at ``start_index``.
+
+        Only the stamps and recorded commands are read from ``path`` (once, here); views are
+        fetched by the caller for each :class:`Target`.
+        """
+        self._check_stamp(stamp, new_run=True)
+        n = len(path)
+        if n == 0:
+            raise InputError("cannot repeat a path with no nodes")
+        if not 0 <= start_index < n:
+            raise InputError(f"start_index {start_index} out of range for {n} nodes")
+        if self._state not in (S.IDLE, S.FINISHED, S.LOST):
+            raise StateError(f"start_repeat() needs IDLE, FINISHED or LOST, not {self._state.name}")
+        self._clear_run()
+        self._n_nodes = n
+        self._stamps = np.array([path.stamp(i) for i in range(n)], dtype=np.float64)
+        self._commands = np.array([path.command(i) for i in range(n)], dtype=np.float64)
+        if np.any(np.diff(self._stamps) <= 0.0):
+            raise InputError("the path's node stamps must increase")
+        if localize:
+            self._fire(stamp, Trigger.START_LOCALIZE, f"localizing on {n} nodes")
+        else:
+            self._fire(stamp, Trigger.START_REPEAT, f"starting at node {start_index}", start_index)
+            self._begin_forward(stamp, start_index)
+        return self._take_events()
+
+    @property
+    def localization_config(self) -> LocalizationConfig:
+        """How this variant reads the magnitude curve."""
+        return (
+            self.config.dense.localization
+            if self.variant == "dense"
+            else self.config.sparse.localization
+        )
+
+    def localization_request(self, stamp: float) -> LocalizationRequest | None:
+        """Which nodes to home to for a localization now, or None (no localization due)."""
+        cfg = self.localization_config
+        if self._state is S.LOCALIZING:
+            return LocalizationRequest(0, self._n_nodes, cfg, "start")
+        if self._state is S.DOUBLE_CHECK and self._dc_since is not None:
+            if stamp - self._dc_since < self.config.double_check_settle_s:
+                return None
+            expected = self._current_node()
+            w = self.config.double_check_window_nodes
+            if w is None:
+                return LocalizationRequest(0, self._n_nodes, cfg, "double check", expected)
+            lo, hi = max(0, expected - w), min(self._n_nodes, expected + w + 1)
+            return LocalizationRequest(lo, hi, cfg, "double check", expected)
+        return None
+
+    def feed_localization(self, stamp: float, result: LocalizationResult) -> SupervisorStep:
+        """The localization asked for by :meth:`localization_request` (start or double check)."""
+        self._check_stamp(stamp)
+        if self._state is S.LOCALIZING:
+            self._start_localized(stamp, result)
+        elif self._state is S.DOUBLE_CHECK:
+            self._double_checked(stamp, result)
+        else:
+            raise StateError(f"no localization expected in state {self._state.name}")
+        return self._step(localization=result)
+
+    def _start_localized(self, stamp: float, result: LocalizationResult) -> None:
+        if result.first_index != 0 or result.raw.shape[0] != self._n_nodes:
+            raise InputError(
+                f"the start localization must cover all {self._n_nodes} nodes, got "
+                f"{result.raw.shape[0]} from node {result.first_index}"
+            )
+        if not result.ok or result.best is None:
+            self._fire(stamp, Trigger.LOCALIZATION_FAILED, result.reason or "localization failed")
+            return
+        self._best, self._second = result.best, result.second
+        second = (
+            f"; second candidate node {result.second.index} (m={result.second.filtered:.3f})"
+            if result.second is not None
+            else "; no second candidate"
+        )
+        self._fire(
+            stamp, Trigger.LOCALIZED,
+            f"best node {result.best.index} (filtered m={result.best.filtered:.3f}){second}",
+            result.best.index,
+        )  # fmt: skip
+        self._localized = True
+        self._begin_forward(stamp, result.best.index)
+
+    def _double_checked(self, stamp: float, result: LocalizationResult) -> None:
+        expected = self._current_node()
+        tol = (
+            self.config.dense.double_check_tolerance_nodes
+            if self.variant == "dense"
+            else self.config.sparse.double_check_tolerance_nodes
+        )
+        found = result.index
+        if found is not None and abs(found - expected) <= tol:
+            self._fire(
+                stamp, Trigger.DOUBLE_CHECK_PASSED,
+                f"localized at node {found}, expected {expected} (± {tol})", expected,
+            )  # fmt: skip
+            self._check_index = None
+            self._recording = False
+            self._recovery = []
+            self._rule = None
+            self._resume_forward(stamp)
+            return
+        what = f"node {found}" if found is not None else f"nothing ({result.reason})"
+        why = f"double check found {what}, expected node {expected} (± {tol})"
+        if self._attempt > 0:
+            self._fire(stamp, Trigger.SECOND_FAILED, f"{why}; the second candidate failed too")
+        elif self._second is None:
+            self._fire(stamp, Trigger.NO_SECOND_CANDIDATE, f"{why}; no second candidate")
+        elif not self._recovery:
+            self._fire(stamp, Trigger.NO_SECOND_CANDIDATE, f"{why}; nothing recorded to reverse")
+        else:
+            self._fire(
+                stamp, Trigger.DOUBLE_CHECK_FAILED,
+                f"{why}; reversing {len(self._recovery)} recorded nodes to the start, then "
+                f"node {self._second.index}",
+            )  # fmt: skip
+            self._begin_reverse(stamp)
+
+    # -- repeat: the forward run ---------------------------------------------------------------
+    def _begin_forward(self, stamp: float, start: int) -> None:
+        self._start = start
+        self._fail_since = None
+        self._pause_since = None
+        n_check = (
+            self.config.dense.double_check_after_nodes
+            if self.variant == "dense"
+            else self.config.sparse.double_check_after_nodes
+        )
+        check = min(start + n_check, self._n_nodes - 1)
+        self._check_index = (
+            check if (self._localized and self.config.double_check and check > start) else None
+        )
+        # Record the way out only while a recovery to a second candidate is still possible.
+        self._recording = (
+            self._check_index is not None and self._attempt == 0 and self._second is not None
+        )
+        self._recovery = []
+        self._rule = (
+            (SparseNodeRule(self.config.sparse) if self.variant == "sparse" else DenseNodeRule())
+            if self._recording
+            else None
+        )
+        if self.variant == "dense":
+            times = self._stamps[start:] - self._stamps[start]
+            self._playback = DensePlayback(times, float(times[-1]))
+        else:
+            self._follower = SparseFollower(self._n_nodes - start, make_arrival(self.config.sparse))
+        self._last_node = start
+
+    def _resume_forward(self, stamp: float) -> None:
+        if self._playback is not None:
+            self._playback.release_at_next_tick()
+        if self._follower is not None:
+            # the arrival that triggered the check counts: go on to the next node, or finish
+            if self._follower.at_last:
+                self._fire(
+                    stamp, Trigger.END_OF_PATH, "arrived at the last node", self._n_nodes - 1
+                )
+            else:
+                self._follower.advance()
+
+    def _current_node(self) -> int:
+        """The map node of the forward run's current position."""
+        if self._playback is not None:
+            assert self._last_node is not None
+            return self._last_node
+        if self._follower is not None:
+            return self._start + self._follower.position
+        return self._start
+
+    def _map_node_at(self, stamp: float) -> int:
+        if self._playback is not None:
+            return self._start + self._playback.index(stamp)
+        return self._current_node()
+
+    # -- repeat: the way back (thesis 5.3) -----------------------------------------------------
+    def _begin_reverse(self, stamp: float) -> None:
+        self._recording = False
+        self._rule = None
+        self._fail_since = None
+        self._pause_since = None
+        rec = self._recovery
+        if self.variant == "dense":
+            end = self._dc_since if self._dc_since is not None else stamp
+            sigma, t_end = reverse_times([r.stamp for r in rec], max(end, rec[-1].stamp))
+            self._playback = DensePlayback(sigma, t_end)
+            self._follower = None
+        else:
+            self._follower = SparseFollower(len(rec), make_arrival(self.config.sparse))
+            self._playback = None
+
+    def _reverse_node(self, stamp: float) -> int:
+        """Index into the recovery recording of the reverse run's position."""
+        m = len(self._recovery) - 1
+        if self._playback is not None:
+            return m - self._playback.index(stamp)
+        assert self._follower is not None
+        return m - self._follower.position
+
+    def _end_reverse(self, stamp: float, why: str) -> None:
+        assert self._second is not None
+        self._fire(
+            stamp, Trigger.REVERSE_DONE,
+            f"{why}; restarting from the second candidate, node {self._second.index}",
+            self._second.index,
+        )  # fmt: skip
+        self._attempt = 1
+        self._recovery = []
+        self._begin_forward(stamp, self._second.index)
+
+    # -- the tick ------------------------------------------------------------------------------
+    def target(self, stamp: float) -> Target | None:
+        """The node to home the frame at ``stamp`` to (None: no homing this tick)."""
+        if self._state in (S.REPEATING, S.PAUSED):
+            return Target(self._map_node_at(stamp), True)
+        if self._state is S.REVERSING and self._recovery:
+            k = self._reverse_node(stamp)
+            return Target(k, False, self._recovery[k].view)
+        return None
+
+    @property
+    def record_reference(self) -> View | None:
+        """While recording the way out in sparse: the view to home the current frame to, and to
+        pass to :meth:`update` as ``record_homing`` (None: not needed)."""
+        if self._recording and self._rule is not None and self._state in (S.REPEATING, S.PAUSED):
+            return self._rule.reference
+        return None
+
+    def update(
+        self,
+        stamp: float,
+        homing: HomingResult | None,
+        view: View | None = None,
+        record_homing: HomingResult | None = None,
+    ) -> SupervisorStep:
+        """One tick: ``homing`` from the frame at ``stamp`` to :meth:`target` (None when there was
+        no target or the frame was unusable; counts as a failed homing while moving)."""
+        if self._state is S.TEACHING:
+            raise StateError("update() is for repeat; use teach() while TEACHING")
+        self._check_stamp(stamp)
+        if self._state.moving:
+            if view is not None and self._recording:
+                self._pending = (stamp, view, record_homing)
+            if self._homing_lost(stamp, homing):
+                return self._step()
+        if self._state in (S.REPEATING, S.PAUSED):
+            if self.variant == "dense":
+                return self._tick_dense(stamp, homing)
+            return self._tick_sparse(stamp, homing)
+        if self._state is S.REVERSING:
+            if self.variant == "dense":
+                return self._tick_dense_reverse(stamp, homing)
+            return self._tick_sparse_reverse(stamp, homing)
+        return self._step()
+
+    def _homing_lost(self, stamp: float, homing: HomingResult | None) -> bool:
+        if homing is not None and homing.ok:
+            self._fail_since = None
+            return False
+        if self._fail_since is None:
+            self._fail_since = stamp
+        elapsed = stamp - self._fail_since
+        if elapsed >= self.config.lost_after_s:
+            why = "no homing" if homing is None else (homing.detail or "homing failed")
+            self._fire(
+                stamp, Trigger.HOMING_LOST,
+                f"homing failed for {elapsed:.2f} s (≥ {self.config.lost_after_s} s): {why}",
+                self._last_node,
+            )  # fmt: skip
+            return True
+        return False
+
+    def _tick_dense(self, stamp: float, homing: HomingResult | None) -> SupervisorStep:
+        pb = self._playback
+        assert pb is not None
+        pb.tick(stamp)
+        cfg = self.config.dense
+        if self._state is S.PAUSED:
+            held_node = self._last_node if self._last_node is not None else 0
+            if has_caught_up(
+                homing, cfg.resume_magnitude, self._commands[held_node],
+                self.config.direction_length_m, cfg.lag_measure,
+            ):  # fmt: skip
+                pb.release(stamp)
+                self._pause_since = None
+                assert homing is not None
+                self._fire(
+                    stamp, Trigger.CAUGHT_UP,
+                    f"lag ({cfg.lag_measure}) below {cfg.resume_magnitude:.3f}; "
+                    f"magnitude {homing.magnitude:.3f}",
+                    self._last_node,
+                )  # fmt: skip
+            elif self._pause_since is not None and stamp - self._pause_since > cfg.pause_timeout_s:
+                self._fire(
+                    stamp, Trigger.PAUSE_TIMEOUT,
+                    f"paused for more than {cfg.pause_timeout_s} s: the robot cannot catch up",
+                    self._last_node,
+                )  # fmt: skip
+            return self._step(held=pb.held)
+        node = self._start + pb.index(stamp)
+        if self._check_index is not None and node >= self._check_index:
+            self._enter_double_check(stamp, self._check_index)
+            return self._step()
+        if pb.ended(stamp):
+            assert pb.ended_at is not None
+            if homing is not None and homing.ok and homing.magnitude < cfg.finish_magnitude:
+                self._fire(
+                    stamp, Trigger.END_OF_PATH,
+                    f"settled on the last node (m={homing.magnitude:.3f})", node,
+                )  # fmt: skip
+            elif stamp - pb.ended_at >= cfg.finish_timeout_s:
+                m = homing.magnitude if homing is not None else math.inf
+                self._fire(
+                    stamp, Trigger.END_OF_PATH,
+                    f"end of playback; settling timed out after {cfg.finish_timeout_s} s "
+                    f"(m={m:.3f})", node,
+                )  # fmt: skip
+            return self._step(node=node, recorded=_ZERO)
+        recorded = self._commands[node]
+        if is_lagging(
+            homing, recorded, cfg.pause_magnitude, self.config.direction_length_m, cfg.lag_measure
+        ):
+            assert homing is not None
+            pb.hold(stamp)
+            self._pause_since = stamp
+            self._fire(
+                stamp, Trigger.LAGGING,
+                f"lag ({cfg.lag_measure}) above {cfg.pause_magnitude:.3f}; magnitude "
+                f"{homing.magnitude:.3f} in the direction of the recorded command",
+                node,
+            )  # fmt: skip
+        return self._step(node=node, recorded=recorded, held=pb.held)
+
+    def _enter_double_check(self, stamp: float, node: int) -> None:
+        if self._playback is not None:
+            self._playback.hold(stamp)
+        self._last_node = node
+        self._dc_since = stamp
+        self._recording = False
+        self._fire(
+            stamp, Trigger.DOUBLE_CHECK_DUE,
+            f"{node - self._start} nodes since the start at node {self._start}: stop and localize "
+            "again",
+            node,
+        )  # fmt: skip
+
+    def _tick_sparse(self, stamp: float, homing: HomingResult | None) -> SupervisorStep:
+        fol = self._follower
+        assert fol is not None
+        node = self._start + fol.position
+        m = homing.magnitude if (homing is not None and homing.ok) else math.inf
+        if fol.arrived(stamp, m):
+            value = fol.detector.value
+            how = "stalled near the node" if getattr(fol.detector, "stalled", False) else "by"
+            self._fire(
+                stamp, Trigger.ARRIVED, f"{how} {self.config.sparse.arrival} {value:.3f}", node
+            )
+            if self._check_index is not None and node >= self._check_index:
+                self._enter_double_check(stamp, node)
+                return self._step(arrival_value=value)
+            if fol.at_last:
+                self._fire(stamp, Trigger.END_OF_PATH, "arrived at the last node", node)
+                return self._step(arrival_value=value)
+            fol.advance()
+            return self._step(arrival_value=value)
+        return self._step(arrival_value=fol.detector.value)
+
+    def _tick_dense_reverse(self, stamp: float, homing: HomingResult | None) -> SupervisorStep:
+        pb = self._playback
+        assert pb is not None
+        pb.tick(stamp)
+        cfg = self.config.dense
+        k = self._reverse_node(stamp)
+        if pb.ended(stamp):
+            assert pb.ended_at is not None
+            if homing is not None and homing.ok and homing.magnitude < cfg.finish_magnitude:
+                self._end_reverse(stamp, f"back at the start (m={homing.magnitude:.3f})")
+                return self._step()
+            if stamp - pb.ended_at >= cfg.finish_timeout_s:
+                self._end_reverse(
+                    stamp, f"reverse playback ended, settled {cfg.finish_timeout_s} s"
+                )
+                return self._step()
+            return self._step(node=k, from_map=False, recorded=_ZERO)
+        recorded = -self._recovery[k].command_twist
+        if pb.held:
+            if has_caught_up(
+                homing, cfg.resume_magnitude, recorded, self.config.direction_length_m,
+                cfg.lag_measure,
+            ):  # fmt: skip
+                pb.release(stamp)
+                self._fire(stamp, Trigger.REVERSE_RESUMED, "caught up", k)
+                k = self._reverse_node(stamp)
+                recorded = -self._recovery[k].command_twist
+        elif is_lagging(
+            homing, recorded, cfg.pause_magnitude, self.config.direction_length_m, cfg.lag_measure
+        ):
+            pb.hold(stamp)
+            self._fire(stamp, Trigger.REVERSE_HELD, "lagging behind the reverse playback", k)
+        return self._step(node=k, from_map=False, recorded=recorded, held=pb.held)
+
+    def _tick_sparse_reverse(self, stamp: float, homing: HomingResult | None) -> SupervisorStep:
+        fol = self._follower
+        assert fol is not None
+        k = self._reverse_node(stamp)
+        m = homing.magnitude if (homing is not None and homing.ok) else math.inf
+        if fol.arrived(stamp, m):
+            self._fire(stamp, Trigger.ARRIVED, f"recovery node {k} reached", k)
+            if fol.at_last:
+                self._end_reverse(stamp, "back at the first recorded node")
+                return self._step()
+            fol.advance()
+        return self._step(node=self._reverse_node(stamp), from_map=False)
+
+    def commanded(
+        self, stamp: float, twist_robot: FloatArray | Sequence[float]
+    ) -> tuple[Event, ...]:
+        """The command actually sent for the frame at ``stamp`` (the arbiter's output). While the
+        way out is being recorded, it completes that frame's recovery node (thesis 5.3: the
+        commands recorded are the arbiter's)."""
+        pending, self._pending = self._pending, None
+        if pending is None or not self._recording or self._rule is None:
+            return self._take_events()
+        t, view, record_homing = pending
+        if t != stamp:
+            raise InputError(f"commanded({stamp}) does not follow update({t})")
+        twist = np.asarray(twist_robot, dtype=np.float64).reshape(6)
+        decision = self._rule.update(view, stamp, twist, record_homing)
+        if decision.store is not None:
+            if self._recovery and decision.store.stamp <= self._recovery[-1].stamp:
+                return self._take_events()
+            self._recovery.append(decision.store)
+            if self.variant == "sparse":
+                self._fire(
+                    stamp, Trigger.RECOVERY_NODE_STORED, decision.reason, len(self._recovery) - 1
+                )
+        return self._take_events()
+
+    def _step(
+        self,
+        *,
+        node: int | None = None,
+        from_map: bool = True,
+        recorded: FloatArray | None = None,
+        held: bool = False,
+        localization: LocalizationResult | None = None,
+        arrival_value: float = math.nan,
+    ) -> SupervisorStep:
+        """The step for the current state; ``node`` defaults to the next target's node."""
+        if node is None:
+            if self._state in (S.REPEATING, S.PAUSED, S.DOUBLE_CHECK):
+                node = self._current_node()
+            elif self._state is S.REVERSING and self._recovery:
+                node, from_map = self._reverse_node(self._last_stamp), False
+            elif self._state is S.FINISHED:
+                node = self._n_nodes - 1
+        dense_forward = self._state in (S.REPEATING, S.PAUSED) and self.variant == "dense"
+        if dense_forward and node is not None and recorded is None:
+            recorded = self._commands[node]
+        if recorded is None or self.drive is Drive.STOP or self.variant == "sparse":
+            recorded = _ZERO
+        key = (node, from_map)
+        changed = node is not None and key != self._prev_key
+        self._prev_key = key
+        if node is not None and from_map:
+            self._last_node = node
+        return SupervisorStep(
+            state=self._state, drive=self.drive, node_index=node, from_map=from_map,
+            recorded_twist=np.array(recorded, dtype=np.float64), node_changed=changed,
+            events=self._take_events(), localization=localization, held=held,
+            arrival_value=arrival_value,
+        )  # fmt: skip

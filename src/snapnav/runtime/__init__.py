@@ -1,0 +1,1 @@
+"""Running the core in real time: newest-frame-wins hand-over and a describe pipeline."""
