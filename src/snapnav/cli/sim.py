@@ -95,6 +95,11 @@ def run(
                 wave_direction_rad=base.wave_direction_rad,
             )
         )  # fmt: skip
+    recorder = None
+    if record is not None:
+        from snapnav.sim.recording import BagRecorder
+
+        recorder = BagRecorder(record, sc.camera, 1.0 / sc.camera_hz)
     start = time.perf_counter()
     with progress_bar(show_progress) as update:
         result = run_scenario(
@@ -102,7 +107,7 @@ def run(
             tuple(variants),  # type: ignore[arg-type]  # checked by the command
             offsets,
             progress=update,
-            record=record,
+            recorder=recorder,
         )
     report = write_report(result, out, title=title)
     return report, result.summary(), time.perf_counter() - start

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import inspect
 import math
-import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -33,6 +32,9 @@ from numpy.typing import NDArray
 
 from snapnav.core.camera import CameraModel
 from snapnav.core.frame import Frame
+from snapnav.core.homing import VisualHoming
+from snapnav.core.localize.config import LocalizationConfig
+from snapnav.core.localize.search import magnitude_curve
 from snapnav.core.path import MapMetadata, RobotType, TaughtPath, Variant
 from snapnav.sim import render
 from snapnav.sim.dynamics import BoatPlant, RobotDynamics, make_dynamics
@@ -100,6 +102,17 @@ def state_name(state: Any) -> str:
 # --------------------------------------------------------------------------------------------------
 
 
+class Recorder(Protocol):
+    """Sees what a :class:`Simulation` captures and commands (e.g. a bag writer,
+    :class:`snapnav.sim.recording.BagRecorder`)."""
+
+    def captured(self, frame: Frame, T_world_robot: FloatArray) -> None: ...
+
+    def commanded(self, twist_robot: FloatArray) -> None: ...
+
+    def close(self) -> None: ...
+
+
 class Simulation:
     """One scenario's world with its renderer, sensor and robot dynamics. Close when done."""
 
@@ -109,7 +122,9 @@ class Simulation:
         sensor: SensorConfig | None = None,
         seed: int = 0,
         matcher_threads: int | None = 1,
+        recorder: Recorder | None = None,
     ) -> None:
+        self.recorder = recorder
         if matcher_threads is not None:
             limit_matcher_threads(matcher_threads)
         self.scenario = scenario
@@ -134,9 +149,12 @@ class Simulation:
     def capture(self, stamp: float) -> Frame:
         """Render and sense one frame at the robot's current pose."""
         out = self.renderer.render(self.T_world_camera())
-        return self.sensor.measure(
+        frame = self.sensor.measure(
             out.rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate
         )
+        if self.recorder is not None:
+            self.recorder.captured(frame, self.dynamics.T_world_robot())
+        return frame
 
     def actuate(self, command: Any, fallback_twist: FloatArray | None = None) -> None:
         """Apply a navigator command (``.twist_robot``, ``.actuators``) for one frame period."""
@@ -144,6 +162,8 @@ class Simulation:
         twist = getattr(command, "twist_robot", None) if command is not None else None
         if twist is None:
             twist = fallback_twist if fallback_twist is not None else np.zeros(6)
+        if self.recorder is not None:
+            self.recorder.commanded(np.asarray(twist, dtype=np.float64))
         actuators = getattr(command, "actuators", None) if command is not None else None
         if isinstance(dyn, BoatPlant) and actuators is not None and np.size(actuators) == 2:
             a = np.asarray(actuators, dtype=np.float64)
@@ -152,7 +172,11 @@ class Simulation:
             dyn.step(np.asarray(twist, dtype=np.float64), self.dt_s)
 
     def close(self) -> None:
-        self.renderer.close()
+        try:
+            if self.recorder is not None:
+                self.recorder.close()
+        finally:
+            self.renderer.close()
 
     def __enter__(self) -> Simulation:
         return self
@@ -364,13 +388,13 @@ class RepeatResult:
         return d
 
 
-def localization_curve(camera: CameraModel, frame: Frame, path: Any) -> list[float]:
-    """Homing magnitude from ``frame`` to every node of ``path`` (thesis fig. 5.1/5.2); +∞ fails."""
-    from snapnav.core.homing import VisualHoming
-
-    homing = VisualHoming(camera)
+def localization_curve(homing: VisualHoming, frame: Frame, path: Any) -> list[float]:
+    """Homing magnitude from ``frame`` to every node of ``path`` (thesis fig. 5.1/5.2), through
+    the one search loop (:func:`~snapnav.core.localize.search.magnitude_curve`), exhaustive;
+    +∞ where homing fails. ``homing`` should be the navigator's own, so the curve is its curve."""
     view = homing.describe(frame.image, frame.depth)
-    return [float(homing.home(view, path.view(i)).magnitude) for i in range(len(path))]
+    curve = magnitude_curve(homing, view, path.view, 0, len(path), LocalizationConfig())
+    return [float(m) for m in curve]
 
 
 def repeat(
@@ -406,7 +430,10 @@ def repeat(
             if raw is not None and getattr(loc, "first_index", 0) == 0 and len(raw) == len(path):
                 curve = [float(m) for m in np.asarray(raw)]  # the navigator's own localization
             else:
-                curve = localization_curve(sc.camera, frame, path)
+                homing = getattr(nav, "homing", None)
+                if not isinstance(homing, VisualHoming):
+                    homing = VisualHoming(sc.camera)
+                curve = localization_curve(homing, frame, path)
         _record(log, sim, t, step)
         node = log.node_index[-1]
         state = log.states[-1]
@@ -468,20 +495,14 @@ def run_scenario(
     progress: Progress | None = None,
     with_localization_curve: bool = True,
     sensor: SensorConfig | None = None,
-    record: str | os.PathLike[str] | None = None,
+    recorder: Recorder | None = None,
 ) -> ScenarioResult:
     """Teach ``scenario`` once, then repeat every variant from every (lateral m, heading rad).
 
-    ``record``: also write the whole run (frames, commands, true poses) to this bag
-    (:mod:`snapnav.sim.recording`).
+    ``recorder``: also hand every frame, command and true pose to it, e.g. a
+    :class:`snapnav.sim.recording.BagRecorder` (closed with the simulation).
     """
-    if record is not None:
-        from snapnav.sim.recording import RecordingSimulation
-
-        simulation: Simulation = RecordingSimulation(scenario, sensor, record=record)
-    else:
-        simulation = Simulation(scenario, sensor)
-    with simulation as sim:
+    with Simulation(scenario, sensor, recorder=recorder) as sim:
         taught = teach(sim, variants, factory, progress)
         reference = taught.path_poses()
         limit = time_limit(scenario, taught.duration_s)
