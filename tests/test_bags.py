@@ -238,7 +238,7 @@ def test_evaluate_localizes_a_run_and_leaves_the_map_alone(tmp_path: Path) -> No
     import json
     from types import SimpleNamespace
 
-    from snapnav.cli.bagtools import evaluate_run
+    from snapnav.offline.evaluate import evaluate_run
     from snapnav.config import Settings
     from snapnav.core.features import FeatureConfig
     from snapnav.core.homing import HomingConfig, VisualHoming

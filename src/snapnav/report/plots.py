@@ -302,3 +302,55 @@ def save(fig: Figure, path: str | Path) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, format="png")
     return p
+
+
+def localization_curves(picks: Sequence[int], curves: FloatArray, best: Sequence[int]) -> Figure:
+    """Localization of a recorded run: the magnitude curve of the first and last sampled frame,
+    and log10 magnitude over sampled frame × node with the localized node of each frame.
+
+    ``curves`` (len(picks), n_nodes) holds the magnitudes (+∞: failed, not drawn); ``best`` the
+    localized node per sampled frame (−1: none)."""
+    fig = Figure(figsize=(11, 4))
+    ax_curve, ax_map = fig.subplots(1, 2)
+    finite = np.where(np.isfinite(curves), curves, np.nan)
+    ax_curve.plot(finite[0], marker=".", label=f"frame {picks[0]}")
+    if len(picks) > 1:
+        ax_curve.plot(finite[-1], marker=".", label=f"frame {picks[-1]}")
+    ax_curve.set_xlabel("node")
+    ax_curve.set_ylabel("homing magnitude (failed: not drawn)")
+    ax_curve.set_title("localization curve")
+    ax_curve.legend()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        img = np.log10(finite)
+    extent = (-0.5, curves.shape[1] - 0.5, -0.5, len(picks) - 0.5)
+    im = ax_map.imshow(img, aspect="auto", origin="lower", interpolation="nearest", extent=extent)
+    rows = [i for i, b in enumerate(best) if b >= 0]
+    ax_map.plot([best[i] for i in rows], rows, "r.", label="localized node")
+    ax_map.set_xlabel("node")
+    ax_map.set_ylabel("sampled frame #")
+    ax_map.set_title("log10 magnitude, frame × node")
+    fig.colorbar(im, ax=ax_map)
+    ax_map.legend(loc="upper left")
+    fig.tight_layout()
+    return fig
+
+
+def homing_along_run(
+    stamps: FloatArray, magnitudes: FloatArray, ok: NDArray[np.bool_], nodes: NDArray[np.int64]
+) -> Figure:
+    """Homing along a recorded run: the magnitude to the best node (failures marked) and the best
+    node (−1: lost) against time since the first frame."""
+    fig = Figure(figsize=(9, 6))
+    ax_m, ax_n = fig.subplots(2, 1, sharex=True)
+    t = stamps - stamps[0] if stamps.size else stamps
+    mags = np.where(np.isfinite(magnitudes), magnitudes, np.nan)
+    ax_m.plot(t, mags, ".-")
+    if (~ok).any():
+        ax_m.plot(t[~ok], np.zeros(int((~ok).sum())), "rx", label="homing failed")
+        ax_m.legend()
+    ax_m.set_ylabel("homing magnitude to best node")
+    ax_n.step(t, nodes, where="post")
+    ax_n.set_ylabel("best node (-1: lost)")
+    ax_n.set_xlabel("time since first frame, s")
+    fig.tight_layout()
+    return fig
