@@ -238,12 +238,12 @@ def test_evaluate_localizes_a_run_and_leaves_the_map_alone(tmp_path: Path) -> No
     import json
     from types import SimpleNamespace
 
-    from snapnav.offline.evaluate import evaluate_run
     from snapnav.config import Settings
     from snapnav.core.features import FeatureConfig
     from snapnav.core.homing import HomingConfig, VisualHoming
     from snapnav.core.path import MapMetadata
     from snapnav.io.pathmap import PathMap
+    from snapnav.offline.evaluate import evaluate_run
 
     homing_cfg = HomingConfig(features=FeatureConfig(max_features=300))
     frames, commands, _poses = synthetic_run(n=16)

@@ -509,9 +509,9 @@ def test_ros1_teach_run_produces_a_map(harness: Any) -> None:
 
 @pytest.mark.ros
 def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_path: Path) -> None:
-    from snapnav.offline.teach import teach_from_bag
     from snapnav.config import read_config
     from snapnav.io.bags import RunTopics, write_run_bag
+    from snapnav.offline.teach import teach_from_bag
     from test_bags import WALL_CAM, synthetic_run
 
     teach_bag = tmp_path / "teach"

@@ -7,6 +7,9 @@ was expected (shape, dtype, range), never just "invalid input".
 
 from __future__ import annotations
 
+import importlib
+from types import ModuleType
+
 
 class SnapnavError(Exception):
     """Base class of every error snapnav raises on purpose."""
@@ -70,3 +73,36 @@ class StateError(SnapnavError, RuntimeError):
 
 class FrameError(InputError):
     """A camera frame is unusable as a whole: timestamps out of order or repeated, not finite."""
+
+
+class MissingExtraError(SnapnavError, ImportError):
+    """A feature needs an optional dependency that is not installed; the message names the
+    extra that brings it (``pip install 'snapnav[sim]'``). The extras: ``index`` (faiss-cpu, the
+    place index), ``bags`` (rosbags), ``report`` (matplotlib), ``sim`` (mujoco, scikit-image,
+    matplotlib), ``ros`` (rosbags; rospy is a system package), ``all``."""
+
+
+#: The PyPI distribution that provides each optional module.
+DISTRIBUTIONS = {
+    "faiss": "faiss-cpu",
+    "rosbags": "rosbags",
+    "matplotlib": "matplotlib",
+    "mujoco": "mujoco",
+    "skimage": "scikit-image",
+}
+
+
+def import_extra(module: str, extra: str) -> ModuleType:
+    """``importlib.import_module(module)``, or a :class:`MissingExtraError` naming ``extra``.
+
+    >>> import_extra("json", "none").__name__
+    'json'
+    """
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        top = module.split(".")[0]
+        raise MissingExtraError(
+            f"{module} is not installed: this needs snapnav's '{extra}' extra "
+            f"(pip install 'snapnav[{extra}]', or pip install {DISTRIBUTIONS.get(top, top)})"
+        ) from exc

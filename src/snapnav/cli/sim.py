@@ -20,6 +20,7 @@ from typing import Annotated, Any
 
 import typer
 
+from snapnav.core.path import ROBOT_TYPES, VARIANTS
 from snapnav.errors import SnapnavError
 
 
@@ -167,9 +168,9 @@ def register(app: typer.Typer) -> None:
         """Teach and repeat a simulated scenario; write plots, metrics and report.html."""
         variants = variant or ["dense", "sparse"]
         for v in variants:
-            if v not in ("dense", "sparse"):
+            if v not in VARIANTS:
                 raise typer.BadParameter(f"--variant must be sparse or dense, got {v!r}")
-        if robot is not None and robot not in ("diff_drive", "boat"):
+        if robot is not None and robot not in ROBOT_TYPES:
             raise typer.BadParameter(f"--robot must be diff_drive or boat, got {robot!r}")
         offsets = [parse_offset(o) for o in offset] if offset else [(0.0, 0.0)]
         try:

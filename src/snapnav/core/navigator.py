@@ -64,7 +64,7 @@ from snapnav.core.localize.search import (
     magnitude_curve,
     stored_index,
 )
-from snapnav.core.path import PathLike, RobotType, Variant
+from snapnav.core.path import ROBOT_TYPES, VARIANTS, PathLike, RobotType, Variant
 from snapnav.core.supervisor import (
     Drive,
     Event,
@@ -133,9 +133,9 @@ class NavigatorConfig:
             )
         if self.exhaustive_max_nodes < 0:
             raise ConfigError(f"exhaustive_max_nodes must be ≥ 0, got {self.exhaustive_max_nodes}")
-        if self.variant not in ("dense", "sparse"):
+        if self.variant not in VARIANTS:
             raise ConfigError(f"variant must be 'dense' or 'sparse', got {self.variant!r}")
-        if self.robot not in ("diff_drive", "boat"):
+        if self.robot not in ROBOT_TYPES:
             raise ConfigError(f"robot must be 'diff_drive' or 'boat', got {self.robot!r}")
         if self.thumbnail_px is not None:
             w, h = self.thumbnail_px

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,8 +20,13 @@ from snapnav.core.camera import CameraModel
 from snapnav.core.view import View
 from snapnav.errors import InputError
 
+#: How a path is taught and repeated: few nodes homed to one by one, or every frame.
 Variant = Literal["sparse", "dense"]
+#: Which robot drives it (the arbiter's last stage).
 RobotType = Literal["diff_drive", "boat"]
+#: The values of :data:`Variant` and :data:`RobotType`, for checks and choices.
+VARIANTS: tuple[Variant, ...] = get_args(Variant)
+ROBOT_TYPES: tuple[RobotType, ...] = get_args(RobotType)
 
 
 def as_twist(value: Any, name: str = "twist") -> NDArray[np.float64]:

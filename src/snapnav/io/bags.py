@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from snapnav.core.camera import CameraModel, DepthModel
 from snapnav.core.frame import Frame
 from snapnav.core.path import as_twist
-from snapnav.errors import BagError, InputError, SnapnavError
+from snapnav.errors import BagError, InputError, SnapnavError, import_extra
 from snapnav.io.messages import (
     JoyMapping,
     camera_info_fields,
@@ -255,6 +255,7 @@ class RunReader:
         self.close()
 
     def open(self) -> None:
+        import_extra("rosbags", "bags")
         from rosbags.highlevel import AnyReader, AnyReaderError
         from rosbags.typesys import Stores, get_typestore
 
@@ -475,6 +476,7 @@ class RunBagWriter:
         self.close()
 
     def open(self) -> None:
+        import_extra("rosbags", "bags")
         from rosbags.typesys import Stores, get_typestore
 
         if self.path.exists():

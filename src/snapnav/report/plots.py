@@ -24,10 +24,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
-from matplotlib.patches import Polygon
-from numpy.typing import NDArray
+
+from snapnav.errors import import_extra
+
+import_extra("matplotlib", "report")  # a clear error before the imports below
+
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Polygon  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
 
 FloatArray = NDArray[np.float64]
 Segment2 = tuple[tuple[float, float], tuple[float, float]]

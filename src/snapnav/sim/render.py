@@ -31,12 +31,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.core.camera import CameraModel
-from snapnav.errors import InputError
+from snapnav.errors import InputError, import_extra
 from snapnav.sim._gl import select_backend
 
 BACKEND = select_backend()
 
-import mujoco  # noqa: E402  (the GL backend must be chosen first)
+mujoco = import_extra("mujoco", "sim")  # after the GL backend is chosen
 
 FloatArray = NDArray[np.float64]
 

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from snapnav.errors import InputError
+from snapnav.errors import InputError, import_extra
 
 RGB = NDArray[np.uint8]
 
@@ -39,11 +39,11 @@ POSTER_PHOTOS: tuple[str, ...] = (
 
 @functools.lru_cache(maxsize=32)
 def _photo_cached(name: str) -> RGB:
-    import skimage.data  # heavy-ish import, only when textures are built
+    skimage_data = import_extra("skimage.data", "sim")  # heavy-ish, only when textures are built
 
     if name not in PHOTOS:
         raise InputError(f"unknown photograph {name!r}; choose from {', '.join(PHOTOS)}")
-    img = np.asarray(getattr(skimage.data, name)())
+    img = np.asarray(getattr(skimage_data, name)())
     if img.dtype == np.bool_:
         img = img.astype(np.uint8) * 255
     elif img.dtype != np.uint8:

@@ -36,14 +36,18 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-import faiss
 import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.core.view import View
-from snapnav.errors import ConfigError, InputError
+from snapnav.errors import ConfigError, InputError, import_extra
 
 IntArray = NDArray[np.int64]
+
+
+def _faiss() -> Any:
+    """faiss, the index's nearest-centroid search (the ``index`` extra)."""
+    return import_extra("faiss", "index")
 
 
 @dataclass(frozen=True)
@@ -89,12 +93,12 @@ class PlaceIndexConfig:
 @contextmanager
 def _faiss_threads(n: int) -> Iterator[None]:
     """Run faiss with at most ``n`` OpenMP threads, restoring the previous setting after."""
-    before = faiss.omp_get_max_threads()
-    faiss.omp_set_num_threads(n)
+    before = _faiss().omp_get_max_threads()
+    _faiss().omp_set_num_threads(n)
     try:
         yield
     finally:
-        faiss.omp_set_num_threads(before)
+        _faiss().omp_set_num_threads(before)
 
 
 def _as_float(desc: NDArray[Any], binary: bool) -> NDArray[np.float32]:
@@ -116,9 +120,9 @@ class _Level:
             else None
         )
         if binary:
-            self.index: Any = faiss.IndexBinaryFlat(centroids.shape[1] * 8)
+            self.index: Any = _faiss().IndexBinaryFlat(centroids.shape[1] * 8)
         else:
-            self.index = faiss.IndexFlatL2(centroids.shape[1])
+            self.index = _faiss().IndexFlatL2(centroids.shape[1])
         self.index.add(np.ascontiguousarray(centroids))
 
     def assign(self, desc: NDArray[np.generic]) -> IntArray:
@@ -174,7 +178,7 @@ class Vocabulary:
             desc = np.zeros((1, desc.shape[1]), desc.dtype)
         x = _as_float(desc, binary)
         if x.shape[0] >= k:
-            km = faiss.Kmeans(
+            km = _faiss().Kmeans(
                 x.shape[1], k, niter=config.kmeans_iterations, seed=int(rng.integers(1 << 30)),
                 min_points_per_centroid=1,  # small branches are expected: no warning for them
             )  # fmt: skip
