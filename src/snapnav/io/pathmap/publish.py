@@ -1,0 +1,125 @@
+"""Writing a whole map at once, atomically: what :meth:`PathMap.create` and ``save`` do.
+
+The complete file is built beside the target as ``.<name>.<random>.tmp`` (rollback journal in
+memory, one transaction, then fsynced), and only then moved into place: a hard link, which
+fails atomically if the target appeared meanwhile, or a rename when overwriting (or on a file
+system without hard links). The directory is fsynced after, so the new name survives power
+loss. Stale ``-wal``/``-shm``/``-journal`` files of a previous map of that name are deleted
+(SQLite would otherwise replay an old log into the new map). A map file is therefore never
+half written; a kill during the build can leave only the ``.tmp`` file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import os
+import sqlite3
+import uuid
+from collections.abc import Sequence
+from pathlib import Path as FilePath
+
+from snapnav.core.path import MapMetadata, Node, as_twist
+from snapnav.errors import MapExistsError, MapWriteError
+from snapnav.io.pathmap.codec import _encode_node, _encode_thumbnail
+from snapnav.io.pathmap.schema import (
+    _INSERT_NODE,
+    _SCHEMA,
+    APPLICATION_ID,
+    FORMAT_VERSION,
+    _encode_meta,
+    _sidecars,
+)
+
+
+def _complete(metadata: MapMetadata) -> MapMetadata:
+    """Metadata with ``created`` filled in (the storage edge may read the clock)."""
+    if metadata.created:
+        return metadata
+    return MapMetadata(
+        camera=metadata.camera, feature_type=metadata.feature_type,
+        feature_params=dict(metadata.feature_params), variant=metadata.variant,
+        robot=metadata.robot, created=_now_iso(), name=metadata.name, extra=dict(metadata.extra),
+    )  # fmt: skip
+
+
+def _refuse_existing(path: FilePath, overwrite: bool) -> None:
+    if path.is_dir():
+        raise MapWriteError(f"{path}: is a directory")
+    if not overwrite and path.exists():
+        raise MapExistsError(f"{path}: exists; pass overwrite=True to replace it")
+
+
+def _build(path: FilePath, metadata: MapMetadata, nodes: Sequence[Node]) -> FilePath:
+    """Write a complete map to a temporary file beside ``path``; return the temporary file."""
+    directory = path.absolute().parent
+    tmp = directory / f".{path.name}.{uuid.uuid4().hex[:12]}.tmp"
+    entries = _encode_meta(metadata)
+    rows = [
+        _encode_node(i, n.stamp, n.view, as_twist(n.command_twist, "command"),
+                     _encode_thumbnail(n.thumbnail))
+        for i, n in enumerate(nodes)
+    ]  # fmt: skip
+    try:
+        conn = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            conn.execute("PRAGMA journal_mode = MEMORY")  # a crash only leaves the temp file
+            conn.execute("BEGIN")
+            conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+            conn.execute(f"PRAGMA user_version = {FORMAT_VERSION}")
+            for stmt in filter(str.strip, _SCHEMA.split(";")):
+                conn.execute(stmt)
+            conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", entries.items())
+            conn.executemany(_INSERT_NODE, rows)
+            conn.execute("COMMIT")
+        finally:
+            conn.close()
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+    except (sqlite3.Error, OSError) as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise MapWriteError(f"{path}: cannot write the map: {exc}") from exc
+    return tmp
+
+
+def _publish(tmp: FilePath, path: FilePath, overwrite: bool) -> None:
+    """Move a finished temporary map to ``path`` atomically (replacing it only if allowed)."""
+    try:
+        if overwrite:
+            for side in _sidecars(path):  # a stale log must never be replayed into the new map
+                side.unlink(missing_ok=True)
+            os.replace(tmp, path)
+        else:
+            try:
+                os.link(tmp, path)  # fails if path exists, atomically
+            except FileExistsError:
+                raise MapExistsError(f"{path}: exists; pass overwrite=True to replace it") from None
+            except OSError:  # a file system without hard links
+                if path.exists():
+                    raise MapExistsError(
+                        f"{path}: exists; pass overwrite=True to replace it"
+                    ) from None
+                os.replace(tmp, path)
+            for side in _sidecars(path):
+                side.unlink(missing_ok=True)
+        _fsync_dir(path.absolute().parent)
+    except OSError as exc:
+        raise MapWriteError(f"{path}: cannot write the map: {exc}") from exc
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def _fsync_dir(directory: FilePath) -> None:
+    """Make a rename or a new file in ``directory`` durable (a no-op where unsupported)."""
+    with contextlib.suppress(OSError):
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _now_iso() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")

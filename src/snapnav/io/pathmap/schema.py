@@ -1,0 +1,305 @@
+"""The map format: version, SQL schema, metadata and the checks that a file is an intact map.
+
+A map is an SQLite database whose header (its first 100 bytes) says ``application_id`` =
+0x534E4150 ("SNAP") and ``user_version`` = the format version, so a foreign or newer file is
+recognised before SQLite reads anything else (:func:`_check_header`). This snapnav writes
+:data:`FORMAT_VERSION` and reads every version up to it; a larger one is a
+:class:`MapVersionError` naming both.
+
+Two tables (``docs/pathmap.md`` has every column):
+
+- ``meta`` (key TEXT PRIMARY KEY → JSON text): ``format`` (:data:`FORMAT_NAME`),
+  ``format_version`` (equal to ``user_version``), ``writer``, ``camera``, ``feature_type``,
+  ``feature_params``, ``variant``, ``robot``, ``created``, ``name``, ``extra`` and ``checksum``,
+  a CRC-32 over ``key \\0 value \\0`` of all other entries, keys sorted.
+- ``nodes``: one row per node, small columns first, so that stamps, commands, counts and depth
+  flags are read without touching the descriptors and views without touching the thumbnails
+  (their encoding is :mod:`snapnav.io.pathmap.codec`).
+
+Beside a map SQLite may keep ``-wal``, ``-shm`` and ``-journal`` files (:func:`_sidecars`); a
+WAL log holds committed nodes, a non-empty journal an interrupted rollback-mode write.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import struct
+import zlib
+from pathlib import Path as FilePath
+from typing import Any, Final
+
+from snapnav.core.camera import CameraModel
+from snapnav.core.path import MapMetadata
+from snapnav.errors import (
+    CameraModelError,
+    CorruptMapError,
+    InputError,
+    MapError,
+    MapNotFoundError,
+    MapVersionError,
+    NotAMapError,
+)
+
+#: ``PRAGMA application_id`` of every snapnav map: the ASCII bytes "SNAP".
+APPLICATION_ID: Final = 0x534E4150
+#: The ``format`` entry of the ``meta`` table.
+FORMAT_NAME: Final = "snapnav.io.pathmap"
+#: The format this snapnav writes; it reads every version up to this one.
+FORMAT_VERSION: Final = 1
+
+_SQLITE_MAGIC: Final = b"SQLite format 3\x00"
+_HEADER_SIZE: Final = 100
+_BUSY_TIMEOUT_MS: Final = 5000
+
+_META_KEYS: Final = (
+    "format", "format_version", "writer", "camera", "feature_type", "feature_params", "variant",
+    "robot", "created", "name", "extra",
+)  # fmt: skip
+_VARIANTS: Final = ("sparse", "dense")
+_ROBOTS: Final = ("diff_drive", "boat")
+
+_SCHEMA: Final = """
+CREATE TABLE meta (
+    key   TEXT PRIMARY KEY NOT NULL,
+    value TEXT NOT NULL
+) WITHOUT ROWID;
+CREATE TABLE nodes (
+    idx          INTEGER PRIMARY KEY,
+    stamp        REAL    NOT NULL,
+    vx REAL NOT NULL, vy REAL NOT NULL, vz REAL NOT NULL,
+    wx REAL NOT NULL, wy REAL NOT NULL, wz REAL NOT NULL,
+    n            INTEGER NOT NULL,
+    view_stamp   REAL,
+    feature_type TEXT    NOT NULL,
+    image_width  INTEGER NOT NULL,
+    image_height INTEGER NOT NULL,
+    desc_codec   TEXT    NOT NULL,
+    desc_width   INTEGER NOT NULL,
+    octave_dtype TEXT    NOT NULL,
+    crc          INTEGER NOT NULL,
+    depth_valid  BLOB    NOT NULL,
+    uv           BLOB    NOT NULL,
+    depth        BLOB    NOT NULL,
+    size         BLOB    NOT NULL,
+    angle        BLOB    NOT NULL,
+    response     BLOB    NOT NULL,
+    octave       BLOB    NOT NULL,
+    descriptors  BLOB    NOT NULL,
+    thumbnail    BLOB
+);
+"""
+# Small columns first: SQLite stores a row's head on the b-tree page and the rest in overflow
+# pages, so stamps, commands, counts and the depth-valid bits are read without touching the
+# descriptors, and the views are read without touching the thumbnails.
+_VIEW_COLUMNS: Final = (
+    "idx", "stamp", "vx", "vy", "vz", "wx", "wy", "wz", "n", "view_stamp", "feature_type",
+    "image_width", "image_height", "desc_codec", "desc_width", "octave_dtype", "crc",
+    "depth_valid", "uv", "depth", "size", "angle", "response", "octave", "descriptors",
+)  # fmt: skip
+_ALL_COLUMNS: Final = (*_VIEW_COLUMNS, "thumbnail")
+_SELECT_VIEW: Final = f"SELECT {', '.join(_VIEW_COLUMNS)} FROM nodes"
+_SELECT_NODE: Final = f"SELECT {', '.join(_ALL_COLUMNS)} FROM nodes WHERE idx = ?"
+_INSERT_NODE: Final = (
+    f"INSERT INTO nodes ({', '.join(_ALL_COLUMNS)}) VALUES ({', '.join('?' * len(_ALL_COLUMNS))})"
+)
+
+# What a damaged file can make the sqlite3 module raise (it decodes PRAGMA text output itself).
+_DB_ERRORS: Final = (sqlite3.Error, UnicodeDecodeError)
+
+# SQLite primary result codes (sqlite3.h) that sort an error into the right kind.
+_SQLITE_BUSY, _SQLITE_LOCKED, _SQLITE_READONLY, _SQLITE_FULL, _SQLITE_CANTOPEN = 5, 6, 8, 13, 14
+
+
+# -- metadata ------------------------------------------------------------------------------------
+
+
+def _writer_name() -> str:
+    try:
+        from importlib.metadata import version
+
+        return f"snapnav {version('snapnav')}"
+    except Exception:  # not installed as a distribution
+        return "snapnav"
+
+
+def _meta_crc(entries: dict[str, str]) -> int:
+    crc = 0
+    for key in sorted(entries):
+        if key != "checksum":
+            crc = zlib.crc32(f"{key}\0{entries[key]}\0".encode(), crc)
+    return crc
+
+
+def _encode_meta(metadata: MapMetadata) -> dict[str, str]:
+    """The ``meta`` rows (key → JSON text) for a map's metadata, with its checksum."""
+    if metadata.variant not in _VARIANTS or metadata.robot not in _ROBOTS:
+        raise InputError(
+            f"variant must be one of {_VARIANTS} and robot one of {_ROBOTS}, "
+            f"got {metadata.variant!r}, {metadata.robot!r}"
+        )
+    values: dict[str, Any] = {
+        "format": FORMAT_NAME, "format_version": FORMAT_VERSION, "writer": _writer_name(),
+        "camera": metadata.camera.to_dict(), "feature_type": metadata.feature_type,
+        "feature_params": metadata.feature_params, "variant": metadata.variant,
+        "robot": metadata.robot, "created": metadata.created, "name": metadata.name,
+        "extra": metadata.extra,
+    }  # fmt: skip
+    entries: dict[str, str] = {}
+    for key, value in values.items():
+        try:
+            entries[key] = json.dumps(value, sort_keys=True, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"map metadata {key!r} must be JSON-serialisable: {exc}") from exc
+    entries["checksum"] = json.dumps(_meta_crc(entries))
+    return entries
+
+
+def _decode_meta(entries: dict[str, str]) -> tuple[MapMetadata, dict[str, Any]]:
+    """(metadata, all decoded entries); ValueError/KeyError/TypeError when damaged."""
+    if "checksum" not in entries or json.loads(entries["checksum"]) != _meta_crc(entries):
+        raise ValueError("metadata checksum mismatch (the meta table was changed or damaged)")
+    missing = [k for k in _META_KEYS if k not in entries]
+    if missing:
+        raise KeyError(f"metadata entries {missing} missing")
+    v = {k: json.loads(s) for k, s in entries.items()}
+    if v["variant"] not in _VARIANTS or v["robot"] not in _ROBOTS:
+        raise ValueError(f"variant {v['variant']!r} or robot {v['robot']!r} unknown")
+    for key in ("feature_params", "extra"):
+        if not isinstance(v[key], dict):
+            raise TypeError(f"{key} is not a mapping")
+    metadata = MapMetadata(
+        camera=CameraModel.from_dict(v["camera"]), feature_type=str(v["feature_type"]),
+        feature_params=v["feature_params"], variant=v["variant"], robot=v["robot"],
+        created=str(v["created"]), name=str(v["name"]), extra=v["extra"],
+    )  # fmt: skip
+    return metadata, v
+
+
+# -- file checks ---------------------------------------------------------------------------------
+
+
+def _sidecars(file: FilePath) -> tuple[FilePath, FilePath, FilePath]:
+    """SQLite's companion files of a database: ``-wal``, ``-shm``, ``-journal``."""
+    return tuple(file.with_name(file.name + s) for s in ("-wal", "-shm", "-journal"))  # type: ignore[return-value]
+
+
+def _check_header(file: FilePath, *, allow_journal: bool = False) -> int:
+    """Check a file is a snapnav map from its first 100 bytes, without SQLite; returns its version.
+
+    Raises :class:`MapNotFoundError`, :class:`NotAMapError`, :class:`CorruptMapError` or
+    :class:`MapVersionError`. Reads only; never creates or changes a file.
+    """
+    try:
+        st = file.stat()
+    except FileNotFoundError:
+        raise MapNotFoundError(f"{file}: no such path map (file not found)") from None
+    except OSError as exc:
+        raise MapError(f"{file}: cannot read the path map: {exc.strerror or exc}") from exc
+    if file.is_dir():
+        raise NotAMapError(f"{file}: is a directory, not a snapnav path map")
+    try:
+        with open(file, "rb") as fh:
+            head = fh.read(_HEADER_SIZE)
+    except OSError as exc:
+        raise MapError(f"{file}: cannot read the path map: {exc.strerror or exc}") from exc
+    if not head:
+        raise NotAMapError(f"{file}: empty file, not a snapnav path map")
+    if not head.startswith(_SQLITE_MAGIC):
+        if len(head) < len(_SQLITE_MAGIC) and _SQLITE_MAGIC.startswith(head):
+            raise CorruptMapError(f"{file}: truncated to {len(head)} bytes")
+        raise NotAMapError(f"{file}: not a snapnav path map (not an SQLite database)")
+    if len(head) < _HEADER_SIZE:
+        raise CorruptMapError(f"{file}: truncated to {len(head)} bytes (an SQLite header is 100)")
+    (app_id,) = struct.unpack_from(">i", head, 68)
+    if app_id != APPLICATION_ID:
+        raise NotAMapError(
+            f"{file}: an SQLite database but not a snapnav path map "
+            f"(application_id {app_id:#x}, a map has {APPLICATION_ID:#x})"
+        )
+    (version,) = struct.unpack_from(">i", head, 60)
+    if version > FORMAT_VERSION:
+        raise MapVersionError(
+            f"{file}: map format version {version} is newer than this snapnav reads "
+            f"(version {FORMAT_VERSION}); upgrade snapnav to open it"
+        )
+    if version < 1:
+        raise CorruptMapError(f"{file}: map format version {version} is not valid")
+    (page_size,) = struct.unpack_from(">H", head, 16)
+    page_size = 65536 if page_size == 1 else page_size
+    if page_size < 512 or page_size & (page_size - 1):
+        raise CorruptMapError(f"{file}: damaged header (page size {page_size})")
+    wal = _sidecars(file)[0]
+    if head[18] == 2 and wal.exists() and wal.stat().st_size > 0:
+        # A WAL-mode map with its log (a teach run in progress or killed, even mid-checkpoint):
+        # pages may live in the log only, so the size of the file itself proves nothing.
+        return int(version)
+    if st.st_size % page_size:
+        raise CorruptMapError(
+            f"{file}: truncated or damaged: {st.st_size} bytes is not a whole number of "
+            f"{page_size}-byte pages"
+        )
+    (change,), (n_pages,) = struct.unpack_from(">I", head, 24), struct.unpack_from(">I", head, 28)
+    (valid_for,) = struct.unpack_from(">I", head, 92)
+    if change == valid_for and st.st_size < n_pages * page_size:
+        raise CorruptMapError(
+            f"{file}: truncated: {st.st_size} bytes, the header says {n_pages * page_size}"
+        )
+    journal = _sidecars(file)[2]
+    if not allow_journal and journal.exists() and journal.stat().st_size > 0:
+        raise MapError(
+            f"{file}: a write was interrupted and left {journal.name}; finish it with "
+            "PathMap.resume(path).close() before opening the map read-only"
+        )
+    return int(version)
+
+
+def _error_code(exc: Exception) -> int:
+    return int(getattr(exc, "sqlite_errorcode", 0)) & 0xFF
+
+
+def _read_error(file: FilePath, exc: Exception, what: str) -> MapError:
+    """Sort an SQLite error met while reading into the right :class:`MapError` kind."""
+    code = _error_code(exc)
+    if code in (_SQLITE_BUSY, _SQLITE_LOCKED):
+        return MapError(f"{file}: busy (another process holds a lock) while {what}: {exc}")
+    if code in (_SQLITE_CANTOPEN, _SQLITE_READONLY):
+        return MapError(f"{file}: cannot open for reading while {what}: {exc}")
+    return CorruptMapError(f"{file}: damaged ({exc}) while {what}")
+
+
+def _validate(conn: sqlite3.Connection, path: FilePath) -> tuple[MapMetadata, int]:
+    """Check an open connection holds an intact snapnav map; return its metadata and version."""
+    try:
+        conn.execute(f"PRAGMA busy_timeout = {_BUSY_TIMEOUT_MS}")
+        app_id = conn.execute("PRAGMA application_id").fetchone()[0]
+        version = conn.execute("PRAGMA user_version").fetchone()[0]
+    except _DB_ERRORS as exc:
+        raise _read_error(path, exc, "reading the header") from exc
+    if app_id != APPLICATION_ID:
+        raise NotAMapError(f"{path}: not a snapnav path map (application_id {app_id:#x})")
+    if version > FORMAT_VERSION:
+        raise MapVersionError(
+            f"{path}: map format version {version} is newer than this snapnav reads "
+            f"(version {FORMAT_VERSION}); upgrade snapnav to open it"
+        )
+    try:
+        problems = [r[0] for r in conn.execute("PRAGMA quick_check(5)").fetchall()]
+    except _DB_ERRORS as exc:
+        raise _read_error(path, exc, "checking the file") from exc
+    if problems != ["ok"]:
+        raise CorruptMapError(f"{path}: damaged: {'; '.join(map(str, problems))}")
+    try:
+        entries = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+    except _DB_ERRORS as exc:
+        raise _read_error(path, exc, "reading the metadata") from exc
+    try:
+        metadata, values = _decode_meta(entries)
+    except (ValueError, KeyError, TypeError, AttributeError, CameraModelError) as exc:
+        raise CorruptMapError(f"{path}: damaged metadata: {exc}") from exc
+    if values["format"] != FORMAT_NAME or values["format_version"] != version:
+        raise CorruptMapError(
+            f"{path}: metadata says {values['format']!r} version {values['format_version']}, "
+            f"the header says version {version}"
+        )
+    return metadata, int(version)

@@ -1,0 +1,516 @@
+"""``PathMap``: an open map file, for reading nodes and for appending them one at a time.
+
+Writers (:meth:`PathMap.create`, :meth:`PathMap.resume`) use WAL with ``synchronous=FULL``:
+each :meth:`PathMap.append` is one transaction whose pages are appended to the ``-wal`` log
+and fsynced once, so a node whose ``append`` returned survives SIGKILL and power loss, and a
+failed write is rolled back, leaving the map as it was. A clean :meth:`PathMap.close` folds the
+log back into the one file (rollback-journal mode), so a finished map is a single
+self-contained file that opens anywhere, even on read-only media. Readers
+(:meth:`PathMap.open`) connect with SQLite's ``mode=ro`` and can never modify a map.
+
+Data computed from the nodes (e.g. the place index) lives in a third table, ``derived`` (key,
+n_nodes, crc, value), created on first use; an entry counts only while the map still has the
+``n_nodes`` nodes it was computed for and its CRC-32 matches.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sqlite3
+import struct
+import threading
+import warnings
+import zlib
+from collections import OrderedDict
+from collections.abc import Iterator, Sequence
+from pathlib import Path as FilePath
+from typing import Any, Final
+from urllib.parse import quote
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.path import MapMetadata, Node, PathLike, TaughtPath, as_twist
+from snapnav.core.view import View
+from snapnav.errors import CorruptMapError, InputError, MapWriteError, StateError
+from snapnav.io.pathmap.codec import (
+    _decode_thumbnail,
+    _decode_view,
+    _encode_node,
+    _encode_thumbnail,
+)
+from snapnav.io.pathmap.publish import _build, _complete, _publish, _refuse_existing
+from snapnav.io.pathmap.schema import (
+    _ALL_COLUMNS,
+    _DB_ERRORS,
+    _INSERT_NODE,
+    _SELECT_NODE,
+    _SELECT_VIEW,
+    _VIEW_COLUMNS,
+    FORMAT_VERSION,
+    _check_header,
+    _read_error,
+    _sidecars,
+    _validate,
+)
+
+_CACHE_NODES: Final = 256
+
+
+class PathMap:
+    """A taught path stored in one SQLite file; implements :class:`snapnav.core.path.PathLike`.
+
+    Make one with :meth:`create` (writable, empty), :meth:`open` (read-only),
+    :meth:`resume` (writable, to append to an existing map) or write an in-memory path with
+    :meth:`save`. Use it as a context manager or call :meth:`close`.
+
+    Reading is the same for every mode: ``len(m)``, ``m.node(i)``, ``m.view(i)``,
+    ``m.command(i)`` (6,), ``m.stamp(i)``, ``m.metadata``; bulk reads ``m.views()``,
+    ``m.stamps()`` (N,), ``m.commands()`` (N×6) and ``m.to_path()`` each take one query.
+    Negative indices count from the end, as for :class:`snapnav.core.path.Path`.
+    """
+
+    def __init__(
+        self, conn: sqlite3.Connection, file: FilePath, metadata: MapMetadata, *, writable: bool
+    ) -> None:
+        """Internal: use :meth:`create`, :meth:`open`, :meth:`resume` or :meth:`save`."""
+        self._conn: sqlite3.Connection | None = conn
+        self._file = file
+        self._metadata = metadata
+        self._writable = writable
+        self._lock = threading.RLock()
+        self._cache: OrderedDict[int, Node] = OrderedDict()
+        self._format_version = FORMAT_VERSION
+        self._stamps = self._read_stamps()
+
+    # -- construction --------------------------------------------------------------------------
+    @classmethod
+    def create(
+        cls, file: str | os.PathLike[str], metadata: MapMetadata, *, overwrite: bool = False
+    ) -> PathMap:
+        """Create an empty map at ``file`` and return it open for :meth:`append`.
+
+        The file appears atomically (built beside it, then renamed), so ``file`` is never a
+        half-written map. Raises :class:`MapExistsError` if ``file`` exists and ``overwrite`` is
+        False, :class:`MapWriteError` if it cannot be written (read-only location, full disk),
+        :class:`InputError` for metadata that cannot be stored. ``metadata.created`` is set to
+        the current UTC time when empty.
+        """
+        path = FilePath(file)
+        _refuse_existing(path, overwrite)
+        _publish(_build(path, _complete(metadata), ()), path, overwrite)
+        return cls._open_writable(path)
+
+    @classmethod
+    def save(
+        cls, path_obj: PathLike, file: str | os.PathLike[str], *, overwrite: bool = False
+    ) -> None:
+        """Write an in-memory :class:`snapnav.core.path.Path` (or any path) to ``file`` at once.
+
+        Either the whole map appears at ``file`` or nothing does. Errors as for :meth:`create`.
+        """
+        path = FilePath(file)
+        _refuse_existing(path, overwrite)
+        nodes = [path_obj.node(i) for i in range(len(path_obj))]
+        _publish(_build(path, _complete(path_obj.metadata), nodes), path, overwrite)
+
+    @classmethod
+    def open(cls, file: str | os.PathLike[str]) -> PathMap:
+        """Open a map read-only (SQLite ``mode=ro``): nothing done through it can change the file.
+
+        Checks the header (snapnav application id, format version, size), runs SQLite's
+        ``PRAGMA quick_check``, the metadata checksum and the node numbering. Raises
+        :class:`MapNotFoundError`, :class:`NotAMapError`, :class:`CorruptMapError` or
+        :class:`MapVersionError`; the file is never modified, whatever the outcome.
+        """
+        path = FilePath(file)
+        _check_header(path)
+        uri = f"file:{quote(str(path.absolute()))}?mode=ro"
+        try:
+            conn = sqlite3.connect(uri, uri=True, isolation_level=None, check_same_thread=False)
+        except _DB_ERRORS as exc:
+            raise _read_error(path, exc, "opening") from exc
+        return cls._attach(conn, path, writable=False)
+
+    @classmethod
+    def resume(cls, file: str | os.PathLike[str]) -> PathMap:
+        """Open an existing map for appending more nodes (a continued or interrupted teach run).
+
+        Also the way to fold a killed teach run's ``-wal`` file back into the map: resume, close.
+        """
+        path = FilePath(file)
+        _check_header(path, allow_journal=True)  # SQLite rolls an interrupted write back
+        return cls._open_writable(path)
+
+    @classmethod
+    def _open_writable(cls, path: FilePath) -> PathMap:
+        """Validate the map, then switch it to WAL with ``synchronous=FULL`` for appending."""
+        uri = f"file:{quote(str(path.absolute()))}?mode=rw"
+        try:
+            conn = sqlite3.connect(uri, uri=True, isolation_level=None, check_same_thread=False)
+        except _DB_ERRORS as exc:
+            raise MapWriteError(f"{path}: cannot open the map for writing: {exc}") from exc
+        try:
+            metadata, version = _validate(conn, path)  # before anything is written
+            mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+            if str(mode).lower() != "wal":
+                raise sqlite3.OperationalError(f"journal mode is {mode}, WAL is needed")
+            # WAL + FULL: each commit appends its pages to the log and fsyncs it once, so a
+            # committed node survives power loss; NORMAL would survive only a process crash.
+            conn.execute("PRAGMA synchronous = FULL")
+            return cls._wrap(conn, path, metadata, version, writable=True)
+        except sqlite3.Error as exc:
+            conn.close()
+            raise MapWriteError(f"{path}: cannot open the map for writing: {exc}") from exc
+        except BaseException:
+            conn.close()
+            raise
+
+    @classmethod
+    def _attach(cls, conn: sqlite3.Connection, path: FilePath, *, writable: bool) -> PathMap:
+        """Validate an open connection as a snapnav map and wrap it; closes it on failure."""
+        try:
+            metadata, version = _validate(conn, path)
+            return cls._wrap(conn, path, metadata, version, writable=writable)
+        except BaseException:
+            conn.close()
+            raise
+
+    @classmethod
+    def _wrap(
+        cls, conn: sqlite3.Connection, path: FilePath, metadata: MapMetadata, version: int,
+        *, writable: bool,
+    ) -> PathMap:  # fmt: skip
+        pm = cls(conn, path, metadata, writable=writable)
+        pm._format_version = version
+        return pm
+
+    # -- PathLike ------------------------------------------------------------------------------
+    @property
+    def metadata(self) -> MapMetadata:
+        """The map's metadata (camera, feature type, variant, robot, creation time, name)."""
+        return self._metadata
+
+    @property
+    def file(self) -> FilePath:
+        """Where the map is stored."""
+        return self._file
+
+    @property
+    def format_version(self) -> int:
+        """The format version of the file (see ``docs/pathmap.md``)."""
+        return self._format_version
+
+    @property
+    def has_log(self) -> bool:
+        """True while committed nodes sit in the ``-wal`` file (a teach run live or killed)."""
+        wal = _sidecars(self._file)[0]
+        return wal.exists() and wal.stat().st_size > 0
+
+    @property
+    def writable(self) -> bool:
+        """True for maps from :meth:`create` and :meth:`resume`."""
+        return self._writable
+
+    @property
+    def closed(self) -> bool:
+        return self._conn is None
+
+    def __len__(self) -> int:
+        return int(self._stamps.shape[0])
+
+    def __iter__(self) -> Iterator[Node]:
+        return iter(self.to_path())
+
+    def __repr__(self) -> str:
+        mode = "closed" if self.closed else ("writable" if self._writable else "read-only")
+        return f"PathMap({str(self._file)!r}, {len(self)} nodes, {mode})"
+
+    def node(self, index: int) -> Node:
+        """Node ``index`` (negative counts from the end) with its view, command and thumbnail."""
+        i = self._check_index(index)
+        with self._lock:
+            cached = self._cache.get(i)
+            if cached is not None:
+                self._cache.move_to_end(i)
+                return cached
+            rows = self._query(_SELECT_NODE, (i,), f"reading node {i}")
+            if not rows:
+                raise CorruptMapError(f"{self._file}: node {i} is missing")
+            node = self._decode_node(rows[0])
+            self._cache[i] = node
+            if len(self._cache) > _CACHE_NODES:
+                self._cache.popitem(last=False)
+            return node
+
+    def view(self, index: int) -> View:
+        """The snapshot :class:`View` of node ``index``."""
+        return self.node(index).view
+
+    def command(self, index: int) -> NDArray[np.float64]:
+        """Recorded robot-frame command (6,) of node ``index``: (vx, vy, vz, wx, wy, wz)."""
+        return self.node(index).command_twist
+
+    def stamp(self, index: int) -> float:
+        """Timestamp (s) of node ``index``."""
+        return float(self._stamps[self._check_index(index)])
+
+    # -- bulk reads ----------------------------------------------------------------------------
+    def stamps(self) -> NDArray[np.float64]:
+        """Timestamps of all nodes (N,), seconds, strictly increasing."""
+        return self._stamps.copy()
+
+    def commands(self) -> NDArray[np.float64]:
+        """Recorded commands of all nodes (N×6), robot frame."""
+        rows = self._query(
+            "SELECT vx, vy, vz, wx, wy, wz FROM nodes WHERE idx < ? ORDER BY idx",
+            (len(self),), "reading commands",
+        )  # fmt: skip
+        return np.array(rows, dtype=np.float64).reshape(len(rows), 6)
+
+    def views(self) -> list[View]:
+        """The views of all nodes in order, read with one query (no thumbnails)."""
+        sql = f"{_SELECT_VIEW} WHERE idx < ? ORDER BY idx"
+        views = []
+        try:
+            with self._lock:
+                # row by row, so each row's small BLOBs are freed while the next is decoded
+                for row in self._live().execute(sql, (len(self),)):
+                    views.append(self._decode_row_view(row))
+        except _DB_ERRORS as exc:
+            raise _read_error(self._file, exc, "reading all views") from exc
+        if len(views) != len(self):
+            raise CorruptMapError(
+                f"{self._file}: {len(views)} nodes readable, {len(self)} expected"
+            )
+        return views
+
+    def keypoint_counts(self) -> NDArray[np.int64]:
+        """Keypoints per node (N,), read without decoding any view."""
+        rows = self._query(
+            "SELECT n FROM nodes WHERE idx < ? ORDER BY idx", (len(self),), "reading counts"
+        )
+        return np.array([r[0] for r in rows], dtype=np.int64)
+
+    def fallback_counts(self) -> NDArray[np.int64]:
+        """Keypoints per node (N,) whose depth is the fallback constant (``depth_valid`` False)."""
+        rows = self._query(
+            "SELECT n, depth_valid FROM nodes WHERE idx < ? ORDER BY idx",
+            (len(self),), "reading depth flags",
+        )  # fmt: skip
+        out = np.empty(len(rows), dtype=np.int64)
+        for k, (n, bits) in enumerate(rows):
+            if not isinstance(bits, bytes) or len(bits) != (n + 7) // 8:
+                raise CorruptMapError(f"{self._file}: node {k}: damaged depth_valid column")
+            valid = np.unpackbits(np.frombuffer(bits, np.uint8), count=n)
+            out[k] = n - int(np.count_nonzero(valid))
+        return out
+
+    def thumbnail_indices(self) -> list[int]:
+        """Indices of the nodes that have a thumbnail."""
+        rows = self._query(
+            "SELECT idx FROM nodes WHERE thumbnail IS NOT NULL AND idx < ? ORDER BY idx",
+            (len(self),), "reading thumbnails",
+        )  # fmt: skip
+        return [int(r[0]) for r in rows]
+
+    def to_path(self) -> TaughtPath:
+        """An in-memory :class:`snapnav.core.path.Path` copy of the whole map."""
+        sql = f"SELECT {', '.join(_ALL_COLUMNS)} FROM nodes WHERE idx < ? ORDER BY idx"
+        rows = self._query(sql, (len(self),), "reading all nodes")
+        if len(rows) != len(self):
+            raise CorruptMapError(f"{self._file}: {len(rows)} nodes readable, {len(self)} expected")
+        return TaughtPath(self._metadata, [self._decode_node(r) for r in rows])
+
+    # -- writing -------------------------------------------------------------------------------
+    def append(
+        self,
+        view: View,
+        stamp: float,
+        command_twist: Any = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        thumbnail: NDArray[np.uint8] | None = None,
+    ) -> int:
+        """Record one node and commit it (one transaction, durable when this returns).
+
+        ``stamp`` (s) must be finite and larger than the previous node's; ``command_twist`` (6,)
+        is the operator's robot-frame command; ``thumbnail`` an optional small uint8 image
+        (80×60 grey costs about 3–5 KB). Returns the node's index. Raises :class:`InputError`
+        for bad arguments and :class:`MapWriteError` if the write fails (full disk, read-only
+        map); the map is then left exactly as it was.
+        """
+        conn = self._live()
+        if not self._writable:
+            raise MapWriteError(
+                f"{self._file}: opened read-only (PathMap.open); use PathMap.resume to append"
+            )
+        stamp = float(stamp)
+        if not math.isfinite(stamp):
+            raise InputError(f"node stamp must be finite, got {stamp}")
+        if len(self) and stamp <= self._stamps[-1]:
+            raise InputError(
+                f"node stamps must increase strictly: {stamp} after {float(self._stamps[-1])}"
+            )
+        if not isinstance(view, View):
+            raise InputError(f"append needs a View, got {type(view).__name__}")
+        command = as_twist(command_twist, "command_twist")
+        index = len(self)
+        row = _encode_node(index, stamp, view, command, _encode_thumbnail(thumbnail))
+        with self._lock:
+            try:
+                conn.execute("BEGIN IMMEDIATE")
+                conn.execute(_INSERT_NODE, row)
+                conn.execute("COMMIT")
+            except sqlite3.Error as exc:
+                if conn.in_transaction:
+                    with contextlib.suppress(sqlite3.Error):
+                        conn.execute("ROLLBACK")
+                raise MapWriteError(
+                    f"{self._file}: node {index} was not written ({exc}); the map keeps its "
+                    f"{index} nodes"
+                ) from exc
+            self._stamps = np.append(self._stamps, stamp)
+        return index
+
+    # -- derived data ----------------------------------------------------------------------------
+    def store_derived(self, key: str, data: bytes) -> None:
+        """Store ``data`` computed from the nodes (e.g. the place index) under ``key``.
+
+        Kept in a table of its own, ``derived``, with the node count it was computed for and a
+        CRC-32; :meth:`read_derived` ignores it once more nodes are appended. Committed in one
+        transaction; raises :class:`MapWriteError` like :meth:`append`.
+        """
+        conn = self._live()
+        if not self._writable:
+            raise MapWriteError(f"{self._file}: opened read-only (PathMap.open)")
+        with self._lock:
+            try:
+                conn.execute("BEGIN IMMEDIATE")
+                conn.execute(
+                    "CREATE TABLE IF NOT EXISTS derived (key TEXT PRIMARY KEY NOT NULL, "
+                    "n_nodes INTEGER NOT NULL, crc INTEGER NOT NULL, value BLOB NOT NULL)"
+                )
+                conn.execute(
+                    "INSERT OR REPLACE INTO derived VALUES (?, ?, ?, ?)",
+                    (key, len(self), zlib.crc32(data), sqlite3.Binary(data)),
+                )
+                conn.execute("COMMIT")
+            except sqlite3.Error as exc:
+                if conn.in_transaction:
+                    with contextlib.suppress(sqlite3.Error):
+                        conn.execute("ROLLBACK")
+                raise MapWriteError(f"{self._file}: {key!r} was not written ({exc})") from exc
+
+    def read_derived(self, key: str) -> bytes | None:
+        """The data stored by :meth:`store_derived` under ``key``, or None if there is none, it
+        was computed for another node count, or its CRC does not match (then recompute it)."""
+        conn = self._live()
+        try:
+            row = conn.execute(
+                "SELECT n_nodes, crc, value FROM derived WHERE key = ?", (key,)
+            ).fetchone()
+        except sqlite3.Error:
+            return None  # no such table (older maps), or unreadable: recompute
+        if row is None or row[0] != len(self) or not isinstance(row[2], bytes | memoryview):
+            return None
+        data = bytes(row[2])
+        return data if zlib.crc32(data) == row[1] else None
+
+    # -- closing -------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Close the map. A writable map is first folded into one self-contained file.
+
+        Idempotent. If the fold is impossible (a reader still has the map open, full disk), the
+        committed nodes stay safe in the ``-wal`` file beside the map and a warning says so.
+        """
+        with self._lock:
+            conn, self._conn = self._conn, None
+            if conn is None:
+                return
+            try:
+                if self._writable:
+                    try:
+                        conn.execute("PRAGMA busy_timeout = 200")  # a reader may hold the map
+                        mode = conn.execute("PRAGMA journal_mode = DELETE").fetchone()[0]
+                        if str(mode).lower() != "delete":
+                            raise sqlite3.OperationalError(f"journal mode stayed {mode}")
+                    except sqlite3.Error as exc:
+                        warnings.warn(
+                            f"{self._file}: left in WAL mode ({exc}); its nodes are safe in "
+                            f"{self._file.name}-wal, keep both files together",
+                            RuntimeWarning,
+                            stacklevel=2,
+                        )
+            finally:
+                conn.close()
+                self._cache.clear()
+
+    def __enter__(self) -> PathMap:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        conn = getattr(self, "_conn", None)
+        if conn is not None:
+            with contextlib.suppress(Exception):
+                conn.close()
+
+    # -- internals -----------------------------------------------------------------------------
+    def _live(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise StateError(f"{self._file}: the map is closed")
+        return self._conn
+
+    def _check_index(self, index: int) -> int:
+        n = len(self)
+        if not -n <= index < n:
+            raise IndexError(f"node {index} out of range for a map of {n} nodes")
+        return int(index) % n
+
+    def _query(self, sql: str, params: tuple[Any, ...], what: str) -> list[Any]:
+        """All rows of one query; SQLite errors become the right :class:`MapError`."""
+        try:
+            with self._lock:
+                return self._live().execute(sql, params).fetchall()
+        except _DB_ERRORS as exc:
+            raise _read_error(self._file, exc, what) from exc
+
+    def _read_stamps(self) -> NDArray[np.float64]:
+        data = self._query("SELECT idx, stamp FROM nodes ORDER BY idx", (), "reading stamps")
+        idx = [r[0] for r in data]
+        if idx != list(range(len(idx))):
+            raise CorruptMapError(f"{self._file}: node indices are not 0…{len(idx) - 1}")
+        try:
+            stamps = np.array([r[1] for r in data], dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise CorruptMapError(f"{self._file}: damaged node stamps ({exc})") from exc
+        if not np.all(np.isfinite(stamps)) or np.any(np.diff(stamps) <= 0):
+            raise CorruptMapError(f"{self._file}: node stamps are not finite and increasing")
+        return stamps
+
+    def _decode_row_view(self, row: Sequence[Any]) -> View:
+        try:
+            return _decode_view(row)
+        except (ValueError, TypeError, KeyError, struct.error, InputError) as exc:
+            raise CorruptMapError(f"{self._file}: node {row[0]} is damaged: {exc}") from exc
+
+    def _decode_node(self, row: Sequence[Any]) -> Node:
+        view = self._decode_row_view(row)
+        idx, stamp = int(row[0]), float(row[1])
+        if not 0 <= idx < len(self) or stamp != self._stamps[idx]:
+            raise CorruptMapError(f"{self._file}: node {idx} does not match the node index")
+        png = row[len(_VIEW_COLUMNS)]
+        thumb = None
+        if png is not None:
+            try:
+                if not isinstance(png, bytes):
+                    raise ValueError("thumbnail column is not a BLOB")
+                thumb = _decode_thumbnail(png)
+            except Exception as exc:  # cv2.error has no common base beyond Exception
+                msg = f"{self._file}: node {idx}: damaged thumbnail ({exc})"
+                raise CorruptMapError(msg) from exc
+        command = np.array(row[2:8], dtype=np.float64)
+        return Node(idx, stamp, view, command, thumb)
