@@ -59,6 +59,27 @@ from snapnav.io.pathmap.schema import (
 _CACHE_NODES: Final = 256
 
 
+@contextlib.contextmanager
+def _transaction(
+    conn: sqlite3.Connection, file: FilePath, what: str, kept: str = ""
+) -> Iterator[sqlite3.Connection]:
+    """One ``BEGIN IMMEDIATE`` … ``COMMIT`` around the body, committed when it ends.
+
+    An SQLite error in the body or the commit rolls the transaction back, so the map is left
+    exactly as it was, and becomes ``MapWriteError("<file>: <what> was not written (<error>)
+    <kept>")``.
+    """
+    try:
+        conn.execute("BEGIN IMMEDIATE")
+        yield conn
+        conn.execute("COMMIT")
+    except sqlite3.Error as exc:
+        if conn.in_transaction:
+            with contextlib.suppress(sqlite3.Error):
+                conn.execute("ROLLBACK")
+        raise MapWriteError(f"{file}: {what} was not written ({exc}){kept}") from exc
+
+
 class PathMap:
     """A taught path stored in one SQLite file; implements :class:`snapnav.core.path.PathLike`.
 
@@ -357,19 +378,10 @@ class PathMap:
         command = as_twist(command_twist, "command_twist")
         index = len(self)
         row = _encode_node(index, stamp, view, command, _encode_thumbnail(thumbnail))
+        kept = f"; the map keeps its {index} nodes"
         with self._lock:
-            try:
-                conn.execute("BEGIN IMMEDIATE")
+            with _transaction(conn, self._file, f"node {index}", kept):
                 conn.execute(_INSERT_NODE, row)
-                conn.execute("COMMIT")
-            except sqlite3.Error as exc:
-                if conn.in_transaction:
-                    with contextlib.suppress(sqlite3.Error):
-                        conn.execute("ROLLBACK")
-                raise MapWriteError(
-                    f"{self._file}: node {index} was not written ({exc}); the map keeps its "
-                    f"{index} nodes"
-                ) from exc
             self._stamps = np.append(self._stamps, stamp)
         return index
 
@@ -384,23 +396,15 @@ class PathMap:
         conn = self._live()
         if not self._writable:
             raise MapWriteError(f"{self._file}: opened read-only (PathMap.open)")
-        with self._lock:
-            try:
-                conn.execute("BEGIN IMMEDIATE")
-                conn.execute(
-                    "CREATE TABLE IF NOT EXISTS derived (key TEXT PRIMARY KEY NOT NULL, "
-                    "n_nodes INTEGER NOT NULL, crc INTEGER NOT NULL, value BLOB NOT NULL)"
-                )
-                conn.execute(
-                    "INSERT OR REPLACE INTO derived VALUES (?, ?, ?, ?)",
-                    (key, len(self), zlib.crc32(data), sqlite3.Binary(data)),
-                )
-                conn.execute("COMMIT")
-            except sqlite3.Error as exc:
-                if conn.in_transaction:
-                    with contextlib.suppress(sqlite3.Error):
-                        conn.execute("ROLLBACK")
-                raise MapWriteError(f"{self._file}: {key!r} was not written ({exc})") from exc
+        with self._lock, _transaction(conn, self._file, repr(key)):
+            conn.execute(
+                "CREATE TABLE IF NOT EXISTS derived (key TEXT PRIMARY KEY NOT NULL, "
+                "n_nodes INTEGER NOT NULL, crc INTEGER NOT NULL, value BLOB NOT NULL)"
+            )
+            conn.execute(
+                "INSERT OR REPLACE INTO derived VALUES (?, ?, ?, ?)",
+                (key, len(self), zlib.crc32(data), sqlite3.Binary(data)),
+            )
 
     def read_derived(self, key: str) -> bytes | None:
         """The data stored by :meth:`store_derived` under ``key``, or None if there is none, it
