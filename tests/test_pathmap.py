@@ -29,6 +29,7 @@ from snapnav.errors import (
 )
 from snapnav.io.pathmap import (
     APPLICATION_ID,
+    FORMAT_NAME,
     FORMAT_VERSION,
     MapExistsError,
     MapNotFoundError,
@@ -496,6 +497,26 @@ def test_damaged_metadata_is_reported(small_map: tuple[FilePath, list[View]]) ->
     with pytest.raises(CorruptMapError, match="metadata checksum"):
         PathMap.resume(file)  # validated before anything is written
     assert file.read_bytes() == damaged
+
+
+@pytest.mark.parametrize("name", ["snapnav.pathmap", "snapnav.io.pathmap"])
+def test_both_format_names_open(small_map: tuple[FilePath, list[View]], name: str) -> None:
+    """Maps say "snapnav.pathmap"; some version-1 maps say "snapnav.io.pathmap": both open."""
+    from snapnav.io.pathmap.schema import _meta_crc
+
+    file, views = small_map
+    assert FORMAT_NAME == "snapnav.pathmap"  # what every map's meta says; never a module path
+    with contextlib.closing(sqlite3.connect(file)) as conn:
+        assert conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone() == (
+            '"snapnav.pathmap"',
+        )
+        conn.execute("UPDATE meta SET value = ? WHERE key = 'format'", (f'"{name}"',))
+        entries = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+        conn.execute("UPDATE meta SET value = ? WHERE key = 'checksum'", (str(_meta_crc(entries)),))
+        conn.commit()
+    with PathMap.open(file) as m:
+        assert len(m) == len(views)
+        assert_views_match(views[3], m.view(3))
 
 
 class Pristine:
