@@ -44,16 +44,20 @@ class SparseCorrectionConfig:
     ``cθ ← clip(cθ + ki·clip(vy, k1), k2)`` once per new successful homing result, then
     ``ωz ← ωz + cθ·clip(k3·vx, k4)`` on every tick. The thesis gives no values; snapnav's:
 
-    - ``k1 = 0.2`` m/s: one homing result can push the integral by at most ki·k1, so a single
-      outlier (homing twists spike when matches are wrong, 6.1.2) cannot swing the heading.
-    - ``ki = 0.1`` (rad/s)/(m/s) per homing result: at the thesis's ~10 Hz snapshot rate and
-      vy ≥ k1 the correction grows by 0.2 rad/s per second, reaching k2 in 1.5 s — slow enough
-      that the robot turns a few degrees before vy (which falls as it turns) is re-measured.
-    - ``k2 = 0.3`` rad/s: below k6 = 0.45 of theta first, so the correction alone never stops the
-      robot (cvx(0.3) = 0.989); turning towards the path must not halt driving along it.
-    - ``k3 = 2.0`` s/m, ``k4 = 1.0``: full correction at vx ≥ 0.5 m/s (the default speed limit),
-      fading linearly to zero as vx → 0 near the snapshot, so visual homing can remove the θ
-      error before arrival (the thesis's reason 2 for scaling by vx).
+    Attributes:
+        ki: ``ki = 0.1`` (rad/s)/(m/s) per homing result: at the thesis's ~10 Hz snapshot rate
+            and vy ≥ k1 the correction grows by 0.2 rad/s per second, reaching k2 in 1.5 s —
+            slow enough that the robot turns a few degrees before vy (which falls as it turns)
+            is re-measured.
+        k1: ``k1 = 0.2`` m/s: one homing result can push the integral by at most ki·k1, so a
+            single outlier (homing twists spike when matches are wrong, 6.1.2) cannot swing the
+            heading.
+        k2: ``k2 = 0.3`` rad/s: below k6 = 0.45 of theta first, so the correction alone never
+            stops the robot (cvx(0.3) = 0.989); turning towards the path must not halt driving
+            along it.
+        k3, k4: ``k3 = 2.0`` s/m, ``k4 = 1.0``: full correction at vx ≥ 0.5 m/s (the default
+            speed limit), fading linearly to zero as vx → 0 near the snapshot, so visual homing
+            can remove the θ error before arrival (the thesis's reason 2 for scaling by vx).
     """
 
     ki: float = 0.1
@@ -72,9 +76,11 @@ class DenseCorrectionConfig:
 
     Computed after the sum of recorded and homing twists (6.2.1). The thesis gives no values:
 
-    - ``k7 = 3.0`` rad·s/m²: at a typical 0.3 m/s with vy = 0.1 m/s (a homing gain of 1 makes vy
-      the y offset in metres per second) the robot turns towards the path at 0.09 rad/s.
-    - ``k8 = 0.3`` rad/s: below k6 = 0.45, for the same reason as the sparse k2.
+    Attributes:
+        k7: ``k7 = 3.0`` rad·s/m²: at a typical 0.3 m/s with vy = 0.1 m/s (a homing gain of 1
+            makes vy the y offset in metres per second) the robot turns towards the path at
+            0.09 rad/s.
+        k8: ``k8 = 0.3`` rad/s: below k6 = 0.45, for the same reason as the sparse k2.
     """
 
     k7: float = 3.0
@@ -123,19 +129,22 @@ class LimitsConfig:
 class SafetyConfig:
     """Operator dead-man, homing watchdog, dense blind driving and stop ramps (snapnav's).
 
-    - ``operator_timeout_s = 0.5``: an operator command counts for this long after it arrived
-      (teleop nodes publish at 10–50 Hz; 0.5 s tolerates a few lost messages).
-    - ``watchdog_s = 1.0``, ``watchdog_ramp_s = 0.5``: without a successful homing result the
-      sparse command (and the dense homing term) is scaled down linearly from
-      ``watchdog_s − watchdog_ramp_s`` to exactly zero at ``watchdog_s`` after the last one —
-      10 snapshot periods at the thesis's ~10 Hz.
-    - ``dense_blind_s = 2.0``: dense/reverse keep driving on the recorded feed-forward alone for
-      this long after the last successful homing, then ramp to zero over ``stop_ramp_s``
-      (at 0.3 m/s, 0.6 m driven blind).
-    - ``stop_ramp_s = 0.5``: the ramp to zero of STOP mode, of a failed sparse homing, of TEACH
-      without an operator and after dense blind driving.
-    - ``max_stalled_ticks = 20``: if the stamps do not advance for this many consecutive calls
-      the arbiter cannot time anything, so the autonomous command is zeroed at once.
+    Attributes:
+        operator_timeout_s: ``operator_timeout_s = 0.5``: an operator command counts for this
+            long after it arrived (teleop nodes publish at 10–50 Hz; 0.5 s tolerates a few lost
+            messages).
+        watchdog_s, watchdog_ramp_s: ``watchdog_s = 1.0``, ``watchdog_ramp_s = 0.5``: without a
+            successful homing result the sparse command (and the dense homing term) is scaled
+            down linearly from ``watchdog_s − watchdog_ramp_s`` to exactly zero at
+            ``watchdog_s`` after the last one — 10 snapshot periods at the thesis's ~10 Hz.
+        dense_blind_s: ``dense_blind_s = 2.0``: dense/reverse keep driving on the recorded
+            feed-forward alone for this long after the last successful homing, then ramp to zero
+            over ``stop_ramp_s`` (at 0.3 m/s, 0.6 m driven blind).
+        stop_ramp_s: ``stop_ramp_s = 0.5``: the ramp to zero of STOP mode, of a failed sparse
+            homing, of TEACH without an operator and after dense blind driving.
+        max_stalled_ticks: ``max_stalled_ticks = 20``: if the stamps do not advance for this
+            many consecutive calls the arbiter cannot time anything, so the autonomous command
+            is zeroed at once.
     """
 
     operator_timeout_s: float = 0.5

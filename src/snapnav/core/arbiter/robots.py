@@ -187,15 +187,21 @@ class BoatModel:
     Defaults describe a small catamaran (≈ 30 kg with added mass, thrusters 0.8 m apart,
     30 N forward each): top speed ≈ 1.6 m/s, 0.5 m/s needs 7.5 N in total. The simulator holds
     the *true* dynamics; this model only inverts the thrust → speed relation.
+
+    Attributes:
+        drag_surge_quad_nsm2: d_u, N·s²/m²
+        drag_surge_lin_nsm: d_u1, N·s/m
+        drag_yaw_quad_nms2: d_r, N·m·s²
+        drag_yaw_lin_nms: d_r1, N·m·s
     """
 
     mass_kg: float = 30.0
     inertia_kgm2: float = 4.0
     thruster_separation_m: float = 0.8
-    drag_surge_quad_nsm2: float = 20.0  # d_u, N·s²/m²
-    drag_surge_lin_nsm: float = 5.0  # d_u1, N·s/m
-    drag_yaw_quad_nms2: float = 5.0  # d_r, N·m·s²
-    drag_yaw_lin_nms: float = 2.0  # d_r1, N·m·s
+    drag_surge_quad_nsm2: float = 20.0
+    drag_surge_lin_nsm: float = 5.0
+    drag_yaw_quad_nms2: float = 5.0
+    drag_yaw_lin_nms: float = 2.0
     max_thrust_n: float = 30.0
     max_reverse_thrust_n: float = 15.0
     max_thrust_rate_nps: float = 60.0
