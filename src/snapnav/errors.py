@@ -2,10 +2,15 @@
 
 Every error snapnav raises on purpose derives from :class:`SnapnavError`, so a caller can catch the
 whole family with one clause and still tell the kinds apart. Messages say what was wrong and what
-was expected (shape, dtype, range), never just "invalid input".
+was expected (shape, dtype, range), never just "invalid input"; :func:`describe` and
+:func:`did_you_mean` phrase the "got …" and the hint for a misspelt key.
 """
 
 from __future__ import annotations
+
+import difflib
+from collections.abc import Sequence
+from typing import Any
 
 
 class SnapnavError(Exception):
@@ -70,3 +75,18 @@ class StateError(SnapnavError, RuntimeError):
 
 class FrameError(InputError):
     """A camera frame is unusable as a whole: timestamps out of order or repeated, not finite."""
+
+
+def describe(value: Any) -> str:
+    """A short ``repr`` of an offending value for an error message."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def did_you_mean(key: str, choices: Sequence[str]) -> str:
+    """`` (did you mean 'x'?)`` for the closest of ``choices``, else `` (known keys: …)``."""
+    prefixed = [c for c in choices if c.startswith(key) or key.startswith(c)]
+    close = prefixed[:1] or difflib.get_close_matches(key, choices, n=1, cutoff=0.6)
+    if close:
+        return f" (did you mean {close[0]!r}?)"
+    return f" (known keys: {', '.join(choices)})" if choices else ""

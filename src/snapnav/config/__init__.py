@@ -44,8 +44,8 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 import numpy as np
 import yaml
 
-from snapnav.core.camera import CameraModel, DepthModel, forward_looking_pose
-from snapnav.errors import ConfigError, SnapnavError
+from snapnav.core.camera import CameraModel
+from snapnav.errors import CameraModelError, ConfigError, SnapnavError
 from snapnav.io.camera_yaml import camera_from_mapping, load_camera_yaml
 from snapnav.io.messages import JoyMapping
 
@@ -402,23 +402,11 @@ def _render_dataclass(obj: Any, indent: str) -> list[str]:
 
 
 # -- the camera section --------------------------------------------------------------------------
-_CAMERA_INFO_KEYS = {
-    "image_width", "image_height", "width", "height", "camera_name", "camera_matrix", "K", "k",
-    "distortion_model", "distortion_coefficients", "D", "d", "rectification_matrix", "R", "r",
-    "projection_matrix", "P", "p",
-}  # fmt: skip
-_CAMERA_PLAIN_KEYS = {"fx", "fy", "cx", "cy", "distortion"}
-_CAMERA_POSE_KEYS = {"camera_offset_m", "camera_pitch_down_rad", "T_robot_camera", "depth"}
-CAMERA_KEYS = sorted(_CAMERA_INFO_KEYS | _CAMERA_PLAIN_KEYS | _CAMERA_POSE_KEYS)
-
-
 def camera_from_config(value: Any, path: str = CAMERA_KEY, base_dir: Path | None = None) -> (
     CameraModel | None
 ):  # fmt: skip
     """The camera section: null, a path to a CameraInfo YAML file (relative to the config file),
-    or a mapping — snapnav's plain form (``fx, fy, cx, cy, width, height``) or the CameraInfo
-    layout — plus ``camera_offset_m``/``camera_pitch_down_rad`` or ``T_robot_camera`` and
-    ``depth``."""
+    or a camera mapping (see :mod:`snapnav.io.camera_yaml`)."""
     if value is None:
         return None
     if isinstance(value, str):
@@ -431,40 +419,10 @@ def camera_from_config(value: Any, path: str = CAMERA_KEY, base_dir: Path | None
         raise ConfigError(
             f"{path}: expected a mapping, a CameraInfo file path or null, got {_describe(value)}"
         )
-    data = dict(value)
-    for key in data:
-        if key not in CAMERA_KEYS:
-            raise ConfigError(f"{path}.{key}: unknown key{_did_you_mean(str(key), CAMERA_KEYS)}")
-    depth = from_mapping(DepthModel, data.pop("depth", None), f"{path}.depth")
     try:
-        if "T_robot_camera" in data:
-            T = np.asarray(data.pop("T_robot_camera"), dtype=np.float64)
-        else:
-            T = forward_looking_pose(
-                data.pop("camera_offset_m", (0.0, 0.0, 0.3)),
-                float(data.pop("camera_pitch_down_rad", 0.0)),
-            )
-        if "fx" in data:
-            for key in ("fy", "cx", "cy", "width", "height"):
-                if key not in data:
-                    raise ConfigError(f"{path}.{key}: missing required key (fx is given)")
-            return CameraModel(
-                fx=_coerce(float, data["fx"], f"{path}.fx"),
-                fy=_coerce(float, data["fy"], f"{path}.fy"),
-                cx=_coerce(float, data["cx"], f"{path}.cx"),
-                cy=_coerce(float, data["cy"], f"{path}.cy"),
-                width=_coerce(int, data["width"], f"{path}.width"),
-                height=_coerce(int, data["height"], f"{path}.height"),
-                T_robot_camera=T,
-                depth=depth,
-                distortion=_coerce(tuple[float, ...], data.get("distortion", ()), path),
-            )
-        data["T_robot_camera"] = T
-        return camera_from_mapping(data).with_(depth=depth)
-    except ConfigError:
-        raise
-    except (SnapnavError, ValueError, TypeError) as exc:
-        raise ConfigError(f"{path}: {exc}") from exc
+        return camera_from_mapping(value, where=path, strict=True)
+    except CameraModelError as exc:
+        raise ConfigError(str(exc)) from exc
 
 
 def _render_camera(camera: CameraModel | None) -> list[str]:
