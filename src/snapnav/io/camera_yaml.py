@@ -20,7 +20,7 @@ Errors are :class:`snapnav.errors.CameraModelError` naming the key (``depth.min:
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +68,22 @@ def depth_from_mapping(data: Any, where: str = "depth") -> DepthModel:
         raise CameraModelError(f"{where}: {exc}") from exc
 
 
+def _plain_intrinsics(data: Mapping[str, Any], at: Callable[[str], str]) -> dict[str, Any]:
+    """``fx, fy, cx, cy, width, height, distortion`` of snapnav's plain form, type-checked."""
+    for key in ("fy", "cx", "cy", "width", "height"):
+        if key not in data:
+            raise CameraModelError(f"{at(key)}: missing required key (fx is given)")
+    plain = {
+        k: _number(data[k], at(k), integer=k in ("width", "height"))
+        for k in ("fx", "fy", "cx", "cy", "width", "height")
+    }
+    distortion, key = data.get("distortion", ()), at("distortion")
+    if not isinstance(distortion, list | tuple):
+        raise CameraModelError(f"{key}: expected a list, got {describe(distortion)}")
+    plain["distortion"] = tuple(_number(d, f"{key}[{i}]") for i, d in enumerate(distortion))
+    return plain
+
+
 def camera_from_mapping(
     data: Mapping[str, Any], *, where: str = "", strict: bool = False
 ) -> CameraModel:
@@ -81,27 +97,13 @@ def camera_from_mapping(
     def at(key: str) -> str:
         return f"{where}.{key}" if where else key
 
-    if strict:
-        for key in data:
-            if key not in CAMERA_KEYS:
-                raise CameraModelError(
-                    f"{at(key)}: unknown key{did_you_mean(str(key), CAMERA_KEYS)}"
-                )
+    unknown = [k for k in data if k not in CAMERA_KEYS] if strict else []
+    if unknown:
+        hint = did_you_mean(str(unknown[0]), CAMERA_KEYS)
+        raise CameraModelError(f"{at(unknown[0])}: unknown key{hint}")
     depth = depth_from_mapping(data.get("depth"), at("depth"))
     pitch = _number(data.get("camera_pitch_down_rad", 0.0), at("camera_pitch_down_rad"))
-    plain: dict[str, Any] | None = None
-    if "fx" in data:
-        for key in ("fy", "cx", "cy", "width", "height"):
-            if key not in data:
-                raise CameraModelError(f"{at(key)}: missing required key (fx is given)")
-        plain = {
-            k: _number(data[k], at(k), integer=k in ("width", "height"))
-            for k in ("fx", "fy", "cx", "cy", "width", "height")
-        }
-        distortion, key = data.get("distortion", ()), at("distortion")
-        if not isinstance(distortion, list | tuple):
-            raise CameraModelError(f"{key}: expected a list, got {describe(distortion)}")
-        plain["distortion"] = tuple(_number(d, f"{key}[{i}]") for i, d in enumerate(distortion))
+    plain = _plain_intrinsics(data, at) if "fx" in data else None
     try:
         if "T_robot_camera" in data:
             T = np.asarray(data["T_robot_camera"], dtype=np.float64)
