@@ -41,12 +41,13 @@ class Inner:
         gain: the homing gain λ; must be positive.
         count: how many things.
         flag: a switch.
+        mode: how hard to try
     """
 
     gain: float = 1.0
     count: int = 3
     flag: bool = False
-    mode: Mode = Mode.FAST  # how hard to try
+    mode: Mode = Mode.FAST
     fallback_m: float | None = None
 
     def __post_init__(self) -> None:
@@ -79,7 +80,7 @@ def test_default_file_round_trips() -> None:
     assert settings.camera is None
     assert settings.joy == JoyMapping()
     assert "# the homing gain λ; must be positive." in text  # Attributes: section
-    assert "# how hard to try" in text  # trailing comment
+    assert "# how hard to try" in text
     assert "mode: fast" in text
 
 
@@ -207,7 +208,7 @@ def test_from_mapping_missing_required() -> None:
     assert from_mapping(Needs, {"x": 2}).x == 2
 
 
-def test_field_docs_from_bullets_of_the_real_arbiter_config() -> None:
+def test_field_docs_of_the_real_arbiter_config() -> None:
     from snapnav.core.arbiter.config import SafetyConfig
 
     docs = field_docs(SafetyConfig)
