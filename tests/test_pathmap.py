@@ -499,24 +499,27 @@ def test_damaged_metadata_is_reported(small_map: tuple[FilePath, list[View]]) ->
     assert file.read_bytes() == damaged
 
 
-@pytest.mark.parametrize("name", ["snapnav.pathmap", "snapnav.io.pathmap"])
-def test_both_format_names_open(small_map: tuple[FilePath, list[View]], name: str) -> None:
-    """Maps say "snapnav.pathmap"; some version-1 maps say "snapnav.io.pathmap": both open."""
-    from snapnav.io.pathmap.schema import _meta_crc
-
-    file, views = small_map
-    assert FORMAT_NAME == "snapnav.pathmap"  # what every map's meta says; never a module path
-    with contextlib.closing(sqlite3.connect(file)) as conn:
-        assert conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone() == (
-            '"snapnav.pathmap"',
-        )
-        conn.execute("UPDATE meta SET value = ? WHERE key = 'format'", (f'"{name}"',))
-        entries = dict(conn.execute("SELECT key, value FROM meta").fetchall())
-        conn.execute("UPDATE meta SET value = ? WHERE key = 'checksum'", (str(_meta_crc(entries)),))
-        conn.commit()
+def test_a_map_written_by_the_first_release_layout_still_opens(tmp_path: FilePath) -> None:
+    """tests/data/map_v1.snapmap was written by snapnav 0.1.0 before the package layout changed
+    (4 dense nodes, 320×240 BRISK, depth 1.5–1.8 m, thumbnails): it opens and reads back whole."""
+    file = tmp_path / "v1.snapmap"
+    shutil.copyfile(FilePath(__file__).parent / "data" / "map_v1.snapmap", file)
     with PathMap.open(file) as m:
-        assert len(m) == len(views)
-        assert_views_match(views[3], m.view(3))
+        assert m.format_version == 1
+        assert m.metadata.name == "v1 reference"
+        assert m.metadata.variant == "dense"
+        assert m.metadata.camera.width == 320
+        assert len(m) == 4
+        assert np.allclose(m.commands()[:, 5], [0.0, 0.05, 0.1, 0.15])
+        for i in range(4):
+            view = m.view(i)
+            assert view.n > 20
+            assert view.descriptors.shape[0] == view.n
+            assert np.allclose(view.depth_m, 1.5 + 0.1 * i, atol=2e-3)  # stored as float16
+        assert m.thumbnail_indices() == [0, 1, 2, 3]
+    with sqlite3.connect(file) as conn:
+        fmt = conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()
+    assert fmt == (f'"{FORMAT_NAME}"',) == ('"snapnav.pathmap"',)  # never a module path
 
 
 class Pristine:

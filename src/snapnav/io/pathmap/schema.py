@@ -8,8 +8,7 @@ recognised before SQLite reads anything else (:func:`_check_header`). This snapn
 
 Two tables (``docs/pathmap.md`` has every column):
 
-- ``meta`` (key TEXT PRIMARY KEY → JSON text): ``format`` (:data:`FORMAT_NAME`, also read as
-  "snapnav.io.pathmap"),
+- ``meta`` (key TEXT PRIMARY KEY → JSON text): ``format`` (:data:`FORMAT_NAME`),
   ``format_version`` (equal to ``user_version``), ``writer``, ``camera``, ``feature_type``,
   ``feature_params``, ``variant``, ``robot``, ``created``, ``name``, ``extra`` and ``checksum``,
   a CRC-32 over ``key \\0 value \\0`` of all other entries, keys sorted.
@@ -46,8 +45,6 @@ from snapnav.errors import (
 APPLICATION_ID: Final = 0x534E4150
 #: The ``format`` entry of the ``meta`` table.
 FORMAT_NAME: Final = "snapnav.pathmap"
-#: ``format`` entries read as this format: some version-1 maps say "snapnav.io.pathmap".
-_FORMAT_NAMES: Final = (FORMAT_NAME, "snapnav.io.pathmap")
 #: The format this snapnav writes; it reads every version up to this one.
 FORMAT_VERSION: Final = 1
 
@@ -300,7 +297,7 @@ def _validate(conn: sqlite3.Connection, path: FilePath) -> tuple[MapMetadata, in
         metadata, values = _decode_meta(entries)
     except (ValueError, KeyError, TypeError, AttributeError, CameraModelError) as exc:
         raise CorruptMapError(f"{path}: damaged metadata: {exc}") from exc
-    if values["format"] not in _FORMAT_NAMES or values["format_version"] != version:
+    if values["format"] != FORMAT_NAME or values["format_version"] != version:
         raise CorruptMapError(
             f"{path}: metadata says {values['format']!r} version {values['format_version']}, "
             f"the header says version {version}"
