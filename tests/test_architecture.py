@@ -49,3 +49,26 @@ def test_a_planted_upward_import_breaks_it(tmp_path: Path, module: str, planted:
     assert run.returncode != 0
     assert "BROKEN" in run.stdout or "broken" in run.stdout
     assert module.replace("/", ".").removesuffix(".py") in run.stdout.replace("\n", "")
+
+
+def test_the_module_table_in_docs_is_up_to_date() -> None:
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "architecture.py"), "--check"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert run.returncode == 0, "run scripts/architecture.py: " + run.stdout + run.stderr
+
+
+def test_no_import_cycles_between_the_core_parts() -> None:
+    grimp = pytest.importorskip("grimp")
+    graph = grimp.build_graph("snapnav")
+    parts = sorted(
+        {".".join(m.split(".")[:3]) for m in graph.modules if m.startswith("snapnav.core.")}
+    )
+    for a in parts:
+        for b in parts:
+            if a < b:
+                assert not (
+                    graph.chain_exists(importer=a, imported=b, as_packages=True)
+                    and graph.chain_exists(importer=b, imported=a, as_packages=True)
+                ), f"{a} and {b} import each other"
