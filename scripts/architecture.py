@@ -119,7 +119,8 @@ def draw() -> None:
     for (a, b), n in outer.items():
         arrow = FancyArrowPatch(pos[a], pos[b], arrowstyle="-|>", mutation_scale=9,
                                 lw=0.5 + 0.2 * min(n, 10), alpha=0.5, color="tab:blue",
-                                connectionstyle="arc3,rad=0.12", shrinkA=12, shrinkB=12)  # fmt: skip
+                                connectionstyle="arc3,rad=0.12", shrinkA=12,
+                                shrinkB=12)  # fmt: skip
         ax.add_patch(arrow)
     for name, (x, y) in pos.items():
         box = {"boxstyle": "round,pad=0.35", "fc": "white", "ec": "0.3"}

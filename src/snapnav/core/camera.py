@@ -1,7 +1,7 @@
 """Camera model: pinhole intrinsics, image size, pose on the robot, and the depth model.
 
-Frames (docs/conventions.md): camera C is x right, y down, z forward; robot R is x forward, y left, z up.
-``T_robot_camera`` maps camera coordinates into robot coordinates, p_R = A_RC·p_C + r_RC, with
+Frames (docs/conventions.md): camera C is x right, y down, z forward; robot R is x forward, y left,
+z up. ``T_robot_camera`` maps camera coordinates into robot coordinates, p_R = A_RC·p_C + r_RC, with
 A_RC its rotation (columns: the camera axes in R) and r_RC the vector from the robot origin to the
 camera origin, expressed in R (thesis 4.2.5).
 

@@ -1,7 +1,7 @@
 """Planar robot poses and the 4×4 transforms the renderer needs.
 
-The robot frame R is x forward, y left, z up (docs/conventions.md). A planar pose is (x, y, ψ) in the world
-frame W (z up); a boat adds roll φ and pitch θ from waves. With R = Rz(ψ)·Ry(θ)·Rx(φ),
+The robot frame R is x forward, y left, z up (docs/conventions.md). A planar pose is (x, y, ψ) in
+the world frame W (z up); a boat adds roll φ and pitch θ from waves. With R = Rz(ψ)·Ry(θ)·Rx(φ),
 
     T_world_robot = [[R, (x, y, z)], [0, 0, 0, 1]],
     T_world_camera = T_world_robot · T_robot_camera.

@@ -1,10 +1,10 @@
 """Robot models: the last stage of the arbiter, mapping (vx, ωz) to what the robot takes.
 
-Robot types differ only here and in their dynamics (docs/conventions.md). A :class:`RobotModel` takes the
-arbiter's limited command and a time step and returns a :class:`RobotCommand`: the actuator
-values and the twist those actuators realise (or track), plus the reason if it had to change
-the command. Models keep the little state they need (last wheel speeds, last thrusts, the boat's
-estimated speed) and are reset with the arbiter.
+Robot types differ only here and in their dynamics (docs/conventions.md). A :class:`RobotModel`
+takes the arbiter's limited command and a time step and returns a :class:`RobotCommand`: the
+actuator values and the twist those actuators realise (or track), plus the reason if it had to
+change the command. Models keep the little state they need (last wheel speeds, last thrusts, the
+boat's estimated speed) and are reset with the arbiter.
 """
 
 from __future__ import annotations
