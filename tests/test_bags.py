@@ -12,8 +12,8 @@ import pytest
 
 from snapnav.core.camera import DepthModel, kinect_camera
 from snapnav.core.frame import Frame
+from snapnav.errors import BagError
 from snapnav.io.bags import (
-    BagError,
     OperatorCommand,
     PoseSample,
     RunBagWriter,
