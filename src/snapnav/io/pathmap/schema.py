@@ -30,7 +30,7 @@ from pathlib import Path as FilePath
 from typing import Any, Final
 
 from snapnav.core.camera import CameraModel
-from snapnav.core.path import MapMetadata
+from snapnav.core.path import ROBOT_TYPES, VARIANTS, MapMetadata
 from snapnav.errors import (
     CameraModelError,
     CorruptMapError,
@@ -56,8 +56,6 @@ _META_KEYS: Final = (
     "format", "format_version", "writer", "camera", "feature_type", "feature_params", "variant",
     "robot", "created", "name", "extra",
 )  # fmt: skip
-_VARIANTS: Final = ("sparse", "dense")
-_ROBOTS: Final = ("diff_drive", "boat")
 
 _SCHEMA: Final = """
 CREATE TABLE meta (
@@ -133,9 +131,9 @@ def _meta_crc(entries: dict[str, str]) -> int:
 
 def _encode_meta(metadata: MapMetadata) -> dict[str, str]:
     """The ``meta`` rows (key → JSON text) for a map's metadata, with its checksum."""
-    if metadata.variant not in _VARIANTS or metadata.robot not in _ROBOTS:
+    if metadata.variant not in VARIANTS or metadata.robot not in ROBOT_TYPES:
         raise InputError(
-            f"variant must be one of {_VARIANTS} and robot one of {_ROBOTS}, "
+            f"variant must be one of {VARIANTS} and robot one of {ROBOT_TYPES}, "
             f"got {metadata.variant!r}, {metadata.robot!r}"
         )
     values: dict[str, Any] = {
@@ -163,7 +161,7 @@ def _decode_meta(entries: dict[str, str]) -> tuple[MapMetadata, dict[str, Any]]:
     if missing:
         raise KeyError(f"metadata entries {missing} missing")
     v = {k: json.loads(s) for k, s in entries.items()}
-    if v["variant"] not in _VARIANTS or v["robot"] not in _ROBOTS:
+    if v["variant"] not in VARIANTS or v["robot"] not in ROBOT_TYPES:
         raise ValueError(f"variant {v['variant']!r} or robot {v['robot']!r} unknown")
     for key in ("feature_params", "extra"):
         if not isinstance(v[key], dict):
