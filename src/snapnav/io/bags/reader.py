@@ -17,6 +17,14 @@ from numpy.typing import NDArray
 from snapnav.core.camera import CameraModel, DepthModel
 from snapnav.core.frame import Frame
 from snapnav.errors import BagError, InputError, SnapnavError, import_extra
+from snapnav.io.bags.types import (
+    BagEvent,
+    OperatorCommand,
+    PoseSample,
+    ReadStats,
+    RunTopics,
+    as_pose_matrix,
+)
 from snapnav.io.messages import (
     JoyMapping,
     camera_info_to_model,
@@ -29,15 +37,6 @@ from snapnav.io.messages import (
 
 FloatArray = NDArray[np.float64]
 
-
-from snapnav.io.bags.types import (
-    BagEvent,
-    OperatorCommand,
-    PoseSample,
-    ReadStats,
-    RunTopics,
-    as_pose_matrix,
-)
 
 # -- reading ---------------------------------------------------------------------------------------
 _IMAGE_TYPES = {"sensor_msgs/msg/Image"}

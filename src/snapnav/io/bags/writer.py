@@ -15,6 +15,7 @@ from snapnav.core.camera import CameraModel
 from snapnav.core.frame import Frame
 from snapnav.core.path import as_twist
 from snapnav.errors import BagError, InputError, import_extra
+from snapnav.io.bags.types import RunTopics, as_pose_matrix, matrix_to_quaternion
 from snapnav.io.messages import (
     camera_info_fields,
     depth_to_fields,
@@ -24,8 +25,6 @@ from snapnav.io.messages import (
 
 FloatArray = NDArray[np.float64]
 
-
-from snapnav.io.bags.types import RunTopics, as_pose_matrix, matrix_to_quaternion
 
 # -- writing ---------------------------------------------------------------------------------------
 BagFormat = Literal["ros2", "ros1"]
