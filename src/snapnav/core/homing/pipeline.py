@@ -15,7 +15,7 @@ a zero twist posing as success; only unusable *inputs* raise :class:`~snapnav.er
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -292,9 +292,10 @@ class VisualHoming:
         cfg, cam = self.config, self.camera
 
         def fail(reason: FailureReason, detail: str, n_inliers: int = 0) -> HomingResult:
-            return HomingResult.failure(
+            failed = HomingResult.failure(
                 reason, detail, n_matches=n_matches, n_inliers=n_inliers, **counts
             )
+            return replace(failed, rejected_current_uv=p, rejected_target_uv=p_star)
 
         keep = geometric_prefilter(
             p,
@@ -376,4 +377,6 @@ class VisualHoming:
             n_target_features=counts["n_target_features"],
             residual_px=residual_px,
             inlier_depth_m=Z_in,
+            rejected_current_uv=np.delete(p, inl, axis=0),
+            rejected_target_uv=np.delete(p_star, inl, axis=0),
         )

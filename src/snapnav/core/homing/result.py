@@ -66,6 +66,8 @@ class HomingResult:
     camera and robot frames. ``current_uv``/``target_uv`` (K×2) are the inlier pixel pairs,
     ``n_matches`` the matches before and ``n_inliers`` after outlier rejection.
     ``fallback_fraction`` is the share of inliers whose depth was the constant fallback.
+    ``rejected_current_uv``/``rejected_target_uv`` (L×2) are the matched pairs that outlier
+    rejection dropped (all matches when homing failed after matching): for display only.
     """
 
     ok: bool
@@ -83,6 +85,8 @@ class HomingResult:
     n_target_features: int = 0
     residual_px: float = math.nan
     inlier_depth_m: FloatArray = field(default_factory=lambda: np.zeros(0))
+    rejected_current_uv: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    rejected_target_uv: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @classmethod
     def failure(
