@@ -97,6 +97,13 @@ def state_name(state: Any) -> str:
     return str(getattr(state, "name", state)).upper()
 
 
+class StepHook(Protocol):
+    """Sees every step of a run with its frame and true pose, and returns the step to use: the
+    same or one with another command (the live monitor's stop, :mod:`snapnav.monitor`)."""
+
+    def __call__(self, nav: NavigatorLike, step: Any, frame: Frame, pose: Pose2D) -> Any: ...
+
+
 # --------------------------------------------------------------------------------------------------
 # The simulation: world, renderer, sensor, dynamics
 # --------------------------------------------------------------------------------------------------
@@ -289,6 +296,7 @@ def teach(
     variants: Sequence[Variant],
     factory: NavigatorFactory = default_navigator,
     progress: Progress | None = None,
+    monitor: StepHook | None = None,
 ) -> TeachResult:
     """Drive the scenario's script once, teaching one navigator per variant on the same frames."""
     sc = sim.scenario
@@ -326,6 +334,8 @@ def teach(
                 node_poses[name].append(_pose_tuple(sim.dynamics.pose))
             if first is None:
                 first = step
+        if monitor is not None:
+            first = monitor(next(iter(navs.values())), first, frame, sim.dynamics.pose)
         _record(log, sim, t, first)
         sim.actuate(getattr(first, "command", None), fallback_twist=joystick)
         if progress is not None:
@@ -409,6 +419,7 @@ def repeat(
     progress: Progress | None = None,
     with_localization_curve: bool = False,
     completion_radius_m: float = 0.3,
+    monitor: StepHook | None = None,
 ) -> RepeatResult:
     """Repeat ``path`` from ``start`` and measure against ``reference`` (the taught poses, N×3)."""
     sc = sim.scenario
@@ -424,6 +435,8 @@ def repeat(
         t = k * sim.dt_s
         frame = sim.capture(t)
         step = nav.step(frame)
+        if monitor is not None:
+            step = monitor(nav, step, frame, sim.dynamics.pose)
         if with_localization_curve and curve is None:
             loc = getattr(step, "localization", None)
             raw = getattr(loc, "raw", None)
@@ -496,14 +509,16 @@ def run_scenario(
     with_localization_curve: bool = True,
     sensor: SensorConfig | None = None,
     recorder: Recorder | None = None,
+    monitor: StepHook | None = None,
 ) -> ScenarioResult:
     """Teach ``scenario`` once, then repeat every variant from every (lateral m, heading rad).
 
     ``recorder``: also hand every frame, command and true pose to it, e.g. a
-    :class:`snapnav.sim.recording.BagRecorder` (closed with the simulation).
+    :class:`snapnav.sim.recording.BagRecorder` (closed with the simulation). ``monitor``: a
+    :class:`StepHook` that sees every teach and repeat step.
     """
     with Simulation(scenario, sensor, recorder=recorder) as sim:
-        taught = teach(sim, variants, factory, progress)
+        taught = teach(sim, variants, factory, progress, monitor)
         reference = taught.path_poses()
         limit = time_limit(scenario, taught.duration_s)
         results: list[RepeatResult] = []
@@ -519,6 +534,7 @@ def run_scenario(
                         sim, taught.paths[v], reference, v, repeat_start(scenario, lat, head),
                         limit, factory, label, progress,
                         with_localization_curve=with_localization_curve and not results,
+                        monitor=monitor,
                     )
                 )  # fmt: skip
     return ScenarioResult(scenario, taught, results)
