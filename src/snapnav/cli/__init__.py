@@ -20,7 +20,7 @@ app = typer.Typer(
 )
 
 #: Modules under snapnav.cli that register commands, in help order.
-COMMAND_MODULES: tuple[str, ...] = ("home", "inspect", "demo", "sim", "bagtools")
+COMMAND_MODULES: tuple[str, ...] = ("home", "inspect", "demo", "sim", "monitor", "bagtools")
 
 
 def _register_all() -> None:

@@ -14,6 +14,7 @@ from typing import Annotated
 
 import typer
 
+from snapnav.cli.monitor import HostOption, PortOption, TokenOption, monitor_server, runner_hook
 from snapnav.cli.sim import _table, run
 from snapnav.errors import SnapnavError
 
@@ -27,13 +28,21 @@ def register(app: typer.Typer) -> None:
             "snapnav-demo"
         ),
         quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+        monitor: Annotated[
+            bool, typer.Option("--monitor", help="Serve the live monitor page while it runs.")
+        ] = False,
+        monitor_host: HostOption = "127.0.0.1",
+        monitor_port: PortOption = 8090,
+        token: TokenOption = None,
     ) -> None:
         """Teach and repeat in a simulated office (sparse and dense); write report.html."""
         try:
-            report, summary, wall = run(
-                "office", ["dense", "sparse"], [(0.0, 0.0)], out, show_progress=not quiet,
-                title="snapnav demo: teach and repeat in a simulated office",
-            )  # fmt: skip
+            with monitor_server(monitor, monitor_host, monitor_port, token) as hub:
+                report, summary, wall = run(
+                    "office", ["dense", "sparse"], [(0.0, 0.0)], out, show_progress=not quiet,
+                    title="snapnav demo: teach and repeat in a simulated office",
+                    monitor=runner_hook(hub),
+                )  # fmt: skip
         except SnapnavError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from exc

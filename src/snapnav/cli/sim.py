@@ -20,6 +20,7 @@ from typing import Annotated, Any
 
 import typer
 
+from snapnav.cli.monitor import HostOption, PortOption, TokenOption, monitor_server, runner_hook
 from snapnav.core.path import ROBOT_TYPES, VARIANTS
 from snapnav.errors import SnapnavError
 
@@ -76,6 +77,7 @@ def run(
     show_progress: bool = True,
     title: str | None = None,
     record: Path | None = None,
+    monitor: Any = None,
 ) -> tuple[Path, dict[str, Any], float]:
     """Run a scenario and write its report; returns (report path, summary, wall seconds)."""
     from snapnav.report.simulation import write_report
@@ -109,6 +111,7 @@ def run(
             offsets,
             progress=update,
             recorder=recorder,
+            monitor=monitor,
         )
     report = write_report(result, out, title=title)
     return report, result.summary(), time.perf_counter() - start
@@ -164,6 +167,12 @@ def register(app: typer.Typer) -> None:
                 "as a ROS 2 bag here (a ROS 1 bag if it ends in .bag).",
             ),
         ] = None,
+        monitor: Annotated[
+            bool, typer.Option("--monitor", help="Serve the live monitor page while it runs.")
+        ] = False,
+        monitor_host: HostOption = "127.0.0.1",
+        monitor_port: PortOption = 8090,
+        token: TokenOption = None,
     ) -> None:
         """Teach and repeat a simulated scenario; write plots, metrics and report.html."""
         variants = variant or ["dense", "sparse"]
@@ -174,9 +183,11 @@ def register(app: typer.Typer) -> None:
             raise typer.BadParameter(f"--robot must be diff_drive or boat, got {robot!r}")
         offsets = [parse_offset(o) for o in offset] if offset else [(0.0, 0.0)]
         try:
-            report, summary, wall = run(
-                scenario, variants, offsets, out, robot, wind, waves, not quiet, record=record
-            )
+            with monitor_server(monitor, monitor_host, monitor_port, token) as hub:
+                report, summary, wall = run(
+                    scenario, variants, offsets, out, robot, wind, waves, not quiet,
+                    record=record, monitor=runner_hook(hub),
+                )  # fmt: skip
         except SnapnavError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from exc
