@@ -14,12 +14,12 @@ import pytest
 
 pytest.importorskip("aiohttp")
 
-import aiohttp  # noqa: E402
+import aiohttp
 
-from snapnav.core.supervisor import SupervisorState  # noqa: E402
-from snapnav.monitor.hub import MonitorHub  # noqa: E402
-from snapnav.monitor.loop import RunnerMonitor  # noqa: E402
-from snapnav.monitor.server import MAX_MESSAGE_BYTES, MonitorServer, parse_control  # noqa: E402
+from snapnav.core.supervisor import SupervisorState
+from snapnav.monitor.hub import MonitorHub
+from snapnav.monitor.loop import RunnerMonitor
+from snapnav.monitor.server import MAX_MESSAGE_BYTES, MonitorServer, parse_control
 
 
 def fake_step(stamp: float, vx: float = 0.2, state: Any = SupervisorState.REPEATING) -> Any:
@@ -46,7 +46,8 @@ def test_hub_keeps_no_picture_without_a_page_and_bounds_the_rate() -> None:
         hub.publish(fake_step(k * 0.1), frame(k * 0.1))
     assert hub.picture() is None  # nobody watching: nothing kept
     samples, _ = hub.since(0, 0)
-    assert len(samples) == 10 and samples[-1].stamp == pytest.approx(1.9)  # bounded history
+    assert len(samples) == 10
+    assert samples[-1].stamp == pytest.approx(1.9)
     hub.client_connected(+1)
     kept = []
     for k in range(20, 40):
@@ -57,7 +58,9 @@ def test_hub_keeps_no_picture_without_a_page_and_bounds_the_rate() -> None:
         kept.append(pic.seq)
     assert len(set(kept)) == 5  # 1 s at 5 Hz
     pic = hub.picture()
-    assert pic is not None and pic.inlier_uv.shape == (30, 4) and pic.rejected_uv.shape == (10, 4)
+    assert pic is not None
+    assert pic.inlier_uv.shape == (30, 4)
+    assert pic.rejected_uv.shape == (10, 4)
 
 
 def test_stop_is_latched_until_cleared_and_unknown_commands_are_refused() -> None:
@@ -65,9 +68,11 @@ def test_stop_is_latched_until_cleared_and_unknown_commands_are_refused() -> Non
     hub.publish(fake_step(1.0), None)
     hub.request("stop")
     hub.request("stop")  # the page sends it twice (WebSocket and POST)
-    assert hub.stopped and hub.stop_requested_at == 1.0
+    assert hub.stopped
+    assert hub.stop_requested_at == 1.0
     assert hub.commands() == ["stop"]
-    assert hub.commands() == [] and hub.stopped  # drained, still latched
+    assert hub.commands() == []
+    assert hub.stopped
     with pytest.raises(ValueError, match="unknown command"):
         hub.request("rm -rf /")
     hub.clear_stop()
@@ -102,12 +107,15 @@ def test_runner_hook_zeroes_the_command_on_the_step_the_stop_is_seen() -> None:
     hub.request("stop")
     for k in range(2, 6):  # the stop and every step after it, whatever the page does
         out = hook(nav, fake_step(k * 0.1), frame(k * 0.1), pose)
-        assert np.all(out.command.twist_robot == 0) and np.all(out.command.actuators == 0)
+        assert np.all(out.command.twist_robot == 0)
+        assert np.all(out.command.actuators == 0)
         assert out.state is SupervisorState.IDLE
-    assert nav.calls == ["stop"] and hook.stop_stamps == [pytest.approx(0.2)]
+    assert nav.calls == ["stop"]
+    assert hook.stop_stamps == [pytest.approx(0.2)]
     hub.request("start_repeat")
     out = hook(nav, fake_step(0.6), frame(0.6), pose)
-    assert nav.calls == ["stop", "start_repeat"] and not hub.stopped
+    assert nav.calls == ["stop", "start_repeat"]
+    assert not hub.stopped
     assert out.command.twist_robot[0] == pytest.approx(0.2)
 
 
@@ -122,7 +130,8 @@ def test_homing_reports_the_rejected_matches() -> None:
     snap = cv2.resize(data.camera(), (640, 480))
     cur = np.ascontiguousarray(np.roll(snap, 12, axis=1))
     r = homing.home(homing.describe(cur), homing.describe(snap))
-    assert r.ok and r.rejected_current_uv.shape[0] == r.n_matches - r.n_inliers
+    assert r.ok
+    assert r.rejected_current_uv.shape[0] == r.n_matches - r.n_inliers
     assert r.rejected_target_uv.shape == r.rejected_current_uv.shape
 
 
@@ -146,7 +155,8 @@ def test_malformed_control_messages_are_refused(raw: bytes, why: str) -> None:
 
 def test_a_public_interface_gets_a_generated_token() -> None:
     server = MonitorServer(MonitorHub(), host="0.0.0.0", port=0)  # not started
-    assert server.token is not None and len(server.token) >= 16
+    assert server.token is not None
+    assert len(server.token) >= 16
     assert "token=" in server.url
     assert MonitorServer(MonitorHub(), port=0).token is None  # loopback: none unless asked
 
@@ -188,7 +198,8 @@ JSON = {"Content-Type": "application/json"}
 def test_page_and_routes_and_no_files(served: Any) -> None:
     hub, base = served
     status, text, headers = run(fetch("GET", base + "/"))
-    assert status == 200 and "snapnav monitor" in text
+    assert status == 200
+    assert "snapnav monitor" in text
     assert "default-src 'none'" in headers["Content-Security-Policy"]
     for path in ("/../../etc/passwd", "/static/..%2f..%2fetc%2fpasswd", "/page.html",
                  "/src/snapnav/monitor/server.py", "/api/control/../../etc/passwd",
@@ -197,7 +208,8 @@ def test_page_and_routes_and_no_files(served: Any) -> None:
         assert status in (404, 405) and "root:" not in text, path
     status, _, _ = run(fetch("PUT", base + "/api/control", headers=JSON, body=b"{}"))
     assert status == 405
-    assert hub.commands() == [] and not hub.stopped
+    assert hub.commands() == []
+    assert not hub.stopped
 
 
 def test_control_requests_accepted_and_refused(served: Any) -> None:
@@ -215,11 +227,15 @@ def test_control_requests_accepted_and_refused(served: Any) -> None:
     for headers, body, expected in cases:
         status, text, _ = run(fetch("POST", url, headers=headers, body=body))
         assert status == expected, (headers, body[:40], text)
-        assert json.loads(text)["ok"] is False and json.loads(text)["error"]
-    assert hub.commands() == [] and not hub.stopped  # nothing changed
+        assert json.loads(text)["ok"] is False
+        assert json.loads(text)["error"]
+    assert hub.commands() == []
+    assert not hub.stopped
     status, text, _ = run(fetch("POST", url, headers=JSON, body=b'{"command": "stop"}'))
-    assert status == 200 and json.loads(text) == {"ok": True, "command": "stop"}
-    assert hub.stopped and hub.commands() == ["stop"]
+    assert status == 200
+    assert json.loads(text) == {"ok": True, "command": "stop"}
+    assert hub.stopped
+    assert hub.commands() == ["stop"]
 
 
 def test_token_needed_everywhere_when_set(served_token: Any) -> None:
@@ -231,7 +247,8 @@ def test_token_needed_everywhere_when_set(served_token: Any) -> None:
     assert run(fetch("POST", base + "/api/control", headers=JSON, body=stop))[0] == 401
     bad = {**JSON, "X-Snapnav-Token": "wrong-token"}
     assert run(fetch("POST", base + "/api/control", headers=bad, body=stop))[0] == 403
-    assert not hub.stopped and hub.commands() == []
+    assert not hub.stopped
+    assert hub.commands() == []
 
     async def ws_without() -> int:
         async with aiohttp.ClientSession() as s:
@@ -275,10 +292,12 @@ def test_websocket_updates_controls_and_limits(served_token: Any) -> None:
             return first, replies, ws.close_code
 
     first, replies, code = run(session())
-    assert first["type"] == "update" and first["samples"]["t"] == [0.5]
+    assert first["type"] == "update"
+    assert first["samples"]["t"] == [0.5]
     assert first["samples"]["state"] == ["repeating"]
     assert replies[0] == {"type": "error", "error": "not JSON"}
-    assert replies[1]["type"] == "error" and "command must be one of" in replies[1]["error"]
+    assert replies[1]["type"] == "error"
+    assert "command must be one of" in replies[1]["error"]
     assert replies[2] == {"type": "ack", "command": "stop"}
     assert code == 1009
     assert hub.commands() == ["stop"]
