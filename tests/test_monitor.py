@@ -205,7 +205,8 @@ def test_page_and_routes_and_no_files(served: Any) -> None:
                  "/src/snapnav/monitor/server.py", "/api/control/../../etc/passwd",
                  "/%2e%2e/%2e%2e/etc/passwd"):  # fmt: skip
         status, text, _ = run(fetch("GET", base + path))
-        assert status in (404, 405) and "root:" not in text, path
+        assert status in (404, 405), path
+        assert "root:" not in text, path
     status, _, _ = run(fetch("PUT", base + "/api/control", headers=JSON, body=b"{}"))
     assert status == 405
     assert hub.commands() == []
