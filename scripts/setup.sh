@@ -12,6 +12,8 @@ APT_PACKAGES=(
   # ROS 1 (rospy) for the ROS adapters and their tests; serves the system Python.
   python3-rospy python3-rosmaster python3-rosgraph python3-roslaunch python3-rosnode
   python3-sensor-msgs python3-geometry-msgs python3-std-msgs python3-std-srvs
+  # The monitor page's browser tests: Debian's chromium, driven by selenium through its driver.
+  chromium chromium-driver
 )
 
 missing=()

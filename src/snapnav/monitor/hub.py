@@ -146,7 +146,9 @@ class MonitorHub:
         self._target_image: NDArray[Any] | None = None
         self._mode = "idle"
         self.capabilities: frozenset[str] = frozenset(COMMANDS)
-        self.stop_requested_at = math.nan  # stamp of the newest step when a stop arrived
+        self._poll_stamp = math.nan
+        #: the loop's time (last poll, else newest step) when the latest stop arrived
+        self.stop_requested_at = math.nan
         self.publish_seconds = 0.0  # time spent in publish(), for the benchmark
         self.published = 0
 
@@ -203,7 +205,8 @@ class MonitorHub:
                 )  # fmt: skip
             now = self._clock()
             image = getattr(frame, "image", None)
-            due = self._clients > 0 and now - self._picture_t >= self._image_period
+            # 0.8: frames that come at just the picture rate are not dropped by jitter
+            due = self._clients > 0 and now - self._picture_t >= 0.8 * self._image_period
             if due and isinstance(image, np.ndarray):
                 if node_i != self._last_node:
                     self._last_node = node_i
@@ -219,9 +222,11 @@ class MonitorHub:
         self.published += 1
         self.publish_seconds += time.perf_counter() - t0
 
-    def commands(self) -> list[str]:
-        """The control requests accepted since the last call, oldest first (drained)."""
+    def commands(self, stamp: float = math.nan) -> list[str]:
+        """The control requests accepted since the last call, oldest first (drained).
+        ``stamp`` is the loop's time at this poll (a later stop counts as arriving then)."""
         with self._lock:
+            self._poll_stamp = float(stamp)
             out = list(self._requests)
             self._requests.clear()
         return out
@@ -272,7 +277,9 @@ class MonitorHub:
         with self._lock:
             if command == "stop":
                 self._stopped = True
-                self.stop_requested_at = self._samples[-1].stamp if self._samples else math.nan
+                newest = self._samples[-1].stamp if self._samples else math.nan
+                poll = self._poll_stamp
+                self.stop_requested_at = poll if math.isfinite(poll) else newest
                 if "stop" in self._requests:
                     return  # the page sends it two ways at once; once is enough
             self._requests.append(command)

@@ -101,7 +101,7 @@ class RunnerMonitor:
             self._teach_step(step, frame, pose)
         elif self._run is None or self._run[0] != id(nav):
             self._begin_repeat(nav)
-        for command in self.hub.commands():
+        for command in self.hub.commands(stamp):
             if command == "stop":
                 if not teaching:
                     nav.stop("stop from the monitor page")

@@ -25,6 +25,7 @@ import contextlib
 import hmac
 import ipaddress
 import json
+import math
 import secrets
 import threading
 import time
@@ -32,7 +33,7 @@ from importlib import resources
 from typing import Any
 from urllib.parse import quote, urlsplit
 
-from aiohttp import WSCloseCode, WSMsgType, web
+from aiohttp import ClientError, WSCloseCode, WSMsgType, web
 
 from snapnav.errors import SnapnavError
 from snapnav.monitor.hub import COMMANDS, MonitorHub
@@ -322,26 +323,32 @@ class MonitorServer:
         (it gets the newest picture, never a queue of old ones)."""
         try:
             await self._feed_loop(ws)
-        except (TimeoutError, ConnectionError):
-            await ws.close(code=WSCloseCode.GOING_AWAY, message=b"too slow")
+        except (TimeoutError, ConnectionError, ClientError):
+            with contextlib.suppress(Exception):
+                await ws.close(code=WSCloseCode.GOING_AWAY, message=b"too slow or gone")
 
     async def _feed_loop(self, ws: web.WebSocketResponse) -> None:
         seq = event_seq = 0
         path_version = -1
         sent_picture, sent_target = -1, -99
+        last_text = -math.inf
         while not ws.closed:
             samples, events = self.hub.since(seq, event_seq)
             path = self.hub.path()
-            text = update_json(
-                samples, events, self.hub.status(),
-                path if path.version != path_version else None, self.hub.clients,
-            )  # fmt: skip
-            await asyncio.wait_for(ws.send_str(text), timeout=5.0)
-            if samples:
-                seq = samples[-1].seq
-            if events:
-                event_seq = events[-1].seq
-            path_version = path.version
+            now = time.monotonic()
+            changed = bool(samples or events) or path.version != path_version
+            if (changed and now - last_text >= self.update_period) or now - last_text >= 1.0:
+                text = update_json(
+                    samples, events, self.hub.status(),
+                    path if path.version != path_version else None, self.hub.clients,
+                )  # fmt: skip
+                await asyncio.wait_for(ws.send_str(text), timeout=5.0)
+                last_text = now
+                if samples:
+                    seq = samples[-1].seq
+                if events:
+                    event_seq = events[-1].seq
+                path_version = path.version
             pseq, cam, target, node = self._pictures()
             if pseq > sent_picture:
                 await asyncio.wait_for(ws.send_bytes(bytes([KIND_CAMERA]) + cam), 5.0)
@@ -350,4 +357,4 @@ class MonitorServer:
                     payload = bytes([KIND_TARGET]) + (target or b"")
                     await asyncio.wait_for(ws.send_bytes(payload), 5.0)
                     sent_target = node
-            await asyncio.sleep(self.update_period)
+            await asyncio.sleep(0.025)  # pictures go out as soon as they are kept

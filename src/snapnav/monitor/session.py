@@ -31,8 +31,8 @@ from snapnav.sim.scenarios import Scenario
 
 @dataclass
 class SessionLog:
-    """Per tick: sim stamp, mode, commanded (vx, ωz), true forward speed, and the stamps at
-    which a stop request was applied."""
+    """Per tick: sim stamp, mode, commanded (vx, ωz), the true forward speed at the end of the
+    tick (stamp + dt), and the stamps of the ticks that applied a stop."""
 
     stamps: list[float] = field(default_factory=list)
     modes: list[str] = field(default_factory=list)
@@ -137,7 +137,7 @@ class SimSession:
                 if t > self.max_s:
                     break
                 tick0 = time.perf_counter()
-                for request in self.hub.commands():
+                for request in self.hub.commands(t):
                     self._apply(sim, request, t)
                 frame = sim.capture(t)
                 step: Any = None
