@@ -149,7 +149,9 @@ def run(rounds: int) -> dict[str, Any]:
                 if hub is not None and server is not None:
                     row.update(
                         clients=hub.clients,
-                        publish_us_per_step=round(1e6 * hub.publish_seconds / max(1, hub.published), 1),
+                        publish_us_per_step=round(
+                            1e6 * hub.publish_seconds / max(1, hub.published), 1
+                        ),
                         pictures_encoded=server.pictures_encoded,
                         encode_ms_per_picture=round(
                             1e3 * server.encode_seconds / max(1, server.pictures_encoded), 2
