@@ -109,6 +109,9 @@ NODE_PARAMETERS: dict[str, Any] = {
     "use_camera_info": AdapterParams.use_camera_info,
     "publish_when_idle": AdapterParams.publish_when_idle,
     "autostart": "",  # "", "repeat" (from the first node) or "localize" (localize, then repeat)
+    "monitor_port": 0,  # > 0: serve the live monitor page on this port (snapnav.monitor)
+    "monitor_host": "127.0.0.1",  # any other interface needs monitor_token (or gets one)
+    "monitor_token": "",
 }
 
 
@@ -203,6 +206,8 @@ class NavigatorAdapter:
         self.clock = clock
         self._navigator_factory = navigator_factory
         self._map_store = map_store
+        #: an optional live monitor hub (``publish(step, frame, target_image)``), set by the node
+        self.monitor: Any = None
         self._lock = threading.RLock()  # input state (callbacks)
         self._run_lock = threading.RLock()  # the navigator's life cycle: start, step, stop
         self._frames: LatestFrame[tuple[float, float, Any]] = LatestFrame()
@@ -414,6 +419,8 @@ class NavigatorAdapter:
                     else:
                         step = nav.step(frame, operator_new)
                     twist, source = self._read_step(step), "navigator"
+                    if self.monitor is not None:
+                        self.monitor.publish(step, frame, _snapshot(nav, step))
                     self.stats.frames += 1
                     if self._watchdog_tripped:
                         log.append("images are back: watchdog released")
@@ -474,6 +481,21 @@ class NavigatorAdapter:
         """Stop whatever runs and release the frame mailbox."""
         self.stop()
         self._frames.close()
+
+
+def _snapshot(nav: Any, step: Any) -> Callable[[], Any]:
+    """The target node's stored thumbnail, read only when the monitor asks for it."""
+
+    def read() -> Any:
+        index, path = getattr(step, "node_index", None), getattr(nav, "path", None)
+        if index is None or path is None or not getattr(step, "from_map", True):
+            return None
+        try:
+            return getattr(path.node(int(index)), "thumbnail", None)
+        except SnapnavError:
+            return None
+
+    return read
 
 
 def _msg_stamp(msg: Any) -> float | None:

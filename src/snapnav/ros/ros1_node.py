@@ -20,6 +20,7 @@ localizes first). Everything else is :class:`snapnav.ros.adapter.NavigatorAdapte
 from __future__ import annotations
 
 import contextlib
+import importlib
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -114,6 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ok, message = adapter.start_repeat(localize=p["autostart"] == "localize")
         (rospy.loginfo if ok else rospy.logerr)(f"snapnav: autostart: {message}")
 
+    monitor = _monitor(rospy, p, adapter)
     period = 1.0 / p["adapter"].rate_hz
     last_state: str | None = None
     pubs = Publishers(
@@ -129,6 +131,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         while not rospy.is_shutdown():
+            if monitor is not None:
+                _obey(rospy, monitor[0], adapter)
             last_state = publish_tick(adapter.tick(block_s=period), pubs, last_state)
     except rospy.ROSInterruptException:
         pass
@@ -138,7 +142,42 @@ def main(argv: Sequence[str] | None = None) -> int:
         with contextlib.suppress(rospy.ROSException):
             cmd_pub.publish(Twist())  # a last zero command, if the connection still stands
         rospy.loginfo(f"snapnav: shut down ({message})")
+        if monitor is not None:
+            monitor[1].close()
     return 0
+
+
+def _monitor(rospy: Any, p: dict[str, Any], adapter: Any) -> tuple[Any, Any] | None:
+    """The live monitor page when ``~monitor_port`` > 0 (imported only then: an edge)."""
+    port = int(p.get("monitor_port", 0) or 0)
+    if port <= 0:
+        return None
+    monitor = importlib.import_module("snapnav.monitor")  # lazily: the node runs without it
+    hub = monitor.MonitorHub()
+    hub.capabilities = frozenset(monitor.COMMANDS)
+    token = str(p.get("monitor_token", "") or "") or None
+    server = monitor.serve(hub, str(p.get("monitor_host", "127.0.0.1")), port, token)
+    adapter.monitor = hub
+    rospy.loginfo(f"snapnav: monitor page at {server.url}")
+    return hub, server
+
+
+def _obey(rospy: Any, hub: Any, adapter: Any) -> None:
+    """Apply the page's requests before the tick, so a stop zeroes this tick's command."""
+    for command in hub.commands():
+        if command == "stop":
+            _, message = adapter.stop()
+        elif command == "start_teach":
+            hub.clear_stop()
+            _, message = adapter.start_teach()
+        elif command == "stop_teach":
+            _, message = adapter.stop_teach()
+        else:
+            hub.clear_stop()
+            _, message = adapter.start_repeat(localize=True)
+        hub.set_mode(adapter.mode.value)
+        hub.publish(None if adapter.mode.value != "idle" else _Idle(float(rospy.get_time())))
+        rospy.loginfo(f"snapnav: monitor {command}: {message}")
 
 
 def _guarded(rospy: Any, fn: Any) -> Any:
@@ -156,3 +195,11 @@ def _guarded(rospy: Any, fn: Any) -> Any:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+class _Idle:
+    """What the page shows after a stop: the node is idle."""
+
+    def __init__(self, stamp: float) -> None:
+        self.stamp = stamp
+        self.state = "idle"
