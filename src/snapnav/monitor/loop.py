@@ -1,4 +1,4 @@
-"""The monitor in a control loop: what the simulator's runner and the ROS node call.
+"""The monitor in the simulator's loop: the runner's step hook and the stop it applies.
 
 :class:`RunnerMonitor` is the simulator runner's step hook (:class:`snapnav.sim.runner.StepHook`):
 per step it publishes to the hub and applies the page's requests, so that a stop forces a zero
