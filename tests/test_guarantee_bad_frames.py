@@ -313,3 +313,67 @@ def test_degenerate_match_set_makes_usac_raise_and_becomes_a_failed_homing() -> 
         assert "!model.empty()" in out.homing.detail
         assert out.homing.magnitude == math.inf
         assert not out.command.twist_robot.any()
+
+
+# -- images of a few pixels; stamps that are not numbers ------------------------------------------
+
+
+@pytest.mark.parametrize("size", [1, 2, 3])
+@pytest.mark.parametrize("detector", ["brisk", "orb", "akaze", "sift"])
+def test_images_of_three_pixels_or_less_are_image_errors_or_empty_views(
+    size: int, detector: str
+) -> None:
+    """Case: 1×1, 2×2 and 3×3 images (and a camera model that small) raised cv2.error out of
+    ``describe``, ``snapnav home`` and ``Navigator.teach_step``. Now an ImageError naming the
+    size, or an empty view, and through the Navigator a failed describe, never an exception."""
+    cam = CAM.with_(width=size, height=size, cx=(size - 1) / 2, cy=(size - 1) / 2)
+    image = np.random.default_rng(size).integers(0, 256, (size, size), dtype=np.uint8)
+    config = FeatureConfig(type=detector)
+    try:
+        outcome = f"{snapnav.core.features.describe(image, camera=cam, config=config).n} features"
+    except ImageError as exc:
+        outcome = "ImageError naming the size" if f"{size}×{size}" in str(exc) else str(exc)
+    assert outcome in ("0 features", "ImageError naming the size")
+    nav = Navigator(cam, NavigatorConfig(homing=HomingConfig(features=config)))
+    nav.start_teach(TaughtPath(MapMetadata(camera=cam)))
+    for k in range(3):
+        step = nav.teach_step(Frame(image, 0.1 * k), (0.2, 0, 0, 0, 0, 0))
+        assert np.all(np.isfinite(step.command.twist_robot))
+
+
+@pytest.mark.parametrize("size", [1, 2, 3])
+def test_snapnav_home_on_tiny_images_is_a_one_line_error(tmp_path: Any, size: int) -> None:
+    from typer.testing import CliRunner
+
+    from snapnav import cli as cli_module
+
+    cli_module._register_all()
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    rng = np.random.default_rng(0)
+    for f in (a, b):
+        cv2.imwrite(str(f), rng.integers(0, 256, (size, size), dtype=np.uint8))
+    result = CliRunner().invoke(cli_module.app, ["home", str(a), str(b)])
+    assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
+    assert result.exit_code == 2, result.output
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert f"{size}×{size}" in result.stderr
+
+
+@pytest.mark.parametrize("stamp", [object(), "1.5", b"1", None, [1.0], True, 1 + 2j])
+def test_a_stamp_that_is_not_a_number_is_an_input_error(stamp: Any) -> None:
+    """Case: ``stamp=object()`` gave a bare TypeError out of the Navigator; the stamp is now
+    coerced where it first enters, at Frame and View construction."""
+    image = np.zeros((H, W), np.uint8)
+    with pytest.raises(InputError, match="stamp must be a real number"):
+        Frame(image, stamp)
+    if stamp is not None:
+        with pytest.raises(InputError, match="stamp must be a real number"):
+            View.empty("brisk", W, H, stamp=stamp)
+        with pytest.raises(InputError, match="stamp must be a real number"):
+            HOMING.describe(WALL, None, stamp)
+
+
+def test_numeric_stamps_of_any_kind_are_seconds() -> None:
+    for stamp in (1, np.float32(1.5), np.int64(2), np.float64(math.nan), math.inf):
+        frame = Frame(WALL, stamp)  # NaN and inf pass: the Navigator answers with a stop
+        assert type(frame.stamp) is float

@@ -319,6 +319,13 @@ def _undistort(uv: NDArray[np.float64], camera: CameraModel) -> NDArray[np.float
     return np.asarray(pts, dtype=np.float64).reshape(-1, 2)
 
 
+def _cv2_message(exc: Exception) -> str:
+    """The one informative line of an OpenCV error (its text spans several lines)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    line = next((x for x in reversed(lines) if "error:" in x), lines[-1] if lines else "")
+    return line.split("error:", 1)[-1].strip()
+
+
 def describe(
     image: NDArray[Any],
     depth: NDArray[Any] | None = None,
@@ -347,14 +354,22 @@ def describe(
         (N×D), ``depth_m`` and ``depth_valid`` (N,). A black or uniform image gives an empty view.
 
     Raises:
-        ImageError, DepthError: for inputs that cannot be used (see the module docstring).
+        ImageError, DepthError: for inputs that cannot be used (see the module docstring),
+            including an image the detector itself rejects (BRISK and AKAZE raise on images
+            of a few pixels, or with a pyramid deeper than the image allows).
     """
     cfg = config if config is not None else FeatureConfig()
     grey = to_grey(image, camera)
     depth_img = None if depth is None else _check_depth(depth, grey.shape)
     det = detector if detector is not None else create_detector(cfg)
 
-    keypoints, descriptors = det.detectAndCompute(grey, None)
+    try:
+        keypoints, descriptors = det.detectAndCompute(grey, None)
+    except cv2.error as exc:  # e.g. an image smaller than the detector's border or pyramid
+        raise ImageError(
+            f"the {cfg.type} detector cannot describe a {grey.shape[1]}×{grey.shape[0]} image "
+            f"with params {dict(cfg.params)}: {_cv2_message(exc)}"
+        ) from exc
     if descriptors is None or len(keypoints) == 0:
         binary = det.descriptorType() == cv2.CV_8U
         size = det.descriptorSize()

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from snapnav.core.frame import as_stamp
 from snapnav.errors import InputError
 
 
@@ -54,6 +55,8 @@ class View:
                 raise InputError(f"View.{name} must have shape ({n},), got {arr.shape}")
         if self.descriptors.ndim != 2 or self.descriptors.shape[0] != n:
             raise InputError(f"View.descriptors must be {n}×D, got shape {self.descriptors.shape}")
+        if self.stamp is not None:
+            object.__setattr__(self, "stamp", as_stamp(self.stamp, "View.stamp"))
 
     @property
     def n(self) -> int:
