@@ -239,6 +239,44 @@ def _vocabulary_fields(c: PlaceIndexConfig) -> tuple[int, int, int, int, int]:
     return (c.branching, c.depth, c.train_sample, c.kmeans_iterations, c.seed)
 
 
+def _check_tree(keys: list[tuple[int, ...]], config: PlaceIndexConfig) -> None:
+    """The level keys of a stored vocabulary must be exactly the nodes of its tree: every path
+    of fewer than ``depth`` branch numbers, each below ``branching`` (so no lookup can miss)."""
+    b, d = config.branching, config.depth
+    expected = sum(b**k for k in range(d))
+    valid = all(len(k) < d and all(0 <= c < b for c in k) for k in keys)
+    if len(keys) != expected or len(set(keys)) != expected or not valid:
+        raise InputError(
+            f"the stored place index has {len(keys)} vocabulary levels, not the {expected} of "
+            f"a tree of branching {b} and depth {d}"
+        )
+
+
+def _check_arrays(
+    words: NDArray[Any], counts: NDArray[Any], centroids: list[NDArray[Any]],
+    config: PlaceIndexConfig, binary: bool,
+) -> None:  # fmt: skip
+    """Shapes and dtypes of a stored index, checked before faiss sees any of them."""
+    if words.ndim != 1 or counts.ndim != 1 or words.dtype.kind not in "iu":
+        raise InputError("the stored place index has damaged word or count arrays")
+    if counts.dtype.kind not in "iu" or (counts.size and int(counts.min()) < 0):
+        raise InputError("the stored place index has damaged per-node counts")
+    if words.size and int(words.min()) < 0:
+        raise InputError("the stored place index has negative word ids")
+    dtype = np.dtype(np.uint8) if binary else np.dtype(np.float32)
+    widths = {c.shape[1] if c.ndim == 2 else -1 for c in centroids}
+    shapes_ok = all(c.ndim == 2 and c.shape[0] == config.branching for c in centroids)
+    if not shapes_ok or len(widths) != 1 or min(widths) < 1:
+        raise InputError(
+            f"the stored place index has centroids of shapes "
+            f"{sorted({c.shape for c in centroids})}; one {config.branching}×D shape is needed"
+        )
+    if any(c.dtype != dtype for c in centroids):
+        raise InputError(f"the stored place index's centroids are not {dtype}")
+    if not binary and not all(np.isfinite(c).all() for c in centroids):
+        raise InputError("the stored place index's centroids are not finite")
+
+
 def _distinct_peaks(scores: NDArray[np.float64], k: int, separation: int) -> IntArray:
     """Up to ``k`` node indices, best score first, no two within ``separation`` nodes."""
     order = np.argsort(-scores, kind="stable")
@@ -359,20 +397,23 @@ class PlaceIndex:
         try:
             with np.load(io.BytesIO(data), allow_pickle=False) as z:
                 stored = PlaceIndexConfig(**json.loads(str(z["config"])))
+                if config is not None and _vocabulary_fields(config) != _vocabulary_fields(stored):
+                    raise InputError("the stored place index was built with another vocabulary")
                 binary = bool(z["binary"])
-                words = z["words"].astype(np.int64)
-                counts = z["counts"].astype(np.int64)
-                levels = {
-                    tuple(int(k) for k in name[6:].split(".") if k): _Level(z[name], binary)
-                    for name in z.files
-                    if name.startswith("level:")
-                }
+                words, counts = z["words"], z["counts"]
+                names = [name for name in z.files if name.startswith("level:")]
+                keys = [tuple(int(k) for k in name[6:].split(".") if k) for name in names]
+                _check_tree(keys, stored)
+                centroids = [z[name] for name in names]
         except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
+            if isinstance(exc, InputError):
+                raise
             raise InputError(f"not a stored place index: {exc}") from exc
-        if config is not None and _vocabulary_fields(config) != _vocabulary_fields(stored):
-            raise InputError("the stored place index was built with another vocabulary")
+        _check_arrays(words, counts, centroids, stored, binary)
+        words, counts = words.astype(np.int64), counts.astype(np.int64)
         if int(counts.sum()) != words.shape[0] or (words.size and words.max() >= stored.n_words):
             raise InputError("the stored place index is inconsistent")
+        levels = {key: _Level(c, binary) for key, c in zip(keys, centroids, strict=True)}
         use = config if config is not None else stored
         return cls._from_words(Vocabulary(levels, use, binary), words, counts)
 
