@@ -335,6 +335,7 @@ def test_overwrite_discards_a_stale_log(
     stale = file.with_name(file.name + "-wal").read_bytes()
     victim._conn.close()  # type: ignore[union-attr]  # as if killed: the log is left behind
     victim._conn = None
+    victim._writer_lock.release()  # type: ignore[union-attr]  # the kernel drops a dead writer's lock
     file.with_name(file.name + "-wal").write_bytes(stale)
     with PathMap.create(file, metadata(), overwrite=True):
         pass
@@ -732,7 +733,7 @@ def test_interrupted_rollback_write_needs_resume(small_map: tuple[FilePath, list
     journal = file.with_name(file.name + "-journal")
     journal.write_bytes(b"\0" * 512)  # an unfinished (here: empty) rollback journal
     before = file.read_bytes()
-    with pytest.raises(MapError, match=r"interrupted.*PathMap\.resume"):
+    with pytest.raises(MapError, match=r"interrupted.*snapnav repair"):
         PathMap.open(file)
     assert file.read_bytes() == before
     with PathMap.resume(file):  # SQLite rolls the journal back (an empty one: nothing to undo)

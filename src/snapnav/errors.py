@@ -59,6 +59,15 @@ class MapWriteError(MapError):
     """Writing the map failed (read-only location, full disk); the map is left as it was."""
 
 
+class MapLockedError(MapWriteError):
+    """Another writer (:meth:`PathMap.create`/``resume``) holds the map; the message names its
+    process id (``pid``, None when it could not be read). One writer per map, enforced."""
+
+    def __init__(self, message: str, pid: int | None = None) -> None:
+        super().__init__(message)
+        self.pid = pid
+
+
 class MapNotFoundError(MapError, FileNotFoundError):
     """The map file does not exist (also a :class:`FileNotFoundError`)."""
 

@@ -33,6 +33,14 @@ from numpy.typing import NDArray
 
 from snapnav.core.view import View
 from snapnav.errors import InputError
+from snapnav.io.pathmap.schema import (
+    MAX_BLOB_BYTES,
+    MAX_DESCRIPTOR_WIDTH,
+    MAX_KEYPOINTS,
+    MAX_THUMBNAIL_BYTES,
+    MAX_THUMBNAIL_PIXELS,
+    THUMBNAIL_FREE_PIXELS,
+)
 
 _ANGLE_STEPS: Final = 65535  # angle codes 0…65534 cover [0, 360); 65535 means "no angle" (-1)
 _ANGLE_NONE: Final = 65535
@@ -197,7 +205,14 @@ def _encode_node(
     index: int, stamp: float, view: View, command: NDArray[np.float64], png: bytes | None
 ) -> tuple[Any, ...]:
     """One ``nodes`` row (in ``schema._ALL_COLUMNS`` order) for a view."""
+    if view.n > MAX_KEYPOINTS or view.descriptors.shape[1] > MAX_DESCRIPTOR_WIDTH:
+        raise InputError(
+            f"a node holds at most {MAX_KEYPOINTS} keypoints of at most {MAX_DESCRIPTOR_WIDTH} "
+            f"descriptor values, got {view.n}×{view.descriptors.shape[1]}"
+        )
     desc_codec, desc = _encode_descriptors(view.descriptors)
+    if len(desc) > MAX_BLOB_BYTES:
+        raise InputError(f"descriptors of {len(desc)} bytes exceed the {MAX_BLOB_BYTES}-byte cap")
     octave_dtype = _octave_dtype(view.octave)
     row: list[Any] = [
         # "+ 0.0" turns -0.0 into 0.0: SQLite stores integral REALs as integers and loses the sign
@@ -223,10 +238,14 @@ def _decode_view(row: Sequence[Any]) -> View:
     n, view_stamp, feature_type, width, height = row[8:13]
     desc_codec, desc_width, octave_dtype, crc = row[13:17]
     blobs = row[17:25]
-    if not all(isinstance(b, bytes) for b in blobs) or not isinstance(n, int) or n < 0:
+    if any(isinstance(b, int) for b in blobs):  # the select yields a length beyond the cap
+        raise ValueError(f"an array column exceeds the {MAX_BLOB_BYTES}-byte cap")
+    if not all(isinstance(b, bytes) for b in blobs) or not isinstance(n, int):
         raise ValueError("wrong column types")
-    if not isinstance(desc_width, int) or desc_width < 0:
-        raise ValueError(f"descriptor width {desc_width!r}")
+    if not 0 <= n <= MAX_KEYPOINTS:
+        raise ValueError(f"keypoint count {n} outside 0…{MAX_KEYPOINTS}")
+    if not isinstance(desc_width, int) or not 0 <= desc_width <= MAX_DESCRIPTOR_WIDTH:
+        raise ValueError(f"descriptor width {desc_width!r} outside 0…{MAX_DESCRIPTOR_WIDTH}")
     expected = _blob_sizes(n, str(desc_codec), desc_width, str(octave_dtype))
     for (name, size), blob in zip(expected.items(), blobs, strict=True):
         if len(blob) != size:
@@ -249,8 +268,16 @@ def _decode_view(row: Sequence[Any]) -> View:
     )  # fmt: skip
 
 
-def _encode_thumbnail(thumbnail: NDArray[np.uint8] | None) -> bytes | None:
-    """PNG bytes of a uint8 H×W (grey) or H×W×3/4 image, or None."""
+def thumbnail_pixel_limit(camera_width: int, camera_height: int) -> int:
+    """The most pixels (W×H) a thumbnail of a map with this camera may have: the camera's image,
+    at least :data:`THUMBNAIL_FREE_PIXELS`, at most :data:`MAX_THUMBNAIL_PIXELS`."""
+    return min(MAX_THUMBNAIL_PIXELS, max(THUMBNAIL_FREE_PIXELS, camera_width * camera_height))
+
+
+def _encode_thumbnail(
+    thumbnail: NDArray[np.uint8] | None, max_pixels: int = MAX_THUMBNAIL_PIXELS
+) -> bytes | None:
+    """PNG bytes of a uint8 H×W (grey) or H×W×3/4 image of at most ``max_pixels``, or None."""
     if thumbnail is None:
         return None
     t = np.asarray(thumbnail)
@@ -259,18 +286,41 @@ def _encode_thumbnail(thumbnail: NDArray[np.uint8] | None) -> bytes | None:
         raise InputError(
             f"thumbnail must be a non-empty uint8 H×W or H×W×3/4 image, got {t.dtype} {t.shape}"
         )
+    if t.shape[0] * t.shape[1] > max_pixels:
+        raise InputError(
+            f"thumbnail of {t.shape[1]}×{t.shape[0]} px exceeds the {max_pixels}-pixel cap"
+        )
     import cv2  # only maps with thumbnails pay for the import
 
     ok, buf = cv2.imencode(".png", np.ascontiguousarray(t))
-    if not ok:
-        raise InputError(f"thumbnail of shape {t.shape} could not be PNG-encoded")
+    if not ok or len(buf) > MAX_THUMBNAIL_BYTES:
+        raise InputError(f"thumbnail of shape {t.shape} could not be PNG-encoded within the cap")
     return bytes(buf.tobytes())
 
 
-def _decode_thumbnail(png: bytes) -> NDArray[np.uint8]:
+_PNG_SIGNATURE: Final = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_header(png: bytes) -> tuple[int, int, int, int]:
+    """(width, height, bit depth, colour type) from a PNG's IHDR chunk, without decoding it."""
+    if len(png) < 33 or not png.startswith(_PNG_SIGNATURE) or png[12:16] != b"IHDR":
+        raise ValueError("thumbnail is not a PNG")
+    width, height, depth, colour = struct.unpack_from(">IIBB", png, 16)
+    return int(width), int(height), int(depth), int(colour)
+
+
+def _decode_thumbnail(png: bytes, max_pixels: int = MAX_THUMBNAIL_PIXELS) -> NDArray[np.uint8]:
+    """The image of a stored PNG thumbnail; its header is checked first (8-bit, at most
+    ``max_pixels``), so a crafted PNG cannot make the decoder allocate more than 4 bytes per
+    allowed pixel (a decompression bomb is refused before it is decompressed)."""
+    width, height, depth, colour = _png_header(png)
+    if depth != 8 or colour not in (0, 2, 3, 4, 6):
+        raise ValueError(f"thumbnail is a {depth}-bit PNG of colour type {colour}, not 8-bit")
+    if width < 1 or height < 1 or width * height > max_pixels:
+        raise ValueError(f"thumbnail of {width}×{height} px exceeds the {max_pixels}-pixel cap")
     import cv2
 
     img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
-    if img is None or img.dtype != np.uint8:
+    if img is None or img.dtype != np.uint8 or img.shape[:2] != (height, width):
         raise ValueError("thumbnail is not a readable 8-bit PNG")
     return np.asarray(img, dtype=np.uint8)

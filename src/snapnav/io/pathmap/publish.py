@@ -21,7 +21,7 @@ from pathlib import Path as FilePath
 
 from snapnav.core.path import MapMetadata, Node, as_twist
 from snapnav.errors import MapExistsError, MapWriteError
-from snapnav.io.pathmap.codec import _encode_node, _encode_thumbnail
+from snapnav.io.pathmap.codec import _encode_node, _encode_thumbnail, thumbnail_pixel_limit
 from snapnav.io.pathmap.schema import (
     _INSERT_NODE,
     _SCHEMA,
@@ -55,9 +55,10 @@ def _build(path: FilePath, metadata: MapMetadata, nodes: Sequence[Node]) -> File
     directory = path.absolute().parent
     tmp = directory / f".{path.name}.{uuid.uuid4().hex[:12]}.tmp"
     entries = _encode_meta(metadata)
+    limit = thumbnail_pixel_limit(metadata.camera.width, metadata.camera.height)
     rows = [
         _encode_node(i, n.stamp, n.view, as_twist(n.command_twist, "command"),
-                     _encode_thumbnail(n.thumbnail))
+                     _encode_thumbnail(n.thumbnail, limit))
         for i, n in enumerate(nodes)
     ]  # fmt: skip
     try:

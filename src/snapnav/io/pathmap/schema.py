@@ -23,7 +23,9 @@ WAL log holds committed nodes, a non-empty journal an interrupted rollback-mode 
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
+import stat
 import struct
 import zlib
 from pathlib import Path as FilePath
@@ -96,8 +98,33 @@ _VIEW_COLUMNS: Final = (
     "depth_valid", "uv", "depth", "size", "angle", "response", "octave", "descriptors",
 )  # fmt: skip
 _ALL_COLUMNS: Final = (*_VIEW_COLUMNS, "thumbnail")
-_SELECT_VIEW: Final = f"SELECT {', '.join(_VIEW_COLUMNS)} FROM nodes"
-_SELECT_NODE: Final = f"SELECT {', '.join(_ALL_COLUMNS)} FROM nodes WHERE idx = ?"
+
+#: Hard caps on what one node may hold, checked before anything is decoded (and on writing, so
+#: every map snapnav writes reads back): keypoints, values per descriptor, bytes of one array
+#: column, bytes of one PNG thumbnail and its pixels (W×H; also at most the camera's W×H or
+#: :data:`THUMBNAIL_FREE_PIXELS`, whichever is larger).
+MAX_KEYPOINTS: Final = 1 << 20
+MAX_DESCRIPTOR_WIDTH: Final = 4096
+MAX_BLOB_BYTES: Final = 64 << 20
+MAX_THUMBNAIL_BYTES: Final = 32 << 20
+MAX_THUMBNAIL_PIXELS: Final = 1 << 22
+THUMBNAIL_FREE_PIXELS: Final = 1 << 20
+_BLOB_COLUMNS: Final = _VIEW_COLUMNS[17:]
+
+
+def _capped(column: str) -> str:
+    """A select expression that yields a BLOB column's length instead of its bytes when the
+    length exceeds the cap: SQLite reads a BLOB's length from the row header, so an oversized
+    value is refused without loading it."""
+    if column in _BLOB_COLUMNS or column == "thumbnail":
+        cap = MAX_THUMBNAIL_BYTES if column == "thumbnail" else MAX_BLOB_BYTES
+        return f"CASE WHEN length({column}) > {cap} THEN length({column}) ELSE {column} END"
+    return column
+
+
+_SELECT_VIEW: Final = f"SELECT {', '.join(map(_capped, _VIEW_COLUMNS))} FROM nodes"
+_SELECT_ALL: Final = f"SELECT {', '.join(map(_capped, _ALL_COLUMNS))} FROM nodes"
+_SELECT_NODE: Final = f"{_SELECT_ALL} WHERE idx = ?"
 _INSERT_NODE: Final = (
     f"INSERT INTO nodes ({', '.join(_ALL_COLUMNS)}) VALUES ({', '.join('?' * len(_ALL_COLUMNS))})"
 )
@@ -182,6 +209,40 @@ def _sidecars(file: FilePath) -> tuple[FilePath, FilePath, FilePath]:
     return tuple(file.with_name(file.name + s) for s in ("-wal", "-shm", "-journal"))  # type: ignore[return-value]
 
 
+def _read_head(file: FilePath) -> tuple[bytes, os.stat_result]:
+    """The first 100 bytes of a regular file and its status; anything else is refused.
+
+    Opened with ``O_NONBLOCK`` and checked with ``fstat`` on that very descriptor, so a named
+    pipe, a device or a socket is refused at once instead of blocking the reader forever.
+    """
+    try:
+        fd = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except IsADirectoryError:
+        raise NotAMapError(f"{file}: is a directory, not a snapnav path map") from None
+    except OSError as exc:
+        raise MapError(f"{file}: cannot read the path map: {exc.strerror or exc}") from exc
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise NotAMapError(f"{file}: is a directory, not a snapnav path map")
+        if not stat.S_ISREG(st.st_mode):
+            raise NotAMapError(
+                f"{file}: not a regular file ({_file_kind(st.st_mode)}), not a snapnav path map"
+            )
+        try:
+            return os.read(fd, _HEADER_SIZE), st
+        except OSError as exc:
+            raise MapError(f"{file}: cannot read the path map: {exc.strerror or exc}") from exc
+    finally:
+        os.close(fd)
+
+
+def _file_kind(mode: int) -> str:
+    kinds = ((stat.S_ISFIFO, "a named pipe"), (stat.S_ISCHR, "a character device"),
+             (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))  # fmt: skip
+    return next((name for test, name in kinds if test(mode)), "a special file")
+
+
 def _check_header(file: FilePath, *, allow_journal: bool = False) -> int:
     """Check a file is a snapnav map from its first 100 bytes, without SQLite; returns its version.
 
@@ -189,18 +250,12 @@ def _check_header(file: FilePath, *, allow_journal: bool = False) -> int:
     :class:`MapVersionError`. Reads only; never creates or changes a file.
     """
     try:
-        st = file.stat()
+        file.stat()
     except FileNotFoundError:
         raise MapNotFoundError(f"{file}: no such path map (file not found)") from None
     except OSError as exc:
         raise MapError(f"{file}: cannot read the path map: {exc.strerror or exc}") from exc
-    if file.is_dir():
-        raise NotAMapError(f"{file}: is a directory, not a snapnav path map")
-    try:
-        with open(file, "rb") as fh:
-            head = fh.read(_HEADER_SIZE)
-    except OSError as exc:
-        raise MapError(f"{file}: cannot read the path map: {exc.strerror or exc}") from exc
+    head, st = _read_head(file)
     if not head:
         raise NotAMapError(f"{file}: empty file, not a snapnav path map")
     if not head.startswith(_SQLITE_MAGIC):
@@ -246,8 +301,8 @@ def _check_header(file: FilePath, *, allow_journal: bool = False) -> int:
     journal = _sidecars(file)[2]
     if not allow_journal and journal.exists() and journal.stat().st_size > 0:
         raise MapError(
-            f"{file}: a write was interrupted and left {journal.name}; finish it with "
-            "PathMap.resume(path).close() before opening the map read-only"
+            f"{file}: a write was interrupted and left {journal.name}; run "
+            f"'snapnav repair {file}' (or PathMap.repair) to roll it back, then open the map"
         )
     return int(version)
 

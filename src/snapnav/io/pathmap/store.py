@@ -6,7 +6,18 @@ and fsynced once, so a node whose ``append`` returned survives SIGKILL and power
 failed write is rolled back, leaving the map as it was. A clean :meth:`PathMap.close` folds the
 log back into the one file (rollback-journal mode), so a finished map is a single
 self-contained file that opens anywhere, even on read-only media. Readers
-(:meth:`PathMap.open`) connect with SQLite's ``mode=ro`` and can never modify a map.
+(:meth:`PathMap.open`) connect with SQLite's ``mode=ro`` and can never modify a map; a map
+closed cleanly (no ``-wal`` or ``-journal`` beside it) is opened ``immutable=1`` as well, so
+SQLite creates no ``-shm`` file and takes no lock: the directory is left untouched.
+
+One writer per map: writers hold an exclusive lock on ``<map>-lock`` for their whole life
+(:mod:`snapnav.io.pathmap.lock`); a second one gets :class:`~snapnav.errors.MapLockedError`
+naming the holder's PID. :meth:`PathMap.repair` (``snapnav repair MAP``) rolls back a write
+that was interrupted in rollback-journal mode (a hot ``-journal``) and folds a killed teach
+run's ``-wal`` log back into the map.
+
+Every size read from a node is bounded before it is decoded (keypoints, descriptor width, array
+and thumbnail bytes, thumbnail pixels: the caps in :mod:`snapnav.io.pathmap.schema`).
 
 Data computed from the nodes (e.g. the place index) lives in a third table, ``derived`` (key,
 n_nodes, crc, value), created on first use; an entry counts only while the map still has the
@@ -40,16 +51,20 @@ from snapnav.io.pathmap.codec import (
     _decode_view,
     _encode_node,
     _encode_thumbnail,
+    thumbnail_pixel_limit,
 )
+from snapnav.io.pathmap.lock import WriterLock
 from snapnav.io.pathmap.publish import _build, _complete, _publish, _refuse_existing
 from snapnav.io.pathmap.schema import (
-    _ALL_COLUMNS,
     _DB_ERRORS,
     _INSERT_NODE,
+    _SELECT_ALL,
     _SELECT_NODE,
     _SELECT_VIEW,
     _VIEW_COLUMNS,
     FORMAT_VERSION,
+    MAX_KEYPOINTS,
+    MAX_THUMBNAIL_BYTES,
     _check_header,
     _read_error,
     _sidecars,
@@ -104,6 +119,8 @@ class PathMap:
         self._lock = threading.RLock()
         self._cache: OrderedDict[int, Node] = OrderedDict()
         self._format_version = FORMAT_VERSION
+        self._writer_lock: WriterLock | None = None
+        self._thumb_pixels = thumbnail_pixel_limit(metadata.camera.width, metadata.camera.height)
         self._stamps = self._read_stamps()
 
     # -- construction --------------------------------------------------------------------------
@@ -121,8 +138,13 @@ class PathMap:
         """
         path = FilePath(file)
         _refuse_existing(path, overwrite)
-        _publish(_build(path, _complete(metadata), ()), path, overwrite)
-        return cls._open_writable(path)
+        lock = WriterLock.acquire(path)  # before publishing: never replace a map being written
+        try:
+            _publish(_build(path, _complete(metadata), ()), path, overwrite)
+        except BaseException:
+            lock.release()
+            raise
+        return cls._open_writable(path, lock)
 
     @classmethod
     def save(
@@ -141,14 +163,18 @@ class PathMap:
     def open(cls, file: str | os.PathLike[str]) -> PathMap:
         """Open a map read-only (SQLite ``mode=ro``): nothing done through it can change the file.
 
-        Checks the header (snapnav application id, format version, size), runs SQLite's
+        Only a regular file is opened (a named pipe or a device is a :class:`NotAMapError` at
+        once). Checks the header (snapnav application id, format version, size), runs SQLite's
         ``PRAGMA quick_check``, the metadata checksum and the node numbering. Raises
         :class:`MapNotFoundError`, :class:`NotAMapError`, :class:`CorruptMapError` or
-        :class:`MapVersionError`; the file is never modified, whatever the outcome.
+        :class:`MapVersionError`; the file is never modified, whatever the outcome. A map closed
+        cleanly (no ``-wal`` or ``-journal`` beside it) is opened ``immutable=1``: no ``-shm``
+        file appears and no lock is taken.
         """
         path = FilePath(file)
         _check_header(path)
-        uri = f"file:{quote(str(path.absolute()))}?mode=ro"
+        clean = not any(side.exists() for side in _sidecars(path)[::2])  # -wal, -journal
+        uri = f"file:{quote(str(path.absolute()))}?mode=ro" + ("&immutable=1" if clean else "")
         try:
             conn = sqlite3.connect(uri, uri=True, isolation_level=None, check_same_thread=False)
         except _DB_ERRORS as exc:
@@ -159,19 +185,49 @@ class PathMap:
     def resume(cls, file: str | os.PathLike[str]) -> PathMap:
         """Open an existing map for appending more nodes (a continued or interrupted teach run).
 
-        Also the way to fold a killed teach run's ``-wal`` file back into the map: resume, close.
+        Also the way to fold a killed teach run's ``-wal`` file back into the map, and to roll
+        back a hot ``-journal``: resume, close (what :meth:`repair` does). Raises
+        :class:`MapLockedError` while another writer has the map open.
         """
         path = FilePath(file)
         _check_header(path, allow_journal=True)  # SQLite rolls an interrupted write back
-        return cls._open_writable(path)
+        return cls._open_writable(path, WriterLock.acquire(path))
 
     @classmethod
-    def _open_writable(cls, path: FilePath) -> PathMap:
-        """Validate the map, then switch it to WAL with ``synchronous=FULL`` for appending."""
+    def repair(cls, file: str | os.PathLike[str]) -> dict[str, Any]:
+        """Make a map whole again after a crash, and say what was done (``snapnav repair``).
+
+        Rolls back a write interrupted in rollback-journal mode (a hot ``-journal``, e.g. a
+        SIGKILL inside :meth:`close`) and folds a killed teach run's ``-wal`` log back into the
+        map, leaving one self-contained file. Returns ``{"file", "nodes", "journal", "log"}``
+        (whether a journal was rolled back and a log folded). A map with neither beside it is
+        only checked (opened read-only) and left untouched. Raises what :meth:`resume` raises:
+        :class:`MapLockedError` if a writer is live, a :class:`MapError` for a damaged map.
+        """
+        path = FilePath(file)
+        wal, _, journal = _sidecars(path)
+        had_journal = journal.exists() and journal.stat().st_size > 0
+        had_log = wal.exists() and wal.stat().st_size > 0
+        if not (wal.exists() or journal.exists()):  # nothing to do: check it, change nothing
+            with cls.open(path) as m:
+                return {"file": str(path), "nodes": len(m), "journal": False, "log": False}
+        with cls.resume(path) as m:
+            nodes = len(m)
+        if wal.exists() or journal.exists():
+            raise MapWriteError(f"{path}: the repair could not fold the map into one file")
+        return {"file": str(path), "nodes": nodes, "journal": had_journal, "log": had_log}
+
+    @classmethod
+    def _open_writable(cls, path: FilePath, lock: WriterLock) -> PathMap:
+        """Validate the map, then switch it to WAL with ``synchronous=FULL`` for appending.
+
+        ``lock`` is the writer lock, held by the returned map until :meth:`close` (released
+        here if the map cannot be opened)."""
         uri = f"file:{quote(str(path.absolute()))}?mode=rw"
         try:
             conn = sqlite3.connect(uri, uri=True, isolation_level=None, check_same_thread=False)
         except _DB_ERRORS as exc:
+            lock.release()
             raise MapWriteError(f"{path}: cannot open the map for writing: {exc}") from exc
         try:
             metadata, version = _validate(conn, path)  # before anything is written
@@ -181,12 +237,16 @@ class PathMap:
             # WAL + FULL: each commit appends its pages to the log and fsyncs it once, so a
             # committed node survives power loss; NORMAL would survive only a process crash.
             conn.execute("PRAGMA synchronous = FULL")
-            return cls._wrap(conn, path, metadata, version, writable=True)
+            pm = cls._wrap(conn, path, metadata, version, writable=True)
+            pm._writer_lock = lock
+            return pm
         except sqlite3.Error as exc:
             conn.close()
+            lock.release()
             raise MapWriteError(f"{path}: cannot open the map for writing: {exc}") from exc
         except BaseException:
             conn.close()
+            lock.release()
             raise
 
     @classmethod
@@ -289,6 +349,9 @@ class PathMap:
             "SELECT vx, vy, vz, wx, wy, wz FROM nodes WHERE idx < ? ORDER BY idx",
             (len(self),), "reading commands",
         )  # fmt: skip
+        for k, row in enumerate(rows):
+            if not all(type(c) in (int, float) and math.isfinite(c) for c in row):
+                raise CorruptMapError(f"{self._file}: node {k}: damaged command columns")
         return np.array(rows, dtype=np.float64).reshape(len(rows), 6)
 
     def views(self) -> list[View]:
@@ -313,7 +376,13 @@ class PathMap:
         rows = self._query(
             "SELECT n FROM nodes WHERE idx < ? ORDER BY idx", (len(self),), "reading counts"
         )
-        return np.array([r[0] for r in rows], dtype=np.int64)
+        return np.array([self._count(k, r[0]) for k, r in enumerate(rows)], dtype=np.int64)
+
+    def _count(self, k: int, n: Any) -> int:
+        """A stored keypoint count, checked: an integer within 0…MAX_KEYPOINTS."""
+        if type(n) is not int or not 0 <= n <= MAX_KEYPOINTS:
+            raise CorruptMapError(f"{self._file}: node {k}: damaged keypoint count {n!r}")
+        return n
 
     def fallback_counts(self) -> NDArray[np.int64]:
         """Keypoints per node (N,) whose depth is the fallback constant (``depth_valid`` False)."""
@@ -323,6 +392,7 @@ class PathMap:
         )  # fmt: skip
         out = np.empty(len(rows), dtype=np.int64)
         for k, (n, bits) in enumerate(rows):
+            n = self._count(k, n)
             if not isinstance(bits, bytes) or len(bits) != (n + 7) // 8:
                 raise CorruptMapError(f"{self._file}: node {k}: damaged depth_valid column")
             valid = np.unpackbits(np.frombuffer(bits, np.uint8), count=n)
@@ -339,7 +409,7 @@ class PathMap:
 
     def to_path(self) -> TaughtPath:
         """An in-memory :class:`snapnav.core.path.Path` copy of the whole map."""
-        sql = f"SELECT {', '.join(_ALL_COLUMNS)} FROM nodes WHERE idx < ? ORDER BY idx"
+        sql = f"{_SELECT_ALL} WHERE idx < ? ORDER BY idx"
         rows = self._query(sql, (len(self),), "reading all nodes")
         if len(rows) != len(self):
             raise CorruptMapError(f"{self._file}: {len(rows)} nodes readable, {len(self)} expected")
@@ -377,7 +447,8 @@ class PathMap:
             raise InputError(f"append needs a View, got {type(view).__name__}")
         command = as_twist(command_twist, "command_twist")
         index = len(self)
-        row = _encode_node(index, stamp, view, command, _encode_thumbnail(thumbnail))
+        png = _encode_thumbnail(thumbnail, self._thumb_pixels)
+        row = _encode_node(index, stamp, view, command, png)
         kept = f"; the map keeps its {index} nodes"
         with self._lock:
             with _transaction(conn, self._file, f"node {index}", kept):
@@ -449,6 +520,9 @@ class PathMap:
             finally:
                 conn.close()
                 self._cache.clear()
+                if self._writer_lock is not None:
+                    self._writer_lock.release()
+                    self._writer_lock = None
 
     def __enter__(self) -> PathMap:
         return self
@@ -461,6 +535,10 @@ class PathMap:
         if conn is not None:
             with contextlib.suppress(Exception):
                 conn.close()
+        lock = getattr(self, "_writer_lock", None)
+        if lock is not None:
+            with contextlib.suppress(Exception):
+                lock.release()
 
     # -- internals -----------------------------------------------------------------------------
     def _live(self) -> sqlite3.Connection:
@@ -510,9 +588,11 @@ class PathMap:
         thumb = None
         if png is not None:
             try:
+                if isinstance(png, int):  # the select yields a length beyond the cap
+                    raise ValueError(f"{png} bytes, more than the {MAX_THUMBNAIL_BYTES}-byte cap")
                 if not isinstance(png, bytes):
                     raise ValueError("thumbnail column is not a BLOB")
-                thumb = _decode_thumbnail(png)
+                thumb = _decode_thumbnail(png, self._thumb_pixels)
             except Exception as exc:  # cv2.error has no common base beyond Exception
                 msg = f"{self._file}: node {idx}: damaged thumbnail ({exc})"
                 raise CorruptMapError(msg) from exc
