@@ -29,6 +29,7 @@ import yaml
 
 from snapnav.core.camera import CameraModel, DepthModel, forward_looking_pose
 from snapnav.errors import CameraModelError, describe, did_you_mean
+from snapnav.io.files import special_kind
 
 _CAMERA_INFO_KEYS = {
     "image_width", "image_height", "width", "height", "camera_name", "camera_matrix", "K", "k",
@@ -119,10 +120,14 @@ def camera_from_mapping(
 def load_camera_yaml(path: str | Path) -> CameraModel:
     """Load a camera model from a YAML file; raises :class:`CameraModelError` with the reason."""
     p = Path(path)
+    if (kind := special_kind(p)) is not None:
+        raise CameraModelError(f"cannot read camera file {p}: it is {kind}, not a regular file")
     try:
-        data = yaml.safe_load(p.read_text())
+        data = yaml.safe_load(p.read_bytes().decode("utf-8"))
     except OSError as exc:
         raise CameraModelError(f"cannot read camera file {p}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise CameraModelError(f"camera file {p} is not UTF-8 text: {exc.reason}") from exc
     except yaml.YAMLError as exc:
         raise CameraModelError(f"camera file {p} is not valid YAML: {exc}") from exc
     if not isinstance(data, dict):

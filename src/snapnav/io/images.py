@@ -24,11 +24,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.errors import DepthError, ImageError
+from snapnav.io.files import special_kind
 
 __all__ = ["read_depth", "read_image"]
 
 
 def _read_bytes(path: Path, error: type[ImageError | DepthError], what: str) -> bytes:
+    if (kind := special_kind(path)) is not None:
+        raise error(f"{what} file {path} is {kind}, not a regular file")
     try:
         data = path.read_bytes()
     except FileNotFoundError:

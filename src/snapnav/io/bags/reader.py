@@ -25,6 +25,7 @@ from snapnav.io.bags.types import (
     RunTopics,
     as_pose_matrix,
 )
+from snapnav.io.files import special_kind
 from snapnav.io.messages import (
     JoyMapping,
     camera_info_to_model,
@@ -121,6 +122,8 @@ class RunReader:
 
         if not self.path.exists():
             raise BagError(f"bag {self.path} does not exist")
+        if (kind := special_kind(self.path)) is not None:
+            raise BagError(f"bag {self.path} is {kind}, not a bag file or directory")
         try:
             reader = AnyReader([self.path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
             reader.open()
