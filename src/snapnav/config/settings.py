@@ -8,6 +8,8 @@ metadata from the navigator config it was taught with.
 
 from __future__ import annotations
 
+import os
+import stat
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -100,14 +102,44 @@ def read_config(path: str | Path, *, root: type | None = None) -> Settings:
     """Read and validate a configuration file (see :mod:`snapnav.config` for its layout)."""
     p = Path(path)
     try:
-        text = p.read_text()
+        text = _read_regular(p).decode("utf-8")
     except OSError as exc:
-        raise ConfigError(f"cannot read configuration file {p}: {exc.strerror}") from exc
+        raise ConfigError(f"cannot read configuration file {p}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{p}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start}); "
+            "a configuration file is UTF-8 YAML"
+        ) from exc
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{p}: not valid YAML: {exc}") from exc
     return parse_config(data, root=root, source=str(p), base_dir=p.parent)
+
+
+#: A configuration file is small; a larger one is refused before it is read.
+MAX_CONFIG_BYTES = 1 << 20
+
+
+def _read_regular(p: Path) -> bytes:
+    """The bytes of a regular file of at most :data:`MAX_CONFIG_BYTES` (a named pipe or a
+    device is refused at once instead of blocking or reading forever)."""
+    fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+            raise ConfigError(f"cannot read configuration file {p}: {kind}")
+        if st.st_size > MAX_CONFIG_BYTES:
+            raise ConfigError(
+                f"configuration file {p} is {st.st_size} bytes; at most {MAX_CONFIG_BYTES}"
+            )
+        chunks = []
+        while chunk := os.read(fd, 1 << 16):
+            chunks.append(chunk)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
 
 
 def load_config(path: str | Path, *, root: type | None = None) -> tuple[CameraModel | None, Any]:
