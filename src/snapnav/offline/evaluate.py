@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.core.localize import LocalizationConfig
 from snapnav.core.localize.search import magnitude_curve
 from snapnav.errors import SnapnavError
+from snapnav.io import jsonout
 from snapnav.io.bags import PoseSample, RunReader, RunTopics
 from snapnav.io.pathmap import PathMap
 from snapnav.report import plots
@@ -78,7 +79,12 @@ def evaluate_run(
     from snapnav.io.bags import PoseSample
     from snapnav.io.pathmap import PathMap
 
-    out.mkdir(parents=True, exist_ok=True)
+    if window < 0 or every < 1 or curve_frames < 1:
+        raise SnapnavError(
+            f"window must be ≥ 0, every ≥ 1 and curve_frames ≥ 1, got {window}, {every}, "
+            f"{curve_frames}"
+        )
+    _output_directory(out)
     with PathMap.open(map_path) as pathmap:
         n_nodes = len(pathmap)
         # the localization rules of the map's variant (supervisor.sparse / supervisor.dense)
@@ -137,6 +143,31 @@ def evaluate_run(
             rows.append(AlongRun(k, frame.stamp, i_best if localized else -1, r_best.magnitude,
                                  r_best.ok, r_best.n_inliers, localized, x, y, yaw))  # fmt: skip
 
+    try:
+        return _write_outputs(out, map_path, bag, n_nodes, frames, picks, curve_rows, curves,
+                              best_nodes, rows)  # fmt: skip
+    except OSError as exc:
+        raise SnapnavError(f"cannot write the results to {out}: {exc.strerror or exc}") from exc
+
+
+def _output_directory(out: Path) -> None:
+    """Create ``out`` (a directory) before the run, so a bad ``--out`` fails at once."""
+    if out.exists() and not out.is_dir():
+        raise SnapnavError(f"{out} exists and is not a directory; --out names a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SnapnavError(f"cannot create the output directory {out}: {exc.strerror}") from exc
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise SnapnavError(f"cannot write to the output directory {out}: permission denied")
+
+
+def _write_outputs(
+    out: Path, map_path: Path, bag: Path, n_nodes: int, frames: list[tuple[int, Frame]],
+    picks: list[int], curve_rows: list[tuple[int, float, int, float]], curves: list[Any],
+    best_nodes: list[int], rows: list[AlongRun],
+) -> dict[str, Any]:  # fmt: skip
+    """Write the CSV, PNG and JSON results; returns the summary."""
     write_csv(out / "localization_curve.csv", ["frame", "stamp", "node", "magnitude"],
                curve_rows)  # fmt: skip
     write_csv(
@@ -167,7 +198,7 @@ def evaluate_run(
         "median_magnitude": float(np.median(finite)) if finite else math.inf,
         "outputs": sorted(p.name for p in out.iterdir()),
     }  # fmt: skip
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.json").write_text(jsonout.dumps(summary, indent=2) + "\n")  # ∞ → null
     return summary
 
 
