@@ -360,4 +360,4 @@ def test_cli_config_default_and_check(tmp_path: Path) -> None:
     bad = runner.invoke(cli(), ["config", "--check", str(target)])
     assert bad.exit_code == 1
     assert "arbiter.limits.max_vx: unknown key (did you mean 'max_vx_mps'?)" in bad.output
-    assert runner.invoke(cli(), ["config"]).exit_code == 1
+    assert runner.invoke(cli(), ["config"]).exit_code == 2  # a usage error

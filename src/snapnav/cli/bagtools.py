@@ -7,7 +7,12 @@
   offline and writes the localization curve (magnitudes from sampled frames to every node) and
   the homing magnitudes along the run as PNG plots and CSV. The map is opened read-only.
 - ``snapnav config --default [--out FILE]`` writes the complete, commented default configuration;
-  ``snapnav config --check FILE`` validates one.
+  ``snapnav config --check FILE`` validates one: it parses the file and then builds and runs
+  everything it configures on a test frame (:func:`snapnav.config.check.check_settings`).
+
+Exit codes: 0 done, 1 a documented error (one line, ``error: …``), 2 a usage error (an option
+out of range, neither or both of ``--default`` and ``--check``). A teach run that stores no node
+leaves no map behind and exits 1.
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ ToleranceOpt = Annotated[
 
 
 def _fail(message: str) -> typer.Exit:
-    typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
+    typer.secho(f"error: {' '.join(str(message).split())}", fg=typer.colors.RED, err=True)
     return typer.Exit(code=1)
 
 
@@ -90,7 +95,9 @@ def teach_command(
 
         summary = teach_from_bag(bag, out, topics, settings, depth_tolerance_s=depth_tolerance)
     except SnapnavError as exc:
-        raise _fail(str(exc)) from exc
+        raise _fail(str(exc)) from None
+    except OSError as exc:
+        raise _fail(f"{exc.strerror or exc}: {exc.filename or out}") from None
     for note in summary["notes"]:
         typer.echo(f"note: {note}")
     typer.echo(
@@ -108,10 +115,12 @@ def evaluate_command(
     pose_topic: PoseTopic = None,
     config: ConfigOpt = None,
     curve_frames: Annotated[
-        int, typer.Option("--curve-frames", help="Frames with a full localization curve.")
+        int, typer.Option("--curve-frames", min=1, help="Frames with a full localization curve.")
     ] = 30,
-    window: Annotated[int, typer.Option("--window", help="Tracking window, ± nodes.")] = 5,
-    every: Annotated[int, typer.Option("--every", help="Use every N-th frame along the run.")] = 1,
+    window: Annotated[int, typer.Option("--window", min=0, help="Tracking window, ± nodes.")] = 5,
+    every: Annotated[
+        int, typer.Option("--every", min=1, help="Use every N-th frame along the run.")
+    ] = 1,
     depth_tolerance: ToleranceOpt = 0.05,
 ) -> None:
     """Replay a recorded run against a map offline: localization curve and homing magnitudes."""
@@ -126,7 +135,9 @@ def evaluate_command(
             every=every, depth_tolerance_s=depth_tolerance,
         )  # fmt: skip
     except SnapnavError as exc:
-        raise _fail(str(exc)) from exc
+        raise _fail(str(exc)) from None
+    except OSError as exc:
+        raise _fail(f"{exc.strerror or exc}: {exc.filename or out_dir}") from None
     typer.echo(
         f"{summary['rows']} frames against {summary['nodes']} nodes: localized "
         f"{100 * summary['localized_fraction']:.0f}%, median magnitude "
@@ -143,22 +154,31 @@ def config_command(
     ] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Write here (else stdout).")] = None,
 ) -> None:
-    """Write the default configuration or check one (docs/config.md)."""
+    """Write the default configuration or check one (docs/config.md).
+
+    ``--check`` parses the file, then builds the navigator, robot model and detector it
+    configures and runs them on a test frame: "valid" means it runs.
+    """
     from snapnav.config import dump_config, read_config
+    from snapnav.config.check import check_settings
 
     if default == (check is not None):
-        raise _fail("give exactly one of --default or --check FILE")
+        raise typer.BadParameter("give exactly one of --default or --check FILE")
     try:
         if check is not None:
             settings = read_config(check)
+            notes = check_settings(settings)
             camera = "from CameraInfo" if settings.camera is None else "given"
-            typer.echo(f"{check}: valid (camera {camera})")
+            typer.echo(f"{check}: valid (camera {camera}; {'; '.join(notes)})")
             return
         if out is not None and out.exists():
             raise SnapnavError(f"{out} exists already")
         text = dump_config(path=out)
     except SnapnavError as exc:
-        raise _fail(str(exc)) from exc
+        raise _fail(f"{check}: {exc}" if check is not None and str(check) not in str(exc)
+                    else str(exc)) from None  # fmt: skip
+    except OSError as exc:
+        raise _fail(f"cannot write {out}: {exc.strerror or exc}") from None
     if out is None:
         typer.echo(text, nl=False)
     else:

@@ -172,6 +172,10 @@ def home_command(
 
     _print_result(result, note)
     if out is not None:
+        from snapnav.io.files import special_kind
+
+        if (kind := special_kind(out)) is not None:
+            raise _fail(f"cannot write {out}: it is {kind}, not a regular file")
         picture = draw_matches(img_c, img_t, result)
         try:
             ok, buf = cv2.imencode(out.suffix or ".png", picture)

@@ -2,7 +2,13 @@
 
 Prints the map's metadata, node count, duration, features per node, the fraction of keypoints on
 the fallback depth, the ranges of the recorded commands and the file's size per node. Opens the
-map read-only; a file that is not a usable map gives a one-line error and exit code 2.
+map read-only; a file that is not a usable map gives a one-line error and exit code 2, any other
+failure (the sheet cannot be written, the map has no thumbnails) exit code 1.
+
+``--json`` prints the summary as strict JSON: a number that is not finite is ``null``. The
+contact sheet holds at most ``--max-thumbnails`` thumbnails, each shrunk to at most
+:data:`SHEET_TILE_PX` pixels a side as soon as it is read, so its memory is bounded whatever
+the map holds (the map reader bounds each decoded thumbnail, ``docs/pathmap.md``).
 """
 
 from __future__ import annotations
@@ -15,9 +21,13 @@ import numpy as np
 import typer
 
 from snapnav.errors import MapError, SnapnavError
+from snapnav.io import jsonout
 from snapnav.io.pathmap import PathMap
 
-__all__ = ["register", "summarize"]
+__all__ = ["SHEET_TILE_PX", "register", "summarize"]
+
+#: Longest side of a thumbnail on the contact sheet (larger ones are shrunk as they are read).
+SHEET_TILE_PX = 256
 
 _TWIST_NAMES = ("vx", "vy", "vz", "wx", "wy", "wz")
 _EXIT_BAD_MAP = 2
@@ -39,6 +49,8 @@ def summarize(m: PathMap) -> dict[str, Any]:
     commands = m.commands()
     size = m.file.stat().st_size
     total_kp = int(counts.sum())
+    with np.errstate(over="ignore"):  # stamps 1e-320 s apart: an infinite rate, written as null
+        rate = float((n - 1) / (stamps[-1] - stamps[0])) if n > 1 else None
     return {
         "file": str(m.file),
         "format_version": m.format_version,
@@ -53,7 +65,7 @@ def summarize(m: PathMap) -> dict[str, Any]:
         "nodes": n,
         "first_stamp_s": float(stamps[0]) if n else None,
         "duration_s": float(stamps[-1] - stamps[0]) if n else 0.0,
-        "node_rate_hz": float((n - 1) / (stamps[-1] - stamps[0])) if n > 1 else None,
+        "node_rate_hz": rate,
         "features_per_node": None
         if n == 0
         else {
@@ -127,11 +139,23 @@ def _write_sheet(m: PathMap, out: Path, max_thumbnails: int) -> int:
     for i in picks:
         thumb = m.node(i).thumbnail
         if thumb is not None:
-            thumbs.append((i, thumb))
+            thumbs.append((i, _tile(thumb)))
     if thumbs:
         title = f"{m.metadata.name or m.file.name}: {len(thumbs)} of {len(m)} nodes"
         write_contact_sheet(thumbs, out, title=title)
     return len(thumbs)
+
+
+def _tile(thumb: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    """A thumbnail shrunk to at most :data:`SHEET_TILE_PX` a side (a copy: frees the original)."""
+    h, w = thumb.shape[:2]
+    scale = SHEET_TILE_PX / max(h, w)
+    if scale >= 1.0:
+        return thumb
+    import cv2
+
+    size = (max(1, round(w * scale)), max(1, round(h * scale)))
+    return np.asarray(cv2.resize(thumb, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
 
 
 def _fail(message: str, code: int) -> typer.Exit:
@@ -146,22 +170,32 @@ def inspect_map(
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
     max_thumbnails: Annotated[
-        int, typer.Option("--max-thumbnails", help="Most thumbnails on the sheet (spread evenly).")
+        int,
+        typer.Option(
+            "--max-thumbnails", min=0, help="Most thumbnails on the sheet (spread evenly)."
+        ),
     ] = 100,
 ) -> None:
     """Describe a taught path map: metadata, nodes, features, depth, commands, file size."""
+    from snapnav.io.files import special_kind
+
+    if sheet is not None and (kind := special_kind(sheet)) is not None:
+        raise _fail(f"{sheet}: is {kind}; --sheet names a PNG file to write", _EXIT_FAILED)
     try:
         with PathMap.open(map_file) as m:
             summary = summarize(m)
             shown = _write_sheet(m, sheet, max_thumbnails) if sheet is not None else None
     except MapError as exc:
         raise _fail(str(exc), _EXIT_BAD_MAP) from None
-    except (SnapnavError, OSError) as exc:
+    except SnapnavError as exc:
         raise _fail(str(exc), _EXIT_FAILED) from None
+    except OSError as exc:
+        where = exc.filename or sheet or map_file
+        raise _fail(f"{where}: {exc.strerror or exc}", _EXIT_FAILED) from None
     if sheet is not None:
         summary["sheet"] = {"file": str(sheet), "thumbnails": shown} if shown else None
     if as_json:
-        typer.echo(json.dumps(summary, indent=2))
+        typer.echo(jsonout.dumps(summary, indent=2))  # strict JSON: ∞ and NaN are null
     else:
         _print_summary(summary)
         if shown:

@@ -7,6 +7,10 @@
 Scenarios: ``office``, ``twin_walls``, ``harbor``, ``mini`` (:mod:`snapnav.sim.scenarios`).
 ``--offset LAT,HEADING`` moves the repeat start LAT metres to the left and turns it by HEADING
 (radians, or degrees with a ``deg`` suffix); it may be given several times.
+
+The report directory is created and checked for writing before the run starts, so a bad
+``--out`` fails at once, not after the simulation. Exit codes: 0 done, 1 a documented error
+(one line ``error: …``), 2 a usage error (an unknown variant or robot, a malformed offset).
 """
 
 from __future__ import annotations
@@ -114,6 +118,20 @@ def run(
     return report, result.summary(), time.perf_counter() - start
 
 
+def writable_directory(out: Path) -> None:
+    """Create ``out`` if needed and prove it can be written (a probe file, deleted at once)."""
+    import tempfile
+
+    if out.exists() and not out.is_dir():
+        raise SnapnavError(f"{out} exists and is not a directory; --out names a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise SnapnavError(f"cannot write the report to {out}: {exc.strerror or exc}") from exc
+
+
 def _table(summary: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -174,12 +192,19 @@ def register(app: typer.Typer) -> None:
             raise typer.BadParameter(f"--robot must be diff_drive or boat, got {robot!r}")
         offsets = [parse_offset(o) for o in offset] if offset else [(0.0, 0.0)]
         try:
+            from snapnav.sim.scenarios import make_scenario
+
+            make_scenario(scenario)  # an unknown name fails before anything is written
+            writable_directory(out)
             report, summary, wall = run(
                 scenario, variants, offsets, out, robot, wind, waves, not quiet, record=record
             )
         except SnapnavError as exc:
-            typer.echo(f"error: {exc}", err=True)
-            raise typer.Exit(2) from exc
+            typer.echo(f"error: {' '.join(str(exc).split())}", err=True)
+            raise typer.Exit(1) from None
+        except OSError as exc:
+            typer.echo(f"error: {exc.strerror or exc}: {exc.filename or out}", err=True)
+            raise typer.Exit(1) from None
         _table(summary)
         typer.echo(f"report: {report}  ({wall:.0f} s)")
         if record is not None:
