@@ -137,7 +137,7 @@ def _write_sheet(m: PathMap, out: Path, max_thumbnails: int) -> int:
     picks = evenly_spaced(m.thumbnail_indices(), max_thumbnails) if max_thumbnails > 0 else []
     thumbs = []
     for i in picks:
-        thumb = m.node(i).thumbnail
+        thumb = m.thumbnail(i)  # one at a time, not cached: memory holds one full thumbnail
         if thumb is not None:
             thumbs.append((i, _tile(thumb)))
     if thumbs:

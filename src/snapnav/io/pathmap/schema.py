@@ -125,6 +125,7 @@ def _capped(column: str) -> str:
 _SELECT_VIEW: Final = f"SELECT {', '.join(map(_capped, _VIEW_COLUMNS))} FROM nodes"
 _SELECT_ALL: Final = f"SELECT {', '.join(map(_capped, _ALL_COLUMNS))} FROM nodes"
 _SELECT_NODE: Final = f"{_SELECT_ALL} WHERE idx = ?"
+_SELECT_THUMBNAIL: Final = f"SELECT {_capped('thumbnail')} FROM nodes WHERE idx = ?"
 _INSERT_NODE: Final = (
     f"INSERT INTO nodes ({', '.join(_ALL_COLUMNS)}) VALUES ({', '.join('?' * len(_ALL_COLUMNS))})"
 )

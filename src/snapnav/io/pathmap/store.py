@@ -60,6 +60,7 @@ from snapnav.io.pathmap.schema import (
     _INSERT_NODE,
     _SELECT_ALL,
     _SELECT_NODE,
+    _SELECT_THUMBNAIL,
     _SELECT_VIEW,
     _VIEW_COLUMNS,
     FORMAT_VERSION,
@@ -399,6 +400,15 @@ class PathMap:
             out[k] = n - int(np.count_nonzero(valid))
         return out
 
+    def thumbnail(self, index: int) -> NDArray[np.uint8] | None:
+        """Node ``index``'s thumbnail (None if it has none), read and decoded on its own and not
+        cached: what a contact sheet of many thumbnails uses, so memory holds one at a time."""
+        i = self._check_index(index)
+        rows = self._query(_SELECT_THUMBNAIL, (i,), f"reading thumbnail {i}")
+        if not rows:
+            raise CorruptMapError(f"{self._file}: node {i} is missing")
+        return self._decode_thumb(i, rows[0][0])
+
     def thumbnail_indices(self) -> list[int]:
         """Indices of the nodes that have a thumbnail."""
         rows = self._query(
@@ -579,22 +589,24 @@ class PathMap:
         except (ValueError, TypeError, KeyError, struct.error, InputError) as exc:
             raise CorruptMapError(f"{self._file}: node {row[0]} is damaged: {exc}") from exc
 
+    def _decode_thumb(self, idx: int, png: Any) -> NDArray[np.uint8] | None:
+        if png is None:
+            return None
+        try:
+            if isinstance(png, int):  # the select yields a length beyond the cap
+                raise ValueError(f"{png} bytes, more than the {MAX_THUMBNAIL_BYTES}-byte cap")
+            if not isinstance(png, bytes):
+                raise ValueError("thumbnail column is not a BLOB")
+            return _decode_thumbnail(png, self._thumb_pixels)
+        except Exception as exc:  # cv2.error has no common base beyond Exception
+            msg = f"{self._file}: node {idx}: damaged thumbnail ({exc})"
+            raise CorruptMapError(msg) from exc
+
     def _decode_node(self, row: Sequence[Any]) -> Node:
         view = self._decode_row_view(row)
         idx, stamp = int(row[0]), float(row[1])
         if not 0 <= idx < len(self) or stamp != self._stamps[idx]:
             raise CorruptMapError(f"{self._file}: node {idx} does not match the node index")
-        png = row[len(_VIEW_COLUMNS)]
-        thumb = None
-        if png is not None:
-            try:
-                if isinstance(png, int):  # the select yields a length beyond the cap
-                    raise ValueError(f"{png} bytes, more than the {MAX_THUMBNAIL_BYTES}-byte cap")
-                if not isinstance(png, bytes):
-                    raise ValueError("thumbnail column is not a BLOB")
-                thumb = _decode_thumbnail(png, self._thumb_pixels)
-            except Exception as exc:  # cv2.error has no common base beyond Exception
-                msg = f"{self._file}: node {idx}: damaged thumbnail ({exc})"
-                raise CorruptMapError(msg) from exc
+        thumb = self._decode_thumb(idx, row[len(_VIEW_COLUMNS)])
         command = np.array(row[2:8], dtype=np.float64)
         return Node(idx, stamp, view, command, thumb)
