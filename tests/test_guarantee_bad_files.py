@@ -12,8 +12,13 @@ ROS 2 bags (sqlite3 and mcap, written with ``snapnav.io.bags.write_run_bag``) mu
 
 from __future__ import annotations
 
+import os
 import shutil
 import sqlite3
+import struct
+import subprocess
+import sys
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path as FilePath
@@ -415,3 +420,260 @@ def test_each_bad_bag_gives_a_bag_error(corpus: Corpus, tmp_path: FilePath, kind
     bag = BAD_BAGS[kind](tmp_path, corpus.bags["ros1"][0])
     with pytest.raises(BagError, match=str(bag.name)):
         read_bag(bag)
+
+
+# -- files that are not files, columns that lie, thumbnails that explode, indexes that lie ---------
+
+
+def _run_cli_subprocess(args: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
+    """Run ``snapnav ARGS`` in a child (a hang fails the test instead of hanging it)."""
+    src = FilePath(__file__).resolve().parents[1] / "src"
+    code = "import sys; from snapnav.cli import main; sys.argv[0] = 'snapnav'; main()"
+    env = {**os.environ, "PYTHONPATH": f"{src}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    return subprocess.run(
+        [sys.executable, "-c", code, *args],
+        capture_output=True, text=True, timeout=timeout, env=env, check=False,
+    )  # fmt: skip
+
+
+def test_a_named_pipe_is_refused_at_once_not_waited_on(tmp_path: FilePath) -> None:
+    """Case: ``mkfifo x.snapmap`` made inspect, evaluate --map and PathMap.open hang forever."""
+    fifo = tmp_path / "x.snapmap"
+    os.mkfifo(fifo)
+    for opener in (PathMap.open, PathMap.resume, PathMap.repair):
+        with pytest.raises(NotAMapError, match="named pipe"):
+            opener(fifo)
+    result = _run_cli_subprocess(["inspect", str(fifo)], timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().count("\n") == 0
+    assert "named pipe" in result.stderr
+    with pytest.raises(NotAMapError, match="character device"):
+        PathMap.open("/dev/zero")  # a device that never ends
+
+
+NUMERIC_DAMAGE = {
+    "text_command": "UPDATE nodes SET vx = 'abc' WHERE idx = 1",
+    "blob_command": "UPDATE nodes SET wz = x'00ff' WHERE idx = 2",
+    "text_count": "UPDATE nodes SET n = 'abc' WHERE idx = 0",
+    "blob_count": "UPDATE nodes SET n = x'0102' WHERE idx = 3",
+    "negative_count": "UPDATE nodes SET n = -7 WHERE idx = 1",
+    "huge_count": "UPDATE nodes SET n = 4000000000000 WHERE idx = 2",
+    "real_count": "UPDATE nodes SET n = 2.5 WHERE idx = 2",
+}
+
+
+@pytest.mark.parametrize("kind", sorted(NUMERIC_DAMAGE))
+def test_text_or_a_blob_in_a_numeric_column_is_a_corrupt_map_error(
+    corpus: Corpus, tmp_path: FilePath, kind: str
+) -> None:
+    """Case: ``UPDATE nodes SET vx='abc'`` made inspect crash with a ValueError traceback out of
+    ``PathMap.commands()`` / ``keypoint_counts()``; every read is a CorruptMapError instead."""
+    from typer.testing import CliRunner
+
+    from snapnav import cli as cli_module
+
+    file = tmp_path / "bad.snapmap"
+    file.write_bytes(corpus.map_bytes)
+    conn = sqlite3.connect(file)
+    conn.execute(NUMERIC_DAMAGE[kind])
+    conn.commit()
+    conn.close()
+    with PathMap.open(file) as m:
+        readers = [m.commands, m.keypoint_counts, m.fallback_counts, m.views, m.to_path]
+        outcomes = [_outcome(read) for read in readers]
+    assert set(outcomes) <= {"ok", "CorruptMapError naming the file"}, outcomes
+    assert "CorruptMapError naming the file" in outcomes
+    cli_module._register_all()
+    result = CliRunner().invoke(cli_module.app, ["inspect", str(file)])
+    assert result.exit_code == 2, result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def _outcome(read: Callable[[], Any]) -> str:
+    try:
+        read()
+    except CorruptMapError as exc:
+        return "CorruptMapError naming the file" if "bad.snapmap" in str(exc) else str(exc)
+    return "ok"
+
+
+def png_bomb(width: int, height: int) -> bytes:
+    """A valid grey 8-bit PNG of ``width``×``height`` zeros, compressed without ever holding
+    the image: about 1 KB per 1 Mpx."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        body = kind + data
+        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
+
+    comp = zlib.compressobj(9)
+    row = bytes(width + 1)  # filter byte 0, then the pixels
+    parts = [comp.compress(row * 256) for _ in range(height // 256)]
+    parts += [comp.compress(row * (height % 256)), comp.flush()]
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", b"".join(parts))
+            + chunk(b"IEND", b""))  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def bomb_map(corpus: Corpus, tmp_path_factory: pytest.TempPathFactory) -> FilePath:
+    """The 4-node map with three 20000×20000 thumbnails (+1.2 MB): a decompression bomb."""
+    file = tmp_path_factory.mktemp("bomb") / "bomb.snapmap"
+    file.write_bytes(corpus.map_bytes)
+    bomb = png_bomb(20000, 20000)
+    conn = sqlite3.connect(file)
+    conn.executemany("UPDATE nodes SET thumbnail = ? WHERE idx = ?", [(bomb, i) for i in (0, 2, 3)])
+    conn.commit()
+    conn.close()
+    return file
+
+
+def test_a_thumbnail_bomb_is_refused_before_it_is_decoded(bomb_map: FilePath) -> None:
+    """Case: three crafted 20000×20000 PNGs made ``PathMap.node(0)`` take 850 MB and
+    ``inspect --sheet`` grow to 23.9 GB. The PNG header is read first; 400 Mpx is refused."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with PathMap.open(bomb_map) as m:
+        with pytest.raises(CorruptMapError, match=r"node 0: damaged thumbnail.*20000×20000"):
+            m.node(0)
+        assert m.node(1).thumbnail is not None  # the honest thumbnail still reads
+        assert len(m.views()) == 4  # and so do the views (they never touch the thumbnails)
+    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown_mb < 100, f"peak RSS grew by {grown_mb:.0f} MB"
+
+
+def test_inspect_sheet_on_a_thumbnail_bomb_stays_within_its_memory_ceiling(
+    bomb_map: FilePath, tmp_path: FilePath
+) -> None:
+    """``inspect --sheet`` on the bomb: a one-line error, and the child's peak RSS is bounded."""
+    code = (
+        "import resource, sys\nfrom snapnav.cli import main\n"
+        "sys.argv = ['snapnav', *sys.argv[1:]]\n"
+        "try:\n    main()\nexcept SystemExit as e:\n    code = e.code\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)\n"
+        "sys.exit(code)\n"
+    )
+    src = FilePath(__file__).resolve().parents[1] / "src"
+    env = {**os.environ, "PYTHONPATH": f"{src}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    sheet = tmp_path / "sheet.png"
+    result = subprocess.run(
+        [sys.executable, "-c", code, "inspect", str(bomb_map), "--sheet", str(sheet)],
+        capture_output=True, text=True, timeout=120, env=env, check=False,
+    )  # fmt: skip
+    *lines, rss_kb = result.stderr.strip().splitlines()
+    assert result.returncode == 2, result.stderr
+    assert len(lines) == 1
+    assert "damaged thumbnail" in lines[0]
+    assert int(rss_kb) / 1024 < 400, f"peak RSS {int(rss_kb) / 1024:.0f} MB"
+
+
+def test_a_thumbnail_blob_beyond_the_cap_is_refused_without_loading_it(
+    corpus: Corpus, tmp_path: FilePath
+) -> None:
+    from snapnav.io.pathmap.schema import MAX_THUMBNAIL_BYTES
+
+    file = tmp_path / "big.snapmap"
+    file.write_bytes(corpus.map_bytes)
+    conn = sqlite3.connect(file)
+    conn.execute(
+        "UPDATE nodes SET thumbnail = zeroblob(?) WHERE idx = 1", (MAX_THUMBNAIL_BYTES + 1,)
+    )
+    conn.commit()
+    conn.close()
+    with PathMap.open(file) as m, pytest.raises(CorruptMapError, match="byte cap"):
+        m.node(1)
+
+
+def test_thumbnails_beyond_the_pixel_cap_are_refused_when_written(tmp_path: FilePath) -> None:
+    """What the reader refuses is never written: a thumbnail larger than the map's camera
+    image (and 1 Mpx) is an InputError at ``append`` and ``save``."""
+    from snapnav.errors import InputError
+
+    meta = MapMetadata(camera=kinect_camera())
+    with PathMap.create(tmp_path / "m.snapmap", meta) as m:
+        with pytest.raises(InputError, match="pixel cap"):
+            m.append(View.empty("brisk", 640, 480), 0.0, thumbnail=np.zeros((1100, 1000), np.uint8))
+        m.append(View.empty("brisk", 640, 480), 0.0, thumbnail=np.zeros((480, 640), np.uint8))
+    with PathMap.open(tmp_path / "m.snapmap") as m:
+        assert m.node(0).thumbnail.shape == (480, 640)
+
+
+def _crafted_index(data: bytes, edit: str) -> bytes:
+    """A stored place index with one structural lie (the CRC is recomputed by store_derived)."""
+    import io
+
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    levels = sorted(k for k in arrays if k.startswith("level:"))
+    if edit == "narrow_level":  # one level's centroids of another width
+        arrays[levels[3]] = arrays[levels[3]][:, : arrays[levels[3]].shape[1] // 2].copy()
+    elif edit == "missing_level":
+        del arrays[levels[-1]]
+    elif edit == "extra_rows":
+        arrays[levels[0]] = np.concatenate([arrays[levels[0]]] * 2)
+    elif edit == "float_centroids":
+        arrays[levels[1]] = arrays[levels[1]].astype(np.float32)
+    elif edit == "negative_counts":
+        arrays["counts"] = -arrays["counts"]
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+@pytest.fixture(scope="module")
+def indexed_map(tmp_path_factory: pytest.TempPathFactory) -> tuple[FilePath, Any, Any]:
+    """A 60-node dense map taught with the place index stored in it."""
+    import sys as _sys
+
+    _sys.path.insert(0, str(FilePath(__file__).parent))
+    from snapnav.core.localize.place_index import PlaceIndexConfig
+    from snapnav.core.navigator import Navigator, NavigatorConfig
+    from synthetic_world import PointWorld
+
+    world = PointWorld(length_m=20.0, points_per_m2=10.0, seed=4)
+    cfg = NavigatorConfig(
+        variant="dense", localization="index", place_index=PlaceIndexConfig(branching=8, depth=2)
+    )
+    file = tmp_path_factory.mktemp("indexed") / "taught.snapmap"
+    nav = Navigator(world.camera, cfg)
+    with PathMap.create(file, MapMetadata(camera=world.camera)) as store:
+        nav.start_teach(store)
+        for i in range(60):
+            nav.teach_step(
+                world.view(-2.0 + 0.1 * i, 0.0, 0.0, stamp=0.1 * i), (0.3, 0, 0, 0, 0, 0)
+            )
+        nav.stop_teach()
+    return file, world, cfg
+
+
+@pytest.mark.parametrize(
+    "edit", ["narrow_level", "missing_level", "extra_rows", "float_centroids", "negative_counts"]
+)
+def test_a_crafted_stored_place_index_is_rebuilt_not_trusted(
+    indexed_map: tuple[FilePath, Any, Any], tmp_path: FilePath, edit: str
+) -> None:
+    """Case: a stored index with a recomputed checksum but a wrong centroid width or a missing
+    level raised faiss's AssertionError / a KeyError out of ``Navigator.step`` on the first
+    repeat frame. It is refused structurally (``InputError``) and the index rebuilt."""
+    from snapnav.core.localize.place_index import PlaceIndex
+    from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator
+    from snapnav.errors import InputError
+
+    original, world, cfg = indexed_map
+    file = tmp_path / "crafted.snapmap"
+    shutil.copy(original, file)
+    with PathMap.resume(file) as m:
+        data = m.read_derived(PLACE_INDEX_KEY)
+        assert data is not None
+        crafted = _crafted_index(data, edit)
+        m.store_derived(PLACE_INDEX_KEY, crafted)
+    with pytest.raises(InputError, match="place index"):
+        PlaceIndex.from_bytes(crafted, cfg.place_index)
+    with PathMap.open(file) as m:
+        nav = Navigator(world.camera, cfg)
+        nav.start_repeat(m)
+        for k in range(3):
+            step = nav.step(world.view(0.5 + 0.1 * k, 0.02, 0.0, stamp=100.0 + 0.1 * k))
+            assert np.all(np.isfinite(step.command.twist_robot))
+        assert nav.place_index(m).n_nodes == len(m)  # rebuilt from the nodes

@@ -341,3 +341,143 @@ def test_read_only_location_is_a_map_write_error_and_leaves_the_map(
             PathMap.create(ro / "new.snapmap", MapMetadata(camera=CAM))
         assert "new.snapmap" in str(info.value)
         assert list(ro.iterdir()) == []
+
+
+# -- a hot journal is repaired; one writer per map; readers leave the directory untouched ----------
+SRC = TESTS.parent / "src"
+
+
+def _child_env() -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": f"{SRC}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+
+
+HOT_JOURNAL_CHILD = """
+import os, signal, sqlite3, sys
+conn = sqlite3.connect(sys.argv[1], isolation_level=None)
+conn.execute("PRAGMA journal_mode = DELETE")
+conn.execute("PRAGMA cache_size = 1")  # spill: changed pages reach the file before the commit
+conn.execute("BEGIN IMMEDIATE")
+conn.execute("UPDATE nodes SET vx = vx + 1, stamp = stamp + 1000")
+os.kill(os.getpid(), signal.SIGKILL)  # killed mid-write, as inside PathMap.close()
+"""
+
+
+def test_a_hot_journal_is_rolled_back_by_snapnav_repair(taught_map: FilePath) -> None:
+    """Case: SIGKILL inside ``PathMap.close()`` left a hot ``-journal``; open and inspect then
+    refused and named a Python call. ``snapnav repair MAP`` rolls it back (as does the next
+    writable open) and the map reads back exactly as it was before the interrupted write."""
+    from typer.testing import CliRunner
+
+    from snapnav import cli as cli_module
+
+    with PathMap.open(taught_map) as m:
+        before = (m.stamps(), m.commands())
+    proc = subprocess.run([sys.executable, "-c", HOT_JOURNAL_CHILD, str(taught_map)], check=False)
+    assert proc.returncode == -signal.SIGKILL
+    journal = taught_map.with_name(taught_map.name + "-journal")
+    assert journal.stat().st_size > 0  # hot
+    with pytest.raises(snapnav.errors.MapError, match="snapnav repair"):
+        PathMap.open(taught_map)
+    cli_module._register_all()
+    runner = CliRunner()
+    refused = runner.invoke(cli_module.app, ["inspect", str(taught_map)])
+    assert refused.exit_code == 2
+    assert "snapnav repair" in refused.stderr
+    result = runner.invoke(cli_module.app, ["repair", str(taught_map)])
+    assert result.exit_code == 0, result.output
+    assert "rolled back an interrupted write" in result.stdout
+    assert not journal.exists()
+    with PathMap.open(taught_map) as m:
+        np.testing.assert_array_equal(m.stamps(), before[0])
+        np.testing.assert_array_equal(m.commands(), before[1])
+    again = runner.invoke(cli_module.app, ["repair", str(taught_map)])  # nothing left to do
+    assert again.exit_code == 0
+    assert "nothing to repair" in again.stdout
+
+
+def test_a_hot_journal_is_rolled_back_by_the_next_writable_open(taught_map: FilePath) -> None:
+    with PathMap.open(taught_map) as m:
+        n, stamps = len(m), m.stamps()
+    subprocess.run([sys.executable, "-c", HOT_JOURNAL_CHILD, str(taught_map)], check=False)
+    with PathMap.resume(taught_map) as m:
+        assert len(m) == n
+    with PathMap.open(taught_map) as m:
+        np.testing.assert_array_equal(m.stamps(), stamps)
+
+
+WRITER_CHILD = """
+import sys, time
+import numpy as np
+from snapnav.core.view import View
+from snapnav.io.pathmap import PathMap
+m = PathMap.resume(sys.argv[1])
+print("ready", flush=True)
+for line in sys.stdin:  # one node per line the parent sends
+    i = m.append(View.empty("brisk", 320, 240), 1000.0 + len(m))
+    print("appended", i, flush=True)
+"""
+
+
+def test_a_second_writer_is_refused_and_names_the_first(taught_map: FilePath) -> None:
+    """Case: ``PathMap.resume`` in a second process while the first still taught was not
+    refused; the first writer's next appends failed and the map mixed two runs. Now the second
+    writer gets ``MapLockedError`` with the holder's PID and the first goes on."""
+    from snapnav.errors import MapLockedError
+
+    proc = subprocess.Popen(
+        [sys.executable, "-c", WRITER_CHILD, str(taught_map)], stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_child_env(),
+    )  # fmt: skip
+    assert proc.stdin is not None
+    assert proc.stdout is not None
+    try:
+        assert proc.stdout.readline() == "ready\n", proc.stderr.read() if proc.stderr else ""
+        with pytest.raises(MapLockedError, match=f"process {proc.pid} is writing") as info:
+            PathMap.resume(taught_map)
+        assert info.value.pid == proc.pid
+        with pytest.raises(MapLockedError):  # nor replaced under it
+            PathMap.create(taught_map, MapMetadata(camera=CAM), overwrite=True)
+        with pytest.raises(MapLockedError):
+            PathMap.repair(taught_map)
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
+        assert proc.stdout.readline() == "appended 12\n"  # the first writer goes on
+        with PathMap.open(taught_map) as m:  # readers are never refused
+            assert len(m) == 13
+        proc.send_signal(signal.SIGKILL)  # a killed writer's lock dies with it
+        proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    with PathMap.resume(taught_map) as m:  # the stale lock file is taken over
+        assert len(m) == 13
+    assert not taught_map.with_name(taught_map.name + "-lock").exists()  # gone after close
+
+
+def test_two_writers_in_one_process_are_refused_too(taught_map: FilePath) -> None:
+    from snapnav.errors import MapLockedError
+
+    with PathMap.resume(taught_map), pytest.raises(MapLockedError, match=f"process {os.getpid()}"):
+        PathMap.resume(taught_map)
+    with PathMap.resume(taught_map):  # released by close
+        pass
+
+
+def test_reading_a_wal_mode_map_leaves_the_directory_untouched(taught_map: FilePath) -> None:
+    """Decision: a read-only open of a WAL-mode map created a ``-shm`` beside it. A map closed
+    cleanly (no ``-wal``/``-journal``) is opened ``immutable=1``: no file appears, none changes."""
+    import sqlite3
+
+    conn = sqlite3.connect(taught_map)
+    assert conn.execute("PRAGMA journal_mode = WAL").fetchone()[0] == "wal"
+    conn.close()  # the last connection: SQLite deletes -wal and -shm, the header stays WAL
+    before = Fingerprint(taught_map)
+    with PathMap.open(taught_map) as m:
+        m.to_path()
+        m.views()
+        nav = Navigator(CAM, NavigatorConfig(variant="dense", homing=HOMING))
+        nav.start_repeat(m)
+        for frame in run_frames(0.2)[:3]:
+            nav.step(frame)
+    before.assert_unchanged()
