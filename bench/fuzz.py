@@ -1,10 +1,12 @@
-"""The long fuzz run: many more mutated map and bag files than CI's 200 each.
+"""The long fuzz run: many more mutated map and bag files than CI's 200 each, and CLI cases.
 
 Targets and mutators are the CI test's (``tests/test_guarantee_bad_files.py``): the map reader
 (``PathMap.open`` and every read) must raise only a ``MapError`` or read back exactly what was
 written; the bag ingestion (``snapnav.io.bags.RunReader``) of mutated ROS 1, ROS 2 sqlite3 and ROS 2
 mcap bags must raise only a ``SnapnavError``. Anything else is a failure, reported with the
-mutation that caused it.
+mutation that caused it. The ``cli`` target (hypothesis only) runs the command-line fuzzer of
+``tests/test_guarantee_commands.py``: random commands, options, values and files; every exit must
+be 0, 1 or 2 with a failure on one line of stderr, never a traceback.
 
 Engines:
 
@@ -16,6 +18,7 @@ Engines:
 
     .venv/bin/python bench/fuzz.py                          # 5,000 cases per target
     .venv/bin/python bench/fuzz.py --cases 500 --engine both
+    .venv/bin/python bench/fuzz.py --targets cli --cli-cases 2000
 """
 
 from __future__ import annotations
@@ -42,7 +45,41 @@ from rich.table import Table  # noqa: E402
 
 import test_guarantee_bad_files as targets  # noqa: E402
 
-TARGETS = ("map", *targets.BAG_KINDS)
+TARGETS = ("map", *targets.BAG_KINDS, "cli")
+
+
+def cli_target(cases: int, tmp: Path) -> dict[str, Any]:
+    """Run ``cases`` CLI fuzz cases (hypothesis); exit-code counts and the first failure."""
+    import test_guarantee_commands as commands
+
+    files = commands.build_files(tmp / "cli_files")
+    outcomes: collections.Counter[str] = collections.Counter()
+    failure: dict[str, Any] = {}
+
+    @settings(
+        max_examples=cases, deadline=None, database=None, phases=[Phase.generate],
+        suppress_health_check=list(HealthCheck),
+    )  # fmt: skip
+    @given(case=commands.cli_case())
+    def case(case: tuple[str, list[str]]) -> None:
+        command, args = case
+        try:
+            out = commands.fuzz_cli_once(files, tmp / "cli_case", command, args)
+        except AssertionError as exc:
+            outcomes["FAILURE"] += 1
+            failure.setdefault("error", str(exc))
+            return
+        outcomes[f"{command}: {out}"] += 1
+
+    started = time.perf_counter()
+    case()
+    return {
+        "engine": "hypothesis",
+        "cases": sum(outcomes.values()),
+        "seconds": round(time.perf_counter() - started, 1),
+        "outcomes": dict(sorted(outcomes.items())),
+        "failure": failure or None,
+    }
 
 
 def hypothesis_target(
@@ -139,6 +176,7 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=5000, help="cases per target and engine")
     parser.add_argument("--engine", choices=("hypothesis", "atheris", "both"), default="both")
     parser.add_argument("--targets", nargs="*", default=list(TARGETS), choices=TARGETS)
+    parser.add_argument("--cli-cases", type=int, default=2000, help="cases of the cli target")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "fuzz.json")
     args = parser.parse_args()
     console = Console()
@@ -155,10 +193,15 @@ def main() -> None:
         corpus = targets.build_corpus(tmp / "corpus")
         for engine in engines:
             for target in args.targets:
+                if target == "cli" and engine != "hypothesis":
+                    continue
                 work = tmp / f"work_{engine}_{target}"
                 work.mkdir()
-                with console.status(f"{engine}: {target}, {args.cases} cases"):
-                    if engine == "hypothesis":
+                n = args.cli_cases if target == "cli" else args.cases
+                with console.status(f"{engine}: {target}, {n} cases"):
+                    if target == "cli":
+                        res = cli_target(n, work)
+                    elif engine == "hypothesis":
                         res = hypothesis_target(target, args.cases, corpus, work)
                     else:
                         res = atheris_target(target, args.cases, tmp)
