@@ -10,6 +10,7 @@ import pytest
 from snapnav.errors import InputError
 from snapnav.sim.metrics import (
     basin_fraction,
+    lateral_after,
     path_length,
     project_onto_path,
     repeat_metrics,
@@ -83,3 +84,25 @@ def test_helpers_and_errors() -> None:
         repeat_metrics(L_PATH, L_PATH, [0.0], finished=True, nodes=1)
     still = project_onto_path(np.array([[1.0, 1.0, 0.0]]), np.array([[0.0, 0.0, 0.0]] * 2))
     assert still.lateral_m[0] == pytest.approx(math.sqrt(2))
+
+
+def test_lateral_after_ignores_the_start_transient() -> None:
+    # 0.5 m off for the first 2 m of progress, then 0.1 m left, then 0.05 m right on the y leg
+    traj = np.array(
+        [[x, 0.5, 0.0] for x in (0.0, 1.0, 2.0)]
+        + [[x, 0.1, 0.0] for x in (3.0, 3.5)]
+        + [[4.05, y, math.pi / 2] for y in (1.5, 2.5)]
+    )
+    after = lateral_after(traj, L_PATH, 3.0)
+    assert after.samples == 4
+    assert after.max_m == pytest.approx(0.1)
+    assert after.rms_m == pytest.approx(math.sqrt((2 * 0.01 + 2 * 0.0025) / 4))
+    everything = lateral_after(traj, L_PATH, 0.0)
+    assert everything.samples == len(traj)
+    assert everything.max_m == pytest.approx(0.5)
+    never = lateral_after(traj[:2], L_PATH, 3.0)  # never got 3 m along
+    assert never.samples == 0
+    assert math.isnan(never.rms_m)
+    assert math.isnan(never.max_m)
+    with pytest.raises(InputError):
+        lateral_after(traj, L_PATH, -1.0)

@@ -160,6 +160,30 @@ def repeat_metrics(
     )
 
 
+@dataclass(frozen=True)
+class LateralAfter:
+    """Lateral error over the poses whose progress is at least ``after_m`` (m; NaN if none)."""
+
+    rms_m: float
+    max_m: float
+    samples: int
+    after_m: float
+
+
+def lateral_after(trajectory: Any, path: Any, after_m: float = 3.0) -> LateralAfter:
+    """RMS and largest |e_lat| of the ``trajectory`` poses projected at progress s ≥ ``after_m``
+    along ``path`` — the tracking error once the start transient is over. Poses before that
+    point, however far off, do not count; a run that never got that far has NaN and 0 samples.
+    """
+    if not (after_m >= 0 and math.isfinite(after_m)):
+        raise InputError(f"after_m must be finite and ≥ 0, got {after_m}")
+    proj = project_onto_path(trajectory, path)
+    lat = proj.lateral_m[proj.progress_m >= after_m]
+    if lat.size == 0:
+        return LateralAfter(math.nan, math.nan, 0, float(after_m))
+    return LateralAfter(rms(lat), float(np.max(np.abs(lat))), int(lat.size), float(after_m))
+
+
 def basin_fraction(completed: Any) -> float:
     """Share of completed runs in a basin-of-attraction grid (any shape of booleans)."""
     c = np.asarray(completed, dtype=bool)
