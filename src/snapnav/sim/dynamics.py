@@ -15,6 +15,12 @@ and each wheel speed follows its set-point with an acceleration limit a_max:
 
     v_i ← v_i + clip(v_i* − v_i, −a_max·Δt, a_max·Δt).
 
+With a motor time constant τ > 0 (``DiffDrivePhysics.motor_tau_s``, default 0: no lag) the wheel
+speed is a first-order lag v̇_i = (v_i* − v_i)/τ, integrated exactly over each step and still
+bounded by the acceleration limit:
+
+    v_i ← v_i + clip((v_i* − v_i)·(1 − e^{−Δt/τ}), −a_max·Δt, a_max·Δt).
+
 Slip: each wheel's ground speed is v_i·(1 + s_i), s_i an Ornstein–Uhlenbeck process with standard
 deviation σ_s and correlation time τ_s (s ← s·e^{−Δt/τ} + σ_s·√(1 − e^{−2Δt/τ})·n, n ~ N(0, 1)).
 Body motion: v = (v_R′ + v_L′)/2, ω = (v_R′ − v_L′)/b, x += v·cos(ψ + ω·Δt/2)·Δt, etc.
@@ -117,6 +123,8 @@ class DiffDrivePhysics:
     Its geometry and wheel-speed limit are the robot's own :class:`DiffDriveParams`, shared with
     the arbiter. ``motor_accel_mps2`` is what the simulated motors can do (a_max above), which a
     real robot's arbiter limit (``DiffDriveParams.max_wheel_accel_mps2``) need not know.
+    ``motor_tau_s`` is the motors' first-order time constant τ (0: the wheels follow their
+    set-points as fast as the acceleration limit allows).
     """
 
     motor_accel_mps2: float = 1.0
@@ -124,11 +132,14 @@ class DiffDrivePhysics:
     slip_tau_s: float = 0.5
     dt_s: float = 0.01
     seed: int = 0
+    motor_tau_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("motor_accel_mps2", "slip_tau_s", "dt_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"DiffDrivePhysics.{name} must be positive")
+        if not (self.motor_tau_s >= 0 and math.isfinite(self.motor_tau_s)):
+            raise ConfigError("DiffDrivePhysics.motor_tau_s must be ≥ 0")
 
 
 class DiffDrivePlant:
@@ -169,8 +180,9 @@ class DiffDrivePlant:
         n = max(1, round(duration_s / p.dt_s))
         dt = duration_s / n
         dv = p.motor_accel_mps2 * dt
+        lag = 1.0 if p.motor_tau_s == 0 else -math.expm1(-dt / p.motor_tau_s)
         for _ in range(n):
-            self.wheel_mps += np.clip(sp - self.wheel_mps, -dv, dv)
+            self.wheel_mps += np.clip(lag * (sp - self.wheel_mps), -dv, dv)
             for i in range(2):
                 self._slip[i] = _ou_step(self._slip[i], p.slip_sigma, p.slip_tau_s, dt, self._rng)
             ground = self.wheel_mps * (1.0 + np.clip(self._slip, -0.5, 0.5))
@@ -463,12 +475,18 @@ class BoatPlant:
 
 
 def make_dynamics(
-    robot: str, water: Water | None = None, seed: int = 0, slip_sigma: float = 0.02
+    robot: str,
+    water: Water | None = None,
+    seed: int = 0,
+    slip_sigma: float = 0.02,
+    motor_tau_s: float = 0.0,
 ) -> RobotDynamics:
-    """``"diff_drive"`` → :class:`DiffDrivePlant` (with ``slip_sigma``), ``"boat"`` →
-    :class:`BoatPlant` (in ``water``)."""
+    """``"diff_drive"`` → :class:`DiffDrivePlant` (with ``slip_sigma`` and the motor time
+    constant ``motor_tau_s``), ``"boat"`` → :class:`BoatPlant` (in ``water``)."""
     if robot == "diff_drive":
-        return DiffDrivePlant(physics=DiffDrivePhysics(seed=seed, slip_sigma=slip_sigma))
+        return DiffDrivePlant(
+            physics=DiffDrivePhysics(seed=seed, slip_sigma=slip_sigma, motor_tau_s=motor_tau_s)
+        )
     if robot == "boat":
         return BoatPlant(BoatPhysics(seed=seed), water)
     raise ConfigError(f"unknown robot {robot!r}; choose diff_drive or boat")

@@ -7,6 +7,10 @@ One simulated camera frame at a time, at the scenario's ``camera_hz``:
 3. the navigator gets the frame (teach: with the operator's joystick twist) and returns a step
    whose command is applied to the dynamics for 1/``camera_hz`` seconds (zero-order hold).
 
+With a scenario ``latency_s`` L > 0 the command computed from the frame captured at t_k reaches
+the robot only at t_k + L; until then the robot keeps the command it had (a FIFO,
+:class:`CommandDelay`; L may exceed the frame period). With L = 0 it is applied at once.
+
 The boat takes the navigator's actuator values (thrusts in N) when it provides two, so that the
 navigator's own thrust allocation is what is being tested; the ground robot takes the twist
 (its dynamics model wheels and slip itself).
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import inspect
 import math
+from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -36,6 +41,7 @@ from snapnav.core.homing import VisualHoming
 from snapnav.core.localize.config import LocalizationConfig
 from snapnav.core.localize.search import magnitude_curve
 from snapnav.core.path import MapMetadata, RobotType, TaughtPath, Variant
+from snapnav.errors import ConfigError
 from snapnav.sim import render
 from snapnav.sim.dynamics import BoatPlant, RobotDynamics, make_dynamics
 from snapnav.sim.metrics import RepeatMetrics, repeat_metrics
@@ -113,6 +119,45 @@ class Recorder(Protocol):
     def close(self) -> None: ...
 
 
+class CommandDelay:
+    """A FIFO that applies each command ``latency_s`` after it was issued (see the module docs).
+
+    :meth:`advance` issues a command at ``now`` and runs the plant for ``duration_s`` through
+    ``apply(command, seconds)``, switching to each queued command at its due time; before the
+    first one is due the plant gets ``idle`` (the robot at rest: a zero twist).
+    """
+
+    def __init__(self, latency_s: float, idle: Any = None) -> None:
+        if not (latency_s >= 0 and math.isfinite(latency_s)):
+            raise ConfigError(f"latency must be a finite number ≥ 0, got {latency_s}")
+        self.latency_s = float(latency_s)
+        self._idle = idle
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget queued commands; the robot holds ``idle`` again."""
+        self._queue: deque[tuple[float, Any]] = deque()
+        self.current: Any = self._idle
+
+    def advance(
+        self, now: float, duration_s: float, command: Any, apply: Callable[[Any, float], None]
+    ) -> None:
+        """Issue ``command`` at ``now`` and run ``apply`` piecewise over [now, now + duration]."""
+        if self.latency_s == 0:
+            self.current = command
+            apply(command, duration_s)
+            return
+        self._queue.append((now + self.latency_s, command))
+        t, end, eps = now, now + duration_s, 1e-9
+        while end - t > eps:
+            if self._queue and self._queue[0][0] <= t + eps:
+                self.current = self._queue.popleft()[1]
+                continue
+            nxt = min(end, self._queue[0][0]) if self._queue else end
+            apply(self.current, nxt - t)
+            t = nxt
+
+
 class Simulation:
     """One scenario's world with its renderer, sensor and robot dynamics. Close when done."""
 
@@ -133,13 +178,16 @@ class Simulation:
         self.renderer = render.WorldRenderer(self.model, scenario.camera)
         self.sensor = RGBDSensor(scenario.camera, sensor or scenario.sensor)
         self.dynamics: RobotDynamics = make_dynamics(
-            scenario.robot, scenario.water, seed, scenario.slip_sigma
+            scenario.robot, scenario.water, seed, scenario.slip_sigma, scenario.motor_tau_s
         )
         self.dt_s = 1.0 / scenario.camera_hz
+        self.delay = CommandDelay(scenario.latency_s, idle=(np.zeros(6), None))
 
     def place(self, pose: Pose2D) -> None:
-        """Put the robot at rest at ``pose`` and reset the camera's exposure."""
+        """Put the robot at rest at ``pose``, empty the command queue and reset the camera's
+        exposure."""
         self.dynamics.reset(pose)
+        self.delay.reset()
         self.sensor.reset()
 
     def T_world_camera(self) -> FloatArray:
@@ -157,19 +205,28 @@ class Simulation:
         return frame
 
     def actuate(self, command: Any, fallback_twist: FloatArray | None = None) -> None:
-        """Apply a navigator command (``.twist_robot``, ``.actuators``) for one frame period."""
+        """Issue a navigator command (``.twist_robot``, ``.actuators``) and run the robot for
+        one frame period (the command takes effect after the scenario's ``latency_s``)."""
         dyn = self.dynamics
         twist = getattr(command, "twist_robot", None) if command is not None else None
         if twist is None:
             twist = fallback_twist if fallback_twist is not None else np.zeros(6)
+        twist = np.asarray(twist, dtype=np.float64)
         if self.recorder is not None:
-            self.recorder.commanded(np.asarray(twist, dtype=np.float64))
+            self.recorder.commanded(twist)
         actuators = getattr(command, "actuators", None) if command is not None else None
+        thrusts = None
         if isinstance(dyn, BoatPlant) and actuators is not None and np.size(actuators) == 2:
-            a = np.asarray(actuators, dtype=np.float64)
-            dyn.step_thrust(float(a[0]), float(a[1]), self.dt_s)
+            thrusts = np.asarray(actuators, dtype=np.float64)
+        self.delay.advance(dyn.stamp, self.dt_s, (twist, thrusts), self._apply)
+
+    def _apply(self, command: tuple[FloatArray, FloatArray | None], duration_s: float) -> None:
+        twist, thrusts = command
+        dyn = self.dynamics
+        if thrusts is not None and isinstance(dyn, BoatPlant):
+            dyn.step_thrust(float(thrusts[0]), float(thrusts[1]), duration_s)
         else:
-            dyn.step(np.asarray(twist, dtype=np.float64), self.dt_s)
+            dyn.step(twist, duration_s)
 
     def close(self) -> None:
         try:

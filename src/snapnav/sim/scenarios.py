@@ -74,6 +74,8 @@ class Scenario:
     time_limit_factor: float = 3.0
     slip_sigma: float = 0.02  # the ground robot's wheel slip (DiffDriveParams.slip_sigma)
     description: str = ""
+    motor_tau_s: float = 0.0  # DiffDrivePhysics.motor_tau_s
+    latency_s: float = 0.0  # image → command latency (the runner's command queue)
 
     def with_(self, **changes: object) -> Scenario:
         """A copy with some fields changed."""
