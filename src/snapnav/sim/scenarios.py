@@ -138,7 +138,12 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
 
 
 def make_scenario(name: str) -> Scenario:
-    """The scenario ``name`` (one of :data:`SCENARIOS`)."""
+    """The scenario ``name``: one of :data:`SCENARIOS`, or a procedural one named
+    ``proc:KIND:SEED[:VARIATION]`` (see :func:`snapnav.sim.procedural.scenario_from_name`)."""
+    if name.startswith("proc:"):
+        from snapnav.sim.procedural import scenario_from_name
+
+        return scenario_from_name(name)
     try:
         return SCENARIOS[name]()
     except KeyError:

@@ -405,7 +405,12 @@ WORLDS: dict[str, Callable[[], World]] = {
 
 
 def make_world(name: str) -> World:
-    """Build the world ``name`` (one of :data:`WORLDS`)."""
+    """Build the world ``name``: one of :data:`WORLDS`, or a procedural one named
+    ``proc:KIND:SEED`` (see :mod:`snapnav.sim.procedural`)."""
+    if name.startswith("proc:"):
+        from snapnav.sim.procedural import world_from_name
+
+        return world_from_name(name)
     try:
         return WORLDS[name]()
     except KeyError:
