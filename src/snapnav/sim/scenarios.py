@@ -14,6 +14,9 @@ scenario       robot       teach path
                            stick asks 0.4 m/s; the boat, slowed by drag, makes ≈0.27 m/s)
 ``mini``       diff_drive  2.2 m straight towards a photo wall (CI: seconds long, 320×240)
 =============  ==========  ==================================================================
+
+Procedural scenarios ``proc:KIND:SEED[:sampled|fixed|nominal]`` (:mod:`snapnav.sim.procedural`)
+are made on demand by :func:`make_scenario` and are not listed in :data:`SCENARIOS`.
 """
 
 from __future__ import annotations
@@ -58,7 +61,9 @@ class Scenario:
     ``repeat_start`` overrides where repeats start (default: the teach start, moved by the
     offset); ``water`` is the boat's environment; ``time_limit_factor`` bounds a repeat to
     that many times the teach duration plus 20 s; ``slip_sigma`` is the ground robot's wheel
-    slip.
+    slip and ``motor_tau_s`` its motors' first-order time constant (0: no lag); ``latency_s``
+    is the delay from a frame's capture to the application of the command computed from it
+    (the robot keeps the previous command meanwhile; 0: applied at once).
     """
 
     name: str
