@@ -134,7 +134,9 @@ def register(app: typer.Typer) -> None:
 
     @app.command("sim")
     def sim(
-        scenario: Annotated[str, typer.Argument(help="office, twin_walls, harbor or mini.")],
+        scenario: Annotated[
+            str, typer.Argument(help="office, twin_walls, harbor, mini or proc:KIND:SEED[:fixed].")
+        ],
         variant: Annotated[
             list[str] | None,
             typer.Option("--variant", help="sparse or dense (repeatable; default both)."),
