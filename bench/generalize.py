@@ -16,9 +16,10 @@ to the true pose at that moment, as a distance along the taught path; *wrong* wh
 0.5 m off), false double checks (a double check failed although the start localization was
 right), LOST with its cause, time-outs, and the commanded forward speed.
 
-    .venv/bin/python bench/generalize.py --fixed --jobs 2           # the acceptance condition
-    .venv/bin/python bench/generalize.py --seeds 20 --jobs 2        # varied robot and sensor
+    .venv/bin/python bench/generalize.py --fixed --jobs 2    # → results/generalize.json + .png
+    .venv/bin/python bench/generalize.py --jobs 2            # varied → generalize_sampled.json
     .venv/bin/python bench/generalize.py --seeds 3 --kinds corridor --starts 0:0,0.3:0
+    .venv/bin/python bench/generalize.py --replot bench/results/generalize.json --markdown
 
 Images are rendered at 320×240 (``--full-res`` for 640×480, ≈ 3× slower), a repeat is stopped
 after 2× the teach duration + 20 s (``--time-factor``). A benchmark, never a test: it asserts
@@ -252,6 +253,33 @@ def print_table(summary: dict[str, Any]) -> None:
     Console(width=160).print(t)
 
 
+def markdown_table(summary: dict[str, Any]) -> str:
+    """The summary as a Markdown table (for docs/simulator.md)."""
+    head = ("| runs | start | completed | lateral RMS after 3 m, median / p90 / max | lateral max "
+            "after 3 m, median / p90 / max | final error, median / p90 | start localization "
+            "wrong | false double checks | LOST | time-outs |")  # fmt: skip
+    lines = [head, "|" + " --- |" * 10]
+
+    def cm3(st: dict[str, Any]) -> str:
+        if not st.get("n"):
+            return "–"
+        return " / ".join(f"{100 * st[k]:.1f}" for k in ("median", "p90", "max")) + " cm"
+
+    for name, s in summary.items():
+        if not s.get("runs"):
+            continue
+        fe = s["final_position_error_m"]
+        fin = "–" if not fe.get("n") else f"{100 * fe['median']:.1f} / {100 * fe['p90']:.1f} cm"
+        o = s["outcomes"]
+        lines.append(
+            f"| {s['runs']} | {name} | {s['completed']} ({100 * s['completion_rate']:.0f} %) | "
+            f"{cm3(s['lateral_rms_after3_m'])} | {cm3(s['lateral_max_after3_m'])} | {fin} | "
+            f"{s['localization_wrong']} of {s['localized']} | {s['false_double_checks']} | "
+            f"{o.get('lost', 0)} | {o.get('timeout', 0)} |"
+        )
+    return "\n".join(lines)
+
+
 def plot(rows: list[dict[str, Any]], starts: list[str], path: Path, title: str) -> None:
     import matplotlib
 
@@ -273,13 +301,14 @@ def plot(rows: list[dict[str, Any]], starts: list[str], path: Path, title: str) 
              and math.isfinite(r[key])]
             for s in starts
         ]  # fmt: skip
-        for i, d in enumerate(data):
-            ok = [100 * r[key] for r in rows if r["start"] == starts[i] and r.get("completed")
-                  and r.get(key) is not None and math.isfinite(r[key])]  # fmt: skip
-            a.scatter(np.full(len(d), i + 1) + np.linspace(-0.15, 0.15, len(d)), d, s=10,
-                      color="tab:red", label="not completed" if i == 0 else None)  # fmt: skip
-            a.scatter(np.full(len(ok), i + 1) + np.linspace(-0.15, 0.15, len(ok)), ok, s=10,
-                      color="tab:blue", label="completed" if i == 0 else None)  # fmt: skip
+        for i, s in enumerate(starts):
+            for done_, color, name_ in ((True, "tab:blue", "completed"),
+                                        (False, "tab:red", "not completed")):  # fmt: skip
+                pts = [100 * r[key] for r in rows if r["start"] == s
+                       and bool(r.get("completed")) == done_ and r.get(key) is not None
+                       and math.isfinite(r[key])]  # fmt: skip
+                xs = np.full(len(pts), i + 1) + np.linspace(-0.15, 0.15, len(pts))
+                a.scatter(xs, pts, s=10, color=color, label=name_ if i == 0 else None)
         a.boxplot([d if d else [math.nan] for d in data], showfliers=False)
         a.set_xticks(range(1, len(starts) + 1), starts)
         a.set_yscale("log")
@@ -317,9 +346,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--time-factor", type=float, default=2.0,
                     help="repeat time limit: factor × teach duration + 20 s")  # fmt: skip
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (one world each)")
-    ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument(
+        "--out", type=Path, default=None,
+        help="default: results/generalize.json with --fixed, else results/generalize_sampled.json",
+    )  # fmt: skip
     ap.add_argument("--png", type=Path, default=None, help="default: --out with .png")
+    ap.add_argument("--replot", type=Path, default=None,
+                    help="only redraw the PNG and tables of an existing JSON")  # fmt: skip
+    ap.add_argument("--markdown", action="store_true", help="also print a Markdown table")
     args = ap.parse_args(argv)
+    if args.replot is not None:
+        old = json.loads(args.replot.read_text())
+        labels = [start_label(lat, h) for lat, h in old["config"]["starts"]]
+        png = args.png or args.replot.with_suffix(".png")
+        plot(old["rows"], labels, png, old.get("title", ""))
+        print_table(old["summary"])
+        if args.markdown:
+            print(markdown_table(old["summary"]))
+        log(f"wrote {png}")
+        return 0
+    out = args.out or (RESULTS if args.fixed else RESULTS.with_name("generalize_sampled.json"))
+    commit = git_commit()
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
     for k in kinds:
         if k not in KINDS:
@@ -370,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
         summary[f"kind {k}"] = summarize([r for r in rows if r["kind"] == k])
     results: dict[str, Any] = {
         "benchmark": "generalize",
-        "commit": git_commit(),
+        "commit": commit,
         "command": " ".join(["python bench/generalize.py", *(argv or sys.argv[1:])]),
         "machine": {
             "cpus": os.cpu_count(),
@@ -400,14 +447,16 @@ def main(argv: list[str] | None = None) -> int:
         "rows": rows,
         "wall_s": time.perf_counter() - started,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(jsonable(results), indent=2) + "\n", encoding="utf-8")
-    png = args.png or args.out.with_suffix(".png")
     cond = "fixed: 10 Hz, τ 0.15 s, 3 % slip, 0.35 m/s" if args.fixed else "sampled variation"
-    title = f"{len(tasks)} procedural worlds × {len(starts)} starts, {cond}"
-    plot(rows, labels, png, title)
-    log(f"wrote {args.out} and {png} ({results['wall_s'] / 60:.1f} min)")
+    results["title"] = f"{len(tasks)} procedural worlds × {len(starts)} starts, {cond}"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(jsonable(results), indent=2) + "\n", encoding="utf-8")
+    png = args.png or out.with_suffix(".png")
+    plot(rows, labels, png, results["title"])
+    log(f"wrote {out} and {png} ({results['wall_s'] / 60:.1f} min)")
     print_table(summary)
+    if args.markdown:
+        print(markdown_table(summary))
     return 0
 
 
