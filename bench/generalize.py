@@ -359,7 +359,11 @@ def main(argv: list[str] | None = None) -> int:
         old = json.loads(args.replot.read_text())
         labels = [start_label(lat, h) for lat, h in old["config"]["starts"]]
         png = args.png or args.replot.with_suffix(".png")
-        plot(old["rows"], labels, png, old.get("title", ""))
+        n_worlds = len(old["config"]["seeds"])
+        title = old.get("title") or (
+            f"{n_worlds} procedural worlds × {len(labels)} starts, {old['config']['variation']}"
+        )
+        plot(old["rows"], labels, png, title)
         print_table(old["summary"])
         if args.markdown:
             print(markdown_table(old["summary"]))
