@@ -31,9 +31,9 @@ def twist(v: float, w: float = 0.0) -> np.ndarray:
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_worlds_are_deterministic_per_seed_and_differ_across_seeds(kind: str) -> None:
-    a = procedural.build_world(procedural._PLANNERS[kind](5))
-    b = procedural.build_world(procedural._PLANNERS[kind](5))
-    c = procedural.build_world(procedural._PLANNERS[kind](6))
+    a = procedural.build_world(procedural.plans._PLANNERS[kind](5))
+    b = procedural.build_world(procedural.plans._PLANNERS[kind](5))
+    c = procedural.build_world(procedural.plans._PLANNERS[kind](6))
     assert a.xml == b.xml
     assert dict(a.assets) == dict(b.assets)
     assert a.xml != c.xml
