@@ -43,7 +43,6 @@ from snapnav.sim.dynamics import Water
 from snapnav.sim.runner import (
     RepeatResult,
     ScenarioResult,
-    Simulation,
     repeat,
     repeat_start,
     run_basin,
@@ -51,6 +50,7 @@ from snapnav.sim.runner import (
     time_limit,
 )
 from snapnav.sim.scenarios import make_scenario
+from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results" / "closed_loop.json"
 

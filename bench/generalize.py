@@ -139,7 +139,8 @@ def evaluate(result: Any, node_poses: list[tuple[float, float, float]]) -> dict[
 
 def run_world(task: dict[str, Any]) -> dict[str, Any]:
     """Teach one world and repeat it from every start (runs in a worker process)."""
-    from snapnav.sim.runner import Simulation, repeat, repeat_start, teach, time_limit
+    from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
+    from snapnav.sim.simulation import Simulation
 
     kind, seed = task["kind"], task["seed"]
     var = Variation(**task["variation"])

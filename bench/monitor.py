@@ -108,8 +108,9 @@ def run(rounds: int) -> dict[str, Any]:
     from snapnav.monitor import MonitorHub
     from snapnav.monitor.loop import RunnerMonitor
     from snapnav.monitor.server import MonitorServer
-    from snapnav.sim.runner import Simulation, repeat, repeat_start, teach, time_limit
+    from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
     from snapnav.sim.scenarios import make_scenario
+    from snapnav.sim.simulation import Simulation
 
     sc = make_scenario("mini")
     configs = ["off", "0 clients", "1 client", "5 clients", "1 stalled client"]
@@ -184,7 +185,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from snapnav.sim.runner import limit_matcher_threads
+    from snapnav.sim.simulation import limit_matcher_threads
 
     limit_matcher_threads(1)
     result = {

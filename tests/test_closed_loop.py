@@ -12,8 +12,9 @@ import pytest
 from typer.testing import CliRunner
 
 from snapnav.sim.metrics import project_onto_path
-from snapnav.sim.runner import Simulation, repeat, repeat_start, teach, time_limit
+from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
 from snapnav.sim.scenarios import make_scenario
+from snapnav.sim.simulation import Simulation
 
 pytestmark = pytest.mark.slow
 

@@ -42,8 +42,8 @@ def wait_for(cond: Callable[[], Any], timeout_s: float, what: str) -> Any:
 def live() -> Iterator[tuple[Any, Any, Any, Any]]:
     from snapnav.monitor import MonitorHub, serve
     from snapnav.monitor.session import SimSession
-    from snapnav.sim.runner import limit_matcher_threads
     from snapnav.sim.scenarios import make_scenario
+    from snapnav.sim.simulation import limit_matcher_threads
 
     limit_matcher_threads(1)
     hub = MonitorHub(image_hz=10.0)

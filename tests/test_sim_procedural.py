@@ -15,8 +15,8 @@ from snapnav.sim.dynamics import DiffDrivePhysics, DiffDrivePlant
 from snapnav.sim.operator import straight
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.procedural import CLEARANCE_M, KINDS, Variation
-from snapnav.sim.runner import CommandDelay
 from snapnav.sim.scenarios import SCENARIOS, make_scenario
+from snapnav.sim.simulation import CommandDelay
 from snapnav.sim.worlds import make_world
 
 SEEDS = range(8)
@@ -216,7 +216,7 @@ class _Cmd:
 
 @pytest.mark.parametrize("latency", [0.0, 0.05, 0.25])
 def test_simulation_applies_a_command_only_after_the_latency(latency: float) -> None:
-    from snapnav.sim.runner import Simulation
+    from snapnav.sim.simulation import Simulation
 
     sc = make_scenario("mini").with_(latency_s=latency, slip_sigma=0.0, camera_hz=10.0)
     ref = DiffDrivePlant(physics=DiffDrivePhysics(slip_sigma=0.0))
@@ -242,7 +242,8 @@ def test_simulation_applies_a_command_only_after_the_latency(latency: float) -> 
 
 @pytest.mark.slow
 def test_dense_repeat_completes_in_a_small_procedural_corridor() -> None:
-    from snapnav.sim.runner import Simulation, repeat, repeat_start, teach, time_limit
+    from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
+    from snapnav.sim.simulation import Simulation
 
     sc = procedural.procedural_scenario(
         "corridor", 3, Variation.fixed(), half_resolution=True, route_m=3.0

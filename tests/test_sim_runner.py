@@ -16,8 +16,9 @@ from snapnav.core.camera import CameraModel
 from snapnav.core.frame import Frame
 from snapnav.core.view import View
 from snapnav.sim.operator import Operator, Segment, arc, straight
-from snapnav.sim.runner import Simulation, repeat, repeat_start, teach, time_limit
+from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
 from snapnav.sim.scenarios import SCENARIOS, make_scenario
+from snapnav.sim.simulation import Simulation
 
 
 @dataclass

@@ -88,8 +88,8 @@ def register(app: typer.Typer) -> None:
             raise typer.BadParameter(f"--variant must be sparse or dense, got {variant!r}")
         try:
             from snapnav.monitor.session import SimSession
-            from snapnav.sim.runner import limit_matcher_threads
             from snapnav.sim.scenarios import make_scenario
+            from snapnav.sim.simulation import limit_matcher_threads
 
             sc = make_scenario(scenario)
             limit_matcher_threads(1)

@@ -25,8 +25,9 @@ from snapnav.core.supervisor import SupervisorState
 from snapnav.monitor.hub import MonitorHub
 from snapnav.monitor.loop import RunnerMonitor, zero_command
 from snapnav.sim.operator import Operator
-from snapnav.sim.runner import Simulation, repeat_start
+from snapnav.sim.runner import repeat_start
 from snapnav.sim.scenarios import Scenario
+from snapnav.sim.simulation import Simulation
 
 
 @dataclass

@@ -9,7 +9,8 @@ One simulated camera frame at a time, at the scenario's ``camera_hz``:
 
 With a scenario ``latency_s`` L > 0 the command computed from the frame captured at t_k reaches
 the robot only at t_k + L; until then the robot keeps the command it had (a FIFO,
-:class:`CommandDelay`; L may exceed the frame period). With L = 0 it is applied at once.
+:class:`~snapnav.sim.simulation.CommandDelay`; L may exceed the frame period). With L = 0 it is
+applied at once.
 
 The boat takes the navigator's actuator values (thrusts in N) when it provides two, so that the
 navigator's own thrust allocation is what is being tested; the ground robot takes the twist
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import inspect
 import math
-from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -41,15 +41,12 @@ from snapnav.core.homing import VisualHoming
 from snapnav.core.localize.config import LocalizationConfig
 from snapnav.core.localize.search import magnitude_curve
 from snapnav.core.path import MapMetadata, RobotType, TaughtPath, Variant
-from snapnav.errors import ConfigError
-from snapnav.sim import render
-from snapnav.sim.dynamics import BoatPlant, RobotDynamics, make_dynamics
 from snapnav.sim.metrics import RepeatMetrics, repeat_metrics
 from snapnav.sim.operator import Operator
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.scenarios import Scenario
-from snapnav.sim.sensors import RGBDSensor, SensorConfig
-from snapnav.sim.worlds import make_world
+from snapnav.sim.sensors import SensorConfig
+from snapnav.sim.simulation import Recorder, Simulation
 
 FloatArray = NDArray[np.float64]
 
@@ -83,21 +80,6 @@ def default_navigator(camera: CameraModel, variant: Variant, robot: RobotType) -
     return nav
 
 
-def limit_matcher_threads(n: int = 1) -> None:
-    """Run FAISS (the matcher's backend) on ``n`` OpenMP threads.
-
-    On the 2-core CI machine FAISS's default of one thread per core made a 1 663 × 1 663 binary
-    k-NN search take ≈ 680 ms instead of ≈ 20 ms with one thread; the simulator runs one closed
-    loop per process, so one thread is also the fair setting. A process-wide setting: called by
-    :class:`Simulation` (``matcher_threads``), the ``demo``/``sim`` commands and the benchmark.
-    """
-    try:
-        import faiss
-    except ImportError:  # pragma: no cover - faiss is a dependency, OpenCV is the fallback
-        return
-    faiss.omp_set_num_threads(int(n))
-
-
 def state_name(state: Any) -> str:
     """Upper-case name of a supervisor state (enum or string)."""
     return str(getattr(state, "name", state)).upper()
@@ -108,145 +90,6 @@ class StepHook(Protocol):
     same or one with another command (the live monitor's stop, :mod:`snapnav.monitor`)."""
 
     def __call__(self, nav: NavigatorLike, step: Any, frame: Frame, pose: Pose2D) -> Any: ...
-
-
-# --------------------------------------------------------------------------------------------------
-# The simulation: world, renderer, sensor, dynamics
-# --------------------------------------------------------------------------------------------------
-
-
-class Recorder(Protocol):
-    """Sees what a :class:`Simulation` captures and commands (e.g. a bag writer,
-    :class:`snapnav.sim.recording.BagRecorder`)."""
-
-    def captured(self, frame: Frame, T_world_robot: FloatArray) -> None: ...
-
-    def commanded(self, twist_robot: FloatArray) -> None: ...
-
-    def close(self) -> None: ...
-
-
-class CommandDelay:
-    """A FIFO that applies each command ``latency_s`` after it was issued (see the module docs).
-
-    :meth:`advance` issues a command at ``now`` and runs the plant for ``duration_s`` through
-    ``apply(command, seconds)``, switching to each queued command at its due time; before the
-    first one is due the plant gets ``idle`` (the robot at rest: a zero twist).
-    """
-
-    def __init__(self, latency_s: float, idle: Any = None) -> None:
-        if not (latency_s >= 0 and math.isfinite(latency_s)):
-            raise ConfigError(f"latency must be a finite number ≥ 0, got {latency_s}")
-        self.latency_s = float(latency_s)
-        self._idle = idle
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget queued commands; the robot holds ``idle`` again."""
-        self._queue: deque[tuple[float, Any]] = deque()
-        self.current: Any = self._idle
-
-    def advance(
-        self, now: float, duration_s: float, command: Any, apply: Callable[[Any, float], None]
-    ) -> None:
-        """Issue ``command`` at ``now`` and run ``apply`` piecewise over [now, now + duration]."""
-        if self.latency_s == 0:
-            self.current = command
-            apply(command, duration_s)
-            return
-        self._queue.append((now + self.latency_s, command))
-        t, end, eps = now, now + duration_s, 1e-9
-        while end - t > eps:
-            if self._queue and self._queue[0][0] <= t + eps:
-                self.current = self._queue.popleft()[1]
-                continue
-            nxt = min(end, self._queue[0][0]) if self._queue else end
-            apply(self.current, nxt - t)
-            t = nxt
-
-
-class Simulation:
-    """One scenario's world with its renderer, sensor and robot dynamics. Close when done."""
-
-    def __init__(
-        self,
-        scenario: Scenario,
-        sensor: SensorConfig | None = None,
-        seed: int = 0,
-        matcher_threads: int | None = 1,
-        recorder: Recorder | None = None,
-    ) -> None:
-        self.recorder = recorder
-        if matcher_threads is not None:
-            limit_matcher_threads(matcher_threads)
-        self.scenario = scenario
-        self.camera = scenario.camera
-        self.model = render.compile_world(make_world(scenario.world))
-        self.renderer = render.WorldRenderer(self.model, scenario.camera)
-        self.sensor = RGBDSensor(scenario.camera, sensor or scenario.sensor)
-        self.dynamics: RobotDynamics = make_dynamics(
-            scenario.robot, scenario.water, seed, scenario.slip_sigma, scenario.motor_tau_s
-        )
-        self.dt_s = 1.0 / scenario.camera_hz
-        self.delay = CommandDelay(scenario.latency_s, idle=(np.zeros(6), None))
-
-    def place(self, pose: Pose2D) -> None:
-        """Put the robot at rest at ``pose``, empty the command queue and reset the camera's
-        exposure."""
-        self.dynamics.reset(pose)
-        self.delay.reset()
-        self.sensor.reset()
-
-    def T_world_camera(self) -> FloatArray:
-        T: FloatArray = self.dynamics.T_world_robot() @ self.camera.T_robot_camera
-        return T
-
-    def capture(self, stamp: float) -> Frame:
-        """Render and sense one frame at the robot's current pose."""
-        out = self.renderer.render(self.T_world_camera())
-        frame = self.sensor.measure(
-            out.rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate
-        )
-        if self.recorder is not None:
-            self.recorder.captured(frame, self.dynamics.T_world_robot())
-        return frame
-
-    def actuate(self, command: Any, fallback_twist: FloatArray | None = None) -> None:
-        """Issue a navigator command (``.twist_robot``, ``.actuators``) and run the robot for
-        one frame period (the command takes effect after the scenario's ``latency_s``)."""
-        dyn = self.dynamics
-        twist = getattr(command, "twist_robot", None) if command is not None else None
-        if twist is None:
-            twist = fallback_twist if fallback_twist is not None else np.zeros(6)
-        twist = np.asarray(twist, dtype=np.float64)
-        if self.recorder is not None:
-            self.recorder.commanded(twist)
-        actuators = getattr(command, "actuators", None) if command is not None else None
-        thrusts = None
-        if isinstance(dyn, BoatPlant) and actuators is not None and np.size(actuators) == 2:
-            thrusts = np.asarray(actuators, dtype=np.float64)
-        self.delay.advance(dyn.stamp, self.dt_s, (twist, thrusts), self._apply)
-
-    def _apply(self, command: tuple[FloatArray, FloatArray | None], duration_s: float) -> None:
-        twist, thrusts = command
-        dyn = self.dynamics
-        if thrusts is not None and isinstance(dyn, BoatPlant):
-            dyn.step_thrust(float(thrusts[0]), float(thrusts[1]), duration_s)
-        else:
-            dyn.step(twist, duration_s)
-
-    def close(self) -> None:
-        try:
-            if self.recorder is not None:
-                self.recorder.close()
-        finally:
-            self.renderer.close()
-
-    def __enter__(self) -> Simulation:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 # --------------------------------------------------------------------------------------------------
