@@ -1,5 +1,8 @@
 """What a snapnav ROS node does, without the middleware: the ROS-agnostic adapter.
 
+(Just over 500 lines: one class, whose service handlers and publishing step share its state;
+the message conversion it uses is :mod:`snapnav.io.messages`.)
+
 :class:`NavigatorAdapter` takes messages (duck-typed, converted by :mod:`snapnav.io.messages`),
 service calls and a clock, and returns what to publish. The ROS 1 node
 (:mod:`snapnav.ros.ros1_node`) and the ROS 2 node (:mod:`snapnav.ros.ros2_node`) only wire

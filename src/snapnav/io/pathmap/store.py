@@ -1,5 +1,8 @@
 """``PathMap``: an open map file, for reading nodes and for appending them one at a time.
 
+(Over 500 lines because it is one class: every method shares the connection, the writer's lock
+and the node cache; the codec, schema and publishing around it are modules of their own.)
+
 Writers (:meth:`PathMap.create`, :meth:`PathMap.resume`) use WAL with ``synchronous=FULL``:
 each :meth:`PathMap.append` is one transaction whose pages are appended to the ``-wal`` log
 and fsynced once, so a node whose ``append`` returned survives SIGKILL and power loss, and a
