@@ -376,4 +376,5 @@ class VisualHoming:
             n_target_features=counts["n_target_features"],
             residual_px=residual_px,
             inlier_depth_m=Z_in,
+            gain=cfg.gain,
         )

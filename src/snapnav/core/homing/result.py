@@ -66,6 +66,8 @@ class HomingResult:
     camera and robot frames. ``current_uv``/``target_uv`` (K×2) are the inlier pixel pairs,
     ``n_matches`` the matches before and ``n_inliers`` after outlier rejection.
     ``fallback_fraction`` is the share of inliers whose depth was the constant fallback.
+    ``gain`` is the homing gain λ the twist was computed with (eq. 4.6): ``twist_robot / gain``
+    is the pose of the snapshot relative to the robot, to first order (:meth:`pose_error`).
     """
 
     ok: bool
@@ -83,6 +85,7 @@ class HomingResult:
     n_target_features: int = 0
     residual_px: float = math.nan
     inlier_depth_m: FloatArray = field(default_factory=lambda: np.zeros(0))
+    gain: float = 1.0
 
     @classmethod
     def failure(
@@ -103,6 +106,19 @@ class HomingResult:
             detail=detail or reason.value, n_current_features=n_current_features,
             n_target_features=n_target_features,
         )  # fmt: skip
+
+    def pose_error(self) -> tuple[float, float, float]:
+        """(x, y, θ) of the snapshot in the robot frame, to first order: ν_R / λ (eq. 4.6).
+
+        IBVS drives the pose error to zero at the rate λ, so the robot-frame twist divided by
+        the gain is the error itself: x ahead (m), y to the left (m), θ to the left (rad).
+
+        >>> HomingResult.failure(FailureReason.NOT_FINITE).pose_error()
+        (0.0, 0.0, 0.0)
+        """
+        g = self.gain if (self.gain > 0 and math.isfinite(self.gain)) else 1.0
+        t = self.twist_robot
+        return (float(t[0]) / g, float(t[1]) / g, float(t[5]) / g)
 
     def __bool__(self) -> bool:
         return self.ok
