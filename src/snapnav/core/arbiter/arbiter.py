@@ -7,7 +7,9 @@
    not finite, repeat or go backwards give dt = 0 (a note), never a negative dt;
 2. planar reduction (6.1.1);
 3. SPARSE: y-offset correction with its integral (6.1.1);
-   DENSE/REVERSE: sum of recorded and homing twists (6.2.1), then the dense correction (6.2.2);
+   DENSE/REVERSE: the recorded feed-forward plus along-track, cross-track and heading terms with
+   time constants scheduled on the loop delay (:mod:`snapnav.core.arbiter.tracking`; replaces the
+   sum of 6.2.1 and the correction of 6.2.2, still available as ``control.law = "thesis"``);
 4. theta first (6.1.3, eq. 6.1);
 5. rate limiting and clipping (6.1.2);
 6. stop envelope: watchdog (no successful homing), failed homing, dense blind driving,
@@ -53,6 +55,7 @@ from snapnav.core.arbiter.stages import (
     stop_envelope,
     theta_first,
 )
+from snapnav.core.arbiter.tracking import FrameInterval, PathError, loop_timing, path_error, track
 from snapnav.core.homing.result import HomingResult
 from snapnav.errors import ConfigError, InputError
 
@@ -95,7 +98,10 @@ class ArbiterInput:
     ``stamp`` (s) is the time of this tick, passed in. ``homing`` is a *new* homing result this
     tick (or None); ``recorded_twist`` (6,) the dense feed-forward in the robot frame, held until
     the next one or a mode change; ``operator_twist`` (6,) the operator's command this tick;
-    ``node_changed`` resets the sparse integral. Wrong shapes or types raise :class:`InputError`
+    ``node_changed`` resets the sparse integral. ``reference_lead_m`` is how far (m, signed like
+    the recorded vx) the dense playback reference has moved past the node homed to this tick
+    (the recorded speed × the playback time since the node became current); the along-track
+    error is measured from there. Wrong shapes or types raise :class:`InputError`
     here (a programming error); NaN/inf *values* are accepted and handled by the arbiter.
     """
 
@@ -105,6 +111,7 @@ class ArbiterInput:
     recorded_twist: FloatArray | None = None
     operator_twist: FloatArray | None = None
     node_changed: bool = False
+    reference_lead_m: float = 0.0
 
     def __post_init__(self) -> None:
         try:
@@ -121,6 +128,13 @@ class ArbiterInput:
         for name in ("recorded_twist", "operator_twist"):
             object.__setattr__(self, name, _frozen_twist(getattr(self, name), name))
         object.__setattr__(self, "node_changed", bool(self.node_changed))
+        try:
+            lead = float(self.reference_lead_m)
+        except (TypeError, ValueError) as exc:
+            raise InputError(
+                f"ArbiterInput.reference_lead_m must be a number, got {self.reference_lead_m!r}"
+            ) from exc
+        object.__setattr__(self, "reference_lead_m", lead if math.isfinite(lead) else 0.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,6 +217,7 @@ class Arbiter:
         self.config = config
         self.robot: RobotModel = robot if robot is not None else Unicycle()
         self._sparse = SparseCorrection(config.sparse)
+        self._frames = FrameInterval(config.control.frame_interval_s)
         self.reset()
 
     def reset(self) -> None:
@@ -213,6 +228,9 @@ class Arbiter:
         self._from_mode: ArbiterMode | None = None  # the mode before the current one
         self._mode_age = 0.0
         self._homing: Planar | None = None  # the last successful homing, planar
+        self._error: PathError | None = None  # … as the robot's pose relative to its node
+        self._lead = 0.0  # … and the playback reference's lead past that node (m)
+        self._frames.reset()
         self._homing_age = math.inf  # since the last successful homing
         self._failure_age = math.inf  # since a failed homing newer than the last success
         self._operator: Planar | None = None
@@ -220,6 +238,11 @@ class Arbiter:
         self._recorded: Planar | None = None
         self._sent = Planar.zero()
         self.robot.reset()
+
+    @property
+    def frame_interval_s(self) -> float:
+        """The measured frame interval Δt the dense time constants are scheduled on (s)."""
+        return self._frames.value
 
     @property
     def c_theta(self) -> float:
@@ -294,6 +317,7 @@ class Arbiter:
         """Take this tick's inputs; returns whether a valid operator command arrived."""
         h = inp.homing
         if h is not None:
+            self._frames.update(inp.stamp)
             if not h.ok:
                 if self._failure_age >= self._homing_age:  # the first failure since a success
                     self._failure_age = 0.0  # (later ones must not restart the stop ramp)
@@ -306,6 +330,9 @@ class Arbiter:
                     planar, reason = planar_reduction(twist)
                     note("planar", reason)
                     self._homing, self._homing_age, self._failure_age = planar, 0.0, math.inf
+                    error = path_error(*h.pose_error())
+                    self._error = error if all(map(math.isfinite, error)) else None
+                    self._lead = inp.reference_lead_m
                     if inp.mode is ArbiterMode.SPARSE:
                         self._sparse.update(planar.vy)
         recorded, reason = _finite_twist(inp.recorded_twist, "recorded_twist")
@@ -369,6 +396,20 @@ class Arbiter:
                 return cmd, w, "watchdog", f"no successful homing for {self._homing_age:.3g} s"
             return cmd, 1.0, "", ""
         # DENSE and REVERSE: the supervisor already negated the recorded command for REVERSE.
+        recorded = self._recorded if self._recorded is not None else zero
+        if self.config.control.law == "time_constant":
+            usable = self._error is not None and not failed and w > 0.0
+            if self._error is not None and not usable:
+                note("watchdog", "homing term dropped: failed or stale, feed-forward only")
+            elif usable and w < 1.0:
+                note("watchdog", f"homing term × {w:.3g}: no successful homing recently")
+            timing = loop_timing(self._frames.value, self.config.control)
+            cmd, reason = track(
+                recorded, self._error if usable else None, self._lead, timing,
+                self.config.control, w,
+            )  # fmt: skip
+            note("tracking", reason)
+            return self._dense_tail(cmd, note)
         homing = zero
         if self._homing is not None and not failed and w > 0.0:
             homing = self._homing.scaled(w)
@@ -376,15 +417,23 @@ class Arbiter:
                 note("watchdog", f"homing term × {w:.3g}: no successful homing recently")
         elif self._homing is not None:
             note("watchdog", "homing term dropped: failed or stale, feed-forward only")
-        recorded = self._recorded if self._recorded is not None else zero
         cmd, reason = fuse(recorded, homing)
         note("fuse", reason)
         cmd, reason = dense_correction(cmd, self.config.dense)
         note("dense_correction", reason)
+        return self._dense_tail(cmd, note)
+
+    def _dense_tail(self, cmd: Planar, note: Note) -> tuple[Planar, float, str, str]:
+        """Theta first and the dense blind-driving bound, common to both dense laws."""
+        s = self.config.safety
         cmd, reason = theta_first(cmd, self.config.theta_first)
         note("theta_first", reason)
         f = ramp_down(self._homing_age, s.dense_blind_s, s.stop_ramp_s)
         if f < 1.0:
+            # stopping blind: never faster than the command sent last (the recorded command of
+            # the next node may be a little faster; the ramp must only slow the robot down)
+            sent = self._sent
+            cmd = cmd._replace(vx=clip(cmd.vx, abs(sent.vx)), wz=clip(cmd.wz, abs(sent.wz)))
             return cmd, f, "dense_blind", f"no successful homing for {self._homing_age:.3g} s"
         return cmd, 1.0, "", ""
 

@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import Literal
 
 from snapnav.errors import ConfigError
+
+DenseLaw = Literal["time_constant", "thesis"]
 
 
 def _check(
@@ -82,6 +85,83 @@ class DenseCorrectionConfig:
 
     def __post_init__(self) -> None:
         _check(self, non_negative=("k7", "k8"))
+
+
+@dataclass(frozen=True)
+class DenseControlConfig:
+    """The dense/reverse tracking law (``docs/arbiter.md``, *Dense tracking*).
+
+    ``law = "time_constant"`` (default) tracks the path with gains derived from time constants
+    scheduled on the loop's delay ``D = latency_s + motor_lag_s + Δt`` (Δt: the measured frame
+    interval), :func:`snapnav.core.arbiter.tracking.loop_timing`::
+
+        T_θ = max(margin·D, min_heading_time_s)      heading time constant
+        T_y = 4·damping²·T_θ                          cross-track time constant (look-ahead v·T_y)
+        T_x = max(margin·D, min_along_time_s)         along-track time constant
+
+    The lateral error is then a second-order system with ζ = ``damping`` and ωn = 1/(2ζ·T_θ)
+    (with ζ = 1 it halves every 3.36·T_θ, at any speed above ``min_lookahead_speed_mps``).
+    ``law = "thesis"`` is the thesis's sum of recorded and homing twists with the k7/k8
+    correction (6.2.1, 6.2.2; :class:`DenseCorrectionConfig`), whose gains are per unit speed and
+    per homing rate and not scheduled on anything.
+
+    Defaults are for a robot whose dynamics are not known:
+
+    - ``latency_s = 0.1``: image capture to command on the wheels (exposure, transport, homing).
+    - ``motor_lag_s = 0.2``: the time constant of the robot's speed response; a safe guess for
+      small robots (0.05–0.3 s). Underestimating it by 2× still leaves ≥ 35° phase margin.
+    - ``margin = 2.5``: T ≥ 2.5·D gives a phase margin of 52° for the lateral loop (67° for the
+      along-track loop) and tolerates 3.2× the stated delay before it oscillates.
+    - ``damping = 1.0``: critically damped lateral convergence, no overshoot of the path.
+    - ``min_heading_time_s = min_along_time_s = 0.5``: never faster than that, whatever the
+      frame rate, so that homing noise is not passed through with a high gain.
+    - ``frame_interval_s = 0.1``: the frame interval assumed until two frames were measured.
+    - ``min_lookahead_speed_mps = 0.1``: below it the cross-track term fades with the speed
+      (a differential-drive robot cannot remove a lateral error standing still).
+    - ``max_approach_rad = 0.5``: the heading towards the path never exceeds ~29°.
+    - ``max_turn_correction_radps = 0.4``: below theta-first's k6 = 0.45, so the correction
+      alone never stops forward motion (as the thesis's k8).
+    - ``max_along_correction_mps = 0.15``: the speed correction for being ahead of or behind the
+      reference; larger lags are absorbed by the playback rate (``docs/supervisor.md``).
+    """
+
+    law: DenseLaw = "time_constant"
+    latency_s: float = 0.1
+    motor_lag_s: float = 0.2
+    margin: float = 2.5
+    damping: float = 1.0
+    min_heading_time_s: float = 0.5
+    min_along_time_s: float = 0.5
+    frame_interval_s: float = 0.1
+    min_lookahead_speed_mps: float = 0.1
+    max_approach_rad: float = 0.5
+    max_turn_correction_radps: float = 0.4
+    max_along_correction_mps: float = 0.15
+
+    def __post_init__(self) -> None:
+        if self.law not in ("time_constant", "thesis"):
+            raise ConfigError(
+                f"DenseControlConfig.law must be 'time_constant' or 'thesis', got {self.law!r}"
+            )
+        _check(
+            self,
+            positive=(
+                "damping", "min_heading_time_s", "min_along_time_s", "frame_interval_s",
+                "min_lookahead_speed_mps", "max_approach_rad",
+            ),
+            non_negative=(
+                "latency_s", "motor_lag_s", "max_turn_correction_radps",
+                "max_along_correction_mps", "margin",
+            ),
+        )  # fmt: skip
+        if not self.margin > 1.0:
+            raise ConfigError(
+                f"DenseControlConfig.margin must be > 1 (T ≥ margin·delay), got {self.margin!r}"
+            )
+        if not self.max_approach_rad < math.pi / 2:
+            raise ConfigError(
+                f"DenseControlConfig.max_approach_rad must be < π/2, got {self.max_approach_rad!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -167,6 +247,7 @@ class ArbiterConfig:
 
     sparse: SparseCorrectionConfig = field(default_factory=SparseCorrectionConfig)
     dense: DenseCorrectionConfig = field(default_factory=DenseCorrectionConfig)
+    control: DenseControlConfig = field(default_factory=DenseControlConfig)
     theta_first: ThetaFirstConfig = field(default_factory=ThetaFirstConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
@@ -175,6 +256,7 @@ class ArbiterConfig:
         expected = {
             "sparse": SparseCorrectionConfig,
             "dense": DenseCorrectionConfig,
+            "control": DenseControlConfig,
             "theta_first": ThetaFirstConfig,
             "limits": LimitsConfig,
             "safety": SafetyConfig,
