@@ -1,4 +1,7 @@
-"""Dense repeat (thesis 5.2.2): playback with the recorded stamps, lag pause and resume, end."""
+"""Dense repeat (thesis 5.2.2): playback with the recorded stamps, lag pause and resume, end.
+
+Most tests here exercise the thesis's hold-and-resume playback (``playback="pause"``); the ones
+at the end the default playback rate that homing slows down smoothly."""
 
 from __future__ import annotations
 
@@ -20,8 +23,9 @@ T0 = 100.0  # playback starts here; frames come half a period after each node's 
 FWD = (0.3, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def start(n: int = 30, **dense: float) -> Supervisor:
-    sup = Supervisor("dense", SupervisorConfig(dense=DenseConfig(**dense)))  # type: ignore[arg-type]
+def start(n: int = 30, playback: str = "pause", **dense: float) -> Supervisor:
+    config = DenseConfig(playback=playback, **dense)  # type: ignore[arg-type]
+    sup = Supervisor("dense", SupervisorConfig(dense=config))
     sup.start_repeat(T0, scripted_path(n, 0.1, FWD), localize=False)
     sup.update(T0, homing_ok(0.01))  # the playback clock starts at the first tick
     return sup
@@ -130,7 +134,8 @@ def test_a_failed_homing_has_no_direction_and_does_not_pause() -> None:
 
 def test_turning_in_place_lag_counts_the_weighted_yaw() -> None:
     path = scripted_path(10, 0.1, (0.0, 0, 0, 0, 0, 0.5))
-    sup = Supervisor("dense", SupervisorConfig(dense=DenseConfig(pause_magnitude=0.25)))
+    config = DenseConfig(pause_magnitude=0.25, playback="pause")
+    sup = Supervisor("dense", SupervisorConfig(dense=config))
     sup.start_repeat(T0, path, localize=False)
     step = tick(sup, frame(0), m=0.4, twist=(0, 0, 0, 0, 0, 0.8))
     assert step.state is SupervisorState.PAUSED
@@ -234,3 +239,48 @@ def test_lag_measure_validated() -> None:
 
     with pytest.raises(ConfigError, match="lag_measure"):
         DenseConfig(lag_measure="sideways")  # type: ignore[arg-type]
+
+
+# -- the playback rate (default) ---------------------------------------------------------------
+
+
+def test_rate_playback_slows_smoothly_when_behind_and_scales_the_feed_forward() -> None:
+    sup = start(playback="rate", rate_change_per_s=0.5)
+    rates, fwd = [], []
+    for k in range(10):
+        step = tick(sup, frame(k), m=0.4, twist=(0.4, 0, 0, 0, 0, 0))  # 0.4 m behind its node
+        rates.append(step.playback_rate)
+        fwd.append(step.recorded_twist[0])
+    assert step.state is SupervisorState.REPEATING  # no pause: the rate came down instead
+    assert np.all(np.diff(rates[:6]) < 0.0)
+    assert rates[-1] < 0.8
+    assert np.all(np.abs(np.diff(rates)) <= 0.5 * 0.1 + 1e-9)  # rate limited, no step
+    np.testing.assert_allclose(fwd, 0.3 * np.array(rates))
+
+
+def test_rate_playback_inside_the_band_runs_at_the_taught_speed() -> None:
+    sup = start(playback="rate")
+    for k in range(20):
+        step = tick(sup, frame(k), m=0.05, twist=(0.05, 0, 0, 0, 0, 0))
+    assert step.playback_rate == 1.0
+    assert step.node_index == 19  # the video runs on the clock
+
+
+def test_rate_playback_reaches_zero_then_pauses_and_resumes() -> None:
+    sup = start(playback="rate", rate_change_per_s=2.0, pause_timeout_s=5.0)
+    states = [tick(sup, frame(k), m=1.0, twist=(1.0, 0, 0, 0, 0, 0)).state for k in range(10)]
+    assert states[-1] is SupervisorState.PAUSED
+    node = sup.target(frame(10))
+    assert node is not None
+    for k in range(10, 20):  # caught up: the rate rises again
+        step = tick(sup, frame(k), m=0.01)
+    assert step.state is SupervisorState.REPEATING
+    assert step.playback_rate == 1.0
+    assert any(e.trigger is Trigger.CAUGHT_UP for e in sup.log)
+
+
+def test_rate_playback_passes_the_reference_lead() -> None:
+    sup = start(playback="rate")
+    step = tick(sup, frame(3))  # 0.05 s after node 3 became current, at 0.3 m/s
+    assert step.node_index == 3
+    assert step.reference_lead_m == pytest.approx(0.015)

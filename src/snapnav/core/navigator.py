@@ -523,6 +523,7 @@ class Navigator:
                 recorded_twist=sstep.recorded_twist,
                 operator_twist=operator_twist,  # shape checked there; NaN/inf ignored
                 node_changed=sstep.node_changed,
+                reference_lead_m=sstep.reference_lead_m,
             )
         )
         events.extend(sup.commanded(stamp, command.twist_robot))

@@ -124,6 +124,19 @@ class DenseConfig:
         double_check_tolerance_nodes: the double check accepts a localization this close to the
             expected node.
         localization: how the magnitude curve is read.
+        playback: how the playback copes with a robot behind or ahead of it: ``"rate"``
+            (default) changes the playback speed smoothly with the along-track lag measured by
+            homing (:func:`~snapnav.core.supervisor.repeat.playback_rate`), entering PAUSED only
+            once the rate has come down to zero; ``"pause"`` holds and resumes the playback on
+            the magnitude thresholds above (thesis 5.2.2).
+        rate_band_m: ``"rate"``: a lag (or lead) up to this is left to the arbiter's speed
+            correction; the playback rate changes only beyond it.
+        rate_time_s: ``"rate"``: beyond the band, the rate changes by 1 per v·rate_time_s metres
+            of lag; kept ≥ 2× the arbiter's along-track time constant (1 s by default) so that
+            the two loops on the same error do not add up to a fast one.
+        min_rate, max_rate: ``"rate"``: bounds of the playback rate (0: it may stop).
+        rate_change_per_s: ``"rate"``: the largest change of the rate per second (0.5: from full
+            speed to a stop in 2 s, no step in the feed-forward).
     """
 
     pause_magnitude: float = 0.25
@@ -135,8 +148,24 @@ class DenseConfig:
     double_check_after_nodes: int = 20
     double_check_tolerance_nodes: int = 10
     localization: LocalizationConfig = field(default_factory=LocalizationConfig)
+    playback: Literal["rate", "pause"] = "rate"
+    rate_band_m: float = 0.1
+    rate_time_s: float = 3.0
+    min_rate: float = 0.0
+    max_rate: float = 1.25
+    rate_change_per_s: float = 0.5
 
     def __post_init__(self) -> None:
+        if self.playback not in ("rate", "pause"):
+            raise ConfigError(f"dense.playback must be 'rate' or 'pause', got {self.playback!r}")
+        _non_negative("dense.rate_band_m", self.rate_band_m)
+        _positive("dense.rate_time_s", self.rate_time_s)
+        _non_negative("dense.min_rate", self.min_rate)
+        _positive("dense.rate_change_per_s", self.rate_change_per_s)
+        if not (self.min_rate <= 1.0 <= self.max_rate) or not math.isfinite(self.max_rate):
+            raise ConfigError(
+                f"dense rates need min_rate ≤ 1 ≤ max_rate, got {self.min_rate}, {self.max_rate}"
+            )
         _positive("dense.pause_magnitude", self.pause_magnitude)
         _positive("dense.resume_magnitude", self.resume_magnitude)
         _positive("dense.pause_timeout_s", self.pause_timeout_s)

@@ -3,9 +3,15 @@
 
 Dense (5.2.2): node *j* of a sequence becomes current at playback time σ_j (σ_0 = 0). Playback
 time runs with the stamps passed in, from the first tick of the playback (not from the call that
-set it up: a localization over many nodes may take seconds), minus the time it was held: a held
-(paused) playback keeps its node, and the time spent held shifts every later node. After ``end``
-the feed-forward ends and the robot homes on the last node.
+set it up: a localization over many nodes may take seconds), at a playback rate r (σ̇ = r,
+default 1: the taught speed), and not while held: a held (paused) playback keeps its node, and
+the time spent held shifts every later node. After ``end`` the feed-forward ends and the robot
+homes on the last node.
+
+The playback rate (snapnav's ``dense.playback = "rate"``, :func:`playback_rate`): homing measures
+how far the robot is behind the playback reference along the path; beyond a band the rate falls
+(or rises) smoothly, rate limited, instead of the playback stepping between held and running.
+The feed-forward is the recorded command × r, so the robot follows the same path slower.
 
 The lag test (5.2.2): the thesis pauses when the homing magnitude exceeds the pause threshold
 **and** the homing vector points the way of the recorded command (a positive dot product of the
@@ -32,6 +38,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from snapnav.core.arbiter.stages import clip
+from snapnav.core.arbiter.tracking import path_error
 from snapnav.core.homing.result import HomingResult
 from snapnav.core.supervisor.arrival import ArrivalDetector
 from snapnav.errors import InputError
@@ -87,6 +95,57 @@ def has_caught_up(
     return homing.magnitude < resume_magnitude
 
 
+def behind_m(homing: HomingResult | None, recorded_vx: float, lead_m: float) -> float | None:
+    """How far the robot is behind the playback reference along the path (m; < 0: ahead).
+
+    The reference is ``lead_m`` past the node homed to (signed like ``recorded_vx``); the robot's
+    along-track position relative to the node comes from the homing pose error
+    (:func:`~snapnav.core.arbiter.tracking.path_error`). "Behind" is against the direction of
+    travel, so it has the sign of −(a − lead)·sgn(v). None: no usable homing or no travel.
+    """
+    if homing is None or not homing.ok or recorded_vx == 0.0 or not math.isfinite(recorded_vx):
+        return None
+    a = path_error(*homing.pose_error()).along_m
+    if not math.isfinite(a):
+        return None
+    return -(a - lead_m) * math.copysign(1.0, recorded_vx)
+
+
+def playback_rate(
+    rate: float,
+    behind: float | None,
+    speed_mps: float,
+    dt_s: float,
+    band_m: float,
+    time_s: float,
+    min_rate: float,
+    max_rate: float,
+    change_per_s: float,
+    min_speed_mps: float = 0.05,
+) -> float:
+    """The next playback rate: r* = clip(1 − e/(v·T_r), r_min, r_max), |Δr| ≤ ṙ_max·dt.
+
+    e is the lag beyond the band, ``behind`` − band (or + band ahead of the reference; 0 inside
+    it), v = max(|speed|, ``min_speed_mps``) the taught speed, T_r = ``time_s``. Without a lag
+    measurement (None) the rate keeps its value.
+
+    >>> round(playback_rate(1.0, 0.4, 0.3, 0.1, 0.1, 2.0, 0.0, 1.25, 0.5), 3)  # behind: slows
+    0.95
+    >>> round(playback_rate(0.9, 0.05, 0.3, 0.1, 0.1, 2.0, 0.0, 1.25, 0.5), 3)  # in the band: to 1
+    0.95
+    """
+    if behind is None or not math.isfinite(behind):
+        return rate
+    excess = behind - band_m if behind > band_m else (behind + band_m if behind < -band_m else 0.0)
+    target = 1.0 - excess / (max(abs(speed_mps), min_speed_mps) * time_s)
+    target = min(max(target, min_rate), max_rate)
+    return rate + clip(target - rate, change_per_s * max(dt_s, 0.0))
+
+
+#: Rounding tolerance of playback times (s).
+_TIME_TOL_S = 1e-9
+
+
 class DensePlayback:
     """The video-player clock over a node sequence with start times ``times`` (L,), σ_0 = 0.
 
@@ -107,6 +166,9 @@ class DensePlayback:
         self.times = t
         self.end = float(end)
         self.start_stamp: float | None = None
+        self.rate = 1.0
+        self._pos = 0.0  # playback time at stamp self._at
+        self._at = 0.0
         self.held_total = 0.0
         self._held_since: float | None = None
         self._release_pending = False
@@ -115,7 +177,8 @@ class DensePlayback:
     def tick(self, stamp: float) -> None:
         """Called once per tick before the queries: starts the clock, ends a pending hold."""
         if self.start_stamp is None:
-            self.start_stamp = stamp
+            self.start_stamp = self._at = stamp
+        self._advance(stamp)
         if self._release_pending:
             self._release_pending = False
             self.release(stamp)
@@ -124,16 +187,36 @@ class DensePlayback:
     def held(self) -> bool:
         return self._held_since is not None
 
+    def _advance(self, stamp: float) -> None:
+        if self._held_since is None and stamp > self._at:
+            self._pos += self.rate * (stamp - self._at)
+            self._at = stamp
+
+    def set_rate(self, stamp: float, rate: float) -> None:
+        """From ``stamp`` on, playback time runs at ``rate`` (≥ 0) × the stamps' time."""
+        self._advance(stamp)
+        self.rate = max(0.0, float(rate))
+
     def position(self, stamp: float) -> float:
-        """Playback time at ``stamp``: elapsed time minus the time held (0 before the start)."""
+        """Playback time at ``stamp``: ∫ rate over the time not held (0 before the start)."""
         if self.start_stamp is None:
             return 0.0
-        now = self._held_since if self._held_since is not None else stamp
-        return now - self.start_stamp - self.held_total
+        if self._held_since is not None:
+            return self._pos
+        return self._pos + self.rate * max(0.0, stamp - self._at)
+
+    def lead_s(self, stamp: float) -> float:
+        """Playback time since the current node became current (σ − σ_j, ≥ 0)."""
+        j = self.index(stamp)
+        return max(0.0, min(self.position(stamp), self.end) - float(self.times[j]))
 
     def index(self, stamp: float) -> int:
-        """The current position in the sequence at ``stamp``."""
-        j = int(np.searchsorted(self.times, self.position(stamp), side="right")) - 1
+        """The current position in the sequence at ``stamp``.
+
+        A node is current from its time on, up to a rounding tolerance of 1 ns: frames stamped
+        at the taught frames' times (the same camera rate) land on their node, not the one before.
+        """
+        j = int(np.searchsorted(self.times, self.position(stamp) + _TIME_TOL_S, side="right")) - 1
         return min(max(j, 0), self.times.shape[0] - 1)
 
     def ended(self, stamp: float) -> bool:
@@ -150,12 +233,14 @@ class DensePlayback:
 
     def hold(self, stamp: float) -> None:
         if self._held_since is None:
+            self._advance(stamp)
             self._held_since = stamp
 
     def release(self, stamp: float) -> None:
         if self._held_since is not None:
             self.held_total += max(0.0, stamp - self._held_since)
             self._held_since = None
+            self._at = max(self._at, stamp)
 
     def release_at_next_tick(self) -> None:
         self._release_pending = True

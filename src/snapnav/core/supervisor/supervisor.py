@@ -36,8 +36,10 @@ from snapnav.core.supervisor.config import SupervisorConfig
 from snapnav.core.supervisor.repeat import (
     DensePlayback,
     SparseFollower,
+    behind_m,
     has_caught_up,
     is_lagging,
+    playback_rate,
     reverse_times,
 )
 from snapnav.core.supervisor.states import (
@@ -102,7 +104,10 @@ class SupervisorStep:
     recovery recording, ``from_map`` False). ``recorded_twist`` (6,) is the feed-forward command
     (dense; zero in sparse, at the end of playback and when stopped). ``node_changed`` is True when
     ``node_index`` differs from the previous step's. ``held`` is True while dense playback is held
-    (PAUSED, or a reverse playback held by the lag test).
+    (PAUSED, or a reverse playback held by the lag test). ``reference_lead_m`` is how far the
+    dense playback reference has moved past ``node_index`` (m, signed like the recorded vx; for
+    the arbiter's along-track error) and ``playback_rate`` the dense playback rate r by which
+    ``recorded_twist`` is already scaled.
     """
 
     state: SupervisorState
@@ -115,6 +120,8 @@ class SupervisorStep:
     localization: LocalizationResult | None = None
     held: bool = False
     arrival_value: float = math.nan
+    reference_lead_m: float = 0.0
+    playback_rate: float = 1.0
 
 
 class Supervisor:
@@ -152,6 +159,7 @@ class Supervisor:
         self._reverse_end_stamp = 0.0
         self._fail_since: float | None = None
         self._pause_since: float | None = None
+        self._rate_at: float | None = None  # stamp of the last playback-rate update
         self._dc_since: float | None = None
         self._last_node: int | None = None
         self._prev_key: tuple[int | None, bool] | None = None
@@ -407,6 +415,7 @@ class Supervisor:
     # -- repeat: the forward run ---------------------------------------------------------------
     def _begin_forward(self, stamp: float, start: int) -> None:
         self._start = start
+        self._rate_at = None
         self._fail_since = None
         self._pause_since = None
         n_check = (
@@ -563,6 +572,8 @@ class Supervisor:
         assert pb is not None
         pb.tick(stamp)
         cfg = self.config.dense
+        if cfg.playback == "rate":
+            return self._tick_dense_rate(stamp, homing, pb)
         if self._state is S.PAUSED:
             held_node = self._last_node if self._last_node is not None else 0
             if has_caught_up(
@@ -590,20 +601,7 @@ class Supervisor:
             self._enter_double_check(stamp, self._check_index)
             return self._step()
         if pb.ended(stamp):
-            assert pb.ended_at is not None
-            if homing is not None and homing.ok and homing.magnitude < cfg.finish_magnitude:
-                self._fire(
-                    stamp, Trigger.END_OF_PATH,
-                    f"settled on the last node (m={homing.magnitude:.3f})", node,
-                )  # fmt: skip
-            elif stamp - pb.ended_at >= cfg.finish_timeout_s:
-                m = homing.magnitude if homing is not None else math.inf
-                self._fire(
-                    stamp, Trigger.END_OF_PATH,
-                    f"end of playback; settling timed out after {cfg.finish_timeout_s} s "
-                    f"(m={m:.3f})", node,
-                )  # fmt: skip
-            return self._step(node=node, recorded=_ZERO)
+            return self._dense_end(stamp, homing, pb, node)
         recorded = self._commands[node]
         if is_lagging(
             homing, recorded, cfg.pause_magnitude, self.config.direction_length_m, cfg.lag_measure
@@ -619,11 +617,84 @@ class Supervisor:
             )  # fmt: skip
         return self._step(node=node, recorded=recorded, held=pb.held)
 
+    def _dense_end(
+        self, stamp: float, homing: HomingResult | None, pb: DensePlayback, node: int
+    ) -> SupervisorStep:
+        """After the playback's end: home on the last node until settled or timed out."""
+        cfg = self.config.dense
+        assert pb.ended_at is not None
+        if homing is not None and homing.ok and homing.magnitude < cfg.finish_magnitude:
+            self._fire(
+                stamp, Trigger.END_OF_PATH,
+                f"settled on the last node (m={homing.magnitude:.3f})", node,
+            )  # fmt: skip
+        elif stamp - pb.ended_at >= cfg.finish_timeout_s:
+            m = homing.magnitude if homing is not None else math.inf
+            self._fire(
+                stamp, Trigger.END_OF_PATH,
+                f"end of playback; settling timed out after {cfg.finish_timeout_s} s "
+                f"(m={m:.3f})", node,
+            )  # fmt: skip
+        return self._step(node=node, recorded=_ZERO)
+
+    def _tick_dense_rate(
+        self, stamp: float, homing: HomingResult | None, pb: DensePlayback
+    ) -> SupervisorStep:
+        """Dense forward playback with a playback rate (``dense.playback = "rate"``).
+
+        The rate follows :func:`~snapnav.core.supervisor.repeat.playback_rate` on the lag
+        behind the reference measured by homing; PAUSED is the rate at zero (LAGGING when it
+        gets there, CAUGHT_UP when it rises again, PAUSE_TIMEOUT if it stays too long).
+        """
+        cfg = self.config.dense
+        node = self._start + pb.index(stamp)
+        if self._state is S.REPEATING:
+            if self._check_index is not None and node >= self._check_index:
+                self._enter_double_check(stamp, self._check_index)
+                return self._step()
+            if pb.ended(stamp):
+                return self._dense_end(stamp, homing, pb, node)
+        raw = self._commands[node]
+        lead = float(raw[0]) * pb.lead_s(stamp)
+        dt = stamp - self._rate_at if self._rate_at is not None else 0.0
+        self._rate_at = stamp
+        rate = playback_rate(
+            pb.rate, behind_m(homing, float(raw[0]), lead), float(raw[0]), dt, cfg.rate_band_m,
+            cfg.rate_time_s, cfg.min_rate, cfg.max_rate, cfg.rate_change_per_s,
+        )  # fmt: skip
+        pb.set_rate(stamp, rate)
+        stopped = rate <= 0.0
+        if self._state is S.REPEATING and stopped:
+            self._pause_since = stamp
+            self._fire(
+                stamp, Trigger.LAGGING,
+                "playback rate down to 0: the robot is behind the reference by more than "
+                f"{cfg.rate_band_m:.2f} m + v·{cfg.rate_time_s:g} s",
+                node,
+            )  # fmt: skip
+        elif self._state is S.PAUSED and not stopped:
+            self._pause_since = None
+            self._fire(stamp, Trigger.CAUGHT_UP, f"playback rate back up to {rate:.2f}", node)
+        elif (
+            self._state is S.PAUSED
+            and self._pause_since is not None
+            and stamp - self._pause_since > cfg.pause_timeout_s
+        ):
+            self._fire(
+                stamp, Trigger.PAUSE_TIMEOUT,
+                f"playback stopped for more than {cfg.pause_timeout_s} s: the robot cannot "
+                "catch up",
+                node,
+            )  # fmt: skip
+            return self._step()
+        return self._step(node=node, recorded=raw * rate, held=stopped, lead_m=lead, rate=rate)
+
     def _enter_double_check(self, stamp: float, node: int) -> None:
         if self._playback is not None:
             self._playback.hold(stamp)
         self._last_node = node
         self._dc_since = stamp
+        self._rate_at = None
         self._recording = False
         self._fire(
             stamp, Trigger.DOUBLE_CHECK_DUE,
@@ -671,6 +742,7 @@ class Supervisor:
                 return self._step()
             return self._step(node=k, from_map=False, recorded=_ZERO)
         recorded = -self._recovery[k].command_twist
+        lead = 0.0
         if pb.held:
             if has_caught_up(
                 homing, cfg.resume_magnitude, recorded, self.config.direction_length_m,
@@ -685,7 +757,9 @@ class Supervisor:
         ):
             pb.hold(stamp)
             self._fire(stamp, Trigger.REVERSE_HELD, "lagging behind the reverse playback", k)
-        return self._step(node=k, from_map=False, recorded=recorded, held=pb.held)
+        if not pb.held:
+            lead = float(recorded[0]) * pb.lead_s(stamp)
+        return self._step(node=k, from_map=False, recorded=recorded, held=pb.held, lead_m=lead)
 
     def _tick_sparse_reverse(self, stamp: float, homing: HomingResult | None) -> SupervisorStep:
         fol = self._follower
@@ -733,6 +807,8 @@ class Supervisor:
         held: bool = False,
         localization: LocalizationResult | None = None,
         arrival_value: float = math.nan,
+        lead_m: float = 0.0,
+        rate: float = 1.0,
     ) -> SupervisorStep:
         """The step for the current state; ``node`` defaults to the next target's node."""
         if node is None:
@@ -756,5 +832,5 @@ class Supervisor:
             state=self._state, drive=self.drive, node_index=node, from_map=from_map,
             recorded_twist=np.array(recorded, dtype=np.float64), node_changed=changed,
             events=self._take_events(), localization=localization, held=held,
-            arrival_value=arrival_value,
+            arrival_value=arrival_value, reference_lead_m=lead_m, playback_rate=rate,
         )  # fmt: skip
