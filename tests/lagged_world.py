@@ -163,10 +163,14 @@ def repeat(
     config: NavigatorConfig | None = None,
     max_s: float = 60.0,
     seed: int = 1,
+    jitter_s: float = 0.0,
 ) -> Trace:
     """Repeat from ``start`` = (lateral offset to the right, heading offset to the left); the
-    world's pixel noise restarts from ``seed``, so a run does not depend on the runs before."""
+    world's pixel noise restarts from ``seed``, so a run does not depend on the runs before.
+    Frame ``k`` is taken at ``k/hz`` plus a uniform jitter of ± ``jitter_s`` (a real camera's
+    frames do not fall on the taught frames' times)."""
     taught.world._rng = np.random.default_rng(seed)
+    jitter = np.random.default_rng(seed + 100)
     x0, y0, th0 = taught.poses[0]
     lat, head = start
     robot = LaggedUnicycle(
@@ -183,7 +187,7 @@ def repeat(
     rows = []
     state = nav.state
     for k in range(int(max_s * hz)):
-        t = k * dt
+        t = k * dt + (float(jitter.uniform(-jitter_s, jitter_s)) if k > 0 else 0.0)
         robot.advance_to(t)
         out = nav.step(taught.world.view(*robot.pose, stamp=t0 + t))
         c = out.command.twist_robot

@@ -36,6 +36,7 @@ Snapshot views come from the path map and are never recomputed; they are cached 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
@@ -167,6 +168,16 @@ class NavigatorStep:
     stored_node: int | None = None
 
 
+def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
+    """The supervisor's config with ``dense.playback = "auto"`` resolved: a boat keeps the
+    thesis's hold-and-resume playback, a ground robot gets the playback rate."""
+    sup = config.supervisor
+    if sup.dense.playback != "auto":
+        return sup
+    dense = dataclasses.replace(sup.dense, playback="pause" if config.robot == "boat" else "rate")
+    return dataclasses.replace(sup, dense=dense)
+
+
 def _make_robot(config: NavigatorConfig) -> RobotModel:
     return config.boat.stage() if config.robot == "boat" else config.diff_drive.stage()
 
@@ -211,7 +222,7 @@ class Navigator:
         self.camera = camera
         self.config = config if config is not None else NavigatorConfig()
         self.homing = VisualHoming(camera, self.config.homing)
-        self.supervisor = Supervisor(self.config.variant, self.config.supervisor)
+        self.supervisor = Supervisor(self.config.variant, _supervisor_config(self.config))
         self.robot = robot_model if robot_model is not None else _make_robot(self.config)
         self.arbiter = Arbiter(self.config.arbiter, self.robot)
         self._store: TeachStore | None = None

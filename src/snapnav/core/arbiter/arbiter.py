@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.core.arbiter.config import ArbiterConfig
-from snapnav.core.arbiter.robots import RobotModel, Unicycle
+from snapnav.core.arbiter.robots import BoatStage, RobotModel, Unicycle
 from snapnav.core.arbiter.stages import (
     Planar,
     SparseCorrection,
@@ -218,6 +218,10 @@ class Arbiter:
         self.robot: RobotModel = robot if robot is not None else Unicycle()
         self._sparse = SparseCorrection(config.sparse)
         self._frames = FrameInterval(config.control.frame_interval_s)
+        law = config.control.law
+        if law == "auto":
+            law = "thesis" if isinstance(self.robot, BoatStage) else "time_constant"
+        self.dense_law = law  # the dense/reverse law in use
         self.reset()
 
     def reset(self) -> None:
@@ -397,7 +401,7 @@ class Arbiter:
             return cmd, 1.0, "", ""
         # DENSE and REVERSE: the supervisor already negated the recorded command for REVERSE.
         recorded = self._recorded if self._recorded is not None else zero
-        if self.config.control.law == "time_constant":
+        if self.dense_law == "time_constant":
             usable = self._error is not None and not failed and w > 0.0
             if self._error is not None and not usable:
                 note("watchdog", "homing term dropped: failed or stale, feed-forward only")

@@ -17,7 +17,7 @@ from typing import Literal
 
 from snapnav.errors import ConfigError
 
-DenseLaw = Literal["time_constant", "thesis"]
+DenseLaw = Literal["auto", "time_constant", "thesis"]
 
 
 def _check(
@@ -91,7 +91,9 @@ class DenseCorrectionConfig:
 class DenseControlConfig:
     """The dense/reverse tracking law (``docs/arbiter.md``, *Dense tracking*).
 
-    ``law = "time_constant"`` (default) tracks the path with gains derived from time constants
+    ``law = "auto"`` (default) is ``"thesis"`` for a boat (:class:`BoatStage`, whose thrust sets
+    an acceleration: its lag is the boat's, not a motor's) and ``"time_constant"`` otherwise.
+    ``law = "time_constant"`` tracks the path with gains derived from time constants
     scheduled on the loop's delay ``D = latency_s + motor_lag_s + Δt`` (Δt: the measured frame
     interval), :func:`snapnav.core.arbiter.tracking.loop_timing`::
 
@@ -125,7 +127,7 @@ class DenseControlConfig:
       reference; larger lags are absorbed by the playback rate (``docs/supervisor.md``).
     """
 
-    law: DenseLaw = "time_constant"
+    law: DenseLaw = "auto"
     latency_s: float = 0.1
     motor_lag_s: float = 0.2
     margin: float = 2.5
@@ -139,9 +141,10 @@ class DenseControlConfig:
     max_along_correction_mps: float = 0.15
 
     def __post_init__(self) -> None:
-        if self.law not in ("time_constant", "thesis"):
+        if self.law not in ("auto", "time_constant", "thesis"):
             raise ConfigError(
-                f"DenseControlConfig.law must be 'time_constant' or 'thesis', got {self.law!r}"
+                "DenseControlConfig.law must be 'auto', 'time_constant' or 'thesis', "
+                f"got {self.law!r}"
             )
         _check(
             self,

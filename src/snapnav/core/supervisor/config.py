@@ -124,11 +124,13 @@ class DenseConfig:
         double_check_tolerance_nodes: the double check accepts a localization this close to the
             expected node.
         localization: how the magnitude curve is read.
-        playback: how the playback copes with a robot behind or ahead of it: ``"rate"``
-            (default) changes the playback speed smoothly with the along-track lag measured by
-            homing (:func:`~snapnav.core.supervisor.repeat.playback_rate`), entering PAUSED only
-            once the rate has come down to zero; ``"pause"`` holds and resumes the playback on
-            the magnitude thresholds above (thesis 5.2.2).
+        playback: how the playback copes with a robot behind or ahead of it: ``"auto"``
+            (default) is ``"rate"``, except that the :class:`~snapnav.Navigator` of a boat makes
+            it ``"pause"`` (a boat keeps the thesis's dense behaviour); ``"rate"`` changes the
+            playback speed smoothly with the along-track lag measured by homing
+            (:func:`~snapnav.core.supervisor.repeat.playback_rate`), entering PAUSED only once
+            the rate has come down to zero; ``"pause"`` holds and resumes the playback on the
+            magnitude thresholds above (thesis 5.2.2).
         rate_band_m: ``"rate"``: a lag (or lead) up to this is left to the arbiter's speed
             correction; the playback rate changes only beyond it.
         rate_time_s: ``"rate"``: beyond the band, the rate changes by 1 per v·rate_time_s metres
@@ -148,7 +150,7 @@ class DenseConfig:
     double_check_after_nodes: int = 20
     double_check_tolerance_nodes: int = 10
     localization: LocalizationConfig = field(default_factory=LocalizationConfig)
-    playback: Literal["rate", "pause"] = "rate"
+    playback: Literal["auto", "rate", "pause"] = "auto"
     rate_band_m: float = 0.1
     rate_time_s: float = 3.0
     min_rate: float = 0.0
@@ -156,8 +158,10 @@ class DenseConfig:
     rate_change_per_s: float = 0.5
 
     def __post_init__(self) -> None:
-        if self.playback not in ("rate", "pause"):
-            raise ConfigError(f"dense.playback must be 'rate' or 'pause', got {self.playback!r}")
+        if self.playback not in ("auto", "rate", "pause"):
+            raise ConfigError(
+                f"dense.playback must be 'auto', 'rate' or 'pause', got {self.playback!r}"
+            )
         _non_negative("dense.rate_band_m", self.rate_band_m)
         _positive("dense.rate_time_s", self.rate_time_s)
         _non_negative("dense.min_rate", self.min_rate)

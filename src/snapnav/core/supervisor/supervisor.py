@@ -572,7 +572,7 @@ class Supervisor:
         assert pb is not None
         pb.tick(stamp)
         cfg = self.config.dense
-        if cfg.playback == "rate":
+        if cfg.playback != "pause":  # "rate", or "auto" (rate unless the Navigator says so)
             return self._tick_dense_rate(stamp, homing, pb)
         if self._state is S.PAUSED:
             held_node = self._last_node if self._last_node is not None else 0
