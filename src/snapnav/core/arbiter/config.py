@@ -110,10 +110,10 @@ class DenseControlConfig:
     Defaults are for a robot whose dynamics are not known:
 
     - ``latency_s = 0.1``: image capture to command on the wheels (exposure, transport, homing).
-    - ``motor_lag_s = 0.2``: the time constant of the robot's speed response; a safe guess for
-      small robots (0.05–0.3 s). Underestimating it by 2× still leaves ≥ 35° phase margin.
-    - ``margin = 2.5``: T ≥ 2.5·D gives a phase margin of 52° for the lateral loop (67° for the
-      along-track loop) and tolerates 3.2× the stated delay before it oscillates.
+    - ``motor_lag_s = 0.15``: the time constant of the robot's speed response; a guess for
+      small robots (0.05–0.3 s). Underestimating it by 2× still leaves 34° phase margin.
+    - ``margin = 2.0``: T ≥ 2·D gives a phase margin of 47° for the lateral loop (61° for the
+      along-track loop) and tolerates 2.6× the stated delay before it oscillates.
     - ``damping = 1.0``: critically damped lateral convergence, no overshoot of the path.
     - ``min_heading_time_s = min_along_time_s = 0.5``: never faster than that, whatever the
       frame rate, so that homing noise is not passed through with a high gain.
@@ -129,8 +129,8 @@ class DenseControlConfig:
 
     law: DenseLaw = "auto"
     latency_s: float = 0.1
-    motor_lag_s: float = 0.2
-    margin: float = 2.5
+    motor_lag_s: float = 0.15
+    margin: float = 2.0
     damping: float = 1.0
     min_heading_time_s: float = 0.5
     min_along_time_s: float = 0.5

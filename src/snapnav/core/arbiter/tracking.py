@@ -83,7 +83,7 @@ def loop_timing(frame_s: float, config: DenseControlConfig) -> LoopTiming:
 
     >>> t = loop_timing(0.1, DenseControlConfig())
     >>> round(t.delay_s, 3), round(t.heading_s, 3), round(t.cross_s, 3), round(t.along_s, 3)
-    (0.4, 1.0, 4.0, 1.0)
+    (0.35, 0.7, 2.8, 0.7)
     """
     c = config
     dt = frame_s if (math.isfinite(frame_s) and frame_s > 0.0) else c.frame_interval_s
@@ -152,9 +152,9 @@ def track(
 
     >>> cfg = DenseControlConfig()
     >>> t = loop_timing(0.1, cfg)
-    >>> cmd, _ = track(Planar(0.35, 0.0, 0.0), path_error(0.0, 0.3, 0.0), 0.0, t, cfg)
+    >>> cmd, _ = track(Planar(0.35, 0.0, 0.0), path_error(0.0, 0.1, 0.0), 0.0, t, cfg)
     >>> round(cmd.vx, 3), round(cmd.wz, 3)   # right of the path: turn left, same speed
-    (0.35, 0.211)
+    (0.35, 0.145)
     """
     if error is None or weight <= 0.0:
         return Planar(feed_forward.vx, 0.0, feed_forward.wz), ""

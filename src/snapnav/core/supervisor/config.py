@@ -134,7 +134,7 @@ class DenseConfig:
         rate_band_m: ``"rate"``: a lag (or lead) up to this is left to the arbiter's speed
             correction; the playback rate changes only beyond it.
         rate_time_s: ``"rate"``: beyond the band, the rate changes by 1 per v·rate_time_s metres
-            of lag; kept ≥ 2× the arbiter's along-track time constant (1 s by default) so that
+            of lag; kept ≥ 2× the arbiter's along-track time constant (0.7 s at 10 Hz) so that
             the two loops on the same error do not add up to a fast one.
         min_rate, max_rate: ``"rate"``: bounds of the playback rate (0: it may stop).
         rate_change_per_s: ``"rate"``: the largest change of the rate per second (0.5: from full
