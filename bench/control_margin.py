@@ -72,9 +72,19 @@ def commit() -> str:
     return git("rev-parse", "HEAD") + dirty
 
 
+def write(out: dict[str, Any], path: Path) -> None:
+    out["machine"]["load_avg_end"] = os.getloadavg()
+    for law in ("time_constant", "thesis"):
+        runs = [r for r in out["runs"] if r["law"] == law]
+        out[f"passing_{law}"] = f"{sum(r['passes'] for r in runs)}/{len(runs)}"
+    path.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="10 Hz only")
+    laws = ["time_constant", "thesis"]
+    ap.add_argument("--laws", nargs="+", default=laws, choices=laws)
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     rates = RATES_HZ[:1] if args.quick else RATES_HZ
@@ -94,16 +104,17 @@ def main(argv: list[str] | None = None) -> int:
         "runs": [],
     }
     world = make_world()
+    taught = {hz: teach(world, hz=hz) for hz in rates}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     print(f"{'Hz':>4} {'lag':>5} {'lat':>5} | {'law':>13} {'state':>9} {'RMS cm':>7} "
           f"{'max cm':>7} {'v min':>6} {'v max':>6} {'v std':>6} ok")  # fmt: skip
-    for hz in rates:
-        taught = teach(world, hz=hz)
-        for lag in LAGS_S:
-            for latency in LATENCIES_S:
-                for law in ("time_constant", "thesis"):
+    for law in args.laws:  # one law's whole grid first: the file is rewritten after every run
+        for hz in rates:
+            for lag in LAGS_S:
+                for latency in LATENCIES_S:
                     t0 = time.perf_counter()
                     trace = repeat(
-                        taught, START, hz=hz, lag_s=lag, latency_s=latency, config=config(law)
+                        taught[hz], START, hz=hz, lag_s=lag, latency_s=latency, config=config(law)
                     )
                     m = settled_metrics(trace, after_s=10.0)
                     ok = passes(m) and trace.state.name == "FINISHED"
@@ -117,13 +128,9 @@ def main(argv: list[str] | None = None) -> int:
                           f"{100 * m['lateral_max_m']:7.2f} {m['speed_min_mps']:6.3f} "
                           f"{m['speed_max_mps']:6.3f} {m['speed_std_mps']:6.3f} "
                           f"{'yes' if ok else 'NO'}", flush=True)  # fmt: skip
-    out["machine"]["load_avg_end"] = os.getloadavg()
-    for law in ("time_constant", "thesis"):
-        runs = [r for r in out["runs"] if r["law"] == law]
-        out[f"passing_{law}"] = f"{sum(r['passes'] for r in runs)}/{len(runs)}"
+                    write(out, args.out)
+    for law in args.laws:
         print(f"{law}: {out[f'passing_{law}']} conditions pass")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
     print(f"wrote {args.out}")
     return 0
 
