@@ -379,4 +379,5 @@ class VisualHoming:
             inlier_depth_m=Z_in,
             rejected_current_uv=np.delete(p, inl, axis=0),
             rejected_target_uv=np.delete(p_star, inl, axis=0),
+            gain=cfg.gain,
         )

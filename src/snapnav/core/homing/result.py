@@ -68,6 +68,8 @@ class HomingResult:
     ``fallback_fraction`` is the share of inliers whose depth was the constant fallback.
     ``rejected_current_uv``/``rejected_target_uv`` (L×2) are the matched pairs that outlier
     rejection dropped (all matches when homing failed after matching): for display only.
+    ``gain`` is the homing gain λ the twist was computed with (eq. 4.6): ``twist_robot / gain``
+    is the pose of the snapshot relative to the robot, to first order (:meth:`pose_error`).
     """
 
     ok: bool
@@ -87,6 +89,7 @@ class HomingResult:
     inlier_depth_m: FloatArray = field(default_factory=lambda: np.zeros(0))
     rejected_current_uv: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     rejected_target_uv: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    gain: float = 1.0
 
     @classmethod
     def failure(
@@ -107,6 +110,19 @@ class HomingResult:
             detail=detail or reason.value, n_current_features=n_current_features,
             n_target_features=n_target_features,
         )  # fmt: skip
+
+    def pose_error(self) -> tuple[float, float, float]:
+        """(x, y, θ) of the snapshot in the robot frame, to first order: ν_R / λ (eq. 4.6).
+
+        IBVS drives the pose error to zero at the rate λ, so the robot-frame twist divided by
+        the gain is the error itself: x ahead (m), y to the left (m), θ to the left (rad).
+
+        >>> HomingResult.failure(FailureReason.NOT_FINITE).pose_error()
+        (0.0, 0.0, 0.0)
+        """
+        g = self.gain if (self.gain > 0 and math.isfinite(self.gain)) else 1.0
+        t = self.twist_robot
+        return (float(t[0]) / g, float(t[1]) / g, float(t[5]) / g)
 
     def __bool__(self) -> bool:
         return self.ok
