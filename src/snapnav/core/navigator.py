@@ -36,6 +36,7 @@ Snapshot views come from the path map and are never recomputed; they are cached 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
@@ -56,12 +57,19 @@ from snapnav.core.camera import CameraModel
 from snapnav.core.frame import Frame
 from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.core.homing.result import FailureReason, HomingResult
-from snapnav.core.localize import LocalizationConfig, LocalizationResult, localize_magnitudes
+from snapnav.core.localize import (
+    LocalizationConfig,
+    LocalizationResult,
+    StartEvidence,
+    filtered_scores,
+    localize_places,
+)
 from snapnav.core.localize.place_index import PlaceIndex, PlaceIndexConfig
 from snapnav.core.localize.search import (
     PLACE_INDEX_KEY,
     build_index,
-    magnitude_curve,
+    homing_curves,
+    place_score,
     stored_index,
 )
 from snapnav.core.path import PathLike, RobotType, Variant
@@ -71,6 +79,8 @@ from snapnav.core.supervisor import (
     Supervisor,
     SupervisorConfig,
     SupervisorState,
+    Target,
+    TrackingRequest,
     Trigger,
 )
 from snapnav.core.view import View
@@ -419,18 +429,20 @@ class Navigator:
         mode = self.config.localization
         return mode == "index" or (mode == "auto" and n > self.config.exhaustive_max_nodes)
 
-    def _magnitudes(
+    def _curves(
         self, view: View, first: int, stop: int, config: LocalizationConfig
-    ) -> FloatArray:
-        """Homing magnitudes of ``view`` to nodes ``first..stop-1``
-        (:func:`~snapnav.core.localize.search.magnitude_curve`)."""
+    ) -> tuple[FloatArray, FloatArray]:
+        """Homing magnitudes and place scores of ``view`` to nodes ``first..stop-1``
+        (:func:`~snapnav.core.localize.search.homing_curves`)."""
         index = self.place_index if self._uses_index(stop - first) else None
-        return magnitude_curve(self.homing, view, self._node_view, first, stop, config, index)
+        return homing_curves(self.homing, view, self._node_view, first, stop, config, index)
 
     def localize(self, frame: Frame | View, path: PathLike | None = None) -> LocalizationResult:
-        """Where on ``path`` (default: the path being repeated) the frame was taken: the homing
-        magnitude to every node, median filtered, best and second candidates (thesis 5.3, 8.1).
-        Changes no state. An image that cannot be described gives a failed localization."""
+        """Where on ``path`` (default: the path being repeated) the frame was taken, from this
+        one frame: homing to every node, places ranked by verified inliers and aligned by the
+        magnitude (:func:`~snapnav.core.localize.curve.localize_places`, thesis 5.3, 8.1), with
+        the ``confidence`` and ``posterior`` of a belief without prior. Changes no state. An
+        image that cannot be described gives a failed localization."""
         if path is not None and path is not self._path:
             self._path, self._views, self._index = path, {}, None
         if self._path is None:
@@ -438,12 +450,36 @@ class Navigator:
         stamp = self._stamp_of(frame)
         view, why = self._describe(frame, stamp)
         cfg = self.supervisor.localization_config
+        n = len(self._path)
         if view is None:
-            result = localize_magnitudes(np.full(len(self._path), math.inf), cfg)
-            return LocalizationResult(
-                False, None, None, result.raw, result.filtered, 0, f"bad image: {why}"
-            )
-        return localize_magnitudes(self._magnitudes(view, 0, len(self._path), cfg), cfg)
+            nothing = np.full(n, math.inf)
+            result = localize_places(nothing, np.full(n, math.nan), cfg)
+            return dataclasses.replace(result, ok=False, best=None, reason=f"bad image: {why}")
+        result = localize_places(*self._curves(view, 0, n, cfg), cfg)
+        if not result.ok:
+            return result
+        evidence = StartEvidence(n, self.supervisor.belief_config)
+        evidence.add(filtered_scores(result, cfg))
+        belief = evidence.belief()
+        return dataclasses.replace(result, confidence=belief.confidence, posterior=belief.p)
+
+    def _track(
+        self, view: View, request: TrackingRequest, target: Target | None, homing: HomingResult
+    ) -> tuple[list[int], list[float]]:
+        """Place scores of the frame at the tracked nodes (the target's homing is reused) and at
+        the best few of the place index's shortlist, when the index is in use."""
+        assert self._path is not None
+        done: dict[int, float] = {}
+        if target is not None and target.from_map:
+            done[target.index] = place_score(homing)
+        wanted = list(request.nodes)
+        n = len(self._path)
+        if request.shortlist > 0 and self._uses_index(n) and view.n:
+            wanted += self.place_index().shortlist(view, request.shortlist).nodes.tolist()
+        for i in wanted:
+            if i not in done:
+                done[i] = place_score(self.homing.home(view, self._node_view(int(i))))
+        return list(done), list(done.values())
 
     # -- repeat (thesis 5.2) -------------------------------------------------------------------
     def start_repeat(
@@ -492,9 +528,10 @@ class Navigator:
         localization: LocalizationResult | None = None
         request = sup.localization_request(stamp)
         if request is not None and view is not None:
-            mags = self._magnitudes(view, request.first, request.stop, request.config)
-            localization = localize_magnitudes(mags, request.config, first_index=request.first)
+            mags, scores = self._curves(view, request.first, request.stop, request.config)
+            localization = localize_places(mags, scores, request.config, first_index=request.first)
             sstep = sup.feed_localization(stamp, localization)
+            localization = sstep.localization
         else:
             target = sup.target(stamp)
             if target is not None:
@@ -507,6 +544,9 @@ class Navigator:
                         target.view if target.view is not None else self._node_view(target.index)
                     )
                     homing = self.homing.home(view, tview)
+                    track = sup.tracking_request(stamp)
+                    if track is not None:
+                        sup.observe(stamp, *self._track(view, track, target, homing))
             record_ref = sup.record_reference
             record_homing = (
                 self.homing.home(view, record_ref)

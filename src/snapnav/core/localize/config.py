@@ -59,3 +59,68 @@ class LocalizationConfig:
     def radius(self) -> int:
         """The refinement radius in nodes."""
         return self.median_window // 2 if self.refine_radius is None else self.refine_radius
+
+
+@dataclass(frozen=True)
+class BeliefConfig:
+    """The discrete Bayes filter over the nodes (:mod:`snapnav.core.localize.belief`; extends
+    thesis 5.3 and 8.1 with a sequence of frames).
+
+    Attributes:
+        score_floor: s₀ of the likelihood ℓ(s) = (1 + s/s₀)^γ, in units of the place score
+            (fraction of verified inliers): about what a wrong place reaches by chance.
+        sharpness: γ of the likelihood (1: each frame's evidence counted once).
+        spread_nodes, spread_per_node: σ = σ₀ + σ₁·|Δ| (nodes) of the motion model's Gaussian
+            around the recorded progress Δ since the last frame.
+        jump: ε, the probability per update that the robot is anywhere (uniform), so that no
+            node's belief ever reaches zero.
+        confidence_radius: the confidence is the posterior mass within ± this many nodes of the
+            most likely node.
+        confident: the start hands over to the repeat once the confidence reaches this …
+        start_max_frames: … or after this many start frames (then the ``localized_unsure``
+            note says so).
+        track_offsets: while repeating, the frame is also homed to these offsets around each of
+            the ``track_modes`` most likely separated places (bounded cost per frame).
+        track_modes: how many separated modes of the belief are tracked.
+        track_shortlist: with a place index, this many of its shortlist's best nodes are scored
+            as well each frame (0: none).
+        diverge_confidence: while the first double check is pending, a belief this confident on
+            a node more than the double check's tolerance away from the played-back node brings
+            the double check forward.
+        check_mass: the double check passes when the posterior mass within the tolerance of the
+            expected node is at least this …
+        check_min_score: … and the expected place is recognised: some node within the tolerance
+            has at least this place score.
+    """
+
+    score_floor: float = 0.05
+    sharpness: float = 1.0
+    spread_nodes: float = 1.0
+    spread_per_node: float = 0.25
+    jump: float = 1e-3
+    confidence_radius: int = 10
+    confident: float = 0.6
+    start_max_frames: int = 3
+    track_offsets: tuple[int, ...] = (-3, 0, 3)
+    track_modes: int = 2
+    track_shortlist: int = 2
+    diverge_confidence: float = 0.8
+    check_mass: float = 0.5
+    check_min_score: float = 0.1
+
+    def __post_init__(self) -> None:
+        _positive("belief.score_floor", self.score_floor)
+        _positive("belief.sharpness", self.sharpness)
+        _non_negative("belief.spread_nodes", self.spread_nodes)
+        _non_negative("belief.spread_per_node", self.spread_per_node)
+        _non_negative("belief.check_min_score", self.check_min_score)
+        for name in ("jump", "confident", "diverge_confidence", "check_mass"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise ConfigError(f"belief.{name} must lie in [0, 1], got {v!r}")
+        if self.jump >= 1.0:
+            raise ConfigError("belief.jump must be below 1")
+        if self.confidence_radius < 0 or self.start_max_frames < 1:
+            raise ConfigError("belief needs confidence_radius ≥ 0 and start_max_frames ≥ 1")
+        if self.track_modes < 0 or self.track_shortlist < 0:
+            raise ConfigError("belief.track_modes and track_shortlist must be ≥ 0")

@@ -39,12 +39,14 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class Candidate:
-    """One candidate position on the path: the node ``index``, its raw ``magnitude`` and the
-    ``filtered`` magnitude of the valley it was found in."""
+    """One candidate position on the path: the node ``index``, its raw ``magnitude``, the
+    ``filtered`` magnitude there and, when places were ranked by similarity
+    (:func:`localize_places`), its place ``score`` (fraction of verified inliers; NaN otherwise)."""
 
     index: int
     magnitude: float
     filtered: float
+    score: float = math.nan
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +56,13 @@ class LocalizationResult:
     ``raw`` and ``filtered`` (L,) are the curve before and after the median filter, for the nodes
     ``first_index … first_index + L − 1``. ``ok`` is False when no node is reachable (every
     magnitude +∞) or the best is above ``max_magnitude``; ``reason`` says which.
+
+    ``scores`` (L,) are the place scores (fraction of verified inliers, NaN where not
+    evaluated) when the candidates were ranked by place similarity (:func:`localize_places`),
+    else None.
+    ``confidence`` is the posterior mass near the best node when a belief over the nodes was
+    kept (:class:`~snapnav.core.localize.belief.NodeBelief`; NaN when none was), and
+    ``posterior`` (n_nodes,) that belief.
     """
 
     ok: bool
@@ -63,6 +72,9 @@ class LocalizationResult:
     filtered: FloatArray
     first_index: int = 0
     reason: str = ""
+    scores: FloatArray | None = None
+    confidence: float = math.nan
+    posterior: FloatArray | None = None
 
     @property
     def index(self) -> int | None:
@@ -76,9 +88,15 @@ class LocalizationResult:
 
     @property
     def ambiguity(self) -> float:
-        """best / second filtered magnitude, in [0, 1]: near 1 means two equally likely places
-        (0 when there is no second candidate)."""
-        if self.best is None or self.second is None or not math.isfinite(self.second.filtered):
+        """best / second filtered magnitude (with place scores: second / best score), in [0, 1]:
+        near 1 means two equally likely places (0 when there is no second candidate)."""
+        if self.best is None or self.second is None:
+            return 0.0
+        if math.isfinite(self.best.score) and math.isfinite(self.second.score):
+            if self.best.score <= 0.0:
+                return 1.0
+            return float(min(self.second.score / self.best.score, 1.0))
+        if not math.isfinite(self.second.filtered):
             return 0.0
         if self.second.filtered <= 0.0:
             return 1.0
@@ -145,6 +163,34 @@ def _separated(
     return True
 
 
+def _pick(
+    cost: FloatArray, filtered: FloatArray, refine: FloatArray, cfg: LocalizationConfig
+) -> tuple[int, int, int | None]:
+    """(filtered best i, refined best k, second j or None) of a cost curve (lower is better):
+    the rules 3 and 4 of the module docstring; ``refine`` is the curve whose raw minimum within
+    ± ``cfg.radius`` of i is reported."""
+    n = cost.shape[0]
+    finite = np.isfinite(filtered)
+    order = np.lexsort((cost, filtered))  # filtered ascending, ties by raw
+    i = int(order[0])
+    f_i = float(filtered[i])
+    lo, hi = max(0, i - cfg.radius), min(n, i + cfg.radius + 1)
+    window = refine[lo:hi]
+    k = lo + int(np.argmin(window)) if np.isfinite(window).any() else i
+    # Second-candidate search: only local minima (non-strict, so plateaus count) of the filtered
+    # curve, lowest first; a point on a slope is never a place of its own.
+    left = np.concatenate(([math.inf], filtered[:-1]))
+    right = np.concatenate((filtered[1:], [math.inf]))
+    is_min = finite & (filtered <= left) & (filtered <= right)
+    for j in order[1:]:
+        j = int(j)
+        if not finite[j]:
+            break
+        if is_min[j] and _separated(filtered, i, j, f_i, cfg):
+            return i, k, j
+    return i, k, None
+
+
 def localize_magnitudes(
     magnitudes: ArrayLike,
     config: LocalizationConfig | None = None,
@@ -156,6 +202,9 @@ def localize_magnitudes(
     ``magnitudes`` (L,) are the magnitudes from the current view to the nodes
     ``first_index … first_index + L − 1`` (+∞ or NaN where homing failed or was not run).
     Implements thesis 5.3 with the median filter of 8.1; see the module docstring for the rules.
+    The magnitude is a control error, not a place similarity: :func:`localize_places` ranks
+    places by the fraction of verified inliers instead and keeps the magnitude for the fine
+    alignment.
 
     >>> curve = [2.0, 1.5, 1.0, 0.3, 1.0, 1.5, 2.0, 1.5, 1.0, 0.4, 1.0, 1.5]
     >>> r = localize_magnitudes(curve, LocalizationConfig(median_window=1, min_separation_nodes=3))
@@ -166,36 +215,104 @@ def localize_magnitudes(
     raw = _as_curve(magnitudes)
     filtered = median_filter(raw, cfg.median_window)
     n = raw.shape[0]
-    finite = np.isfinite(filtered)
-    if n == 0 or not finite.any():
+    if n == 0 or not np.isfinite(filtered).any():
         return LocalizationResult(
             False, None, None, raw, filtered, first_index,
             "no node could be homed to (every magnitude is infinite)"
             if n else "the path has no nodes",
         )  # fmt: skip
-    order = np.lexsort((raw, filtered))  # filtered ascending, ties by raw
-    i = int(order[0])
+    i, k, j = _pick(raw, filtered, raw, cfg)
     f_i = float(filtered[i])
-    lo, hi = max(0, i - cfg.radius), min(n, i + cfg.radius + 1)
-    window = raw[lo:hi]
-    k = lo + int(np.argmin(window)) if np.isfinite(window).any() else i
     best = Candidate(first_index + k, float(raw[k]), f_i)
-    # Second-candidate search: only local minima (non-strict, so plateaus count) of the filtered
-    # curve, lowest first; a point on a slope is never a place of its own.
-    left = np.concatenate(([math.inf], filtered[:-1]))
-    right = np.concatenate((filtered[1:], [math.inf]))
-    is_min = finite & (filtered <= left) & (filtered <= right)
-    second: Candidate | None = None
-    for j in order[1:]:
-        j = int(j)
-        if not finite[j]:
-            break
-        if is_min[j] and _separated(filtered, i, j, f_i, cfg):
-            second = Candidate(first_index + j, float(raw[j]), float(filtered[j]))
-            break
+    second = None if j is None else Candidate(first_index + j, float(raw[j]), float(filtered[j]))
     if f_i > cfg.max_magnitude:
         return LocalizationResult(
             False, best, second, raw, filtered, first_index,
             f"best filtered magnitude {f_i:.3f} exceeds max_magnitude {cfg.max_magnitude:.3f}",
         )  # fmt: skip
     return LocalizationResult(True, best, second, raw, filtered, first_index, "")
+
+
+def score_cost(magnitudes: ArrayLike, scores: ArrayLike) -> FloatArray:
+    """The cost c_i = 1 / s_i (L,) of place scores s_i (:func:`~snapnav.core.localize.search.
+    place_score`); +∞ where the homing failed (magnitude +∞, or s = 0) or the node was not
+    evaluated (score NaN). Lower is better, so the candidate rules of the magnitude curve apply
+    unchanged: the ridge test asks that the score between two places dips below
+    1/``ridge_ratio`` of the lower one.
+
+    >>> score_cost([0.2, math.inf, 0.4, 0.3], [0.5, 0.0, math.nan, 0.0]).tolist()
+    [2.0, inf, inf, inf]
+    """
+    m = _as_curve(magnitudes)
+    sc = np.array(scores, dtype=np.float64).reshape(-1)
+    if sc.shape != m.shape:
+        raise InputError(f"{m.shape[0]} magnitudes but {sc.shape[0]} scores")
+    ok = np.isfinite(m) & np.isfinite(sc) & (sc > 0.0)
+    return np.where(ok, 1.0 / np.where(ok, sc, 1.0), math.inf)
+
+
+def localize_places(
+    magnitudes: ArrayLike,
+    scores: ArrayLike,
+    config: LocalizationConfig | None = None,
+    *,
+    first_index: int = 0,
+) -> LocalizationResult:
+    """The best and second well-separated places ranked by place similarity (thesis 5.3, 8.1,
+    with the score in place of the magnitude).
+
+    ``scores`` (L,) are place scores s_i — the fraction of RANSAC-verified inlier matches of
+    the homing to node i (:func:`~snapnav.core.localize.search.place_score`), NaN where not
+    evaluated — and ``magnitudes`` (L,) the homing magnitudes of the same homings. The rules of
+    the module docstring run on the cost c_i = 1/s_i (:func:`score_cost`): median filter,
+    best = filtered minimum of the cost (the highest score), second = the best
+    well-separated local minimum (separation and ridge tests on the cost). Only the refinement
+    uses the magnitude: the reported node is the raw magnitude minimum within ± ``radius`` of
+    the best place — the magnitude is a control error and aligns within a place, but does not
+    rank places. ``max_magnitude`` applies to the filtered magnitude there.
+
+    >>> mags = [0.9, 0.5, 0.3, 0.5, 0.9, 0.6, 0.2, 0.6]   # the magnitude prefers node 6 …
+    >>> inl = [.2, .6, .9, .6, .05, .08, .12, .08]        # … the place score node 2
+    >>> r = localize_places(mags, inl, LocalizationConfig(median_window=1, min_separation_nodes=3))
+    >>> r.best.index, r.second.index
+    (2, 6)
+    """
+    cfg = config if config is not None else LocalizationConfig()
+    raw = _as_curve(magnitudes)
+    sc = np.array(scores, dtype=np.float64).reshape(-1)
+    cost = score_cost(raw, sc)
+    fcost = median_filter(cost, cfg.median_window)
+    fmag = median_filter(raw, cfg.median_window)
+    n = raw.shape[0]
+    if n == 0 or not np.isfinite(fcost).any():
+        return LocalizationResult(
+            False, None, None, raw, fmag, first_index,
+            "no node could be homed to (every magnitude is infinite)"
+            if n else "the path has no nodes", scores=sc,
+        )  # fmt: skip
+    _, k, j = _pick(cost, fcost, raw, cfg)
+    best = Candidate(first_index + k, float(raw[k]), float(fmag[k]), float(sc[k]))
+    second = (
+        None
+        if j is None
+        else Candidate(first_index + j, float(raw[j]), float(fmag[j]), float(sc[j]))
+    )
+    if best.filtered > cfg.max_magnitude:
+        return LocalizationResult(
+            False, best, second, raw, fmag, first_index,
+            f"best filtered magnitude {best.filtered:.3f} exceeds max_magnitude "
+            f"{cfg.max_magnitude:.3f}", scores=sc,
+        )  # fmt: skip
+    return LocalizationResult(True, best, second, raw, fmag, first_index, "", scores=sc)
+
+
+def filtered_scores(result: LocalizationResult, config: LocalizationConfig) -> FloatArray:
+    """The median-filtered place scores (L,) of a :func:`localize_places` result: 1/c̃ of
+    the filtered cost c̃ (:func:`score_cost`), 0 where c̃ is +∞ (failed or not evaluated); the
+    scores the belief is fed at the start and the double check (8.1's filter against spurious
+    matches). Raises :class:`InputError` for a result without scores."""
+    if result.scores is None:
+        raise InputError("the localization has no place scores (use localize_places)")
+    fcost = median_filter(score_cost(result.raw, result.scores), config.median_window)
+    with np.errstate(divide="ignore"):
+        return np.where(np.isfinite(fcost), 1.0 / fcost, 0.0)

@@ -8,7 +8,10 @@ at least ``margin = 2·(median_window // 2) + radius`` nodes inside it, so the m
 near both candidates is exactly what exhaustive homing would give.
 
 Every caller that needs a localization curve (the :class:`~snapnav.core.navigator.Navigator`, the
-simulator's report, ``snapnav evaluate``) uses :func:`magnitude_curve`, so they see one curve.
+simulator's report, ``snapnav evaluate``) uses :func:`homing_curves` (or :func:`magnitude_curve`,
+its magnitudes), so they see one curve. Each homing gives two numbers: the magnitude (a control
+error, used to align on the best place) and the place score (the fraction of verified inliers,
+used to rank places: :mod:`snapnav.core.localize.belief`).
 """
 
 from __future__ import annotations
@@ -73,6 +76,68 @@ def two_candidates(curve: FloatArray, separation: int) -> list[int]:
     return [best, int(np.argmin(rest))] if np.isfinite(rest).any() else [best]
 
 
+def place_score(result: HomingResult) -> float:
+    """The place similarity s = n_in / √(n_c · n_t) ∈ [0, 1] of one homing: its RANSAC-verified
+    inlier matches relative to the features of both views (the Ochiai coefficient of the two
+    feature sets; 0 for a failed homing). Normalising by both views makes it peak where the two
+    views show the same scene: a node further back sees more than the frame (n_t larger), one
+    further ahead less (fewer inliers). See :mod:`snapnav.core.localize.belief`."""
+    if not result.ok or result.n_current_features <= 0 or result.n_target_features <= 0:
+        return 0.0
+    return float(result.n_inliers / math.sqrt(result.n_current_features * result.n_target_features))
+
+
+def homing_curves(
+    homing: Homer,
+    view: View,
+    node_view: Callable[[int], View],
+    first: int,
+    stop: int,
+    config: LocalizationConfig,
+    index: Callable[[], PlaceIndex] | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """Homing magnitudes and place scores (each (stop − first,)) of ``view`` to nodes
+    ``first..stop-1``, from one homing per evaluated node.
+
+    A magnitude is +∞ where a homing failed or, with the place index, where a node was not
+    homed to; a score (:func:`place_score`, fraction of verified inliers) is 0 where the homing
+    failed and NaN where the node was not homed to. ``node_view(i)`` returns node i's
+    snapshot; ``index`` (None: exhaustive) returns the place index of the whole path, asked for
+    only when it is used. With the index, the evaluated stretch is grown around the best two
+    candidates by magnitude **and** by score until each lies ``margin`` nodes inside it.
+    """
+    n = stop - first
+    out = np.full(n, math.inf)
+    score = np.full(n, math.nan)
+    done = np.zeros(n, bool)
+
+    def home(local: NDArray[np.intp]) -> None:
+        for i in local:
+            r = homing.home(view, node_view(first + int(i)))
+            out[i] = r.magnitude
+            score[i] = place_score(r)
+        done[local] = True
+
+    if index is None or view.n == 0:
+        home(np.arange(n))
+        return out, score
+    verify = index().shortlist(view).verify - first
+    home(verify[(verify >= 0) & (verify < n)].astype(np.intp))
+    margin = 2 * (config.median_window // 2) + config.radius
+    for _ in range(64):  # each round walks at most ``margin`` nodes down a slope
+        missing: set[int] = set()
+        with np.errstate(divide="ignore"):
+            cost = np.where(done, 1.0 / np.nan_to_num(score), math.inf)
+        for curve in (out, cost):
+            for b in two_candidates(curve, config.min_separation_nodes):
+                lo, hi = max(0, b - margin), min(n, b + margin + 1)
+                missing.update((np.flatnonzero(~done[lo:hi]) + lo).tolist())
+        if not missing:
+            break
+        home(np.array(sorted(missing), dtype=np.intp))
+    return out, score
+
+
 def magnitude_curve(
     homing: Homer,
     view: View,
@@ -83,32 +148,6 @@ def magnitude_curve(
     index: Callable[[], PlaceIndex] | None = None,
 ) -> FloatArray:
     """Homing magnitudes (stop − first,) of ``view`` to nodes ``first..stop-1``; +∞ where a
-    homing failed or, with the place index, where a node was not homed to.
-
-    ``node_view(i)`` returns node i's snapshot; ``index`` (None: exhaustive) returns the place
-    index of the whole path, asked for only when it is used.
-    """
-    n = stop - first
-    out = np.full(n, math.inf)
-    done = np.zeros(n, bool)
-
-    def home(local: NDArray[np.intp]) -> None:
-        for i in local:
-            out[i] = homing.home(view, node_view(first + int(i))).magnitude
-        done[local] = True
-
-    if index is None or view.n == 0:
-        home(np.arange(n))
-        return out
-    verify = index().shortlist(view).verify - first
-    home(verify[(verify >= 0) & (verify < n)].astype(np.intp))
-    margin = 2 * (config.median_window // 2) + config.radius
-    for _ in range(64):  # each round walks at most ``margin`` nodes down a slope
-        missing: set[int] = set()
-        for b in two_candidates(out, config.min_separation_nodes):
-            lo, hi = max(0, b - margin), min(n, b + margin + 1)
-            missing.update((np.flatnonzero(~done[lo:hi]) + lo).tolist())
-        if not missing:
-            break
-        home(np.array(sorted(missing), dtype=np.intp))
-    return out
+    homing failed or, with the place index, where a node was not homed to
+    (:func:`homing_curves` without the scores)."""
+    return homing_curves(homing, view, node_view, first, stop, config, index)[0]

@@ -22,6 +22,7 @@ from snapnav.core.supervisor.supervisor import (
     SupervisorStep,
     Target,
     TeachStep,
+    TrackingRequest,
 )
 from snapnav.core.supervisor.teach import NodeRecord
 
@@ -43,6 +44,7 @@ __all__ = [
     "Target",
     "TeachStep",
     "ThresholdArrival",
+    "TrackingRequest",
     "Trigger",
     "next_state",
 ]

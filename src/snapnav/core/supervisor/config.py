@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from snapnav.core.homing.result import DEFAULT_MAGNITUDE_LENGTH_M
-from snapnav.core.localize.config import LocalizationConfig
+from snapnav.core.localize.config import BeliefConfig, LocalizationConfig
 from snapnav.errors import ConfigError
 
 ArrivalMethod = Literal["threshold", "flattening"]
@@ -58,6 +58,8 @@ class SparseConfig:
             expected node.
         localization: how the magnitude curve is read; sparse neighbours differ a lot, so the
             median window is short and the separation small.
+        belief: the filter over the nodes; sparse nodes are far apart, so the confidence radius
+            and the tracked offsets are one node.
     """
 
     new_node_magnitude: float = 0.35
@@ -73,6 +75,11 @@ class SparseConfig:
     localization: LocalizationConfig = field(
         default_factory=lambda: LocalizationConfig(
             median_window=3, min_separation_nodes=2, ridge_ratio=1.25
+        )
+    )
+    belief: BeliefConfig = field(
+        default_factory=lambda: BeliefConfig(
+            spread_nodes=0.5, confidence_radius=1, track_offsets=(-1, 0, 1)
         )
     )
 
@@ -124,6 +131,7 @@ class DenseConfig:
         double_check_tolerance_nodes: the double check accepts a localization this close to the
             expected node.
         localization: how the magnitude curve is read.
+        belief: the filter over the nodes (:class:`~snapnav.core.localize.config.BeliefConfig`).
     """
 
     pause_magnitude: float = 0.25
@@ -135,6 +143,7 @@ class DenseConfig:
     double_check_after_nodes: int = 20
     double_check_tolerance_nodes: int = 10
     localization: LocalizationConfig = field(default_factory=LocalizationConfig)
+    belief: BeliefConfig = field(default_factory=BeliefConfig)
 
     def __post_init__(self) -> None:
         _positive("dense.pause_magnitude", self.pause_magnitude)

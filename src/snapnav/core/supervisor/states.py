@@ -83,6 +83,7 @@ class Trigger(Enum):
     REVERSE_RESUMED = "reverse_resumed"
     FRAME_REJECTED = "frame_rejected"
     DESCRIBE_FAILED = "describe_failed"
+    LOCALIZED_UNSURE = "localized_unsure"  # the start handed over below the confidence wanted
 
     @property
     def is_note(self) -> bool:
@@ -99,6 +100,7 @@ _NOTES = frozenset(
         Trigger.REVERSE_RESUMED,
         Trigger.FRAME_REJECTED,
         Trigger.DESCRIBE_FAILED,
+        Trigger.LOCALIZED_UNSURE,
     }
 )
 

@@ -20,6 +20,7 @@ See ``docs/supervisor.md`` for the transition table and diagram.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -28,8 +29,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.core.homing.result import HomingResult
-from snapnav.core.localize.config import LocalizationConfig
-from snapnav.core.localize.curve import Candidate, LocalizationResult
+from snapnav.core.localize.belief import NodeBelief, StartEvidence
+from snapnav.core.localize.config import BeliefConfig, LocalizationConfig
+from snapnav.core.localize.curve import Candidate, LocalizationResult, filtered_scores
 from snapnav.core.path import PathLike, Variant
 from snapnav.core.supervisor.arrival import make_arrival
 from snapnav.core.supervisor.config import SupervisorConfig
@@ -82,6 +84,18 @@ class LocalizationRequest:
     config: LocalizationConfig
     purpose: str  # "start" or "double check"
     expected_index: int | None = None
+
+
+@dataclass(frozen=True)
+class TrackingRequest:
+    """While repeating: home the frame also to ``nodes`` (map indices; the played-back ``node``
+    is among them, its homing is the target's) and, with a place index, to the best
+    ``shortlist`` nodes of its shortlist; pass the place scores to :meth:`Supervisor.observe`.
+    The set is bounded (:class:`~snapnav.core.localize.config.BeliefConfig`)."""
+
+    node: int
+    nodes: tuple[int, ...]
+    shortlist: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,6 +169,10 @@ class Supervisor:
         self._dc_since: float | None = None
         self._last_node: int | None = None
         self._prev_key: tuple[int | None, bool] | None = None
+        self._belief: NodeBelief | None = None  # the filter over the nodes (repeat)
+        self._belief_node = 0  # the played-back node the belief was last predicted to
+        self._start_evidence: StartEvidence | None = None
+        self._start_belief: NodeBelief | None = None  # kept for the restart after a reversal
 
     @property
     def state(self) -> SupervisorState:
@@ -169,6 +187,24 @@ class Supervisor:
     def candidates(self) -> tuple[Candidate | None, Candidate | None]:
         """The best and second candidate of the start localization."""
         return self._best, self._second
+
+    @property
+    def belief(self) -> NodeBelief | None:
+        """The belief over the nodes (None before a localization with place scores)."""
+        return self._belief
+
+    @property
+    def belief_config(self) -> BeliefConfig:
+        """The filter's options for this variant."""
+        return self.config.dense.belief if self.variant == "dense" else self.config.sparse.belief
+
+    @property
+    def _tolerance(self) -> int:
+        return (
+            self.config.dense.double_check_tolerance_nodes
+            if self.variant == "dense"
+            else self.config.sparse.double_check_tolerance_nodes
+        )
 
     @property
     def attempt(self) -> int:
@@ -339,14 +375,14 @@ class Supervisor:
         """The localization asked for by :meth:`localization_request` (start or double check)."""
         self._check_stamp(stamp)
         if self._state is S.LOCALIZING:
-            self._start_localized(stamp, result)
+            result = self._start_localized(stamp, result)
         elif self._state is S.DOUBLE_CHECK:
-            self._double_checked(stamp, result)
+            result = self._double_checked(stamp, result)
         else:
             raise StateError(f"no localization expected in state {self._state.name}")
         return self._step(localization=result)
 
-    def _start_localized(self, stamp: float, result: LocalizationResult) -> None:
+    def _start_localized(self, stamp: float, result: LocalizationResult) -> LocalizationResult:
         if result.first_index != 0 or result.raw.shape[0] != self._n_nodes:
             raise InputError(
                 f"the start localization must cover all {self._n_nodes} nodes, got "
@@ -354,42 +390,176 @@ class Supervisor:
             )
         if not result.ok or result.best is None:
             self._fire(stamp, Trigger.LOCALIZATION_FAILED, result.reason or "localization failed")
-            return
-        self._best, self._second = result.best, result.second
-        second = (
-            f"; second candidate node {result.second.index} (m={result.second.filtered:.3f})"
-            if result.second is not None
+            return result
+        if result.scores is None:  # magnitudes only: thesis 5.3, one frame
+            self._hand_over(stamp, result.best, result.second, "")
+            return result
+        # place scores: the belief from the start frames (standing still, averaged)
+        bcfg = self.belief_config
+        if self._start_evidence is None:
+            self._start_evidence = StartEvidence(self._n_nodes, bcfg)
+        self._start_evidence.add(filtered_scores(result, self.localization_config))
+        belief = self._start_evidence.belief()
+        conf = belief.confidence
+        result = dataclasses.replace(result, confidence=conf, posterior=belief.p.copy())
+        frames = self._start_evidence.frames
+        if conf < bcfg.confident and frames < bcfg.start_max_frames:
+            return result  # stay LOCALIZING: one more frame
+        best, second = self._belief_candidates(belief, result)
+        unsure = (
+            ""
+            if conf >= bcfg.confident
+            else f"confidence {conf:.2f} < {bcfg.confident:.2f} after {frames} start frames"
+        )
+        self._hand_over(stamp, best, second, f"; confidence {conf:.2f}", unsure)
+        self._belief, self._belief_node = belief, best.index
+        self._start_belief = belief.copy()
+        return result
+
+    def _belief_candidates(
+        self, belief: NodeBelief, result: LocalizationResult
+    ) -> tuple[Candidate, Candidate | None]:
+        """The best and second candidates where the belief puts them: the result's own when it
+        agrees, else the raw magnitude minimum within ± radius of the belief's mode."""
+        cfg = self.localization_config
+        assert result.best is not None
+        assert result.scores is not None
+        scores = result.scores
+
+        def at(mode: int) -> Candidate:
+            lo, hi = max(0, mode - cfg.radius), min(self._n_nodes, mode + cfg.radius + 1)
+            w = result.raw[lo:hi]
+            k = lo + int(np.argmin(w)) if np.isfinite(w).any() else mode
+            return Candidate(k, float(result.raw[k]), float(result.filtered[k]),
+                             float(scores[k]))  # fmt: skip
+
+        r = self.belief_config.confidence_radius
+        sep = max(cfg.min_separation_nodes, 1)
+        modes = belief.modes(2, sep)
+        best = result.best if abs(result.best.index - modes[0]) <= r else at(modes[0])
+        second = result.second
+        if second is None or abs(second.index - best.index) < sep:
+            second = at(modes[1]) if len(modes) > 1 else None
+        return best, second
+
+    def _hand_over(
+        self,
+        stamp: float,
+        best: Candidate,
+        second: Candidate | None,
+        extra: str,
+        unsure: str = "",
+    ) -> None:
+        self._best, self._second = best, second
+        text = (
+            f"; second candidate node {second.index} (m={second.filtered:.3f})"
+            if second is not None
             else "; no second candidate"
         )
         self._fire(
             stamp, Trigger.LOCALIZED,
-            f"best node {result.best.index} (filtered m={result.best.filtered:.3f}){second}",
-            result.best.index,
+            f"best node {best.index} (filtered m={best.filtered:.3f}){text}{extra}", best.index,
         )  # fmt: skip
+        if unsure:
+            self._fire(stamp, Trigger.LOCALIZED_UNSURE, unsure, best.index)
         self._localized = True
-        self._begin_forward(stamp, result.best.index)
+        self._begin_forward(stamp, best.index)
 
-    def _double_checked(self, stamp: float, result: LocalizationResult) -> None:
+    # -- repeat: tracking the belief along the sequence ---------------------------------------
+    def _predicted(self, node: int) -> NodeBelief | None:
+        if self._belief is None:
+            return None
+        b = self._belief.copy()
+        b.predict(node - self._belief_node)
+        return b
+
+    def tracking_request(self, stamp: float) -> TrackingRequest | None:
+        """While repeating with a belief: the nodes to score this frame (a pure query), else
+        None. The set is the played-back node and ``track_offsets`` around each of the
+        ``track_modes`` separated modes of the predicted belief."""
+        if self._state not in (S.REPEATING, S.PAUSED) or self._belief is None:
+            return None
+        node = self._map_node_at(stamp)
+        b = self._predicted(node)
+        assert b is not None
+        cfg = self.belief_config
+        sep = max(self.localization_config.min_separation_nodes, 1)
+        nodes = {node}
+        for m in b.modes(cfg.track_modes, sep):
+            nodes.update(min(max(m + o, 0), self._n_nodes - 1) for o in cfg.track_offsets)
+        return TrackingRequest(node, tuple(sorted(nodes)), cfg.track_shortlist)
+
+    def observe(
+        self, stamp: float, nodes: Sequence[int] | NDArray[np.intp], scores: Sequence[float]
+    ) -> None:
+        """One repeat frame's place scores at ``nodes`` (:meth:`tracking_request`): predict the
+        belief by the playback's progress, update it; a confident belief far from the
+        played-back node brings a pending double check forward. Call before :meth:`update`."""
+        if self._state not in (S.REPEATING, S.PAUSED) or self._belief is None:
+            return
+        self._check_stamp(stamp)
+        node = self._map_node_at(stamp)
+        self._belief.predict(node - self._belief_node)
+        self._belief_node = node
+        self._belief.update(nodes, scores)
+        cfg = self.belief_config
+        tol = self._tolerance
+        where, conf = self._belief.map_index, self._belief.confidence
+        if (
+            self._state is S.REPEATING
+            and self._check_index is not None
+            and conf >= cfg.diverge_confidence
+            and abs(where - node) > tol
+            and node > self._start
+        ):
+            self._enter_double_check(
+                stamp, node,
+                f"the belief moved to node {where} (confidence {conf:.2f}), {abs(where - node)} "
+                f"nodes from the played-back node {node}: stop and localize again",
+            )  # fmt: skip
+
+    def _double_checked(self, stamp: float, result: LocalizationResult) -> LocalizationResult:
         expected = self._current_node()
-        tol = (
-            self.config.dense.double_check_tolerance_nodes
-            if self.variant == "dense"
-            else self.config.sparse.double_check_tolerance_nodes
-        )
-        found = result.index
-        if found is not None and abs(found - expected) <= tol:
+        tol = self._tolerance
+        prior = self._predicted(expected) if result.scores is not None else None
+        if prior is None or result.scores is None:  # thesis 5.3: a fresh localization
+            found = result.index
+            passed = found is not None and abs(found - expected) <= tol
+            detail = ""
+        else:
+            fs = filtered_scores(result, self.localization_config)
+            first = result.first_index
+            nodes = np.arange(first, first + fs.shape[0])
+            post = NodeBelief(prior.posterior(nodes, fs), prior.config)
+            mass = post.mass_near(expected, tol)
+            lo, hi = max(first, expected - tol), min(first + fs.shape[0], expected + tol + 1)
+            near = result.scores[lo - first : hi - first] if hi > lo else np.zeros(0)
+            s_exp = float(np.nanmax(near)) if np.isfinite(near).any() else 0.0
+            bcfg = self.belief_config
+            passed = result.ok and mass >= bcfg.check_mass and s_exp >= bcfg.check_min_score
+            found = post.map_index if result.ok else None
+            detail = (
+                f"; posterior mass {mass:.2f} within ± {tol} (need {bcfg.check_mass:.2f}), "
+                f"place score {s_exp:.2f} there (need {bcfg.check_min_score:.2f})"
+            )
+            result = dataclasses.replace(
+                result, confidence=post.confidence, posterior=post.p.copy()
+            )
+            if passed:
+                self._belief, self._belief_node = post, expected
+        if passed:
             self._fire(
                 stamp, Trigger.DOUBLE_CHECK_PASSED,
-                f"localized at node {found}, expected {expected} (± {tol})", expected,
+                f"localized at node {found}, expected {expected} (± {tol}){detail}", expected,
             )  # fmt: skip
             self._check_index = None
             self._recording = False
             self._recovery = []
             self._rule = None
             self._resume_forward(stamp)
-            return
+            return result
         what = f"node {found}" if found is not None else f"nothing ({result.reason})"
-        why = f"double check found {what}, expected node {expected} (± {tol})"
+        why = f"double check found {what}, expected node {expected} (± {tol}){detail}"
         if self._attempt > 0:
             self._fire(stamp, Trigger.SECOND_FAILED, f"{why}; the second candidate failed too")
         elif self._second is None:
@@ -403,6 +573,7 @@ class Supervisor:
                 f"node {self._second.index}",
             )  # fmt: skip
             self._begin_reverse(stamp)
+        return result
 
     # -- repeat: the forward run ---------------------------------------------------------------
     def _begin_forward(self, stamp: float, start: int) -> None:
@@ -494,6 +665,10 @@ class Supervisor:
         )  # fmt: skip
         self._attempt = 1
         self._recovery = []
+        if self._start_belief is not None and self._best is not None:
+            # the prior at the start again, given that the robot was not at the first candidate
+            self._belief = self._start_belief.excluding(self._best.index, self._tolerance)
+            self._belief_node = self._second.index
         self._begin_forward(stamp, self._second.index)
 
     # -- the tick ------------------------------------------------------------------------------
@@ -619,7 +794,7 @@ class Supervisor:
             )  # fmt: skip
         return self._step(node=node, recorded=recorded, held=pb.held)
 
-    def _enter_double_check(self, stamp: float, node: int) -> None:
+    def _enter_double_check(self, stamp: float, node: int, why: str = "") -> None:
         if self._playback is not None:
             self._playback.hold(stamp)
         self._last_node = node
@@ -627,8 +802,8 @@ class Supervisor:
         self._recording = False
         self._fire(
             stamp, Trigger.DOUBLE_CHECK_DUE,
-            f"{node - self._start} nodes since the start at node {self._start}: stop and localize "
-            "again",
+            why or f"{node - self._start} nodes since the start at node {self._start}: stop and "
+            "localize again",
             node,
         )  # fmt: skip
 
