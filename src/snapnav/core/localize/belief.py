@@ -58,7 +58,7 @@ def log_likelihood(scores: ArrayLike, config: BeliefConfig) -> FloatArray:
     """log ℓ = γ·log(1 + s/s₀) of place scores (any shape); NaN stays NaN (not observed).
 
     >>> log_likelihood([0.0, 0.05], BeliefConfig()).round(3).tolist()
-    [0.0, 0.693]
+    [0.0, 1.386]
     """
     s = np.asarray(scores, dtype=np.float64)
     return np.asarray(
@@ -82,11 +82,11 @@ class NodeBelief:
     >>> b = NodeBelief.uniform(10, cfg)
     >>> b.update(np.arange(10), [0, 0, 90, 0, 0, 0, 0, 90, 0, 0])   # two look-alike places
     >>> round(b.confidence, 2), sorted(b.modes(2, 3))
-    (0.45, [2, 7])
+    (0.5, [2, 7])
     >>> b.predict(1)                                            # one node on, only the …
     >>> b.update([2, 3, 4, 7, 8, 9], [40, 90, 40, 5, 10, 5])    # … first place still matches
     >>> b.map_index, round(b.confidence, 2)
-    (3, 0.77)
+    (3, 0.96)
     """
 
     def __init__(self, probabilities: ArrayLike, config: BeliefConfig) -> None:
@@ -219,7 +219,7 @@ class StartEvidence:
     >>> ev = StartEvidence(4, BeliefConfig(confidence_radius=0, score_floor=6.0))
     >>> ev.add([90.0, 0.0, 85.0, 0.0]); ev.add([88.0, 0.0, 86.0, 0.0])
     >>> ev.frames, round(ev.belief().confidence, 2)
-    (2, 0.48)
+    (2, 0.52)
     """
 
     def __init__(self, n: int, config: BeliefConfig) -> None:

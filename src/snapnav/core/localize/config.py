@@ -69,7 +69,7 @@ class BeliefConfig:
     Attributes:
         score_floor: s₀ of the likelihood ℓ(s) = (1 + s/s₀)^γ, in units of the place score
             (fraction of verified inliers): about what a wrong place reaches by chance.
-        sharpness: γ of the likelihood (1: each frame's evidence counted once).
+        sharpness: γ of the likelihood: how decisively one frame tells places apart.
         spread_nodes, spread_per_node: σ = σ₀ + σ₁·|Δ| (nodes) of the motion model's Gaussian
             around the recorded progress Δ since the last frame.
         jump: ε, the probability per update that the robot is anywhere (uniform), so that no
@@ -79,8 +79,10 @@ class BeliefConfig:
         confident: the start hands over to the repeat once the confidence reaches this …
         start_max_frames: … or after this many start frames (then the ``localized_unsure``
             note says so).
-        track_offsets: while repeating, the frame is also homed to these offsets around each of
-            the ``track_modes`` most likely separated places (bounded cost per frame).
+        track_period_s: while repeating, the belief is observed at most this often (the
+            motion model carries it in between) …
+        track_offsets: … by homing the frame also to these offsets around each of the
+            ``track_modes`` most likely separated places (bounded cost per frame).
         track_modes: how many separated modes of the belief are tracked.
         track_shortlist: with a place index, this many of its shortlist's best nodes are scored
             as well each frame (0: none).
@@ -94,13 +96,14 @@ class BeliefConfig:
     """
 
     score_floor: float = 0.05
-    sharpness: float = 1.0
+    sharpness: float = 2.0
     spread_nodes: float = 1.0
     spread_per_node: float = 0.25
     jump: float = 1e-3
     confidence_radius: int = 10
     confident: float = 0.6
     start_max_frames: int = 3
+    track_period_s: float = 0.3
     track_offsets: tuple[int, ...] = (-3, 0, 3)
     track_modes: int = 2
     track_shortlist: int = 2
@@ -114,6 +117,7 @@ class BeliefConfig:
         _non_negative("belief.spread_nodes", self.spread_nodes)
         _non_negative("belief.spread_per_node", self.spread_per_node)
         _non_negative("belief.check_min_score", self.check_min_score)
+        _non_negative("belief.track_period_s", self.track_period_s)
         for name in ("jump", "confident", "diverge_confidence", "check_mass"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):

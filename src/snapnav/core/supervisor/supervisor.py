@@ -173,6 +173,7 @@ class Supervisor:
         self._belief_node = 0  # the played-back node the belief was last predicted to
         self._start_evidence: StartEvidence | None = None
         self._start_belief: NodeBelief | None = None  # kept for the restart after a reversal
+        self._observed_at = -math.inf  # stamp of the last observation of the belief
 
     @property
     def state(self) -> SupervisorState:
@@ -475,9 +476,12 @@ class Supervisor:
 
     def tracking_request(self, stamp: float) -> TrackingRequest | None:
         """While repeating with a belief: the nodes to score this frame (a pure query), else
-        None. The set is the played-back node and ``track_offsets`` around each of the
-        ``track_modes`` separated modes of the predicted belief."""
+        None (also within ``track_period_s`` of the last observation). The set is the
+        played-back node and ``track_offsets`` around each of the ``track_modes`` separated
+        modes of the predicted belief."""
         if self._state not in (S.REPEATING, S.PAUSED) or self._belief is None:
+            return None
+        if stamp - self._observed_at < self.belief_config.track_period_s:
             return None
         node = self._map_node_at(stamp)
         b = self._predicted(node)
@@ -498,6 +502,7 @@ class Supervisor:
         if self._state not in (S.REPEATING, S.PAUSED) or self._belief is None:
             return
         self._check_stamp(stamp)
+        self._observed_at = stamp
         node = self._map_node_at(stamp)
         self._belief.predict(node - self._belief_node)
         self._belief_node = node

@@ -1,0 +1,167 @@
+"""The belief over the nodes on a path whose appearance repeats (scripted place scores, no
+homing): one frame picks the wrong repetition, the sequence of frames along the playback finds
+the right one within a few nodes, the double check weighs the expected node by the belief, and
+the confidence says when one frame cannot tell."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.localize import (
+    BeliefConfig,
+    LocalizationResult,
+    NodeBelief,
+    StartEvidence,
+    localize_places,
+)
+from snapnav.core.supervisor import Supervisor, SupervisorState, Trigger
+from synthetic_world import homing_ok, scripted_path, tiny_view
+
+S = SupervisorState
+N = 120
+
+
+def scores_at(
+    t: int, alias_shift: int = 0, alias_until: int = -1, alias_gain: float = 1.06
+) -> NDArray[np.float64]:
+    """Place scores (N,) of a frame taken at node ``t``: a peak at t and, while t is before
+    ``alias_until``, a look-alike peak ``alias_shift`` nodes on, ``alias_gain`` × higher."""
+    i = np.arange(N, dtype=np.float64)
+    s = 0.02 + 0.6 * np.exp(-(((i - t) / 3.0) ** 2))
+    if t < alias_until:
+        s = s + alias_gain * 0.6 * np.exp(-(((i - t - alias_shift) / 3.0) ** 2))
+    return s
+
+
+def located(s: NDArray[np.float64], sup: Supervisor, first: int = 0) -> LocalizationResult:
+    """A localization result as the navigator makes it (magnitude: a smooth function of s)."""
+    return localize_places(1.0 - np.minimum(s, 0.99), s, sup.localization_config, first_index=first)
+
+
+def drive(
+    sup: Supervisor, stamp: float, true_of: dict[str, int], scores: object, stop_at: set[S]
+) -> float:
+    """Tick the repeat at 10 Hz with the belief fed the scores at the true node (the start's
+    true node plus the playback's progress) until the state is in ``stop_at``."""
+    fn = scores  # callable t -> scores
+    for _ in range(400):
+        stamp += 0.1
+        if sup.state in stop_at:
+            return stamp
+        req = sup.tracking_request(stamp)
+        if req is not None:
+            t = true_of["start"] + (req.node - true_of["played_from"])
+            s = fn(t)  # type: ignore[operator]
+            sup.observe(stamp, list(req.nodes), [float(s[i]) for i in req.nodes])
+        sup.update(stamp, homing_ok(0.05), tiny_view(stamp=stamp))
+        sup.commanded(stamp, np.zeros(6))
+    raise AssertionError(f"never reached {stop_at}; state {sup.state}")
+
+
+def test_one_frame_picks_the_repetition_but_the_sequence_finds_the_place() -> None:
+    t0, shift, until = 10, 40, 14  # nodes 0..13 and 40..53 look alike; then they differ
+
+    def scene(t: int) -> NDArray[np.float64]:
+        return scores_at(t, shift, until)
+
+    single = located(scene(t0), Supervisor("dense"))
+    assert single.best is not None
+    assert single.best.index == t0 + shift
+
+    sup = Supervisor("dense")
+    sup.start_repeat(0.0, scripted_path(N), localize=True)
+    stamp = 0.0
+    while sup.state is S.LOCALIZING:  # standing still: the bounded start
+        step = sup.feed_localization(stamp, located(scene(t0), sup))
+        stamp += 0.1
+    assert step.localization is not None
+    assert step.localization.confidence < 0.6
+    triggers = [e.trigger for e in step.events]
+    assert Trigger.LOCALIZED in triggers
+    assert Trigger.LOCALIZED_UNSURE in triggers
+    start = sup.candidates[0]
+    assert start is not None
+    assert start.index == t0 + shift
+    assert sup.belief is not None
+    assert sup.belief.mass_near(t0, 10) > 0.3
+
+    stamp = drive(sup, stamp, {"start": t0, "played_from": start.index}, scene, {S.DOUBLE_CHECK})
+    check = next(e for e in reversed(list(sup.log)) if e.trigger is Trigger.DOUBLE_CHECK_DUE)
+    assert check.node_index is not None
+    driven = check.node_index - start.index
+    assert driven <= 10  # brought forward: the scheduled check was 20 nodes on
+    assert "belief moved" in check.reason
+    assert sup.belief is not None
+    assert abs(sup.belief.map_index - (t0 + driven)) <= 2
+    assert sup.belief.confidence > 0.8  # motion disambiguated the look-alikes
+
+    # the double check (a full-path localization) confirms: reverse to the start
+    stamp += 0.5
+    req = sup.localization_request(stamp)
+    assert req is not None
+    sup.feed_localization(stamp, located(scene(t0 + driven), sup))
+    assert sup.state is S.REVERSING
+
+
+def test_double_check_with_the_prior_passes_where_the_single_frame_argmin_is_wrong() -> None:
+    sup = Supervisor("dense")
+    sup.start_repeat(0.0, scripted_path(N), localize=True)
+    step = sup.feed_localization(0.0, located(scores_at(0), sup))
+    assert sup.state is S.REPEATING  # one unique place: confident on the first frame
+    assert step.localization is not None
+    assert step.localization.confidence >= BeliefConfig().confident
+
+    stamp = drive(sup, 0.0, {"start": 0, "played_from": 0}, scores_at, {S.DOUBLE_CHECK})
+    expected = list(sup.log)[-1].node_index
+    assert expected == 20
+    stamp += 0.5
+    # at the check the frame looks a little more like node 56 than like node 20 (a repetition)
+    frame = scores_at(20, alias_shift=36, alias_until=21, alias_gain=1.05)
+    single = located(frame, sup)
+    assert single.best is not None
+    assert single.best.index == 56
+    step = sup.feed_localization(stamp, single)
+    assert sup.state is S.REPEATING, [e.reason for e in step.events]
+    assert step.events[-1].trigger is Trigger.DOUBLE_CHECK_PASSED
+
+
+def test_double_check_fails_when_the_expected_place_is_not_recognised() -> None:
+    sup = Supervisor("dense")
+    sup.start_repeat(0.0, scripted_path(N), localize=True)
+    sup.feed_localization(0.0, located(scores_at(0, 60, 99, 0.98), sup))
+    stamp = 0.0
+    while sup.state is S.LOCALIZING:
+        stamp += 0.1
+        sup.feed_localization(stamp, located(scores_at(0, 60, 99, 0.98), sup))
+    first = sup.candidates[0]
+    assert first is not None
+    # the repeat sees both look-alikes all the way: the belief stays split, no early check
+    stamp = drive(
+        sup, stamp, {"start": 0, "played_from": first.index},
+        lambda t: scores_at(t, 60, 99, 0.98), {S.DOUBLE_CHECK},
+    )  # fmt: skip
+    stamp += 0.5
+    nothing = np.full(N, 0.03)  # the robot is somewhere the path never went
+    sup.feed_localization(stamp, located(nothing, sup))
+    assert sup.state is S.REVERSING
+    assert "place score" in list(sup.log)[-1].reason
+
+
+def test_confidence_is_low_for_look_alikes_and_high_for_one_place() -> None:
+    cfg = BeliefConfig()
+    alike = StartEvidence(N, cfg)
+    alike.add(scores_at(10, 40, 99, 1.0))
+    unique = StartEvidence(N, cfg)
+    unique.add(scores_at(10))
+    assert alike.belief().confidence < 0.55
+    assert unique.belief().confidence > 0.65
+
+
+def test_the_belief_follows_the_progress_and_never_loses_a_node() -> None:
+    b = NodeBelief.uniform(N, BeliefConfig())
+    b.update(np.arange(N), scores_at(30))
+    b.predict(7)
+    assert abs(b.map_index - 37) <= 1
+    assert float(b.p.min()) > 0.0  # the uniform jump keeps every node possible
+    assert abs(float(b.p.sum()) - 1.0) < 1e-12
