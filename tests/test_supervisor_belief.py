@@ -35,8 +35,14 @@ def scores_at(
 
 
 def located(s: NDArray[np.float64], sup: Supervisor, first: int = 0) -> LocalizationResult:
-    """A localization result as the navigator makes it (magnitude: a smooth function of s)."""
-    return localize_places(1.0 - np.minimum(s, 0.99), s, sup.localization_config, first_index=first)
+    """A localization result as the navigator makes it; the magnitude grows 2.5 cm per node from
+    each place that scores (a dense path) and says nothing about which place is right."""
+    i = np.arange(s.shape[0])
+    left, right = np.r_[-1.0, s[:-1]], np.r_[s[1:], -1.0]
+    places = np.flatnonzero((s > 0.3) & (s >= left) & (s >= right))  # the peaks
+    dist = np.abs(i[:, None] - places[None, :]).min(axis=1) if places.size else np.full(i.size, 99)
+    mags = np.minimum(0.05 + 0.025 * dist, 1.0)
+    return localize_places(mags, s, sup.localization_config, first_index=first)
 
 
 def drive(

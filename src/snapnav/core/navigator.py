@@ -459,27 +459,31 @@ class Navigator:
         if not result.ok:
             return result
         evidence = StartEvidence(n, self.supervisor.belief_config)
-        evidence.add(filtered_scores(result, cfg))
+        evidence.add(filtered_scores(result, cfg), result.filtered)
         belief = evidence.belief()
         return dataclasses.replace(result, confidence=belief.confidence, posterior=belief.p)
 
     def _track(
         self, view: View, request: TrackingRequest, target: Target | None, homing: HomingResult
-    ) -> tuple[list[int], list[float]]:
-        """Place scores of the frame at the tracked nodes (the target's homing is reused) and at
-        the best few of the place index's shortlist, when the index is in use."""
+    ) -> tuple[list[int], list[float], list[float]]:
+        """Place scores and magnitudes of the frame at the tracked nodes (the target's homing is
+        reused) and at the best few of the place index's shortlist, when the index is in use."""
         assert self._path is not None
-        done: dict[int, float] = {}
+        done: dict[int, HomingResult] = {}
         if target is not None and target.from_map:
-            done[target.index] = place_score(homing)
+            done[target.index] = homing
         wanted = list(request.nodes)
         n = len(self._path)
         if request.shortlist > 0 and self._uses_index(n) and view.n:
             wanted += self.place_index().shortlist(view, request.shortlist).nodes.tolist()
         for i in wanted:
             if i not in done:
-                done[i] = place_score(self.homing.home(view, self._node_view(int(i))))
-        return list(done), list(done.values())
+                done[i] = self.homing.home(view, self._node_view(int(i)))
+        return (
+            list(done),
+            [place_score(h) for h in done.values()],
+            [h.magnitude for h in done.values()],
+        )
 
     # -- repeat (thesis 5.2) -------------------------------------------------------------------
     def start_repeat(

@@ -20,8 +20,17 @@ a small motion. The magnitude stays the control target and aligns within a place
     ℓ_i = (1 + s_i / s₀)^γ,          log ℓ_i = γ · log(1 + s_i/s₀)
 
 s₀ (``score_floor``) is about what a wrong place reaches by chance, γ (``sharpness``) how much
-one frame counts. Nodes not observed in a frame get the smallest observed log-likelihood of that
-frame (no evidence for them), so that scoring only a window never favours the rest.
+one frame counts. Within one place the score is flat (neighbouring nodes of a dense path show
+the same scene) while the homing magnitude m is a good pose error, so the magnitude's excess over
+its minimum nearby sharpens the likelihood within a place without ranking places:
+
+    log ℓ_i = γ · log(1 + s_i/s₀) − ½ · ((m_i − m̲_i) / σ_m)²,   m̲_i = min_{|j − i| ≤ R} m_j
+
+over the observed nodes j, R = ``confidence_radius``, σ_m = ``magnitude_sigma`` (a failed homing
+has s = 0 and no magnitude term). A far look-alike has its own valley floor, m̲ = m there, and
+is judged by its score alone. Nodes not observed in a frame get the smallest observed
+log-likelihood of that frame (no evidence for them), so that scoring only a window never
+favours the rest.
 
 **Motion model** (the robot advanced Δ nodes of the recording since the last frame: the dense
 playback's clock, or the sparse follower's arrivals):
@@ -64,6 +73,35 @@ def log_likelihood(scores: ArrayLike, config: BeliefConfig) -> FloatArray:
     return np.asarray(
         config.sharpness * np.log1p(np.maximum(s, 0.0) / config.score_floor), dtype=np.float64
     )
+
+
+def magnitude_penalty(
+    nodes: ArrayLike, magnitudes: ArrayLike, radius: int, sigma: float
+) -> FloatArray:
+    """½·((m_i − m̲_i)/σ)² (K,) for K observed ``nodes`` with homing ``magnitudes``, m̲_i the
+    smallest finite magnitude among the observed nodes within ± ``radius`` of node i; 0 where
+    m_i is not finite (the score already says the homing failed).
+
+    >>> magnitude_penalty([0, 1, 2, 9], [0.3, 0.1, 0.2, 0.5], 2, 0.1).round(2).tolist()
+    [2.0, 0.0, 0.5, 0.0]
+    """
+    idx = np.asarray(nodes, dtype=np.int64).reshape(-1)
+    m = np.asarray(magnitudes, dtype=np.float64).reshape(-1)
+    if idx.shape != m.shape:
+        raise InputError(f"{idx.shape[0]} nodes but {m.shape[0]} magnitudes")
+    finite = np.isfinite(m)
+    out = np.zeros(idx.shape[0])
+    if not finite.any():
+        return out
+    order = np.argsort(idx, kind="stable")
+    si, sm = idx[order], np.where(finite[order], m[order], np.inf)
+    lo = np.searchsorted(si, si - radius, side="left")
+    hi = np.searchsorted(si, si + radius, side="right")
+    floor = np.array([sm[a:b].min() for a, b in zip(lo, hi, strict=True)])
+    with np.errstate(invalid="ignore"):
+        pen = np.where(np.isfinite(sm), 0.5 * ((sm - floor) / sigma) ** 2, 0.0)
+    out[order] = pen
+    return out
 
 
 def _gaussian_kernel(sigma: float) -> FloatArray:
@@ -128,17 +166,26 @@ class NodeBelief:
         self.p = (1.0 - cfg.jump) * spread + cfg.jump / n
 
     def update(
-        self, nodes: Sequence[int] | ArrayLike, scores: ArrayLike, weight: float = 1.0
+        self,
+        nodes: Sequence[int] | ArrayLike,
+        scores: ArrayLike,
+        weight: float = 1.0,
+        magnitudes: ArrayLike | None = None,
     ) -> None:
-        """The observation: b(i) ∝ b(i)·ℓ_i^weight for the scored ``nodes``; the others get the
-        smallest observed log-likelihood. NaN scores count as not observed."""
-        self.p = self.posterior(nodes, scores, weight)
+        """The observation: b(i) ∝ b(i)·ℓ_i^weight for the scored ``nodes`` (with their homing
+        ``magnitudes``, if given, for the within-place term); the others get the smallest
+        observed log-likelihood. NaN scores count as not observed."""
+        self.p = self.posterior(nodes, scores, weight, magnitudes)
 
     def posterior(
-        self, nodes: Sequence[int] | ArrayLike, scores: ArrayLike, weight: float = 1.0
+        self,
+        nodes: Sequence[int] | ArrayLike,
+        scores: ArrayLike,
+        weight: float = 1.0,
+        magnitudes: ArrayLike | None = None,
     ) -> FloatArray:
         """What :meth:`update` would make b, without changing it."""
-        logl = self.frame_log_likelihood(nodes, scores)
+        logl = self.frame_log_likelihood(nodes, scores, magnitudes)
         if logl is None:
             return self.p.copy()
         logp = np.log(np.maximum(self.p, 1e-300)) + weight * logl
@@ -146,10 +193,13 @@ class NodeBelief:
         return np.asarray(q / q.sum(), dtype=np.float64)
 
     def frame_log_likelihood(
-        self, nodes: Sequence[int] | ArrayLike, scores: ArrayLike
+        self,
+        nodes: Sequence[int] | ArrayLike,
+        scores: ArrayLike,
+        magnitudes: ArrayLike | None = None,
     ) -> FloatArray | None:
-        """log ℓ (n,) of one frame's scores at ``nodes``; unobserved nodes get the smallest
-        observed value; None when nothing was observed."""
+        """log ℓ (n,) of one frame's scores (and magnitudes) at ``nodes``; unobserved nodes get
+        the smallest observed value; None when nothing was observed."""
         idx = np.asarray(nodes, dtype=np.intp).reshape(-1)
         s = np.asarray(scores, dtype=np.float64).reshape(-1)
         if idx.shape != s.shape:
@@ -160,6 +210,14 @@ class NodeBelief:
         if not seen.any():
             return None
         ll = log_likelihood(s[seen], self.config)
+        if magnitudes is not None:
+            m = np.asarray(magnitudes, dtype=np.float64).reshape(-1)
+            if m.shape != s.shape:
+                raise InputError(f"{s.shape[0]} scores but {m.shape[0]} magnitudes")
+            cfg = self.config
+            ll = ll - magnitude_penalty(
+                idx[seen], m[seen], cfg.confidence_radius, cfg.magnitude_sigma
+            )
         out = np.full(self.n, float(ll.min()))
         np.maximum.at(out, idx[seen], ll)  # a node listed twice keeps its best score
         return out
@@ -227,12 +285,19 @@ class StartEvidence:
         self._sum = np.zeros(n)
         self.frames = 0
 
-    def add(self, scores: ArrayLike) -> None:
-        """One frame's scores (n,) for every node (NaN: not evaluated, counts as no match)."""
+    def add(self, scores: ArrayLike, magnitudes: ArrayLike | None = None) -> None:
+        """One frame's scores (n,) for every node (NaN: not evaluated, counts as no match) and,
+        if given, their magnitudes (n,) for the within-place term."""
         s = np.nan_to_num(np.asarray(scores, dtype=np.float64).reshape(-1), nan=0.0)
         if s.shape != self._sum.shape:
             raise InputError(f"start evidence needs {self._sum.shape[0]} scores, got {s.shape[0]}")
-        self._sum += log_likelihood(s, self.config)
+        ll = log_likelihood(s, self.config)
+        if magnitudes is not None:
+            cfg = self.config
+            ll = ll - magnitude_penalty(
+                np.arange(s.shape[0]), magnitudes, cfg.confidence_radius, cfg.magnitude_sigma
+            )
+        self._sum += ll
         self.frames += 1
 
     def belief(self) -> NodeBelief:

@@ -70,6 +70,8 @@ class BeliefConfig:
         score_floor: s₀ of the likelihood ℓ(s) = (1 + s/s₀)^γ, in units of the place score
             (fraction of verified inliers): about what a wrong place reaches by chance.
         sharpness: γ of the likelihood: how decisively one frame tells places apart.
+        magnitude_sigma: σ_m of the within-place term −½((m − m̲)/σ_m)² (metres-equivalent, the
+            magnitude's unit): how sharply the magnitude picks the node within a place.
         spread_nodes, spread_per_node: σ = σ₀ + σ₁·|Δ| (nodes) of the motion model's Gaussian
             around the recorded progress Δ since the last frame.
         jump: ε, the probability per update that the robot is anywhere (uniform), so that no
@@ -97,6 +99,7 @@ class BeliefConfig:
 
     score_floor: float = 0.05
     sharpness: float = 2.0
+    magnitude_sigma: float = 0.1
     spread_nodes: float = 1.0
     spread_per_node: float = 0.25
     jump: float = 1e-3
@@ -114,6 +117,7 @@ class BeliefConfig:
     def __post_init__(self) -> None:
         _positive("belief.score_floor", self.score_floor)
         _positive("belief.sharpness", self.sharpness)
+        _positive("belief.magnitude_sigma", self.magnitude_sigma)
         _non_negative("belief.spread_nodes", self.spread_nodes)
         _non_negative("belief.spread_per_node", self.spread_per_node)
         _non_negative("belief.check_min_score", self.check_min_score)

@@ -399,7 +399,7 @@ class Supervisor:
         bcfg = self.belief_config
         if self._start_evidence is None:
             self._start_evidence = StartEvidence(self._n_nodes, bcfg)
-        self._start_evidence.add(filtered_scores(result, self.localization_config))
+        self._start_evidence.add(filtered_scores(result, self.localization_config), result.filtered)
         belief = self._start_evidence.belief()
         conf = belief.confidence
         result = dataclasses.replace(result, confidence=conf, posterior=belief.p.copy())
@@ -494,11 +494,16 @@ class Supervisor:
         return TrackingRequest(node, tuple(sorted(nodes)), cfg.track_shortlist)
 
     def observe(
-        self, stamp: float, nodes: Sequence[int] | NDArray[np.intp], scores: Sequence[float]
+        self,
+        stamp: float,
+        nodes: Sequence[int] | NDArray[np.intp],
+        scores: Sequence[float],
+        magnitudes: Sequence[float] | None = None,
     ) -> None:
-        """One repeat frame's place scores at ``nodes`` (:meth:`tracking_request`): predict the
-        belief by the playback's progress, update it; a confident belief far from the
-        played-back node brings a pending double check forward. Call before :meth:`update`."""
+        """One repeat frame's place scores (and homing magnitudes) at ``nodes``
+        (:meth:`tracking_request`): predict the belief by the playback's progress, update it; a
+        confident belief far from the played-back node brings a pending double check forward.
+        Call before :meth:`update`."""
         if self._state not in (S.REPEATING, S.PAUSED) or self._belief is None:
             return
         self._check_stamp(stamp)
@@ -506,7 +511,7 @@ class Supervisor:
         node = self._map_node_at(stamp)
         self._belief.predict(node - self._belief_node)
         self._belief_node = node
-        self._belief.update(nodes, scores)
+        self._belief.update(nodes, scores, magnitudes=magnitudes)
         cfg = self.belief_config
         tol = self._tolerance
         where, conf = self._belief.map_index, self._belief.confidence
@@ -535,7 +540,7 @@ class Supervisor:
             fs = filtered_scores(result, self.localization_config)
             first = result.first_index
             nodes = np.arange(first, first + fs.shape[0])
-            post = NodeBelief(prior.posterior(nodes, fs), prior.config)
+            post = NodeBelief(prior.posterior(nodes, fs, magnitudes=result.filtered), prior.config)
             mass = post.mass_near(expected, tol)
             lo, hi = max(first, expected - tol), min(first + fs.shape[0], expected + tol + 1)
             near = result.scores[lo - first : hi - first] if hi > lo else np.zeros(0)
