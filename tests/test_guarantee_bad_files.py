@@ -616,6 +616,9 @@ def _crafted_index(data: bytes, edit: str) -> bytes:
         arrays[levels[1]] = arrays[levels[1]].astype(np.float32)
     elif edit == "negative_counts":
         arrays["counts"] = -arrays["counts"]
+    elif edit == "all_levels_narrow":  # consistent, but not the map's descriptor width
+        for k in levels:
+            arrays[k] = arrays[k][:, : arrays[k].shape[1] // 2].copy()
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     return buf.getvalue()
@@ -677,3 +680,31 @@ def test_a_crafted_stored_place_index_is_rebuilt_not_trusted(
             step = nav.step(world.view(0.5 + 0.1 * k, 0.02, 0.0, stamp=100.0 + 0.1 * k))
             assert np.all(np.isfinite(step.command.twist_robot))
         assert nav.place_index(m).n_nodes == len(m)  # rebuilt from the nodes
+
+
+def test_a_stored_index_of_another_descriptor_width_is_rebuilt(
+    indexed_map: tuple[FilePath, Any, Any], tmp_path: FilePath
+) -> None:
+    """All levels consistent, but half the map's descriptor width: ``from_bytes`` cannot know
+    the map's width, so the map's loader compares it and rebuilds instead of reaching faiss."""
+    from snapnav.core.localize.place_index import PlaceIndex
+    from snapnav.core.localize.search import stored_index
+    from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator
+
+    original, world, cfg = indexed_map
+    file = tmp_path / "narrow.snapmap"
+    shutil.copy(original, file)
+    with PathMap.resume(file) as m:
+        data = m.read_derived(PLACE_INDEX_KEY)
+        assert data is not None
+        crafted = _crafted_index(data, "all_levels_narrow")
+        m.store_derived(PLACE_INDEX_KEY, crafted)
+    PlaceIndex.from_bytes(crafted, cfg.place_index)  # structurally fine on its own
+    with PathMap.open(file) as m:
+        assert stored_index(m, cfg.place_index) is None
+        nav = Navigator(world.camera, cfg)
+        nav.start_repeat(m)
+        for k in range(3):
+            step = nav.step(world.view(0.5 + 0.1 * k, 0.02, 0.0, stamp=100.0 + 0.1 * k))
+            assert np.all(np.isfinite(step.command.twist_robot))
+        assert nav.place_index(m).n_nodes == len(m)

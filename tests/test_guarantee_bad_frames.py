@@ -377,3 +377,47 @@ def test_numeric_stamps_of_any_kind_are_seconds() -> None:
     for stamp in (1, np.float32(1.5), np.int64(2), np.float64(math.nan), math.inf):
         frame = Frame(WALL, stamp)  # NaN and inf pass: the Navigator answers with a stop
         assert type(frame.stamp) is float
+
+
+def test_a_stamp_far_in_the_future_is_a_rejected_jump_and_the_run_goes_on() -> None:
+    """One stamp of 1e300 (or nanoseconds passed as seconds) used to make every later frame "go
+    back": a stop for good. Now it is rejected as a jump and the next sane frame drives on."""
+    nav = Navigator(CAM, NavigatorConfig(variant="dense", homing=HCFG, thumbnail_px=None))
+    nav.start_repeat(PATHS["dense"], localize=False)
+    for k in range(10):
+        out = nav.step(good(10.0 + k * DT))
+    last = out.stamp
+    for wild in (1e300, last * 1e9):  # a corrupt stamp; the same clock in nanoseconds
+        out = nav.step(good(wild))
+        assert out.command.source == "stop"
+        assert not out.command.twist_robot.any()
+        assert [e.trigger for e in out.events] == [Trigger.FRAME_REJECTED]
+        assert "clock jump" in out.events[0].reason
+        last += DT
+        out = nav.step(good(last))  # the next sane frame: not "before the previous one"
+        assert out.command.source == "autonomy", out.command.notes
+        assert out.state is SupervisorState.REPEATING
+
+
+def test_a_clock_that_really_jumps_ahead_re_anchors_on_the_next_frame() -> None:
+    """The camera's clock jumps 2 h ahead and stays there: the first frame is rejected as a jump,
+    the next (agreeing with it) re-anchors the clock, and the supervisor and arbiter see the
+    stamps continue one frame interval after the last good frame."""
+    nav = Navigator(CAM, NavigatorConfig(variant="dense", homing=HCFG, thumbnail_px=None))
+    nav.start_repeat(PATHS["dense"], localize=False)
+    for k in range(10):
+        out = nav.step(good(10.0 + k * DT))
+    last, node = out.stamp, out.node_index
+    jumped = last + 7200.0
+    out = nav.step(good(jumped))
+    assert out.command.source == "stop"
+    out = nav.step(good(jumped + DT))
+    assert Trigger.CLOCK_REANCHORED in [e.trigger for e in out.events]
+    assert out.command.source == "autonomy"
+    assert out.stamp == pytest.approx(last + DT)  # the internal clock went on by one interval
+    assert out.node_index is not None
+    assert node is not None
+    assert 0 <= out.node_index - node <= 2  # the playback did not leap 2 h along the path
+    for k in range(2, 6):
+        out = nav.step(good(jumped + k * DT))
+        assert out.command.source == "autonomy"

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import snapnav
 from snapnav.core.arbiter import ArbiterInput, ArbiterMode, ArbiterOutput, RobotModel
@@ -254,3 +256,66 @@ def test_operator_yields_at_once_without_frames(paths: dict[str, TaughtPath]) ->
     out = loop.nav.arbiter.step(ArbiterInput(loop.t, ArbiterMode.DENSE, operator_twist=touch))
     assert out.source == "operator"
     np.testing.assert_allclose(out.twist_robot, touch, atol=1e-12)
+
+
+# -- only ever slower, whatever stops the robot -----------------------------------------------
+STOP_PATHS = ("frames stop", "homing fails", "lost", "operator released")
+
+
+@given(
+    mode=st.sampled_from([ArbiterMode.SPARSE, ArbiterMode.DENSE]),
+    path=st.sampled_from(STOP_PATHS),
+    driven_ticks=st.integers(1, 30),  # stop while still accelerating, or later
+    target=st.floats(0.2, 1.0),
+    turn=st.floats(-0.8, 0.8),
+    dt=st.sampled_from([0.033, 0.05, 0.1]),
+)
+@settings(max_examples=150, deadline=None)
+def test_once_a_stop_begins_the_command_is_only_ever_slower(
+    mode: ArbiterMode, path: str, driven_ticks: int, target: float, turn: float, dt: float
+) -> None:
+    """Every stop path, sparse and dense: from the tick the stop begins, |vx| and |ωz| never
+    rise, and the command is zero within the longest stop time of the safety config. The stop
+    begins at once for sparse without new homing, a failed sparse homing and STOP (LOST); after
+    the blind feed-forward (``dense_blind_s``) for dense; after ``operator_timeout_s`` once the
+    operator lets go."""
+    from snapnav.core.arbiter import Arbiter, ArbiterConfig
+    from synthetic_world import homing_fail, homing_ok
+
+    arb = Arbiter(ArbiterConfig())
+    recorded = np.array([target, 0, 0, 0, 0, turn])
+    twist = (target, 0.05, 0, 0, 0, turn)
+    t = 0.0
+    operator = path == "operator released"
+    for _ in range(driven_ticks):  # accelerating towards the target
+        t += dt
+        if operator:
+            arb.step(ArbiterInput(t, ArbiterMode.TEACH, operator_twist=recorded))
+        else:
+            arb.step(ArbiterInput(t, mode, homing=homing_ok(0.3, twist), recorded_twist=recorded))
+    previous = (math.inf, math.inf)
+    if operator:
+        begins = t + SAFETY.operator_timeout_s
+    elif path == "lost" or mode is ArbiterMode.SPARSE:
+        begins = t
+    else:
+        begins = t + SAFETY.dense_blind_s
+    deadline = t + SAFETY.watchdog_s + SAFETY.dense_blind_s + 2 * SAFETY.stop_ramp_s
+    while t < deadline + 0.5:
+        t += dt
+        if path == "frames stop":
+            inp = ArbiterInput(t, mode)
+        elif path == "homing fails":
+            inp = ArbiterInput(t, mode, homing=homing_fail(), recorded_twist=recorded)
+        elif path == "lost":
+            inp = ArbiterInput(t, ArbiterMode.STOP)
+        else:
+            inp = ArbiterInput(t, ArbiterMode.TEACH)
+        out = arb.step(inp).twist_robot
+        now = (abs(float(out[0])), abs(float(out[5])))
+        if t > begins + 1e-9:
+            assert now[0] <= previous[0] + 1e-9, (path, t, now, previous)
+            assert now[1] <= previous[1] + 1e-9, (path, t, now, previous)
+        previous = now
+        if t > deadline:
+            assert now == (0.0, 0.0), (path, t, now)

@@ -32,6 +32,10 @@ Robustness at the boundary (never an exception for bad data in the loop):
   (sparse: ramp to a stop; dense: feed-forward for a short while, then stop).
 
 Snapshot views come from the path map and are never recomputed; they are cached once read.
+
+(Over 500 lines: the façade has four entry points — teach, localize, repeat, idle — each with its
+boundary checks; the rules they call live in the supervisor, the arbiter and the localization
+search.)
 """
 
 from __future__ import annotations
@@ -122,6 +126,10 @@ class NavigatorConfig:
             ``"auto"`` uses the index when the range has more than ``exhaustive_max_nodes`` nodes.
         place_index: the vocabulary and shortlist options of the index.
         exhaustive_max_nodes: the ``"auto"`` switch-over (homing costs a few ms per node).
+        max_stamp_jump_s: a frame more than this after the previous one is rejected as a clock
+            jump (one stamp of 1e300, nanoseconds passed as seconds); if the next frame agrees
+            with it (after it, within this horizon) the clock re-anchors there: the stamps the
+            supervisor and arbiter see continue one frame interval after the last good one.
     """
 
     variant: Variant = "dense"
@@ -135,12 +143,15 @@ class NavigatorConfig:
     localization: Literal["auto", "exhaustive", "index"] = "auto"
     place_index: PlaceIndexConfig = field(default_factory=PlaceIndexConfig)
     exhaustive_max_nodes: int = 150
+    max_stamp_jump_s: float = 3600.0
 
     def __post_init__(self) -> None:
         if self.localization not in ("auto", "exhaustive", "index"):
             raise ConfigError(
                 f"localization must be 'auto', 'exhaustive' or 'index', got {self.localization!r}"
             )
+        if not self.max_stamp_jump_s > 0:
+            raise ConfigError(f"max_stamp_jump_s must be > 0, got {self.max_stamp_jump_s}")
         if self.exhaustive_max_nodes < 0:
             raise ConfigError(f"exhaustive_max_nodes must be ≥ 0, got {self.exhaustive_max_nodes}")
         if self.variant not in VARIANTS:
@@ -238,6 +249,10 @@ class Navigator:
         self._path: PathLike | None = None
         self._views: dict[int, View] = {}
         self._last_stamp = -math.inf
+        self._offset = 0.0  # caller's stamp − internal stamp (changes when the clock re-anchors)
+        self._jump_from: float | None = None  # the caller's stamp of a rejected jump
+        self._last_dt = 0.1  # the last frame interval (for re-anchoring)
+        self._clock_events: list[Event] = []
         self._pending: tuple[str, dict[str, Any]] | None = None  # a start waiting for a stamp
         self._thumbs: dict[float, NDArray[np.uint8]] = {}
         self._n_stored = 0
@@ -273,6 +288,46 @@ class Navigator:
         if stamp < self._last_stamp:
             return f"stamp {stamp} is {self._last_stamp - stamp:.3g} s before the previous frame's"
         return ""
+
+    def _accept(self, raw: float) -> tuple[float, str]:
+        """The internal stamp of a caller's stamp and why it is rejected ("" if it is not).
+
+        Accepting moves the clock on. A stamp more than ``max_stamp_jump_s`` after the last one
+        is rejected as a jump; when the next one agrees with it the clock re-anchors (see
+        :class:`NavigatorConfig`) and a ``CLOCK_REANCHORED`` event says so.
+        """
+        stamp = raw - self._offset
+        bad = self._bad_stamp(stamp)
+        horizon = self.config.max_stamp_jump_s
+        if bad == "" and math.isfinite(self._last_stamp) and stamp - self._last_stamp > horizon:
+            jump = stamp - self._last_stamp
+            if self._jump_from is not None and 0.0 < raw - self._jump_from <= horizon:
+                self._offset += jump - self._last_dt
+                stamp = raw - self._offset
+                self._clock_events.append(
+                    self.supervisor.note(
+                        self._last_stamp, Trigger.CLOCK_REANCHORED,
+                        f"the clock jumped {jump:.6g} s and stayed there: stamps continue "
+                        f"{self._last_dt:.3g} s after the last good frame",
+                    )
+                )  # fmt: skip
+            else:
+                self._jump_from = raw
+                return stamp, (
+                    f"stamp {raw} is {jump:.6g} s after the previous frame's, more than "
+                    f"max_stamp_jump_s = {horizon:g}: rejected as a clock jump (the clock "
+                    "re-anchors if the next frame agrees with it)"
+                )
+        if bad == "":
+            self._jump_from = None
+            if math.isfinite(self._last_stamp):
+                self._last_dt = min(max(stamp - self._last_stamp, 1e-3), 1.0)
+            self._last_stamp = stamp
+        return stamp, bad
+
+    def _take_clock_events(self) -> list[Event]:
+        events, self._clock_events = self._clock_events, []
+        return events
 
     def _stop_output(self, reason: str) -> ArbiterOutput:
         n = len(self.robot.actuator_names)
@@ -323,6 +378,7 @@ class Navigator:
         self.arbiter.reset()
         self._store, self._path, self._views, self._thumbs, self._n_stored = store, None, {}, {}, 0
         self._last_stamp = -math.inf
+        self._offset, self._jump_from = 0.0, None
         if stamp is None:
             if self.state not in (SupervisorState.IDLE, SupervisorState.FINISHED,
                                   SupervisorState.LOST):  # fmt: skip
@@ -334,11 +390,10 @@ class Navigator:
     def teach_step(self, frame: Frame | View, operator_twist: Any) -> NavigatorStep:
         """One teach frame: the operator's command goes through the arbiter (TEACH mode) and the
         frame is stored as a node when the teach rule says so, with the command sent."""
-        stamp = self._stamp_of(frame)
-        if (bad := self._bad_stamp(stamp)) != "":
+        stamp, bad = self._accept(self._stamp_of(frame))
+        if bad != "":
             return self._rejected(stamp, bad)
-        self._last_stamp = stamp
-        events = list(self._begin_pending(stamp))
+        events = [*self._take_clock_events(), *self._begin_pending(stamp)]
         if self.state is not SupervisorState.TEACHING or self._store is None:
             raise StateError(f"teach_step() needs start_teach() first (state {self.state.name})")
         command = self.arbiter.step(
@@ -518,6 +573,7 @@ class Navigator:
         self._path, self._store = path, None
         self.arbiter.reset()
         self._last_stamp = -math.inf
+        self._offset, self._jump_from = 0.0, None
         kw = {"path": path, "localize": localize, "start_index": start_index}
         if stamp is None:
             self._pending = ("repeat", kw)
@@ -527,11 +583,10 @@ class Navigator:
 
     def step(self, frame: Frame | View, operator_twist: Any | None = None) -> NavigatorStep:
         """One repeat frame in, the command to send out (see the module docstring)."""
-        stamp = self._stamp_of(frame)
-        if (bad := self._bad_stamp(stamp)) != "":
+        stamp, bad = self._accept(self._stamp_of(frame))
+        if bad != "":
             return self._rejected(stamp, bad)
-        self._last_stamp = stamp
-        events = list(self._begin_pending(stamp))
+        events = [*self._take_clock_events(), *self._begin_pending(stamp)]
         sup = self.supervisor
         if sup.state is SupervisorState.TEACHING:
             raise StateError("step() is for repeat; use teach_step() while teaching")
@@ -603,10 +658,10 @@ class Navigator:
         then ramps to zero; an operator command still wins at once. The supervisor is not
         stepped (it has nothing to see). A stamp that is not after the last one gets a stop.
         """
-        stamp = float(stamp)
-        if (bad := self._bad_stamp(stamp)) != "":
+        stamp, bad = self._accept(float(stamp))
+        if bad != "":
             return self._rejected(stamp, bad)
-        self._last_stamp = stamp
+        clock_events = tuple(self._take_clock_events())
         operator = None
         if operator_twist is not None:
             op = np.asarray(operator_twist, dtype=np.float64)
@@ -620,7 +675,7 @@ class Navigator:
             state=self.state,
             node_index=None,
             homing=None,
-            events=(),
+            events=clock_events,
             drive=Drive.TEACH if teaching else self._drive,
         )
 

@@ -396,6 +396,12 @@ class Arbiter:
             note("sparse_correction", reason)
             cmd, reason = theta_first(cmd, self.config.theta_first)
             note("theta_first", reason)
+            if self._homing_age > 0.0:
+                # no new homing this tick: never faster than the command sent last, even while
+                # the rate limit was still accelerating towards the last homing's target; once
+                # frames stop the command is only ever slower (docs/reliability.md, guarantee 4)
+                sent = self._sent
+                cmd = cmd._replace(vx=clip(cmd.vx, abs(sent.vx)), wz=clip(cmd.wz, abs(sent.wz)))
             if w < 1.0:
                 return cmd, w, "watchdog", f"no successful homing for {self._homing_age:.3g} s"
             return cmd, 1.0, "", ""

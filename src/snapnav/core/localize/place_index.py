@@ -148,6 +148,11 @@ class Vocabulary:
     def n_words(self) -> int:
         return self.config.n_words
 
+    @property
+    def descriptor_width(self) -> int:
+        """Bytes (binary) or floats per descriptor that the centroids were trained on."""
+        return int(next(iter(self._levels.values())).centroids.shape[1])
+
     @classmethod
     def train(cls, descriptors: NDArray[np.generic], config: PlaceIndexConfig) -> Vocabulary:
         """Hierarchical k-means of M×D descriptors (uint8 binary or float32)."""

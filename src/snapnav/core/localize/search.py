@@ -58,7 +58,21 @@ def stored_index(path: Any, config: PlaceIndexConfig) -> PlaceIndex | None:
         index = PlaceIndex.from_bytes(data, config)
     except InputError:
         return None  # another vocabulary configuration or damaged: build afresh
-    return index if index.n_nodes == len(path) else None
+    if index.n_nodes != len(path):
+        return None
+    width = _descriptor_width(path)
+    if width is not None and index.vocabulary.descriptor_width != width:
+        return None  # trained on other descriptors than the map's: never handed to faiss
+    return index
+
+
+def _descriptor_width(path: Any) -> int | None:
+    """The descriptor width of the map's first node that has features (None if none has)."""
+    for i in range(min(len(path), 16)):
+        desc = path.view(i).descriptors
+        if desc.ndim == 2 and desc.shape[0] > 0:
+            return int(desc.shape[1])
+    return None
 
 
 def two_candidates(curve: FloatArray, separation: int) -> list[int]:

@@ -82,6 +82,7 @@ class Trigger(Enum):
     REVERSE_HELD = "reverse_held"  # dense reverse playback held by the lag test (stays REVERSING)
     REVERSE_RESUMED = "reverse_resumed"
     FRAME_REJECTED = "frame_rejected"
+    CLOCK_REANCHORED = "clock_reanchored"
     DESCRIBE_FAILED = "describe_failed"
     LOCALIZED_UNSURE = "localized_unsure"  # the start handed over below the confidence wanted
 
@@ -99,6 +100,7 @@ _NOTES = frozenset(
         Trigger.REVERSE_HELD,
         Trigger.REVERSE_RESUMED,
         Trigger.FRAME_REJECTED,
+        Trigger.CLOCK_REANCHORED,
         Trigger.DESCRIBE_FAILED,
         Trigger.LOCALIZED_UNSURE,
     }

@@ -16,6 +16,13 @@ and in LOCALIZING, or DOUBLE_CHECK once ``localization_request`` is not None, th
 the requested nodes go to :meth:`Supervisor.feed_localization` instead.
 
 See ``docs/supervisor.md`` for the transition table and diagram.
+
+(Over 500 lines: it is one state machine, and every handler reads and moves the same state —
+the playback, the belief, the candidates, the recovery recording. The pieces that need no state
+of the machine are modules of their own: ``states`` (the transition table), ``teach`` (node
+rules), ``repeat`` (playback clocks and the arrival chain), ``arrival``, and
+:mod:`snapnav.core.localize` for the curve and the belief. Splitting the handlers further would
+pass that state around instead of holding it.)
 """
 
 from __future__ import annotations
