@@ -12,7 +12,8 @@ from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.errors import ConfigError
 from synthetic_world import PointWorld
 
-CAM = snapnav.kinect_camera()
+# the thesis's 3 m constant (the default is 10 m): borrowing must beat a constant inside the range
+CAM = snapnav.kinect_camera().with_(depth=snapnav.DepthModel(0.5, 4.0, 3.0))
 WORLD = PointWorld(camera=CAM, length_m=6.0, half_width_m=1.5, seed=1, noise_px=0.3)
 TARGET_X = 2.3  # the snapshot stands 3.7 m from the end wall, within the Kinect's range
 

@@ -62,14 +62,19 @@ class DepthModel:
     Attributes:
         min_m: nearest valid depth (Kinect: 0.5 m).
         max_m: farthest valid depth (Kinect: about 4 m).
-        fallback_m: the constant depth Z assumed for keypoints without a valid measurement.
+        fallback_m: the constant depth Z assumed for keypoints without a valid measurement
+            (and without one in the snapshot). Default 10 m, 2.5 × the Kinect's range: a
+            range-limited sensor mostly misses points *beyond* its range, and in a long
+            corridor a fallback inside the range (the thesis's 3 m) makes far points explain
+            rotation as sideways translation — from 0.3 m beside the path the repeat then
+            settled 20–45 cm off it (bench/generalize.py); with 10 m it converged.
         scale: factor from stored depth units to metres (1.0 for float metres, 0.001 for the
             uint16 millimetres that OpenNI and most ROS drivers publish).
     """
 
     min_m: float = 0.5
     max_m: float = 4.0
-    fallback_m: float = 3.0
+    fallback_m: float = 10.0
     scale: float = 1.0
 
     def __post_init__(self) -> None:
@@ -284,5 +289,5 @@ def kinect_camera(offset_m: Sequence[float] = (0.0, 0.0, 0.3)) -> CameraModel:
     fx = 320.0 / math.tan(math.radians(57.0) / 2.0)
     return CameraModel(
         fx=fx, fy=fx, cx=319.5, cy=239.5, width=640, height=480,
-        T_robot_camera=forward_looking_pose(offset_m), depth=DepthModel(0.5, 4.0, 3.0),
+        T_robot_camera=forward_looking_pose(offset_m), depth=DepthModel(0.5, 4.0, 10.0),
     )  # fmt: skip
