@@ -547,11 +547,14 @@ def test_inspect_sheet_on_a_thumbnail_bomb_stays_within_its_memory_ceiling(
     bomb_map: FilePath, tmp_path: FilePath
 ) -> None:
     """``inspect --sheet`` on the bomb: a one-line error, and the child's peak RSS is bounded."""
+    # VmHWM is this process's own peak; ru_maxrss would include the forking pytest's RSS
+    # (Linux carries the parent's high-water mark across fork + exec)
     code = (
-        "import resource, sys\nfrom snapnav.cli import main\n"
+        "import sys\nfrom snapnav.cli import main\n"
         "sys.argv = ['snapnav', *sys.argv[1:]]\n"
         "try:\n    main()\nexcept SystemExit as e:\n    code = e.code\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)\n"
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+        "print(hwm.split()[1], file=sys.stderr)\n"
         "sys.exit(code)\n"
     )
     src = FilePath(__file__).resolve().parents[1] / "src"
