@@ -8,12 +8,14 @@ from dataclasses import dataclass
 from snapnav.errors import ConfigError
 
 
-def _positive(name: str, value: float) -> None:
+def check_positive(name: str, value: float) -> None:
+    """A ConfigError naming ``name`` unless ``value`` is positive and finite."""
     if not (math.isfinite(value) and value > 0.0):
         raise ConfigError(f"{name} must be a positive finite number, got {value!r}")
 
 
-def _non_negative(name: str, value: float) -> None:
+def check_non_negative(name: str, value: float) -> None:
+    """A ConfigError naming ``name`` unless ``value`` is non-negative and finite."""
     if not (math.isfinite(value) and value >= 0.0):
         raise ConfigError(f"{name} must be a non-negative finite number, got {value!r}")
 
@@ -115,13 +117,13 @@ class BeliefConfig:
     check_min_score: float = 0.1
 
     def __post_init__(self) -> None:
-        _positive("belief.score_floor", self.score_floor)
-        _positive("belief.sharpness", self.sharpness)
-        _positive("belief.magnitude_sigma", self.magnitude_sigma)
-        _non_negative("belief.spread_nodes", self.spread_nodes)
-        _non_negative("belief.spread_per_node", self.spread_per_node)
-        _non_negative("belief.check_min_score", self.check_min_score)
-        _non_negative("belief.track_period_s", self.track_period_s)
+        check_positive("belief.score_floor", self.score_floor)
+        check_positive("belief.sharpness", self.sharpness)
+        check_positive("belief.magnitude_sigma", self.magnitude_sigma)
+        check_non_negative("belief.spread_nodes", self.spread_nodes)
+        check_non_negative("belief.spread_per_node", self.spread_per_node)
+        check_non_negative("belief.check_min_score", self.check_min_score)
+        check_non_negative("belief.track_period_s", self.track_period_s)
         for name in ("jump", "confident", "diverge_confidence", "check_mass"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):

@@ -12,20 +12,15 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from snapnav.core.homing.result import DEFAULT_MAGNITUDE_LENGTH_M
-from snapnav.core.localize.config import BeliefConfig, LocalizationConfig
+from snapnav.core.localize.config import (
+    BeliefConfig,
+    LocalizationConfig,
+    check_non_negative,
+    check_positive,
+)
 from snapnav.errors import ConfigError
 
 ArrivalMethod = Literal["threshold", "flattening"]
-
-
-def _positive(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ConfigError(f"{name} must be a positive finite number, got {value!r}")
-
-
-def _non_negative(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value >= 0.0):
-        raise ConfigError(f"{name} must be a non-negative finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -84,9 +79,9 @@ class SparseConfig:
     )
 
     def __post_init__(self) -> None:
-        _positive("sparse.new_node_magnitude", self.new_node_magnitude)
-        _positive("sparse.arrival_magnitude", self.arrival_magnitude)
-        _positive("sparse.flatten_rate", self.flatten_rate)
+        check_positive("sparse.new_node_magnitude", self.new_node_magnitude)
+        check_positive("sparse.arrival_magnitude", self.arrival_magnitude)
+        check_positive("sparse.flatten_rate", self.flatten_rate)
         if self.arrival not in ("threshold", "flattening"):
             raise ConfigError(
                 f"sparse.arrival must be 'threshold' or 'flattening', got {self.arrival!r}"
@@ -98,9 +93,9 @@ class SparseConfig:
                 "reachable from where the previous one was stored"
             )
         if self.stall_s is not None:
-            _positive("sparse.stall_s", self.stall_s)
-        _positive("sparse.stall_progress", self.stall_progress)
-        _positive("sparse.stall_magnitude", self.stall_magnitude)
+            check_positive("sparse.stall_s", self.stall_s)
+        check_positive("sparse.stall_progress", self.stall_progress)
+        check_positive("sparse.stall_magnitude", self.stall_magnitude)
         if self.min_node_features < 0:
             raise ConfigError(f"sparse.min_node_features must be ≥ 0, got {self.min_node_features}")
         if self.double_check_after_nodes < 1 or self.double_check_tolerance_nodes < 0:
@@ -171,19 +166,19 @@ class DenseConfig:
             raise ConfigError(
                 f"dense.playback must be 'auto', 'rate' or 'pause', got {self.playback!r}"
             )
-        _non_negative("dense.rate_band_m", self.rate_band_m)
-        _positive("dense.rate_time_s", self.rate_time_s)
-        _non_negative("dense.min_rate", self.min_rate)
-        _positive("dense.rate_change_per_s", self.rate_change_per_s)
+        check_non_negative("dense.rate_band_m", self.rate_band_m)
+        check_positive("dense.rate_time_s", self.rate_time_s)
+        check_non_negative("dense.min_rate", self.min_rate)
+        check_positive("dense.rate_change_per_s", self.rate_change_per_s)
         if not (self.min_rate <= 1.0 <= self.max_rate) or not math.isfinite(self.max_rate):
             raise ConfigError(
                 f"dense rates need min_rate ≤ 1 ≤ max_rate, got {self.min_rate}, {self.max_rate}"
             )
-        _positive("dense.pause_magnitude", self.pause_magnitude)
-        _positive("dense.resume_magnitude", self.resume_magnitude)
-        _positive("dense.pause_timeout_s", self.pause_timeout_s)
-        _positive("dense.finish_magnitude", self.finish_magnitude)
-        _non_negative("dense.finish_timeout_s", self.finish_timeout_s)
+        check_positive("dense.pause_magnitude", self.pause_magnitude)
+        check_positive("dense.resume_magnitude", self.resume_magnitude)
+        check_positive("dense.pause_timeout_s", self.pause_timeout_s)
+        check_positive("dense.finish_magnitude", self.finish_magnitude)
+        check_non_negative("dense.finish_timeout_s", self.finish_timeout_s)
         if self.lag_measure not in ("along_command", "magnitude"):
             raise ConfigError(
                 f"dense.lag_measure must be 'along_command' or 'magnitude', "
@@ -231,8 +226,8 @@ class SupervisorConfig:
                 "double_check_window_nodes must be ≥ 0 or None, "
                 f"got {self.double_check_window_nodes}"
             )
-        _non_negative("double_check_settle_s", self.double_check_settle_s)
-        _positive("lost_after_s", self.lost_after_s)
-        _non_negative("direction_length_m", self.direction_length_m)
+        check_non_negative("double_check_settle_s", self.double_check_settle_s)
+        check_positive("lost_after_s", self.lost_after_s)
+        check_non_negative("direction_length_m", self.direction_length_m)
         if self.event_log_size < 1:
             raise ConfigError(f"event_log_size must be ≥ 1, got {self.event_log_size}")
