@@ -1,4 +1,4 @@
-"""Closed-loop benchmark in simulation against ground truth (issue 4; thesis ch. 7 with a Vicon).
+"""Closed-loop benchmark in simulation against ground truth (thesis ch. 7 used a Vicon for it).
 
 Suites (each teaches once, then repeats with fresh navigators; poses are the simulator's truth):
 

@@ -1,6 +1,6 @@
 """Closed loop against ground truth: teach in the small simulated room, repeat from a lateral
 offset with the real navigator, and check on true poses that the robot converged onto the taught
-path and reached its end (issue 4; seconds long on 2 cores)."""
+path and reached its end (seconds long on 2 cores)."""
 
 from __future__ import annotations
 
