@@ -18,9 +18,9 @@ import numpy as np
 
 from snapnav.config import Settings
 from snapnav.core.frame import Frame
-from snapnav.core.homing import HomingConfig, VisualHoming
+from snapnav.core.homing import HomingConfig, HomingResult, VisualHoming
 from snapnav.core.localize import LocalizationConfig
-from snapnav.core.localize.search import magnitude_curve
+from snapnav.core.localize.search import homing_curves, magnitude_curve
 from snapnav.errors import SnapnavError
 from snapnav.io import jsonout
 from snapnav.io.bags import PoseSample, RunReader, RunTopics
@@ -134,9 +134,10 @@ def evaluate_run(
             view = homing.describe(frame.image, frame.depth, stamp=frame.stamp)
             lo, hi = (0, n_nodes) if best is None else (
                 max(0, best - window), min(n_nodes, best + window + 1))  # fmt: skip
-            mags = magnitude_curve(homing, view, views.__getitem__, lo, hi, loc_cfg)
+            homed: dict[int, HomingResult] = {}
+            mags, _ = homing_curves(homing, view, views.__getitem__, lo, hi, loc_cfg, None, homed)
             i_best = lo + int(np.argmin(mags))
-            r_best = homing.home(view, views[i_best])
+            r_best = homed[i_best]
             localized = bool(r_best.ok)
             best = i_best if localized else None
             x, y, yaw = pose_at(frame.stamp)

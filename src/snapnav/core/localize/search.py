@@ -109,6 +109,7 @@ def homing_curves(
     stop: int,
     config: LocalizationConfig,
     index: Callable[[], PlaceIndex] | None = None,
+    results: dict[int, HomingResult] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Homing magnitudes and place scores (each (stop − first,)) of ``view`` to nodes
     ``first..stop-1``, from one homing per evaluated node.
@@ -119,6 +120,8 @@ def homing_curves(
     snapshot; ``index`` (None: exhaustive) returns the place index of the whole path, asked for
     only when it is used. With the index, the evaluated stretch is grown around the best two
     candidates by magnitude **and** by score until each lies ``margin`` nodes inside it.
+    ``results``, if given, receives every homing result by node index (for callers that need
+    more than the curves, without homing again).
     """
     n = stop - first
     out = np.full(n, math.inf)
@@ -130,6 +133,8 @@ def homing_curves(
             r = homing.home(view, node_view(first + int(i)))
             out[i] = r.magnitude
             score[i] = place_score(r)
+            if results is not None:
+                results[first + int(i)] = r
         done[local] = True
 
     if index is None or view.n == 0:
