@@ -102,12 +102,35 @@ def test_one_frame_picks_the_repetition_but_the_sequence_finds_the_place() -> No
     assert abs(sup.belief.map_index - (t0 + driven)) <= 2
     assert sup.belief.confidence > 0.8  # motion disambiguated the look-alikes
 
-    # the double check (a full-path localization) confirms: reverse to the start
+    # the double check (a full-path localization) agrees with the belief: the playback is
+    # re-anchored where the robot is, no way back to the start and no second candidate
     stamp += 0.5
     req = sup.localization_request(stamp)
     assert req is not None
-    sup.feed_localization(stamp, located(scene(t0 + driven), sup))
-    assert sup.state is S.REVERSING
+    step = sup.feed_localization(stamp, located(scene(t0 + driven), sup))
+    assert sup.state is S.REPEATING
+    assert step.events[-1].trigger is Trigger.RELOCALIZED
+    assert step.events[-1].node_index is not None
+    assert abs(step.events[-1].node_index - (t0 + driven)) <= 2
+    target = sup.target(stamp + 0.1)
+    assert target is not None
+    assert abs(target.index - (t0 + driven)) <= 3
+    assert sup.attempt == 0
+
+
+def test_a_double_check_against_the_belief_still_reverses() -> None:
+    """The fresh look confidently elsewhere while the belief before it held nothing there: not
+    a re-anchoring (the sequence does not support it) but the thesis's way back."""
+    sup = Supervisor("dense")
+    sup.start_repeat(0.0, scripted_path(N), localize=True)
+    sup.feed_localization(0.0, located(scores_at(0), sup))
+    assert sup.state is S.REPEATING
+    stamp = drive(sup, 0.0, {"start": 0, "played_from": 0}, scores_at, {S.DOUBLE_CHECK})
+    stamp += 0.5
+    step = sup.feed_localization(stamp, located(scores_at(90), sup))  # a frame from node 90
+    triggers = [e.trigger for e in step.events]
+    assert Trigger.RELOCALIZED not in triggers
+    assert sup.state is S.REVERSING, [e.reason for e in step.events]
 
 
 def test_double_check_with_the_prior_passes_where_the_single_frame_argmin_is_wrong() -> None:

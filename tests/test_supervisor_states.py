@@ -137,9 +137,28 @@ def scenario_recovery(sup: Supervisor, clock: Clock) -> None:
     run(sup, clock, homing_fail, S.LOST)  # REVERSING → LOST (homing lost)
 
 
+def scenario_relocalized(sup: Supervisor, clock: Clock) -> None:
+    """Place scores with a look-alike at the start: the belief finds the place on the way and
+    the double check re-anchors the playback there (DOUBLE_CHECK → RELOCALIZED → REPEATING)."""
+    from test_supervisor_belief import N, drive, located, scores_at
+
+    sup.start_repeat(clock(), scripted_path(N), localize=True)
+    while sup.state is S.LOCALIZING:
+        sup.feed_localization(clock(), located(scores_at(10, 40, 14), sup))
+    start = sup.candidates[0]
+    assert start is not None
+    t = drive(sup, clock(), {"start": 10, "played_from": start.index},
+              lambda k: scores_at(k, 40, 14), {S.DOUBLE_CHECK})  # fmt: skip
+    node = list(sup.log)[-1].node_index
+    assert node is not None
+    sup.feed_localization(t + 0.5, located(scores_at(10 + node - start.index, 40, 14), sup))
+    assert sup.state is S.REPEATING
+
+
 def test_every_listed_transition_is_exercised() -> None:
     seen: set[tuple[S, Trigger]] = set()
-    for scenario in (scenario_teach_and_restarts, scenario_pause, scenario_recovery):
+    scenarios = (scenario_teach_and_restarts, scenario_pause, scenario_recovery)
+    for scenario in (*scenarios, scenario_relocalized):
         sup = new(event_log_size=10_000)
         scenario(sup, Clock())
         for e in sup.log:

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
@@ -495,12 +496,19 @@ class Navigator:
         return mode == "index" or (mode == "auto" and n > self.config.exhaustive_max_nodes)
 
     def _curves(
-        self, view: View, first: int, stop: int, config: LocalizationConfig
+        self,
+        view: View,
+        first: int,
+        stop: int,
+        config: LocalizationConfig,
+        include: Sequence[int] = (),
     ) -> tuple[FloatArray, FloatArray]:
         """Homing magnitudes and place scores of ``view`` to nodes ``first..stop-1``
-        (:func:`~snapnav.core.localize.search.homing_curves`)."""
+        (:func:`~snapnav.core.localize.search.homing_curves`), ``include`` homed in any case."""
         index = self.place_index if self._uses_index(stop - first) else None
-        return homing_curves(self.homing, view, self._node_view, first, stop, config, index)
+        return homing_curves(
+            self.homing, view, self._node_view, first, stop, config, index, include=include
+        )
 
     def localize(self, frame: Frame | View, path: PathLike | None = None) -> LocalizationResult:
         """Where on ``path`` (default: the path being repeated) the frame was taken, from this
@@ -597,7 +605,9 @@ class Navigator:
         localization: LocalizationResult | None = None
         request = sup.localization_request(stamp)
         if request is not None and view is not None:
-            mags, scores = self._curves(view, request.first, request.stop, request.config)
+            mags, scores = self._curves(
+                view, request.first, request.stop, request.config, request.include
+            )
             localization = localize_places(mags, scores, request.config, first_index=request.first)
             sstep = sup.feed_localization(stamp, localization)
             localization = sstep.localization

@@ -97,6 +97,13 @@ class BeliefConfig:
             expected node is at least this …
         check_min_score: … and the expected place is recognised: some node within the tolerance
             has at least this place score.
+        relocate_confidence: a double check that does not pass re-anchors the playback at the
+            posterior's most likely node instead of reversing (``relocalized``) when the
+            posterior is at least this confident there …
+        relocate_prior_mass: … and the belief before the check (the sequence so far) already
+            held at least this mass within the tolerance of that node: the sequence and the
+            fresh look agree, only the playback was off. Otherwise the thesis's recovery runs
+            (reverse to the start, then the second candidate).
     """
 
     score_floor: float = 0.05
@@ -115,6 +122,8 @@ class BeliefConfig:
     diverge_confidence: float = 0.8
     check_mass: float = 0.5
     check_min_score: float = 0.1
+    relocate_confidence: float = 0.8
+    relocate_prior_mass: float = 0.2
 
     def __post_init__(self) -> None:
         check_positive("belief.score_floor", self.score_floor)
@@ -124,7 +133,14 @@ class BeliefConfig:
         check_non_negative("belief.spread_per_node", self.spread_per_node)
         check_non_negative("belief.check_min_score", self.check_min_score)
         check_non_negative("belief.track_period_s", self.track_period_s)
-        for name in ("jump", "confident", "diverge_confidence", "check_mass"):
+        for name in (
+            "jump",
+            "confident",
+            "diverge_confidence",
+            "check_mass",
+            "relocate_confidence",
+            "relocate_prior_mass",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ConfigError(f"belief.{name} must lie in [0, 1], got {v!r}")

@@ -17,7 +17,7 @@ used to rank places: :mod:`snapnav.core.localize.belief`).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -110,6 +110,7 @@ def homing_curves(
     config: LocalizationConfig,
     index: Callable[[], PlaceIndex] | None = None,
     results: dict[int, HomingResult] | None = None,
+    include: Sequence[int] = (),
 ) -> tuple[FloatArray, FloatArray]:
     """Homing magnitudes and place scores (each (stop − first,)) of ``view`` to nodes
     ``first..stop-1``, from one homing per evaluated node.
@@ -121,7 +122,8 @@ def homing_curves(
     only when it is used. With the index, the evaluated stretch is grown around the best two
     candidates by magnitude **and** by score until each lies ``margin`` nodes inside it.
     ``results``, if given, receives every homing result by node index (for callers that need
-    more than the curves, without homing again).
+    more than the curves, without homing again). ``include`` (map indices) are homed in any
+    case: the nodes a double check must judge, whether or not the index shortlists them.
     """
     n = stop - first
     out = np.full(n, math.inf)
@@ -140,8 +142,11 @@ def homing_curves(
     if index is None or view.n == 0:
         home(np.arange(n))
         return out, score
+    must = np.asarray(sorted(set(include)), dtype=np.intp) - first
+    must = must[(must >= 0) & (must < n)]
     verify = index().shortlist(view).verify - first
-    home(verify[(verify >= 0) & (verify < n)].astype(np.intp))
+    verify = verify[(verify >= 0) & (verify < n)].astype(np.intp)
+    home(np.union1d(verify, must).astype(np.intp))
     margin = 2 * (config.median_window // 2) + config.radius
     for _ in range(64):  # each round walks at most ``margin`` nodes down a slope
         missing: set[int] = set()

@@ -67,6 +67,7 @@ class Trigger(Enum):
     DOUBLE_CHECK_DUE = "double_check_due"
     DOUBLE_CHECK_PASSED = "double_check_passed"
     DOUBLE_CHECK_FAILED = "double_check_failed"
+    RELOCALIZED = "relocalized"  # the double check re-anchored the playback where the robot is
     NO_SECOND_CANDIDATE = "no_second_candidate"
     SECOND_FAILED = "second_failed"
     REVERSE_DONE = "reverse_done"
@@ -130,6 +131,7 @@ TRANSITIONS: Mapping[tuple[SupervisorState, Trigger], SupervisorState] = {
     (S.REPEATING, T.DOUBLE_CHECK_DUE): S.DOUBLE_CHECK,
     (S.DOUBLE_CHECK, T.DOUBLE_CHECK_PASSED): S.REPEATING,
     (S.DOUBLE_CHECK, T.DOUBLE_CHECK_FAILED): S.REVERSING,
+    (S.DOUBLE_CHECK, T.RELOCALIZED): S.REPEATING,
     (S.DOUBLE_CHECK, T.NO_SECOND_CANDIDATE): S.LOST,
     (S.DOUBLE_CHECK, T.SECOND_FAILED): S.LOST,
     (S.REVERSING, T.REVERSE_DONE): S.REPEATING,

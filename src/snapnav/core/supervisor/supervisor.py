@@ -93,6 +93,9 @@ class LocalizationRequest:
     config: LocalizationConfig
     purpose: str  # "start" or "double check"
     expected_index: int | None = None
+    #: nodes to home in any case (the double check's tolerance around the expected node and
+    #: around the belief's modes), also when a place index shortlists the others
+    include: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -380,12 +383,25 @@ class Supervisor:
             if stamp - self._dc_since < self.config.double_check_settle_s:
                 return None
             expected = self._current_node()
+            include = self._check_nodes(expected)
             w = self.config.double_check_window_nodes
             if w is None:
-                return LocalizationRequest(0, self._n_nodes, cfg, "double check", expected)
+                return LocalizationRequest(0, self._n_nodes, cfg, "double check", expected, include)
             lo, hi = max(0, expected - w), min(self._n_nodes, expected + w + 1)
-            return LocalizationRequest(lo, hi, cfg, "double check", expected)
+            return LocalizationRequest(lo, hi, cfg, "double check", expected, include)
         return None
+
+    def _check_nodes(self, expected: int) -> tuple[int, ...]:
+        """The nodes a double check judges: ± the tolerance around the expected node and around
+        each tracked mode of the belief (where a re-anchoring would go)."""
+        tol = self._tolerance
+        centres = {expected}
+        prior = self._predicted(expected)
+        if prior is not None:
+            sep = max(self.localization_config.min_separation_nodes, 1)
+            centres.update(prior.modes(self.belief_config.track_modes, sep))
+        nodes = {k for c in centres for k in range(c - tol, c + tol + 1) if 0 <= k < self._n_nodes}
+        return tuple(sorted(nodes))
 
     def feed_localization(self, stamp: float, result: LocalizationResult) -> SupervisorStep:
         """The localization asked for by :meth:`localization_request` (start or double check)."""
@@ -572,6 +588,8 @@ class Supervisor:
             )
             if passed:
                 self._belief, self._belief_node = post, expected
+            elif result.ok and self._relocate(stamp, result, prior, post, expected, detail):
+                return result
         if passed:
             self._fire(
                 stamp, Trigger.DOUBLE_CHECK_PASSED,
@@ -599,6 +617,57 @@ class Supervisor:
             )  # fmt: skip
             self._begin_reverse(stamp)
         return result
+
+    def _relocate(
+        self,
+        stamp: float,
+        result: LocalizationResult,
+        prior: NodeBelief,
+        post: NodeBelief,
+        expected: int,
+        detail: str,
+    ) -> bool:
+        """Re-anchor the playback at the posterior's node when the check found the robot
+        confidently elsewhere and the belief before the check agreed (``relocate_confidence``,
+        ``relocate_prior_mass``): the place was right, only the played-back node was off (a start
+        localization a few decimetres along, a playback clock that ran ahead). The re-anchored
+        run is a new start: its own double check after N nodes, its own way back, and the
+        posterior's second mode as its second candidate. Returns False (nothing done) otherwise.
+        """
+        bcfg, tol = self.belief_config, self._tolerance
+        found, conf = post.map_index, post.confidence
+        support = prior.mass_near(found, tol)
+        if conf < bcfg.relocate_confidence or support < bcfg.relocate_prior_mass:
+            return False
+        first, n_res = result.first_index, result.raw.shape[0]
+        if not first <= found < first + n_res:
+            return False
+        scores = result.scores
+
+        def candidate(k: int) -> Candidate:
+            j = k - first
+            score = float(scores[j]) if scores is not None else math.nan
+            return Candidate(k, float(result.raw[j]), float(result.filtered[j]), score)
+
+        score = candidate(found).score
+        if not (math.isfinite(score) and score >= bcfg.check_min_score):
+            return False
+        sep = max(self.localization_config.min_separation_nodes, 1)
+        others = [m for m in post.modes(2, sep) if m != found and first <= m < first + n_res]
+        self._fire(
+            stamp, Trigger.RELOCALIZED,
+            f"double check found node {found}, expected {expected} (± {tol}){detail}; posterior "
+            f"confidence {conf:.2f} there, the belief before the check held {support:.2f}: "
+            f"playing back from node {found}",
+            found,
+        )  # fmt: skip
+        self._best = candidate(found)
+        self._second = candidate(others[0]) if others else None
+        self._attempt = 0
+        self._belief, self._belief_node = post, found
+        self._start_belief = post.copy()
+        self._begin_forward(stamp, found)
+        return True
 
     # -- repeat: the forward run ---------------------------------------------------------------
     def _begin_forward(self, stamp: float, start: int) -> None:
