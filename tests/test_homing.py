@@ -303,7 +303,8 @@ def test_home_on_synthetic_views_matches_the_control_law() -> None:
     perm = np.random.default_rng(1).permutation(120)  # the target lists its points in another order
     current = _view(p, d, Z)
     target = _view(p_star[perm], d[perm])
-    result = VisualHoming(cam).home(current, target)
+    thesis = HomingConfig(motion="free", far_points="fallback", translation_prior=0.0)
+    result = VisualHoming(cam, thesis).home(current, target)
     assert result.ok
     assert result.reason is None
     assert result.n_matches == 120

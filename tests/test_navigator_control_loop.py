@@ -35,10 +35,12 @@ def settled_ok(m: dict[str, float]) -> bool:
 
 
 def thesis_config(gain: float = 1.0) -> NavigatorConfig:
-    """The thesis's dense law (6.2.1 sum, 6.2.2 k7/k8) and hold-and-resume playback."""
+    """The thesis's system: its dense law (6.2.1 sum, 6.2.2 k7/k8), hold-and-resume playback
+    and its 6-DOF homing solve (4.2.4). With the planar solve the thesis's law no longer
+    chatters at gain 1 here: the cleaner along-track measurement is half of the fix."""
     return NavigatorConfig(
         variant="dense",
-        homing=HomingConfig(gain=gain),
+        homing=HomingConfig(gain=gain, motion="free"),
         arbiter=ArbiterConfig(control=DenseControlConfig(law="thesis")),
         supervisor=SupervisorConfig(dense=DenseConfig(playback="pause")),
     )

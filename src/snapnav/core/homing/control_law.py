@@ -36,14 +36,16 @@ def _as_uv(uv: Any, name: str) -> FloatArray:
     return a
 
 
-def _as_depth(depth: Any, n: int) -> FloatArray:
+def _as_depth(depth: Any, n: int, *, allow_infinity: bool = False) -> FloatArray:
     d = np.asarray(depth, dtype=np.float64)
     if d.ndim == 0:
         d = np.full(n, float(d))
     if d.shape != (n,):
         raise InputError(f"depth must have shape ({n},) (one Z per point), got {d.shape}")
-    if not np.all(np.isfinite(d)) or np.any(d <= 0.0):
-        raise InputError("depth must be finite and positive (metres along the optical axis)")
+    ok = (np.isfinite(d) | (allow_infinity & (d == np.inf))) & (d > 0.0)
+    if not np.all(ok):
+        what = "positive (+inf: a point at infinity)" if allow_infinity else "finite and positive"
+        raise InputError(f"depth must be {what} (metres along the optical axis)")
     return d
 
 
@@ -208,6 +210,65 @@ def camera_to_robot(cam: CameraModel, twist_camera: Any) -> FloatArray:
     w_R = A_RC @ t[3:]
     v_R = A_RC @ t[:3] - np.cross(w_R, cam.r_RC)
     return np.concatenate((v_R, w_R))
+
+
+#: Which robot motions the homing solve estimates (:func:`motion_basis`).
+MOTIONS = ("free", "planar", "planar_tilt")
+
+
+def motion_basis(cam: CameraModel, motion: str) -> FloatArray | None:
+    """ν_C = B·q: the camera twist of a robot-frame motion q with k degrees of freedom (6×k).
+
+    ``"free"``: None, the thesis's 6-DOF camera twist (eq. 4.6), q = ν_C. ``"planar"``: a robot
+    moving on its ground plane, q = (vx, vy, ωz) of the robot origin (k = 3). ``"planar_tilt"``:
+    the same plus roll and pitch rates (ωx, ωy), q = (vx, vy, ωz, ωx, ωy) (k = 5; a boat in a
+    swell). With the inverse of :func:`camera_to_robot`, v_C = A_CR·(v_R + ω_R × r_RC),
+    ω_C = A_CR·ω_R (A_CR = A_RCᵀ), each column of B is the camera twist of one unit motion:
+
+        vx: (A_CR·e_x, 0)   vy: (A_CR·e_y, 0)   ωz: (A_CR·(e_z × r_RC), A_CR·e_z)   …
+
+    Solving J·B·q = λ(p* − p) for q instead of ν_C removes the unknowns a ground robot cannot
+    have (heave, roll, pitch); with far features (small 1/Z) those soak up the image motion and
+    turn into metres of false translation.
+
+    >>> from snapnav.core.camera import kinect_camera
+    >>> B = motion_basis(kinect_camera((0.2, 0.0, 0.3)), "planar")
+    >>> camera_to_robot(kinect_camera((0.2, 0.0, 0.3)), B @ [0.1, 0.0, 0.5]).round(9).tolist()
+    [0.1, 0.0, 0.0, 0.0, 0.0, 0.5]
+    """
+    if motion == "free":
+        return None
+    if motion not in MOTIONS:
+        raise InputError(f"motion must be one of {MOTIONS}, got {motion!r}")
+    A_CR = cam.A_RC.T
+    r = cam.r_RC
+    e = np.eye(3)
+    cols = [np.concatenate((A_CR @ e[0], np.zeros(3))), np.concatenate((A_CR @ e[1], np.zeros(3)))]
+    axes = (2,) if motion == "planar" else (2, 0, 1)
+    for a in axes:
+        cols.append(np.concatenate((A_CR @ np.cross(e[a], r), A_CR @ e[a])))
+    return np.asarray(np.stack(cols, axis=1), dtype=np.float64)
+
+
+def translation_prior(cam: CameraModel, basis: FloatArray | None, weight: float) -> FloatArray:
+    """Ridge weights (k,) that pull the translation unknowns to zero: rows w·q_t = 0.
+
+    w = fx · ``weight`` (1/m): the pull of one image row of a point at 1/``weight`` metres. A
+    translation that the points constrain (points with measured depth) is unaffected by such a
+    prior; one that they do not (every point at infinity, or too few with depth) comes out as
+    zero instead of as an arbitrarily large least-squares answer. Rotations get no prior.
+
+    >>> from snapnav.core.camera import kinect_camera
+    >>> cam = kinect_camera()
+    >>> translation_prior(cam, motion_basis(cam, "planar"), 0.02).round(2).tolist()
+    [11.79, 11.79, 0.0]
+    """
+    w = cam.fx * weight
+    if basis is None:
+        return np.array([w, w, w, 0.0, 0.0, 0.0])
+    out = np.zeros(basis.shape[1])
+    out[:2] = w  # vx, vy of every restricted motion (motion_basis's column order)
+    return out
 
 
 def jacobian_condition(J: FloatArray) -> float:

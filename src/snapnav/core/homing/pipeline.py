@@ -25,14 +25,21 @@ from snapnav.core.camera import CameraModel
 from snapnav.core.features import FeatureConfig, create_detector, describe
 from snapnav.core.homing.control_law import (
     MIN_POINTS,
+    MOTIONS,
     _as_depth,
     _as_uv,
     _jacobian_blocks,
-    _solve,
     camera_to_robot,
     jacobian_condition,
+    motion_basis,
+    translation_prior,
 )
-from snapnav.core.homing.ransac import Prefilter, geometric_prefilter, ransac_twist
+from snapnav.core.homing.ransac import (
+    Prefilter,
+    _solve_with_prior,
+    geometric_prefilter,
+    ransac_twist,
+)
 from snapnav.core.homing.result import (
     DEFAULT_MAGNITUDE_LENGTH_M,
     FailureReason,
@@ -46,6 +53,8 @@ from snapnav.errors import ConfigError, InputError
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 DepthSource = Literal["current", "current_then_target"]
+Motion = Literal["free", "planar", "planar_tilt"]
+FarPoints = Literal["fallback", "infinity"]
 
 
 # -- configuration and the pipeline -----------------------------------------------------------
@@ -84,6 +93,20 @@ class HomingConfig:
             the same 3-D point seen from a nearby pose, off by at most the pose offset along
             the optical axis, where a constant can be off by metres (thesis 7.2: depth beyond
             the sensor's range). Only the constant counts in ``fallback_fraction``.
+        motion: which motions the solve estimates (:func:`~snapnav.core.homing.control_law.
+            motion_basis`). ``"planar"`` (default): (vx, vy, ωz) of a robot on its ground
+            plane; ``"planar_tilt"``: plus roll and pitch rates (a boat in a swell); ``"free"``:
+            the thesis's 6-DOF camera twist (eq. 4.6). The robot-frame twist of a restricted
+            solve has exact zeros in the motions it does not estimate.
+        far_points: how a match without a measured depth (in either view) enters the solve.
+            ``"fallback"``: at the camera's constant fallback depth (thesis 4.2.1).
+            ``"infinity"``: as a point at infinity, 1/Z = 0 — it constrains the rotation only,
+            since a range-limited sensor mostly misses points beyond its range, whose
+            translation parallax a constant would invent.
+        translation_prior: weight (1/m) of a ridge prior that pulls the translation to zero
+            (:func:`~snapnav.core.homing.control_law.translation_prior`): where no point with
+            depth constrains it, the translation is zero instead of arbitrary. 0: none (then
+            ``"infinity"`` fails as degenerate when no point has depth).
     """
 
     gain: float = 1.0
@@ -104,6 +127,9 @@ class HomingConfig:
     cross_check: bool = False
     match_backend: Backend = "auto"
     depth_source: DepthSource = "current_then_target"
+    motion: Motion = "planar"
+    far_points: FarPoints = "fallback"
+    translation_prior: float = 0.02
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -131,6 +157,15 @@ class HomingConfig:
         need(
             self.depth_source in ("current", "current_then_target"),
             f"depth_source must be 'current' or 'current_then_target', got {self.depth_source!r}",
+        )
+        need(self.motion in MOTIONS, f"motion must be one of {MOTIONS}, got {self.motion!r}")
+        need(
+            self.far_points in ("fallback", "infinity"),
+            f"far_points must be 'fallback' or 'infinity', got {self.far_points!r}",
+        )
+        need(
+            self.translation_prior >= 0 and math.isfinite(self.translation_prior),
+            f"translation_prior must be >= 0, got {self.translation_prior}",
         )
         MatchConfig(self.match_ratio, self.cross_check, None, self.match_backend)  # validates
 
@@ -189,6 +224,9 @@ class VisualHoming:
         self.config = config if config is not None else HomingConfig()
         self._detector = create_detector(self.config.features)
         self._match = self.config.match
+        self._basis = motion_basis(camera, self.config.motion)
+        prior = translation_prior(camera, self._basis, self.config.translation_prior)
+        self._prior = prior if np.any(prior > 0.0) else None
 
     def describe(
         self, image: NDArray[Any], depth: NDArray[Any] | None = None, stamp: float | None = None
@@ -314,17 +352,20 @@ class VisualHoming:
                 n_kept,
             )
         idx = np.flatnonzero(keep)
+        Zs = np.where(depth_valid, Z, np.inf) if cfg.far_points == "infinity" else Z
         ransac = ransac_twist(
             cam,
             p[idx],
             p_star[idx],
-            Z[idx],
+            Zs[idx],
             gain=cfg.gain,
             threshold_px=cfg.ransac_threshold_px,
             threshold_rel=cfg.ransac_threshold_rel,
             max_iterations=cfg.ransac_max_iterations,
             confidence=cfg.ransac_confidence,
             seed=cfg.ransac_seed,
+            basis=self._basis,
+            prior=self._prior,
         )
         if ransac.twist_camera is None:
             return fail(
@@ -348,8 +389,13 @@ class VisualHoming:
                 f"inlier points are collinear or coincident (minor spread {spread:.2g} px)",
                 n_inliers,
             )
-        J = _jacobian_blocks(cam, p_in, Z_in).reshape(-1, 6)
-        cond = jacobian_condition(J)
+        J = _jacobian_blocks(cam, p_in, Zs[inl]).reshape(-1, 6)
+        if self._basis is not None:
+            J = J @ self._basis  # 2N×k: the unknowns are the robot's motions q
+        k = J.shape[1]
+        prior = self._prior if self._prior is not None else np.zeros(k)
+        prior_rows = np.diag(prior)[prior > 0.0]
+        cond = jacobian_condition(np.vstack((J, prior_rows)))
         if not cond <= cfg.max_condition:
             return fail(
                 FailureReason.DEGENERATE_GEOMETRY,
@@ -357,11 +403,14 @@ class VisualHoming:
                 n_inliers,
             )
         b = cfg.gain * (ps_in - p_in).reshape(-1)
-        twist_camera = _solve(J, b)  # eq. 4.6 on exactly the reported inliers
+        q = _solve_with_prior(J, b, self._prior)  # eq. 4.6 on exactly the reported inliers
+        twist_camera = q if self._basis is None else np.asarray(self._basis @ q)
         twist_robot = camera_to_robot(cam, twist_camera)
+        if self._basis is not None:  # exact zeros where the motion model has none
+            twist_robot[[2, 3, 4] if cfg.motion == "planar" else [2]] = 0.0
         if not (np.all(np.isfinite(twist_camera)) and np.all(np.isfinite(twist_robot))):
             return fail(FailureReason.NOT_FINITE, "the solved twist is not finite", n_inliers)
-        r = (np.einsum("ki,i->k", J, twist_camera) - b).reshape(-1, 2)
+        r = (np.einsum("ki,i->k", J, q) - b).reshape(-1, 2)
         residual_px = float(np.sqrt(np.mean(np.sum(r * r, axis=1)))) / cfg.gain
         return HomingResult(
             ok=True,

@@ -55,12 +55,28 @@ def _triangle_area(uv: FloatArray, samples: NDArray[np.intp]) -> FloatArray:
 
 
 def _hypotheses(
-    J: FloatArray, b: FloatArray, samples: NDArray[np.intp], valid: BoolArray
+    J: FloatArray,
+    b: FloatArray,
+    samples: NDArray[np.intp],
+    valid: BoolArray,
+    prior: FloatArray | None = None,
 ) -> tuple[FloatArray, BoolArray]:
-    """Solve the 6×6 systems of H samples in one batch: twists (H×6) and which are usable."""
-    A = J[samples].reshape(-1, 6, 6)  # H×(3 points·2 rows)×6
-    rhs = b[samples].reshape(-1, 6, 1)
-    A[~valid] = np.eye(6)  # degenerate samples get a harmless system; their twist is discarded
+    """Solve the systems of H samples in one batch: twists (H×k) and which are usable.
+
+    J is N×2×k. With k = 6 and 3 points per sample the 6×6 systems are square (eq. 4.5); with
+    fewer unknowns (a planar motion, k = 3 from 2 points) the 4×k systems are solved by their
+    normal equations, to which a ridge ``prior`` (k,) adds diag(prior²).
+    """
+    k = J.shape[2]
+    m = samples.shape[1] * 2
+    A = J[samples].reshape(-1, m, k)  # H×(points·2 rows)×k
+    rhs = b[samples].reshape(-1, m, 1)
+    if m != k or prior is not None:
+        rhs = np.einsum("hmi,hmj->hij", A, rhs)
+        A = np.einsum("hmi,hmj->hij", A, A)
+        if prior is not None:
+            A = A + np.diag(prior * prior)
+    A[~valid] = np.eye(k)  # degenerate samples get a harmless system; their twist is discarded
     try:
         nu = np.linalg.solve(A, rhs)[:, :, 0]
     except np.linalg.LinAlgError:  # an exactly singular sample slipped through: go one by one
@@ -120,6 +136,8 @@ def ransac_twist(
     seed: int = 0,
     min_sample_area_px2: float = 10.0,
     batch: int = 64,
+    basis: FloatArray | None = None,
+    prior: FloatArray | None = None,
 ) -> RansacResult:
     """Robust ν_C: RANSAC whose model is the velocity itself (thesis 4.2.3), scored by MSAC.
 
@@ -144,8 +162,15 @@ def ransac_twist(
         max_iterations: at most this many hypotheses.
         confidence: probability of drawing at least one all-inlier sample (stopping rule).
         seed: seed of the sampler (results are reproducible).
-        min_sample_area_px2: smallest pixel triangle of a usable sample.
+        min_sample_area_px2: smallest pixel triangle of a usable sample (with fewer than 6
+            unknowns, 2-point samples whose points are closer than its square root are skipped).
         batch: hypotheses solved and scored together.
+        basis: B (6×k) of a restricted motion ν_C = B·q (:func:`~snapnav.core.homing.
+            control_law.motion_basis`); the samples then have ⌈k/2⌉ points and the returned
+            twist is still the camera twist B·q. None: the 6-DOF twist.
+        prior: ridge weights (k,) on the unknowns (:func:`~snapnav.core.homing.control_law.
+            translation_prior`), in every hypothesis and the refit. ``depth`` may hold +inf:
+            points at infinity, which have no translation columns.
 
     Returns:
         :class:`RansacResult`: the refitted twist (6,) and the inlier mask (N,).
@@ -155,13 +180,17 @@ def ransac_twist(
     n = p.shape[0]
     if p_star.shape != p.shape:
         raise InputError(f"current_uv {p.shape} and target_uv {p_star.shape} differ in shape")
-    Z = _as_depth(depth, n)
+    Z = _as_depth(depth, n, allow_infinity=True)
     if n < MIN_POINTS:
         return RansacResult(None, np.zeros(n, dtype=bool), threshold_px, 0)
     e = p_star - p
     tau = max(threshold_px, threshold_rel * float(np.median(np.hypot(e[:, 0], e[:, 1]))))
     J = _jacobian_blocks(cam, p, Z)  # N×2×6
-    J2 = J.reshape(-1, 6)
+    if basis is not None:
+        J = np.einsum("nij,jk->nik", J, basis)  # N×2×k
+    k = J.shape[2]
+    per_sample = max((k + 1) // 2, 2) if k < 6 else 3
+    J2 = J.reshape(-1, k)
     b = gain * e  # N×2
     thr2 = (gain * tau) ** 2
     rng = np.random.default_rng(seed)
@@ -169,35 +198,53 @@ def ransac_twist(
     best_cost, best_nu, done, needed = math.inf, None, 0, max_iterations
     while done < min(needed, max_iterations):
         h = min(batch, max_iterations - done)
-        samples = rng.integers(0, n, size=(h, 3)).astype(np.intp)
-        valid = _triangle_area(p, samples) >= min_sample_area_px2
+        samples = rng.integers(0, n, size=(h, per_sample)).astype(np.intp)
+        valid = _sample_spread(p, samples) >= min_sample_area_px2
         done += h
         if not valid.any():
             continue
-        nu, ok = _hypotheses(J, b, samples, valid)
+        nu, ok = _hypotheses(J, b, samples, valid, prior)
         nu = nu[ok]
         if nu.shape[0] == 0:
             continue
         cost = _scores(J2, b, nu, thr2)
-        k = int(np.argmin(cost))
-        if cost[k] < best_cost:
-            best_cost, best_nu = float(cost[k]), nu[k]
+        j = int(np.argmin(cost))
+        if cost[j] < best_cost:
+            best_cost, best_nu = float(cost[j]), nu[j]
             w = float(np.count_nonzero(_residual2(J, b, best_nu) <= thr2)) / n
             needed = _iterations_needed(w, confidence, max_iterations)
     if best_nu is None:
         return RansacResult(None, np.zeros(n, dtype=bool), tau, done)
 
     inliers = _residual2(J, b, best_nu) <= thr2
-    nu_fit: FloatArray | None = best_nu
+    nu_fit: FloatArray = best_nu
     for _ in range(5):
         if np.count_nonzero(inliers) < MIN_POINTS:
             break
-        nu_fit = _solve(J[inliers].reshape(-1, 6), b[inliers].reshape(-1))
+        nu_fit = _solve_with_prior(J[inliers].reshape(-1, k), b[inliers].reshape(-1), prior)
         refit = _residual2(J, b, nu_fit) <= thr2
         if np.array_equal(refit, inliers):
             break
         inliers = refit
-    return RansacResult(nu_fit, inliers, tau, done)
+    twist = nu_fit if basis is None else np.asarray(basis @ nu_fit, dtype=np.float64)
+    return RansacResult(twist, inliers, tau, done)
+
+
+def _solve_with_prior(J: FloatArray, b: FloatArray, prior: FloatArray | None) -> FloatArray:
+    """Least squares of J·q = b with the ridge rows diag(prior)·q = 0 appended (if any)."""
+    if prior is None or not np.any(prior > 0.0):
+        return _solve(J, b)
+    rows = np.diag(prior)[prior > 0.0]
+    return _solve(np.vstack((J, rows)), np.concatenate((b, np.zeros(rows.shape[0]))))
+
+
+def _sample_spread(uv: FloatArray, samples: NDArray[np.intp]) -> FloatArray:
+    """How far apart the points of each sample are: the triangle area (px²) of 3-point
+    samples, the squared distance (px²) of 2-point ones."""
+    if samples.shape[1] >= 3:
+        return _triangle_area(uv, samples)
+    d = uv[samples[:, 0]] - uv[samples[:, 1]]
+    return np.asarray(np.einsum("hi,hi->h", d, d), dtype=np.float64)
 
 
 def _iterations_needed(w: float, confidence: float, cap: int) -> int:
