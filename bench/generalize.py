@@ -20,6 +20,7 @@ right), LOST with its cause, time-outs, and the commanded forward speed.
     .venv/bin/python bench/generalize.py --jobs 2            # varied → generalize_sampled.json
     .venv/bin/python bench/generalize.py --seeds 3 --kinds corridor --starts 0:0,0.3:0
     .venv/bin/python bench/generalize.py --replot bench/results/generalize.json --markdown
+    .venv/bin/python bench/generalize.py --fixed --homing far_points=fallback --out /tmp/fb.json
 
 Images are rendered at 320×240 (``--full-res`` for 640×480, ≈ 3× slower), a repeat is stopped
 after 2× the teach duration + 20 s (``--time-factor``). A benchmark, never a test: it asserts
@@ -137,10 +138,47 @@ def evaluate(result: Any, node_poses: list[tuple[float, float, float]]) -> dict[
     return row
 
 
+def parse_options(items: list[str]) -> dict[str, Any]:
+    """``["motion=free", "translation_prior=0"]`` → {"motion": "free", "translation_prior": 0.0}
+    (numbers become floats or ints, the rest stays text)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--homing wants KEY=VALUE, got {item!r}")
+        value: Any = text
+        for cast in (int, float):
+            try:
+                value = cast(text)
+                break
+            except ValueError:
+                continue
+        out[key.strip()] = value
+    return out
+
+
+def _factory(homing_options: dict[str, Any]) -> Any:
+    """The runner's default navigator, with these :class:`HomingConfig` fields changed."""
+    import dataclasses
+
+    from snapnav.core.homing import HomingConfig
+    from snapnav.core.navigator import Navigator, NavigatorConfig
+
+    homing = dataclasses.replace(HomingConfig(), **homing_options)
+
+    def make(camera: Any, variant: Any, robot: Any) -> Any:
+        return Navigator(camera, NavigatorConfig(variant=variant, robot=robot, homing=homing))
+
+    return make
+
+
 def run_world(task: dict[str, Any]) -> dict[str, Any]:
     """Teach one world and repeat it from every start (runs in a worker process)."""
-    from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
+    from snapnav.sim.runner import default_navigator, repeat, repeat_start, teach, time_limit
     from snapnav.sim.simulation import Simulation
+
+    options = task.get("homing", {})
+    factory = _factory(options) if options else default_navigator
 
     kind, seed = task["kind"], task["seed"]
     var = Variation(**task["variation"])
@@ -155,7 +193,7 @@ def run_world(task: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         with Simulation(sc) as sim:
-            taught = teach(sim, ["dense"])
+            taught = teach(sim, ["dense"], factory=factory)
             out["teach"] = {
                 "duration_s": taught.duration_s, "nodes": len(taught.paths["dense"]),
                 "wall_s": time.perf_counter() - t0,
@@ -172,7 +210,8 @@ def run_world(task: dict[str, Any]) -> dict[str, Any]:
                 try:
                     r = repeat(
                         sim, taught.paths["dense"], ref, "dense",
-                        repeat_start(sc, lat, math.radians(head)), limit, label=label,
+                        repeat_start(sc, lat, math.radians(head)), limit, factory=factory,
+                        label=label,
                     )  # fmt: skip
                     r.reference = ref  # type: ignore[attr-defined]
                     row.update(evaluate(r, taught.node_poses["dense"]))
@@ -355,7 +394,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replot", type=Path, default=None,
                     help="only redraw the PNG and tables of an existing JSON")  # fmt: skip
     ap.add_argument("--markdown", action="store_true", help="also print a Markdown table")
+    ap.add_argument(
+        "--homing", action="append", default=[], metavar="KEY=VALUE",
+        help="change a HomingConfig field (repeatable), e.g. far_points=fallback",
+    )  # fmt: skip
     args = ap.parse_args(argv)
+    homing_options = parse_options(args.homing)
     if args.replot is not None:
         old = json.loads(args.replot.read_text())
         labels = [start_label(lat, h) for lat, h in old["config"]["starts"]]
@@ -384,6 +428,7 @@ def main(argv: list[str] | None = None) -> int:
         tasks.append({
             "kind": kinds[i % len(kinds)], "seed": seed, "variation": var.to_dict(),
             "starts": starts, "full_res": args.full_res, "time_factor": args.time_factor,
+            "homing": homing_options,
         })  # fmt: skip
     log(f"{len(tasks)} worlds × {len(starts)} starts, {args.jobs} job(s), "
         f"{'fixed' if args.fixed else 'sampled'} variation, "
@@ -437,7 +482,8 @@ def main(argv: list[str] | None = None) -> int:
             "variation": "fixed" if args.fixed else "sampled per seed",
             "resolution": "640x480" if args.full_res else "320x240",
             "time_limit": f"{args.time_factor} × teach duration + 20 s",
-            "navigator": "snapnav.Navigator(cam, NavigatorConfig(variant='dense'))",
+            "navigator": "snapnav.Navigator(cam, NavigatorConfig(variant='dense'))"
+            + (f" with HomingConfig changes {homing_options}" if homing_options else ""),
             "lateral_after_m": SKIP_M,
             "wrong_localization_rule": (
                 f"first 'localized' event: |s(localized node) − s(node nearest the true pose)| "

@@ -126,7 +126,10 @@ class DenseControlConfig:
     - ``frame_interval_s = 0.1``: the frame interval assumed until two frames were measured.
     - ``min_lookahead_speed_mps = 0.1``: below it the cross-track term fades with the speed
       (a differential-drive robot cannot remove a lateral error standing still).
-    - ``max_approach_rad = 0.5``: the heading towards the path never exceeds ~29°.
+    - ``max_approach_rad = 0.3``: the heading towards the path never exceeds ~17°, about a
+      quarter of a Kinect-like 60° field of view, so that the snapshot ahead stays mostly in
+      view while the robot approaches the path (at 29° the matches to a feature-poor
+      snapshot fell from 55 to 8 and homing was lost in the procedural halls).
     - ``max_turn_correction_radps = 0.4``: below theta-first's k6 = 0.45, so the correction
       alone never stops forward motion (as the thesis's k8).
     - ``max_along_correction_mps = 0.15``: the speed correction for being ahead of or behind the
@@ -142,7 +145,7 @@ class DenseControlConfig:
     min_along_time_s: float = 0.5
     frame_interval_s: float = 0.1
     min_lookahead_speed_mps: float = 0.1
-    max_approach_rad: float = 0.5
+    max_approach_rad: float = 0.3
     max_turn_correction_radps: float = 0.4
     max_along_correction_mps: float = 0.15
 
