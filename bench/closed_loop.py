@@ -28,6 +28,7 @@ import json
 import math
 import os
 import platform
+import subprocess
 import sys
 import time
 import traceback
@@ -53,6 +54,19 @@ from snapnav.sim.scenarios import make_scenario
 from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results" / "closed_loop.json"
+
+
+def git_commit() -> str:
+    """HEAD of the repository, with ``-dirty`` when tracked files differ from it."""
+    here = Path(__file__).parent
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                             text=True, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, capture_output=True, text=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return sha + ("-dirty" if dirty else "")
 
 
 def log(msg: str) -> None:
@@ -271,8 +285,10 @@ def main(argv: list[str] | None = None) -> int:
     lat = [-0.5, 0.0, 0.5] if args.quick else [-0.5, -0.25, 0.0, 0.25, 0.5]
     head = [math.radians(-20.0), 0.0, math.radians(20.0)]
     started = time.perf_counter()
+    commit = git_commit()
     results: dict[str, Any] = {
         "benchmark": "closed_loop",
+        "commit": commit,
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0],
                     "platform": platform.platform(), "gl_backend": render.BACKEND},
         "command": " ".join(["python bench/closed_loop.py", *(argv or sys.argv[1:])]),
@@ -292,6 +308,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             results[name] = harbor(args.reports)
         results[name]["suite_wall_s"] = time.perf_counter() - t0
+        results[name]["commit"] = commit  # a suite kept from an earlier run keeps its own
     for name in ("render", "office", "twin_walls", "harbor"):
         if name not in results and name in previous:
             results[name] = previous[name]  # keep suites not re-run
