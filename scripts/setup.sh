@@ -12,6 +12,11 @@ APT_PACKAGES=(
   # ROS 1 (rospy) for the ROS adapters and their tests; serves the system Python.
   python3-rospy python3-rosmaster python3-rosgraph python3-roslaunch python3-rosnode
   python3-sensor-msgs python3-geometry-msgs python3-std-msgs python3-std-srvs
+  # the node's /snapnav/diagnostics (diagnostic_msgs/DiagnosticArray); message_filters, whose
+  # ApproximateTime policy the node's synchronizer is tested against
+  python3-diagnostic-msgs python3-message-filters
+  # the command-line tools the docs use: rosservice call, rostopic hz/echo, rosbag play
+  python3-rosservice python3-rostopic python3-rosbag
   # The monitor page's browser tests: Debian's chromium, driven by selenium through its driver.
   chromium chromium-driver
 )
