@@ -1,4 +1,4 @@
-"""``snapnav teach --bag``, ``snapnav evaluate`` and ``snapnav config``: the recorded-run workflow.
+"""``snapnav teach --bag``, ``evaluate``, ``config`` and ``convert``: the recorded-run workflow.
 
 - ``snapnav teach --bag RUN --image-topic T [--depth-topic D] [--cmd-topic C] [--joy-topic J]
   [--camera-info-topic I] [--config cfg.yaml] --out MAP`` builds a map from a recorded ROS 1 or
@@ -9,6 +9,9 @@
 - ``snapnav config --default [--out FILE]`` writes the complete, commented default configuration;
   ``snapnav config --check FILE`` validates one: it parses the file and then builds and runs
   everything it configures on a test frame (:func:`snapnav.config.check.check_settings`).
+- ``snapnav convert SRC DST [--topic T]`` converts a bag between ROS 2 and ROS 1 with the
+  destination's message definitions (:func:`snapnav.io.bags.convert_bag`), so that
+  ``rosbag play`` of a converted ROS 2 bag feeds a ROS 1 node its CameraInfo.
 
 Exit codes: 0 done, 1 a documented error (one line, ``error: …``), 2 a usage error (an option
 out of range, neither or both of ``--default`` and ``--check``). A teach run that stores no node
@@ -185,8 +188,27 @@ def config_command(
         typer.echo(f"wrote {out}")
 
 
+def convert_command(
+    src: Annotated[Path, typer.Argument(help="The bag to convert (ROS 1 .bag or ROS 2 dir).")],
+    dst: Annotated[Path, typer.Argument(help="The bag to write: .bag is ROS 1, else ROS 2.")],
+    topic: Annotated[
+        list[str] | None, typer.Option("--topic", help="Convert only this topic (repeatable).")
+    ] = None,
+) -> None:
+    """Convert a bag between ROS 2 and ROS 1 with the destination's message definitions (so
+    rosbag play and rospy accept CameraInfo)."""
+    from snapnav.io.bags import convert_bag
+
+    try:
+        convert_bag(src, dst, topic or ())
+    except SnapnavError as exc:
+        raise _fail(str(exc)) from None
+    typer.echo(f"wrote {dst}")
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``teach``, ``evaluate`` and ``config`` to the ``snapnav`` command."""
+    """Add ``teach``, ``evaluate``, ``config`` and ``convert`` to the ``snapnav`` command."""
+    app.command("convert")(convert_command)
     app.command("teach")(teach_command)
     app.command("evaluate")(evaluate_command)
     app.command("config")(config_command)

@@ -17,10 +17,15 @@ operator commands and ground-truth poses as ``geometry_msgs/PoseStamped`` — as
 (sqlite3, the default of ``ros2 bag record``), or a ROS 1 bag when the path ends in ``.bag``,
 so a user can replay a simulated run through their own pipeline (``ros2 bag play``).
 
+Converting (:func:`convert_bag`): ROS 2 ↔ ROS 1 with the destination's own message
+definitions, so ``rosbag play`` and rospy accept every message (plain ``rosbags-convert`` keeps
+the ROS 2 CameraInfo, which ROS 1 refuses).
+
 Image conversion is :mod:`snapnav.io.messages` (NumPy, shared with the ROS nodes);
 ``rosbags-image`` is not used (it needs an OpenCV build of its own).
 """
 
+from snapnav.io.bags.convert import convert_bag
 from snapnav.io.bags.reader import RunReader
 from snapnav.io.bags.types import (
     BagEvent,
@@ -44,6 +49,7 @@ __all__ = [
     "RunReader",
     "RunTopics",
     "as_pose_matrix",
+    "convert_bag",
     "matrix_to_quaternion",
     "quaternion_to_matrix",
     "write_run_bag",

@@ -29,6 +29,9 @@ FloatArray = NDArray[np.float64]
 # -- writing ---------------------------------------------------------------------------------------
 BagFormat = Literal["ros2", "ros1"]
 
+#: The earliest stamp written without a shift (s); see :class:`RunBagWriter`.
+MIN_STAMP_S = 1.0
+
 
 class RunBagWriter:
     """Write a run as a ROS 2 bag directory (sqlite3 or mcap) or a ROS 1 ``.bag`` file.
@@ -36,6 +39,13 @@ class RunBagWriter:
     Use as a context manager; write in any order (readers sort by time). The camera info is
     written with every frame, as camera drivers do. ``depth_encoding`` is ``"32FC1"`` (metres)
     or ``"16UC1"`` (millimetres). Raises :class:`BagError` if the path exists.
+
+    **Valid stamps from the first message.** ROS time zero means "no time": ``rosbag play``
+    warns and drops such a message, and nodes read a zero header stamp as "unstamped". A clock
+    that starts at zero (a simulation) is therefore shifted: ``time_offset_s`` is added to every
+    stamp (header and bag time alike); ``None`` (the default) chooses it at the first message —
+    0 when that stamp is at least :data:`MIN_STAMP_S` (1 s), else the shift that puts it there.
+    A later stamp that still lands at or before zero raises :class:`BagError`.
     """
 
     def __init__(
@@ -47,8 +57,10 @@ class RunBagWriter:
         storage: Literal["sqlite3", "mcap"] = "sqlite3",
         depth_encoding: str = "32FC1",
         frame_id: str = "camera",
+        time_offset_s: float | None = None,
     ) -> None:
         self.path = Path(path)
+        self.time_offset_s = time_offset_s
         self.format: BagFormat = "ros1" if self.path.suffix == ".bag" else "ros2"
         self.camera = camera
         self.topics = topics or RunTopics()
@@ -102,8 +114,21 @@ class RunBagWriter:
     def _type(self, name: str) -> Any:
         return self._store.types[name]
 
+    def _shift(self, stamp: float) -> float:
+        """``stamp`` on the bag's clock (see the class docstring); raises BagError at or before
+        zero."""
+        if self.time_offset_s is None:
+            self.time_offset_s = 0.0 if stamp >= MIN_STAMP_S else MIN_STAMP_S - stamp
+        t = stamp + self.time_offset_s
+        if not (t > 0.0):
+            raise BagError(
+                f"stamp {stamp} is {t:.9g} s on the bag's clock (offset {self.time_offset_s:g} s):"
+                " ROS time must be after zero; pass a larger time_offset_s"
+            )
+        return t
+
     def _header(self, stamp: float, frame_id: str) -> Any:
-        sec, nsec = seconds_to_sec_nsec(stamp)
+        sec, nsec = seconds_to_sec_nsec(self._shift(stamp))
         time = self._type("builtin_interfaces/msg/Time")(sec=sec, nanosec=nsec)
         Header = self._type("std_msgs/msg/Header")
         if self.format == "ros1":
@@ -122,7 +147,7 @@ class RunBagWriter:
             raw = self._store.serialize_ros1(msg, msgtype)
         else:
             raw = self._store.serialize_cdr(msg, msgtype)
-        self._writer.write(self._conns[role], round(stamp * 1e9), raw)
+        self._writer.write(self._conns[role], round(self._shift(stamp) * 1e9), raw)
         self.counts[role] = self.counts.get(role, 0) + 1
 
     def _image_msg(self, fields: Any, stamp: float) -> Any:
@@ -221,6 +246,7 @@ def write_run_bag(
     topics: RunTopics | None = None,
     storage: Literal["sqlite3", "mcap"] = "sqlite3",
     depth_encoding: str = "32FC1",
+    time_offset_s: float | None = None,
 ) -> dict[str, int]:
     """Write a (simulated or recorded) run as a bag; returns the message count per stream.
 
@@ -229,9 +255,11 @@ def write_run_bag(
     ``poses``: ``(stamp, pose)`` pairs, the pose a 4×4 ``T_world_robot``, (x, y, z, qx, qy, qz,
     qw) or planar (x, y, yaw). ``camera``: written as CameraInfo with every frame. A path ending
     in ``.bag`` gives a ROS 1 bag, anything else a ROS 2 bag directory. Topic names are
-    :class:`RunTopics`' defaults unless given.
+    :class:`RunTopics`' defaults unless given. Stamps before 1 s are shifted so that the first is
+    valid ROS time (``time_offset_s``, see :class:`RunBagWriter`).
     """
-    writer = RunBagWriter(path, camera, topics, storage=storage, depth_encoding=depth_encoding)
+    writer = RunBagWriter(path, camera, topics, storage=storage, depth_encoding=depth_encoding,
+                          time_offset_s=time_offset_s)  # fmt: skip
     with writer:
         for frame in frames:
             writer.write_frame(frame)
