@@ -3,6 +3,7 @@ rosmaster (``-m ros``; skipped when Debian's rospy is not installed)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 from types import SimpleNamespace
@@ -18,6 +19,7 @@ from snapnav.io.messages import JoyMapping, camera_info_fields, seconds_to_sec_n
 from snapnav.ros.adapter import AdapterParams, Mode, NavigatorAdapter
 
 CAM = kinect_camera().with_(width=64, height=48, cx=31.5, cy=23.5, fx=60.0, fy=60.0)
+WALL_CAMERA = kinect_camera().with_(width=320, height=240, cx=159.5, cy=119.5, fx=300.0, fy=300.0)
 AUTONOMY = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.1])
 
 
@@ -54,6 +56,12 @@ class StandInNavigator:
 
     def start_repeat(self, path: Any, localize: bool = True) -> None:
         self.calls.append(("start_repeat", localize))
+
+    def idle(self, stamp: float, operator: Any = None) -> Any:
+        self.calls.append(("idle", operator))
+        twist = operator if operator is not None else np.zeros(6)  # a stop, ramped by the node
+        return SimpleNamespace(command=SimpleNamespace(twist_robot=twist), state="following",
+                               node_index=None, homing=None)  # fmt: skip
 
     def step(self, frame: Any, operator: Any = None) -> Any:
         self.calls.append(("step", operator))
@@ -103,6 +111,8 @@ def joy_msg(forward: float, held: bool) -> SimpleNamespace:
 
 
 def make_adapter(tmp_path: Path, camera: Any = CAM, **params: Any) -> Any:
+    """An adapter on a hand-driven clock; no depth camera unless ``sync_roles`` says so."""
+    params.setdefault("sync_roles", ())
     clock = Clock()
     navs: list[StandInNavigator] = []
 
@@ -122,57 +132,162 @@ def make_adapter(tmp_path: Path, camera: Any = CAM, **params: Any) -> Any:
     return adapter, clock, navs
 
 
-def test_idle_forwards_the_operator_clipped(tmp_path: Path) -> None:
+def _ticks(adapter: Any, clock: Clock, n: int, dt: float = 0.1) -> list[Any]:
+    outs = []
+    for _ in range(n):
+        clock.t += dt
+        outs.append(adapter.tick())
+    return outs
+
+
+def _within_limits(
+    outs: list[Any], dt: float = 0.1, a_max: float = 0.5, start: float = 0.0
+) -> bool:
+    """Whether vx changes by at most a_max·dt per tick, from ``start``."""
+    vx = [start] + [o.twist[0] for o in outs]
+    return all(abs(b - a) <= a_max * dt + 1e-9 for a, b in itertools.pairwise(vx))
+
+
+def test_idle_forwards_the_operator_within_the_limits(tmp_path: Path) -> None:
     adapter, clock, _ = make_adapter(tmp_path)
     assert adapter.tick().twist.tolist() == [0.0] * 6
     adapter.on_joy(joy_msg(1.0, held=True))
-    out = adapter.tick()
-    assert out.source == "operator"
-    assert out.twist[0] == pytest.approx(0.4)  # 1.0 m/s clipped to the arbiter's max_vx_mps
-    adapter.on_joy(joy_msg(1.0, held=False))  # dead-man released: stop at once
-    assert adapter.tick().twist[0] == 0.0
+    outs = []
+    for _ in range(12):
+        adapter.on_joy(joy_msg(1.0, held=True))
+        outs += _ticks(adapter, clock, 1)
+    assert {o.source for o in outs} == {"operator"}
+    assert outs[0].twist[0] == pytest.approx(0.05)  # 0 -> 1 m/s at 0.5 m/s², not in one step
+    assert outs[-1].twist[0] == pytest.approx(0.4)  # clipped to the arbiter's max_vx_mps
+    assert _within_limits(outs)
+    adapter.on_joy(joy_msg(1.0, held=False))  # dead-man released: ramp to zero at the limit
+    down = _ticks(adapter, clock, 10)
+    assert _within_limits(down, start=outs[-1].twist[0])
+    assert [o.twist[0] for o in down][:2] == pytest.approx([0.35, 0.3])
+    assert down[-1].twist.tolist() == [0.0] * 6
     adapter.on_operator_twist(
         SimpleNamespace(
-            linear=SimpleNamespace(x=0.2, y=0, z=0), angular=SimpleNamespace(x=0, y=0, z=-0.3)
+            linear=SimpleNamespace(x=0.05, y=0, z=0), angular=SimpleNamespace(x=0, y=0, z=-0.1)
         )
     )
-    assert adapter.tick().twist[[0, 5]].tolist() == pytest.approx([0.2, -0.3])
+    clock.t += 0.1
+    assert adapter.tick().twist[[0, 5]].tolist() == pytest.approx([0.05, -0.1])
     clock.t += 0.6  # older than operator_timeout_s
     assert adapter.tick().twist[0] == 0.0
 
 
-def test_repeat_watchdog_and_operator_priority(tmp_path: Path) -> None:
+def test_repeat_watchdog_ramps_and_operator_priority(tmp_path: Path) -> None:
     adapter, clock, navs = make_adapter(tmp_path)
     ok, message = adapter.start_repeat(localize=True)
     assert ok, message
     assert navs[0].calls[0] == ("start_repeat", True)
-    adapter.on_image(image_msg(1.0))
-    out = adapter.tick()
-    assert out.source == "navigator"
-    np.testing.assert_array_equal(out.twist, AUTONOMY)
-    assert (out.state, out.node_index, out.magnitude) == ("following", 2, 0.25)
-    clock.t += 0.2
+    outs = []
+    for i in range(8):  # frames at 10 Hz: the command rises within the limits
+        adapter.on_image(image_msg(1.0 + 0.1 * i))
+        clock.t += 0.1
+        outs.append(adapter.tick())
+    assert {o.source for o in outs} == {"navigator"}
+    assert _within_limits(outs)
+    np.testing.assert_allclose(outs[-1].twist[[0, 5]], AUTONOMY[[0, 5]])
+    assert (outs[-1].state, outs[-1].node_index, outs[-1].magnitude) == ("following", 2, 0.25)
+    clock.t += 0.02
     assert adapter.tick().source == "hold"  # between frames: the last command
-    clock.t += 0.4  # 0.6 s without an image
-    out = adapter.tick()
-    assert out.source == "watchdog"
-    assert out.twist.tolist() == [0.0] * 6
+    gap = _ticks(adapter, clock, 10)  # the camera stalls: Navigator.idle, then the watchdog
+    assert "idle" in {o.source for o in gap}
+    assert [c for c in navs[0].calls if c[0] == "idle"]
+    assert gap[-1].source == "watchdog"
+    assert gap[-1].twist.tolist() == [0.0] * 6
+    assert _within_limits(gap, start=outs[-1].twist[0])  # a ramp, never a step
     assert adapter.stats.watchdog_trips == 1
     adapter.on_joy(joy_msg(0.5, held=True))  # the operator can still drive without images
     assert adapter.tick().source == "operator"
-    adapter.on_image(image_msg(1.7))
-    out = adapter.tick()  # the operator's fresh command goes to the navigator's arbiter
+    adapter.on_image(image_msg(3.0))
+    clock.t += 0.1
+    adapter.tick()  # the operator's fresh command goes to the navigator's arbiter
     assert navs[0].calls[-1][0] == "step"
     assert navs[0].calls[-1][1][0] == pytest.approx(0.5)
-    adapter.on_image(image_msg(1.8))
+    adapter.on_image(image_msg(3.1))
+    clock.t += 0.1
     adapter.tick()
     assert navs[0].calls[-1] == ("step", None)  # fresh only once
-    adapter.on_image(image_msg(1.8))  # a repeated stamp is dropped
+    frames = adapter.stats.frames
+    adapter.on_image(image_msg(3.1))  # a repeated stamp is dropped
     adapter.tick()
-    assert adapter.stats.frames_dropped_stamp == 1
+    assert adapter.stats.frames == frames
+    assert adapter.diagnostics().value("sync_superseded") == "1"
     ok, _ = adapter.stop()
     assert ok
     assert adapter.mode is Mode.IDLE
+
+
+def test_a_command_every_tick_while_a_long_step_runs(tmp_path: Path) -> None:
+    """Localizing blocks the Navigator for a second: the timer ramps to zero meanwhile."""
+    import threading
+
+    adapter, clock, navs = make_adapter(tmp_path, rate_hz=10.0)
+    adapter.start_repeat(localize=True)
+    for i in range(8):
+        adapter.on_image(image_msg(1.0 + 0.1 * i))
+        clock.t += 0.1
+        adapter.tick()
+    moving = adapter.tick().twist[0]
+    assert moving > 0.25
+    release, entered = threading.Event(), threading.Event()
+    original = navs[0].step
+
+    def slow_step(frame: Any, operator: Any = None) -> Any:
+        entered.set()
+        release.wait(10.0)
+        return original(frame, operator)
+
+    navs[0].step = slow_step
+    adapter.on_image(image_msg(2.0))
+    worker = threading.Thread(target=adapter.process, args=(1.0,))
+    worker.start()
+    assert entered.wait(10.0)
+    ticks = []
+    for _ in range(10):  # one second of ticks while the step runs
+        clock.t += 0.1
+        ticks.append(adapter.control_tick())
+    release.set()
+    worker.join(10.0)
+    assert all(t is not None for t in ticks)  # a command every tick
+    assert {t.source for t in ticks} <= {"hold", "busy"}
+    assert ticks[-1].source == "busy"
+    assert ticks[-1].twist.tolist() == [0.0] * 6
+    assert _within_limits(ticks, start=moving)
+    assert adapter.stats.busy_ticks == 10
+
+
+def test_frames_wait_for_their_depth(tmp_path: Path) -> None:
+    """Image first, depth first, or no depth at all: each frame gets the depth of its stamp."""
+    adapter, clock, _navs = make_adapter(tmp_path, sync_roles=("depth",))
+    adapter.start_repeat()
+    depth = to_image_fields(np.full((48, 64), 2.0, np.float32))
+
+    def depth_msg(t: float) -> SimpleNamespace:
+        return SimpleNamespace(header=header(t), **depth.as_kwargs())
+
+    adapter.on_depth(depth_msg(0.5))  # the depth camera is there
+    adapter.on_image(image_msg(1.0))  # image first: waits for its depth
+    assert adapter.process(0.0) is None
+    adapter.on_depth(depth_msg(1.0005))
+    assert adapter.process(0.0) is not None
+    adapter.on_depth(depth_msg(1.1))  # depth first
+    adapter.on_image(image_msg(1.1))
+    assert adapter.process(0.0) is not None
+    adapter.on_image(image_msg(1.2))  # its depth never comes: used without after the wait
+    assert adapter.process(0.0) is None
+    adapter.on_depth(depth_msg(1.3))  # a later depth: the one of 1.2 cannot come any more
+    assert adapter.process(0.0) is not None
+    adapter.on_image(image_msg(1.4))
+    clock.t += 0.2  # longer than sync_wait_s
+    assert adapter.process(0.0) is not None
+    assert adapter.stats.frames == 4
+    assert adapter.stats.frames_with_depth == 2
+    diag = adapter.diagnostics()
+    assert diag.value("frames_without_depth_sync") == "2"
+    assert diag.value("frames_with_depth") == "2"
 
 
 def test_teach_service_rules(tmp_path: Path) -> None:
@@ -323,15 +438,17 @@ class Harness:
     def __init__(self, master: Any, tmp_path: Path, **params: Any) -> None:
         import subprocess
 
-        from geometry_msgs.msg import Twist
-        from sensor_msgs.msg import Image, Joy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import Twist, TwistStamped
+        from sensor_msgs.msg import CameraInfo, Image, Joy
         from std_msgs.msg import Float32, Int32, String
 
         self.rospy = rospy = master.rospy
         cfg = tmp_path / "snapnav.yaml"
-        cfg.write_text(NODE_CONFIG)
+        cfg.write_text(params.pop("config_text", NODE_CONFIG))
         self.map_path = params.pop("map_path", tmp_path / "node.snapmap")
-        args = [f"_config:={cfg}", f"_map:={self.map_path}", "_rate_hz:=20.0"]
+        args = [f"_config:={cfg}", f"_map:={self.map_path}", "_rate_hz:=20.0",
+                "_cmd_stamped_topic:=/snapnav/cmd_stamped"]  # fmt: skip
         args += [f"_{k}:={v}" for k, v in params.items()]
         self.log_path = tmp_path / "node.log"
         self._log = self.log_path.open("w")
@@ -343,7 +460,22 @@ class Harness:
         self.states: list[str] = []
         self.indices: list[int] = []
         self.magnitudes: list[float] = []
+        self.stamped: list[tuple[float, float, float]] = []  # (node stamp, vx, wz)
+        self.frame_stamps: list[float] = []  # of the frames the pump published
+        self.diagnostics: list[dict[str, str]] = []
         self._subs = [
+            rospy.Subscriber(
+                "/snapnav/cmd_stamped",
+                TwistStamped,
+                lambda m: self.stamped.append(
+                    (m.header.stamp.to_sec(), m.twist.linear.x, m.twist.angular.z)
+                ),
+            ),
+            rospy.Subscriber(
+                "/snapnav/diagnostics",
+                DiagnosticArray,
+                lambda m: self.diagnostics.append({kv.key: kv.value for kv in m.status[0].values}),
+            ),
             rospy.Subscriber("/cmd_vel", Twist, lambda m: self.cmds.append((self.now(), m))),
             rospy.Subscriber("/snapnav/state", String, lambda m: self.states.append(m.data)),
             rospy.Subscriber("/snapnav/node_index", Int32, lambda m: self.indices.append(m.data)),
@@ -353,6 +485,7 @@ class Harness:
         ]
         self.image_pub = rospy.Publisher("/camera/rgb/image_raw", Image, queue_size=2)
         self.depth_pub = rospy.Publisher("/camera/depth/image_raw", Image, queue_size=2)
+        self.info_pub = rospy.Publisher("/camera/rgb/camera_info", CameraInfo, queue_size=2)
         self.joy_pub = rospy.Publisher("/joy", Joy, queue_size=10)
         self.operator_pub = rospy.Publisher("/teleop/cmd_vel", Twist, queue_size=10)
         try:
@@ -388,18 +521,34 @@ class Harness:
         kind = SetBool if name == "start_repeat" else Trigger
         return self.rospy.ServiceProxy(f"/snapnav/{name}", kind)(*args)
 
-    def publish_frame(self, frame: Any) -> None:
-        from sensor_msgs.msg import Image
+    def publish_frame(self, frame: Any, order: str = "image_first") -> float:
+        """Publish a frame as an RGB-D driver does: image, depth and camera info with one stamp
+        (now), in ``order`` ("image_first" or "depth_first"); returns the stamp."""
+        from sensor_msgs.msg import CameraInfo, Image
 
         stamp = self.rospy.Time.from_sec(self.now())
-        for pub, array in ((self.image_pub, frame.image), (self.depth_pub, frame.depth)):
+        msgs = []
+        for array in (frame.image, frame.depth):
             f = to_image_fields(array)
             msg = Image(height=f.height, width=f.width, encoding=f.encoding,
                         is_bigendian=f.is_bigendian, step=f.step, data=f.data)  # fmt: skip
             msg.header.stamp = stamp
-            pub.publish(msg)
+            msgs.append(msg)
+        info = CameraInfo(**{k.upper() if len(k) == 1 else k: v
+                             for k, v in camera_info_fields(WALL_CAMERA).items()})  # fmt: skip
+        info.header.stamp = stamp
+        image, depth = msgs
+        if order == "image_first":
+            self.image_pub.publish(image)
+            self.depth_pub.publish(depth)
+        else:
+            self.depth_pub.publish(depth)
+            self.image_pub.publish(image)
+        self.info_pub.publish(info)
+        return float(stamp.to_sec())
 
-    def start_pump(self, frames: list[Any], period_s: float = 0.1) -> None:
+    def start_pump(self, frames: list[Any], period_s: float = 0.1, order: str = "image_first"
+                   ) -> None:  # fmt: skip
         """Publish ``frames`` (stamped now, the last one repeated) from a thread until stopped;
         the node takes the newest, however slow its steps are."""
         import threading
@@ -410,7 +559,7 @@ class Harness:
         def pump() -> None:
             i = 0
             while self._pumping.is_set() and not self.rospy.is_shutdown():
-                self.publish_frame(frames[min(i, len(frames) - 1)])
+                self.frame_stamps.append(self.publish_frame(frames[min(i, len(frames) - 1)], order))
                 i += 1
                 _sleep(period_s)
 
@@ -435,7 +584,8 @@ class Harness:
         self.stop_pump()
         for sub in self._subs:
             sub.unregister()
-        for pub in (self.image_pub, self.depth_pub, self.joy_pub, self.operator_pub):
+        for pub in (self.image_pub, self.depth_pub, self.info_pub, self.joy_pub,
+                    self.operator_pub):  # fmt: skip
             pub.unregister()
         _stop(self.proc)
         self._log.close()
@@ -462,21 +612,73 @@ def _sleep(s: float) -> None:
     time.sleep(s)
 
 
+def _ramped(stamped: list[tuple[float, float, float]], a_mps2: float = 0.5,
+            alpha_radps2: float = 2.0, max_dt_s: float = 0.5) -> bool:  # fmt: skip
+    """Whether consecutive stamped commands change within the acceleration limits."""
+    for (t0, v0, w0), (t1, v1, w1) in itertools.pairwise(stamped):
+        dt = min(t1 - t0, max_dt_s)
+        if abs(v1 - v0) > a_mps2 * dt + 1e-6 or abs(w1 - w0) > alpha_radps2 * dt + 1e-6:
+            return False
+    return True
+
+
+def _nodes_without_depth(map_path: Path) -> tuple[int, int]:
+    """(nodes whose every keypoint took the depth fallback, nodes) of a map."""
+    from snapnav.io.pathmap import PathMap
+
+    with PathMap.open(map_path) as m:
+        kp, fb = m.keypoint_counts(), m.fallback_counts()
+        return int(np.count_nonzero((fb == kp) & (kp > 0))), len(m)
+
+
 @pytest.mark.ros
-def test_ros1_operator_priority_when_idle(harness: Any) -> None:
+def test_ros1_operator_commands_ramp_when_idle(harness: Any) -> None:
+    """No frames: the joystick's command rises and falls within the acceleration limits."""
     h = harness()
     t0 = h.now()
-    for _ in range(10):
+
+    def hold_stick() -> bool:
         h.joy(forward=1.0, turn=-0.5, held=True)
-        _sleep(0.05)
-    h.wait(lambda: any(m.linear.x > 0.29 for m in h.commands_since(t0)), 5.0, "operator cmd_vel")
-    last = h.commands_since(t0)[-1]
-    assert last.linear.x == pytest.approx(0.3)  # full stick × scale_linear_mps
-    assert last.angular.z == pytest.approx(-0.25)
-    h.joy(forward=1.0, turn=0.0, held=False)  # dead-man released: zero at once
+        return any(vx >= 0.3 - 1e-6 for t, vx, _ in h.stamped if t >= t0)
+
+    h.wait(hold_stick, 10.0, "the operator's full speed")
+    rising = [c for c in h.stamped if c[0] >= t0]
+    assert rising[-1][1:] == pytest.approx((0.3, -0.25))  # full stick × the joystick scales
+    assert _ramped(rising)
+    assert len([c for c in rising if 0.0 < c[1] < 0.3]) >= 5  # 0.6 s at 0.5 m/s², not a step
+    h.joy(forward=1.0, turn=0.0, held=False)  # dead-man released: down to zero, as fast as allowed
     t1 = h.now()
-    h.wait(lambda: len(h.commands_since(t1 + 0.1)) > 2, 5.0, "commands after release")
-    assert all(m.linear.x == 0.0 for m in h.commands_since(t1 + 0.1))
+    h.wait(lambda: any(c[1] == 0.0 for c in h.stamped if c[0] > t1), 10.0, "the stop")
+    falling = [c for c in h.stamped if c[0] >= rising[-1][0]]
+    assert _ramped(falling)
+    assert any(0.0 < c[1] < 0.3 for c in falling)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("order", ["image_first", "depth_first"])
+def test_ros1_taught_nodes_have_their_depth(harness: Any, order: str) -> None:
+    """A driver publishing image then depth (or depth then image) at 15 Hz: every node is
+    stored with the depth taken with its image."""
+    from test_bags import synthetic_run
+
+    h = harness()
+    response = h.call("start_teach")
+    assert response.success, response.message
+    from snapnav.core.frame import Frame
+
+    frames, _, _ = synthetic_run(n=30, dt=0.1)  # the wall is beyond the depth range: nearer
+    frames = [Frame(f.image, f.stamp, np.full_like(f.depth, 2.0)) for f in frames]
+    for frame in frames:
+        h.joy(forward=2.0 / 3.0, turn=0.0, held=True)
+        h.publish_frame(frame, order)
+        _sleep(1.0 / 15.0)
+    h.wait(lambda: h.diagnostics and int(h.diagnostics[-1]["images"]) == len(frames), 10.0,
+           "the node's count of images")  # fmt: skip
+    response = h.call("stop_teach")
+    assert response.success, response.message
+    without, nodes = _nodes_without_depth(h.map_path)
+    assert nodes >= 2
+    assert without == 0, f"{without} of {nodes} nodes without depth ({order})"
 
 
 @pytest.mark.ros
@@ -547,10 +749,12 @@ def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_p
     h.joy(forward=0.0, turn=0.0, held=False)
 
     tripped = h.log().count("stopping the robot")
-    h.stop_pump()  # the camera stops: the watchdog stops the robot
+    h.stop_pump()  # the camera stops: the watchdog ramps the robot down to zero
+    last_frame = max(h.frame_stamps)
     h.wait(lambda: h.log().count("stopping the robot") > tripped, 20.0, "the image watchdog")
-    t2 = h.now()
-    _sleep(1.0)
-    after = h.commands_since(t2)
-    assert len(after) >= 5  # cmd_vel keeps coming, at the loop rate
-    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in after)
+    h.wait(lambda: any(c[0] > last_frame + 1.0 for c in h.stamped), 10.0, "commands after it")
+    after = [c for c in h.stamped if c[0] > last_frame]
+    ticks = [c for c in after if all(abs(c[0] - f) > 1e-6 for f in h.frame_stamps)]
+    assert len(ticks) >= 10  # cmd_vel keeps coming, at the tick rate
+    assert _ramped(ticks)  # down within the limits, never a step
+    assert ticks[-1][1:] == (0.0, 0.0)

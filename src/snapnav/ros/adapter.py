@@ -1,26 +1,35 @@
 """What a snapnav ROS node does, without the middleware: the ROS-agnostic adapter.
 
-(Just over 500 lines: one class, whose service handlers and publishing step share its state;
-the message conversion it uses is :mod:`snapnav.io.messages`.)
+(Over 500 lines: one class, whose inputs, service handlers, frame step and control tick share
+its state; synchronization, the output stage and the diagnostics are their own modules.)
 
 :class:`NavigatorAdapter` takes messages (duck-typed, converted by :mod:`snapnav.io.messages`),
 service calls and a clock, and returns what to publish. The ROS 1 node
 (:mod:`snapnav.ros.ros1_node`) and the ROS 2 node (:mod:`snapnav.ros.ros2_node`) only wire
-subscriptions, publishers and services to it, so everything here is shared and tested without
-ROS. All navigation logic stays in the core (:class:`snapnav.core.navigator.Navigator`); this class
-only decides *when* to call it and what to do when there is nothing to call it with:
+subscriptions, publishers, services and two threads to it, so everything here is shared and
+tested without ROS. All navigation logic stays in the core
+(:class:`snapnav.core.navigator.Navigator`); this class only decides *when* to call it and what to
+do when there is nothing to call it with:
 
 - **one process, three stages**: homing, supervisor and arbiter run in-process in the Navigator
   (the thesis ran three ROS nodes, ch. 3). No image is copied between processes, there is one
-  clock, and one place — :meth:`NavigatorAdapter.tick` — where the image watchdog lives;
-- **newest frame wins**: camera callbacks only store the message
-  (:class:`snapnav.runtime.realtime.LatestFrame`); the control loop converts and processes the
-  newest frame, so a slow step drops frames instead of queueing latency;
+  clock, and one place where the image watchdog lives;
+- **synchronized RGB-D**: image, depth and camera info are paired by stamp
+  (:class:`snapnav.ros.sync.ApproximateSync`, message_filters' ApproximateTime rule with
+  ``sync_slop_s``); an image whose depth never comes is used without it after ``sync_wait_s``;
+- **newest frame wins**: a synchronized frame waits in a one-slot mailbox
+  (:class:`snapnav.runtime.realtime.LatestFrame`); :meth:`NavigatorAdapter.process` converts and
+  steps the newest, so a slow step drops frames instead of queueing latency, and publishes its
+  command at once;
+- **a command every control tick**: :meth:`NavigatorAdapter.control_tick`, called by a timer at
+  ``rate_hz``, publishes whenever no frame did during the last period — the last command
+  between frames, :meth:`Navigator.idle` once frames stall (the arbiter's watchdog ramps), a
+  ramp to zero while a long step (localizing, double-checking) keeps the Navigator busy, zero
+  after ``image_timeout_s`` without images (image watchdog), the operator's command while idle;
+- **one output stage**: every command passes :class:`snapnav.ros.output.CommandSmoother` (the
+  arbiter's rate limits and clipping), so neither a stop nor an operator's command jumps;
 - **operator priority**: a joystick (dead-man button held) or operator ``cmd_vel`` overrides
-  autonomy, passed to the Navigator's arbiter with each frame, and forwarded (clipped to the
-  arbiter's limits) even when no frames arrive;
-- **image watchdog**: while repeating, if no image arrived for ``image_timeout_s`` the command is
-  zero until images return (the arbiter cannot stop a robot it is no longer called for).
+  autonomy, passed to the Navigator's arbiter with each frame, and forwarded between frames.
 """
 
 from __future__ import annotations
@@ -28,7 +37,6 @@ from __future__ import annotations
 import enum
 import math
 import threading
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.config import Settings, map_metadata
+from snapnav.core.arbiter.config import LimitsConfig
 from snapnav.core.camera import CameraModel, forward_looking_pose
 from snapnav.core.frame import Frame
 from snapnav.errors import SnapnavError
@@ -49,6 +58,9 @@ from snapnav.io.messages import (
     stamp_to_seconds,
     twist_to_array,
 )
+from snapnav.ros.diagnostics import Diagnostics, NodeMeter
+from snapnav.ros.output import CommandSmoother
+from snapnav.ros.sync import PARTNERS, ApproximateSync, SyncedFrame
 from snapnav.runtime.realtime import LatestFrame
 
 FloatArray = NDArray[np.float64]
@@ -69,11 +81,17 @@ class AdapterParams:
 
     Attributes:
         map_path: the map file taught into (start_teach) and repeated from (start_repeat).
-        rate_hz: control loop rate; ``cmd_vel`` is published at this rate.
-        image_timeout_s: while repeating, no image for this long stops the robot (watchdog).
+        rate_hz: control tick rate: at least one ``cmd_vel`` per tick (one per processed frame
+            when frames come faster).
+        image_timeout_s: while repeating, no image for this long ramps the command to zero
+            (image watchdog).
         operator_timeout_s: an operator command counts for this long after it arrived when no
             frame comes to carry it to the arbiter.
-        depth_tolerance_s: a depth image pairs with a camera image within this time difference.
+        sync_slop_s: image, depth and camera info whose stamps spread less than this are one
+            frame (message_filters' ApproximateTime ``slop``).
+        sync_wait_s: the longest an image waits (node clock) for a depth image or camera info
+            that may still come; then it is used without (counted in the diagnostics).
+        sync_roles: the partners awaited: ``"depth"``, ``"info"`` (an empty topic drops one).
         use_camera_info: take the intrinsics from CameraInfo even when the config has a camera
             (the config's pose on the robot and depth model are kept).
         publish_when_idle: publish ``cmd_vel`` (zero or the operator's) while idle; set False
@@ -84,15 +102,23 @@ class AdapterParams:
     rate_hz: float = 20.0
     image_timeout_s: float = 0.5
     operator_timeout_s: float = 0.5
-    depth_tolerance_s: float = 0.05
+    sync_slop_s: float = 0.02
+    sync_wait_s: float = 0.1
+    sync_roles: tuple[str, ...] = PARTNERS
     use_camera_info: bool = False
     publish_when_idle: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "image_timeout_s", "operator_timeout_s"):
+        for name in ("rate_hz", "image_timeout_s", "operator_timeout_s", "sync_slop_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise SnapnavError(f"parameter {name} must be a positive number, got {v!r}")
+        if not (math.isfinite(self.sync_wait_s) and self.sync_wait_s >= 0):
+            raise SnapnavError(f"parameter sync_wait_s must be >= 0, got {self.sync_wait_s!r}")
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
 
 
 #: The nodes' parameters and defaults (``~name`` in ROS 1, ``name`` in ROS 2).
@@ -103,15 +129,18 @@ NODE_PARAMETERS: dict[str, Any] = {
     "joy_topic": "/joy",  # "" disables the joystick
     "operator_cmd_topic": "/teleop/cmd_vel",  # "" disables operator Twist input
     "cmd_topic": "/cmd_vel",
+    "cmd_stamped_topic": "",  # "" disables; TwistStamped stamped with the command's image
     "config": "",  # snapnav YAML configuration; "" for the defaults
     "map": AdapterParams.map_path,
     "rate_hz": AdapterParams.rate_hz,
     "image_timeout_s": AdapterParams.image_timeout_s,
     "operator_timeout_s": AdapterParams.operator_timeout_s,
-    "depth_tolerance_s": AdapterParams.depth_tolerance_s,
+    "sync_slop_s": AdapterParams.sync_slop_s,
+    "sync_wait_s": AdapterParams.sync_wait_s,
     "use_camera_info": AdapterParams.use_camera_info,
     "publish_when_idle": AdapterParams.publish_when_idle,
     "autostart": "",  # "", "repeat" (from the first node) or "localize" (localize, then repeat)
+    "diagnostics_period_s": 1.0,  # /snapnav/diagnostics; <= 0 disables
     "monitor_port": 0,  # > 0: serve the live monitor page on this port (snapnav.monitor)
     "monitor_host": "127.0.0.1",  # any other interface needs monitor_token (or gets one)
     "monitor_token": "",
@@ -121,23 +150,29 @@ NODE_PARAMETERS: dict[str, Any] = {
 def adapter_params(values: dict[str, Any]) -> AdapterParams:
     """:class:`AdapterParams` from node parameter values (keys of :data:`NODE_PARAMETERS`)."""
     v = {**NODE_PARAMETERS, **values}
+    roles = tuple(r for r, topic in (("depth", "depth_topic"), ("info", "camera_info_topic"))
+                  if v[topic])  # fmt: skip
     return AdapterParams(
         map_path=str(v["map"]), rate_hz=float(v["rate_hz"]),
         image_timeout_s=float(v["image_timeout_s"]),
         operator_timeout_s=float(v["operator_timeout_s"]),
-        depth_tolerance_s=float(v["depth_tolerance_s"]),
+        sync_slop_s=float(v["sync_slop_s"]), sync_wait_s=float(v["sync_wait_s"]),
+        sync_roles=roles,
         use_camera_info=bool(v["use_camera_info"]), publish_when_idle=bool(v["publish_when_idle"]),
     )  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
 class TickOutput:
-    """What to publish after one control tick.
+    """What to publish: one command and the monitoring values with it.
 
-    ``twist`` (6,) goes to ``cmd_vel`` when ``publish`` is True; ``state``, ``node_index`` (-1 when
-    none) and ``magnitude`` (NaN without a homing result, +inf for a failed one) are monitoring.
-    ``source`` says who decided the command: ``"navigator"``, ``"operator"``, ``"watchdog"``,
-    ``"hold"`` (between frames) or ``"idle"``. ``log`` holds messages for the node's log.
+    ``twist`` (6,) goes to ``cmd_vel`` when ``publish`` is True; ``stamp`` is the stamp of the
+    image it was computed from (the node clock for a control tick without a frame); ``state``,
+    ``node_index`` (-1 when none) and ``magnitude`` (NaN without a homing result, +inf for a failed
+    one) are monitoring. ``source`` says who decided the command: ``"navigator"`` (a frame),
+    ``"idle"`` (``Navigator.idle``: frames stalled), ``"operator"``, ``"watchdog"``, ``"hold"``
+    (between frames), ``"busy"`` (the Navigator is busy with a long step), ``"error"`` or
+    ``"stop"`` (no run). ``log`` holds messages for the node's log.
     """
 
     twist: FloatArray
@@ -147,52 +182,72 @@ class TickOutput:
     node_index: int
     magnitude: float
     source: str
+    stamp: float = math.nan
     log: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class Publishers:
     """The node's outputs as plain callables, so that the ROS 1 and ROS 2 nodes share one
-    publishing step (:func:`publish_tick`) and only wrap their message types."""
+    publishing step (:class:`TickPublisher`) and only wrap their message types.
+    ``cmd(twist, stamp)`` publishes ``cmd_vel`` (and the stamped copy, if enabled)."""
 
-    cmd: Callable[[FloatArray], None]
+    cmd: Callable[[FloatArray, float], None]
     state: Callable[[str], None]
     node_index: Callable[[int], None]
     magnitude: Callable[[float], None]
     warn: Callable[[str], None]
 
 
-def publish_tick(out: TickOutput, pubs: Publishers, last_state: str | None) -> str:
-    """Publish one tick's outputs (the state only when it changed); returns the state sent."""
-    for line in out.log:
-        pubs.warn(f"snapnav: {line}")
-    if out.publish:
-        pubs.cmd(out.twist)
-    state = f"{out.mode.value}:{out.state}"
-    if state != last_state:
-        pubs.state(state)
-    pubs.node_index(out.node_index)
-    pubs.magnitude(float(out.magnitude))
-    return state
+class TickPublisher:
+    """Publishes :class:`TickOutput` s through :class:`Publishers` (the state only when it
+    changed, index and magnitude only with frames); the adapter calls it under its output lock,
+    so commands from the frame thread and the timer go out in order."""
+
+    def __init__(self, pubs: Publishers) -> None:
+        self.pubs = pubs
+        self.last_state: str | None = None
+
+    def __call__(self, out: TickOutput) -> None:
+        for line in out.log:
+            self.pubs.warn(f"snapnav: {line}")
+        if out.publish:
+            self.pubs.cmd(out.twist, out.stamp)
+        state = f"{out.mode.value}:{out.state}"
+        if state != self.last_state:
+            self.pubs.state(state)
+            self.last_state = state
+        if out.source == "navigator" or out.mode is Mode.IDLE:
+            self.pubs.node_index(out.node_index)
+            self.pubs.magnitude(float(out.magnitude))
 
 
 @dataclass
 class AdapterStats:
+    """Counters of the node (also in ``/snapnav/diagnostics``)."""
+
+    images: int = 0
     frames: int = 0
+    frames_with_depth: int = 0
     frames_dropped_stamp: int = 0
+    depth_size_mismatch: int = 0
     step_errors: int = 0
     watchdog_trips: int = 0
+    idle_ticks: int = 0
+    busy_ticks: int = 0
     mailbox: dict[str, int] = field(default_factory=dict)
 
 
 class NavigatorAdapter:
-    """The middleware-free part of a snapnav node (thread-safe inputs, one control loop).
+    """The middleware-free part of a snapnav node (thread-safe inputs, a frame thread calling
+    :meth:`process`, a timer calling :meth:`control_tick`).
 
     ``clock()`` returns the node's time in seconds (``rospy.get_time``, the rclpy clock), so
     simulated time works. ``navigator_factory(camera, navigator_config)`` and ``map_store`` (an
     object with ``create(path, navigator, camera)`` and ``open(path)``) are injectable for tests;
     by default they are :class:`snapnav.core.navigator.Navigator` and
-    :class:`snapnav.io.pathmap.PathMap`.
+    :class:`snapnav.io.pathmap.PathMap`. ``sink``, if set, is called with every output under the
+    output lock (the nodes publish there).
     """
 
     def __init__(
@@ -205,16 +260,18 @@ class NavigatorAdapter:
         map_store: Any = None,
     ) -> None:
         self.settings = settings
-        self.params = params or AdapterParams()
+        self.params = p = params or AdapterParams()
         self.clock = clock
         self._navigator_factory = navigator_factory
         self._map_store = map_store
         #: an optional live monitor hub (``publish(step, frame, target_image)``), set by the node
         self.monitor: Any = None
+        self.sink: Callable[[TickOutput], None] | None = None
         self._lock = threading.RLock()  # input state (callbacks)
         self._run_lock = threading.RLock()  # the navigator's life cycle: start, step, stop
-        self._frames: LatestFrame[tuple[float, float, Any]] = LatestFrame()
-        self._depths: deque[tuple[float, Any]] = deque(maxlen=16)
+        self._out_lock = threading.Lock()  # the output stage and publishing order
+        self._sync = ApproximateSync(p.sync_slop_s, p.sync_wait_s, p.sync_roles)
+        self._frames: LatestFrame[SyncedFrame] = LatestFrame()
         self._camera: CameraModel | None = settings.camera
         self._camera_from_info = False
         self._operator: FloatArray | None = None
@@ -223,41 +280,58 @@ class NavigatorAdapter:
         self.mode = Mode.IDLE
         self._navigator: Any = None
         self._store: Any = None
-        self._last_frame_t = -math.inf  # clock time the last image arrived
-        self._last_stamp = -math.inf
-        self._last_twist: FloatArray = ZERO.copy()
+        self._last_image_t = -math.inf  # clock time the last image arrived
+        self._last_stamp = -math.inf  # stamp of the last frame stepped
+        self._last_arrival = -math.inf  # clock time that frame arrived
+        self._idle_stamp = -math.inf  # the last stamp given to Navigator.idle
+        self._busy_since: float | None = None
+        self._interval_s = 0.0  # smoothed interval between frames stepped (node clock)
         self._state = "idle"
         self._node_index = -1
         self._magnitude = math.nan
         self._watchdog_tripped = False
         self.stats = AdapterStats()
+        self.meter = NodeMeter()
         limits = getattr(getattr(settings.navigator, "arbiter", None), "limits", None)
-        self._max_vx = float(getattr(limits, "max_vx_mps", math.inf))
-        self._max_wz = float(getattr(limits, "max_wz_radps", math.inf))
+        self._smoother = CommandSmoother(limits if isinstance(limits, LimitsConfig) else None)
+        self._last_emit_t = -math.inf
 
     # -- inputs (called from middleware threads) ------------------------------------------------
     def on_image(self, msg: Any) -> None:
-        """A camera image message; only stored (converted in the control loop)."""
-        now = self.clock()
-        stamp = _msg_stamp(msg) or now
-        self._frames.put((now, stamp, msg))
+        """A camera image message; queued for synchronization (converted in :meth:`process`)."""
+        self._add("image", msg)
 
     def on_depth(self, msg: Any) -> None:
-        with self._lock:
-            self._depths.append((_msg_stamp(msg) or self.clock(), msg))
+        """A depth image registered to the camera image (16UC1 mm or 32FC1 m)."""
+        self._add("depth", msg)
 
     def on_camera_info(self, msg: Any) -> None:
         """Adopt the camera model of the first CameraInfo (unless the config has a camera)."""
         with self._lock:
-            if self._camera_from_info:
-                return
-            if self._camera is not None and not self.params.use_camera_info:
-                return
-            base = self._camera
-            T = base.T_robot_camera if base is not None else forward_looking_pose((0, 0, 0.3))
-            depth = base.depth if base is not None else None
-            self._camera = camera_info_to_model(msg, T_robot_camera=T, depth=depth)
-            self._camera_from_info = True
+            self._adopt_camera(msg)
+        self._add("info", msg)
+
+    def _add(self, role: str, msg: Any) -> None:
+        with self._lock:
+            now = self.clock()
+            if role == "image":
+                self._last_image_t = now
+                self.stats.images += 1
+                self.meter.image(now)
+            ready = self._sync.add(role, _msg_stamp(msg) or now, msg, now)
+        for item in ready:
+            self._frames.put(item)
+
+    def _adopt_camera(self, msg: Any) -> None:
+        if self._camera_from_info:
+            return
+        if self._camera is not None and not self.params.use_camera_info:
+            return
+        base = self._camera
+        T = base.T_robot_camera if base is not None else forward_looking_pose((0, 0, 0.3))
+        depth = base.depth if base is not None else None
+        self._camera = camera_info_to_model(msg, T_robot_camera=T, depth=depth)
+        self._camera_from_info = True
 
     def on_joy(self, msg: Any) -> None:
         twist = joy_to_twist(msg, self.settings.joy)
@@ -336,7 +410,6 @@ class NavigatorAdapter:
         with self._run_lock:
             mode, nav, store = self.mode, self._navigator, self._store
             self.mode, self._navigator, self._store = Mode.IDLE, None, None
-            self._last_twist = ZERO.copy()
             self._state, self._node_index, self._magnitude = "idle", -1, math.nan
             if mode is Mode.IDLE:
                 return True, "already idle"
@@ -361,107 +434,245 @@ class NavigatorAdapter:
         return self.stop()
 
     def _reset_run(self) -> None:
-        self._last_stamp = -math.inf
-        self._last_twist = ZERO.copy()
+        self._last_stamp = self._idle_stamp = self._last_arrival = -math.inf
+        self._interval_s = 0.0
         self._watchdog_tripped = False
         self._state, self._node_index, self._magnitude = self.mode.value, -1, math.nan
 
-    # -- the control loop -----------------------------------------------------------------------
-    def _clip_operator(self, twist: FloatArray) -> FloatArray:
-        out = np.zeros(6)
-        out[0] = float(np.clip(twist[0], -self._max_vx, self._max_vx))
-        out[5] = float(np.clip(twist[5], -self._max_wz, self._max_wz))
-        return out
+    # -- the frame step (the frame thread) -------------------------------------------------------
+    def _take(self, block_s: float) -> SyncedFrame | None:
+        """The newest synchronized frame, waiting up to ``block_s``; images whose partners are
+        overdue are released on the way."""
+        import time
 
-    def _build_frame(self, stamp: float, msg: Any) -> Frame:
-        image = image_to_bgr_or_gray(msg)
+        deadline = time.monotonic() + max(block_s, 0.0)
+        while True:
+            with self._lock:
+                released = self._sync.expire(self.clock())
+                pending = self._sync.next_deadline() is not None
+            for synced in released:
+                self._frames.put(synced)
+            left = deadline - time.monotonic()
+            # poll in small steps while an image waits for its partners (they may never come)
+            wait = min(left, 0.005) if pending else left
+            item = self._frames.take(timeout=max(wait, 0.0))
+            if item is not None or left <= 0:
+                return item
+
+    def process(self, block_s: float = 0.0) -> TickOutput | None:
+        """Step the newest synchronized frame (waiting up to ``block_s`` for one) and publish its
+        command; None when no frame came or none is needed (idle)."""
+        item = self._take(block_s)
+        if item is None:
+            return None
+        with self._run_lock:
+            self._busy_since = self.clock()
+            try:
+                return self._frame_tick(item)
+            finally:
+                self._busy_since = None
+
+    def _build_frame(self, item: SyncedFrame) -> Frame:
+        image = image_to_bgr_or_gray(item.image)
         depth = None
-        with self._lock:
-            best = min(self._depths, key=lambda d: abs(d[0] - stamp), default=None)
-        if best is not None and abs(best[0] - stamp) <= self.params.depth_tolerance_s:
-            d = depth_to_metres(best[1])
+        if item.depth is not None:
+            d = depth_to_metres(item.depth)
             if d.shape == image.shape[:2]:
                 depth = d
-        return Frame(image=image, stamp=stamp, depth=depth)
+            else:
+                self.stats.depth_size_mismatch += 1
+        return Frame(image=image, stamp=item.stamp, depth=depth)
 
-    def tick(self, block_s: float = 0.0) -> TickOutput:
-        """One control step: wait up to ``block_s`` for a new frame, then decide the command."""
-        item = self._frames.take(timeout=block_s) if block_s > 0 else self._frames.take(0.0)
-        with self._run_lock:
-            return self._tick(item)
-
-    def _tick(self, item: tuple[float, float, Any] | None) -> TickOutput:
+    def _frame_tick(self, item: SyncedFrame) -> TickOutput | None:
         log: list[str] = []
         with self._lock:
             now = self.clock()
-            operator_active = (
-                self._operator is not None
-                and now - self._operator_t <= self.params.operator_timeout_s
-            )
             mode, nav = self.mode, self._navigator
-            operator_new = None
-            if item is not None and mode is not Mode.IDLE:  # delivered with a frame only
-                operator_new = self._operator if self._operator_new else None
-                self._operator_new = False
-            if item is not None:
-                self._last_frame_t = item[0]
-        source = "hold"
-        twist = self._last_twist
-        if mode is not Mode.IDLE and item is not None and nav is not None:
-            _, stamp, msg = item
-            if stamp <= self._last_stamp:
-                self.stats.frames_dropped_stamp += 1
-                log.append(f"dropped an image whose stamp {stamp} does not increase")
+            operator_active = self._operator_active(now)
+            operator_new = self._operator if self._operator_new else None
+            self._operator_new = False
+            held = self._operator if operator_active else None
+        if mode is Mode.IDLE or nav is None:
+            return None
+        stamp = item.stamp
+        if stamp <= self._last_stamp or stamp <= self._idle_stamp:
+            self.stats.frames_dropped_stamp += 1
+            log.append(f"dropped an image whose stamp {stamp} does not increase")
+            return self._emit(self._smoother.last, "hold", now, log=log)
+        if math.isfinite(self._last_arrival):  # the frames' interval, for stall detection
+            gap = min(item.arrived - self._last_arrival, self.params.image_timeout_s)
+            k = 0.2 if self._interval_s > 0 else 1.0
+            self._interval_s += k * (max(gap, 0.0) - self._interval_s)
+        prev, self._last_stamp, self._last_arrival = self._last_stamp, stamp, item.arrived
+        try:
+            frame = self._build_frame(item)
+            if mode is Mode.TEACH:  # the operator's command in effect, or stand still
+                step = nav.teach_step(frame, held if held is not None else ZERO)
             else:
-                self._last_stamp = stamp
-                try:
-                    frame = self._build_frame(stamp, msg)
-                    if mode is Mode.TEACH:  # the operator's command in effect, or stand still
-                        held = self._operator if operator_active else None
-                        step = nav.teach_step(frame, held if held is not None else ZERO)
-                    else:
-                        step = nav.step(frame, operator_new)
-                    twist, source = self._read_step(step), "navigator"
-                    if self.monitor is not None:
-                        self.monitor.publish(step, frame, _snapshot(nav, step))
-                    self.stats.frames += 1
-                    if self._watchdog_tripped:
-                        log.append("images are back: watchdog released")
-                        self._watchdog_tripped = False
-                except SnapnavError as exc:
-                    self.stats.step_errors += 1
-                    twist, source = ZERO.copy(), "error"
-                    log.append(f"frame at {stamp:.3f} not used: {exc}")
-        elif mode is Mode.IDLE:
-            twist, source = ZERO.copy(), "idle"
-        if source in ("hold", "idle"):
-            images_stale = now - self._last_frame_t > self.params.image_timeout_s
-            if operator_active and self._operator is not None:
-                twist, source = self._clip_operator(self._operator), "operator"
-            elif mode is Mode.REPEAT and images_stale:
-                twist, source = ZERO.copy(), "watchdog"
-                if not self._watchdog_tripped:
-                    self.stats.watchdog_trips += 1
-                    self._watchdog_tripped = True
-                    gap = now - self._last_frame_t
-                    log.append(
-                        f"no image for {gap:.2f} s: stopping the robot"
-                        if math.isfinite(gap)
-                        else "no image yet: the robot stands still"
-                    )
-            elif mode is Mode.TEACH:
-                twist, source = ZERO.copy(), "hold"  # the operator drives; none: stand still
+                step = nav.step(frame, operator_new)
+            twist = self._read_step(step)
+            if self.monitor is not None:
+                self.monitor.publish(step, frame, _snapshot(nav, step))
+            self.stats.frames += 1
+            self.stats.frames_with_depth += frame.depth is not None
+            if self._watchdog_tripped:
+                log.append("images are back: watchdog released")
+                self._watchdog_tripped = False
+        except SnapnavError as exc:
+            self.stats.step_errors += 1
+            log.append(f"frame at {stamp:.3f} not used: {exc}")
+            return self._emit(ZERO, "error", self.clock(), log=log)
+        now = self.clock()
+        self.meter.frame(now, stamp, item.arrived, frame.depth is not None)
+        dt = stamp - prev if math.isfinite(prev) else 0.0
+        return self._emit(twist, "navigator", now, min_dt_s=dt, stamp=stamp, log=log)
+
+    # -- the control tick (the timer) -----------------------------------------------------------
+    def _operator_active(self, now: float) -> bool:
+        return (
+            self._operator is not None and now - self._operator_t <= self.params.operator_timeout_s
+        )
+
+    def control_tick(self, force: bool = False) -> TickOutput | None:
+        """The timer's tick: publish a command unless a frame did within the last period
+        (``force``: publish anyway). See the module docstring for what it publishes."""
+        now = self.clock()
+        with self._out_lock:
+            if not force and now - self._last_emit_t < 0.9 * self.params.period_s:
+                return None
         with self._lock:
-            self._last_twist = np.asarray(twist, dtype=np.float64).copy()
+            operator = self._operator if self._operator_active(now) else None
+        if not self._run_lock.acquire(blocking=False):  # a long step (localizing) is running
+            self.stats.busy_ticks += 1
+            busy_s = now - (self._busy_since if self._busy_since is not None else now)
+            if operator is not None:
+                return self._emit(operator, "operator", now)
+            if busy_s < 2.0 * self.params.period_s:
+                return self._emit(self._smoother.last, "hold", now)
+            return self._emit(ZERO, "busy", now)  # ramps down within the limits
+        try:
+            return self._idle_tick(now, operator)
+        finally:
+            self._run_lock.release()
+
+    def _idle_tick(self, now: float, operator: FloatArray | None) -> TickOutput:
+        log: list[str] = []
+        mode, nav = self.mode, self._navigator
+        if mode is Mode.IDLE or nav is None:
+            if operator is not None:
+                return self._emit(operator, "operator", now)
+            return self._emit(ZERO, "stop", now)
+        stale = now - self._last_image_t > self.params.image_timeout_s
+        if mode is Mode.REPEAT and stale and operator is None:
+            if not self._watchdog_tripped:
+                self.stats.watchdog_trips += 1
+                self._watchdog_tripped = True
+                gap = now - self._last_image_t
+                log.append(
+                    f"no image for {gap:.2f} s: stopping the robot"
+                    if math.isfinite(gap)
+                    else "no image yet: the robot stands still"
+                )
+            self._idle(now, operator)  # keeps the arbiter's clock and watchdog running
+            return self._emit(ZERO, "watchdog", now, log=log)
+        stalled = now - self._last_arrival >= self._stall_s()
+        if stalled:
+            twist = self._idle(now, operator)
+            if twist is not None:
+                return self._emit(twist, "idle", now, log=log)
+        if operator is not None:
+            return self._emit(operator, "operator", now, log=log)
+        if mode is Mode.TEACH:  # the operator drives; none: stand still
+            return self._emit(ZERO, "hold", now, log=log)
+        return self._emit(self._smoother.last, "hold", now, log=log)
+
+    def _stall_s(self) -> float:
+        """Frames count as stalled after two control periods or 1.5 frame intervals."""
+        return max(2.0 * self.params.period_s, 1.5 * self._interval_s)
+
+    def _idle(self, now: float, operator: FloatArray | None) -> FloatArray | None:
+        """``Navigator.idle`` at the stamp the next frame would have had, on the frames' clock
+        (stamps need not be the node clock); None before the first frame."""
+        if not math.isfinite(self._last_stamp):
+            return None
+        # lag the stall detection, so a late frame still stamps after the idle ticks
+        stamp = self._last_stamp + max(0.0, now - self._last_arrival - self._stall_s())
+        if stamp <= max(self._idle_stamp, self._last_stamp):
+            return None
+        self._idle_stamp = stamp
+        self.stats.idle_ticks += 1
+        try:
+            step = self._navigator.idle(stamp, operator)
+        except SnapnavError:
+            return ZERO.copy()
+        return self._read_command(step)
+
+    # -- the output stage -----------------------------------------------------------------------
+    def _emit(
+        self, twist: FloatArray, source: str, now: float, *, min_dt_s: float = 0.0,
+        stamp: float = math.nan, log: list[str] | None = None,
+    ) -> TickOutput:  # fmt: skip
+        with self._out_lock:
+            publish = self.mode is not Mode.IDLE or self.params.publish_when_idle
+            if publish:
+                out_twist = self._smoother.apply(twist, now, min_dt_s)
+            else:  # another node owns cmd_vel: start the next run from rest
+                self._smoother.reset(now)
+                out_twist = ZERO.copy()
+            self._last_emit_t = now
+            if publish:
+                self.meter.cmd(now)
             mailbox = self._frames.stats
             self.stats.mailbox = {"put": mailbox.put, "taken": mailbox.taken,
                                   "dropped": mailbox.dropped}  # fmt: skip
-            publish = mode is not Mode.IDLE or self.params.publish_when_idle
-            return TickOutput(
-                twist=self._last_twist.copy(), publish=publish, mode=mode, state=self._state,
+            out = TickOutput(
+                twist=out_twist, publish=publish, mode=self.mode, state=self._state,
                 node_index=self._node_index, magnitude=self._magnitude, source=source,
-                log=tuple(log),
+                stamp=stamp if math.isfinite(stamp) else now, log=tuple(log or ()),
             )  # fmt: skip
+            if self.sink is not None:
+                self.sink(out)
+            return out
+
+    def tick(self, block_s: float = 0.0) -> TickOutput:
+        """One frame step if a frame is ready, else a control tick (for callers without a
+        timer: tests, simple loops)."""
+        out = self.process(block_s)
+        if out is not None:
+            return out
+        tick = self.control_tick(force=True)
+        assert tick is not None
+        return tick
+
+    def diagnostics(self) -> Diagnostics:
+        """The values of ``/snapnav/diagnostics`` (rates, drops, latency, depth coverage)."""
+        with self._lock:
+            sync = self._sync.stats
+            st = self.stats
+            counters = {
+                "images": st.images, "frames": st.frames,
+                "frames_with_depth": st.frames_with_depth,
+                "frames_without_depth_sync": sync.without_depth,
+                "frames_without_info_sync": sync.without_info,
+                "sync_complete": sync.complete, "sync_superseded": sync.superseded,
+                "sync_overflow": sync.overflow,
+                "frames_dropped_mailbox": st.mailbox.get("dropped", 0),
+                "frames_dropped_stamp": st.frames_dropped_stamp,
+                "depth_size_mismatch": st.depth_size_mismatch, "step_errors": st.step_errors,
+                "watchdog_trips": st.watchdog_trips, "idle_ticks": st.idle_ticks,
+                "busy_ticks": st.busy_ticks,
+            }  # fmt: skip
+            state = f"{self.mode.value}:{self._state}"
+            depth = "depth" in self.params.sync_roles
+            return self.meter.report(self.clock(), counters, state, depth)
+
+    def _read_command(self, step: Any) -> FloatArray:
+        command = getattr(step, "command", None)
+        twist = getattr(command, "twist_robot", None) if command is not None else None
+        if twist is None:
+            return ZERO.copy()
+        t = np.asarray(twist, dtype=np.float64).reshape(6)
+        return t if np.all(np.isfinite(t)) else ZERO.copy()
 
     def _read_step(self, step: Any) -> FloatArray:
         state = getattr(step, "state", None)
@@ -473,12 +684,7 @@ class NavigatorAdapter:
             self._node_index = -1
         homing = getattr(step, "homing", None)
         self._magnitude = float(homing.magnitude) if homing is not None else math.nan
-        command = getattr(step, "command", None)
-        twist = getattr(command, "twist_robot", None) if command is not None else None
-        if twist is None:
-            return ZERO.copy()
-        t = np.asarray(twist, dtype=np.float64).reshape(6)
-        return t if np.all(np.isfinite(t)) else ZERO.copy()
+        return self._read_command(step)
 
     def close(self) -> None:
         """Stop whatever runs and release the frame mailbox."""

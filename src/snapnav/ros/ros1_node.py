@@ -2,7 +2,9 @@
 
 Run it with the project's Python (the venv), which reaches Debian's rospy packages through
 ``/usr/lib/python3/dist-packages`` appended to ``sys.path`` here, at the ROS edge only and after
-the venv's own packages, so the venv's NumPy and OpenCV are the ones loaded::
+the venv's own packages, so the venv's NumPy and OpenCV are the ones loaded. Two threads drive
+the adapter: this one steps frames (:meth:`NavigatorAdapter.process`), a ``rospy.Timer`` at
+``~rate_hz`` makes sure a command goes out every tick (:meth:`NavigatorAdapter.control_tick`)::
 
     python -m snapnav.ros.ros1_node _config:=snapnav.yaml _map:=hallway.snapmap
 
@@ -10,8 +12,10 @@ Subscribed: ``~image_topic`` (sensor_msgs/Image, default ``/camera/rgb/image_raw
 ``~depth_topic`` (``/camera/depth/image_raw``; empty to disable), ``~camera_info_topic``
 (``/camera/rgb/camera_info``), ``~joy_topic`` (sensor_msgs/Joy, ``/joy``) and
 ``~operator_cmd_topic`` (geometry_msgs/Twist, ``/teleop/cmd_vel``). Published: ``~cmd_topic``
-(geometry_msgs/Twist, ``/cmd_vel``), ``~state`` (std_msgs/String), ``~node_index``
-(std_msgs/Int32), ``~homing_magnitude`` (std_msgs/Float32). Services: ``~start_teach``,
+(geometry_msgs/Twist, ``/cmd_vel``; at least every control tick, ``~rate_hz``), optionally
+``~cmd_stamped_topic`` (geometry_msgs/TwistStamped, stamped with the command's image),
+``~state`` (std_msgs/String), ``~node_index`` (std_msgs/Int32), ``~homing_magnitude``
+(std_msgs/Float32), ``~diagnostics`` (diagnostic_msgs/DiagnosticArray). Services: ``~start_teach``,
 ``~stop_teach``, ``~stop`` (std_srvs/Trigger), ``~start_repeat`` (std_srvs/SetBool: ``data`` true
 localizes first). Everything else is :class:`snapnav.ros.adapter.NavigatorAdapter`; see
 ``docs/ros.md``.
@@ -56,14 +60,15 @@ def _settings(config: str) -> Any:
 
 def main(argv: Sequence[str] | None = None) -> int:
     rospy = import_rospy()
-    from geometry_msgs.msg import Twist
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import Twist, TwistStamped
     from sensor_msgs.msg import CameraInfo, Image, Joy
     from std_msgs.msg import Float32, Int32, String
     from std_srvs.srv import SetBool, SetBoolResponse, Trigger, TriggerResponse
 
     from snapnav.errors import SnapnavError
     from snapnav.io.messages import fill_twist
-    from snapnav.ros.adapter import NavigatorAdapter, Publishers, publish_tick
+    from snapnav.ros.adapter import NavigatorAdapter, Publishers, TickPublisher
 
     rospy.init_node("snapnav", argv=list(argv) if argv is not None else sys.argv)
     p = _params(rospy)
@@ -75,12 +80,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
     big = 2**24  # room for a full image in the socket buffer: no queueing behind a partial one
-    rospy.Subscriber(p["image_topic"], Image, adapter.on_image, queue_size=1, buff_size=big)
+    rospy.Subscriber(p["image_topic"], Image, adapter.on_image, queue_size=2, buff_size=big)
     if p["depth_topic"]:
-        rospy.Subscriber(p["depth_topic"], Image, adapter.on_depth, queue_size=1, buff_size=big)
+        rospy.Subscriber(p["depth_topic"], Image, adapter.on_depth, queue_size=2, buff_size=big)
     if p["camera_info_topic"]:
         info_cb = _guarded(rospy, adapter.on_camera_info)
-        rospy.Subscriber(p["camera_info_topic"], CameraInfo, info_cb, queue_size=1)
+        rospy.Subscriber(p["camera_info_topic"], CameraInfo, info_cb, queue_size=2)
     if p["joy_topic"]:
         rospy.Subscriber(p["joy_topic"], Joy, _guarded(rospy, adapter.on_joy), queue_size=10)
     if p["operator_cmd_topic"]:
@@ -89,9 +94,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             queue_size=10,
         )  # fmt: skip
     cmd_pub = rospy.Publisher(p["cmd_topic"], Twist, queue_size=1)
+    stamped_pub = (
+        rospy.Publisher(p["cmd_stamped_topic"], TwistStamped, queue_size=1)
+        if p["cmd_stamped_topic"]
+        else None
+    )
     state_pub = rospy.Publisher("~state", String, queue_size=1, latch=True)
     index_pub = rospy.Publisher("~node_index", Int32, queue_size=1)
     magnitude_pub = rospy.Publisher("~homing_magnitude", Float32, queue_size=1)
+    diag_pub = rospy.Publisher("~diagnostics", DiagnosticArray, queue_size=1)
 
     def trigger(fn: Any) -> Any:
         def handle(_req: Any) -> Any:
@@ -106,6 +117,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         (rospy.loginfo if ok else rospy.logwarn)(f"snapnav: {message}")
         return SetBoolResponse(success=ok, message=message)
 
+    def publish_cmd(twist: Any, stamp: float) -> None:
+        cmd_pub.publish(fill_twist(Twist(), twist))
+        if stamped_pub is not None:
+            msg = TwistStamped()
+            msg.header.stamp = rospy.Time.from_sec(stamp)
+            fill_twist(msg.twist, twist)
+            stamped_pub.publish(msg)
+
+    adapter.sink = TickPublisher(
+        Publishers(
+            cmd=publish_cmd,
+            state=lambda state: state_pub.publish(String(data=state)),
+            node_index=lambda index: index_pub.publish(Int32(data=index)),
+            magnitude=lambda m: magnitude_pub.publish(Float32(data=m)),
+            warn=rospy.logwarn,
+        )
+    )
     rospy.Service("~start_teach", Trigger, trigger(adapter.start_teach))
     rospy.Service("~stop_teach", Trigger, trigger(adapter.stop_teach))
     rospy.Service("~stop", Trigger, trigger(adapter.stop))
@@ -116,15 +144,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         (rospy.loginfo if ok else rospy.logerr)(f"snapnav: autostart: {message}")
 
     monitor = _monitor(rospy, p, adapter)
-    period = 1.0 / p["adapter"].rate_hz
-    last_state: str | None = None
-    pubs = Publishers(
-        cmd=lambda twist: cmd_pub.publish(fill_twist(Twist(), twist)),
-        state=lambda state: state_pub.publish(String(data=state)),
-        node_index=lambda index: index_pub.publish(Int32(data=index)),
-        magnitude=lambda m: magnitude_pub.publish(Float32(data=m)),
-        warn=rospy.logwarn,
-    )
+    period = p["adapter"].period_s
+
+    def control_tick(_event: Any) -> None:
+        try:
+            adapter.control_tick()
+        except Exception as exc:  # the timer thread must live on: log and keep ticking
+            rospy.logerr_throttle(5.0, f"snapnav: control tick failed: {exc!r}")
+
+    def diagnostics(_event: Any) -> None:
+        diag_pub.publish(_diagnostic_array(rospy, adapter.diagnostics()))
+
+    timers = [rospy.Timer(rospy.Duration.from_sec(period), control_tick)]
+    if float(p["diagnostics_period_s"]) > 0:
+        diag_period = rospy.Duration.from_sec(float(p["diagnostics_period_s"]))
+        timers.append(rospy.Timer(diag_period, diagnostics))
     rospy.loginfo(
         f"snapnav: listening on {p['image_topic']}, commanding {p['cmd_topic']} "
         f"(map {p['adapter'].map_path})"
@@ -133,10 +167,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         while not rospy.is_shutdown():
             if monitor is not None:
                 _obey(rospy, monitor[0], adapter)
-            last_state = publish_tick(adapter.tick(block_s=period), pubs, last_state)
+            adapter.process(block_s=period)
     except rospy.ROSInterruptException:
         pass
     finally:
+        for timer in timers:
+            timer.shutdown()
         _, message = adapter.stop()
         adapter.close()
         with contextlib.suppress(rospy.ROSException):
@@ -145,6 +181,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         if monitor is not None:
             monitor[1].close()
     return 0
+
+
+def _diagnostic_array(rospy: Any, diag: Any) -> Any:
+    """A ``diagnostic_msgs/DiagnosticArray`` of one status, ``snapnav: node``."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    array = DiagnosticArray()
+    array.header.stamp = rospy.Time.now()
+    status = DiagnosticStatus(level=int(diag.level), name="snapnav: node",
+                              message=diag.message, hardware_id="snapnav")  # fmt: skip
+    status.values = [KeyValue(key=k, value=v) for k, v in diag.values]
+    array.status = [status]
+    return array
 
 
 def _monitor(rospy: Any, p: dict[str, Any], adapter: Any) -> tuple[Any, Any] | None:

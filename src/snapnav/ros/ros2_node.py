@@ -11,9 +11,10 @@ Python also sees snapnav (e.g. ``pip install`` into a venv created with
 
 Parameters, topics and services have the same names as in ROS 1, without the ``~``:
 ``image_topic``, ``depth_topic``, ``camera_info_topic``, ``joy_topic``, ``operator_cmd_topic``,
-``cmd_topic``, ``config``, ``map``, ``rate_hz``, ``image_timeout_s``, ``operator_timeout_s``,
-``depth_tolerance_s``, ``use_camera_info``, ``publish_when_idle``, ``autostart``; publishers
-``~/state``, ``~/node_index``, ``~/homing_magnitude``; services ``~/start_teach``,
+``cmd_topic``, ``cmd_stamped_topic``, ``config``, ``map``, ``rate_hz``, ``image_timeout_s``,
+``operator_timeout_s``, ``sync_slop_s``, ``sync_wait_s``, ``use_camera_info``,
+``publish_when_idle``, ``autostart``, ``diagnostics_period_s``; publishers ``~/state``,
+``~/node_index``, ``~/homing_magnitude``, ``~/diagnostics``; services ``~/start_teach``,
 ``~/stop_teach``, ``~/stop`` (std_srvs/Trigger) and ``~/start_repeat`` (std_srvs/SetBool).
 """
 
@@ -27,7 +28,8 @@ from typing import Any
 
 def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
-    from geometry_msgs.msg import Twist
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import Twist, TwistStamped
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image, Joy
     from std_msgs.msg import Float32, Int32, String
@@ -39,8 +41,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         NODE_PARAMETERS,
         NavigatorAdapter,
         Publishers,
+        TickPublisher,
         adapter_params,
-        publish_tick,
     )
 
     rclpy.init(args=list(argv) if argv is not None else sys.argv)
@@ -87,6 +89,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     state_pub = node.create_publisher(String, "~/state", 1)
     index_pub = node.create_publisher(Int32, "~/node_index", 1)
     magnitude_pub = node.create_publisher(Float32, "~/homing_magnitude", 1)
+    diag_pub = node.create_publisher(DiagnosticArray, "~/diagnostics", 1)
+    stamped_topic = values["cmd_stamped_topic"]
+    stamped_pub = node.create_publisher(TwistStamped, stamped_topic, 1) if stamped_topic else None
 
     def trigger(fn: Any) -> Any:
         def handle(_req: Any, response: Any) -> Any:
@@ -107,21 +112,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         ok, message = adapter.start_repeat(localize=values["autostart"] == "localize")
         (log.info if ok else log.error)(f"snapnav: autostart: {message}")
 
-    # callbacks on the executor's thread, the control loop on this one (as in ROS 1)
+    def publish_cmd(twist: Any, stamp: float) -> None:
+        cmd_pub.publish(fill_twist(Twist(), twist))
+        if stamped_pub is not None:
+            msg = TwistStamped()
+            msg.header.stamp.sec = int(stamp)
+            msg.header.stamp.nanosec = round((stamp - int(stamp)) * 1e9) % 1_000_000_000
+            fill_twist(msg.twist, twist)
+            stamped_pub.publish(msg)
+
+    adapter.sink = TickPublisher(
+        Publishers(
+            cmd=publish_cmd,
+            state=lambda state: state_pub.publish(String(data=state)),
+            node_index=lambda index: index_pub.publish(Int32(data=index)),
+            magnitude=lambda m: magnitude_pub.publish(Float32(data=m)),
+            warn=log.warning,
+        )
+    )
+
+    def diagnostics() -> None:
+        diag = adapter.diagnostics()
+        status = DiagnosticStatus(level=bytes([diag.level]), name="snapnav: node",
+                                  message=diag.message, hardware_id="snapnav")  # fmt: skip
+        status.values = [KeyValue(key=k, value=v) for k, v in diag.values]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = clock.now().to_msg()
+        diag_pub.publish(array)
+
+    period = adapter.params.period_s
+    node.create_timer(period, adapter.control_tick)  # a command every tick (as in ROS 1)
+    if float(values["diagnostics_period_s"]) > 0:
+        node.create_timer(float(values["diagnostics_period_s"]), diagnostics)
+    # callbacks and timers on the executor's thread, the frame loop on this one (as in ROS 1)
     spinner = threading.Thread(target=rclpy.spin, args=(node,), daemon=True)
     spinner.start()
-    period = 1.0 / adapter.params.rate_hz
-    last_state: str | None = None
-    pubs = Publishers(
-        cmd=lambda twist: cmd_pub.publish(fill_twist(Twist(), twist)),
-        state=lambda state: state_pub.publish(String(data=state)),
-        node_index=lambda index: index_pub.publish(Int32(data=index)),
-        magnitude=lambda m: magnitude_pub.publish(Float32(data=m)),
-        warn=log.warning,
-    )
     try:
         while rclpy.ok():
-            last_state = publish_tick(adapter.tick(block_s=period), pubs, last_state)
+            adapter.process(block_s=period)
     except KeyboardInterrupt:
         pass
     finally:
