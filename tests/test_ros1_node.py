@@ -758,3 +758,168 @@ def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_p
     assert len(ticks) >= 10  # cmd_vel keeps coming, at the tick rate
     assert _ramped(ticks)  # down within the limits, never a step
     assert ticks[-1][1:] == (0.0, 0.0)
+
+
+def _ros_tool(master: Any, *args: str, timeout_s: float = 60.0) -> Any:
+    """Run a ROS command-line tool (rosbag, rosservice, rostopic) against the test master."""
+    import shutil
+    import subprocess
+
+    tool = shutil.which(args[0])
+    if tool is None:
+        pytest.skip(f"{args[0]} is not installed (scripts/setup.sh installs it)")
+    return subprocess.run([tool, *args[1:]], env=master.env, capture_output=True, text=True,
+                          timeout=timeout_s, check=False)  # fmt: skip
+
+
+def _images_seen(h: Harness, n: int) -> bool:
+    return bool(h.diagnostics) and int(h.diagnostics[-1]["images"]) >= n
+
+
+@pytest.mark.ros
+def test_ros1_rosbag_play_of_a_snapnav_bag_teaches_the_node(
+    harness: Any, ros_master: Any, tmp_path: Path
+) -> None:
+    """A simulated run (clock from zero) written by write_run_bag, played by the real rosbag
+    play into a teaching node: every message arrives, the first included, and every node has
+    its depth."""
+    from snapnav.core.frame import Frame
+    from snapnav.io.bags import write_run_bag
+    from test_bags import synthetic_run
+
+    frames, commands, poses = synthetic_run(n=30, t0=0.0, dt=1.0 / 15.0)
+    frames = [Frame(f.image, f.stamp, np.full_like(f.depth, 2.0)) for f in frames]
+    bag = tmp_path / "sim_run.bag"
+    write_run_bag(bag, frames, commands, poses, WALL_CAMERA)
+    h = harness()
+    response = h.call("start_teach")
+    assert response.success, response.message
+    played = _ros_tool(
+        ros_master, "rosbag", "play", "-d", "1.5", str(bag), "/cmd_vel:=/teleop/cmd_vel"
+    )  # the recorded commands drive the teach
+    assert played.returncode == 0, played.stderr
+    assert "invalid" not in (played.stdout + played.stderr).lower()
+    h.wait(lambda: _images_seen(h, len(frames)), 15.0, "every image of the bag")
+    response = h.call("stop_teach")
+    assert response.success, response.message
+    without, nodes = _nodes_without_depth(h.map_path)
+    assert nodes >= 2
+    assert without == 0, f"{without} of {nodes} nodes without depth"
+
+
+NO_CAMERA_CONFIG = "variant: sparse\nhoming: {features: {max_features: 300}}\n"
+
+
+@pytest.mark.ros
+def test_ros1_a_converted_ros2_bag_gives_the_node_its_camera(
+    harness: Any, ros_master: Any, tmp_path: Path
+) -> None:
+    """A ROS 2 bag converted by snapnav convert, played by rosbag play: the node (no camera in
+    its config) adopts the bag's CameraInfo, and rosservice starts teaching."""
+    from snapnav.io.bags import convert_bag, write_run_bag
+    from test_bags import synthetic_run
+
+    frames, commands, poses = synthetic_run(n=8, dt=0.1)
+    ros2 = tmp_path / "ros2_run"
+    write_run_bag(ros2, frames, commands, poses, WALL_CAMERA)
+    bag = convert_bag(ros2, tmp_path / "converted.bag")
+    h = harness(config_text=NO_CAMERA_CONFIG)
+    refused = _ros_tool(ros_master, "rosservice", "call", "/snapnav/start_teach")
+    assert "no camera model" in refused.stdout, refused.stdout + refused.stderr
+    played = _ros_tool(ros_master, "rosbag", "play", "-d", "1.5", str(bag))
+    assert played.returncode == 0, played.stderr
+    h.wait(lambda: _images_seen(h, len(frames)), 15.0, "the bag's images")
+    started = _ros_tool(ros_master, "rosservice", "call", "/snapnav/start_teach")
+    assert "success: True" in started.stdout, started.stdout + started.stderr
+    state = _ros_tool(ros_master, "rostopic", "echo", "-n", "1", "/snapnav/state")
+    assert "teach:" in state.stdout
+
+
+LOCALIZE_CONFIG = """\
+variant: sparse
+homing: {features: {max_features: 1500}}
+camera: {fx: 300, fy: 300, cx: 159.5, cy: 119.5, width: 320, height: 240}
+"""
+
+
+@pytest.mark.ros
+def test_ros1_commands_keep_coming_while_localizing(harness: Any, tmp_path: Path) -> None:
+    """Localizing on a 100-node map with many features blocks each step for a second or more:
+    cmd_vel still goes out every tick (zero: the robot stands still meanwhile)."""
+    from snapnav.config import map_metadata, read_config
+    from snapnav.core.navigator import Navigator
+    from snapnav.io.pathmap import PathMap
+    from test_bags import synthetic_run
+
+    cfg = tmp_path / "localize.yaml"
+    cfg.write_text(LOCALIZE_CONFIG)
+    settings = read_config(cfg)
+    assert settings.camera is not None
+    frames, _, _ = synthetic_run(n=100, dt=0.1, speed_mps=0.15)
+    homing = Navigator(settings.camera, settings.navigator).homing
+    map_path = tmp_path / "long.snapmap"
+    with PathMap.create(map_path, map_metadata(settings.camera, settings.navigator)) as m:
+        for f in frames:
+            m.append(homing.describe(f.image, None, f.stamp), f.stamp, (0.1, 0, 0, 0, 0, 0))
+    h = harness(map_path=map_path, config_text=LOCALIZE_CONFIG)
+    response = h.call("start_repeat", True)
+    assert response.success, response.message
+    t0 = h.now()
+    h.start_pump(frames[40:], period_s=0.1)
+    h.wait(lambda: any(s.startswith("repeat:repeating") for s in h.states), 90.0, "localized")
+    h.stop_pump()
+    h.wait(lambda: bool(h.diagnostics) and int(h.diagnostics[-1]["busy_ticks"]) > 10, 10.0,
+           "the diagnostics")  # fmt: skip
+    # the timer's commands, stamped with the node clock (a frame's command has its image's)
+    frame_stamps = np.array(h.frame_stamps)
+    ticks = [c[0] for c in h.stamped
+             if c[0] >= t0 and np.min(np.abs(frame_stamps - c[0])) > 1e-6]  # fmt: skip
+    assert len(ticks) > 20
+    # the old loop published nothing for as long as a step ran (more than a second here)
+    assert max(np.diff(ticks)) < 0.5
+    assert all(c[1:] == (0.0, 0.0) for c in h.stamped if c[0] >= t0)
+
+
+@pytest.mark.ros
+def test_ros1_launch_file_by_path_remaps_and_sets_parameters(
+    ros_master: Any, tmp_path: Path
+) -> None:
+    """roslaunch launch/snapnav.launch (no catkin package): a remapped camera topic, a
+    parameter set on the command line, services callable with rosservice."""
+    import shutil
+    import subprocess
+    import time
+    import xmlrpc.client
+
+    roslaunch = shutil.which("roslaunch")
+    if roslaunch is None:
+        pytest.skip("roslaunch is not installed (Debian's python3-roslaunch)")
+    launch = Path(__file__).resolve().parents[1] / "launch" / "snapnav.launch"
+    cfg = tmp_path / "snapnav.yaml"
+    cfg.write_text(NODE_CONFIG)
+    log = (tmp_path / "roslaunch.log").open("w")
+    proc = subprocess.Popen(
+        [roslaunch, str(launch), f"map:={tmp_path / 'm.snapmap'}", f"config:={cfg}",
+         "image:=/usb_cam/image_raw", "rate_hz:=10", f"python:={VENV_PYTHON}"],
+        env=ros_master.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+    )  # fmt: skip
+    rospy = ros_master.rospy
+    try:
+        rospy.wait_for_service("/snapnav/start_teach", timeout=60.0)
+        assert rospy.get_param("/snapnav/rate_hz") == 10
+        master = xmlrpc.client.ServerProxy(ros_master.env["ROS_MASTER_URI"])
+        deadline = time.monotonic() + 20.0
+        while True:
+            _, _, state = master.getSystemState("/probe")
+            subscribers = dict((topic, nodes) for topic, nodes in state[1])
+            if "/snapnav" in subscribers.get("/usb_cam/image_raw", []):
+                break
+            assert time.monotonic() < deadline, f"not remapped: {subscribers}"
+            time.sleep(0.1)
+        assert "/snapnav" not in subscribers.get("/camera/rgb/image_raw", [])
+        called = _ros_tool(ros_master, "rosservice", "call", "/snapnav/stop")
+        assert "success: True" in called.stdout, called.stdout + called.stderr
+    finally:
+        _stop(proc, timeout_s=20.0)
+        log.close()
+    assert proc.poll() is not None
