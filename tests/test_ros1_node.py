@@ -259,6 +259,37 @@ def test_a_command_every_tick_while_a_long_step_runs(tmp_path: Path) -> None:
     assert adapter.stats.busy_ticks == 10
 
 
+def test_the_pipeline_steps_frames_described_on_the_other_thread(tmp_path: Path) -> None:
+    adapter, clock, navs = make_adapter(tmp_path)
+    adapter.start_repeat()
+    navs[0].homing = SimpleNamespace(describe=lambda image, depth, stamp: ("view", stamp))
+    seen: list[Any] = []
+    original = navs[0].step
+
+    def step(frame: Any, operator: Any = None) -> Any:
+        seen.append(frame)
+        return original(frame, operator)
+
+    navs[0].step = step
+    adapter.on_image(image_msg(1.0))
+    assert adapter.describe_stage(0.0)  # the first stage: converted and described
+    clock.t += 0.1
+    out = adapter.process(0.0)
+    assert out is not None
+    assert out.source == "navigator"
+    assert seen == [("view", 1.0)]  # the step got the view, not the image to describe again
+    assert adapter.process(0.0) is None  # nothing else prepared
+    bad = image_msg(1.1)
+    bad.encoding = "yuv422"
+    adapter.on_image(bad)
+    assert adapter.describe_stage(0.0)
+    clock.t += 0.1
+    out = adapter.process(0.0)
+    assert out is not None
+    assert out.source == "error"
+    assert "unsupported image encoding" in out.log[0]
+
+
 def test_frames_wait_for_their_depth(tmp_path: Path) -> None:
     """Image first, depth first, or no depth at all: each frame gets the depth of its stamp."""
     adapter, clock, _navs = make_adapter(tmp_path, sync_roles=("depth",))

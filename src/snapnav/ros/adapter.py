@@ -238,6 +238,17 @@ class AdapterStats:
     mailbox: dict[str, int] = field(default_factory=dict)
 
 
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """A synchronized frame converted (``frame``; None with ``error`` when conversion failed)
+    and, while repeating, already described (``view``)."""
+
+    item: SyncedFrame
+    frame: Frame | None
+    view: Any | None
+    error: str = ""
+
+
 class NavigatorAdapter:
     """The middleware-free part of a snapnav node (thread-safe inputs, a frame thread calling
     :meth:`process`, a timer calling :meth:`control_tick`).
@@ -272,6 +283,8 @@ class NavigatorAdapter:
         self._out_lock = threading.Lock()  # the output stage and publishing order
         self._sync = ApproximateSync(p.sync_slop_s, p.sync_wait_s, p.sync_roles)
         self._frames: LatestFrame[SyncedFrame] = LatestFrame()
+        self._prepared: LatestFrame[_Prepared] = LatestFrame()  # the pipeline's second slot
+        self._pipelined = False
         self._camera: CameraModel | None = settings.camera
         self._camera_from_info = False
         self._operator: FloatArray | None = None
@@ -459,16 +472,47 @@ class NavigatorAdapter:
             if item is not None or left <= 0:
                 return item
 
-    def process(self, block_s: float = 0.0) -> TickOutput | None:
-        """Step the newest synchronized frame (waiting up to ``block_s`` for one) and publish its
-        command; None when no frame came or none is needed (idle)."""
+    def describe_stage(self, block_s: float = 0.0) -> bool:
+        """The first stage of the frame pipeline, on a thread of its own: convert the newest
+        synchronized frame and, while repeating, describe it (features, depth per keypoint), so
+        that describing frame t+1 overlaps stepping frame t on another core (OpenCV releases
+        the GIL). Once this runs, :meth:`process` steps what it prepared. Returns whether a
+        frame was prepared."""
+        self._pipelined = True
         item = self._take(block_s)
         if item is None:
+            return False
+        self._prepared.put(self._prepare(item))
+        return True
+
+    def _prepare(self, item: SyncedFrame) -> _Prepared:
+        try:
+            frame = self._build_frame(item)
+        except SnapnavError as exc:
+            return _Prepared(item, None, None, str(exc))
+        nav = self._navigator
+        if self.mode is not Mode.REPEAT or nav is None:
+            return _Prepared(item, frame, None)  # teaching keeps the image for the thumbnail
+        try:
+            return _Prepared(item, frame, nav.homing.describe(frame.image, frame.depth, item.stamp))
+        except (SnapnavError, AttributeError):
+            return _Prepared(item, frame, None)  # the step describes it again and says why
+
+    def process(self, block_s: float = 0.0) -> TickOutput | None:
+        """Step the newest synchronized frame (waiting up to ``block_s`` for one) and publish its
+        command; None when no frame came or none is needed (idle). With :meth:`describe_stage`
+        running on another thread, the frame comes described from there."""
+        if self._pipelined:
+            prepared = self._prepared.take(timeout=max(block_s, 0.0))
+        else:
+            item = self._take(block_s)
+            prepared = self._prepare(item) if item is not None else None
+        if prepared is None:
             return None
         with self._run_lock:
             self._busy_since = self.clock()
             try:
-                return self._frame_tick(item)
+                return self._frame_tick(prepared)
             finally:
                 self._busy_since = None
 
@@ -483,7 +527,8 @@ class NavigatorAdapter:
                 self.stats.depth_size_mismatch += 1
         return Frame(image=image, stamp=item.stamp, depth=depth)
 
-    def _frame_tick(self, item: SyncedFrame) -> TickOutput | None:
+    def _frame_tick(self, prepared: _Prepared) -> TickOutput | None:
+        item = prepared.item
         log: list[str] = []
         with self._lock:
             now = self.clock()
@@ -505,11 +550,14 @@ class NavigatorAdapter:
             self._interval_s += k * (max(gap, 0.0) - self._interval_s)
         prev, self._last_stamp, self._last_arrival = self._last_stamp, stamp, item.arrived
         try:
-            frame = self._build_frame(item)
+            frame = prepared.frame
+            if frame is None:
+                raise SnapnavError(prepared.error)
             if mode is Mode.TEACH:  # the operator's command in effect, or stand still
                 step = nav.teach_step(frame, held if held is not None else ZERO)
             else:
-                step = nav.step(frame, operator_new)
+                view = prepared.view
+                step = nav.step(view if view is not None else frame, operator_new)
             twist = self._read_step(step)
             if self.monitor is not None:
                 self.monitor.publish(step, frame, _snapshot(nav, step))
@@ -622,9 +670,9 @@ class NavigatorAdapter:
             self._last_emit_t = now
             if publish:
                 self.meter.cmd(now)
-            mailbox = self._frames.stats
+            mailbox, second = self._frames.stats, self._prepared.stats
             self.stats.mailbox = {"put": mailbox.put, "taken": mailbox.taken,
-                                  "dropped": mailbox.dropped}  # fmt: skip
+                                  "dropped": mailbox.dropped + second.dropped}  # fmt: skip
             out = TickOutput(
                 twist=out_twist, publish=publish, mode=self.mode, state=self._state,
                 node_index=self._node_index, magnitude=self._magnitude, source=source,
@@ -690,6 +738,7 @@ class NavigatorAdapter:
         """Stop whatever runs and release the frame mailbox."""
         self.stop()
         self._frames.close()
+        self._prepared.close()
 
 
 def _snapshot(nav: Any, step: Any) -> Callable[[], Any]:

@@ -3,8 +3,10 @@
 Run it with the project's Python (the venv), which reaches Debian's rospy packages through
 ``/usr/lib/python3/dist-packages`` appended to ``sys.path`` here, at the ROS edge only and after
 the venv's own packages, so the venv's NumPy and OpenCV are the ones loaded. Two threads drive
-the adapter: this one steps frames (:meth:`NavigatorAdapter.process`), a ``rospy.Timer`` at
-``~rate_hz`` makes sure a command goes out every tick (:meth:`NavigatorAdapter.control_tick`)::
+the adapter: this one steps frames (:meth:`NavigatorAdapter.process`) that a second one has
+converted and described (:meth:`NavigatorAdapter.describe_stage`: describing frame t+1 overlaps
+stepping frame t), and a ``rospy.Timer`` at ``~rate_hz`` makes sure a command goes out every
+tick (:meth:`NavigatorAdapter.control_tick`)::
 
     python -m snapnav.ros.ros1_node _config:=snapnav.yaml _map:=hallway.snapmap
 
@@ -26,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import sys
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -155,6 +158,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     def diagnostics(_event: Any) -> None:
         diag_pub.publish(_diagnostic_array(rospy, adapter.diagnostics()))
 
+    def describe_loop() -> None:  # the pipeline's first stage: describe t+1 while t is stepped
+        while not rospy.is_shutdown():
+            try:
+                adapter.describe_stage(block_s=period)
+            except Exception as exc:  # keep describing: log and go on with the next frame
+                rospy.logerr_throttle(5.0, f"snapnav: describing failed: {exc!r}")
+
+    describer = threading.Thread(target=describe_loop, name="snapnav-describe", daemon=True)
+    describer.start()
     timers = [rospy.Timer(rospy.Duration.from_sec(period), control_tick)]
     if float(p["diagnostics_period_s"]) > 0:
         diag_period = rospy.Duration.from_sec(float(p["diagnostics_period_s"]))

@@ -147,6 +147,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     # callbacks and timers on the executor's thread, the frame loop on this one (as in ROS 1)
     spinner = threading.Thread(target=rclpy.spin, args=(node,), daemon=True)
     spinner.start()
+
+    def describe_loop() -> None:  # the pipeline's first stage, as in ROS 1
+        while rclpy.ok():
+            try:
+                adapter.describe_stage(block_s=period)
+            except Exception as exc:
+                log.error(f"snapnav: describing failed: {exc!r}")
+
+    threading.Thread(target=describe_loop, name="snapnav-describe", daemon=True).start()
     try:
         while rclpy.ok():
             adapter.process(block_s=period)
