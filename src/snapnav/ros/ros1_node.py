@@ -98,7 +98,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )  # fmt: skip
     cmd_pub = rospy.Publisher(p["cmd_topic"], Twist, queue_size=1)
     stamped_pub = (
-        rospy.Publisher(p["cmd_stamped_topic"], TwistStamped, queue_size=1)
+        rospy.Publisher(p["cmd_stamped_topic"], TwistStamped, queue_size=10)  # a record: keep all
         if p["cmd_stamped_topic"]
         else None
     )
