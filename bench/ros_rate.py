@@ -205,10 +205,17 @@ def run(detector: str, order: str, n_frames: int, hz: float, work: Path, env: di
             p.unregister()
         _stop(node)
         log.close()
-    stamps = set(round(t, 6) for t in published)
-    lat = [r - s for r, s in received if t_start <= r <= t_end + 0.5 and round(s, 6) in stamps]
+    frame_stamps = np.sort(np.asarray(published))
+
+    def from_frame(stamp: float) -> bool:  # stamps cross two float conversions: ~1e-7 s apart
+        if frame_stamps.size == 0:
+            return False
+        i = int(np.clip(np.searchsorted(frame_stamps, stamp), 1, frame_stamps.size - 1))
+        return bool(min(abs(frame_stamps[i] - stamp), abs(frame_stamps[i - 1] - stamp)) < 1e-5)
+
+    lat = [r - s for r, s in received if from_frame(s)]
     # commands computed from a measured frame (a tick's stamp is the node clock, never a frame's)
-    frame_cmds = sorted(r for r, s in received if round(s, 6) in stamps)
+    frame_cmds = sorted(r for r, s in received if from_frame(s))
     if order == "rosbag":  # the bag's stamps start at 1 s, the node's ticks are wall time
         frame_cmds = sorted(r for r, s in received if s < 1e6 and t_start <= r <= t_end + 0.5)
     cmd_span = frame_cmds[-1] - frame_cmds[0] if len(frame_cmds) > 1 else math.nan
