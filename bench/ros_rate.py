@@ -20,7 +20,9 @@ their depth image) from ``/snapnav/diagnostics``.
     .venv/bin/python bench/ros_rate.py                       # ORB and BRISK, every order
     .venv/bin/python bench/ros_rate.py --detector orb --order image_first --frames 300
 
-Writes ``bench/results/ros_rate.json`` (with the commit, the command line and the machine).
+Writes ``bench/results/ros_rate.json`` (with the commit, the command line and the machine, and
+each run's 1-minute load average before and after: the node, the camera client and the master
+share the machine with whatever else runs, and the numbers move with it).
 A benchmark, never a test: it asserts nothing and reports what it measured.
 """
 
@@ -154,6 +156,7 @@ def run(detector: str, order: str, n_frames: int, hz: float, work: Path, env: di
     from snapnav.io.messages import camera_info_fields, to_image_fields
 
     tag = f"{detector}_{order}"
+    load_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     cfg = work / f"{detector}.yaml"
     cfg.write_text(_config(detector))
     map_path = work / f"{detector}.snapmap"
@@ -223,6 +226,8 @@ def run(detector: str, order: str, n_frames: int, hz: float, work: Path, env: di
     d = diags[-1] if diags else {}
     return {
         "detector": detector, "order": order, "input_hz": hz, "frames_measured": n_frames,
+        "load_average_1m": [round(load_start, 2),
+                            round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None],
         "latency_image_to_cmd": _stats(lat) if order != "rosbag" else None,
         "frame_cmd_hz": round((len(frame_cmds) - 1) / cmd_span, 2),
         "frames_commanded": (f"{len(frame_cmds)} of {len(published)}" if published else None),
