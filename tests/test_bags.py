@@ -361,3 +361,23 @@ def test_cli_config_default_and_check(tmp_path: Path) -> None:
     assert bad.exit_code == 1
     assert "arbiter.limits.max_vx: unknown key (did you mean 'max_vx_mps'?)" in bad.output
     assert runner.invoke(cli(), ["config"]).exit_code == 2  # a usage error
+
+
+def test_a_clock_from_zero_is_written_as_valid_ros_time(tmp_path: Path) -> None:
+    """ROS time zero means "no time" (rosbag play drops it): a simulated clock is shifted."""
+    from snapnav.errors import BagError
+    from snapnav.io.bags import RunBagWriter, RunReader, RunTopics
+
+    frames, commands, poses = synthetic_run(n=3, t0=0.0, dt=0.1)
+    bag = tmp_path / "sim.bag"
+    write_run_bag(bag, frames, commands, poses, WALL_CAM)  # commands at -0.01 s: still valid
+    with RunReader(bag, RunTopics()) as reader:
+        stamps = [f.stamp for f in reader.frames()]
+    assert stamps == pytest.approx([1.0, 1.1, 1.2])
+    with RunBagWriter(tmp_path / "late.bag", WALL_CAM) as w:
+        w.write_frame(frames[1])  # 0.1 s: the clock starts at 1 s from here
+        with pytest.raises(BagError, match="after zero"):
+            w.write_command(-2.0, [0.0] * 6)
+    with RunBagWriter(tmp_path / "real.bag", WALL_CAM) as w:
+        w.write_image(1.7e9, frames[0].image)  # a real clock is written as it is
+        assert w.time_offset_s == 0.0

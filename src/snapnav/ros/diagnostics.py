@@ -32,7 +32,7 @@ class Diagnostics:
 
 
 def _rate(times: deque[float], now: float, window_s: float) -> float:
-    inside = [t for t in times if now - t <= window_s]
+    inside = [t for t in list(times) if now - t <= window_s]  # list(): one atomic copy
     if len(inside) < 2:
         return 0.0
     span = max(inside[-1] - inside[0], 1e-9)
@@ -40,14 +40,15 @@ def _rate(times: deque[float], now: float, window_s: float) -> float:
 
 
 def _pcts(values: deque[tuple[float, float]], now: float, window_s: float) -> list[float]:
-    a = np.array([v for t, v in values if now - t <= window_s], dtype=np.float64)
+    a = np.array([v for t, v in list(values) if now - t <= window_s], dtype=np.float64)
     if a.size == 0:
         return [math.nan] * 3
     return [float(np.median(a)), float(np.percentile(a, 90)), float(a.max())]
 
 
 class NodeMeter:
-    """Sliding-window counters of one node (see the module docstring)."""
+    """Sliding-window counters of one node (see the module docstring). Threads append while
+    :meth:`report` reads: each deque is copied at once (``list()``) before it is iterated."""
 
     def __init__(self, window_s: float = 5.0) -> None:
         self.window_s = window_s
@@ -80,7 +81,7 @@ class NodeMeter:
                                                                  self.cmds))  # fmt: skip
         lat = _pcts(self.latency, now, w)
         age = _pcts(self.age, now, w)
-        cov = [v for t, v in self.depth if now - t <= w]
+        cov = [v for t, v in list(self.depth) if now - t <= w]
         coverage = float(np.mean(cov)) if cov else math.nan
         values = [
             ("state", state),
