@@ -381,3 +381,32 @@ def test_a_clock_from_zero_is_written_as_valid_ros_time(tmp_path: Path) -> None:
     with RunBagWriter(tmp_path / "real.bag", WALL_CAM) as w:
         w.write_image(1.7e9, frames[0].image)  # a real clock is written as it is
         assert w.time_offset_s == 0.0
+
+
+def test_snapnav_convert_writes_ros1_definitions(tmp_path: Path) -> None:
+    """A ROS 2 run bag converted to ROS 1 carries the Noetic CameraInfo (MD5 c9a58c…), which
+    rospy accepts, and keeps the camera."""
+    import typer
+    from rosbags.rosbag1 import Reader
+    from typer.testing import CliRunner
+
+    from snapnav.cli.bagtools import register
+    from snapnav.io.bags import RunReader, RunTopics
+
+    frames, commands, poses = synthetic_run(n=3)
+    write_run_bag(tmp_path / "ros2", frames, commands, poses, WALL_CAM)
+    app = typer.Typer(add_completion=False)
+    register(app)
+    dst = tmp_path / "run.bag"
+    result = CliRunner().invoke(app, ["convert", str(tmp_path / "ros2"), str(dst)])
+    assert result.exit_code == 0, result.output
+    with Reader(dst) as r:
+        digests = {c.msgtype: c.digest for c in r.connections}
+    assert digests["sensor_msgs/msg/CameraInfo"] == "c9a58c1b0b154e0e6da7578cb991d214"
+    with RunReader(dst, RunTopics()) as reader:
+        camera = reader.camera()
+    assert camera is not None
+    assert (camera.fx, camera.cx, camera.width) == (WALL_CAM.fx, WALL_CAM.cx, WALL_CAM.width)
+    again = CliRunner().invoke(app, ["convert", str(tmp_path / "ros2"), str(dst)])
+    assert again.exit_code == 1
+    assert "exists already" in again.output
