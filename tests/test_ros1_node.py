@@ -767,7 +767,8 @@ def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_p
            "an autonomous command")  # fmt: skip
     assert any(s.startswith("repeat:repeating") for s in h.states), h.states
     h.wait(lambda: any(i >= 0 for i in h.indices), 10.0, "a node index")  # localized
-    assert any(math.isfinite(v) for v in h.magnitudes)
+    # index and magnitude come on two topics: one may arrive a moment after the other
+    h.wait(lambda: any(math.isfinite(v) for v in h.magnitudes), 10.0, "a homing magnitude")
 
     def operator_seen() -> bool:  # operator priority while repeating (frames keep coming)
         h.joy(forward=-1.0 / 3.0, turn=1.0, held=True)  # -0.1 m/s, 0.5 rad/s
