@@ -804,6 +804,10 @@ def _ros_tool(master: Any, *args: str, timeout_s: float = 60.0) -> Any:
                           timeout=timeout_s, check=False)  # fmt: skip
 
 
+#: A snapnav bag's camera topics (RunTopics' defaults), each with the node as subscriber
+CAMERA_TOPICS = ("/camera/rgb/image_raw", "/camera/depth/image_raw", "/camera/rgb/camera_info")
+
+
 def _images_seen(h: Harness, n: int) -> bool:
     return bool(h.diagnostics) and int(h.diagnostics[-1]["images"]) >= n
 
@@ -827,8 +831,16 @@ def test_ros1_rosbag_play_of_a_snapnav_bag_teaches_the_node(
     response = h.call("start_teach")
     assert response.success, response.message
     played = _ros_tool(
-        ros_master, "rosbag", "play", "-d", "1.5", str(bag), "/cmd_vel:=/teleop/cmd_vel"
-    )  # the recorded commands drive the teach
+        ros_master,
+        "rosbag",
+        "play",
+        "--wait-for-subscribers",
+        str(bag),
+        "--topics",
+        *CAMERA_TOPICS,
+        "/cmd_vel",
+        "/cmd_vel:=/teleop/cmd_vel",
+    )  # the recorded commands as the operator's
     assert played.returncode == 0, played.stderr
     assert "invalid" not in (played.stdout + played.stderr).lower()
     h.wait(lambda: _images_seen(h, len(frames)), 15.0, "every image of the bag")
@@ -858,7 +870,8 @@ def test_ros1_a_converted_ros2_bag_gives_the_node_its_camera(
     h = harness(config_text=NO_CAMERA_CONFIG)
     refused = _ros_tool(ros_master, "rosservice", "call", "/snapnav/start_teach")
     assert "no camera model" in refused.stdout, refused.stdout + refused.stderr
-    played = _ros_tool(ros_master, "rosbag", "play", "-d", "1.5", str(bag))
+    played = _ros_tool(ros_master, "rosbag", "play", "--wait-for-subscribers", str(bag),
+                       "--topics", *CAMERA_TOPICS)  # fmt: skip
     assert played.returncode == 0, played.stderr
     h.wait(lambda: _images_seen(h, len(frames)), 15.0, "the bag's images")
     started = _ros_tool(ros_master, "rosservice", "call", "/snapnav/start_teach")
