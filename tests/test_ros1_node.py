@@ -3,6 +3,7 @@ rosmaster (``-m ros``; skipped when Debian's rospy is not installed)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 from types import SimpleNamespace
@@ -18,6 +19,7 @@ from snapnav.io.messages import JoyMapping, camera_info_fields, seconds_to_sec_n
 from snapnav.ros.adapter import AdapterParams, Mode, NavigatorAdapter
 
 CAM = kinect_camera().with_(width=64, height=48, cx=31.5, cy=23.5, fx=60.0, fy=60.0)
+WALL_CAMERA = kinect_camera().with_(width=320, height=240, cx=159.5, cy=119.5, fx=300.0, fy=300.0)
 AUTONOMY = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.1])
 
 
@@ -54,6 +56,12 @@ class StandInNavigator:
 
     def start_repeat(self, path: Any, localize: bool = True) -> None:
         self.calls.append(("start_repeat", localize))
+
+    def idle(self, stamp: float, operator: Any = None) -> Any:
+        self.calls.append(("idle", operator))
+        twist = operator if operator is not None else np.zeros(6)  # a stop, ramped by the node
+        return SimpleNamespace(command=SimpleNamespace(twist_robot=twist), state="following",
+                               node_index=None, homing=None)  # fmt: skip
 
     def step(self, frame: Any, operator: Any = None) -> Any:
         self.calls.append(("step", operator))
@@ -103,6 +111,8 @@ def joy_msg(forward: float, held: bool) -> SimpleNamespace:
 
 
 def make_adapter(tmp_path: Path, camera: Any = CAM, **params: Any) -> Any:
+    """An adapter on a hand-driven clock; no depth camera unless ``sync_roles`` says so."""
+    params.setdefault("sync_roles", ())
     clock = Clock()
     navs: list[StandInNavigator] = []
 
@@ -122,57 +132,193 @@ def make_adapter(tmp_path: Path, camera: Any = CAM, **params: Any) -> Any:
     return adapter, clock, navs
 
 
-def test_idle_forwards_the_operator_clipped(tmp_path: Path) -> None:
+def _ticks(adapter: Any, clock: Clock, n: int, dt: float = 0.1) -> list[Any]:
+    outs = []
+    for _ in range(n):
+        clock.t += dt
+        outs.append(adapter.tick())
+    return outs
+
+
+def _within_limits(
+    outs: list[Any], dt: float = 0.1, a_max: float = 0.5, start: float = 0.0
+) -> bool:
+    """Whether vx changes by at most a_max·dt per tick, from ``start``."""
+    vx = [start] + [o.twist[0] for o in outs]
+    return all(abs(b - a) <= a_max * dt + 1e-9 for a, b in itertools.pairwise(vx))
+
+
+def test_idle_forwards_the_operator_within_the_limits(tmp_path: Path) -> None:
     adapter, clock, _ = make_adapter(tmp_path)
     assert adapter.tick().twist.tolist() == [0.0] * 6
     adapter.on_joy(joy_msg(1.0, held=True))
-    out = adapter.tick()
-    assert out.source == "operator"
-    assert out.twist[0] == pytest.approx(0.4)  # 1.0 m/s clipped to the arbiter's max_vx_mps
-    adapter.on_joy(joy_msg(1.0, held=False))  # dead-man released: stop at once
-    assert adapter.tick().twist[0] == 0.0
+    outs = []
+    for _ in range(12):
+        adapter.on_joy(joy_msg(1.0, held=True))
+        outs += _ticks(adapter, clock, 1)
+    assert {o.source for o in outs} == {"operator"}
+    assert outs[0].twist[0] == pytest.approx(0.05)  # 0 -> 1 m/s at 0.5 m/s², not in one step
+    assert outs[-1].twist[0] == pytest.approx(0.4)  # clipped to the arbiter's max_vx_mps
+    assert _within_limits(outs)
+    adapter.on_joy(joy_msg(1.0, held=False))  # dead-man released: ramp to zero at the limit
+    down = _ticks(adapter, clock, 10)
+    assert _within_limits(down, start=outs[-1].twist[0])
+    assert [o.twist[0] for o in down][:2] == pytest.approx([0.35, 0.3])
+    assert down[-1].twist.tolist() == [0.0] * 6
     adapter.on_operator_twist(
         SimpleNamespace(
-            linear=SimpleNamespace(x=0.2, y=0, z=0), angular=SimpleNamespace(x=0, y=0, z=-0.3)
+            linear=SimpleNamespace(x=0.05, y=0, z=0), angular=SimpleNamespace(x=0, y=0, z=-0.1)
         )
     )
-    assert adapter.tick().twist[[0, 5]].tolist() == pytest.approx([0.2, -0.3])
+    clock.t += 0.1
+    assert adapter.tick().twist[[0, 5]].tolist() == pytest.approx([0.05, -0.1])
     clock.t += 0.6  # older than operator_timeout_s
     assert adapter.tick().twist[0] == 0.0
 
 
-def test_repeat_watchdog_and_operator_priority(tmp_path: Path) -> None:
+def test_repeat_watchdog_ramps_and_operator_priority(tmp_path: Path) -> None:
     adapter, clock, navs = make_adapter(tmp_path)
     ok, message = adapter.start_repeat(localize=True)
     assert ok, message
     assert navs[0].calls[0] == ("start_repeat", True)
-    adapter.on_image(image_msg(1.0))
-    out = adapter.tick()
-    assert out.source == "navigator"
-    np.testing.assert_array_equal(out.twist, AUTONOMY)
-    assert (out.state, out.node_index, out.magnitude) == ("following", 2, 0.25)
-    clock.t += 0.2
+    outs = []
+    for i in range(8):  # frames at 10 Hz: the command rises within the limits
+        adapter.on_image(image_msg(1.0 + 0.1 * i))
+        clock.t += 0.1
+        outs.append(adapter.tick())
+    assert {o.source for o in outs} == {"navigator"}
+    assert _within_limits(outs)
+    np.testing.assert_allclose(outs[-1].twist[[0, 5]], AUTONOMY[[0, 5]])
+    assert (outs[-1].state, outs[-1].node_index, outs[-1].magnitude) == ("following", 2, 0.25)
+    clock.t += 0.02
     assert adapter.tick().source == "hold"  # between frames: the last command
-    clock.t += 0.4  # 0.6 s without an image
-    out = adapter.tick()
-    assert out.source == "watchdog"
-    assert out.twist.tolist() == [0.0] * 6
+    gap = _ticks(adapter, clock, 10)  # the camera stalls: Navigator.idle, then the watchdog
+    assert "idle" in {o.source for o in gap}
+    assert [c for c in navs[0].calls if c[0] == "idle"]
+    assert gap[-1].source == "watchdog"
+    assert gap[-1].twist.tolist() == [0.0] * 6
+    assert _within_limits(gap, start=outs[-1].twist[0])  # a ramp, never a step
     assert adapter.stats.watchdog_trips == 1
     adapter.on_joy(joy_msg(0.5, held=True))  # the operator can still drive without images
     assert adapter.tick().source == "operator"
-    adapter.on_image(image_msg(1.7))
-    out = adapter.tick()  # the operator's fresh command goes to the navigator's arbiter
+    adapter.on_image(image_msg(3.0))
+    clock.t += 0.1
+    adapter.tick()  # the operator's fresh command goes to the navigator's arbiter
     assert navs[0].calls[-1][0] == "step"
     assert navs[0].calls[-1][1][0] == pytest.approx(0.5)
-    adapter.on_image(image_msg(1.8))
+    adapter.on_image(image_msg(3.1))
+    clock.t += 0.1
     adapter.tick()
     assert navs[0].calls[-1] == ("step", None)  # fresh only once
-    adapter.on_image(image_msg(1.8))  # a repeated stamp is dropped
+    frames = adapter.stats.frames
+    adapter.on_image(image_msg(3.1))  # a repeated stamp is dropped
     adapter.tick()
-    assert adapter.stats.frames_dropped_stamp == 1
+    assert adapter.stats.frames == frames
+    assert adapter.diagnostics().value("sync_superseded") == "1"
     ok, _ = adapter.stop()
     assert ok
     assert adapter.mode is Mode.IDLE
+
+
+def test_a_command_every_tick_while_a_long_step_runs(tmp_path: Path) -> None:
+    """Localizing blocks the Navigator for a second: the timer ramps to zero meanwhile."""
+    import threading
+
+    adapter, clock, navs = make_adapter(tmp_path, rate_hz=10.0)
+    adapter.start_repeat(localize=True)
+    for i in range(8):
+        adapter.on_image(image_msg(1.0 + 0.1 * i))
+        clock.t += 0.1
+        adapter.tick()
+    moving = adapter.tick().twist[0]
+    assert moving > 0.25
+    release, entered = threading.Event(), threading.Event()
+    original = navs[0].step
+
+    def slow_step(frame: Any, operator: Any = None) -> Any:
+        entered.set()
+        release.wait(10.0)
+        return original(frame, operator)
+
+    navs[0].step = slow_step
+    adapter.on_image(image_msg(2.0))
+    worker = threading.Thread(target=adapter.process, args=(1.0,))
+    worker.start()
+    assert entered.wait(10.0)
+    ticks = []
+    for _ in range(10):  # one second of ticks while the step runs
+        clock.t += 0.1
+        ticks.append(adapter.control_tick())
+    release.set()
+    worker.join(10.0)
+    assert all(t is not None for t in ticks)  # a command every tick
+    assert {t.source for t in ticks} <= {"hold", "busy"}
+    assert ticks[-1].source == "busy"
+    assert ticks[-1].twist.tolist() == [0.0] * 6
+    assert _within_limits(ticks, start=moving)
+    assert adapter.stats.busy_ticks == 10
+
+
+def test_the_pipeline_steps_frames_described_on_the_other_thread(tmp_path: Path) -> None:
+    adapter, clock, navs = make_adapter(tmp_path)
+    adapter.start_repeat()
+    navs[0].homing = SimpleNamespace(describe=lambda image, depth, stamp: ("view", stamp))
+    seen: list[Any] = []
+    original = navs[0].step
+
+    def step(frame: Any, operator: Any = None) -> Any:
+        seen.append(frame)
+        return original(frame, operator)
+
+    navs[0].step = step
+    adapter.on_image(image_msg(1.0))
+    assert adapter.describe_stage(0.0)  # the first stage: converted and described
+    clock.t += 0.1
+    out = adapter.process(0.0)
+    assert out is not None
+    assert out.source == "navigator"
+    assert seen == [("view", 1.0)]  # the step got the view, not the image to describe again
+    assert adapter.process(0.0) is None  # nothing else prepared
+    bad = image_msg(1.1)
+    bad.encoding = "yuv422"
+    adapter.on_image(bad)
+    assert adapter.describe_stage(0.0)
+    clock.t += 0.1
+    out = adapter.process(0.0)
+    assert out is not None
+    assert out.source == "error"
+    assert "unsupported image encoding" in out.log[0]
+
+
+def test_frames_wait_for_their_depth(tmp_path: Path) -> None:
+    """Image first, depth first, or no depth at all: each frame gets the depth of its stamp."""
+    adapter, clock, _navs = make_adapter(tmp_path, sync_roles=("depth",))
+    adapter.start_repeat()
+    depth = to_image_fields(np.full((48, 64), 2.0, np.float32))
+
+    def depth_msg(t: float) -> SimpleNamespace:
+        return SimpleNamespace(header=header(t), **depth.as_kwargs())
+
+    adapter.on_depth(depth_msg(0.5))  # the depth camera is there
+    adapter.on_image(image_msg(1.0))  # image first: waits for its depth
+    assert adapter.process(0.0) is None
+    adapter.on_depth(depth_msg(1.0005))
+    assert adapter.process(0.0) is not None
+    adapter.on_depth(depth_msg(1.1))  # depth first
+    adapter.on_image(image_msg(1.1))
+    assert adapter.process(0.0) is not None
+    adapter.on_image(image_msg(1.2))  # its depth never comes: used without after the wait
+    assert adapter.process(0.0) is None
+    adapter.on_depth(depth_msg(1.3))  # a later depth: the one of 1.2 cannot come any more
+    assert adapter.process(0.0) is not None
+    adapter.on_image(image_msg(1.4))
+    clock.t += 0.2  # longer than sync_wait_s
+    assert adapter.process(0.0) is not None
+    assert adapter.stats.frames == 4
+    assert adapter.stats.frames_with_depth == 2
+    diag = adapter.diagnostics()
+    assert diag.value("frames_without_depth_sync") == "2"
+    assert diag.value("frames_with_depth") == "2"
 
 
 def test_teach_service_rules(tmp_path: Path) -> None:
@@ -323,15 +469,17 @@ class Harness:
     def __init__(self, master: Any, tmp_path: Path, **params: Any) -> None:
         import subprocess
 
-        from geometry_msgs.msg import Twist
-        from sensor_msgs.msg import Image, Joy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import Twist, TwistStamped
+        from sensor_msgs.msg import CameraInfo, Image, Joy
         from std_msgs.msg import Float32, Int32, String
 
         self.rospy = rospy = master.rospy
         cfg = tmp_path / "snapnav.yaml"
-        cfg.write_text(NODE_CONFIG)
+        cfg.write_text(params.pop("config_text", NODE_CONFIG))
         self.map_path = params.pop("map_path", tmp_path / "node.snapmap")
-        args = [f"_config:={cfg}", f"_map:={self.map_path}", "_rate_hz:=20.0"]
+        args = [f"_config:={cfg}", f"_map:={self.map_path}", "_rate_hz:=20.0",
+                "_cmd_stamped_topic:=/snapnav/cmd_stamped"]  # fmt: skip
         args += [f"_{k}:={v}" for k, v in params.items()]
         self.log_path = tmp_path / "node.log"
         self._log = self.log_path.open("w")
@@ -343,7 +491,22 @@ class Harness:
         self.states: list[str] = []
         self.indices: list[int] = []
         self.magnitudes: list[float] = []
+        self.stamped: list[tuple[float, float, float]] = []  # (node stamp, vx, wz)
+        self.frame_stamps: list[float] = []  # of the frames the pump published
+        self.diagnostics: list[dict[str, str]] = []
         self._subs = [
+            rospy.Subscriber(
+                "/snapnav/cmd_stamped",
+                TwistStamped,
+                lambda m: self.stamped.append(
+                    (m.header.stamp.to_sec(), m.twist.linear.x, m.twist.angular.z)
+                ),
+            ),
+            rospy.Subscriber(
+                "/snapnav/diagnostics",
+                DiagnosticArray,
+                lambda m: self.diagnostics.append({kv.key: kv.value for kv in m.status[0].values}),
+            ),
             rospy.Subscriber("/cmd_vel", Twist, lambda m: self.cmds.append((self.now(), m))),
             rospy.Subscriber("/snapnav/state", String, lambda m: self.states.append(m.data)),
             rospy.Subscriber("/snapnav/node_index", Int32, lambda m: self.indices.append(m.data)),
@@ -353,6 +516,7 @@ class Harness:
         ]
         self.image_pub = rospy.Publisher("/camera/rgb/image_raw", Image, queue_size=2)
         self.depth_pub = rospy.Publisher("/camera/depth/image_raw", Image, queue_size=2)
+        self.info_pub = rospy.Publisher("/camera/rgb/camera_info", CameraInfo, queue_size=2)
         self.joy_pub = rospy.Publisher("/joy", Joy, queue_size=10)
         self.operator_pub = rospy.Publisher("/teleop/cmd_vel", Twist, queue_size=10)
         try:
@@ -388,18 +552,34 @@ class Harness:
         kind = SetBool if name == "start_repeat" else Trigger
         return self.rospy.ServiceProxy(f"/snapnav/{name}", kind)(*args)
 
-    def publish_frame(self, frame: Any) -> None:
-        from sensor_msgs.msg import Image
+    def publish_frame(self, frame: Any, order: str = "image_first") -> float:
+        """Publish a frame as an RGB-D driver does: image, depth and camera info with one stamp
+        (now), in ``order`` ("image_first" or "depth_first"); returns the stamp."""
+        from sensor_msgs.msg import CameraInfo, Image
 
         stamp = self.rospy.Time.from_sec(self.now())
-        for pub, array in ((self.image_pub, frame.image), (self.depth_pub, frame.depth)):
+        msgs = []
+        for array in (frame.image, frame.depth):
             f = to_image_fields(array)
             msg = Image(height=f.height, width=f.width, encoding=f.encoding,
                         is_bigendian=f.is_bigendian, step=f.step, data=f.data)  # fmt: skip
             msg.header.stamp = stamp
-            pub.publish(msg)
+            msgs.append(msg)
+        info = CameraInfo(**{k.upper() if len(k) == 1 else k: v
+                             for k, v in camera_info_fields(WALL_CAMERA).items()})  # fmt: skip
+        info.header.stamp = stamp
+        image, depth = msgs
+        if order == "image_first":
+            self.image_pub.publish(image)
+            self.depth_pub.publish(depth)
+        else:
+            self.depth_pub.publish(depth)
+            self.image_pub.publish(image)
+        self.info_pub.publish(info)
+        return float(stamp.to_sec())
 
-    def start_pump(self, frames: list[Any], period_s: float = 0.1) -> None:
+    def start_pump(self, frames: list[Any], period_s: float = 0.1, order: str = "image_first"
+                   ) -> None:  # fmt: skip
         """Publish ``frames`` (stamped now, the last one repeated) from a thread until stopped;
         the node takes the newest, however slow its steps are."""
         import threading
@@ -410,7 +590,7 @@ class Harness:
         def pump() -> None:
             i = 0
             while self._pumping.is_set() and not self.rospy.is_shutdown():
-                self.publish_frame(frames[min(i, len(frames) - 1)])
+                self.frame_stamps.append(self.publish_frame(frames[min(i, len(frames) - 1)], order))
                 i += 1
                 _sleep(period_s)
 
@@ -435,7 +615,8 @@ class Harness:
         self.stop_pump()
         for sub in self._subs:
             sub.unregister()
-        for pub in (self.image_pub, self.depth_pub, self.joy_pub, self.operator_pub):
+        for pub in (self.image_pub, self.depth_pub, self.info_pub, self.joy_pub,
+                    self.operator_pub):  # fmt: skip
             pub.unregister()
         _stop(self.proc)
         self._log.close()
@@ -462,21 +643,73 @@ def _sleep(s: float) -> None:
     time.sleep(s)
 
 
+def _ramped(stamped: list[tuple[float, float, float]], a_mps2: float = 0.5,
+            alpha_radps2: float = 2.0, max_dt_s: float = 0.5) -> bool:  # fmt: skip
+    """Whether consecutive stamped commands change within the acceleration limits."""
+    for (t0, v0, w0), (t1, v1, w1) in itertools.pairwise(stamped):
+        dt = min(t1 - t0, max_dt_s)
+        if abs(v1 - v0) > a_mps2 * dt + 1e-6 or abs(w1 - w0) > alpha_radps2 * dt + 1e-6:
+            return False
+    return True
+
+
+def _nodes_without_depth(map_path: Path) -> tuple[int, int]:
+    """(nodes whose every keypoint took the depth fallback, nodes) of a map."""
+    from snapnav.io.pathmap import PathMap
+
+    with PathMap.open(map_path) as m:
+        kp, fb = m.keypoint_counts(), m.fallback_counts()
+        return int(np.count_nonzero((fb == kp) & (kp > 0))), len(m)
+
+
 @pytest.mark.ros
-def test_ros1_operator_priority_when_idle(harness: Any) -> None:
+def test_ros1_operator_commands_ramp_when_idle(harness: Any) -> None:
+    """No frames: the joystick's command rises and falls within the acceleration limits."""
     h = harness()
     t0 = h.now()
-    for _ in range(10):
+
+    def hold_stick() -> bool:
         h.joy(forward=1.0, turn=-0.5, held=True)
-        _sleep(0.05)
-    h.wait(lambda: any(m.linear.x > 0.29 for m in h.commands_since(t0)), 5.0, "operator cmd_vel")
-    last = h.commands_since(t0)[-1]
-    assert last.linear.x == pytest.approx(0.3)  # full stick × scale_linear_mps
-    assert last.angular.z == pytest.approx(-0.25)
-    h.joy(forward=1.0, turn=0.0, held=False)  # dead-man released: zero at once
+        return any(vx >= 0.3 - 1e-6 for t, vx, _ in h.stamped if t >= t0)
+
+    h.wait(hold_stick, 10.0, "the operator's full speed")
+    rising = [c for c in h.stamped if c[0] >= t0]
+    assert rising[-1][1:] == pytest.approx((0.3, -0.25))  # full stick × the joystick scales
+    assert _ramped(rising)
+    assert len([c for c in rising if 0.0 < c[1] < 0.3]) >= 5  # 0.6 s at 0.5 m/s², not a step
+    h.joy(forward=1.0, turn=0.0, held=False)  # dead-man released: down to zero, as fast as allowed
     t1 = h.now()
-    h.wait(lambda: len(h.commands_since(t1 + 0.1)) > 2, 5.0, "commands after release")
-    assert all(m.linear.x == 0.0 for m in h.commands_since(t1 + 0.1))
+    h.wait(lambda: any(c[1] == 0.0 for c in h.stamped if c[0] > t1), 10.0, "the stop")
+    falling = [c for c in h.stamped if c[0] >= rising[-1][0]]
+    assert _ramped(falling)
+    assert any(0.0 < c[1] < 0.3 for c in falling)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("order", ["image_first", "depth_first"])
+def test_ros1_taught_nodes_have_their_depth(harness: Any, order: str) -> None:
+    """A driver publishing image then depth (or depth then image) at 15 Hz: every node is
+    stored with the depth taken with its image."""
+    from test_bags import synthetic_run
+
+    h = harness()
+    response = h.call("start_teach")
+    assert response.success, response.message
+    from snapnav.core.frame import Frame
+
+    frames, _, _ = synthetic_run(n=30, dt=0.1)  # the wall is beyond the depth range: nearer
+    frames = [Frame(f.image, f.stamp, np.full_like(f.depth, 2.0)) for f in frames]
+    for frame in frames:
+        h.joy(forward=2.0 / 3.0, turn=0.0, held=True)
+        h.publish_frame(frame, order)
+        _sleep(1.0 / 15.0)
+    h.wait(lambda: h.diagnostics and int(h.diagnostics[-1]["images"]) == len(frames), 10.0,
+           "the node's count of images")  # fmt: skip
+    response = h.call("stop_teach")
+    assert response.success, response.message
+    without, nodes = _nodes_without_depth(h.map_path)
+    assert nodes >= 2
+    assert without == 0, f"{without} of {nodes} nodes without depth ({order})"
 
 
 @pytest.mark.ros
@@ -534,7 +767,8 @@ def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_p
            "an autonomous command")  # fmt: skip
     assert any(s.startswith("repeat:repeating") for s in h.states), h.states
     h.wait(lambda: any(i >= 0 for i in h.indices), 10.0, "a node index")  # localized
-    assert any(math.isfinite(v) for v in h.magnitudes)
+    # index and magnitude come on two topics: one may arrive a moment after the other
+    h.wait(lambda: any(math.isfinite(v) for v in h.magnitudes), 10.0, "a homing magnitude")
 
     def operator_seen() -> bool:  # operator priority while repeating (frames keep coming)
         h.joy(forward=-1.0 / 3.0, turn=1.0, held=True)  # -0.1 m/s, 0.5 rad/s
@@ -547,10 +781,190 @@ def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_p
     h.joy(forward=0.0, turn=0.0, held=False)
 
     tripped = h.log().count("stopping the robot")
-    h.stop_pump()  # the camera stops: the watchdog stops the robot
+    h.stop_pump()  # the camera stops: the watchdog ramps the robot down to zero
+    last_frame = max(h.frame_stamps)
     h.wait(lambda: h.log().count("stopping the robot") > tripped, 20.0, "the image watchdog")
-    t2 = h.now()
-    _sleep(1.0)
-    after = h.commands_since(t2)
-    assert len(after) >= 5  # cmd_vel keeps coming, at the loop rate
-    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in after)
+    h.wait(lambda: any(c[0] > last_frame + 1.0 for c in h.stamped), 10.0, "commands after it")
+    after = [c for c in h.stamped if c[0] > last_frame]
+    ticks = [c for c in after if all(abs(c[0] - f) > 1e-6 for f in h.frame_stamps)]
+    assert len(ticks) >= 10  # cmd_vel keeps coming, at the tick rate
+    assert _ramped(ticks)  # down within the limits, never a step
+    assert ticks[-1][1:] == (0.0, 0.0)
+
+
+def _ros_tool(master: Any, *args: str, timeout_s: float = 60.0) -> Any:
+    """Run a ROS command-line tool (rosbag, rosservice, rostopic) against the test master."""
+    import shutil
+    import subprocess
+
+    tool = shutil.which(args[0])
+    if tool is None:
+        pytest.skip(f"{args[0]} is not installed (scripts/setup.sh installs it)")
+    return subprocess.run([tool, *args[1:]], env=master.env, capture_output=True, text=True,
+                          timeout=timeout_s, check=False)  # fmt: skip
+
+
+#: A snapnav bag's camera topics (RunTopics' defaults), each with the node as subscriber
+CAMERA_TOPICS = ("/camera/rgb/image_raw", "/camera/depth/image_raw", "/camera/rgb/camera_info")
+
+
+def _images_seen(h: Harness, n: int) -> bool:
+    return bool(h.diagnostics) and int(h.diagnostics[-1]["images"]) >= n
+
+
+@pytest.mark.ros
+def test_ros1_rosbag_play_of_a_snapnav_bag_teaches_the_node(
+    harness: Any, ros_master: Any, tmp_path: Path
+) -> None:
+    """A simulated run (clock from zero) written by write_run_bag, played by the real rosbag
+    play into a teaching node: every message arrives, the first included, and every node has
+    its depth."""
+    from snapnav.core.frame import Frame
+    from snapnav.io.bags import write_run_bag
+    from test_bags import synthetic_run
+
+    frames, commands, poses = synthetic_run(n=30, t0=0.0, dt=1.0 / 15.0)
+    frames = [Frame(f.image, f.stamp, np.full_like(f.depth, 2.0)) for f in frames]
+    bag = tmp_path / "sim_run.bag"
+    write_run_bag(bag, frames, commands, poses, WALL_CAMERA)
+    h = harness()
+    response = h.call("start_teach")
+    assert response.success, response.message
+    played = _ros_tool(
+        ros_master,
+        "rosbag",
+        "play",
+        "--wait-for-subscribers",
+        str(bag),
+        "--topics",
+        *CAMERA_TOPICS,
+        "/cmd_vel",
+        "/cmd_vel:=/teleop/cmd_vel",
+    )  # the recorded commands as the operator's
+    assert played.returncode == 0, played.stderr
+    assert "invalid" not in (played.stdout + played.stderr).lower()
+    h.wait(lambda: _images_seen(h, len(frames)), 15.0, "every image of the bag")
+    response = h.call("stop_teach")
+    assert response.success, response.message
+    without, nodes = _nodes_without_depth(h.map_path)
+    assert nodes >= 2
+    assert without == 0, f"{without} of {nodes} nodes without depth"
+
+
+NO_CAMERA_CONFIG = "variant: sparse\nhoming: {features: {max_features: 300}}\n"
+
+
+@pytest.mark.ros
+def test_ros1_a_converted_ros2_bag_gives_the_node_its_camera(
+    harness: Any, ros_master: Any, tmp_path: Path
+) -> None:
+    """A ROS 2 bag converted by snapnav convert, played by rosbag play: the node (no camera in
+    its config) adopts the bag's CameraInfo, and rosservice starts teaching."""
+    from snapnav.io.bags import convert_bag, write_run_bag
+    from test_bags import synthetic_run
+
+    frames, commands, poses = synthetic_run(n=8, dt=0.1)
+    ros2 = tmp_path / "ros2_run"
+    write_run_bag(ros2, frames, commands, poses, WALL_CAMERA)
+    bag = convert_bag(ros2, tmp_path / "converted.bag")
+    h = harness(config_text=NO_CAMERA_CONFIG)
+    refused = _ros_tool(ros_master, "rosservice", "call", "/snapnav/start_teach")
+    assert "no camera model" in refused.stdout, refused.stdout + refused.stderr
+    played = _ros_tool(ros_master, "rosbag", "play", "--wait-for-subscribers", str(bag),
+                       "--topics", *CAMERA_TOPICS)  # fmt: skip
+    assert played.returncode == 0, played.stderr
+    h.wait(lambda: _images_seen(h, len(frames)), 15.0, "the bag's images")
+    started = _ros_tool(ros_master, "rosservice", "call", "/snapnav/start_teach")
+    assert "success: True" in started.stdout, started.stdout + started.stderr
+    state = _ros_tool(ros_master, "rostopic", "echo", "-n", "1", "/snapnav/state")
+    assert "teach:" in state.stdout
+
+
+LOCALIZE_CONFIG = """\
+variant: sparse
+homing: {features: {max_features: 1500}}
+camera: {fx: 300, fy: 300, cx: 159.5, cy: 119.5, width: 320, height: 240}
+"""
+
+
+@pytest.mark.ros
+def test_ros1_commands_keep_coming_while_localizing(harness: Any, tmp_path: Path) -> None:
+    """Localizing on a 100-node map with many features blocks each step for a second or more:
+    cmd_vel still goes out every tick (zero: the robot stands still meanwhile)."""
+    from snapnav.config import map_metadata, read_config
+    from snapnav.core.navigator import Navigator
+    from snapnav.io.pathmap import PathMap
+    from test_bags import synthetic_run
+
+    cfg = tmp_path / "localize.yaml"
+    cfg.write_text(LOCALIZE_CONFIG)
+    settings = read_config(cfg)
+    assert settings.camera is not None
+    frames, _, _ = synthetic_run(n=100, dt=0.1, speed_mps=0.15)
+    homing = Navigator(settings.camera, settings.navigator).homing
+    map_path = tmp_path / "long.snapmap"
+    with PathMap.create(map_path, map_metadata(settings.camera, settings.navigator)) as m:
+        for f in frames:
+            m.append(homing.describe(f.image, None, f.stamp), f.stamp, (0.1, 0, 0, 0, 0, 0))
+    h = harness(map_path=map_path, config_text=LOCALIZE_CONFIG)
+    response = h.call("start_repeat", True)
+    assert response.success, response.message
+    t0 = h.now()
+    h.start_pump(frames[40:], period_s=0.1)
+    h.wait(lambda: any(s.startswith("repeat:repeating") for s in h.states), 90.0, "localized")
+    h.stop_pump()
+    h.wait(lambda: bool(h.diagnostics) and int(h.diagnostics[-1]["busy_ticks"]) > 10, 10.0,
+           "the diagnostics")  # fmt: skip
+    # the timer's commands, stamped with the node clock (a frame's command has its image's)
+    frame_stamps = np.array(h.frame_stamps)
+    ticks = [c[0] for c in h.stamped
+             if c[0] >= t0 and np.min(np.abs(frame_stamps - c[0])) > 1e-6]  # fmt: skip
+    assert len(ticks) > 20
+    # the old loop published nothing for as long as a step ran (more than a second here)
+    assert max(np.diff(ticks)) < 0.5
+    assert all(c[1:] == (0.0, 0.0) for c in h.stamped if c[0] >= t0)
+
+
+@pytest.mark.ros
+def test_ros1_launch_file_by_path_remaps_and_sets_parameters(
+    ros_master: Any, tmp_path: Path
+) -> None:
+    """roslaunch launch/snapnav.launch (no catkin package): a remapped camera topic, a
+    parameter set on the command line, services callable with rosservice."""
+    import shutil
+    import subprocess
+    import time
+    import xmlrpc.client
+
+    roslaunch = shutil.which("roslaunch")
+    if roslaunch is None:
+        pytest.skip("roslaunch is not installed (Debian's python3-roslaunch)")
+    launch = Path(__file__).resolve().parents[1] / "launch" / "snapnav.launch"
+    cfg = tmp_path / "snapnav.yaml"
+    cfg.write_text(NODE_CONFIG)
+    log = (tmp_path / "roslaunch.log").open("w")
+    proc = subprocess.Popen(
+        [roslaunch, str(launch), f"map:={tmp_path / 'm.snapmap'}", f"config:={cfg}",
+         "image:=/usb_cam/image_raw", "rate_hz:=10", f"python:={VENV_PYTHON}"],
+        env=ros_master.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+    )  # fmt: skip
+    rospy = ros_master.rospy
+    try:
+        rospy.wait_for_service("/snapnav/start_teach", timeout=60.0)
+        assert rospy.get_param("/snapnav/rate_hz") == 10
+        master = xmlrpc.client.ServerProxy(ros_master.env["ROS_MASTER_URI"])
+        deadline = time.monotonic() + 20.0
+        while True:
+            _, _, state = master.getSystemState("/probe")
+            subscribers = dict((topic, nodes) for topic, nodes in state[1])
+            if "/snapnav" in subscribers.get("/usb_cam/image_raw", []):
+                break
+            assert time.monotonic() < deadline, f"not remapped: {subscribers}"
+            time.sleep(0.1)
+        assert "/snapnav" not in subscribers.get("/camera/rgb/image_raw", [])
+        called = _ros_tool(ros_master, "rosservice", "call", "/snapnav/stop")
+        assert "success: True" in called.stdout, called.stdout + called.stderr
+    finally:
+        _stop(proc, timeout_s=20.0)
+        log.close()
+    assert proc.poll() is not None
