@@ -14,6 +14,7 @@ from snapnav.core.arbiter.config import (
     ArbiterConfig,
     DenseCorrectionConfig,
     LimitsConfig,
+    ObstacleConfig,
     SafetyConfig,
     SparseCorrectionConfig,
     ThetaFirstConfig,
@@ -27,6 +28,14 @@ from snapnav.core.arbiter.robots import (
     RobotCommand,
     RobotModel,
     Unicycle,
+)
+from snapnav.core.arbiter.safety import (
+    DepthScan,
+    DepthScanner,
+    ObstacleStage,
+    ObstacleStatus,
+    allowed_speed,
+    stopping_distance,
 )
 from snapnav.core.arbiter.stages import (
     Planar,
@@ -53,9 +62,14 @@ __all__ = [
     "BoatParams",
     "BoatStage",
     "DenseCorrectionConfig",
+    "DepthScan",
+    "DepthScanner",
     "DiffDriveParams",
     "DiffDriveStage",
     "LimitsConfig",
+    "ObstacleConfig",
+    "ObstacleStage",
+    "ObstacleStatus",
     "Planar",
     "RobotCommand",
     "RobotModel",
@@ -65,6 +79,7 @@ __all__ = [
     "StampClock",
     "ThetaFirstConfig",
     "Unicycle",
+    "allowed_speed",
     "clip",
     "clip_limits",
     "dense_correction",
@@ -73,6 +88,7 @@ __all__ = [
     "ramp_down",
     "rate_limit",
     "stop_envelope",
+    "stopping_distance",
     "theta_first",
     "theta_first_coefficient",
 ]

@@ -15,6 +15,8 @@
 6. stop envelope: watchdog (no successful homing), failed homing, dense blind driving,
    STOP mode, TEACH without operator — each a bound on |vx|, |ωz| falling linearly from the
    limits to exactly zero on time;
+6b. obstacles (:mod:`snapnav.core.arbiter.safety`): from the depth image, a braking-curve bound
+   on the forward speed and a latched stop while something stands in the corridor ahead;
 7. operator priority with a dead-man timeout;
 8. the robot model (diff drive wheel speeds, boat thrusts), then a final finiteness/limits check.
 
@@ -42,6 +44,7 @@ from numpy.typing import NDArray
 
 from snapnav.core.arbiter.config import ArbiterConfig
 from snapnav.core.arbiter.robots import BoatStage, RobotModel, Unicycle
+from snapnav.core.arbiter.safety import ObstacleStage, ObstacleStatus
 from snapnav.core.arbiter.stages import (
     Planar,
     SparseCorrection,
@@ -56,6 +59,7 @@ from snapnav.core.arbiter.stages import (
     theta_first,
 )
 from snapnav.core.arbiter.tracking import FrameInterval, PathError, loop_timing, path_error, track
+from snapnav.core.camera import CameraModel
 from snapnav.core.homing.result import HomingResult
 from snapnav.errors import ConfigError, InputError
 
@@ -101,7 +105,10 @@ class ArbiterInput:
     ``node_changed`` resets the sparse integral. ``reference_lead_m`` is how far (m, signed like
     the recorded vx) the dense playback reference has moved past the node homed to this tick
     (the recorded speed × the playback time since the node became current); the along-track
-    error is measured from there. Wrong shapes or types raise :class:`InputError`
+    error is measured from there. ``depth_m`` is this tick's depth image (H×W, float metres or
+    integers in the camera's depth units; None: no new one) for the obstacle stage; it is not
+    checked here: one that cannot be used means "cannot see" (a stop), never an exception.
+    Wrong shapes or types of the other fields raise :class:`InputError`
     here (a programming error); NaN/inf *values* are accepted and handled by the arbiter.
     """
 
@@ -112,6 +119,7 @@ class ArbiterInput:
     operator_twist: FloatArray | None = None
     node_changed: bool = False
     reference_lead_m: float = 0.0
+    depth_m: Any = None
 
     def __post_init__(self) -> None:
         try:
@@ -146,13 +154,15 @@ class ArbiterOutput:
     wheel speeds (v_left_mps, v_right_mps); boat: (thrust_left_N, thrust_right_N); no model:
     (v_mps, w_radps)). ``source`` is ``"operator"``, ``"autonomy"`` or ``"stop"`` (a stop
     condition is ramping the command to zero). ``notes`` holds (stage name, reason) for each
-    stage that changed the command.
+    stage that changed the command. ``obstacle`` is the obstacle stage's status after this tick
+    (None where no arbiter ran, e.g. a rejected frame).
     """
 
     twist_robot: FloatArray
     actuators: FloatArray
     source: str
     notes: tuple[tuple[str, str], ...]
+    obstacle: ObstacleStatus | None = None
 
 
 def _finite_twist(value: FloatArray | None, name: str) -> tuple[FloatArray | None, str]:
@@ -206,10 +216,16 @@ class Arbiter:
 
     ``robot`` is the last stage (:class:`~snapnav.core.arbiter.robots.DiffDriveStage`,
     :class:`~snapnav.core.arbiter.robots.BoatStage`); None passes (v, ω) through
-    (:class:`Unicycle`).
+    (:class:`Unicycle`). ``camera`` lets the obstacle stage read depth images (None: it stays
+    passive).
     """
 
-    def __init__(self, config: ArbiterConfig = _DEFAULT_CONFIG, robot: RobotModel | None = None):
+    def __init__(
+        self,
+        config: ArbiterConfig = _DEFAULT_CONFIG,
+        robot: RobotModel | None = None,
+        camera: CameraModel | None = None,
+    ):
         if not isinstance(config, ArbiterConfig):
             raise ConfigError(f"config must be an ArbiterConfig, got {type(config).__name__}")
         if robot is not None and not isinstance(robot, RobotModel):
@@ -218,6 +234,7 @@ class Arbiter:
         self.robot: RobotModel = robot if robot is not None else Unicycle()
         self._sparse = SparseCorrection(config.sparse)
         self._frames = FrameInterval(config.control.frame_interval_s)
+        self.obstacle = ObstacleStage(config.obstacle, config.limits, camera)
         law = config.control.law
         if law == "auto":
             law = "thesis" if isinstance(self.robot, BoatStage) else "time_constant"
@@ -241,6 +258,7 @@ class Arbiter:
         self._operator_age = math.inf
         self._recorded: Planar | None = None
         self._sent = Planar.zero()
+        self.obstacle.reset()
         self.robot.reset()
 
     @property
@@ -284,6 +302,11 @@ class Arbiter:
             cmd, reason = stop_envelope(cmd, factor, lim)
             note(stop_stage, f"{stop_reason}: {reason or f'bound {factor:.3g} × the limits'}")
             source = "stop"
+        status = self.obstacle.update(dt, inp.depth_m, self._sent, inp.depth_m is not None)
+        cmd, reason = self.obstacle.apply(cmd, self._sent, dt_int)
+        note("obstacle", reason)
+        if status.stopped and inp.mode in _AUTONOMOUS:
+            source = "stop"
 
         op_fresh = operator_now or (
             not stalled
@@ -296,7 +319,7 @@ class Arbiter:
             note("clip", reason)
             source = "operator"
 
-        return self._send(cmd, dt_int, source, note, notes)
+        return self._send(cmd, dt_int, source, note, notes, status)
 
     def _advance(self, inp: ArbiterInput, dt: float, note: Note) -> None:
         """Age every held input by dt; handle mode and node changes."""
@@ -454,6 +477,7 @@ class Arbiter:
         source: str,
         note: Note,
         notes: list[tuple[str, str]],
+        obstacle: ObstacleStatus | None = None,
     ) -> ArbiterOutput:
         """The robot stage and the final safety check of values and limits."""
         lim = self.config.limits
@@ -477,4 +501,4 @@ class Arbiter:
         actuators.setflags(write=False)
         twist = self._sent.to_twist()
         twist.setflags(write=False)
-        return ArbiterOutput(twist, actuators, source, tuple(notes))
+        return ArbiterOutput(twist, actuators, source, tuple(notes), obstacle)

@@ -254,6 +254,110 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
+class ObstacleConfig:
+    """The obstacle stage: stop for what stands in the corridor the robot is about to sweep.
+
+    The stage (:mod:`snapnav.core.arbiter.safety`, ``docs/arbiter.md``, *Obstacles*) looks at
+    the depth image through the camera model, keeps the points inside the corridor along the
+    commanded arc and bounds the forward speed so that the robot can always stop
+    ``clearance_m`` before the nearest of them::
+
+        s(v) = clearance + v·reaction_time + v² / (2·decel)             stopping distance
+        v_allowed(d) = −a·T + √((a·T)² + 2a·(d − clearance))            its inverse (a = decel)
+
+    Attributes:
+        enabled: ``enabled = true``: the stage runs whenever depth images arrive; without any
+            (a camera without depth, :class:`~snapnav.core.view.View` frames) it stays passive.
+        require_depth: ``require_depth = false``; true: count "no depth image yet" as "cannot
+            see" (stopped) instead of passive.
+        robot_width_m: ``robot_width_m = 0.45``: the robot's width (the corridor is this plus
+            ``side_margin_m`` on each side).
+        side_margin_m: ``side_margin_m = 0.1``: free space wanted beside the robot.
+        robot_height_m: ``robot_height_m = 0.5``: points higher than this above the floor are
+            not in the way.
+        front_m: ``front_m = 0.25``: from the robot origin (the axle centre) to its front;
+            distances are measured from the front.
+        floor_band_m: ``floor_band_m = 0.06``: points lower than this above the floor (after
+            removing the floor with the camera's height and pitch) are floor; smaller objects
+            are not seen.
+        lookahead_s: ``lookahead_s = 3.0``: the corridor is ``lookahead_s × max_vx_mps`` long
+            (1.5 m at 0.5 m/s), and at least 1.25 × the stopping distance at top speed.
+        clearance_m: ``clearance_m = 0.4``: where the robot wants to be at rest before an
+            obstacle, from its front (0.1 m more than the 0.3 m it must never come closer).
+        decel_mps2: ``decel_mps2 = 0.5``: the deceleration the stop ramp and ``s(v)`` use
+            (the arbiter's ``max_ax_mps2``: the ramp stays within the rate limits).
+        reaction_time_s: ``reaction_time_s = 0.3``: frame age, latency and motor lag until
+            braking begins (T above).
+        stop_speed_mps: ``stop_speed_mps = 0.05``: when ``v_allowed`` falls below this the
+            robot stops and the run pauses (no crawling up to the obstacle).
+        resume_after_s: ``resume_after_s = 2.0``: the corridor must have been clear this long
+            before a paused run drives on by itself.
+        resume_margin_m: ``resume_margin_m = 0.3``: "clear" means nothing nearer than
+            ``clearance_m + resume_margin_m`` and the floor ahead seen.
+        min_cluster_area_m2: ``min_cluster_area_m2 = 0.004``: an obstacle is a cluster of
+            points whose surface (each pixel covers Z²/(fx·fy)) adds up to this within
+            ``cluster_depth_m`` (about 6 × 6 cm; a single pixel never stops the robot).
+        cluster_depth_m: ``cluster_depth_m = 0.15``: the depth of such a cluster along the arc.
+        blind_fraction: ``blind_fraction = 0.5``: when at least this share of the floor the
+            camera should see inside the corridor has no valid depth, the camera cannot see the
+            way (something closer than the sensor's minimum range, a covered lens): stop.
+        depth_timeout_s: ``depth_timeout_s = 0.5``: once depth images have arrived, a depth
+            image older than this counts as "cannot see".
+        samples_across: ``samples_across = 160``: depth pixels are sampled on a grid this many
+            columns wide (every 4th pixel at 640 × 480).
+    """
+
+    enabled: bool = True
+    require_depth: bool = False
+    robot_width_m: float = 0.45
+    side_margin_m: float = 0.1
+    robot_height_m: float = 0.5
+    front_m: float = 0.25
+    floor_band_m: float = 0.06
+    lookahead_s: float = 3.0
+    clearance_m: float = 0.4
+    decel_mps2: float = 0.5
+    reaction_time_s: float = 0.3
+    stop_speed_mps: float = 0.05
+    resume_after_s: float = 2.0
+    resume_margin_m: float = 0.3
+    min_cluster_area_m2: float = 0.004
+    cluster_depth_m: float = 0.15
+    blind_fraction: float = 0.5
+    depth_timeout_s: float = 0.5
+    samples_across: int = 160
+
+    def __post_init__(self) -> None:
+        for name in ("enabled", "require_depth"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"ObstacleConfig.{name} must be true or false")
+        _check(
+            self,
+            positive=(
+                "robot_width_m", "robot_height_m", "floor_band_m", "lookahead_s", "clearance_m",
+                "decel_mps2", "stop_speed_mps", "min_cluster_area_m2", "cluster_depth_m",
+                "blind_fraction", "depth_timeout_s",
+            ),
+            non_negative=(
+                "side_margin_m", "front_m", "reaction_time_s", "resume_after_s",
+                "resume_margin_m",
+            ),
+        )  # fmt: skip
+        if not self.blind_fraction <= 1.0:
+            raise ConfigError(
+                f"ObstacleConfig.blind_fraction must be <= 1, got {self.blind_fraction!r}"
+            )
+        if not self.floor_band_m < self.robot_height_m:
+            raise ConfigError(
+                f"ObstacleConfig.floor_band_m ({self.floor_band_m}) must be below "
+                f"robot_height_m ({self.robot_height_m})"
+            )
+        n = self.samples_across
+        if isinstance(n, bool) or not isinstance(n, int) or n < 8:
+            raise ConfigError(f"ObstacleConfig.samples_across must be an int >= 8, got {n!r}")
+
+
+@dataclass(frozen=True)
 class ArbiterConfig:
     """All arbiter constants, one group per stage; change one with ``dataclasses.replace``."""
 
@@ -263,6 +367,7 @@ class ArbiterConfig:
     theta_first: ThetaFirstConfig = field(default_factory=ThetaFirstConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    obstacle: ObstacleConfig = field(default_factory=ObstacleConfig)
 
     def __post_init__(self) -> None:
         expected = {
@@ -272,6 +377,7 @@ class ArbiterConfig:
             "theta_first": ThetaFirstConfig,
             "limits": LimitsConfig,
             "safety": SafetyConfig,
+            "obstacle": ObstacleConfig,
         }
         for name, cls in expected.items():
             value = getattr(self, name)
