@@ -312,3 +312,14 @@ def test_nan_or_empty_depth_is_cannot_see(kind: str, cmd: Planar) -> None:
     assert status.stopped
     out, _ = stage.apply(cmd, cmd, 0.1)
     assert abs(out.vx) <= max(0.0, abs(cmd.vx) - CFG.decel_mps2 * 0.1) + 1e-12
+
+
+def test_a_malformed_depth_image_arms_nothing_but_blinds_an_armed_stage() -> None:
+    stage = ObstacleStage(CFG, LIM, SMALL)
+    sent = Planar(0.3, 0.0, 0.0)
+    wrong = np.ones((60, 80), dtype=np.float32)
+    assert stage.update(0.1, wrong, sent, True).zone == "off"  # not this camera's depth sensor
+    assert stage.update(0.1, render_depth(SMALL), sent, True).zone == "clear"
+    status = stage.update(0.1, wrong, sent, True)
+    assert status.zone == "blind"
+    assert status.stopped

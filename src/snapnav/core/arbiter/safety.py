@@ -159,7 +159,8 @@ class DepthScan(NamedTuple):
 
 
 def _depth_metres(depth: Any, camera: CameraModel) -> tuple[FloatArray | None, str]:
-    """The depth image as float metres (H×W), or None and why it cannot be used."""
+    """The depth image as float metres (H×W), or None and why it cannot be used (the types
+    ``describe`` takes: float metres, or uint16 times ``camera.depth.scale``)."""
     if depth is None:
         return None, "no depth image"
     arr = np.asarray(depth) if isinstance(depth, np.ndarray) else None
@@ -167,15 +168,30 @@ def _depth_metres(depth: Any, camera: CameraModel) -> tuple[FloatArray | None, s
         return None, f"depth image is a {type(depth).__name__}, not an array"
     if arr.size == 0:
         return None, "depth image is empty"
-    if arr.dtype.kind not in "uif":
-        return None, f"depth image has dtype {arr.dtype}, not a number type"
+    if arr.dtype not in (np.float16, np.float32, np.float64, np.uint16):
+        return None, f"depth image has dtype {arr.dtype}, not float metres or uint16"
+    if arr.ndim == 3 and arr.shape[2] == 1:
+        arr = arr[:, :, 0]
     shape = (camera.height, camera.width)
     if arr.shape != shape:
         return None, f"depth image has shape {arr.shape}, the camera {shape}"
     d = arr.astype(np.float64)
-    if arr.dtype.kind in "ui":
+    if arr.dtype == np.uint16:
         d *= camera.depth.scale
     return d, ""
+
+
+def arms(depth: Any, camera: CameraModel | None) -> bool:
+    """Whether a depth image shows that this camera's depth sensor is delivering: an array of a
+    depth type (float, uint16) that is empty or of the camera's size. Such an image arms the
+    stage; a malformed one before that is ignored (``describe`` rejects its frame anyway, and
+    homing fails), after that it means "cannot see"."""
+    if camera is None or not isinstance(depth, np.ndarray):
+        return False
+    if depth.dtype not in (np.float16, np.float32, np.float64, np.uint16):
+        return False
+    shape = depth.shape[:2] if depth.ndim == 3 and depth.shape[2] == 1 else depth.shape
+    return depth.size == 0 or shape == (camera.height, camera.width)
 
 
 class DepthScanner:
@@ -315,10 +331,11 @@ class ObstacleStage:
 
     It latches a stop when the camera cannot see, or when ``v_allowed(d) < stop_speed_mps``; it
     releases it when the corridor has been *clear* (seen, nothing nearer than
-    ``clearance_m + resume_margin_m``) for ``resume_after_s``. Without any depth image yet it
-    is passive (zone ``"off"``) unless ``require_depth``. An estimate whose cluster vanishes
-    while it is nearer than the camera can see at floor level is kept (it went into the blind
-    spot) until the corridor has been clear for ``resume_after_s``.
+    ``clearance_m + resume_margin_m``) for ``resume_after_s``. Until a depth image :func:`arms`
+    it (without a camera model: never) it is passive (zone ``"off"``) unless ``require_depth``.
+    An estimate whose cluster vanishes while it is nearer than the camera can see at floor
+    level is kept (it went into the blind spot) until the corridor has been clear for
+    ``resume_after_s``.
     """
 
     def __init__(
@@ -369,12 +386,10 @@ class ObstacleStage:
         mem.distance_m = max(0.0, mem.distance_m - driven)
         mem.age_s += dt
         scan: DepthScan | None = None
-        if depth_given:
+        armed_now = self._armed or arms(depth, self.scanner.camera if self.scanner else None)
+        if depth_given and self.scanner is not None and armed_now:
             self._armed = True
-            if self.scanner is None:
-                scan = DepthScan.cannot_see("no camera model for the depth image")
-            else:
-                scan = self.scanner.scan(depth, sent)
+            scan = self.scanner.scan(depth, sent)
         if not self._armed:
             return self.status
         clear_from = cfg.clearance_m + cfg.resume_margin_m
