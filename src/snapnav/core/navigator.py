@@ -31,6 +31,13 @@ Robustness at the boundary (never an exception for bad data in the loop):
   this tick, with a ``DESCRIBE_FAILED`` event: the arbiter's safety stages decide the command
   (sparse: ramp to a stop; dense: feed-forward for a short while, then stop).
 
+Obstacles: a :class:`~snapnav.core.frame.Frame`'s depth image goes to the arbiter's obstacle
+stage (:mod:`snapnav.core.arbiter.safety`). While that stage holds a stop during a repeat the run
+*pauses*: the supervisor is not stepped and its clock stands still (playback, lag, pause and
+homing timeouts all wait), the arbiter ramps the command to zero, an operator command still
+wins; ``NavigatorStep.obstacle_hold`` is True and ``OBSTACLE_STOP`` / ``OBSTACLE_CLEAR`` notes
+mark the pause. When the corridor has been clear long enough the run resumes where it stopped.
+
 Snapshot views come from the path map and are never recomputed; they are cached once read.
 
 (Over 500 lines: the façade has four entry points — teach, localize, repeat, idle — each with its
@@ -57,6 +64,7 @@ from snapnav.core.arbiter import (
     RobotModel,
 )
 from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams
+from snapnav.core.arbiter.safety import ObstacleStatus
 from snapnav.core.camera import CameraModel
 from snapnav.core.frame import Frame
 from snapnav.core.homing import HomingConfig, VisualHoming
@@ -174,6 +182,7 @@ class NavigatorStep:
     homing result of this frame to its target (None if none was computed). ``events`` are the
     supervisor events of this frame (transitions and notes). ``localization`` is set on the frame
     a localization ran. ``stored_node`` (teach) is the index of the node stored at this frame.
+    ``obstacle_hold``: the run is paused for an obstacle (the supervisor was not stepped).
     """
 
     stamp: float
@@ -186,6 +195,12 @@ class NavigatorStep:
     from_map: bool = True
     localization: LocalizationResult | None = None
     stored_node: int | None = None
+    obstacle_hold: bool = False
+
+    @property
+    def obstacle(self) -> ObstacleStatus | None:
+        """The arbiter's obstacle status after this frame (None for a rejected frame)."""
+        return self.command.obstacle
 
 
 def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
@@ -244,7 +259,7 @@ class Navigator:
         self.homing = VisualHoming(camera, self.config.homing)
         self.supervisor = Supervisor(self.config.variant, _supervisor_config(self.config))
         self.robot = robot_model if robot_model is not None else _make_robot(self.config)
-        self.arbiter = Arbiter(self.config.arbiter, self.robot)
+        self.arbiter = Arbiter(self.config.arbiter, self.robot, camera)
         self._store: TeachStore | None = None
         self._path: PathLike | None = None
         self._views: dict[int, View] = {}
@@ -258,6 +273,9 @@ class Navigator:
         self._n_stored = 0
         self._index: PlaceIndex | None = None
         self._drive = Drive.STOP  # what the supervisor asked for at the last frame
+        self._sup_shift = 0.0  # internal stamp − the supervisor's (grows while paused)
+        self._node: int | None = None  # the supervisor's node at the last frame
+        self._held = False  # paused for an obstacle at the last frame
 
     # -- properties ----------------------------------------------------------------------------
     @property
@@ -396,8 +414,9 @@ class Navigator:
         events = [*self._take_clock_events(), *self._begin_pending(stamp)]
         if self.state is not SupervisorState.TEACHING or self._store is None:
             raise StateError(f"teach_step() needs start_teach() first (state {self.state.name})")
+        depth = frame.depth if isinstance(frame, Frame) else None
         command = self.arbiter.step(
-            ArbiterInput(stamp, ArbiterMode.TEACH, operator_twist=operator_twist)
+            ArbiterInput(stamp, ArbiterMode.TEACH, operator_twist=operator_twist, depth_m=depth)
         )  # ArbiterInput checks the shape; NaN/inf values are data the arbiter ignores
         view, why = self._describe(frame, stamp)
         homing: HomingResult | None = None
@@ -574,6 +593,7 @@ class Navigator:
         self.arbiter.reset()
         self._last_stamp = -math.inf
         self._offset, self._jump_from = 0.0, None
+        self._sup_shift, self._held = 0.0, False
         kw = {"path": path, "localize": localize, "start_index": start_index}
         if stamp is None:
             self._pending = ("repeat", kw)
@@ -583,6 +603,7 @@ class Navigator:
 
     def step(self, frame: Frame | View, operator_twist: Any | None = None) -> NavigatorStep:
         """One repeat frame in, the command to send out (see the module docstring)."""
+        previous = self._last_stamp
         stamp, bad = self._accept(self._stamp_of(frame))
         if bad != "":
             return self._rejected(stamp, bad)
@@ -590,19 +611,25 @@ class Navigator:
         sup = self.supervisor
         if sup.state is SupervisorState.TEACHING:
             raise StateError("step() is for repeat; use teach_step() while teaching")
+        depth = frame.depth if isinstance(frame, Frame) else None
+        if sup.state.moving and self.arbiter.obstacle.status.stopped:
+            if math.isfinite(previous):
+                self._sup_shift += stamp - previous  # the supervisor's clock stands still
+            return self._obstacle_step(stamp, depth, operator_twist, events)
+        sstamp = stamp - self._sup_shift  # the supervisor's clock
         view, why = self._describe(frame, stamp)
         if view is None:
-            events.append(sup.note(stamp, Trigger.DESCRIBE_FAILED, why))
+            events.append(sup.note(sstamp, Trigger.DESCRIBE_FAILED, why))
         homing: HomingResult | None = None
         localization: LocalizationResult | None = None
-        request = sup.localization_request(stamp)
+        request = sup.localization_request(sstamp)
         if request is not None and view is not None:
             mags, scores = self._curves(view, request.first, request.stop, request.config)
             localization = localize_places(mags, scores, request.config, first_index=request.first)
-            sstep = sup.feed_localization(stamp, localization)
+            sstep = sup.feed_localization(sstamp, localization)
             localization = sstep.localization
         else:
-            target = sup.target(stamp)
+            target = sup.target(sstamp)
             if target is not None:
                 if view is None:
                     homing = HomingResult.failure(
@@ -613,16 +640,16 @@ class Navigator:
                         target.view if target.view is not None else self._node_view(target.index)
                     )
                     homing = self.homing.home(view, tview)
-                    track = sup.tracking_request(stamp)
+                    track = sup.tracking_request(sstamp)
                     if track is not None:
-                        sup.observe(stamp, *self._track(view, track, target, homing))
+                        sup.observe(sstamp, *self._track(view, track, target, homing))
             record_ref = sup.record_reference
             record_homing = (
                 self.homing.home(view, record_ref)
                 if (record_ref is not None and view is not None)
                 else None
             )
-            sstep = sup.update(stamp, homing, view, record_homing)
+            sstep = sup.update(sstamp, homing, view, record_homing)
         events.extend(sstep.events)
         command = self.arbiter.step(
             ArbiterInput(
@@ -633,10 +660,14 @@ class Navigator:
                 operator_twist=operator_twist,  # shape checked there; NaN/inf ignored
                 node_changed=sstep.node_changed,
                 reference_lead_m=sstep.reference_lead_m,
+                depth_m=depth,
             )
         )
-        events.extend(sup.commanded(stamp, command.twist_robot))
-        self._drive = sstep.drive
+        events.extend(sup.commanded(sstamp, command.twist_robot))
+        if self._sup_shift:
+            events = [dataclasses.replace(e, stamp=e.stamp + self._sup_shift) for e in events]
+        self._drive, self._node = sstep.drive, sstep.node_index
+        events.extend(self._obstacle_events(stamp, command))
         return NavigatorStep(
             stamp=stamp,
             command=command,
@@ -647,7 +678,42 @@ class Navigator:
             drive=sstep.drive,
             from_map=sstep.from_map,
             localization=localization,
+            obstacle_hold=self._held,
         )
+
+    def _obstacle_step(
+        self, stamp: float, depth: Any, operator_twist: Any, events: list[Event]
+    ) -> NavigatorStep:
+        """A frame of a run paused for an obstacle: the arbiter alone, in the last frame's mode,
+        without homing (the command ramps to zero); the supervisor waits."""
+        command = self.arbiter.step(
+            ArbiterInput(
+                stamp, ArbiterMode[self._drive.name], operator_twist=operator_twist,
+                depth_m=depth,
+            )
+        )  # fmt: skip
+        events.extend(self._obstacle_events(stamp, command))
+        return NavigatorStep(
+            stamp=stamp, command=command, state=self.state, node_index=self._node, homing=None,
+            events=tuple(events), drive=self._drive, obstacle_hold=self._held,
+        )  # fmt: skip
+
+    def _obstacle_events(self, stamp: float, command: ArbiterOutput) -> list[Event]:
+        """``OBSTACLE_STOP`` / ``OBSTACLE_CLEAR`` notes when the pause begins or ends."""
+        status = command.obstacle
+        held = status is not None and status.stopped and self.supervisor.state.moving
+        if held == self._held:
+            return []
+        self._held = held
+        sstamp = stamp - self._sup_shift
+        if held:
+            assert status is not None
+            note = self.supervisor.note(sstamp, Trigger.OBSTACLE_STOP, status.reason, self._node)
+        else:
+            note = self.supervisor.note(
+                sstamp, Trigger.OBSTACLE_CLEAR, "the corridor ahead is clear: resuming", self._node
+            )
+        return [dataclasses.replace(note, stamp=stamp)]
 
     def idle(self, stamp: float, operator_twist: Any | None = None) -> NavigatorStep:
         """A control tick without a new camera frame (the camera stalled or its driver died).

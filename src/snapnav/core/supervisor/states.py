@@ -85,6 +85,8 @@ class Trigger(Enum):
     CLOCK_REANCHORED = "clock_reanchored"
     DESCRIBE_FAILED = "describe_failed"
     LOCALIZED_UNSURE = "localized_unsure"  # the start handed over below the confidence wanted
+    OBSTACLE_STOP = "obstacle_stop"  # the run pauses: something stands in the way
+    OBSTACLE_CLEAR = "obstacle_clear"  # the way is clear again: the run resumes
 
     @property
     def is_note(self) -> bool:
@@ -103,6 +105,8 @@ _NOTES = frozenset(
         Trigger.CLOCK_REANCHORED,
         Trigger.DESCRIBE_FAILED,
         Trigger.LOCALIZED_UNSURE,
+        Trigger.OBSTACLE_STOP,
+        Trigger.OBSTACLE_CLEAR,
     }
 )
 
