@@ -6,7 +6,10 @@
 
 Scenarios: ``office``, ``twin_walls``, ``harbor``, ``mini`` (:mod:`snapnav.sim.scenarios`).
 ``--offset LAT,HEADING`` moves the repeat start LAT metres to the left and turns it by HEADING
-(radians, or degrees with a ``deg`` suffix); it may be given several times.
+(radians, or degrees with a ``deg`` suffix); it may be given several times. ``--obstacle
+crossing|standing`` puts a person on the path during the repeats (``office``, ``mini``;
+:mod:`snapnav.sim.obstacles`); the table then shows the ground-truth minimum clearance and the
+stops for it.
 
 The report directory is created and checked for writing before the run starts, so a bad
 ``--out`` fails at once, not after the simulation. Exit codes: 0 done, 1 a documented error
@@ -82,14 +85,17 @@ def run(
     title: str | None = None,
     record: Path | None = None,
     monitor: Any = None,
+    obstacle: str | None = None,
 ) -> tuple[Path, dict[str, Any], float]:
     """Run a scenario and write its report; returns (report path, summary, wall seconds)."""
     from snapnav.report.simulation import write_report
     from snapnav.sim.dynamics import Water
     from snapnav.sim.runner import run_scenario
-    from snapnav.sim.scenarios import boat_camera, ground_camera, make_scenario
+    from snapnav.sim.scenarios import boat_camera, ground_camera, make_scenario, with_obstacle
 
     sc = make_scenario(scenario_name)
+    if obstacle is not None:
+        sc = with_obstacle(sc, obstacle)
     if robot is not None and robot != sc.robot:
         cam = boat_camera() if robot == "boat" else ground_camera()
         sc = sc.with_(robot=robot, camera=cam)
@@ -142,12 +148,21 @@ def _table(summary: dict[str, Any]) -> None:
     t = Table(title=f"{summary['scenario']} ({summary['robot']})")
     for col in ("run", "completed", "state", "lat RMS cm", "lat max cm", "final cm", "progress"):
         t.add_column(col, justify="right")
+    person = any(math.isfinite(r.get("obstacle", {}).get("min_clearance_m", math.nan))
+                 for r in summary["repeats"])  # fmt: skip
+    if person:
+        t.add_column("clearance cm", justify="right")
+        t.add_column("stops", justify="right")
     for r in summary["repeats"]:
-        t.add_row(
+        row = [
             r["label"], "yes" if r["completed"] else "no", r["final_state"].lower(),
             f"{100 * r['lateral_rms_m']:.1f}", f"{100 * r['lateral_max_m']:.1f}",
             f"{100 * r['final_position_error_m']:.1f}", f"{100 * r['progress_fraction']:.0f} %",
-        )  # fmt: skip
+        ]  # fmt: skip
+        if person:
+            o = r.get("obstacle", {})
+            row += [f"{100 * o.get('min_clearance_m', math.nan):.0f}", str(o.get("stops", 0))]
+        t.add_row(*row)
     Console().print(t)
 
 
@@ -178,6 +193,14 @@ def register(app: typer.Typer) -> None:
         waves: Annotated[
             float | None, typer.Option("--waves", help="Boat: wave height in m.")
         ] = None,
+        obstacle: Annotated[
+            str | None,
+            typer.Option(
+                "--obstacle",
+                help="A person on the path during the repeats: crossing or standing "
+                "(office, mini).",
+            ),
+        ] = None,
         quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
         record: Annotated[
             Path | None,
@@ -202,15 +225,19 @@ def register(app: typer.Typer) -> None:
         if robot is not None and robot not in ROBOT_TYPES:
             raise typer.BadParameter(f"--robot must be diff_drive or boat, got {robot!r}")
         offsets = [parse_offset(o) for o in offset] if offset else [(0.0, 0.0)]
+        if obstacle is not None and obstacle not in ("crossing", "standing"):
+            raise typer.BadParameter(f"--obstacle must be crossing or standing, got {obstacle!r}")
         try:
-            from snapnav.sim.scenarios import make_scenario
+            from snapnav.sim.scenarios import make_scenario, with_obstacle
 
-            make_scenario(scenario)  # an unknown name fails before anything is written
+            sc = make_scenario(scenario)  # an unknown name fails before anything is written
+            if obstacle is not None:
+                with_obstacle(sc, obstacle)  # … and so does a world without an obstacle spot
             writable_directory(out)
             with monitor_server(monitor, monitor_host, monitor_port, token) as hub:
                 report, summary, wall = run(
                     scenario, variants, offsets, out, robot, wind, waves, not quiet,
-                    record=record, monitor=runner_hook(hub),
+                    record=record, monitor=runner_hook(hub), obstacle=obstacle,
                 )  # fmt: skip
         except SnapnavError as exc:
             typer.echo(f"error: {' '.join(str(exc).split())}", err=True)

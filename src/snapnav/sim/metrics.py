@@ -188,3 +188,85 @@ def basin_fraction(completed: Any) -> float:
     """Share of completed runs in a basin-of-attraction grid (any shape of booleans)."""
     c = np.asarray(completed, dtype=bool)
     return float(c.mean()) if c.size else math.nan
+
+
+def _segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> float:
+    """Distance from point p to the segment a–b."""
+    d = b - a
+    n = float(d @ d)
+    t = 0.0 if n == 0.0 else min(1.0, max(0.0, float((p - a) @ d) / n))
+    return float(np.linalg.norm(p - (a + t * d)))
+
+
+def polygon_gap(a: Any, b: Any) -> float:
+    """The smallest distance between two convex polygons (K×2 corners in order), 0 when they
+    touch or overlap — the ground-truth clearance between a robot's footprint and an obstacle's.
+
+    Separated convex polygons have a separating axis among their edge normals; then the gap is
+    the smallest distance from a corner of one to an edge of the other.
+
+    >>> square = [(0, 0), (1, 0), (1, 1), (0, 1)]
+    >>> polygon_gap(square, [(2, 0), (3, 0), (3, 1), (2, 1)]), polygon_gap(square, square)
+    (1.0, 0.0)
+    """
+    pa = np.asarray(a, dtype=np.float64).reshape(-1, 2)
+    pb = np.asarray(b, dtype=np.float64).reshape(-1, 2)
+    if len(pa) < 3 or len(pb) < 3 or not (np.all(np.isfinite(pa)) and np.all(np.isfinite(pb))):
+        raise InputError("polygon_gap needs two polygons of at least 3 finite corners")
+    for poly in (pa, pb):
+        edges = np.roll(poly, -1, axis=0) - poly
+        normals = np.column_stack((-edges[:, 1], edges[:, 0]))
+        for nrm in normals:
+            ra, rb = pa @ nrm, pb @ nrm
+            if ra.max() < rb.min() or rb.max() < ra.min():
+                break
+        else:
+            continue
+        break
+    else:
+        return 0.0  # no separating axis: they overlap
+    gap = math.inf
+    for p, q in ((pa, pb), (pb, pa)):
+        for corner in p:
+            for i in range(len(q)):
+                gap = min(gap, _segment_distance(corner, q[i], q[(i + 1) % len(q)]))
+    return gap
+
+
+@dataclass(frozen=True)
+class ObstacleMetrics:
+    """Ground truth and the obstacle stage's behaviour over one repeat.
+
+    ``min_clearance_m``: the smallest gap between the robot's and the obstacle's footprints
+    (NaN without an obstacle); ``stops``: how often the run paused for an obstacle (rising edges
+    of the pause); ``resumes``: how often it drove on after one; ``paused_s``: the time paused;
+    ``slowed_s``: the time the speed was bounded by the braking curve.
+    """
+
+    min_clearance_m: float
+    stops: int
+    resumes: int
+    paused_s: float
+    slowed_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def obstacle_metrics(clearance_m: Any, paused: Any, slowed: Any, dt_s: float) -> ObstacleMetrics:
+    """:class:`ObstacleMetrics` from per-frame truth gaps (NaN/inf: no obstacle), pause flags
+    and slow-down flags of a run sampled every ``dt_s``."""
+    gaps = np.asarray(clearance_m, dtype=np.float64).reshape(-1)
+    held = np.asarray(paused, dtype=bool).reshape(-1)
+    slow = np.asarray(slowed, dtype=bool).reshape(-1)
+    finite = gaps[np.isfinite(gaps)]
+    edges = np.diff(np.concatenate([[False], held, [False]]).astype(np.int8))
+    stops = int(np.count_nonzero(edges == 1))
+    resumes = int(np.count_nonzero(edges[:-1] == -1)) if held.size else 0
+    return ObstacleMetrics(
+        min_clearance_m=float(finite.min()) if finite.size else math.nan,
+        stops=stops,
+        resumes=resumes,
+        paused_s=float(np.count_nonzero(held)) * dt_s,
+        slowed_s=float(np.count_nonzero(slow)) * dt_s,
+    )

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
@@ -141,6 +142,18 @@ class WorldRenderer:
         self.data.mocap_quat[self._mocap] = rotation_to_quat(T[:3, :3] @ _FLIP_YZ)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
+
+    def set_body(self, name: str, position: Sequence[float], yaw_rad: float = 0.0) -> None:
+        """Place the mocap body ``name`` (e.g. a walking person, :func:`worlds.with_mocap_box`)
+        at ``position`` (x, y, z of its origin) turned by ``yaw_rad`` about z; seen from the
+        next :meth:`render` on."""
+        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if body < 0 or self.model.body_mocapid[body] < 0:
+            raise InputError(f"the world has no mocap body {name!r}")
+        mocap = int(self.model.body_mocapid[body])
+        self.data.mocap_pos[mocap] = np.asarray(position, dtype=np.float64).reshape(3)
+        half = 0.5 * float(yaw_rad)
+        self.data.mocap_quat[mocap] = (math.cos(half), 0.0, 0.0, math.sin(half))
 
     def render(self, T_world_camera: FloatArray) -> RenderOutput:
         """RGB (H×W×3 uint8) and depth Z (H×W float32 metres; ``far_m`` where nothing was hit)."""

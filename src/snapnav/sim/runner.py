@@ -41,7 +41,7 @@ from snapnav.core.homing import VisualHoming
 from snapnav.core.localize.config import LocalizationConfig
 from snapnav.core.localize.search import magnitude_curve
 from snapnav.core.path import MapMetadata, RobotType, TaughtPath, Variant
-from snapnav.sim.metrics import RepeatMetrics, repeat_metrics
+from snapnav.sim.metrics import ObstacleMetrics, RepeatMetrics, obstacle_metrics, repeat_metrics
 from snapnav.sim.operator import Operator
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.scenarios import Scenario
@@ -125,6 +125,13 @@ class RunLog:
     gain: list[float] = field(default_factory=list)
     events: list[EventRecord] = field(default_factory=list)
     transitions: list[tuple[float, float, float]] = field(default_factory=list)
+    #: the obstacle stage per frame: free distance (m, inf: none), zone, the run paused for it
+    obstacle_distance: list[float] = field(default_factory=list)
+    obstacle_zone: list[str] = field(default_factory=list)
+    obstacle_hold: list[bool] = field(default_factory=list)
+    #: ground truth per frame: robot–person gap (m, NaN: nobody) and the person's pose
+    clearance: list[float] = field(default_factory=list)
+    person: list[tuple[float, float, float] | None] = field(default_factory=list)
 
     def pose_array(self) -> FloatArray:
         return np.asarray(self.poses, dtype=np.float64).reshape(-1, 3)
@@ -136,6 +143,10 @@ class RunLog:
             "magnitude": [None if not math.isfinite(m) else m for m in self.magnitude],
             "inliers": self.inliers, "command": self.command, "gain": self.gain,
             "events": [e.__dict__ for e in self.events], "transitions": self.transitions,
+            "obstacle_distance": [d if math.isfinite(d) else None for d in self.obstacle_distance],
+            "obstacle_zone": self.obstacle_zone, "obstacle_hold": self.obstacle_hold,
+            "clearance": [c if math.isfinite(c) else None for c in self.clearance],
+            "person": self.person,
         }  # fmt: skip
 
 
@@ -157,6 +168,13 @@ def _record(log: RunLog, sim: Simulation, stamp: float, step: Any) -> None:
     c = np.zeros(6) if cmd is None else np.asarray(cmd, dtype=np.float64)
     log.command.append((float(c[0]), float(c[5])))
     log.gain.append(sim.sensor.gain)
+    status = getattr(getattr(step, "command", None), "obstacle", None)
+    log.obstacle_distance.append(float(getattr(status, "distance_m", math.inf)))
+    log.obstacle_zone.append(str(getattr(status, "zone", "off")))
+    log.obstacle_hold.append(bool(getattr(step, "obstacle_hold", False)))
+    log.clearance.append(sim.clearance_m())
+    person = sim.obstacle_pose
+    log.person.append(None if person is None else _pose_tuple(person))
     for e in getattr(step, "events", ()) or ():
         node_e = getattr(e, "node_index", None)
         log.events.append(
@@ -278,6 +296,7 @@ class RepeatResult:
     log: RunLog
     metrics: RepeatMetrics
     localization_curve: list[float] | None = None
+    obstacle: ObstacleMetrics | None = None
 
     def events(self, trigger: str) -> list[EventRecord]:
         return [e for e in self.log.events if e.trigger == trigger]
@@ -295,6 +314,8 @@ class RepeatResult:
             double_check_passed=bool(self.events("double_check_passed")),
             reverse_done=bool(self.events("reverse_done")),
         )  # fmt: skip
+        if self.obstacle is not None:
+            d["obstacle"] = self.obstacle.to_dict()
         return d
 
 
@@ -326,6 +347,7 @@ def repeat(
     label = label or variant
     nav = factory(sc.camera, variant, sc.robot)
     sim.place(start)
+    sim.start_obstacle()
     _start_repeat(nav, path, 0.0)
     log = RunLog(label)
     curve: list[float] | None = None
@@ -359,11 +381,14 @@ def repeat(
             break
         sim.actuate(getattr(step, "command", None))
         k += 1
+    sim.stop_obstacle()
     finished = log.states[-1] == "FINISHED"
     metrics = repeat_metrics(
         log.pose_array(), reference, log.stamps, finished, len(path), completion_radius_m
     )
-    return RepeatResult(label, variant, start, log, metrics, curve)
+    slowed = [z == "slow" for z in log.obstacle_zone]
+    obstacle = obstacle_metrics(log.clearance, log.obstacle_hold, slowed, sim.dt_s)
+    return RepeatResult(label, variant, start, log, metrics, curve, obstacle)
 
 
 def time_limit(scenario: Scenario, teach_duration_s: float) -> float:

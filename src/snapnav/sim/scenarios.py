@@ -24,11 +24,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from snapnav.core.camera import CameraModel, DepthModel, kinect_camera
 from snapnav.core.path import RobotType
 from snapnav.errors import InputError
 from snapnav.sim.dynamics import Water
+from snapnav.sim.obstacles import OBSTACLE_KINDS, ObstacleScript
 from snapnav.sim.operator import Segment, arc, straight, turn_in_place
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.sensors import SensorConfig
@@ -63,7 +65,11 @@ class Scenario:
     that many times the teach duration plus 20 s; ``slip_sigma`` is the ground robot's wheel
     slip and ``motor_tau_s`` its motors' first-order time constant (0: no lag); ``latency_s``
     is the delay from a frame's capture to the application of the command computed from it
-    (the robot keeps the previous command meanwhile; 0: applied at once).
+    (the robot keeps the previous command meanwhile; 0: applied at once). ``obstacle`` is a
+    person who moves during repeats (:mod:`snapnav.sim.obstacles`; None: nobody);
+    ``footprint_m`` the ground robot's (front, rear, half width) from its origin, for the
+    ground-truth clearance (the defaults of the arbiter's ``ObstacleConfig``: front 0.25 m,
+    width 0.45 m).
     """
 
     name: str
@@ -81,20 +87,26 @@ class Scenario:
     description: str = ""
     motor_tau_s: float = 0.0  # DiffDrivePhysics.motor_tau_s
     latency_s: float = 0.0  # image → command latency (the runner's command queue)
+    obstacle: ObstacleScript | None = None
+    footprint_m: tuple[float, float, float] = (0.25, 0.2, 0.225)
 
     def with_(self, **changes: object) -> Scenario:
         """A copy with some fields changed."""
         return replace(self, **changes)  # type: ignore[arg-type]
 
 
-def office() -> Scenario:
-    v = 0.3
+def office(speed_mps: float = 0.3) -> Scenario:
+    """The office U. ``speed_mps`` is the taught speed on the straight legs; the arcs (radius
+    1 m) are driven at no more than 0.3 m/s, so that their turn rate stays below theta first's
+    k6 = 0.45 rad/s."""
+    v, va = speed_mps, min(speed_mps, 0.3)
+    name = "office" if speed_mps == 0.3 else f"office@{speed_mps:g}"
     return Scenario(
-        name="office", world="office", robot="diff_drive", camera=ground_camera(),
+        name=name, world="office", robot="diff_drive", camera=ground_camera(),
         start=Pose2D(1.2, 1.2, 0.0),
         script=(
-            straight(4.2, v), arc(math.pi / 2, 1.0, v), straight(2.4, v),
-            arc(math.pi / 2, 1.0, v), straight(3.0, v),
+            straight(4.2, v), arc(math.pi / 2, 1.0, va), straight(2.4, v),
+            arc(math.pi / 2, 1.0, va), straight(3.0, v),
         ),
         description="indoor U-shaped path of about 13 m",
     )  # fmt: skip
@@ -140,6 +152,39 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "harbor": harbor,
     "mini": mini,
 }
+
+
+#: Where a person meets the robot in each world: a point of the taught path, the path's heading
+#: there and the script's settings per kind. In ``office`` it is the first leg, 2.2 m from the
+#: start (the crossing person comes from the right, the crate stands left of the path); the
+#: crossing person sets off when the robot is 1.6 m from the spot, so that it walks through the
+#: corridor about a metre ahead of the robot; the standing one leaves 10 s after the robot came
+#: within 1 m. In ``mini`` (the CI world) it is 1.5 m into the 2.2 m straight, with a 4 s stand.
+OBSTACLE_SPOTS: dict[str, tuple[tuple[float, float], float, dict[str, dict[str, float]]]] = {
+    "office": (
+        (3.4, 1.2), 0.0,
+        {"crossing": {"trigger_m": 1.6}, "standing": {"trigger_m": 1.0, "stand_s": 10.0}},
+    ),
+    "mini": (
+        (1.9, 0.0), 0.0,
+        {"crossing": {"trigger_m": 1.3}, "standing": {"trigger_m": 1.0, "stand_s": 4.0}},
+    ),
+}  # fmt: skip
+
+
+def with_obstacle(scenario: Scenario, kind: str, **overrides: Any) -> Scenario:
+    """``scenario`` with a person ``kind`` (``"crossing"`` or ``"standing"``) on its path at the
+    world's :data:`OBSTACLE_SPOTS` entry; ``overrides`` change the :class:`ObstacleScript`."""
+    if kind not in OBSTACLE_KINDS:
+        raise InputError(f"obstacle must be one of {', '.join(OBSTACLE_KINDS)}, got {kind!r}")
+    if scenario.world not in OBSTACLE_SPOTS:
+        raise InputError(
+            f"no obstacle spot in world {scenario.world!r}; worlds with one: "
+            f"{', '.join(OBSTACLE_SPOTS)}"
+        )
+    spot, heading, settings = OBSTACLE_SPOTS[scenario.world]
+    script = ObstacleScript(kind, spot, heading, **{**settings[kind], **overrides})
+    return scenario.with_(obstacle=script, name=f"{scenario.name}+{kind}")
 
 
 def make_scenario(name: str) -> Scenario:

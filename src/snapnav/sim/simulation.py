@@ -23,10 +23,16 @@ from snapnav.core.frame import Frame
 from snapnav.errors import ConfigError
 from snapnav.sim import render
 from snapnav.sim.dynamics import BoatPlant, RobotDynamics, make_dynamics
+from snapnav.sim.metrics import polygon_gap
+from snapnav.sim.obstacles import HIDDEN, PERSON_HALF_M, ObstacleRun, rectangle
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.scenarios import Scenario
 from snapnav.sim.sensors import RGBDSensor, SensorConfig
-from snapnav.sim.worlds import make_world
+from snapnav.sim.textures import photo
+from snapnav.sim.worlds import make_world, with_mocap_box
+
+#: The mocap body of a scenario's obstacle (:mod:`snapnav.sim.obstacles`).
+OBSTACLE_BODY = "obstacle"
 
 FloatArray = NDArray[np.float64]
 
@@ -112,7 +118,10 @@ class Simulation:
             limit_matcher_threads(matcher_threads)
         self.scenario = scenario
         self.camera = scenario.camera
-        self.model = render.compile_world(make_world(scenario.world))
+        world = make_world(scenario.world)
+        if scenario.obstacle is not None:
+            world = with_mocap_box(world, OBSTACLE_BODY, PERSON_HALF_M, photo("astronaut"), HIDDEN)
+        self.model = render.compile_world(world)
         self.renderer = render.WorldRenderer(self.model, scenario.camera)
         self.sensor = RGBDSensor(scenario.camera, sensor or scenario.sensor)
         self.dynamics: RobotDynamics = make_dynamics(
@@ -120,6 +129,29 @@ class Simulation:
         )
         self.dt_s = 1.0 / scenario.camera_hz
         self.delay = CommandDelay(scenario.latency_s, idle=(np.zeros(6), None))
+        self.obstacle: ObstacleRun | None = None
+        self.obstacle_pose: Pose2D | None = None
+
+    def start_obstacle(self) -> None:
+        """From the next :meth:`capture` on, the scenario's person (if any) moves by its script,
+        started afresh (a repeat); teach never calls this, so it never sees the person."""
+        script = self.scenario.obstacle
+        self.obstacle = ObstacleRun(script) if script is not None else None
+
+    def stop_obstacle(self) -> None:
+        """Hide the person again."""
+        if self.obstacle is not None:
+            self.renderer.set_body(OBSTACLE_BODY, HIDDEN)
+        self.obstacle, self.obstacle_pose = None, None
+
+    def clearance_m(self) -> float:
+        """Ground truth: the gap between the robot's footprint (``Scenario.footprint_m``) and
+        the person's at the last capture (NaN without a person)."""
+        if self.obstacle is None or self.obstacle_pose is None:
+            return math.nan
+        front, rear, half = self.scenario.footprint_m
+        robot = rectangle(self.dynamics.pose, front, rear, half)
+        return polygon_gap(robot, self.obstacle.footprint(self.obstacle_pose))
 
     def place(self, pose: Pose2D) -> None:
         """Put the robot at rest at ``pose``, empty the command queue and reset the camera's
@@ -133,7 +165,12 @@ class Simulation:
         return T
 
     def capture(self, stamp: float) -> Frame:
-        """Render and sense one frame at the robot's current pose."""
+        """Render and sense one frame at the robot's current pose (and the person's, when one
+        moves: :meth:`start_obstacle`)."""
+        if self.obstacle is not None:
+            pose = self.obstacle.pose(stamp, self.dynamics.pose)
+            self.renderer.set_body(OBSTACLE_BODY, (pose.x, pose.y, PERSON_HALF_M[2]), pose.yaw)
+            self.obstacle_pose = pose
         out = self.renderer.render(self.T_world_camera())
         frame = self.sensor.measure(
             out.rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate

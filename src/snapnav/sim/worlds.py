@@ -395,6 +395,33 @@ def mini() -> World:
     return sb.build("small room with three photo walls for the CI closed-loop test")
 
 
+def with_mocap_box(
+    world: World, name: str, half_size: Sequence[float], image: RGB, hidden: Sequence[float]
+) -> World:
+    """``world`` with a movable box: a mocap body ``name`` holding one textured, visual-only box
+    geom of ``half_size`` whose centre the renderer places (:meth:`WorldRenderer.set_body`); it
+    starts at ``hidden`` (out of sight). The rest of the scene is unchanged."""
+    if f'body name="{name}"' in world.xml:
+        raise InputError(f"the world already has a body {name!r}")
+    fname = f"{name}.png"
+    asset = (
+        f'    <texture name="{name}" type="2d" file="{fname}"/>\n'
+        f'    <material name="{name}" texture="{name}" rgba="1 1 1 1" specular="0" '
+        'shininess="0" reflectance="0"/>\n'
+    )
+    body = (
+        f'    <body name="{name}" mocap="true" pos="{_f(*hidden)}">\n'
+        f'      <geom name="{name}_box" type="box" size="{_f(*half_size)}" material="{name}" '
+        'contype="0" conaffinity="0"/>\n'
+        "    </body>\n"
+    )
+    xml = world.xml.replace("  </asset>", asset + "  </asset>", 1)
+    xml = xml.replace('    <body name="camera_rig"', body + '    <body name="camera_rig"', 1)
+    assets = {**world.assets, fname: textures.png_bytes(image)}
+    return World(world.name, xml, assets, world.extent_m, world.description, world.walls,
+                 world.objects)  # fmt: skip
+
+
 #: The scenes by name.
 WORLDS: dict[str, Callable[[], World]] = {
     "office": office,

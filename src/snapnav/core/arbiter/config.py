@@ -280,6 +280,9 @@ class ObstacleConfig:
         floor_band_m: ``floor_band_m = 0.06``: points lower than this above the floor (after
             removing the floor with the camera's height and pitch) are floor; smaller objects
             are not seen.
+        arc_min_speed_mps: ``arc_min_speed_mps = 0.25``: the corridor bends with
+            κ = ωz / max(|vx|, arc_min_speed_mps): at a crawl, tracking's small heading
+            corrections would otherwise bend it round by 90° and more from frame to frame.
         lookahead_s: ``lookahead_s = 3.0``: the corridor is ``lookahead_s × max_vx_mps`` long
             (1.5 m at 0.5 m/s), and at least 1.25 × the stopping distance at top speed.
         clearance_m: ``clearance_m = 0.4``: where the robot wants to be at rest before an
@@ -314,6 +317,7 @@ class ObstacleConfig:
     robot_height_m: float = 0.5
     front_m: float = 0.25
     floor_band_m: float = 0.06
+    arc_min_speed_mps: float = 0.25
     lookahead_s: float = 3.0
     clearance_m: float = 0.4
     decel_mps2: float = 0.5
@@ -335,6 +339,7 @@ class ObstacleConfig:
             self,
             positive=(
                 "robot_width_m", "robot_height_m", "floor_band_m", "lookahead_s", "clearance_m",
+                "arc_min_speed_mps",
                 "decel_mps2", "stop_speed_mps", "min_cluster_area_m2", "cluster_depth_m",
                 "blind_fraction", "depth_timeout_s",
             ),

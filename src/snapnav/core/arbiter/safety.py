@@ -107,11 +107,15 @@ def corridor_length(config: ObstacleConfig, limits: LimitsConfig) -> float:
 
 
 def corridor_for(sent: Planar, config: ObstacleConfig, limits: LimitsConfig) -> Corridor:
-    """The corridor along the arc of the command ``sent`` (κ = ωz/vx; straight when standing,
-    and at most the curvature of a turn of radius half the corridor width)."""
+    """The corridor along the arc of the command ``sent``: κ = ωz / max(|vx|, v_arc) with
+    v_arc = ``arc_min_speed_mps`` (near standstill a twitch of the turn rate must not swing the
+    corridor round), straight when standing, and at most the curvature of a turn of radius
+    half the corridor width."""
     half = 0.5 * config.robot_width_m + config.side_margin_m
     vx, wz = sent.vx, sent.wz
-    kappa = wz / vx if abs(vx) > 1e-3 and math.isfinite(wz / vx) else 0.0
+    kappa = 0.0
+    if abs(vx) > 1e-3 and math.isfinite(vx) and math.isfinite(wz):
+        kappa = wz / max(abs(vx), config.arc_min_speed_mps) * math.copysign(1.0, vx)
     kappa = clip(kappa, 1.0 / half)
     return Corridor(half, corridor_length(config, limits), kappa)
 
