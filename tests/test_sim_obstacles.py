@@ -72,9 +72,9 @@ def test_the_renderer_shows_the_person_only_during_a_repeat() -> None:
         gap = sim.clearance_m()
         sim.stop_obstacle()
         again = sim.capture(0.2).depth[h // 2, w // 2]
-    camera_to_face = 1.9 - 0.15 - (sc.start.x + 0.1)
+    camera_to_face = 2.1 - 0.15 - (sc.start.x + 0.1)
     assert seen == pytest.approx(camera_to_face, abs=0.02)
     assert empty > seen + 1.0
     assert again == pytest.approx(empty, abs=0.08)  # the sensor noise at 3.5 m: σ ≈ 2 cm
-    assert gap == pytest.approx(1.9 - 0.15 - (sc.start.x + 0.25), abs=1e-6)
+    assert gap == pytest.approx(2.1 - 0.15 - (sc.start.x + 0.25), abs=1e-6)
     assert np.isnan(sim.clearance_m())

@@ -154,20 +154,43 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
 }
 
 
+def crossing_trigger_m(
+    speed_mps: float, walk_mps: float = 0.4, start_lateral_m: float = 1.0
+) -> float:
+    """How far from the spot the robot's origin must be for a crossing person to set off so that
+    it steps into the robot's corridor when the robot's front is 0.1 m beyond its stopping
+    distance (``ObstacleConfig`` defaults): the robot has to brake at once and can just stop
+    0.4 m before it. With front 0.25 m, the person's half shoulder width 0.25 m, a corridor half
+    width 0.325 m and the person's half depth 0.15 m::
+
+        trigger = 0.25 + 0.25 + s(v) + 0.1 + v·(start_lateral − 0.475)/walk
+
+    >>> round(crossing_trigger_m(0.3), 2), round(crossing_trigger_m(0.5), 2)
+    (1.57, 2.06)
+    """
+    from snapnav.core.arbiter.config import ObstacleConfig
+    from snapnav.core.arbiter.safety import stopping_distance
+
+    enter_s = (start_lateral_m - 0.475) / walk_mps
+    return 0.5 + stopping_distance(speed_mps, ObstacleConfig()) + 0.1 + speed_mps * enter_s
+
+
 #: Where a person meets the robot in each world: a point of the taught path, the path's heading
 #: there and the script's settings per kind. In ``office`` it is the first leg, 2.2 m from the
 #: start (the crossing person comes from the right, the crate stands left of the path); the
-#: crossing person sets off when the robot is 1.6 m from the spot, so that it walks through the
-#: corridor about a metre ahead of the robot; the standing one leaves 10 s after the robot came
-#: within 1 m. In ``mini`` (the CI world) it is 1.5 m into the 2.2 m straight, with a 4 s stand.
+#: crossing person walks slowly (0.4 m/s: 2.4 s inside the corridor) and sets off at :func:`crossing_trigger_m` for the taught
+#: 0.3 m/s; the standing one leaves 10 s after the robot came within 1 m. In ``mini`` (the CI
+#: world, 0.25 m/s) it is 1.7 m into the 2.2 m straight, with a 4 s stand.
 OBSTACLE_SPOTS: dict[str, tuple[tuple[float, float], float, dict[str, dict[str, float]]]] = {
     "office": (
         (3.4, 1.2), 0.0,
-        {"crossing": {"trigger_m": 1.6}, "standing": {"trigger_m": 1.0, "stand_s": 10.0}},
+        {"crossing": {"trigger_m": crossing_trigger_m(0.3), "walk_mps": 0.4},
+         "standing": {"trigger_m": 1.0, "stand_s": 10.0}},
     ),
     "mini": (
-        (1.9, 0.0), 0.0,
-        {"crossing": {"trigger_m": 1.3}, "standing": {"trigger_m": 1.0, "stand_s": 4.0}},
+        (2.1, 0.0), 0.0,
+        {"crossing": {"trigger_m": crossing_trigger_m(0.25), "walk_mps": 0.4},
+         "standing": {"trigger_m": 1.0, "stand_s": 4.0}},
     ),
 }  # fmt: skip
 
