@@ -303,3 +303,18 @@ def test_websocket_updates_controls_and_limits(served_token: Any) -> None:
     assert code == 1009
     assert hub.commands() == ["stop"]
     assert not math.isnan(hub.stop_requested_at)
+
+
+def test_the_obstacle_stage_reaches_the_page() -> None:
+    from snapnav.core.arbiter import ObstacleStatus
+    from snapnav.monitor.render import update_json
+
+    hub = MonitorHub()
+    step = fake_step(1.0)
+    step.command.obstacle = ObstacleStatus(0.42, "stop", True, 0.4, 0.8, 0.0, "obstacle")
+    hub.publish(step, None)
+    hub.publish(fake_step(1.1), None)  # no obstacle stage (an older step): nothing shown
+    samples, events = hub.since(0, 0)
+    cols = json.loads(update_json(samples, events, hub.status(), None, 0))["samples"]
+    assert cols["obs"] == [0.42, None]
+    assert cols["zone"] == ["stop", ""]

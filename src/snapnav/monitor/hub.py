@@ -46,6 +46,8 @@ class Sample:
     x: float
     y: float
     yaw: float
+    obstacle_m: float = math.nan  # the obstacle stage's free distance (inf: none; NaN: off)
+    obstacle_zone: str = ""  # off, clear, slow, stop or blind
 
 
 @dataclass(frozen=True)
@@ -185,6 +187,9 @@ class MonitorHub:
         stamp = _finite(getattr(step, "stamp", getattr(frame, "stamp", math.nan)))
         state = _name(getattr(step, "state", None)) or self._mode
         events = tuple(getattr(step, "events", ()) or ())
+        obstacle = getattr(command, "obstacle", None)
+        zone = str(getattr(obstacle, "zone", ""))
+        distance = float(getattr(obstacle, "distance_m", math.nan))
         with self._lock:
             self._seq += 1
             seq = self._seq
@@ -194,7 +199,7 @@ class MonitorHub:
                     _finite(getattr(homing, "magnitude", math.nan)),
                     int(getattr(homing, "n_inliers", 0) or 0),
                     int(getattr(homing, "n_matches", 0) or 0),
-                    vx, wz, x, y, yaw,
+                    vx, wz, x, y, yaw, distance, zone,
                 )
             )  # fmt: skip
             for e in events:

@@ -97,6 +97,8 @@ def update_json(
         "wz": [_num(s.wz) for s in samples],
         "x": [_num(s.x) for s in samples],
         "y": [_num(s.y) for s in samples],
+        "obs": [_num(min(s.obstacle_m, 99.0)) for s in samples],  # 99: nothing ahead
+        "zone": [s.obstacle_zone for s in samples],
     }
     msg: dict[str, Any] = {
         "type": "update",

@@ -178,9 +178,10 @@ def crossing_trigger_m(
 #: Where a person meets the robot in each world: a point of the taught path, the path's heading
 #: there and the script's settings per kind. In ``office`` it is the first leg, 2.2 m from the
 #: start (the crossing person comes from the right, the crate stands left of the path); the
-#: crossing person walks slowly (0.4 m/s: 2.4 s inside the corridor) and sets off at :func:`crossing_trigger_m` for the taught
-#: 0.3 m/s; the standing one leaves 10 s after the robot came within 1 m. In ``mini`` (the CI
-#: world, 0.25 m/s) it is 1.7 m into the 2.2 m straight, with a 4 s stand.
+#: crossing person walks slowly (0.4 m/s: 2.4 s inside the corridor) and sets off at
+#: :func:`crossing_trigger_m` for the taught 0.3 m/s; the standing one leaves 10 s after the
+#: robot came within 1 m. In ``mini`` (the CI world, 0.25 m/s) it is 1.7 m into the 2.2 m
+#: straight, with a 4 s stand.
 OBSTACLE_SPOTS: dict[str, tuple[tuple[float, float], float, dict[str, dict[str, float]]]] = {
     "office": (
         (3.4, 1.2), 0.0,
