@@ -63,6 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from snapnav.errors import SnapnavError
     from snapnav.io.messages import fill_twist
+    from snapnav.ros import obstacle
     from snapnav.ros.adapter import NavigatorAdapter, Publishers, publish_tick
 
     rospy.init_node("snapnav", argv=list(argv) if argv is not None else sys.argv)
@@ -116,6 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         (rospy.loginfo if ok else rospy.logerr)(f"snapnav: autostart: {message}")
 
     monitor = _monitor(rospy, p, adapter)
+    obstacle.install_ros1(rospy, adapter)  # /snapnav/obstacle, fed from each step
     period = 1.0 / p["adapter"].rate_hz
     last_state: str | None = None
     pubs = Publishers(

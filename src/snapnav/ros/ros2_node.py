@@ -35,6 +35,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from snapnav.config import Settings, read_config
     from snapnav.io.messages import fill_twist
+    from snapnav.ros import obstacle
     from snapnav.ros.adapter import (
         NODE_PARAMETERS,
         NavigatorAdapter,
@@ -87,6 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     state_pub = node.create_publisher(String, "~/state", 1)
     index_pub = node.create_publisher(Int32, "~/node_index", 1)
     magnitude_pub = node.create_publisher(Float32, "~/homing_magnitude", 1)
+    obstacle.install_ros2(node, adapter)  # /snapnav/obstacle, fed from each step
 
     def trigger(fn: Any) -> Any:
         def handle(_req: Any, response: Any) -> Any:
