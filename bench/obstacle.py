@@ -3,13 +3,13 @@
 Suites (poses and the person's footprint are the simulator's truth):
 
 - ``people`` — ``office`` taught at 0.3 and at 0.5 m/s (straight legs; the arcs at 0.3 m/s), then
-  one dense repeat per obstacle: a person who walks slowly (0.4 m/s) across the path, stepping into
-  the robot's corridor 0.1 m beyond its stopping distance at the taught speed
-  (``crossing``, ``snapnav.sim.scenarios.crossing_trigger_m``) and one who stands on it and
-  leaves 10 s after the robot came near
-  (``standing``), and one repeat without anybody. Per run: the minimum true clearance between the
-  robot's and the person's footprints (target ≥ 0.3 m), stops and resumes, time paused and
-  slowed, completion, lateral RMS/max and the final position error.
+  one dense repeat per obstacle: a person who walks slowly (0.4 m/s) across the path
+  (``crossing``) and one who steps onto it, stands there for 10 s and leaves (``standing``),
+  each stepping into the robot's corridor 0.1 m beyond its stopping distance at the taught
+  speed (``snapnav.sim.scenarios.person_trigger_m``), and one repeat without anybody. Per
+  run: the minimum true clearance between the robot's and the person's footprints (target
+  ≥ 0.3 m), stops and resumes, time paused and slowed, completion, lateral RMS/max and the
+  final position error.
 - ``false_stops`` — repeats without any obstacle, as in ``bench/closed_loop.py`` and
   ``bench/generalize.py``: office dense and sparse, twin_walls dense, mini dense, harbor dense
   (calm) and ``--seeds`` evaluation worlds (320×240, the fixed variation, from the taught start).
@@ -41,10 +41,11 @@ from snapnav.sim import render
 from snapnav.sim.procedural import Variation, procedural_scenario
 from snapnav.sim.runner import RepeatResult, repeat, repeat_start, teach, time_limit
 from snapnav.sim.scenarios import (
+    WALK_MPS,
     Scenario,
-    crossing_trigger_m,
     make_scenario,
     office,
+    person_trigger_m,
     with_obstacle,
 )
 from snapnav.sim.simulation import Simulation
@@ -95,8 +96,10 @@ def people(speeds: list[float]) -> list[dict[str, Any]]:
                 f"{time.perf_counter() - t0:.0f} s")  # fmt: skip
             limit = time_limit(base, taught.duration_s)
             for kind in (*KINDS, "none"):
-                extra = {"trigger_m": crossing_trigger_m(speed)} if kind == "crossing" else {}
-                sim.scenario = base if kind == "none" else with_obstacle(base, kind, **extra)
+                sim.scenario = base
+                if kind != "none":
+                    trig = person_trigger_m(kind, speed, WALK_MPS[kind])
+                    sim.scenario = with_obstacle(base, kind, trigger_m=trig)
                 t0 = time.perf_counter()
                 r = repeat(
                     sim, taught.paths["dense"], taught.path_poses(), "dense",

@@ -39,12 +39,31 @@ def test_crossing_waits_then_walks_across_and_stays_beside() -> None:
     assert run.pose(10.0, FAR).yaw == pytest.approx(math.pi / 2)  # shoulders along the path
 
 
-def test_standing_stands_then_leaves() -> None:
-    run = ObstacleRun(ObstacleScript("standing", (2.0, 0.0), 0.0, trigger_m=2.0, stand_s=3.0))
-    assert run.pose(0.0, NEAR).y == 0.0
-    assert run.pose(3.0, FAR).y == 0.0
-    assert run.pose(3.5, FAR).y == pytest.approx(0.4)  # leaving to the left at 0.8 m/s
+def test_standing_steps_in_stands_then_leaves() -> None:
+    script = ObstacleScript("standing", (2.0, 0.0), 0.0, trigger_m=2.0, stand_s=3.0)
+    run = ObstacleRun(script)
+    assert run.pose(0.0, FAR).y == pytest.approx(-1.0)  # waiting beside the path
+    assert run.pose(1.0, NEAR).y == pytest.approx(-1.0)  # triggered: steps in at 0.8 m/s
+    assert run.pose(1.625, FAR).y == pytest.approx(-0.5)
+    assert run.pose(2.25, FAR).y == pytest.approx(0.0)  # on the path, facing the robot
+    assert run.pose(5.25, FAR).y == pytest.approx(0.0)  # for stand_s
+    assert run.pose(5.75, FAR).y == pytest.approx(0.4)  # leaving to the left
     assert run.pose(20.0, FAR).y == pytest.approx(1.2)
+    assert run.pose(20.0, FAR).yaw == 0.0
+
+
+def test_trigger_puts_the_person_in_the_corridor_beyond_the_stopping_distance() -> None:
+    from snapnav.sim.obstacles import trigger_m
+
+    speed, walk, stop = 0.5, 0.4, 0.8
+    d = trigger_m("crossing", speed, walk, stopping_m=stop)
+    run = ObstacleRun(ObstacleScript("crossing", (5.0, 0.0), 0.0, trigger_m=d, walk_mps=walk))
+    x, t = 0.0, 0.0
+    while run.triggered_at is None or abs(run.pose(t, Pose2D(x, 0.0, 0.0)).y) > 0.325 + 0.15:
+        run.pose(t, Pose2D(x, 0.0, 0.0))
+        x, t = x + speed * 0.01, t + 0.01
+    face = 5.0 - 0.25
+    assert face - (x + 0.25) == pytest.approx(stop + 0.1, abs=0.01)
 
 
 def test_obstacle_metrics_count_pauses() -> None:
@@ -62,16 +81,17 @@ def test_with_obstacle_needs_a_spot_and_a_kind() -> None:
 
 @pytest.mark.slow
 def test_the_renderer_shows_the_person_only_during_a_repeat() -> None:
-    sc = with_obstacle(make_scenario("mini"), "standing")
+    sc = with_obstacle(make_scenario("mini"), "standing", trigger_m=5.0, walk_mps=100.0)
     with Simulation(sc) as sim:
         sim.place(sc.start)
         h, w = sc.camera.height, sc.camera.width
         empty = sim.capture(0.0).depth[h // 2, w // 2]  # teach: nobody there
         sim.start_obstacle()
-        seen = sim.capture(0.1).depth[h // 2, w // 2]
+        sim.capture(0.1)  # starts the script: the person steps onto the path at once
+        seen = sim.capture(0.2).depth[h // 2, w // 2]
         gap = sim.clearance_m()
         sim.stop_obstacle()
-        again = sim.capture(0.2).depth[h // 2, w // 2]
+        again = sim.capture(0.3).depth[h // 2, w // 2]
     camera_to_face = 2.1 - 0.15 - (sc.start.x + 0.1)
     assert seen == pytest.approx(camera_to_face, abs=0.02)
     assert empty > seen + 1.0

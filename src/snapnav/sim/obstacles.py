@@ -6,8 +6,12 @@ there) and started when the robot's origin comes within ``trigger_m`` of the spo
 - ``crossing`` — the person waits ``start_lateral_m`` beside the path (on side ``side``: +1 left,
   −1 right of the path direction), then walks straight across it at ``walk_mps`` and stops
   ``end_lateral_m`` beyond it, on the other side;
-- ``standing`` — the person stands on the path at the spot from the start, facing the robot;
-  ``stand_s`` after the trigger it walks off sideways at ``walk_mps`` to ``end_lateral_m``.
+- ``standing`` — the person waits beside the path like the crossing one, then steps onto it at
+  ``walk_mps`` and stands on it, facing the robot, for ``stand_s``; then it walks off to
+  ``end_lateral_m`` on the other side.
+
+:func:`trigger_m` gives the trigger distance at which the person steps into the robot's corridor
+just beyond the robot's stopping distance.
 
 The person is a box 0.5 m wide (shoulders), 0.3 m deep and 1.7 m tall; walking across the path
 its shoulders are along the path. Its footprint (a rectangle in the world, see
@@ -87,13 +91,39 @@ class ObstacleRun:
             walked = max(0.0, since) * s.walk_mps if math.isfinite(since) else 0.0
             lateral = start + math.copysign(min(walked, abs(end - start)), end - start)
             return self._lateral_pose(lateral, math.pi / 2)  # shoulders along the path
-        walked = max(0.0, since - s.stand_s) * s.walk_mps if math.isfinite(since) else 0.0
-        lateral = -s.side * min(walked, s.end_lateral_m)
+        walk_in = s.start_lateral_m / s.walk_mps
+        if not math.isfinite(since) or since < walk_in:
+            walked = max(0.0, since) * s.walk_mps if math.isfinite(since) else 0.0
+            lateral = s.side * (s.start_lateral_m - walked)
+        else:
+            walked = max(0.0, since - walk_in - s.stand_s) * s.walk_mps
+            lateral = -s.side * min(walked, s.end_lateral_m)
         return self._lateral_pose(lateral, 0.0)  # facing along the path (towards the robot)
 
     def footprint(self, pose: Pose2D) -> tuple[tuple[float, float], ...]:
         """The box's four floor corners in the world at ``pose``."""
         return rectangle(pose, PERSON_HALF_M[0], PERSON_HALF_M[0], PERSON_HALF_M[1])
+
+
+def trigger_m(kind: ObstacleKind, speed_mps: float, walk_mps: float, start_lateral_m: float = 1.0,
+              front_m: float = 0.25, half_width_m: float = 0.325, margin_m: float = 0.1,
+              stopping_m: float = 0.58) -> float:  # fmt: skip
+    """How far from the spot the robot's origin must be when the person sets off, so that the
+    person steps into the robot's corridor (half width ``half_width_m``) when the robot's front
+    is ``margin_m`` beyond its stopping distance ``stopping_m`` (at the taught ``speed_mps``):
+    the robot has to brake at once and can just stop at its clearance. The person's near face
+    is its half depth (crossing: half shoulder width) before the spot::
+
+        trigger = front + face + stopping + margin + v·(start_lateral − half_width − side)/walk
+
+    with ``side`` the person's half extent across the path.
+
+    >>> round(trigger_m("crossing", 0.3, 0.4, stopping_m=0.58), 2)
+    1.57
+    """
+    face, side = (PERSON_HALF_M[1], PERSON_HALF_M[0]) if kind == "crossing" else PERSON_HALF_M[:2]
+    enter_s = max(0.0, start_lateral_m - half_width_m - side) / walk_mps
+    return front_m + face + stopping_m + margin_m + speed_mps * enter_s
 
 
 def rectangle(

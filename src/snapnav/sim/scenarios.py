@@ -30,7 +30,7 @@ from snapnav.core.camera import CameraModel, DepthModel, kinect_camera
 from snapnav.core.path import RobotType
 from snapnav.errors import InputError
 from snapnav.sim.dynamics import Water
-from snapnav.sim.obstacles import OBSTACLE_KINDS, ObstacleScript
+from snapnav.sim.obstacles import OBSTACLE_KINDS, ObstacleScript, trigger_m
 from snapnav.sim.operator import Segment, arc, straight, turn_in_place
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.sensors import SensorConfig
@@ -154,44 +154,45 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
 }
 
 
-def crossing_trigger_m(
-    speed_mps: float, walk_mps: float = 0.4, start_lateral_m: float = 1.0
-) -> float:
-    """How far from the spot the robot's origin must be for a crossing person to set off so that
-    it steps into the robot's corridor when the robot's front is 0.1 m beyond its stopping
-    distance (``ObstacleConfig`` defaults): the robot has to brake at once and can just stop
-    0.4 m before it. With front 0.25 m, the person's half shoulder width 0.25 m, a corridor half
-    width 0.325 m and the person's half depth 0.15 m::
+def person_trigger_m(kind: str, speed_mps: float, walk_mps: float) -> float:
+    """:func:`snapnav.sim.obstacles.trigger_m` with the ground robot's defaults (front 0.25 m,
+    corridor half width 0.325 m, ``ObstacleConfig``'s stopping distance at ``speed_mps``): the
+    person steps into the corridor 0.1 m beyond the robot's stopping distance.
 
-        trigger = 0.25 + 0.25 + s(v) + 0.1 + v·(start_lateral − 0.475)/walk
-
-    >>> round(crossing_trigger_m(0.3), 2), round(crossing_trigger_m(0.5), 2)
-    (1.57, 2.06)
+    >>> round(person_trigger_m("crossing", 0.3, 0.4), 2)
+    1.57
+    >>> round(person_trigger_m("standing", 0.5, 0.8), 2)
+    1.57
     """
     from snapnav.core.arbiter.config import ObstacleConfig
     from snapnav.core.arbiter.safety import stopping_distance
 
-    enter_s = (start_lateral_m - 0.475) / walk_mps
-    return 0.5 + stopping_distance(speed_mps, ObstacleConfig()) + 0.1 + speed_mps * enter_s
+    stopping = stopping_distance(speed_mps, ObstacleConfig())
+    return trigger_m(kind, speed_mps, walk_mps, stopping_m=stopping)  # type: ignore[arg-type]
 
+
+#: How the person walks: crossing slowly (0.4 m/s: 2.4 s inside the corridor), stepping onto the
+#: path at 0.8 m/s to stand there.
+WALK_MPS = {"crossing": 0.4, "standing": 0.8}
 
 #: Where a person meets the robot in each world: a point of the taught path, the path's heading
-#: there and the script's settings per kind. In ``office`` it is the first leg, 2.2 m from the
-#: start (the crossing person comes from the right, the crate stands left of the path); the
-#: crossing person walks slowly (0.4 m/s: 2.4 s inside the corridor) and sets off at
-#: :func:`crossing_trigger_m` for the taught 0.3 m/s; the standing one leaves 10 s after the
-#: robot came within 1 m. In ``mini`` (the CI world, 0.25 m/s) it is 1.7 m into the 2.2 m
-#: straight, with a 4 s stand.
+#: there and the script's settings per kind (the trigger distance for the world's taught speed,
+#: :func:`person_trigger_m`). In ``office`` it is the first leg, 2.4 m from the start; the person
+#: waits on the right (south) of the path and leaves, or ends its crossing, on the left, short of
+#: the crate; the standing one stays 10 s. In ``mini`` (the CI world, 0.25 m/s) it is 1.7 m into
+#: the 2.2 m straight, with a 4 s stand.
 OBSTACLE_SPOTS: dict[str, tuple[tuple[float, float], float, dict[str, dict[str, float]]]] = {
     "office": (
-        (3.4, 1.2), 0.0,
-        {"crossing": {"trigger_m": crossing_trigger_m(0.3), "walk_mps": 0.4},
-         "standing": {"trigger_m": 1.0, "stand_s": 10.0}},
+        (3.6, 1.2), 0.0,
+        {"crossing": {"trigger_m": person_trigger_m("crossing", 0.3, 0.4), "walk_mps": 0.4},
+         "standing": {"trigger_m": person_trigger_m("standing", 0.3, 0.8), "walk_mps": 0.8,
+                      "stand_s": 10.0}},
     ),
     "mini": (
         (2.1, 0.0), 0.0,
-        {"crossing": {"trigger_m": crossing_trigger_m(0.25), "walk_mps": 0.4},
-         "standing": {"trigger_m": 1.0, "stand_s": 4.0}},
+        {"crossing": {"trigger_m": person_trigger_m("crossing", 0.25, 0.4), "walk_mps": 0.4},
+         "standing": {"trigger_m": person_trigger_m("standing", 0.25, 0.8), "walk_mps": 0.8,
+                      "stand_s": 4.0}},
     ),
 }  # fmt: skip
 
