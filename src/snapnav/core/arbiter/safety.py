@@ -376,10 +376,6 @@ class ObstacleStage:
             stopping_distance(self.limits.max_vx_mps, self.config), 0.0,
         )  # fmt: skip
 
-    @property
-    def active(self) -> bool:
-        return self.config.enabled and self._armed
-
     def update(self, dt_s: float, depth: Any, sent: Planar, depth_given: bool) -> ObstacleStatus:
         """Advance by ``dt_s`` with this tick's depth image (``depth_given`` False: none came)."""
         cfg, mem = self.config, self._memory
