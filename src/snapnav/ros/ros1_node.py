@@ -71,6 +71,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from snapnav.errors import SnapnavError
     from snapnav.io.messages import fill_twist
+    from snapnav.ros import obstacle
     from snapnav.ros.adapter import NavigatorAdapter, Publishers, TickPublisher
 
     rospy.init_node("snapnav", argv=list(argv) if argv is not None else sys.argv)
@@ -147,6 +148,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         (rospy.loginfo if ok else rospy.logerr)(f"snapnav: autostart: {message}")
 
     monitor = _monitor(rospy, p, adapter)
+    obstacle.install_ros1(rospy, adapter)  # /snapnav/obstacle, fed from each step
     period = p["adapter"].period_s
 
     def control_tick(_event: Any) -> None:

@@ -37,6 +37,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from snapnav.config import Settings, read_config
     from snapnav.io.messages import fill_twist
+    from snapnav.ros import obstacle
     from snapnav.ros.adapter import (
         NODE_PARAMETERS,
         NavigatorAdapter,
@@ -90,6 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     index_pub = node.create_publisher(Int32, "~/node_index", 1)
     magnitude_pub = node.create_publisher(Float32, "~/homing_magnitude", 1)
     diag_pub = node.create_publisher(DiagnosticArray, "~/diagnostics", 1)
+    obstacle.install_ros2(node, adapter)  # /snapnav/obstacle, fed from each step
     stamped_topic = values["cmd_stamped_topic"]
     stamped_pub = node.create_publisher(TwistStamped, stamped_topic, 1) if stamped_topic else None
 
