@@ -17,7 +17,7 @@ from lagged_world import TAUGHT_SPEED_MPS, Taught, make_world, repeat, settled_m
 from snapnav.core.arbiter import ArbiterConfig
 from snapnav.core.arbiter.config import DenseControlConfig
 from snapnav.core.homing import HomingConfig
-from snapnav.core.navigator import Navigator, NavigatorConfig
+from snapnav.core.navigator import BOAT_MIN_RATE, Navigator, NavigatorConfig
 from snapnav.core.supervisor import DenseConfig, SupervisorConfig, SupervisorState
 
 TEN_DEG = math.radians(10.0)
@@ -111,10 +111,19 @@ def test_gains_do_not_depend_on_the_homing_gain_or_the_frame_rate(taught_5hz: Ta
     assert settled_ok(m), m
 
 
-def test_a_boat_keeps_the_thesis_law_and_a_ground_robot_gets_the_new_one() -> None:
+def test_a_boat_gets_the_boat_law_and_a_ground_robot_the_time_constant_law() -> None:
     cam = make_world().camera
     boat = Navigator(cam, NavigatorConfig(variant="dense", robot="boat"))
     ground = Navigator(cam, NavigatorConfig(variant="dense"))
-    assert (boat.arbiter.dense_law, boat.supervisor.config.dense.playback) == ("thesis", "pause")
+    assert (boat.arbiter.dense_law, boat.supervisor.config.dense.playback) == ("boat", "rate")
+    assert boat.supervisor.config.dense.min_rate == BOAT_MIN_RATE  # it never pauses to wait
     assert ground.arbiter.dense_law == "time_constant"
     assert ground.supervisor.config.dense.playback == "rate"
+    assert ground.supervisor.config.dense.min_rate == 0.0
+    thesis = NavigatorConfig(
+        variant="dense",
+        robot="boat",
+        arbiter=ArbiterConfig(control=DenseControlConfig(law="thesis")),
+    )
+    old = Navigator(cam, thesis)  # the thesis's boat: its law and hold-and-resume playback
+    assert (old.arbiter.dense_law, old.supervisor.config.dense.playback) == ("thesis", "pause")

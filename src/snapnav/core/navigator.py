@@ -190,13 +190,26 @@ class NavigatorStep:
 
 
 def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
-    """The supervisor's config with ``dense.playback = "auto"`` resolved: a boat keeps the
-    thesis's hold-and-resume playback, a ground robot gets the playback rate."""
+    """The supervisor's config with ``dense.playback = "auto"`` resolved: a ground robot gets
+    the playback rate; so does a boat, with the rate bounded below by :data:`BOAT_MIN_RATE`
+    (a drifting boat must not stop to wait for the reference: lag changes its speed, not
+    whether it moves). A boat on the thesis's dense law (``arbiter.control.law = "thesis"``)
+    keeps the thesis's hold-and-resume playback."""
     sup = config.supervisor
     if sup.dense.playback != "auto":
         return sup
-    dense = dataclasses.replace(sup.dense, playback="pause" if config.robot == "boat" else "rate")
+    if config.robot != "boat":
+        return dataclasses.replace(sup, dense=dataclasses.replace(sup.dense, playback="rate"))
+    if config.arbiter.control.law == "thesis":
+        return dataclasses.replace(sup, dense=dataclasses.replace(sup.dense, playback="pause"))
+    dense = dataclasses.replace(
+        sup.dense, playback="rate", min_rate=max(sup.dense.min_rate, BOAT_MIN_RATE)
+    )
     return dataclasses.replace(sup, dense=dense)
+
+
+#: The lowest playback rate of a boat's dense repeat (``dense.playback = "auto"``).
+BOAT_MIN_RATE = 0.3
 
 
 def _make_robot(config: NavigatorConfig) -> RobotModel:

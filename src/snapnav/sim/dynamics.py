@@ -255,10 +255,13 @@ class BoatPhysics:
     wave_yaw_sigma_nm: float = 0.5  # σ of the random wave yaw moment per metre of wave height
     dt_s: float = 0.01
     seed: int = 0
+    thrust_lag_s: float = 0.0  # τ_T, the thrusters' first-order lag (0: thrust applied at once)
 
     def __post_init__(self) -> None:
         if not (self.mass_kg > 0 and self.inertia_kgm2 > 0 and self.dt_s > 0):
             raise ConfigError("BoatPhysics: mass, inertia and dt_s must be positive")
+        if not (self.thrust_lag_s >= 0 and math.isfinite(self.thrust_lag_s)):
+            raise ConfigError("BoatPhysics.thrust_lag_s must be finite and ≥ 0")
         if not self.thrust_limit_n > 0:
             raise ConfigError("BoatPhysics: the thrust limit must be positive")
 
@@ -339,6 +342,7 @@ class BoatPlant:
     def reset(self, pose: Pose2D, stamp: float = 0.0) -> None:
         """Place the boat at rest (relative to the water) at ``pose``."""
         self._s = _BoatState(pose.x, pose.y, pose.yaw)
+        self._thrust = np.zeros(2)  # the thrust acting (lags the set-point by thrust_lag_s)
         self._s.wave_phases = self._rng.uniform(0.0, 2 * math.pi, size=4)
         self._t = stamp
 
@@ -373,17 +377,21 @@ class BoatPlant:
         self.step_thrust(*boat_thrusts(v_cmd, w_cmd, self.physics, self.separation_m), duration_s)
 
     def step_thrust(self, thrust_l: float, thrust_r: float, duration_s: float) -> None:
-        """Apply thrusts (N, clipped to ±T_max) for ``duration_s``."""
+        """Apply thrust set-points (N, clipped to ±T_max) for ``duration_s``; with
+        ``thrust_lag_s`` τ_T > 0 the acting thrust follows them as Ṫ = (T* − T)/τ_T."""
         p, s = self.physics, self._s
         m = p.thrust_limit_n
-        tl, tr = float(np.clip(thrust_l, -m, m)), float(np.clip(thrust_r, -m, m))
-        self.thrusts = (tl, tr)
+        sp = np.clip(np.array([thrust_l, thrust_r], dtype=np.float64), -m, m)
+        self.thrusts = (float(sp[0]), float(sp[1]))
         mx = p.mass_kg + p.added_mass_surge_kg
         my = p.mass_kg + p.added_mass_sway_kg
         mz = p.inertia_kgm2 + p.added_inertia_kgm2
         n = max(1, round(duration_s / p.dt_s))
         dt = duration_s / n
+        lag = 1.0 if p.thrust_lag_s == 0 else -math.expm1(-dt / p.thrust_lag_s)
         for _ in range(n):
+            self._thrust += lag * (sp - self._thrust)
+            tl, tr = float(self._thrust[0]), float(self._thrust[1])
             s.gust = _ou_step(s.gust, self.water.gust_sigma, self.water.gust_tau_s, dt, self._rng)
             fx, fy, fn = self.forces(tl, tr)
             du = (

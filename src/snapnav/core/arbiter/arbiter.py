@@ -40,6 +40,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from snapnav.core.arbiter.boat_tracking import (
+    DriftEstimate,
+    YawBias,
+    boat_timing,
+    boat_track,
+    heading_reference,
+)
 from snapnav.core.arbiter.config import ArbiterConfig
 from snapnav.core.arbiter.robots import BoatStage, RobotModel, Unicycle
 from snapnav.core.arbiter.stages import (
@@ -217,10 +224,12 @@ class Arbiter:
         self.config = config
         self.robot: RobotModel = robot if robot is not None else Unicycle()
         self._sparse = SparseCorrection(config.sparse)
+        self._drift = DriftEstimate()
+        self._yaw_bias = YawBias()
         self._frames = FrameInterval(config.control.frame_interval_s)
         law = config.control.law
         if law == "auto":
-            law = "thesis" if isinstance(self.robot, BoatStage) else "time_constant"
+            law = "boat" if isinstance(self.robot, BoatStage) else "time_constant"
         self.dense_law = law  # the dense/reverse law in use
         self.reset()
 
@@ -228,6 +237,9 @@ class Arbiter:
         """Forget all state: time, held inputs, the sparse integral, the robot model."""
         self._clock = StampClock()
         self._sparse.reset()
+        self._drift.reset()
+        self._yaw_bias.reset()
+        self._dt = 0.0  # this tick's time step (s)
         self._mode: ArbiterMode | None = None
         self._from_mode: ArbiterMode | None = None  # the mode before the current one
         self._mode_age = 0.0
@@ -249,6 +261,11 @@ class Arbiter:
         return self._frames.value
 
     @property
+    def drift_mps(self) -> float:
+        """The boat law's drift estimate ŵ (m/s, > 0 pushes the boat left), for plots and logs."""
+        return self._drift.value
+
+    @property
     def c_theta(self) -> float:
         """The sparse y-offset integral cθ (rad/s), for plots and logs."""
         return self._sparse.c_theta
@@ -267,6 +284,7 @@ class Arbiter:
         dt, reason = self._clock.advance(inp.stamp)
         note("clock", reason)
         dt_int = min(dt, lim.max_dt_s)
+        self._dt = dt_int
         if dt > lim.max_dt_s:
             note("clock", f"time step {dt:.3g} s capped to {lim.max_dt_s:g} s for rate limits")
         stalled = self._clock.stalled >= self.config.safety.max_stalled_ticks
@@ -306,6 +324,8 @@ class Arbiter:
             self._from_mode, self._mode = self._mode, inp.mode
             self._mode_age = 0.0
             self._sparse.reset()
+            self._drift.reset()
+            self._yaw_bias.reset()
             self._recorded = None
         else:
             self._mode_age += dt
@@ -420,6 +440,8 @@ class Arbiter:
             )  # fmt: skip
             note("tracking", reason)
             return self._dense_tail(cmd, note)
+        if self.dense_law == "boat":
+            return self._boat(recorded, failed, w, note)
         homing = zero
         if self._homing is not None and not failed and w > 0.0:
             homing = self._homing.scaled(w)
@@ -431,6 +453,28 @@ class Arbiter:
         note("fuse", reason)
         cmd, reason = dense_correction(cmd, self.config.dense)
         note("dense_correction", reason)
+        return self._dense_tail(cmd, note)
+
+    def _boat(
+        self, recorded: Planar, failed: bool, w: float, note: Note
+    ) -> tuple[Planar, float, str, str]:
+        """The boat law (:mod:`snapnav.core.arbiter.boat_tracking`): drift estimate, then track."""
+        cfg = self.config.boat
+        usable = self._error is not None and not failed and w > 0.0
+        if self._error is not None and not usable:
+            note("watchdog", "homing term dropped: failed or stale, feed-forward only")
+        elif usable and w < 1.0:
+            note("watchdog", f"homing term × {w:.3g}: no successful homing recently")
+        timing = boat_timing(self._frames.value, cfg, self.config.control.frame_interval_s)
+        if usable and w == 1.0 and self._error is not None:
+            note("drift", self._drift.update(self._error, recorded.vx, self._dt, timing, cfg))
+            psi_ref = heading_reference(self._error, recorded.vx, self._drift.value, timing, cfg)
+            self._yaw_bias.update(self._error.heading_rad - psi_ref, self._dt, timing, cfg)
+        cmd, reason = boat_track(
+            recorded, self._error if usable else None, self._lead, self._drift.value, timing,
+            cfg, w, self._yaw_bias.value,
+        )  # fmt: skip
+        note("tracking", reason)
         return self._dense_tail(cmd, note)
 
     def _dense_tail(self, cmd: Planar, note: Note) -> tuple[Planar, float, str, str]:

@@ -17,7 +17,7 @@ from typing import Literal
 
 from snapnav.errors import ConfigError
 
-DenseLaw = Literal["auto", "time_constant", "thesis"]
+DenseLaw = Literal["auto", "time_constant", "thesis", "boat"]
 
 
 def _check(
@@ -97,8 +97,9 @@ class DenseCorrectionConfig:
 class DenseControlConfig:
     """The dense/reverse tracking law (``docs/arbiter.md``, *Dense tracking*).
 
-    ``law = "auto"`` (default) is ``"thesis"`` for a boat (:class:`BoatStage`, whose thrust sets
-    an acceleration: its lag is the boat's, not a motor's) and ``"time_constant"`` otherwise.
+    ``law = "auto"`` (default) is ``"boat"`` for a boat (:class:`BoatStage`, whose thrust sets
+    an acceleration and which drifts: :mod:`snapnav.core.arbiter.boat_tracking`, configured by
+    :class:`BoatControlConfig`) and ``"time_constant"`` otherwise.
     ``law = "time_constant"`` tracks the path with gains derived from time constants
     scheduled on the loop's delay ``D = latency_s + motor_lag_s + Δt`` (Δt: the measured frame
     interval), :func:`snapnav.core.arbiter.tracking.loop_timing`::
@@ -150,9 +151,9 @@ class DenseControlConfig:
     max_along_correction_mps: float = 0.15
 
     def __post_init__(self) -> None:
-        if self.law not in ("auto", "time_constant", "thesis"):
+        if self.law not in ("auto", "time_constant", "thesis", "boat"):
             raise ConfigError(
-                "DenseControlConfig.law must be 'auto', 'time_constant' or 'thesis', "
+                "DenseControlConfig.law must be 'auto', 'time_constant', 'thesis' or 'boat', "
                 f"got {self.law!r}"
             )
         _check(
@@ -173,6 +174,75 @@ class DenseControlConfig:
         if not self.max_approach_rad < math.pi / 2:
             raise ConfigError(
                 f"DenseControlConfig.max_approach_rad must be < π/2, got {self.max_approach_rad!r}"
+            )
+
+
+@dataclass(frozen=True)
+class BoatControlConfig:
+    """The dense/reverse law of a drifting, underactuated boat (``control.law = "boat"``,
+    :mod:`snapnav.core.arbiter.boat_tracking`; ``docs/arbiter.md``, *Boat tracking*).
+
+    The loop delay is ``D = latency_s + response_s + Δt`` and the time constants
+
+        T_θ = max(margin·D, min_heading_time_s, 2Δt)    heading
+        T_y = 3·T_θ                                      cross track (look-ahead v·T_y)
+        T_I = 9·T_θ                                      drift estimate (crab angle)
+        T_x = max(margin·D, min_along_time_s, 2Δt)       along track
+
+    put the three lateral poles (heading, cross track, drift integral) together at −1/(3·T_θ):
+    a lateral offset halves in 8.0·T_θ and a constant drift leaves no lasting offset.
+
+    Defaults, for a small catamaran that is not known better:
+
+    - ``latency_s = 0.1``: image to thrust (as the ground robot's).
+    - ``response_s = 1.0``: how long the boat takes to follow a speed or yaw-rate command (the
+      :class:`~snapnav.core.arbiter.robots.BoatStage` inverts its model with a proportional
+      boost; a heavier or slower boat than its model: give its measured response time).
+    - ``margin = 2.0``: T_θ ≥ 2·D (phase margin in ``docs/arbiter.md``).
+    - ``min_heading_time_s = 1.0``, ``min_along_time_s = 1.0``: never faster than that.
+    - ``max_approach_rad = 0.3``: the heading towards the path, as the ground robot's (the
+      snapshot ahead stays in view).
+    - ``max_crab_rad = 0.45``: the most the drift estimate may turn the bow into the wind
+      (≈ 26°; the estimate is clipped there and stops integrating: anti-windup). Together with
+      the approach angle the bow never turns more than 0.75 rad from the path.
+    - ``max_turn_correction_radps = 0.3``, ``max_along_correction_mps = 0.15``.
+    - ``min_steerage_mps = 0.12``: while the recorded command moves, the boat never goes slower
+      than this (a drifting boat that stops cannot hold its line); never above the recorded
+      speed's own magnitude when that is lower.
+    - ``min_lookahead_speed_mps = 0.1``: below it the cross-track term and the drift estimate
+      fade with the speed (at the end of the path the boat homes along and in heading only).
+    """
+
+    latency_s: float = 0.1
+    response_s: float = 0.5
+    margin: float = 2.0
+    min_heading_time_s: float = 1.0
+    min_along_time_s: float = 1.0
+    max_approach_rad: float = 0.3
+    max_crab_rad: float = 0.45
+    max_turn_correction_radps: float = 0.3
+    max_along_correction_mps: float = 0.15
+    min_steerage_mps: float = 0.12
+    min_lookahead_speed_mps: float = 0.1
+
+    def __post_init__(self) -> None:
+        _check(
+            self,
+            positive=(
+                "min_heading_time_s", "min_along_time_s", "max_approach_rad",
+                "min_lookahead_speed_mps",
+            ),
+            non_negative=(
+                "latency_s", "response_s", "max_crab_rad", "max_turn_correction_radps",
+                "max_along_correction_mps", "min_steerage_mps",
+            ),
+        )  # fmt: skip
+        if not self.margin > 1.0 or not math.isfinite(self.margin):
+            raise ConfigError(f"BoatControlConfig.margin must be > 1, got {self.margin!r}")
+        if not self.max_approach_rad + self.max_crab_rad < math.pi / 2:
+            raise ConfigError(
+                "BoatControlConfig.max_approach_rad + max_crab_rad must be < π/2, got "
+                f"{self.max_approach_rad + self.max_crab_rad!r}"
             )
 
 
@@ -263,6 +333,7 @@ class ArbiterConfig:
     sparse: SparseCorrectionConfig = field(default_factory=SparseCorrectionConfig)
     dense: DenseCorrectionConfig = field(default_factory=DenseCorrectionConfig)
     control: DenseControlConfig = field(default_factory=DenseControlConfig)
+    boat: BoatControlConfig = field(default_factory=BoatControlConfig)
     theta_first: ThetaFirstConfig = field(default_factory=ThetaFirstConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
@@ -272,6 +343,7 @@ class ArbiterConfig:
             "sparse": SparseCorrectionConfig,
             "dense": DenseCorrectionConfig,
             "control": DenseControlConfig,
+            "boat": BoatControlConfig,
             "theta_first": ThetaFirstConfig,
             "limits": LimitsConfig,
             "safety": SafetyConfig,

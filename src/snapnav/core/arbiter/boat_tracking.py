@@ -1,0 +1,222 @@
+"""Dense path tracking for a drifting, underactuated boat (thesis 7.2; ``docs/arbiter.md``).
+
+The thesis's boat failed where thrust sets acceleration and wind pushes the hull sideways. This
+law (``control.law = "boat"``, the default for :class:`~snapnav.core.arbiter.robots.BoatStage`)
+keeps the recorded command as the feed-forward — which the boat stage turns into thrusts
+through its :class:`~snapnav.core.arbiter.robots.BoatModel`, with its surge and yaw-rate loops
+— and closes three loops around it on what homing measures (:func:`~snapnav.core.arbiter.
+tracking.path_error`: along a, cross d, heading ψ in the node's frame).
+
+Plant, with the drift w (m/s, sideways over ground, from wind, waves and current) unknown::
+
+    ḋ = v·sin ψ + w        ψ̇ = ωz − κ·v        ȧ = v − v_ref
+
+The law (:func:`boat_track`), feed-forward (v_ff, ω_ff), drift estimate ŵ (:class:`DriftEstimate`)::
+
+    vx = v_ff − clip((a − lead)/T_x, Δv_max),  |vx| ≥ min(v_steer, |v_ff|) while v_ff ≠ 0
+    ψ* = −clip(atan(d/(v·T_y)), ψ_approach) − clip(atan(ŵ/v), ψ_crab)     crab into the drift
+    ωz = ω_ff − clip((ψ − ψ*)/T_θ, Δω_max) − b
+    dŵ/dt = d/(T_y·T_I)                                                  (integral of d)
+    db/dt = (ψ − ψ*)/(T_θ·T_b),  T_b = 4·T_θ                             (integral of ψ − ψ*)
+
+Linearised with x = v·ψ (sideways speed from the heading) and the heading loop first order::
+
+    ẋ = −(x + d/T_y + ŵ)/T_θ,  ḋ = x + w,  dŵ/dt = d/(T_y·T_I)
+    ⇒ T_θ·s³ + s² + s/T_y + 1/(T_y·T_I) = 0
+
+With T_y = 3·T_θ and T_I = 9·T_θ this is (s + 1/(3T_θ))³: a triple pole, no overshoot, and a
+constant drift w leaves no lasting cross-track error (ŵ → w; the bow holds the crab angle
+atan(w/v) into the wind). Anti-windup: ŵ is clipped to |v|·tan(ψ_crab) and is not integrated
+the homing is stale or failed, or |v| < v_look,min; the cross-track error it integrates is
+clipped to where the approach angle saturates, d_sat = |v|·T_y·tan(ψ_approach).
+
+The yaw bias b (:class:`YawBias`) makes the heading loop follow ψ* although the boat turns
+slower than its model says and the wind turns its bow downwind: without it the heading error
+stays, the drift estimate saturates at the crab limit and the boat drifts off its line.
+
+There is no pause while lagging: a boat that stops drifts. The playback rate (the supervisor's
+``dense.playback = "rate"``, with a lower bound for a boat) slows the reference, and the boat
+keeps at least the steerage speed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from snapnav.core.arbiter.config import BoatControlConfig
+from snapnav.core.arbiter.stages import Planar, StageOut, _saturate, clip
+from snapnav.core.arbiter.tracking import PathError
+
+#: T_y = CROSS_PER_HEADING·T_θ and T_I = DRIFT_PER_HEADING·T_θ place the lateral poles together.
+CROSS_PER_HEADING = 4.0
+DRIFT_PER_HEADING = 16.0
+#: T_b = BIAS_PER_HEADING·T_θ: the yaw-rate bias integral (critically damped heading loop).
+BIAS_PER_HEADING = 9.0
+
+
+class BoatTiming(NamedTuple):
+    """The time constants of one tick (s): frame interval, delay D, T_θ, T_y, T_I and T_x."""
+
+    frame_s: float
+    delay_s: float
+    heading_s: float
+    cross_s: float
+    drift_s: float
+    along_s: float
+
+
+def boat_timing(frame_s: float, config: BoatControlConfig, prior_s: float = 0.1) -> BoatTiming:
+    """Time constants from the frame interval Δt: D = latency + response + Δt,
+    T_θ = max(margin·D, T_θ,min, 2Δt), T_y = 3·T_θ, T_I = 9·T_θ, T_x = max(margin·D, T_x,min, 2Δt).
+
+    >>> t = boat_timing(0.1, BoatControlConfig())
+    >>> round(t.delay_s, 3), round(t.heading_s, 3), round(t.cross_s, 3), round(t.drift_s, 3)
+    (1.2, 2.4, 7.2, 21.6)
+    """
+    c = config
+    dt = frame_s if (math.isfinite(frame_s) and frame_s > 0.0) else prior_s
+    delay = c.latency_s + c.response_s + dt
+    heading = max(c.margin * delay, c.min_heading_time_s, 2.0 * dt)
+    along = max(c.margin * delay, c.min_along_time_s, 2.0 * dt)
+    return BoatTiming(
+        dt, delay, heading, CROSS_PER_HEADING * heading, DRIFT_PER_HEADING * heading, along
+    )
+
+
+class YawBias:
+    """b, the yaw rate (rad/s) the heading loop adds to hold a heading against what it cannot
+    see — a boat that turns slower than its model says, the wind's and the waves' yaw moment:
+    the integral of the heading error, db/dt = (ψ − ψ*)/(T_θ·T_b) with T_b = 4·T_θ, so that the
+    heading loop alone is critically damped (s² + s/T_θ + 1/(T_θ·T_b), a double pole at
+    −1/(2T_θ)). Clipped to ±``max_turn_correction_radps`` (anti-windup).
+
+    >>> b = YawBias(); cfg = BoatControlConfig(); t = boat_timing(0.1, cfg)
+    >>> b.update(0.1, 1.0, t, cfg); round(b.value, 5)
+    0.00434
+    """
+
+    def __init__(self) -> None:
+        self.value = 0.0
+
+    def reset(self) -> None:
+        self.value = 0.0
+
+    def update(
+        self, heading_error_rad: float, dt_s: float, timing: BoatTiming, config: BoatControlConfig
+    ) -> None:
+        """Integrate one tick of the heading error ψ − ψ* (clipped to the turn correction's
+        linear range)."""
+        if not (math.isfinite(dt_s) and dt_s > 0.0 and math.isfinite(heading_error_rad)):
+            return
+        e = clip(heading_error_rad, config.max_turn_correction_radps * timing.heading_s)
+        step = dt_s * e / (timing.heading_s * BIAS_PER_HEADING * timing.heading_s)
+        self.value = clip(self.value + step, config.max_turn_correction_radps)
+
+
+class DriftEstimate:
+    """ŵ, the sideways drift over ground (m/s, > 0 pushes the boat left of the path), estimated
+    online as the integral of the cross-track error: dŵ/dt = d/(T_y·T_I), with anti-windup
+    (module docstring). Reset on a mode change.
+
+    >>> est = DriftEstimate()
+    >>> cfg, t = BoatControlConfig(), boat_timing(0.1, BoatControlConfig())
+    >>> est.update(PathError(0.0, -0.2, 0.0), 0.3, 1.0, t, cfg); round(est.value, 5)
+    -0.00129
+    """
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.value = 0.0
+        self._last_cross: float | None = None
+
+    def update(
+        self, error: PathError, v: float, dt_s: float, timing: BoatTiming, config: BoatControlConfig
+    ) -> str:
+        """Integrate one tick of ``dt_s`` with the cross-track error of the last homing; the
+        reason is not empty when anti-windup held the estimate."""
+        c = config
+        speed = abs(v)
+        if not (math.isfinite(dt_s) and dt_s > 0.0 and math.isfinite(error.cross_m)):
+            return ""
+        if speed < c.min_lookahead_speed_mps:
+            return "drift estimate held: too slow"
+        # while the approach angle is saturated and the boat closes in (a start beside the
+        # path) the offset is the approach's to remove, not a drift: integrating it would
+        # overshoot. Saturated and not closing in, the drift is stronger than the approach:
+        # integrate the error at the saturation's value (anti-windup both ways)
+        d_sat = speed * timing.cross_s * math.tan(c.max_approach_rad)
+        last, self._last_cross = self._last_cross, error.cross_m
+        if abs(error.cross_m) >= d_sat and last is not None and abs(error.cross_m) < abs(last):
+            return "drift estimate held: approach angle saturated, closing in"
+        d = clip(error.cross_m, d_sat)
+        bound = speed * math.tan(c.max_crab_rad)
+        value = self.value + dt_s * d / (timing.cross_s * timing.drift_s)
+        self.value = clip(value, bound)
+        return "drift estimate at the crab limit" if abs(value) > bound else ""
+
+
+def heading_reference(
+    error: PathError, v: float, drift_mps: float, timing: BoatTiming, config: BoatControlConfig
+) -> float:
+    """ψ* = −clip(atan(d/(v·T_y)), ψ_approach) − clip(atan(ŵ/v), ψ_crab), with v the signed
+    feed-forward speed (fading linearly below ``min_lookahead_speed_mps``).
+
+    >>> cfg = BoatControlConfig(); t = boat_timing(0.1, cfg)
+    >>> round(heading_reference(PathError(0.0, 0.0, 0.0), 0.3, -0.1, t, cfg), 4)  # crab left
+    0.3218
+    """
+    c = config
+    v_look = max(abs(v), c.min_lookahead_speed_mps)
+    fade = v / v_look  # signed: driving backwards steers the other way; fades below v_look
+    approach = clip(math.atan(error.cross_m / (v_look * timing.cross_s)), c.max_approach_rad)
+    crab = clip(math.atan(drift_mps / v_look), c.max_crab_rad)
+    return -fade * (approach + crab)
+
+
+def boat_track(
+    feed_forward: Planar,
+    error: PathError | None,
+    lead_m: float,
+    drift_mps: float,
+    timing: BoatTiming,
+    config: BoatControlConfig,
+    weight: float = 1.0,
+    yaw_bias_radps: float = 0.0,
+) -> StageOut:
+    """The boat law (module docstring): feed-forward, along-track speed, crab and approach angle.
+
+    ``error`` None (no usable homing): the feed-forward alone, still at least the steerage
+    speed. ``weight`` ∈ [0, 1] fades the corrections as the last homing ages.
+
+    >>> cfg = BoatControlConfig()
+    >>> t = boat_timing(0.1, cfg)
+    >>> cmd, _ = boat_track(Planar(0.3, 0.0, 0.0), PathError(0.0, 0.0, 0.0), 0.0, -0.05, t, cfg)
+    >>> round(cmd.vx, 3), round(cmd.wz, 3)   # drift to the right: bow turns left into it
+    (0.3, 0.069)
+    """
+    c = config
+    v = feed_forward.vx
+    w_ff = feed_forward.wz
+    dv = dw = 0.0
+    if error is not None and weight > 0.0:
+        dv = weight * clip((error.along_m - lead_m) / timing.along_s, c.max_along_correction_mps)
+        psi_ref = heading_reference(error, v, drift_mps, timing, c)
+        dw = weight * (
+            clip((error.heading_rad - psi_ref) / timing.heading_s, c.max_turn_correction_radps)
+            + yaw_bias_radps
+        )
+        dv, dw = (dv if math.isfinite(dv) else 0.0), (dw if math.isfinite(dw) else 0.0)
+    vx = v - dv
+    if v != 0.0:
+        floor = min(c.min_steerage_mps, abs(v))
+        vx = math.copysign(max(abs(vx) if vx * v > 0 else 0.0, floor), v)
+    out = Planar(_saturate(vx), 0.0, _saturate(w_ff - dw))
+    if error is None or weight <= 0.0:
+        return out, ""
+    return out, (
+        f"boat tracking: vx {out.vx - v:+.3g}, ωz {-dw:+.3g}, drift {drift_mps:+.3g} m/s "
+        f"(T_θ {timing.heading_s:.2g} s, T_x {timing.along_s:.2g} s, D {timing.delay_s:.2g} s)"
+    )
