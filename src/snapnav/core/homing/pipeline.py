@@ -46,6 +46,7 @@ from snapnav.core.homing.result import (
     HomingResult,
     homing_magnitude,
 )
+from snapnav.core.homing.water import off_water
 from snapnav.core.matching import DEFAULT_RATIO, Backend, MatchConfig, match_descriptors
 from snapnav.core.view import View
 from snapnav.errors import ConfigError, InputError
@@ -107,6 +108,8 @@ class HomingConfig:
             (:func:`~snapnav.core.homing.control_law.translation_prior`): where no point with
             depth constrains it, the translation is zero instead of arbitrary. 0: none (then
             ``"infinity"`` fails as degenerate when no point has depth).
+        water_features: ``"keep"`` (default) or ``"drop"``: matches on the water (below the
+            horizon, from the camera's height and pitch) do not vote (:mod:`.water`; a boat).
     """
 
     gain: float = 1.0
@@ -130,6 +133,7 @@ class HomingConfig:
     motion: Motion = "planar"
     far_points: FarPoints = "fallback"
     translation_prior: float = 0.02
+    water_features: Literal["keep", "drop"] = "keep"
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -167,6 +171,7 @@ class HomingConfig:
             self.translation_prior >= 0 and math.isfinite(self.translation_prior),
             f"translation_prior must be >= 0, got {self.translation_prior}",
         )
+        need(self.water_features in ("keep", "drop"), "water_features must be 'keep' or 'drop'")
         MatchConfig(self.match_ratio, self.cross_check, None, self.match_backend)  # validates
 
     @property
@@ -283,6 +288,9 @@ class VisualHoming:
             if borrow.any():
                 Z = np.where(borrow, target.depth_m[matches.train_idx], Z)
                 valid_depth = valid_depth | borrow
+        if cfg.water_features == "drop":  # features on the water do not vote (homing/water.py)
+            dry = off_water(self.camera, p, p_star, Z, valid_depth)
+            p, p_star, Z, valid_depth = p[dry], p_star[dry], Z[dry], valid_depth[dry]
         return self._solve_matches(p, p_star, Z, valid_depth, n_matches, counts)
 
     def home_matches(
