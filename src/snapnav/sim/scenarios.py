@@ -12,6 +12,7 @@ scenario       robot       teach path
                            the thesis's operator drove them deliberately
 ``harbor``     boat        S-curve from open water into the boathouse entrance, ≈13 m (the
                            stick asks 0.4 m/s; the boat, slowed by drag, makes ≈0.27 m/s)
+``harbor_short`` boat      the last ≈4 m of ``harbor`` into the boathouse (CI: 320×240)
 ``mini``       diff_drive  2.2 m straight towards a photo wall (CI: seconds long, 320×240)
 =============  ==========  ==================================================================
 
@@ -125,6 +126,15 @@ def harbor() -> Scenario:
     )  # fmt: skip
 
 
+def harbor_short() -> Scenario:
+    return Scenario(
+        name="harbor_short", world="harbor", robot="boat",
+        camera=half_resolution(boat_camera()), start=Pose2D(8.5, -0.85, 0.0),
+        script=(straight(6.0, 0.4),), time_limit_factor=2.5,
+        description="the boat's last 4 m into the boathouse (CI)",
+    )  # fmt: skip
+
+
 def mini() -> Scenario:
     return Scenario(
         name="mini", world="mini", robot="diff_drive", camera=half_resolution(ground_camera()),
@@ -138,6 +148,7 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "office": office,
     "twin_walls": twin_walls,
     "harbor": harbor,
+    "harbor_short": harbor_short,
     "mini": mini,
 }
 
