@@ -4,7 +4,8 @@
     snapnav sim harbor --wind 3 --waves 0.25
     snapnav sim twin_walls
 
-Scenarios: ``office``, ``twin_walls``, ``harbor``, ``mini`` (:mod:`snapnav.sim.scenarios`).
+Scenarios: ``office``, ``twin_walls``, ``harbor``, ``harbor_short``, ``mini``
+(:mod:`snapnav.sim.scenarios`).
 ``--offset LAT,HEADING`` moves the repeat start LAT metres to the left and turns it by HEADING
 (radians, or degrees with a ``deg`` suffix); it may be given several times.
 
@@ -157,7 +158,10 @@ def register(app: typer.Typer) -> None:
     @app.command("sim")
     def sim(
         scenario: Annotated[
-            str, typer.Argument(help="office, twin_walls, harbor, mini or proc:KIND:SEED[:fixed].")
+            str,
+            typer.Argument(
+                help="office, twin_walls, harbor, harbor_short, mini or proc:KIND:SEED[:fixed]."
+            ),
         ],
         variant: Annotated[
             list[str] | None,
