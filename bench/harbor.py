@@ -140,8 +140,9 @@ def mismatched_run(sc_w: Any, taught: Any, response_s: float | None) -> dict[str
                     twist_only_navigator(response_s))  # fmt: skip
     finally:
         sim.close()
-    return {"wind_mps": 0.0, "seed": 0, "variant": "dense", "start": "on_path",
-            "boat": "mismatched_twist_only", "response_s": response_s, **s}  # fmt: skip
+    names = {"wind_mps": 0.0, "seed": 0, "variant": "dense", "start": "on_path",
+             "boat": "mismatched_twist_only", "response_s": response_s}  # fmt: skip
+    return {**s, "start_pose": s.get("start"), **names}
 
 
 def _key(run: dict[str, Any]) -> tuple[Any, ...]:
@@ -244,8 +245,8 @@ def main(argv: list[str] | None = None) -> int:
                 for variant, name, st in plan:
                     label = f"{variant} wind {wind:g} seed {seed} {name}"
                     s = run_one(sim, taught, variant, st, label)
-                    results["runs"].append({"wind_mps": wind, "seed": seed, "variant": variant,
-                                            "start": name, **s})  # fmt: skip
+                    names = {"wind_mps": wind, "seed": seed, "variant": variant, "start": name}
+                    results["runs"].append({**s, "start_pose": s.get("start"), **names})
             if args.mismatch and seed == 0 and wind == 0.0:
                 for response in (None, 2.0):
                     results["runs"].append(mismatched_run(sc_w, taught, response))
