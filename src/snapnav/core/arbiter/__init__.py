@@ -12,6 +12,7 @@ from snapnav.core.arbiter.arbiter import (
 )
 from snapnav.core.arbiter.config import (
     ArbiterConfig,
+    BoatControlConfig,
     DenseCorrectionConfig,
     LimitsConfig,
     SafetyConfig,
@@ -49,6 +50,7 @@ __all__ = [
     "ArbiterInput",
     "ArbiterMode",
     "ArbiterOutput",
+    "BoatControlConfig",
     "BoatModel",
     "BoatParams",
     "BoatStage",

@@ -10,6 +10,8 @@
    DENSE/REVERSE: the recorded feed-forward plus along-track, cross-track and heading terms with
    time constants scheduled on the loop delay (:mod:`snapnav.core.arbiter.tracking`; replaces the
    sum of 6.2.1 and the correction of 6.2.2, still available as ``control.law = "thesis"``);
+   a boat: the same loops plus a crab angle from an online drift estimate and a yaw-rate bias
+   (:mod:`snapnav.core.arbiter.boat_tracking`, ``control.law = "boat"``);
 4. theta first (6.1.3, eq. 6.1);
 5. rate limiting and clipping (6.1.2);
 6. stop envelope: watchdog (no successful homing), failed homing, dense blind driving,
