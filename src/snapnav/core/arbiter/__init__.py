@@ -12,6 +12,7 @@ from snapnav.core.arbiter.arbiter import (
 )
 from snapnav.core.arbiter.config import (
     ArbiterConfig,
+    BoatControlConfig,
     DenseCorrectionConfig,
     LimitsConfig,
     ObstacleConfig,
@@ -58,6 +59,7 @@ __all__ = [
     "ArbiterInput",
     "ArbiterMode",
     "ArbiterOutput",
+    "BoatControlConfig",
     "BoatModel",
     "BoatParams",
     "BoatStage",

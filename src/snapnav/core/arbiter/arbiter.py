@@ -10,6 +10,8 @@
    DENSE/REVERSE: the recorded feed-forward plus along-track, cross-track and heading terms with
    time constants scheduled on the loop delay (:mod:`snapnav.core.arbiter.tracking`; replaces the
    sum of 6.2.1 and the correction of 6.2.2, still available as ``control.law = "thesis"``);
+   a boat: the same loops plus a crab angle from an online drift estimate and a yaw-rate bias
+   (:mod:`snapnav.core.arbiter.boat_tracking`, ``control.law = "boat"``);
 4. theta first (6.1.3, eq. 6.1);
 5. rate limiting and clipping (6.1.2);
 6. stop envelope: watchdog (no successful homing), failed homing, dense blind driving,
@@ -42,6 +44,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from snapnav.core.arbiter.boat_tracking import (
+    DriftEstimate,
+    YawBias,
+    boat_timing,
+    boat_track,
+    heading_reference,
+)
 from snapnav.core.arbiter.config import ArbiterConfig
 from snapnav.core.arbiter.robots import BoatStage, RobotModel, Unicycle
 from snapnav.core.arbiter.safety import ObstacleStage, ObstacleStatus
@@ -233,11 +242,13 @@ class Arbiter:
         self.config = config
         self.robot: RobotModel = robot if robot is not None else Unicycle()
         self._sparse = SparseCorrection(config.sparse)
+        self._drift = DriftEstimate()
+        self._yaw_bias = YawBias()
         self._frames = FrameInterval(config.control.frame_interval_s)
         self.obstacle = ObstacleStage(config.obstacle, config.limits, camera)
         law = config.control.law
         if law == "auto":
-            law = "thesis" if isinstance(self.robot, BoatStage) else "time_constant"
+            law = "boat" if isinstance(self.robot, BoatStage) else "time_constant"
         self.dense_law = law  # the dense/reverse law in use
         self.reset()
 
@@ -245,6 +256,9 @@ class Arbiter:
         """Forget all state: time, held inputs, the sparse integral, the robot model."""
         self._clock = StampClock()
         self._sparse.reset()
+        self._drift.reset()
+        self._yaw_bias.reset()
+        self._dt = 0.0  # this tick's time step (s)
         self._mode: ArbiterMode | None = None
         self._from_mode: ArbiterMode | None = None  # the mode before the current one
         self._mode_age = 0.0
@@ -267,6 +281,11 @@ class Arbiter:
         return self._frames.value
 
     @property
+    def drift_mps(self) -> float:
+        """The boat law's drift estimate ŵ (m/s, > 0 pushes the boat left), for plots and logs."""
+        return self._drift.value
+
+    @property
     def c_theta(self) -> float:
         """The sparse y-offset integral cθ (rad/s), for plots and logs."""
         return self._sparse.c_theta
@@ -285,6 +304,7 @@ class Arbiter:
         dt, reason = self._clock.advance(inp.stamp)
         note("clock", reason)
         dt_int = min(dt, lim.max_dt_s)
+        self._dt = dt_int
         if dt > lim.max_dt_s:
             note("clock", f"time step {dt:.3g} s capped to {lim.max_dt_s:g} s for rate limits")
         stalled = self._clock.stalled >= self.config.safety.max_stalled_ticks
@@ -329,6 +349,8 @@ class Arbiter:
             self._from_mode, self._mode = self._mode, inp.mode
             self._mode_age = 0.0
             self._sparse.reset()
+            self._drift.reset()
+            self._yaw_bias.reset()
             self._recorded = None
         else:
             self._mode_age += dt
@@ -443,6 +465,8 @@ class Arbiter:
             )  # fmt: skip
             note("tracking", reason)
             return self._dense_tail(cmd, note)
+        if self.dense_law == "boat":
+            return self._boat(recorded, failed, w, note)
         homing = zero
         if self._homing is not None and not failed and w > 0.0:
             homing = self._homing.scaled(w)
@@ -454,6 +478,28 @@ class Arbiter:
         note("fuse", reason)
         cmd, reason = dense_correction(cmd, self.config.dense)
         note("dense_correction", reason)
+        return self._dense_tail(cmd, note)
+
+    def _boat(
+        self, recorded: Planar, failed: bool, w: float, note: Note
+    ) -> tuple[Planar, float, str, str]:
+        """The boat law (:mod:`snapnav.core.arbiter.boat_tracking`): drift estimate, then track."""
+        cfg = self.config.boat
+        usable = self._error is not None and not failed and w > 0.0
+        if self._error is not None and not usable:
+            note("watchdog", "homing term dropped: failed or stale, feed-forward only")
+        elif usable and w < 1.0:
+            note("watchdog", f"homing term × {w:.3g}: no successful homing recently")
+        timing = boat_timing(self._frames.value, cfg, self.config.control.frame_interval_s)
+        if usable and w == 1.0 and self._error is not None:
+            note("drift", self._drift.update(self._error, recorded.vx, self._dt, timing, cfg))
+            psi_ref = heading_reference(self._error, recorded.vx, self._drift.value, timing, cfg)
+            self._yaw_bias.update(self._error.heading_rad - psi_ref, self._dt, timing, cfg)
+        cmd, reason = boat_track(
+            recorded, self._error if usable else None, self._lead, self._drift.value, timing,
+            cfg, w, self._yaw_bias.value,
+        )  # fmt: skip
+        note("tracking", reason)
         return self._dense_tail(cmd, note)
 
     def _dense_tail(self, cmd: Planar, note: Note) -> tuple[Planar, float, str, str]:
