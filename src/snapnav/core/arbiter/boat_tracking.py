@@ -17,15 +17,16 @@ The law (:func:`boat_track`), feed-forward (v_ff, ω_ff), drift estimate ŵ (:cl
     ψ* = −clip(atan(d/(v·T_y)), ψ_approach) − clip(atan(ŵ/v), ψ_crab)     crab into the drift
     ωz = ω_ff − clip((ψ − ψ*)/T_θ, Δω_max) − b
     dŵ/dt = d/(T_y·T_I)                                                  (integral of d)
-    db/dt = (ψ − ψ*)/(T_θ·T_b),  T_b = 4·T_θ                             (integral of ψ − ψ*)
+    db/dt = (ψ − ψ*)/(T_θ·T_b),  T_b = 9·T_θ                             (integral of ψ − ψ*)
 
 Linearised with x = v·ψ (sideways speed from the heading) and the heading loop first order::
 
     ẋ = −(x + d/T_y + ŵ)/T_θ,  ḋ = x + w,  dŵ/dt = d/(T_y·T_I)
     ⇒ T_θ·s³ + s² + s/T_y + 1/(T_y·T_I) = 0
 
-With T_y = 3·T_θ and T_I = 9·T_θ this is (s + 1/(3T_θ))³: a triple pole, no overshoot, and a
-constant drift w leaves no lasting cross-track error (ŵ → w; the bow holds the crab angle
+With T_y = 4·T_θ and T_I = 16·T_θ, in x = s·T_θ: x³ + x² + x/4 + 1/64 = 0, three real poles
+at x = −0.65, −0.25 and −0.095 (no overshoot; the slowest, T_θ/0.095 ≈ 10.5·T_θ, is the drift
+being learned), and a constant drift w leaves no lasting cross-track error (ŵ → w; the bow holds the crab angle
 atan(w/v) into the wind). Anti-windup: ŵ is clipped to |v|·tan(ψ_crab) and is not integrated
 the homing is stale or failed, or |v| < v_look,min; the cross-track error it integrates is
 clipped to where the approach angle saturates, d_sat = |v|·T_y·tan(ψ_approach).
@@ -68,11 +69,11 @@ class BoatTiming(NamedTuple):
 
 def boat_timing(frame_s: float, config: BoatControlConfig, prior_s: float = 0.1) -> BoatTiming:
     """Time constants from the frame interval Δt: D = latency + response + Δt,
-    T_θ = max(margin·D, T_θ,min, 2Δt), T_y = 3·T_θ, T_I = 9·T_θ, T_x = max(margin·D, T_x,min, 2Δt).
+    T_θ = max(margin·D, T_θ,min, 2Δt), T_y = 4·T_θ, T_I = 16·T_θ, T_x = max(margin·D, T_x,min, 2Δt).
 
     >>> t = boat_timing(0.1, BoatControlConfig())
     >>> round(t.delay_s, 3), round(t.heading_s, 3), round(t.cross_s, 3), round(t.drift_s, 3)
-    (1.2, 2.4, 7.2, 21.6)
+    (0.7, 1.4, 5.6, 22.4)
     """
     c = config
     dt = frame_s if (math.isfinite(frame_s) and frame_s > 0.0) else prior_s
@@ -87,13 +88,13 @@ def boat_timing(frame_s: float, config: BoatControlConfig, prior_s: float = 0.1)
 class YawBias:
     """b, the yaw rate (rad/s) the heading loop adds to hold a heading against what it cannot
     see — a boat that turns slower than its model says, the wind's and the waves' yaw moment:
-    the integral of the heading error, db/dt = (ψ − ψ*)/(T_θ·T_b) with T_b = 4·T_θ, so that the
-    heading loop alone is critically damped (s² + s/T_θ + 1/(T_θ·T_b), a double pole at
-    −1/(2T_θ)). Clipped to ±``max_turn_correction_radps`` (anti-windup).
+    the integral of the heading error, db/dt = (ψ − ψ*)/(T_θ·T_b) with T_b = 9·T_θ, so that the
+    heading loop alone is overdamped (s² + s/T_θ + 1/(T_θ·T_b): real poles at −0.13/T_θ and
+    −0.87/T_θ). Clipped to ±``max_turn_correction_radps`` (anti-windup).
 
     >>> b = YawBias(); cfg = BoatControlConfig(); t = boat_timing(0.1, cfg)
     >>> b.update(0.1, 1.0, t, cfg); round(b.value, 5)
-    0.00434
+    0.00567
     """
 
     def __init__(self) -> None:
@@ -121,8 +122,8 @@ class DriftEstimate:
 
     >>> est = DriftEstimate()
     >>> cfg, t = BoatControlConfig(), boat_timing(0.1, BoatControlConfig())
-    >>> est.update(PathError(0.0, -0.2, 0.0), 0.3, 1.0, t, cfg); round(est.value, 5)
-    -0.00129
+    >>> _ = est.update(PathError(0.0, -0.2, 0.0), 0.3, 1.0, t, cfg); round(est.value, 5)
+    -0.00159
     """
 
     def __init__(self) -> None:
@@ -195,7 +196,7 @@ def boat_track(
     >>> t = boat_timing(0.1, cfg)
     >>> cmd, _ = boat_track(Planar(0.3, 0.0, 0.0), PathError(0.0, 0.0, 0.0), 0.0, -0.05, t, cfg)
     >>> round(cmd.vx, 3), round(cmd.wz, 3)   # drift to the right: bow turns left into it
-    (0.3, 0.069)
+    (0.3, 0.118)
     """
     c = config
     v = feed_forward.vx
