@@ -369,3 +369,12 @@ def test_the_cli_fuzz_files_are_what_they_claim(files: dict[str, FilePath]) -> N
     conn = sqlite3.connect(files["map"])
     assert conn.execute("SELECT count(*) FROM nodes").fetchone()[0] == 4
     conn.close()
+
+
+def test_sim_unknown_appearance_is_one_line(tmp_path: FilePath) -> None:
+    line = assert_one_line_failure(
+        invoke("sim", "mini", "--quiet", "--appearance", "noon", "--out", tmp_path / "r"), 1
+    )
+    assert "unknown appearance 'noon'" in line
+    assert "dusk" in line
+    assert not (tmp_path / "r").exists()

@@ -82,6 +82,7 @@ def run(
     title: str | None = None,
     record: Path | None = None,
     monitor: Any = None,
+    appearance: str | None = None,
 ) -> tuple[Path, dict[str, Any], float]:
     """Run a scenario and write its report; returns (report path, summary, wall seconds)."""
     from snapnav.report.simulation import write_report
@@ -90,6 +91,10 @@ def run(
     from snapnav.sim.scenarios import boat_camera, ground_camera, make_scenario
 
     sc = make_scenario(scenario_name)
+    if appearance is not None:
+        from snapnav.sim.appearance import appearance_preset
+
+        sc = sc.with_(repeat_appearance=appearance_preset(appearance))
     if robot is not None and robot != sc.robot:
         cam = boat_camera() if robot == "boat" else ground_camera()
         sc = sc.with_(robot=robot, camera=cam)
@@ -187,6 +192,14 @@ def register(app: typer.Typer) -> None:
                 "as a ROS 2 bag here (a ROS 1 bag if it ends in .bag).",
             ),
         ] = None,
+        appearance: Annotated[
+            str | None,
+            typer.Option(
+                "--appearance",
+                help="Repeat under another light or season: same, bright, dark, dusk, gamma, "
+                "hunting, shadows, season (docs/simulator.md).",
+            ),
+        ] = None,
         monitor: Annotated[
             bool, typer.Option("--monitor", help="Serve the live monitor page while it runs.")
         ] = False,
@@ -206,11 +219,15 @@ def register(app: typer.Typer) -> None:
             from snapnav.sim.scenarios import make_scenario
 
             make_scenario(scenario)  # an unknown name fails before anything is written
+            if appearance is not None:
+                from snapnav.sim.appearance import appearance_preset
+
+                appearance_preset(appearance)  # so does an unknown appearance
             writable_directory(out)
             with monitor_server(monitor, monitor_host, monitor_port, token) as hub:
                 report, summary, wall = run(
                     scenario, variants, offsets, out, robot, wind, waves, not quiet,
-                    record=record, monitor=runner_hook(hub),
+                    record=record, monitor=runner_hook(hub), appearance=appearance,
                 )  # fmt: skip
         except SnapnavError as exc:
             typer.echo(f"error: {' '.join(str(exc).split())}", err=True)

@@ -201,6 +201,7 @@ def teach(
     """Drive the scenario's script once, teaching one navigator per variant on the same frames."""
     sc = sim.scenario
     operator = Operator(sc.script)
+    sim.set_appearance(None)  # teach under the scenario's own light
     sim.place(sc.start)
     navs: dict[str, NavigatorLike] = {}
     stores: dict[str, TaughtPath] = {}
@@ -325,6 +326,7 @@ def repeat(
     sc = sim.scenario
     label = label or variant
     nav = factory(sc.camera, variant, sc.robot)
+    sim.set_appearance(sc.repeat_appearance)
     sim.place(start)
     _start_repeat(nav, path, 0.0)
     log = RunLog(label)

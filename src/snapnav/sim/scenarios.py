@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 from snapnav.core.camera import CameraModel, DepthModel, kinect_camera
 from snapnav.core.path import RobotType
 from snapnav.errors import InputError
+from snapnav.sim.appearance import Appearance
 from snapnav.sim.dynamics import Water
 from snapnav.sim.operator import Segment, arc, straight, turn_in_place
 from snapnav.sim.poses import Pose2D
@@ -63,7 +64,9 @@ class Scenario:
     that many times the teach duration plus 20 s; ``slip_sigma`` is the ground robot's wheel
     slip and ``motor_tau_s`` its motors' first-order time constant (0: no lag); ``latency_s``
     is the delay from a frame's capture to the application of the command computed from it
-    (the robot keeps the previous command meanwhile; 0: applied at once).
+    (the robot keeps the previous command meanwhile; 0: applied at once);
+    ``repeat_appearance`` is how the repeat runs look different from the teach run (light,
+    exposure, season: :mod:`snapnav.sim.appearance`; default the same).
     """
 
     name: str
@@ -81,6 +84,7 @@ class Scenario:
     description: str = ""
     motor_tau_s: float = 0.0  # DiffDrivePhysics.motor_tau_s
     latency_s: float = 0.0  # image → command latency (the runner's command queue)
+    repeat_appearance: Appearance = field(default_factory=Appearance)
 
     def with_(self, **changes: object) -> Scenario:
         """A copy with some fields changed."""

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from snapnav.core.frame import Frame
 from snapnav.errors import ConfigError
 from snapnav.sim import render
+from snapnav.sim.appearance import Appearance, apply_appearance, season_world
 from snapnav.sim.dynamics import BoatPlant, RobotDynamics, make_dynamics
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.scenarios import Scenario
@@ -112,8 +113,10 @@ class Simulation:
             limit_matcher_threads(matcher_threads)
         self.scenario = scenario
         self.camera = scenario.camera
-        self.model = render.compile_world(make_world(scenario.world))
+        self._world = make_world(scenario.world)
+        self.model = render.compile_world(self._world)
         self.renderer = render.WorldRenderer(self.model, scenario.camera)
+        self.appearance = Appearance()
         self.sensor = RGBDSensor(scenario.camera, sensor or scenario.sensor)
         self.dynamics: RobotDynamics = make_dynamics(
             scenario.robot, scenario.water, seed, scenario.slip_sigma, scenario.motor_tau_s
@@ -128,6 +131,18 @@ class Simulation:
         self.delay.reset()
         self.sensor.reset()
 
+    def set_appearance(self, appearance: Appearance | None) -> None:
+        """Render from now on under ``appearance`` (None: the teach run's). A change of season
+        rebuilds the world with recoloured textures (:func:`~snapnav.sim.appearance.season_world`).
+        """
+        new = appearance if appearance is not None else Appearance()
+        if new.season != self.appearance.season:
+            world = self._world if new.season is None else season_world(self._world, new.season)
+            self.renderer.close()
+            self.model = render.compile_world(world)
+            self.renderer = render.WorldRenderer(self.model, self.camera)
+        self.appearance = new
+
     def T_world_camera(self) -> FloatArray:
         T: FloatArray = self.dynamics.T_world_robot() @ self.camera.T_robot_camera
         return T
@@ -135,8 +150,9 @@ class Simulation:
     def capture(self, stamp: float) -> Frame:
         """Render and sense one frame at the robot's current pose."""
         out = self.renderer.render(self.T_world_camera())
+        rgb = apply_appearance(out.rgb, self.appearance, stamp)
         frame = self.sensor.measure(
-            out.rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate
+            rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate
         )
         if self.recorder is not None:
             self.recorder.captured(frame, self.dynamics.T_world_robot())
