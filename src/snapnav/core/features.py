@@ -5,6 +5,23 @@ uses BRISK (Leutenegger et al. 2011) for its speed at SIFT-like matching quality
 as the default and registers ORB, AKAZE and SIFT beside it. Further detectors plug in with
 :func:`register_detector`.
 
+*Upright* detectors describe every keypoint at orientation 0 (the image's own up). A robot's
+camera stays upright, so orientation invariance buys nothing in teach and repeat and costs
+distinctiveness: the descriptor of a corner seen under other light may be sampled at another
+estimated angle (Krajník et al., GRIEF, 2017). ``orb_upright`` (ORB's keypoints, its rBRIEF
+pattern steered to 0) and ``akaze_upright`` (AKAZE's MLDB_UPRIGHT) need plain OpenCV; with the
+contrib modules (``cv2.xfeatures2d``, opencv-contrib-python) ``brisk_teblid`` (BRISK keypoints,
+upright TEBLID, Suárez et al. 2021), ``orb_teblid`` and ``star_brief`` (CenSurE + BRIEF, Calonder
+et al. 2010) are registered too.
+
+*Normalisation* (``FeatureConfig.normalize = "clahe"``) equalises the grey image before
+detection with contrast-limited adaptive histogram equalisation (Zuiderveld 1994): the histogram
+of each of 8×8 tiles is clipped at ``clip`` × its mean bin count, equalised, and the tiles'
+mappings are interpolated bilinearly. It restores the local contrast of dark, washed-out or
+hazy regions, so that a detector's fixed threshold (BRISK's FAST score) finds their corners
+again: binary descriptors compare intensities and survive a monotonic brightness change, the
+detection threshold does not.
+
 :func:`describe` turns one camera frame (grey or BGR image, optional depth image) into a
 :class:`~snapnav.core.view.View`: keypoint positions (undistorted when the camera has distortion),
 descriptors, and a depth per keypoint sampled robustly from the depth image, with the camera's
@@ -29,7 +46,7 @@ import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import cv2
 import numpy as np
@@ -43,9 +60,11 @@ __all__ = [
     "DEFAULT_FEATURE_TYPE",
     "Detector",
     "FeatureConfig",
+    "UprightDetector",
     "create_detector",
     "describe",
     "detector_names",
+    "normalize_grey",
     "register_detector",
     "sample_depth",
     "to_grey",
@@ -53,6 +72,16 @@ __all__ = [
 
 #: The thesis's detector (4.2.2).
 DEFAULT_FEATURE_TYPE = "brisk"
+
+#: The detectors that describe keypoints at orientation 0 (those registered, see the docstring).
+UPRIGHT_TYPES = ("orb_upright", "akaze_upright", "brisk_teblid", "orb_teblid", "star_brief")
+
+#: Image normalisations before detection (:func:`normalize_grey`).
+Normalize = Literal["none", "clahe"]
+
+#: CLAHE's clip limit (× the mean bin count of a tile) and tile grid.
+CLAHE_CLIP = 2.0
+CLAHE_TILES = (8, 8)
 
 #: Half-width of the depth neighbourhood sampled around each keypoint (2 → 5×5 pixels).
 DEPTH_WINDOW_RADIUS = 2
@@ -92,11 +121,14 @@ class FeatureConfig:
         max_features: keep at most this many keypoints, the strongest by detector response
             (None: all). ORB and SIFT also get it as their own ``nfeatures`` budget; for BRISK and
             AKAZE it caps the keypoints after detection, which mainly saves matching time.
+        normalize: ``"none"`` or ``"clahe"``: equalise the grey image before detection
+            (contrast-limited adaptive histogram equalisation, :func:`normalize_grey`).
     """
 
     type: str = DEFAULT_FEATURE_TYPE
     params: Mapping[str, Any] = field(default_factory=dict)
     max_features: int | None = None
+    normalize: Normalize = "none"
 
     def __post_init__(self) -> None:
         if not isinstance(self.type, str) or not self.type:
@@ -110,9 +142,14 @@ class FeatureConfig:
                 f"FeatureConfig.max_features must be a positive int or None, "
                 f"got {self.max_features!r}"
             )
+        if self.normalize not in ("none", "clahe"):
+            raise ConfigError(
+                f"FeatureConfig.normalize must be 'none' or 'clahe', got {self.normalize!r}"
+            )
 
     def key(self) -> tuple[Any, ...]:
-        """A hashable identity of the configuration (for caching detectors)."""
+        """A hashable identity of the detector (for caching detectors; normalisation is not
+        part of the detector)."""
         return (self.type, tuple(sorted(self.params.items())), self.max_features)
 
 
@@ -191,10 +228,96 @@ def _sift(params: Mapping[str, Any], max_features: int | None) -> Detector:
     return det
 
 
+class UprightDetector:
+    """Keypoints of one detector, described at orientation 0 by another extractor.
+
+    ``detectAndCompute`` runs ``detector.detect``, sets every keypoint's angle to 0 and runs
+    ``extractor.compute``: the descriptor pattern is sampled in the image's own axes (upright).
+    Satisfies :class:`Detector`.
+    """
+
+    def __init__(self, detector: Any, extractor: Any) -> None:
+        self._detector = detector
+        self._extractor = extractor
+
+    def detectAndCompute(
+        self, image: NDArray[np.uint8], mask: None
+    ) -> tuple[Sequence[Any], NDArray[Any] | None]:
+        found = self._detector.detect(image, mask)
+        upright = [
+            cv2.KeyPoint(k.pt[0], k.pt[1], k.size, 0.0, k.response, k.octave, k.class_id)
+            for k in found
+        ]
+        if not upright:
+            return (), None
+        keypoints, descriptors = self._extractor.compute(image, upright)
+        return keypoints, descriptors
+
+    def descriptorSize(self) -> int:
+        return int(self._extractor.descriptorSize())
+
+    def descriptorType(self) -> int:
+        return int(self._extractor.descriptorType())
+
+
+def _orb_upright(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    orb = _orb(params, max_features)
+    return UprightDetector(orb, orb)
+
+
+def _akaze_upright(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    kw = {"descriptor_type": cv2.AKAZE_DESCRIPTOR_MLDB_UPRIGHT, **params}
+    det: Detector = cv2.AKAZE.create(**kw)
+    return det
+
+
+def _xfeatures2d() -> Any:
+    """OpenCV's contrib module of descriptors (None without opencv-contrib)."""
+    return getattr(cv2, "xfeatures2d", None)
+
+
+def _brisk_teblid(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    # TEBLID's sampling window for BRISK's keypoint sizes (OpenCV's documented scale: 5.0)
+    x2d = _xfeatures2d()
+    return UprightDetector(cv2.BRISK.create(**params), x2d.TEBLID.create(5.0))
+
+
+def _orb_teblid(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    x2d = _xfeatures2d()
+    return UprightDetector(_orb(params, max_features), x2d.TEBLID.create(1.0))
+
+
+def _star_brief(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    x2d = _xfeatures2d()
+    star = x2d.StarDetector.create(**params)
+    return UprightDetector(star, x2d.BriefDescriptorExtractor.create(32))
+
+
 register_detector("brisk", _brisk)
 register_detector("orb", _orb)
 register_detector("akaze", _akaze)
 register_detector("sift", _sift)
+register_detector("orb_upright", _orb_upright)
+register_detector("akaze_upright", _akaze_upright)
+if _xfeatures2d() is not None:  # opencv-contrib installed instead of opencv
+    register_detector("brisk_teblid", _brisk_teblid)
+    register_detector("orb_teblid", _orb_teblid)
+    register_detector("star_brief", _star_brief)
+
+
+def normalize_grey(grey: NDArray[np.uint8], method: Normalize) -> NDArray[np.uint8]:
+    """The grey image (H×W uint8) normalised before detection: ``"none"`` returns it unchanged,
+    ``"clahe"`` equalises it tile by tile (8×8 tiles, clip limit 2, see the module docstring).
+
+    >>> flat = np.full((32, 32), 40, np.uint8)
+    >>> int(normalize_grey(flat, "clahe").std())   # a uniform image stays uniform
+    0
+    """
+    if method == "none":
+        return grey
+    clahe = cv2.createCLAHE(clipLimit=CLAHE_CLIP, tileGridSize=CLAHE_TILES)
+    out: NDArray[np.uint8] = np.asarray(clahe.apply(grey), np.uint8)
+    return out
 
 
 # -- input checks -----------------------------------------------------------------------------
@@ -359,7 +482,7 @@ def describe(
             of a few pixels, or with a pyramid deeper than the image allows).
     """
     cfg = config if config is not None else FeatureConfig()
-    grey = to_grey(image, camera)
+    grey = normalize_grey(to_grey(image, camera), cfg.normalize)
     depth_img = None if depth is None else _check_depth(depth, grey.shape)
     det = detector if detector is not None else create_detector(cfg)
 
