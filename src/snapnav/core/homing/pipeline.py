@@ -34,6 +34,7 @@ from snapnav.core.homing.control_law import (
     motion_basis,
     translation_prior,
 )
+from snapnav.core.homing.heading import DEFAULT_BIN_PX, vote_horizontal_shift
 from snapnav.core.homing.ransac import (
     Prefilter,
     _solve_with_prior,
@@ -55,6 +56,7 @@ BoolArray = NDArray[np.bool_]
 DepthSource = Literal["current", "current_then_target"]
 Motion = Literal["free", "planar", "planar_tilt"]
 FarPoints = Literal["fallback", "infinity"]
+HeadingPrior = Literal["report", "seed"]
 
 
 # -- configuration and the pipeline -----------------------------------------------------------
@@ -107,6 +109,14 @@ class HomingConfig:
             (:func:`~snapnav.core.homing.control_law.translation_prior`): where no point with
             depth constrains it, the translation is zero instead of arbitrary. 0: none (then
             ``"infinity"`` fails as degenerate when no point has depth).
+        heading_prior: the histogram vote of the matches' horizontal shifts
+            (:mod:`~snapnav.core.homing.heading`) is always reported (``HomingResult.shift_px``);
+            ``"seed"`` also restricts RANSAC to the matches within ``heading_window`` of the
+            vote, when at least ``heading_min_support`` of the matches voted for it.
+        heading_bin_px: the vote's bin width at 640 px image width (scaled with the image).
+        heading_window: half-width of the seed window, a fraction of the image width (the
+            parallax of a translation widens the spread of correct shifts).
+        heading_min_support: least share of the matches in the winning bins for seeding.
     """
 
     gain: float = 1.0
@@ -130,6 +140,10 @@ class HomingConfig:
     motion: Motion = "planar"
     far_points: FarPoints = "fallback"
     translation_prior: float = 0.02
+    heading_prior: HeadingPrior = "report"
+    heading_bin_px: float = DEFAULT_BIN_PX
+    heading_window: float = 0.1
+    heading_min_support: float = 0.1
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -167,6 +181,13 @@ class HomingConfig:
             self.translation_prior >= 0 and math.isfinite(self.translation_prior),
             f"translation_prior must be >= 0, got {self.translation_prior}",
         )
+        need(
+            self.heading_prior in ("report", "seed"),
+            f"heading_prior must be 'report' or 'seed', got {self.heading_prior!r}",
+        )
+        need(self.heading_bin_px > 0, "heading_bin_px must be > 0")
+        need(0 < self.heading_window <= 1, "heading_window must be in (0, 1]")
+        need(0 <= self.heading_min_support <= 1, "heading_min_support must be in [0, 1]")
         MatchConfig(self.match_ratio, self.cross_check, None, self.match_backend)  # validates
 
     @property
@@ -328,12 +349,22 @@ class VisualHoming:
         counts: dict[str, int],
     ) -> HomingResult:
         cfg, cam = self.config, self.camera
+        du = p_star[:, 0] - p[:, 0]
+        vote = vote_horizontal_shift(du, cam.width, cfg.heading_bin_px)
+        shift_px = math.nan if vote is None else vote.shift_px
+        shift_support = 0.0 if vote is None else vote.support
 
         def fail(reason: FailureReason, detail: str, n_inliers: int = 0) -> HomingResult:
             failed = HomingResult.failure(
                 reason, detail, n_matches=n_matches, n_inliers=n_inliers, **counts
             )
-            return replace(failed, rejected_current_uv=p, rejected_target_uv=p_star)
+            return replace(
+                failed,
+                rejected_current_uv=p,
+                rejected_target_uv=p_star,
+                shift_px=shift_px,
+                shift_support=shift_support,
+            )
 
         keep = geometric_prefilter(
             p,
@@ -344,11 +375,19 @@ class VisualHoming:
         )
         if isinstance(keep, str):
             return fail(FailureReason.ESTIMATOR_FAILED, keep)
+        seeded = (
+            cfg.heading_prior == "seed"
+            and vote is not None
+            and vote.support >= cfg.heading_min_support
+        )
+        if seeded and vote is not None:
+            keep = keep & (np.abs(du - vote.shift_px) <= cfg.heading_window * cam.width)
         n_kept = int(np.count_nonzero(keep))
         if n_kept < cfg.min_inliers:
             return fail(
                 FailureReason.TOO_FEW_INLIERS,
-                f"{cfg.prefilter} pre-filter kept {n_kept} of {n_matches}; need {cfg.min_inliers}",
+                f"{'heading seed' if seeded else cfg.prefilter} pre-filter kept {n_kept} of "
+                f"{n_matches}; need {cfg.min_inliers}",
                 n_kept,
             )
         idx = np.flatnonzero(keep)
@@ -429,4 +468,7 @@ class VisualHoming:
             rejected_current_uv=np.delete(p, inl, axis=0),
             rejected_target_uv=np.delete(p_star, inl, axis=0),
             gain=cfg.gain,
+            inlier_shift_px=float(np.median(ps_in[:, 0] - p_in[:, 0])),
+            shift_px=shift_px,
+            shift_support=shift_support,
         )

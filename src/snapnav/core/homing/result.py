@@ -70,6 +70,12 @@ class HomingResult:
     rejection dropped (all matches when homing failed after matching): for display only.
     ``gain`` is the homing gain λ the twist was computed with (eq. 4.6): ``twist_robot / gain``
     is the pose of the snapshot relative to the robot, to first order (:meth:`pose_error`).
+    ``shift_px`` is the heading prior: the histogram vote of all matches' horizontal shifts
+    u* − u (pixels, :func:`~snapnav.core.homing.heading.vote_horizontal_shift`; NaN without
+    matches, reported on failures too) and ``shift_support`` the share of matches that voted
+    for it; ``inlier_shift_px`` is the median u* − u over the inliers (NaN on failure). A turn
+    to the left homes a positive shift; where the vote and the inliers disagree by much more
+    than the parallax of a translation, the twist rests on a minority of the matches.
     """
 
     ok: bool
@@ -90,6 +96,9 @@ class HomingResult:
     rejected_current_uv: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     rejected_target_uv: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     gain: float = 1.0
+    shift_px: float = math.nan
+    shift_support: float = 0.0
+    inlier_shift_px: float = math.nan
 
     @classmethod
     def failure(

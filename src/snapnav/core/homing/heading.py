@@ -1,0 +1,71 @@
+"""A robust heading prior: histogram voting of the matches' horizontal shifts (Bearnav).
+
+A robot that turns by Δθ moves every image point sideways by about fx·Δθ, whatever its depth;
+translation adds a parallax that depends on the depth. Krajník et al. (Bearnav, 2017) steer on
+the *mode* of the horizontal shifts of all matches, which survives a majority of wrong matches
+as long as the right ones agree. With Δuᵢ = u*ᵢ − uᵢ (target minus current, pixels) over all
+ratio-test matches:
+
+    h_k = #{ i : ⌊(Δuᵢ + W) / b⌋ = k },     k* = argmax_k (h_{k−1} + h_k + h_{k+1})
+    s = median{ Δuᵢ : |Δuᵢ − c_{k*}| ≤ 1.5·b },   support = that count / N
+
+with W the image width, b the bin width (``bin_px``, scaled with the image: 8 px at 640 px) and
+c_k the centre of bin k. ``s`` is the horizontal shift that takes the current view onto the
+target's. A snapshot taken facing Δθ to the left of the current heading (robot z up) shows a
+point straight ahead of it at u = cx − fx·tan Δθ in the current image, so s ≈ fx·Δθ: s > 0
+means the robot homes by turning left (ω_z > 0).
+
+:func:`vote_horizontal_shift` is pure and costs one ``np.bincount``. The pipeline reports the
+vote in :class:`~snapnav.core.homing.result.HomingResult` (``shift_px``, ``shift_support``) and,
+with ``HomingConfig.heading_prior = "seed"``, hands RANSAC only the matches that agree with the
+vote within ``seed_window`` of the image width (the motion model still solves on them).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: The bin width at 640 px of image width (scaled with the image).
+DEFAULT_BIN_PX = 8.0
+
+
+@dataclass(frozen=True)
+class ShiftVote:
+    """The voted horizontal shift ``shift_px`` (target minus current, px), the share of all
+    matches that voted for it (``support`` ∈ [0, 1]) and how many matches voted (``n``)."""
+
+    shift_px: float
+    support: float
+    n: int
+
+
+def vote_horizontal_shift(
+    du: FloatArray, width: int, bin_px: float = DEFAULT_BIN_PX
+) -> ShiftVote | None:
+    """The mode of the horizontal shifts ``du`` (N,) of one image ``width`` px wide (see the
+    module docstring); None for no matches. ``bin_px`` is at 640 px and scales with ``width``.
+
+    >>> du = np.r_[np.full(30, 41.0), np.linspace(-300, 300, 20)]   # 30 agree, 20 scattered
+    >>> v = vote_horizontal_shift(du, 640)
+    >>> v.shift_px, round(v.support, 2)
+    (41.0, 0.62)
+    """
+    d = np.asarray(du, dtype=np.float64).reshape(-1)
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return None
+    b = bin_px * width / 640.0
+    nbins = max(1, math.ceil(2 * width / b))
+    k = np.clip(((d + width) // b).astype(np.intp), 0, nbins - 1)
+    h = np.bincount(k, minlength=nbins).astype(np.float64)
+    smooth = h + np.r_[0.0, h[:-1]] + np.r_[h[1:], 0.0]
+    best = int(np.argmax(smooth))
+    centre = (best + 0.5) * b - width
+    near = d[np.abs(d - centre) <= 1.5 * b]
+    return ShiftVote(float(np.median(near)), float(near.size / d.size), int(d.size))
