@@ -6,11 +6,12 @@ Three parts, each a list of detector configurations ``TYPE[+clahe]`` (``--featur
 a 960 × 480 strip. The snapshot is the 640 × 480 window at x = 160; the current view the window
 shifted by s ~ U(−150, 150) px, re-photographed with a small homography (corners ±2 %, ±2°) and
 noise, and changed in appearance (``HEADING_CHANGES``: exposure ±1.5 EV, gamma 0.6 / 1.6, sun
-gradient and moving shadows, colour shift (hue +30°, saturation ×0.6, warm tint), dusk). The
-true shift is the horizontal displacement of the image centre. Error: the estimate is more than
-35 px off at 1024 px width (21.9 px at 640, the cross-season protocol), or missing. Three
-estimates per homing: ``vote`` (``HomingResult.shift_px``, the histogram vote), ``inliers``
-(``inlier_shift_px``, the RANSAC inliers' median, a failed homing counts as an error) and
+gradient and moving shadows, colour shift (hue +30°, saturation ×0.6, warm tint), season (hue
++40°, saturation ×0.6, 25 % wash, 30 % of the view covered by foliage), dusk). The true shift
+is the horizontal displacement of the image centre. Error: the estimate is more than 35 px off
+at 1024 px width (21.9 px at 640, the cross-season protocol), or missing. Three estimates per
+homing: ``vote`` (``HomingResult.shift_px``, the histogram vote), ``inliers``
+(``inlier_shift_px``, the RANSAC inliers' median; a failed homing counts as an error) and
 ``seeded`` (the inliers' median with ``heading_prior="seed"``).
 
 ``localize`` — the planar route of real photographs of ``bench/localize_real.py`` (16 panels, some
@@ -132,6 +133,7 @@ HEADING_CHANGES: dict[str, Appearance | Season | None] = {
     "gamma_1.6": Appearance("g16", gamma=1.6),
     "shadows": PRESETS["shadows"],
     "colour": Season(hue_deg=30.0, saturation=0.6),
+    "season": Season(hue_deg=40.0, saturation=0.6, wash=0.25, replaced=0.3, seed=3),
     "dusk": PRESETS["dusk"],
 }
 
@@ -142,7 +144,7 @@ def change(bgr: NDArray[np.uint8], how: Appearance | Season | None, t: float) ->
     rgb = np.ascontiguousarray(bgr[:, :, ::-1])
     if isinstance(how, Season):
         warm = Appearance("warm", tint=(1.1, 1.0, 0.8))
-        out = apply_appearance(recolour(rgb, how), warm, t)
+        out = apply_appearance(recolour(rgb, how, seed=int(10 * t)), warm, t)
     else:
         out = apply_appearance(rgb, how, t)
     return np.ascontiguousarray(out[:, :, ::-1])
