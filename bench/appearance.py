@@ -290,8 +290,14 @@ def localize_part(features: list[str], n_queries: int, seed: int) -> dict[str, A
 
 
 def closed_loop_part(
-    scenario: str, features: list[str], variants: list[str], presets: list[str]
+    scenario: str,
+    features: list[str],
+    variants: list[str],
+    presets: list[str],
+    save: Any = None,
 ) -> Any:
+    """Teach ``scenario`` per detector, repeat it in every preset; ``save(out)`` after each run
+    (a run takes minutes: an interrupted benchmark keeps what it measured)."""
     import dataclasses
 
     from snapnav.core.navigator import Navigator, NavigatorConfig
@@ -324,6 +330,8 @@ def closed_loop_part(
                            "progress_fraction": s["progress_fraction"],
                            "localized_node": s["localized_node"]}  # fmt: skip
                     out["runs"].append(row)
+                    if save is not None:
+                        save(out)
                     log(f"closed loop {spec} {name} {v}: completed {row['completed']}, lateral "
                         f"RMS {100 * row['lateral_rms_m']:.1f} cm, {row['final_state']} "
                         f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
@@ -386,17 +394,24 @@ def main(argv: list[str] | None = None) -> int:
     if "localize" in parts:
         results["localize"] = localize_part(features, args.queries, args.seed)
         results["localize"]["command"] = results["command"]
+
+    def save(loop: Any = None) -> None:
+        if loop is not None:
+            results["closed_loop"] = loop | {"command": results["command"]}
+        results["wall_s"] = time.perf_counter() - started
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=1, default=float) + "\n", encoding="utf-8")
+
     if "closed_loop" in parts:
-        results["closed_loop"] = closed_loop_part(
+        loop = closed_loop_part(
             args.scenario,
             args.loop_features.split(","),
             args.variants.split(","),
             args.presets.split(","),
+            save,
         )
-        results["closed_loop"]["command"] = results["command"]
-    results["wall_s"] = time.perf_counter() - started
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=1, default=float) + "\n", encoding="utf-8")
+        save(loop)
+    save()
     for part in ("heading", "localize"):
         if part in results:
             log(f"{part}: " + json.dumps(results[part]["rates"], indent=1))
