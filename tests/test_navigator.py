@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 import snapnav
+from snapnav.core.features import FeatureConfig
 from snapnav.core.frame import Frame
+from snapnav.core.homing import HomingConfig
 from snapnav.core.navigator import Navigator, NavigatorConfig, NavigatorStep
 from snapnav.core.path import MapMetadata, Node, TaughtPath
 from snapnav.core.supervisor import Drive, SupervisorState, Trigger
@@ -227,3 +229,20 @@ def test_config_is_validated() -> None:
         NavigatorConfig(variant="medium")  # type: ignore[arg-type]
     with pytest.raises(ConfigError):
         NavigatorConfig(robot="tank")  # type: ignore[arg-type]
+
+
+def test_repeating_a_path_taught_with_other_features_is_a_clear_error() -> None:
+    """A map names its detector in every view; frames described with another one could never
+    match it, so the first frame says so instead of driving on failed homings."""
+    path = TaughtPath(MapMetadata(camera=CAM, variant="dense"))
+    teacher = Navigator(CAM, NavigatorConfig(variant="dense"))
+    teacher.start_teach(path)
+    for k in range(3):
+        teacher.teach_step(Frame(np.roll(textured(), 4 * k, axis=1), 0.1 * k), FWD)
+    teacher.stop_teach()
+    assert path.view(0).feature_type == "brisk"
+    homing = HomingConfig(features=FeatureConfig(type="orb_upright"))
+    nav = Navigator(CAM, NavigatorConfig(variant="dense", homing=homing))
+    nav.start_repeat(path, localize=False)
+    with pytest.raises(ConfigError, match="taught with 'brisk' features.*'orb_upright'"):
+        nav.step(Frame(textured(), 1.0))

@@ -59,6 +59,7 @@ from snapnav.core.arbiter import (
 )
 from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams
 from snapnav.core.camera import CameraModel
+from snapnav.core.features import detector_names
 from snapnav.core.frame import Frame
 from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.core.homing.result import FailureReason, HomingResult
@@ -249,6 +250,7 @@ class Navigator:
         self._store: TeachStore | None = None
         self._path: PathLike | None = None
         self._views: dict[int, View] = {}
+        self._features_checked = False
         self._last_stamp = -math.inf
         self._offset = 0.0  # caller's stamp − internal stamp (changes when the clock re-anchors)
         self._jump_from: float | None = None  # the caller's stamp of a rejected jump
@@ -352,6 +354,8 @@ class Navigator:
     def _describe(self, frame: Frame | View, stamp: float) -> tuple[View | None, str]:
         if isinstance(frame, View):
             return (frame, "") if (why := _view_fault(frame)) == "" else (None, why)
+        if self._path is not None and not self._features_checked:
+            self._check_features(self._path)
         try:
             return self.homing.describe(frame.image, frame.depth, stamp), ""
         except InputError as exc:
@@ -463,6 +467,19 @@ class Navigator:
         self._store_index(self._store)
         self._store, self._thumbs = None, {}
         return n
+
+    def _check_features(self, path: PathLike) -> None:
+        """Frames described here must match the path's snapshots: the same detector (a path
+        of views from a detector not registered here was described elsewhere: not checked)."""
+        taught = self._node_view(0).feature_type
+        mine = self.homing.config.features.type
+        self._features_checked = True
+        if taught != mine and taught in detector_names():
+            raise ConfigError(
+                f"the path was taught with {taught!r} features but this navigator describes "
+                f"frames with {mine!r}; set homing.features.type to {taught!r} to repeat it, "
+                f"or teach it again"
+            )
 
     # -- localize (thesis 5.3) -----------------------------------------------------------------
     def _node_view(self, index: int) -> View:
@@ -579,6 +596,7 @@ class Navigator:
         if path is not self._path:
             self._views, self._index = {}, None
         self._path, self._store = path, None
+        self._features_checked = False
         self.arbiter.reset()
         self._last_stamp = -math.inf
         self._offset, self._jump_from = 0.0, None
