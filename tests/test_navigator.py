@@ -244,5 +244,5 @@ def test_repeating_a_path_taught_with_other_features_is_a_clear_error() -> None:
     homing = HomingConfig(features=FeatureConfig(type="orb_upright"))
     nav = Navigator(CAM, NavigatorConfig(variant="dense", homing=homing))
     nav.start_repeat(path, localize=False)
-    with pytest.raises(ConfigError, match="taught with 'brisk' features.*'orb_upright'"):
+    with pytest.raises(ConfigError, match=r"taught with 'brisk' features.*'orb_upright'"):
         nav.step(Frame(textured(), 1.0))
