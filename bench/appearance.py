@@ -338,6 +338,43 @@ def closed_loop_part(
     return out
 
 
+def markdown(paths: list[Path]) -> str:
+    """The tables of docs/appearance.md from result files of this benchmark."""
+    lines: list[str] = []
+    for path in paths:
+        d = json.loads(path.read_text(encoding="utf-8"))
+        lines.append(f"`{path.name}` (commit {d['commit'][:10]}): `{d['command']}`\n")
+        if "heading" in d:
+            rates = d["heading"]["rates"]
+            changes = list(next(iter(rates.values())))
+            lines.append("| detector | " + " | ".join(changes) + " |")
+            lines.append("| --- " * (len(changes) + 1) + "|")
+            for spec, per in rates.items():
+                cells = [f"{100 * per[c]['vote']:.0f} / {100 * per[c]['inliers']:.0f}"
+                         f" / {100 * per[c]['seeded']:.0f}" for c in changes]  # fmt: skip
+                lines.append(f"| `{spec}` | " + " | ".join(cells) + " |")
+            lines.append("")
+        if "localize" in d:
+            rates = d["localize"]["rates"]
+            names = list(next(iter(rates.values())))
+            lines.append("| detector | " + " | ".join(names) + " |")
+            lines.append("| --- " * (len(names) + 1) + "|")
+            for spec, per in rates.items():
+                lines.append(f"| `{spec}` | " + " | ".join(f"{100 * per[a]:.0f}" for a in names)
+                             + " |")  # fmt: skip
+            lines.append("")
+        if "closed_loop" in d:
+            lines.append("| detector | preset | variant | completed | lateral RMS cm | max cm |")
+            lines.append("| --- | --- | --- | --- | --- | --- |")
+            for r in d["closed_loop"]["runs"]:
+                done = "yes" if r["completed"] else f"no ({r['final_state']})"
+                rms, worst = 100 * r["lateral_rms_m"], 100 * r["lateral_max_m"]
+                lines.append(f"| `{r['features']}` | {r['appearance']} | {r['variant']} | "
+                             f"{done} | {rms:.1f} | {worst:.1f} |")  # fmt: skip
+            lines.append("")
+    return "\n".join(lines)
+
+
 def git_commit() -> str:
     here = Path(__file__).parent
     try:
@@ -365,7 +402,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--queries", type=int, default=12, help="localize: queries per preset")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--markdown", type=Path, nargs="+", metavar="JSON",
+                    help="only print the Markdown tables of existing result files")  # fmt: skip
     args = ap.parse_args(argv)
+    if args.markdown:
+        print(markdown(args.markdown))
+        return 0
     cv2.setNumThreads(1)
     parts = args.parts.split(",")
     features = args.features.split(",")
