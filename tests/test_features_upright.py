@@ -117,3 +117,18 @@ def test_upright_detectors_home_under_a_darker_exposure(
     result = homing.home(current=homing.describe(dark), target=homing.describe(texture))
     assert result.ok
     assert result.shift_px == pytest.approx(-12.0, abs=2.0)
+
+
+@pytest.mark.parametrize("level", [3, 252])
+@pytest.mark.parametrize("name", ["brisk", "orb_upright"])
+def test_clahe_finds_nothing_in_a_frame_too_dark_or_washed_out(
+    level: int, name: str, texture: NDArray[np.uint8]
+) -> None:
+    """Equalisation must not turn sensor noise into features: a lens-capped or blinded frame
+    is still a failed homing (and so a stop), not a twist."""
+    rng = np.random.default_rng(level)
+    frame = np.asarray(np.clip(rng.normal(level, 2.0, (H, W)), 0, 255), np.uint8)
+    homing = VisualHoming(CAM, HomingConfig(features=FeatureConfig(name, normalize="clahe")))
+    result = homing.home(current=homing.describe(frame), target=homing.describe(texture))
+    assert not result.ok
+    assert not result.twist_robot.any()
