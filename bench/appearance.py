@@ -2,17 +2,17 @@
 
 Three parts, each a list of detector configurations ``TYPE[+clahe]`` (``--features``):
 
-``heading`` — real photographs (scikit-image's and, if installed, OpenCV's samples), each cut to
-a 960 × 480 strip. The snapshot is the 640 × 480 window at x = 160; the current view the window
-shifted by s ~ U(−150, 150) px, re-photographed with a small homography (corners ±2 %, ±2°) and
-noise, and changed in appearance (``HEADING_CHANGES``: exposure ±1.5 EV, gamma 0.6 / 1.6, sun
-gradient and moving shadows, colour shift (hue +30°, saturation ×0.6, warm tint), season (hue
-+40°, saturation ×0.6, 25 % wash, 30 % of the view covered by foliage), dusk). The true shift
-is the horizontal displacement of the image centre. Error: the estimate is more than 35 px off
-at 1024 px width (21.9 px at 640, the cross-season protocol), or missing. Three estimates per
-homing: ``vote`` (``HomingResult.shift_px``, the histogram vote), ``inliers``
-(``inlier_shift_px``, the RANSAC inliers' median; a failed homing counts as an error) and
-``seeded`` (the inliers' median with ``heading_prior="seed"``).
+``heading`` — real photographs (scikit-image's and, if installed, OpenCV's samples; no synthetic
+test pattern), each cut to a 960 × 480 strip. The snapshot is the 640 × 480 window at x = 160;
+the current view the window shifted by s ~ U(−150, 150) px, re-photographed with a small
+homography (corners ±2 %, ±2°) and noise, and changed in appearance (``HEADING_CHANGES``:
+exposure ±1.5 EV, gamma 0.6 / 1.6, sun gradient and moving shadows, colour shift (hue +30°,
+saturation ×0.6, warm tint), season (hue +40°, saturation ×0.6, 25 % wash, 30 % of the view
+covered by foliage), dusk). The true shift is the horizontal displacement of the image centre.
+Error: the estimate is more than 35 px off at 1024 px width (21.9 px at 640, the cross-season
+protocol), or missing. Three estimates per homing: ``vote`` (``HomingResult.shift_px``, the
+histogram vote), ``inliers`` (``inlier_shift_px``, the RANSAC inliers' median; a failed homing
+counts as an error) and ``seeded`` (the inliers' median with ``heading_prior="seed"``).
 
 ``localize`` — the planar route of real photographs of ``bench/localize_real.py`` (16 panels, some
 repeated), nodes every 80 px; each query a window at a random offset re-photographed
@@ -68,7 +68,7 @@ STRIP_W, X_TARGET, MAX_SHIFT = 960, 160, 150
 TOLERANCE_PX = 35.0 * W / 1024.0
 OPENCV = Path("/usr/share/doc/opencv-doc/examples/data")
 SKIMAGE_COLOUR = ("astronaut", "coffee", "chelsea", "rocket", "motorcycle_left", "cat",
-                  "immunohistochemistry", "colorwheel")  # fmt: skip
+                  "immunohistochemistry")  # fmt: skip
 OPENCV_COLOUR = ("fruits.jpg", "baboon.jpg", "building.jpg", "home.jpg", "messi5.jpg",
                  "butterfly.jpg", "orange.jpg", "board.jpg", "aero1.jpg", "graf1.png",
                  "HappyFish.jpg", "apple.jpg")  # fmt: skip
