@@ -30,6 +30,7 @@ from typing import Any
 from snapnav.core.camera import CameraModel, DepthModel, kinect_camera
 from snapnav.core.path import RobotType
 from snapnav.errors import InputError
+from snapnav.sim.appearance import Appearance
 from snapnav.sim.dynamics import Water
 from snapnav.sim.obstacles import OBSTACLE_KINDS, ObstacleScript, trigger_m
 from snapnav.sim.operator import Segment, arc, straight, turn_in_place
@@ -70,7 +71,9 @@ class Scenario:
     person who moves during repeats (:mod:`snapnav.sim.obstacles`; None: nobody);
     ``footprint_m`` the ground robot's (front, rear, half width) from its origin, for the
     ground-truth clearance (the defaults of the arbiter's ``ObstacleConfig``: front 0.25 m,
-    width 0.45 m).
+    width 0.45 m);
+    ``repeat_appearance`` is how the repeat runs look different from the teach run (light,
+    exposure, season: :mod:`snapnav.sim.appearance`; default the same).
     """
 
     name: str
@@ -90,6 +93,7 @@ class Scenario:
     latency_s: float = 0.0  # image → command latency (the runner's command queue)
     obstacle: ObstacleScript | None = None
     footprint_m: tuple[float, float, float] = (0.25, 0.2, 0.225)
+    repeat_appearance: Appearance = field(default_factory=Appearance)
 
     def with_(self, **changes: object) -> Scenario:
         """A copy with some fields changed."""

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from snapnav.core.frame import Frame
 from snapnav.errors import ConfigError
 from snapnav.sim import render
+from snapnav.sim.appearance import Appearance, apply_appearance, season_world
 from snapnav.sim.dynamics import BoatPlant, RobotDynamics, make_dynamics
 from snapnav.sim.metrics import polygon_gap
 from snapnav.sim.obstacles import HIDDEN, PERSON_HALF_M, ObstacleRun, rectangle
@@ -121,8 +122,10 @@ class Simulation:
         world = make_world(scenario.world)
         if scenario.obstacle is not None:
             world = with_mocap_box(world, OBSTACLE_BODY, PERSON_HALF_M, photo("astronaut"), HIDDEN)
+        self._world = world
         self.model = render.compile_world(world)
         self.renderer = render.WorldRenderer(self.model, scenario.camera)
+        self.appearance = Appearance()
         self.sensor = RGBDSensor(scenario.camera, sensor or scenario.sensor)
         self.dynamics: RobotDynamics = make_dynamics(
             scenario.robot, scenario.water, seed, scenario.slip_sigma, scenario.motor_tau_s
@@ -160,6 +163,18 @@ class Simulation:
         self.delay.reset()
         self.sensor.reset()
 
+    def set_appearance(self, appearance: Appearance | None) -> None:
+        """Render from now on under ``appearance`` (None: the teach run's). A change of season
+        rebuilds the world with recoloured textures (:func:`~snapnav.sim.appearance.season_world`).
+        """
+        new = appearance if appearance is not None else Appearance()
+        if new.season != self.appearance.season:
+            world = self._world if new.season is None else season_world(self._world, new.season)
+            self.renderer.close()
+            self.model = render.compile_world(world)
+            self.renderer = render.WorldRenderer(self.model, self.camera)
+        self.appearance = new
+
     def T_world_camera(self) -> FloatArray:
         T: FloatArray = self.dynamics.T_world_robot() @ self.camera.T_robot_camera
         return T
@@ -172,8 +187,9 @@ class Simulation:
             self.renderer.set_body(OBSTACLE_BODY, (pose.x, pose.y, PERSON_HALF_M[2]), pose.yaw)
             self.obstacle_pose = pose
         out = self.renderer.render(self.T_world_camera())
+        rgb = apply_appearance(out.rgb, self.appearance, stamp)
         frame = self.sensor.measure(
-            out.rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate
+            rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate
         )
         if self.recorder is not None:
             self.recorder.captured(frame, self.dynamics.T_world_robot())

@@ -26,10 +26,10 @@ Linearised with x = v·ψ (sideways speed from the heading) and the heading loop
 
 With T_y = 4·T_θ and T_I = 16·T_θ, in x = s·T_θ: x³ + x² + x/4 + 1/64 = 0, three real poles
 at x = −0.65, −0.25 and −0.095 (no overshoot; the slowest, T_θ/0.095 ≈ 10.5·T_θ, is the drift
-being learned), and a constant drift w leaves no lasting cross-track error (ŵ → w; the bow holds the crab angle
-atan(w/v) into the wind). Anti-windup: ŵ is clipped to |v|·tan(ψ_crab) and is not integrated
-the homing is stale or failed, or |v| < v_look,min; the cross-track error it integrates is
-clipped to where the approach angle saturates, d_sat = |v|·T_y·tan(ψ_approach).
+being learned), and a constant drift w leaves no lasting cross-track error (ŵ → w; the bow holds
+the crab angle atan(w/v) into the wind). Anti-windup: ŵ is clipped to |v|·tan(ψ_crab) and is
+not integrated while the homing is stale or failed, or |v| < v_look,min; the cross-track error
+it integrates is clipped to where the approach angle saturates, d_sat = |v|·T_y·tan(ψ_approach).
 
 The yaw bias b (:class:`YawBias`) makes the heading loop follow ψ* although the boat turns
 slower than its model says and the wind turns its bow downwind: without it the heading error
