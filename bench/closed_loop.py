@@ -28,7 +28,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
 import time
 import traceback
@@ -38,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from provenance import git_commit
 from snapnav.report.simulation import jsonable, nearest_node, write_report
 from snapnav.sim import render
 from snapnav.sim.dynamics import Water
@@ -54,19 +54,6 @@ from snapnav.sim.scenarios import make_scenario
 from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results" / "closed_loop.json"
-
-
-def git_commit() -> str:
-    """HEAD of the repository, with ``-dirty`` when tracked files differ from it."""
-    here = Path(__file__).parent
-    try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                             text=True, check=True).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=here, capture_output=True, text=True).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return sha + ("-dirty" if dirty else "")
 
 
 def log(msg: str) -> None:

@@ -35,7 +35,6 @@ import math
 import multiprocessing
 import os
 import platform
-import subprocess
 import sys
 import time
 import traceback
@@ -45,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from provenance import git_commit
 from snapnav.report.simulation import jsonable, nearest_node
 from snapnav.sim.metrics import lateral_after
 from snapnav.sim.procedural import KINDS, Variation, procedural_scenario
@@ -358,18 +358,6 @@ def plot(rows: list[dict[str, Any]], starts: list[str], path: Path, title: str) 
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
-
-
-def git_commit() -> str:
-    try:
-        here = Path(__file__).parent
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                             text=True, check=True).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=here, capture_output=True, text=True).stdout.strip()  # fmt: skip
-        return sha + ("-dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def main(argv: list[str] | None = None) -> int:
