@@ -489,6 +489,7 @@ class Harness:
         )  # fmt: skip
         self.cmds: list[tuple[float, Any]] = []
         self.states: list[str] = []
+        self.state_times: list[tuple[float, str]] = []  # (arrival, state)
         self.indices: list[int] = []
         self.magnitudes: list[float] = []
         self.stamped: list[tuple[float, float, float]] = []  # (node stamp, vx, wz)
@@ -508,7 +509,7 @@ class Harness:
                 lambda m: self.diagnostics.append({kv.key: kv.value for kv in m.status[0].values}),
             ),
             rospy.Subscriber("/cmd_vel", Twist, lambda m: self.cmds.append((self.now(), m))),
-            rospy.Subscriber("/snapnav/state", String, lambda m: self.states.append(m.data)),
+            rospy.Subscriber("/snapnav/state", String, self._on_state),
             rospy.Subscriber("/snapnav/node_index", Int32, lambda m: self.indices.append(m.data)),
             rospy.Subscriber(
                 "/snapnav/homing_magnitude", Float32, lambda m: self.magnitudes.append(m.data)
@@ -527,6 +528,10 @@ class Harness:
         except Exception:
             self.close()
             raise
+
+    def _on_state(self, msg: Any) -> None:
+        self.state_times.append((self.now(), msg.data))
+        self.states.append(msg.data)
 
     def now(self) -> float:
         return float(self.rospy.get_time())
@@ -922,7 +927,12 @@ def test_ros1_commands_keep_coming_while_localizing(harness: Any, tmp_path: Path
     assert len(ticks) > 20
     # the old loop published nothing for as long as a step ran (more than a second here)
     assert max(np.diff(ticks)) < 0.5
-    assert all(c[1:] == (0.0, 0.0) for c in h.stamped if c[0] >= t0)
+    # zero while localizing: every command stamped before the state said "repeating" (less the
+    # state message's own way here); the repeat's first commands after it may move the robot
+    t_rep = next(t for t, st in h.state_times if st.startswith("repeat:repeating"))
+    localizing = [c for c in h.stamped if t0 <= c[0] < t_rep - 0.3]
+    assert len(localizing) > 20
+    assert all(c[1:] == (0.0, 0.0) for c in localizing)
 
 
 @pytest.mark.ros
