@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from provenance import git_commit
+
 RESULTS = Path(__file__).resolve().parent / "results" / "monitor.json"
 
 
@@ -81,16 +83,6 @@ def _client_main(kind: str, url: str, n: int) -> None:
 
 
 # -- the loop --------------------------------------------------------------------------------------
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, check=True)  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True,
-                               cwd=Path(__file__).resolve().parent).stdout.strip()  # fmt: skip
-        return out.stdout.strip() + ("+dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _machine() -> dict[str, Any]:
@@ -189,7 +181,7 @@ def main() -> None:
 
     limit_matcher_threads(1)
     result = {
-        "benchmark": "monitor", "commit": _git_commit(),
+        "benchmark": "monitor", "commit": git_commit(),
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
         "machine": _machine(), "scenario": "mini (dense repeat, 320x240, 10 Hz camera)",
         **run(args.rounds),

@@ -30,12 +30,12 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from provenance import git_commit
 from snapnav.report.simulation import jsonable
 from snapnav.sim import render
 from snapnav.sim.procedural import Variation, procedural_scenario
@@ -154,16 +154,6 @@ def _short(r: dict[str, Any]) -> str:
     )
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
-            cwd=Path(__file__).parent,
-        ).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--suite", action="append", choices=["people", "false_stops"])
@@ -173,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     suites = args.suite or ["people", "false_stops"]
     meta = {
-        "commit": _commit(),
+        "commit": git_commit(),
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0],
                     "platform": platform.platform(), "gl_backend": render.BACKEND},
         "command": " ".join(["python bench/obstacle.py", *(argv or sys.argv[1:])]),

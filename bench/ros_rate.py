@@ -46,6 +46,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from provenance import git_commit
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from localize import STEP_PX, W, query_image, strip
 
@@ -54,18 +56,6 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "ros_rate.json"
 H = 480
 FX = 525.0
-
-
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=ROOT, check=True)  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True,
-                               cwd=ROOT).stdout.strip()  # fmt: skip
-        return out.stdout.strip() + ("+dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _machine() -> dict[str, Any]:
@@ -347,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
         _stop(master)
         master_log.close()
     result = {
-        "benchmark": "ros_rate", "commit": _git_commit(),
+        "benchmark": "ros_rate", "commit": git_commit(),
         "command": " ".join([Path(sys.executable).name, *sys.argv]), "machine": _machine(),
         "scene": f"dense repeat of an 80-node strip map, {W}x{H} rgb8 + 16UC1 depth + "
                  f"CameraInfo at {args.hz:g} Hz, node at rate_hz 20",

@@ -39,6 +39,7 @@ from snapnav.core.homing.ransac import (
     Prefilter,
     _solve_with_prior,
     geometric_prefilter,
+    prior_rows,
     ransac_twist,
 )
 from snapnav.core.homing.result import (
@@ -253,6 +254,10 @@ class VisualHoming:
         self._basis = motion_basis(camera, self.config.motion)
         prior = translation_prior(camera, self._basis, self.config.translation_prior)
         self._prior = prior if np.any(prior > 0.0) else None
+        k = 6 if self._basis is None else self._basis.shape[1]
+        self._prior_rows = prior_rows(self._prior, k)  # appended to every solve
+        #: robot-frame components a restricted motion model does not have (exact zeros)
+        self._absent = {"free": [], "planar": [2, 3, 4], "planar_tilt": [2]}[self.config.motion]
 
     def describe(
         self, image: NDArray[Any], depth: NDArray[Any] | None = None, stamp: float | None = None
@@ -439,10 +444,7 @@ class VisualHoming:
         J = _jacobian_blocks(cam, p_in, Zs[inl]).reshape(-1, 6)
         if self._basis is not None:
             J = J @ self._basis  # 2N×k: the unknowns are the robot's motions q
-        k = J.shape[1]
-        prior = self._prior if self._prior is not None else np.zeros(k)
-        prior_rows = np.diag(prior)[prior > 0.0]
-        cond = jacobian_condition(np.vstack((J, prior_rows)))
+        cond = jacobian_condition(np.vstack((J, self._prior_rows)))
         if not cond <= cfg.max_condition:
             return fail(
                 FailureReason.DEGENERATE_GEOMETRY,
@@ -450,11 +452,10 @@ class VisualHoming:
                 n_inliers,
             )
         b = cfg.gain * (ps_in - p_in).reshape(-1)
-        q = _solve_with_prior(J, b, self._prior)  # eq. 4.6 on exactly the reported inliers
+        q = _solve_with_prior(J, b, self._prior_rows)  # eq. 4.6 on exactly the reported inliers
         twist_camera = q if self._basis is None else np.asarray(self._basis @ q)
         twist_robot = camera_to_robot(cam, twist_camera)
-        if self._basis is not None:  # exact zeros where the motion model has none
-            twist_robot[[2, 3, 4] if cfg.motion == "planar" else [2]] = 0.0
+        twist_robot[self._absent] = 0.0  # exact zeros where the motion model has none
         if not (np.all(np.isfinite(twist_camera)) and np.all(np.isfinite(twist_robot))):
             return fail(FailureReason.NOT_FINITE, "the solved twist is not finite", n_inliers)
         r = (np.einsum("ki,i->k", J, q) - b).reshape(-1, 2)

@@ -191,6 +191,7 @@ def ransac_twist(
     k = J.shape[2]
     per_sample = max((k + 1) // 2, 2) if k < 6 else 3
     J2 = J.reshape(-1, k)
+    rows = prior_rows(prior, k)
     b = gain * e  # N×2
     thr2 = (gain * tau) ** 2
     rng = np.random.default_rng(seed)
@@ -221,7 +222,7 @@ def ransac_twist(
     for _ in range(5):
         if np.count_nonzero(inliers) < MIN_POINTS:
             break
-        nu_fit = _solve_with_prior(J[inliers].reshape(-1, k), b[inliers].reshape(-1), prior)
+        nu_fit = _solve_with_prior(J[inliers].reshape(-1, k), b[inliers].reshape(-1), rows)
         refit = _residual2(J, b, nu_fit) <= thr2
         if np.array_equal(refit, inliers):
             break
@@ -230,11 +231,18 @@ def ransac_twist(
     return RansacResult(twist, inliers, tau, done)
 
 
-def _solve_with_prior(J: FloatArray, b: FloatArray, prior: FloatArray | None) -> FloatArray:
-    """Least squares of J·q = b with the ridge rows diag(prior)·q = 0 appended (if any)."""
-    if prior is None or not np.any(prior > 0.0):
+def prior_rows(prior: FloatArray | None, k: int) -> FloatArray:
+    """The ridge rows diag(prior)·q = 0 (r×k) of the non-zero weights of ``prior`` (k,); none
+    (0×k) without a prior."""
+    if prior is None:
+        return np.zeros((0, k))
+    return np.asarray(np.diag(prior)[prior > 0.0], dtype=np.float64)
+
+
+def _solve_with_prior(J: FloatArray, b: FloatArray, rows: FloatArray) -> FloatArray:
+    """Least squares of J·q = b with the ridge ``rows``·q = 0 appended (:func:`prior_rows`)."""
+    if rows.shape[0] == 0:
         return _solve(J, b)
-    rows = np.diag(prior)[prior > 0.0]
     return _solve(np.vstack((J, rows)), np.concatenate((b, np.zeros(rows.shape[0]))))
 
 
