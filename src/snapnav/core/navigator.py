@@ -97,6 +97,7 @@ from snapnav.core.supervisor import (
     TrackingRequest,
     Trigger,
 )
+from snapnav.core.taught_depth import TaughtDepthConfig, triangulated_view
 from snapnav.core.view import View
 from snapnav.errors import ConfigError, InputError, StateError
 
@@ -154,6 +155,7 @@ class NavigatorConfig:
     place_index: PlaceIndexConfig = field(default_factory=PlaceIndexConfig)
     exhaustive_max_nodes: int = 150
     max_stamp_jump_s: float = 3600.0
+    taught_depth: TaughtDepthConfig = field(default_factory=TaughtDepthConfig)
 
     def __post_init__(self) -> None:
         if self.localization not in ("auto", "exhaustive", "index"):
@@ -278,6 +280,7 @@ class Navigator:
         self._store: TeachStore | None = None
         self._path: PathLike | None = None
         self._views: dict[int, View] = {}
+        self._target_views: dict[int, View] = {}  # snapshots with triangulated far depths
         self._features_checked = False
         self._last_stamp = -math.inf
         self._offset = 0.0  # caller's stamp − internal stamp (changes when the clock re-anchors)
@@ -413,6 +416,7 @@ class Navigator:
             raise StateError(f"start_{self._pending[0]}() was already called; call stop() first")
         self.arbiter.reset()
         self._store, self._path, self._views, self._thumbs, self._n_stored = store, None, {}, {}, 0
+        self._target_views = {}
         self._last_stamp = -math.inf
         self._offset, self._jump_from = 0.0, None
         if stamp is None:
@@ -522,6 +526,20 @@ class Navigator:
             self._views[index] = view
         return view
 
+    def _target_view(self, index: int) -> View:
+        """Node ``index``'s view with depths triangulated for its unmeasured keypoints
+        (:mod:`snapnav.core.taught_depth`), computed once per node; the plain view when the
+        option is off or the robot is a boat (its commands do not tell its drift)."""
+        view = self._target_views.get(index)
+        if view is None:
+            cfg = self.config.taught_depth
+            if not cfg.enabled or self.config.robot != "diff_drive":
+                return self._node_view(index)
+            assert self._path is not None
+            view = triangulated_view(self.camera, self._path, index, self._node_view, cfg).view
+            self._target_views[index] = view
+        return view
+
     def place_index(self, path: PathLike | None = None) -> PlaceIndex:
         """The bag-of-words index of ``path`` (default: the current one), built on first use.
 
@@ -532,6 +550,7 @@ class Navigator:
         """
         if path is not None and path is not self._path:
             self._path, self._views, self._index = path, {}, None
+            self._target_views = {}
         if self._path is None:
             raise StateError("place_index() needs a path: pass one or call start_repeat() first")
         if self._index is None:
@@ -567,6 +586,7 @@ class Navigator:
         image that cannot be described gives a failed localization."""
         if path is not None and path is not self._path:
             self._path, self._views, self._index = path, {}, None
+            self._target_views = {}
         if self._path is None:
             raise StateError("localize() needs a path: pass one or call start_repeat() first")
         stamp = self._stamp_of(frame)
@@ -626,7 +646,7 @@ class Navigator:
                               SupervisorState.LOST):  # fmt: skip
             raise StateError(f"start_repeat() is not allowed in state {self.state.name}")
         if path is not self._path:
-            self._views, self._index = {}, None
+            self._views, self._index, self._target_views = {}, None, {}
         self._path, self._store = path, None
         self._features_checked = False
         self.arbiter.reset()
@@ -678,7 +698,7 @@ class Navigator:
                     )
                 else:
                     tview = (
-                        target.view if target.view is not None else self._node_view(target.index)
+                        target.view if target.view is not None else self._target_view(target.index)
                     )
                     homing = self.homing.home(view, tview)
                     track = sup.tracking_request(sstamp)

@@ -1,0 +1,281 @@
+"""Depth for taught keypoints beyond the sensor's range, triangulated between taught nodes.
+
+A range-limited depth camera (a Kinect: 0.5–4 m) measures nothing in an open space, a long
+hall or on the water: every keypoint of such a snapshot sits at the constant fallback depth
+(thesis 4.2.1). At one depth for all points, a sideways offset and a turn move the image alike
+(f·t_y/Z against f·ω), so homing cannot tell them apart and the repeat settles beside the path
+(thesis 7.2, 8: "depth beyond the sensor's range"). The taught path itself holds what separates
+them: the same far points seen from two nodes a few decimetres apart.
+
+For node *i* and a partner node *j* about ``baseline_m`` further along the path:
+
+1. **Translation from the recorded commands.** The robot's planar motion from *i* to *j* is the
+   unicycle integral of the recorded commands between the node stamps,
+   x += v·cos θ·Δt, y += v·sin θ·Δt, θ += ω·Δt. Its length is good to the wheel slip (a few
+   per cent); its heading is not (a motor lag of 0.15 s in a turn of 0.3 rad/s is 2.6°, more
+   than the parallax of a point 10 m away).
+2. **Yaw from the images, with the translation known.** The rays of one point from both
+   nodes and the baseline B lie in one plane (the epipolar constraint, with the camera offset
+   r_RC in the robot frame: B = T + R_z(θ)·r_RC − r_RC). For yaw candidates θ around the
+   integrated heading the constraint's out-of-plane residual e_k = |n_k · R_z(θ) d_j,k| with
+   n_k = B × d_i,k / |B × d_i,k| is counted against ``inlier_px``/f; the yaw with the most
+   inliers is refined by least squares over its inliers. One unknown instead of the five of
+   an essential matrix: the known length and direction keep it well posed at the small
+   parallax of far points, where a free essential matrix is not.
+3. **Depth by the midpoint of the two rays**, for inliers whose rays meet at a parallax angle
+   of at least ``min_parallax_deg``, in front of both cameras and nearer than ``max_depth_m``.
+   Where the snapshot also measured some points, the median ratio of measured to
+   triangulated depth rescales the rest (the slip), clipped to ±25 %.
+
+Only keypoints without a measured depth get the triangulated one; ``depth_valid`` then marks
+them as having a depth (no longer the fallback constant). The homing borrows a snapshot's depth
+where the current frame has none (``HomingConfig.depth_source``), so the far points enter the
+solve at their estimated depths.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.core.camera import CameraModel
+from snapnav.core.matching import MatchConfig, match_descriptors
+from snapnav.core.path import PathLike
+from snapnav.core.view import View
+from snapnav.errors import ConfigError
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TaughtDepthConfig:
+    """Options of the triangulated snapshot depth (module docstring).
+
+    Attributes:
+        enabled: triangulate at all (False: snapshots keep only their measured depths).
+        baseline_m: recorded-command distance from a node to its partner (the first node at
+            least this far along the path, else the last one before it).
+        min_baseline_m: no triangulation when the partner is nearer than this.
+        min_parallax_deg: least angle between a point's two rays (below it the depth is too
+            uncertain: 1 px of noise at 1° is a quarter of the depth at f = 250 px).
+        max_depth_m: farthest triangulated depth kept.
+        inlier_px: epipolar residual, pixels, for the yaw vote and the points kept.
+        yaw_search_rad: half-width of the yaw search around the integrated heading.
+        min_points: fewest epipolar inliers for the yaw to count (else the snapshot is kept).
+        match_ratio: ratio test of the node-to-node matching.
+    """
+
+    enabled: bool = True
+    baseline_m: float = 0.5
+    min_baseline_m: float = 0.15
+    min_parallax_deg: float = 1.0
+    max_depth_m: float = 60.0
+    inlier_px: float = 1.5
+    yaw_search_rad: float = 0.12
+    min_points: int = 12
+    match_ratio: float = 0.8
+
+    def __post_init__(self) -> None:
+        checks = {
+            "baseline_m must be > 0": self.baseline_m > 0,
+            "min_baseline_m must be in (0, baseline_m]": 0 < self.min_baseline_m <= self.baseline_m,
+            "min_parallax_deg must be > 0": self.min_parallax_deg > 0,
+            "max_depth_m must be > 0": self.max_depth_m > 0,
+            "inlier_px must be > 0": self.inlier_px > 0,
+            "yaw_search_rad must be > 0": self.yaw_search_rad > 0,
+            "min_points must be >= 3": self.min_points >= 3,
+            "match_ratio must be in (0, 1]": 0 < self.match_ratio <= 1,
+        }
+        for what, ok in checks.items():
+            if not (ok and math.isfinite(float(self.baseline_m))):
+                raise ConfigError(f"TaughtDepthConfig: {what}")
+
+
+@dataclass(frozen=True)
+class PlanarMotion:
+    """The robot's pose at a partner node in the frame of a node: x forward, y left (m), yaw
+    (rad), and the path length driven between them (m)."""
+
+    x: float
+    y: float
+    yaw: float
+    length_m: float
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """What :func:`triangulate_view` found: the view with the new depths, how many keypoints
+    got one, the yaw it measured (rad) and the number of epipolar inliers."""
+
+    view: View
+    n_triangulated: int
+    yaw: float
+    n_inliers: int
+    scale: float
+
+
+def integrate_commands(path: PathLike, first: int, last: int) -> PlanarMotion:
+    """The unicycle integral of the recorded commands from node ``first`` to node ``last``
+    (either order): x += v·cos θ·Δt, y += v·sin θ·Δt, θ += ω·Δt with command k held from
+    stamp k to stamp k+1. Reversed, the pose is inverted."""
+    lo, hi = (first, last) if first <= last else (last, first)
+    x = y = th = length = 0.0
+    for k in range(lo, hi):
+        dt = path.stamp(k + 1) - path.stamp(k)
+        cmd = path.command(k)
+        v, w = float(cmd[0]), float(cmd[5])
+        # midpoint heading: exact for a constant-curvature step to second order
+        mid = th + 0.5 * w * dt
+        x += v * math.cos(mid) * dt
+        y += v * math.sin(mid) * dt
+        th += w * dt
+        length += abs(v) * dt
+    if first <= last:
+        return PlanarMotion(x, y, th, length)
+    c, s = math.cos(th), math.sin(th)
+    return PlanarMotion(-(c * x + s * y), -(-s * x + c * y), -th, length)
+
+
+def partner_node(path: PathLike, index: int, config: TaughtDepthConfig) -> int | None:
+    """The node about ``baseline_m`` of recorded driving after ``index`` (before it near the
+    path's end), or None when no node is at least ``min_baseline_m`` away."""
+    n = len(path)
+    best: int | None = None
+    for step in (1, -1):
+        length, k = 0.0, index
+        while 0 <= k + step < n:
+            j = k + step
+            lo = min(k, j)
+            dt = path.stamp(lo + 1) - path.stamp(lo)
+            length += abs(float(path.command(lo)[0])) * dt
+            k = j
+            if length >= config.baseline_m:
+                return k
+        if length >= config.min_baseline_m and best is None:
+            best = k
+    return best
+
+
+def _rays(cam: CameraModel, uv: FloatArray) -> FloatArray:
+    """Robot-frame ray directions A_RC·K⁻¹·(u, v, 1) (camera z = 1 before the rotation)."""
+    x = (uv[:, 0] - cam.cx) / cam.fx
+    y = (uv[:, 1] - cam.cy) / cam.fy
+    d_c = np.stack((x, y, np.ones_like(x)), axis=1)
+    return np.asarray(d_c @ cam.A_RC.T)
+
+
+def _rz(yaw: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotations about z for an array of yaws: shape (K, 3, 3)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    o, z = np.ones_like(c), np.zeros_like(c)
+    return np.stack(
+        (np.stack((c, -s, z), -1), np.stack((s, c, z), -1), np.stack((z, z, o), -1)), -2
+    )
+
+
+def _out_of_plane(
+    yaws: FloatArray, T: FloatArray, r: FloatArray, d_i: FloatArray, d_j: FloatArray
+) -> FloatArray:
+    """Sine of each ray pair's angle out of its epipolar plane, for every yaw: (K, N)."""
+    R = _rz(yaws)  # K×3×3
+    B = T[None, :] + np.einsum("kab,b->ka", R, r) - r[None, :]  # K×3
+    n = np.cross(B[:, None, :], d_i[None, :, :])  # K×N×3
+    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-12)
+    dj = np.einsum("kab,nb->kna", R, d_j)
+    dj /= np.linalg.norm(dj, axis=2, keepdims=True)
+    return np.asarray(np.abs(np.einsum("kna,kna->kn", n, dj)))
+
+
+def triangulate_view(
+    cam: CameraModel,
+    view: View,
+    partner: View,
+    motion: PlanarMotion,
+    config: TaughtDepthConfig | None = None,
+) -> Triangulation:
+    """Depths for ``view``'s unmeasured keypoints from ``partner`` seen after ``motion``
+    (module docstring, steps 2 and 3)."""
+    cfg = config or TaughtDepthConfig()
+    none = Triangulation(view, 0, math.nan, 0, 1.0)
+    if view.n == 0 or partner.n == 0 or motion.length_m < cfg.min_baseline_m:
+        return none
+    m = match_descriptors(view.descriptors, partner.descriptors, MatchConfig(cfg.match_ratio))
+    qi, tj = np.asarray(m.query_idx), np.asarray(m.train_idx)
+    if qi.size < cfg.min_points:
+        return none
+    d_i, d_j = _rays(cam, view.uv[qi]), _rays(cam, partner.uv[tj])
+    r = np.asarray(cam.r_RC, dtype=np.float64)
+    T = np.array([motion.x, motion.y, 0.0])
+    f = 0.5 * (cam.fx + cam.fy)
+    tol = cfg.inlier_px / f
+    # coarse vote at ~0.5 px of yaw, then a fine least-squares step over the inliers
+    step = 0.5 / f
+    yaws = motion.yaw + np.arange(-cfg.yaw_search_rad, cfg.yaw_search_rad + step, step)
+    e = _out_of_plane(yaws, T, r, d_i, d_j)
+    counts = np.count_nonzero(e < tol, axis=1)
+    k = int(np.argmax(counts))
+    if counts[k] < cfg.min_points:
+        return none
+    fine = yaws[k] + np.linspace(-step, step, 21)
+    inl0 = e[k] < tol
+    cost = np.sum(np.minimum(_out_of_plane(fine, T, r, d_i[inl0], d_j[inl0]), tol) ** 2, axis=1)
+    yaw = float(fine[int(np.argmin(cost))])
+    e1 = _out_of_plane(np.array([yaw]), T, r, d_i, d_j)[0]
+    inl = e1 < tol
+    # midpoint of the two rays: c_i + λ·d_i ≈ o_j + μ·R·d_j
+    R = _rz(np.array([yaw]))[0]
+    o_j = T + R @ r
+    a = d_i[inl]
+    b = d_j[inl] @ R.T
+    w0 = r[None, :] - o_j[None, :]
+    aa, bb, ab = np.sum(a * a, 1), np.sum(b * b, 1), np.sum(a * b, 1)
+    aw, bw = np.sum(a * w0, 1), np.sum(b * w0, 1)
+    den = aa * bb - ab * ab
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (ab * bw - bb * aw) / den
+        mu = (aa * bw - ab * aw) / den
+    cosang = ab / np.sqrt(aa * bb)
+    parallax = np.arccos(np.clip(cosang, -1.0, 1.0))
+    ok = (
+        np.isfinite(lam)
+        & (lam > 0)
+        & (mu > 0)
+        & (parallax >= math.radians(cfg.min_parallax_deg))
+        & (lam <= cfg.max_depth_m)
+    )
+    idx = qi[inl][ok]
+    Z = lam[ok]  # the camera ray has z = 1, so λ is the depth Z in node i's camera
+    measured = view.depth_valid[idx]
+    scale = 1.0
+    if np.count_nonzero(measured) >= cfg.min_points:
+        ratio = view.depth_m[idx[measured]] / Z[measured]
+        scale = float(np.clip(np.median(ratio), 0.8, 1.25))
+    new = ~measured & (Z * scale <= cfg.max_depth_m)
+    if not np.any(new):
+        return Triangulation(view, 0, yaw, int(np.count_nonzero(inl)), scale)
+    depth = view.depth_m.copy()
+    valid = view.depth_valid.copy()
+    depth[idx[new]] = Z[new] * scale
+    valid[idx[new]] = True
+    out = replace(view, depth_m=depth, depth_valid=valid)
+    return Triangulation(out, int(np.count_nonzero(new)), yaw, int(np.count_nonzero(inl)), scale)
+
+
+def triangulated_view(
+    cam: CameraModel,
+    path: PathLike,
+    index: int,
+    view_of: Callable[[int], View],
+    config: TaughtDepthConfig | None = None,
+) -> Triangulation:
+    """:func:`triangulate_view` of node ``index`` with its :func:`partner_node`."""
+    cfg = config or TaughtDepthConfig()
+    view = view_of(index)
+    j = partner_node(path, index, cfg) if cfg.enabled else None
+    if j is None:
+        return Triangulation(view, 0, math.nan, 0, 1.0)
+    return triangulate_view(cam, view, view_of(j), integrate_commands(path, index, j), cfg)
