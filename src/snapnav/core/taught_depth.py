@@ -70,9 +70,9 @@ class TaughtDepthConfig:
     """
 
     enabled: bool = True
-    baseline_m: float = 0.5
+    baseline_m: float = 1.0
     min_baseline_m: float = 0.15
-    min_parallax_deg: float = 1.0
+    min_parallax_deg: float = 0.5
     max_depth_m: float = 60.0
     inlier_px: float = 1.5
     yaw_search_rad: float = 0.12
