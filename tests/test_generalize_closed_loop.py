@@ -51,3 +51,41 @@ def test_offset_and_turned_starts_reach_the_end_on_the_path(world: str, seed: in
             v = np.asarray([c[0] for c in r.log.command])
             assert np.all(np.isfinite(v))
             assert np.abs(v).max() <= 0.6, label  # taught at 0.35 m/s: no wild speed
+
+
+def test_open_world_beyond_the_depth_range_converges_with_triangulated_snapshot_depth() -> None:
+    """Open world 17: the matched points lie beyond the 4 m depth range, so at one fallback depth
+    a sideways offset looks like a turn. With depths triangulated between taught nodes
+    (``NavigatorConfig.taught_depth``, the default) the 0.3 m start converges onto the path;
+    with it switched off the same start stays beside it."""
+    import dataclasses
+
+    from snapnav.core.navigator import Navigator, NavigatorConfig
+    from snapnav.core.taught_depth import TaughtDepthConfig
+
+    def without(camera, variant, robot):  # type: ignore[no-untyped-def]
+        cfg = NavigatorConfig(variant=variant, robot=robot)
+        off = dataclasses.replace(cfg, taught_depth=TaughtDepthConfig(enabled=False))
+        return Navigator(camera, off)
+
+    sc = procedural_scenario(
+        "open", 17, Variation.fixed(), half_resolution=True, time_limit_factor=2.0, route_m=7.0
+    )
+    with Simulation(sc) as sim:
+        taught = teach(sim, ["dense"])
+        ref = taught.path_poses()
+        limit = time_limit(sc, taught.duration_s)
+        start = repeat_start(sc, 0.3, 0.0)
+        views = taught.paths["dense"]
+        far = np.mean([views.view(i).fallback_fraction for i in range(len(views))])
+        assert far > 0.6  # most keypoints have no measured depth
+        r = repeat(sim, views, ref, "dense", start, limit)
+        assert r.log.states[-1] == "FINISHED"
+        assert r.metrics.completed
+        after = lateral_after(r.log.pose_array(), ref, 3.0)
+        assert after.rms_m <= 0.03, after
+        assert after.max_m <= 0.08, after
+        r_off = repeat(sim, views, ref, "dense", start, limit, factory=without)
+        off = lateral_after(r_off.log.pose_array(), ref, 3.0)
+        assert off.rms_m > 2 * after.rms_m, off
+        assert off.max_m > 0.1, off

@@ -41,7 +41,9 @@ def localize(sup: Supervisor, t: float, curve: np.ndarray) -> LocalizationResult
 
 def dense_sup(**kw: object) -> Supervisor:
     cfg = SupervisorConfig(
-        dense=DenseConfig(double_check_after_nodes=20, double_check_tolerance_nodes=3),
+        dense=DenseConfig(
+            double_check_after_nodes=20, double_check_tolerance_nodes=3, double_check_tolerance_m=0
+        ),
         double_check_settle_s=0.3,
         **kw,  # type: ignore[arg-type]
     )
@@ -140,6 +142,26 @@ def test_double_check_after_n_nodes_accepts_the_expected_place() -> None:
     target, _ = d.tick()
     assert target is not None
     assert target.index in (80, 81)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(("found", "state"), [(+40, "repeating"), (-40, "repeating"),
+                                               (+80, "reversing")])  # fmt: skip
+def test_dense_double_check_counts_metres_on_a_path_with_close_nodes(
+    found: int, state: str
+) -> None:
+    """A 30 Hz camera taught at 0.2 m/s: a node every 6.7 mm. The check comes 0.6 m after the
+    start (90 nodes, not 20) and accepts a localization within 0.3 m (45 nodes, not 10)."""
+    sup = Supervisor("dense", SupervisorConfig(double_check_settle_s=0.3))
+    n = 400
+    sup.start_repeat(0.0, scripted_path(n, dt=1 / 30, command=(0.2, 0, 0, 0, 0, 0)), localize=True)
+    sup.feed_localization(0.0, localize(sup, 0.0, two_walls(60, 300, n=n)))
+    d = Driver(sup, 0.0)
+    d.until(SupervisorState.DOUBLE_CHECK)
+    expected = sup.log.last()[0].node_index
+    assert expected == 150  # 60 + 0.6 m / 6.7 mm
+    d.t += 0.4
+    res = localize(sup, d.t, two_walls(expected + found, None, n=n))
+    assert sup.feed_localization(d.t, res).state is SupervisorState(state)
 
 
 def test_double_check_rejecting_reverses_the_recording_then_restarts_from_the_second() -> None:

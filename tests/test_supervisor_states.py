@@ -39,8 +39,9 @@ def curve(best: int, second: int | None) -> np.ndarray:
 
 def new(**kw: object) -> Supervisor:
     dense = DenseConfig(
-        double_check_after_nodes=5, pause_timeout_s=0.5, finish_timeout_s=0.2, playback="pause"
-    )
+        double_check_after_nodes=5, double_check_after_m=0, pause_timeout_s=0.5,
+        finish_timeout_s=0.2, playback="pause",
+    )  # fmt: skip
     cfg = SupervisorConfig(dense=dense, double_check_settle_s=0.0, lost_after_s=0.3, **kw)  # type: ignore[arg-type]
     return Supervisor("dense", cfg)
 

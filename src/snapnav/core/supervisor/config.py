@@ -122,10 +122,16 @@ class DenseConfig:
         finish_timeout_s: … or this much time has passed; then FINISHED (or, at the end of a
             reversal, the restart).
         double_check_after_nodes: nodes advanced from the localized start before the double
-            check (thesis: 20).
+            check (thesis: 20) — at least; see ``double_check_after_m``.
         double_check_tolerance_nodes: the double check accepts a localization this close to the
-            expected node.
-        localization: how the magnitude curve is read.
+            expected node — at least; see ``double_check_tolerance_m``.
+        double_check_after_m, double_check_tolerance_m: the same two in metres of the taught
+            path, turned into nodes with the path's median node spacing (recorded speed × node
+            interval) when the repeat starts; the larger of the two counts is used. A dense
+            path taught with a 30 Hz camera at 0.2 m/s has a node every 7 mm, where 10 nodes
+            are 7 cm; the check needs about ± 30 cm (what 10 nodes are at 10 Hz and 0.3 m/s:
+            a start 0.3 m beside the path localizes within about that), so the metres only
+            count on paths with nodes closer than 3 cm.
         playback: how the playback copes with a robot behind or ahead of it: ``"auto"``
             (default) is ``"rate"``, except that the :class:`~snapnav.Navigator` of a boat makes
             it ``"pause"`` (a boat keeps the thesis's dense behaviour); ``"rate"`` changes the
@@ -152,6 +158,8 @@ class DenseConfig:
     finish_timeout_s: float = 3.0
     double_check_after_nodes: int = 20
     double_check_tolerance_nodes: int = 10
+    double_check_after_m: float = 0.6
+    double_check_tolerance_m: float = 0.3
     localization: LocalizationConfig = field(default_factory=LocalizationConfig)
     playback: Literal["auto", "rate", "pause"] = "auto"
     rate_band_m: float = 0.1
@@ -191,6 +199,8 @@ class DenseConfig:
             )
         if self.double_check_after_nodes < 1 or self.double_check_tolerance_nodes < 0:
             raise ConfigError("dense double check needs after_nodes ≥ 1 and tolerance ≥ 0")
+        check_non_negative("dense.double_check_after_m", self.double_check_after_m)
+        check_non_negative("dense.double_check_tolerance_m", self.double_check_tolerance_m)
 
 
 @dataclass(frozen=True)

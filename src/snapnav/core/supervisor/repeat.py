@@ -270,6 +270,21 @@ class SparseFollower:
         self.detector.reset()
 
 
+def node_spacing_m(stamps: ArrayLike, commands: ArrayLike) -> float:
+    """The median distance between consecutive nodes the robot drove: |v_k|·(t_{k+1} − t_k)
+    over the intervals with a recorded forward speed above 1 cm/s (0 when there is none).
+
+    >>> node_spacing_m([0.0, 0.1, 0.2, 0.3], [[0.35, 0, 0, 0, 0, 0]] * 4)
+    0.035
+    """
+    t = np.asarray(stamps, dtype=np.float64)
+    v = np.abs(np.asarray(commands, dtype=np.float64).reshape(-1, 6)[:-1, 0])
+    moving = v > 0.01
+    if t.size < 2 or not np.any(moving):
+        return 0.0
+    return round(float(np.median((v * np.diff(t))[moving])), 12)
+
+
 def reverse_times(stamps: ArrayLike, end_stamp: float) -> tuple[FloatArray, float]:
     """Start times and end of the reversed playback of a recording (thesis 5.3).
 

@@ -48,6 +48,7 @@ from snapnav.core.supervisor.repeat import (
     behind_m,
     has_caught_up,
     is_lagging,
+    node_spacing_m,
     playback_rate,
     reverse_times,
 )
@@ -169,6 +170,7 @@ class Supervisor:
         self._n_nodes = 0
         self._stamps: FloatArray = np.zeros(0)
         self._commands: FloatArray = np.zeros((0, 6))
+        self._spacing_m = 0.0  # median node spacing of the path (m)
         self._localized = False
         self._best: Candidate | None = None
         self._second: Candidate | None = None
@@ -217,13 +219,18 @@ class Supervisor:
         """The filter's options for this variant."""
         return self.config.dense.belief if self.variant == "dense" else self.config.sparse.belief
 
+    def _dense_nodes(self, nodes: int, metres: float) -> int:
+        """At least ``nodes``, and at least ``metres`` of the taught path (dense only)."""
+        if self.variant != "dense" or not self._spacing_m > 0:
+            return nodes
+        return max(nodes, round(metres / self._spacing_m))
+
     @property
     def _tolerance(self) -> int:
-        return (
-            self.config.dense.double_check_tolerance_nodes
-            if self.variant == "dense"
-            else self.config.sparse.double_check_tolerance_nodes
-        )
+        d = self.config.dense
+        if self.variant == "dense":
+            return self._dense_nodes(d.double_check_tolerance_nodes, d.double_check_tolerance_m)
+        return self.config.sparse.double_check_tolerance_nodes
 
     @property
     def attempt(self) -> int:
@@ -358,6 +365,7 @@ class Supervisor:
         self._commands = np.array([path.command(i) for i in range(n)], dtype=np.float64)
         if np.any(np.diff(self._stamps) <= 0.0):
             raise InputError("the path's node stamps must increase")
+        self._spacing_m = node_spacing_m(self._stamps, self._commands)
         if localize:
             self._fire(stamp, Trigger.START_LOCALIZE, f"localizing on {n} nodes")
         else:
@@ -675,8 +683,9 @@ class Supervisor:
         self._rate_at = None
         self._fail_since = None
         self._pause_since = None
+        d = self.config.dense
         n_check = (
-            self.config.dense.double_check_after_nodes
+            self._dense_nodes(d.double_check_after_nodes, d.double_check_after_m)
             if self.variant == "dense"
             else self.config.sparse.double_check_after_nodes
         )
