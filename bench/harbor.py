@@ -130,6 +130,17 @@ def twist_only_navigator(response_s: float | None) -> Any:
     return make
 
 
+def taught_depth_navigator(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
+    """The default navigator with the triangulated snapshot depth switched on for the boat."""
+    from snapnav.core.navigator import Navigator, NavigatorConfig
+    from snapnav.core.taught_depth import TaughtDepthConfig
+
+    return Navigator(
+        camera,
+        NavigatorConfig(variant=variant, robot=robot, taught_depth=TaughtDepthConfig(boat=True)),
+    )
+
+
 def mismatched_run(sc_w: Any, taught: Any, response_s: float | None) -> dict[str, Any]:
     """The on-path dense run of the mismatched boat commanded through the twist only."""
     sim = Simulation(sc_w, seed=0)
@@ -208,6 +219,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-sparse", action="store_true")
     ap.add_argument("--mismatch", action="store_true", help="also the mismatched twist-only boat")
     ap.add_argument("--half", action="store_true", help="320×240 instead of 640×480")
+    ap.add_argument(
+        "--taught-depth",
+        action="store_true",
+        help="triangulate far snapshot points for the boat too (taught_depth.boat)",
+    )
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     started = time.perf_counter()
@@ -232,6 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         results["teach"] = {"duration_s": taught.duration_s, "wall_s": time.perf_counter() - t0,
                             "nodes": {v: len(p) for v, p in taught.paths.items()}}  # fmt: skip
     log(f"taught: {results['teach']}")
+    factory = taught_depth_navigator if args.taught_depth else default_navigator
     for wind in args.winds:
         every = not args.quick and wind in args.all_starts
         starts = STARTS if every else {"on_path": STARTS["on_path"]}
@@ -244,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
                     plan.append(("sparse", "on_path", STARTS["on_path"]))
                 for variant, name, st in plan:
                     label = f"{variant} wind {wind:g} seed {seed} {name}"
-                    s = run_one(sim, taught, variant, st, label)
+                    s = run_one(sim, taught, variant, st, label, factory)
                     names = {"wind_mps": wind, "seed": seed, "variant": variant, "start": name}
                     results["runs"].append({**s, "start_pose": s.get("start"), **names})
             if args.mismatch and seed == 0 and wind == 0.0:

@@ -529,11 +529,12 @@ class Navigator:
     def _target_view(self, index: int) -> View:
         """Node ``index``'s view with depths triangulated for its unmeasured keypoints
         (:mod:`snapnav.core.taught_depth`), computed once per node; the plain view when the
-        option is off or the robot is a boat (its commands do not tell its drift)."""
+        option is off, or for a boat unless ``taught_depth.boat`` (its commands do not tell its
+        drift)."""
         view = self._target_views.get(index)
         if view is None:
             cfg = self.config.taught_depth
-            if not cfg.enabled or self.config.robot != "diff_drive":
+            if not cfg.enabled or (self.config.robot == "boat" and not cfg.boat):
                 return self._node_view(index)
             assert self._path is not None
             view = triangulated_view(self.camera, self._path, index, self._node_view, cfg).view

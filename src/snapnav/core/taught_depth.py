@@ -67,6 +67,8 @@ class TaughtDepthConfig:
         yaw_search_rad: half-width of the yaw search around the integrated heading.
         min_points: fewest epipolar inliers for the yaw to count (else the snapshot is kept).
         match_ratio: ratio test of the node-to-node matching.
+        boat: also for a boat (off by default: the commands of a boat taught in a current or
+            wind do not tell its drift, so the translation between nodes would be wrong).
     """
 
     enabled: bool = True
@@ -78,6 +80,7 @@ class TaughtDepthConfig:
     yaw_search_rad: float = 0.12
     min_points: int = 12
     match_ratio: float = 0.8
+    boat: bool = False
 
     def __post_init__(self) -> None:
         checks = {
