@@ -529,12 +529,16 @@ class Navigator:
     def _target_view(self, index: int) -> View:
         """Node ``index``'s view with depths triangulated for its unmeasured keypoints
         (:mod:`snapnav.core.taught_depth`), computed once per node; the plain view when the
-        option is off, or for a boat unless ``taught_depth.boat`` (its commands do not tell its
-        drift)."""
+        option is off, for a boat unless ``taught_depth.boat`` (its commands do not tell its
+        drift) and for a sparse path unless ``taught_depth.sparse``."""
         view = self._target_views.get(index)
         if view is None:
             cfg = self.config.taught_depth
-            if not cfg.enabled or (self.config.robot == "boat" and not cfg.boat):
+            if (
+                not cfg.enabled
+                or (self.config.robot == "boat" and not cfg.boat)
+                or (self.config.variant == "sparse" and not cfg.sparse)
+            ):
                 return self._node_view(index)
             assert self._path is not None
             view = triangulated_view(self.camera, self._path, index, self._node_view, cfg).view

@@ -69,6 +69,8 @@ class TaughtDepthConfig:
         match_ratio: ratio test of the node-to-node matching.
         boat: also for a boat (off by default: the commands of a boat taught in a current or
             wind do not tell its drift, so the translation between nodes would be wrong).
+        sparse: also for a sparse path (off by default: in the simulated office the sparse
+            repeat tracked 1 cm worse with it, 11.7 against 10.6 cm RMS).
     """
 
     enabled: bool = True
@@ -81,6 +83,7 @@ class TaughtDepthConfig:
     min_points: int = 12
     match_ratio: float = 0.8
     boat: bool = False
+    sparse: bool = False
 
     def __post_init__(self) -> None:
         checks = {
