@@ -2,8 +2,9 @@
 
 For each world i = 0 … N−1 (kind ``kinds[i % len(kinds)]``, seed ``first_seed + i``; worlds from
 :mod:`snapnav.sim.procedural`) the robot is taught the world's route once, then repeats it with
-the README's default navigator (``Navigator(cam, NavigatorConfig(variant="dense"))``, the runner's
-default factory) from every start offset (default: taught start, 0.3 m left, 0.3 m right,
+the README's default navigator (``Navigator(cam, NavigatorConfig(variant="dense"))``; its speed
+limits raised to 1.25 × the teach speed where that exceeds 0.5 m/s, as a faster robot would be
+configured) from every start offset (default: taught start, 0.3 m left, 0.3 m right,
 +10°, −10°). Robot and sensor vary per seed (:meth:`Variation.sample`: camera 10/15/30 Hz,
 latency 0–100 ms, motor lag 0.05–0.3 s, slip 0–5 %, teach speed 0.2–0.8 m/s) or, with
 ``--fixed``, are the reference condition for every world (10 Hz camera, motor lag 0.15 s, 3 %
@@ -157,31 +158,47 @@ def parse_options(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def _factory(homing_options: dict[str, Any]) -> Any:
-    """The runner's default navigator, with these :class:`HomingConfig` fields changed."""
+def _factory(homing_options: dict[str, Any], teach_speed_mps: float) -> Any:
+    """The runner's default navigator, with these :class:`HomingConfig` fields changed, on a
+    robot fast enough for the teach speed: the default limits (0.5 m/s, wheels 0.8 m/s) are
+    raised to 1.25 × the teach speed and the wheel speed that allows at full turn rate. (A
+    robot taught at 0.8 m/s by an operator whose commands the arbiter clipped to 0.5 m/s would
+    follow the time-scripted route short of its turns — through a wall, in corridor 6.)"""
     import dataclasses
 
     from snapnav.core.homing import HomingConfig
     from snapnav.core.navigator import Navigator, NavigatorConfig
 
     homing = dataclasses.replace(HomingConfig(), **homing_options)
+    base = NavigatorConfig()
+    limits = base.arbiter.limits
+    vmax = max(limits.max_vx_mps, 1.25 * teach_speed_mps)
+    limits = dataclasses.replace(limits, max_vx_mps=vmax)
+    wheel = max(
+        base.diff_drive.max_wheel_mps,
+        vmax + 0.5 * base.diff_drive.wheel_base_m * limits.max_wz_radps,
+    )
+    diff = dataclasses.replace(base.diff_drive, max_wheel_mps=wheel)
+    arbiter = dataclasses.replace(base.arbiter, limits=limits)
 
     def make(camera: Any, variant: Any, robot: Any) -> Any:
-        return Navigator(camera, NavigatorConfig(variant=variant, robot=robot, homing=homing))
+        cfg = NavigatorConfig(
+            variant=variant, robot=robot, homing=homing, arbiter=arbiter, diff_drive=diff
+        )
+        return Navigator(camera, cfg)
 
     return make
 
 
 def run_world(task: dict[str, Any]) -> dict[str, Any]:
     """Teach one world and repeat it from every start (runs in a worker process)."""
-    from snapnav.sim.runner import default_navigator, repeat, repeat_start, teach, time_limit
+    from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
     from snapnav.sim.simulation import Simulation
 
     options = task.get("homing", {})
-    factory = _factory(options) if options else default_navigator
-
     kind, seed = task["kind"], task["seed"]
     var = Variation(**task["variation"])
+    factory = _factory(options, var.teach_speed_mps)
     sc = procedural_scenario(
         kind, seed, var, half_resolution=not task["full_res"],
         time_limit_factor=task["time_factor"],

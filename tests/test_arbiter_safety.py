@@ -26,9 +26,9 @@ from snapnav.core.arbiter import (
     rate_limit,
     stopping_distance,
 )
-from snapnav.core.arbiter.safety import along_arc, corridor_for
+from snapnav.core.arbiter.safety import along_arc, along_path, corridor_for
 from snapnav.core.camera import kinect_camera
-from snapnav.errors import ConfigError
+from snapnav.errors import ConfigError, InputError
 
 CAM = kinect_camera((0.1, 0.0, 0.3))
 SMALL = CAM.with_(fx=CAM.fx / 4, fy=CAM.fy / 4, cx=79.5, cy=59.5, width=160, height=120)
@@ -323,3 +323,54 @@ def test_a_malformed_depth_image_arms_nothing_but_blinds_an_armed_stage() -> Non
     status = stage.update(0.1, wrong, sent, True)
     assert status.zone == "blind"
     assert status.stopped
+
+
+# -- the corridor along the taught path ------------------------------------------------------------
+
+
+def _left_turn(radius: float = 0.6, straight: float = 0.3) -> np.ndarray:
+    """A polyline that drives ``straight`` metres ahead, then turns left by 90° (radius)."""
+    phi = np.linspace(0.0, math.pi / 2, 10)
+    arc = np.stack((straight + radius * np.sin(phi), radius * (1 - np.cos(phi))), axis=1)
+    return np.vstack(([0.0, 0.0], arc, arc[-1] + [0.0, 0.5]))
+
+
+def test_along_path_matches_along_arc_on_a_sampled_arc() -> None:
+    kappa = 0.8
+    phi = np.linspace(0.0, 1.5, 400)
+    poly = np.stack((np.sin(phi) / kappa, (1 - np.cos(phi)) / kappa), axis=1)
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(0.1, 1.2, 200), rng.uniform(-0.3, 0.6, 200)
+    s_arc, e_arc = along_arc(x, y, kappa)
+    s_path, e_path = along_path(x, y, poly)
+    near = np.abs(e_arc) < 0.5  # away from the centre of the turn, where nearest points jump
+    np.testing.assert_allclose(s_path[near], s_arc[near], atol=2e-3)
+    np.testing.assert_allclose(e_path[near], e_arc[near], atol=2e-3)
+    s_back, _ = along_path(np.array([-0.4]), np.array([0.0]), poly)
+    assert s_back[0] == pytest.approx(-0.4, abs=1e-6)  # behind the robot: negative
+
+
+def test_a_wall_the_taught_path_turns_away_from_is_not_in_its_corridor() -> None:
+    """Driving straight at a wall 1.5 m ahead, the arc of the command sent meets it; the taught
+    path turns left 0.6 m before it, so its corridor stays clear — and a person on that path
+    is still seen."""
+    scanner = DepthScanner(CAM, CFG, LIM)
+    wall = (1.6, 0.0, 0.1, 3.0, 1.0)  # x, y, half sizes, height: a wall across, 1.5 m ahead
+    image = render_depth(CAM, [wall])
+    straight = Planar(0.4, 0.0, 0.0)
+    assert math.isfinite(scanner.scan(image, straight).distance_m)
+    path = _left_turn()
+    assert scanner.scan(image, straight, path).distance_m == math.inf
+    on_path = render_depth(CAM, [wall, person(0.7, lateral_m=0.15)])
+    seen = scanner.scan(on_path, straight, path).distance_m
+    assert 0.2 < seen < 0.7 - CAMERA_TO_FRONT + 0.05  # along the turn, the person is no farther
+
+
+def test_path_ahead_is_rejected_or_ignored_when_unusable() -> None:
+    ok = ArbiterInput(0.0, ArbiterMode.DENSE, path_ahead=np.array([[0.0, 0.0], [1.0, 0.0]]))
+    assert ok.path_ahead is not None
+    assert ArbiterInput(0.0, ArbiterMode.DENSE, path_ahead=np.zeros((1, 2))).path_ahead is None
+    nan = np.array([[0.0, 0.0], [math.nan, 1.0]])
+    assert ArbiterInput(0.0, ArbiterMode.DENSE, path_ahead=nan).path_ahead is None
+    with pytest.raises(InputError):
+        ArbiterInput(0.0, ArbiterMode.DENSE, path_ahead=np.zeros((3, 3)))

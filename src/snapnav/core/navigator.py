@@ -65,7 +65,7 @@ from snapnav.core.arbiter import (
     RobotModel,
 )
 from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams
-from snapnav.core.arbiter.safety import ObstacleStatus
+from snapnav.core.arbiter.safety import ObstacleStatus, corridor_length
 from snapnav.core.camera import CameraModel
 from snapnav.core.features import detector_names
 from snapnav.core.frame import Frame
@@ -87,6 +87,7 @@ from snapnav.core.localize.search import (
     stored_index,
 )
 from snapnav.core.path import ROBOT_TYPES, VARIANTS, PathLike, RobotType, Variant
+from snapnav.core.path_ahead import dead_reckoned_poses, path_ahead
 from snapnav.core.supervisor import (
     Drive,
     Event,
@@ -281,6 +282,7 @@ class Navigator:
         self._path: PathLike | None = None
         self._views: dict[int, View] = {}
         self._target_views: dict[int, View] = {}  # snapshots with triangulated far depths
+        self._poses: FloatArray | None = None  # the repeated path dead-reckoned (N×3)
         self._features_checked = False
         self._last_stamp = -math.inf
         self._offset = 0.0  # caller's stamp − internal stamp (changes when the clock re-anchors)
@@ -526,6 +528,40 @@ class Navigator:
             self._views[index] = view
         return view
 
+    def _ahead(
+        self, drive: Drive, node: int | None, homing: HomingResult | None = None
+    ) -> FloatArray | None:
+        """The taught path ahead of ``node`` (:mod:`snapnav.core.path_ahead`) in the robot's
+        frame while the playback drives the dense path forward, for the obstacle stage's
+        corridor; None otherwise (the corridor then follows the command sent).
+
+        The path is dead-reckoned in the node's frame; a good ``homing`` to the node places the
+        node in the robot's frame — to first order its pose there is the homing velocity over
+        the gain, (vx, vy, ωz)/λ (eq. 4.6: ν = λ·e), clipped to ± 0.5 m and ± 0.5 rad — and the
+        corridor runs from the robot to the node and on along the path. A robot that has
+        drifted off the path towards a wall then sees the wall beside its corridor, not across
+        it, as the teacher did.
+        """
+        if drive is not Drive.DENSE or node is None or not self.arbiter.config.obstacle.enabled:
+            return None
+        if self._poses is None:
+            self._poses = dead_reckoned_poses(*self.supervisor.taught_motion)
+        cfg = self.arbiter.config
+        length = cfg.obstacle.front_m + corridor_length(cfg.obstacle, cfg.limits) + 0.5
+        if not 0 <= node < self._poses.shape[0]:
+            return None
+        ahead = path_ahead(self._poses, node, length)
+        if ahead is None or homing is None or not homing.ok or not homing.gain > 0:
+            return ahead
+        q = np.asarray(homing.twist_robot, dtype=np.float64) / homing.gain
+        dx, dy = (float(np.clip(v, -0.5, 0.5)) for v in q[:2])
+        dth = float(np.clip(q[5], -0.5, 0.5))
+        if not all(math.isfinite(v) for v in (dx, dy, dth)):
+            return ahead
+        c, s = math.cos(dth), math.sin(dth)
+        moved = ahead @ np.array([[c, s], [-s, c]]) + (dx, dy)
+        return np.vstack(([0.0, 0.0], moved)) if math.hypot(dx, dy) > 1e-3 else moved
+
     def _target_view(self, index: int) -> View:
         """Node ``index``'s view with depths triangulated for its unmeasured keypoints
         (:mod:`snapnav.core.taught_depth`), computed once per node; the plain view when the
@@ -652,6 +688,7 @@ class Navigator:
             raise StateError(f"start_repeat() is not allowed in state {self.state.name}")
         if path is not self._path:
             self._views, self._index, self._target_views = {}, None, {}
+        self._poses = None
         self._path, self._store = path, None
         self._features_checked = False
         self.arbiter.reset()
@@ -727,6 +764,7 @@ class Navigator:
                 node_changed=sstep.node_changed,
                 reference_lead_m=sstep.reference_lead_m,
                 depth_m=depth,
+                path_ahead=self._ahead(sstep.drive, sstep.node_index, homing),
             )
         )
         events.extend(sup.commanded(sstamp, command.twist_robot))
@@ -755,7 +793,7 @@ class Navigator:
         command = self.arbiter.step(
             ArbiterInput(
                 stamp, ArbiterMode[self._drive.name], operator_twist=operator_twist,
-                depth_m=depth,
+                depth_m=depth, path_ahead=self._ahead(self._drive, self._node),
             )
         )  # fmt: skip
         events.extend(self._obstacle_events(stamp, command))

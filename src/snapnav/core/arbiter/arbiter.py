@@ -117,8 +117,12 @@ class ArbiterInput:
     error is measured from there. ``depth_m`` is this tick's depth image (H×W, float metres or
     integers in the camera's depth units; None: no new one) for the obstacle stage; it is not
     checked here: one that cannot be used means "cannot see" (a stop), never an exception.
-    Wrong shapes or types of the other fields raise :class:`InputError`
-    here (a programming error); NaN/inf *values* are accepted and handled by the arbiter.
+    ``path_ahead`` (K×2, robot frame, from the origin; None: unknown) is the path the robot is
+    about to follow — in a dense repeat the recorded commands ahead — along which the obstacle
+    stage lays its corridor instead of along the arc of the command sent; one that is not
+    finite or has fewer than two points counts as unknown. Wrong shapes or types of the other
+    fields raise :class:`InputError` here (a programming error); NaN/inf *values* are accepted
+    and handled by the arbiter.
     """
 
     stamp: float
@@ -129,6 +133,7 @@ class ArbiterInput:
     node_changed: bool = False
     reference_lead_m: float = 0.0
     depth_m: Any = None
+    path_ahead: FloatArray | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -152,6 +157,12 @@ class ArbiterInput:
                 f"ArbiterInput.reference_lead_m must be a number, got {self.reference_lead_m!r}"
             ) from exc
         object.__setattr__(self, "reference_lead_m", lead if math.isfinite(lead) else 0.0)
+        if self.path_ahead is not None:
+            pa = np.asarray(self.path_ahead, dtype=np.float64)
+            if pa.ndim != 2 or pa.shape[1] != 2:
+                raise InputError(f"ArbiterInput.path_ahead must be K×2, got shape {pa.shape}")
+            usable = pa.shape[0] >= 2 and bool(np.all(np.isfinite(pa)))
+            object.__setattr__(self, "path_ahead", pa if usable else None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -322,7 +333,9 @@ class Arbiter:
             cmd, reason = stop_envelope(cmd, factor, lim)
             note(stop_stage, f"{stop_reason}: {reason or f'bound {factor:.3g} × the limits'}")
             source = "stop"
-        status = self.obstacle.update(dt, inp.depth_m, self._sent, inp.depth_m is not None)
+        status = self.obstacle.update(
+            dt, inp.depth_m, self._sent, inp.depth_m is not None, inp.path_ahead
+        )
         cmd, reason = self.obstacle.apply(cmd, self._sent, dt_int)
         note("obstacle", reason)
         if status.stopped and inp.mode in _AUTONOMOUS:

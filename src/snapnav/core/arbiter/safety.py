@@ -22,6 +22,13 @@ the turn at (0, R), R = 1/κ::
     r = √(x² + (y − R)²)      e = sgn(R)·(|R| − r)      φ = atan2(x, −sgn(R)·(y − R)) mod 2π
     s = |R|·φ
 
+**Along the taught path.** Where the caller knows the path the robot is about to follow (a
+dense repeat: the recorded commands ahead, dead-reckoned from the current node into the robot
+frame, a polyline from the origin), ``s`` and ``e`` are measured along that polyline instead
+(:func:`along_path`): a wall the teacher drove towards and turned away from in front of is not
+in the corridor, as it would be on the arc of the command sent (which points at it until the
+turn begins).
+
 A point is in the corridor when ``|e| ≤ width/2 + side_margin``, ``0 ≤ s ≤ front + length``
 and ``floor_band < z_R < robot_height``; its free distance is ``d = max(0, s − front)``.
 
@@ -142,6 +149,50 @@ def along_arc(x: FloatArray, y: FloatArray, curvature: float) -> tuple[FloatArra
     return abs(radius) * phi, e
 
 
+def along_path(x: FloatArray, y: FloatArray, path_xy: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(s, e): arc length along the polyline ``path_xy`` (K×2, K ≥ 2, from the origin) of each
+    point's nearest point on it, and the signed lateral offset (left positive). The first
+    segment extends backwards and the last one forwards, so a point behind the robot has s < 0
+    and one beyond the end s > the polyline's length.
+
+    >>> s, e = along_path(np.array([0.5, 2.5]), np.array([0.2, 0.9]),
+    ...                   np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]))
+    >>> [round(float(v), 3) for v in s], [round(float(v), 3) for v in e]
+    ([0.5, 1.9], [0.2, -1.5])
+    """
+    a, b = path_xy[:-1], path_xy[1:]
+    d = b - a
+    seg = np.hypot(d[:, 0], d[:, 1])
+    keep = seg > 1e-9
+    a, d, seg = a[keep], d[keep], seg[keep]
+    if seg.size == 0:
+        return x, y
+    start = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+    qx = x[:, None] - a[None, :, 0]
+    qy = y[:, None] - a[None, :, 1]
+    t = (qx * d[None, :, 0] + qy * d[None, :, 1]) / (seg * seg)[None, :]
+    lo = np.zeros(seg.size)
+    hi = np.ones(seg.size)
+    lo[0], hi[-1] = -np.inf, np.inf
+    t = np.clip(t, lo[None, :], hi[None, :])
+    rx = qx - t * d[None, :, 0]
+    ry = qy - t * d[None, :, 1]
+    nearest = np.argmin(rx * rx + ry * ry, axis=1)
+    rows = np.arange(x.size)
+    tn = t[rows, nearest]
+    s_out = start[nearest] + tn * seg[nearest]
+    cross = d[nearest, 0] * qy[rows, nearest] - d[nearest, 1] * qx[rows, nearest]
+    return s_out, cross / seg[nearest]
+
+
+def _corridor_coordinates(
+    x: FloatArray, y: FloatArray, corridor: Corridor, path_xy: FloatArray | None
+) -> tuple[FloatArray, FloatArray]:
+    if path_xy is not None:
+        return along_path(x, y, path_xy)
+    return along_arc(x, y, corridor.curvature_1pm)
+
+
 class DepthScan(NamedTuple):
     """What one depth image showed in the corridor.
 
@@ -225,9 +276,11 @@ class DepthScanner:
             z_floor = np.where(dz < -1e-9, -self._origin[2] / dz, np.inf)
         self._z_floor = z_floor  # camera depth at which each ray meets the floor (inf: never)
 
-    def scan(self, depth: Any, sent: Planar) -> DepthScan:
-        """The :class:`DepthScan` of one depth image for the corridor along ``sent``'s arc.
-        Never raises for bad data: an unusable image is a blind scan with the reason."""
+    def scan(self, depth: Any, sent: Planar, path_xy: FloatArray | None = None) -> DepthScan:
+        """The :class:`DepthScan` of one depth image for the corridor along ``sent``'s arc, or
+        along the polyline ``path_xy`` (K×2 robot-frame points from the origin, the path about
+        to be followed) when given. Never raises for bad data: an unusable image is a blind
+        scan with the reason."""
         d, why = _depth_metres(depth, self.camera)
         if d is None:
             return DepthScan.cannot_see(why)
@@ -243,7 +296,7 @@ class DepthScanner:
         unseen = math.nan
         if np.count_nonzero(expect) > 0:
             pf = self._origin[None, :2] + zf[expect, None] * self._rays[expect, :2]
-            sf, ef = along_arc(pf[:, 0], pf[:, 1], corridor.curvature_1pm)
+            sf, ef = _corridor_coordinates(pf[:, 0], pf[:, 1], corridor, path_xy)
             inside = (
                 (np.abs(ef) <= corridor.half_width_m)
                 & (sf >= cfg.front_m)
@@ -257,7 +310,7 @@ class DepthScanner:
         zv = z[valid]
         p = self._origin[None, :] + zv[:, None] * self._rays[valid]
         height_ok = (p[:, 2] > cfg.floor_band_m) & (p[:, 2] < cfg.robot_height_m)
-        s, e = along_arc(p[height_ok, 0], p[height_ok, 1], corridor.curvature_1pm)
+        s, e = _corridor_coordinates(p[height_ok, 0], p[height_ok, 1], corridor, path_xy)
         inside = (
             (np.abs(e) <= corridor.half_width_m)
             & (s >= 0.0)
@@ -376,8 +429,16 @@ class ObstacleStage:
             stopping_distance(self.limits.max_vx_mps, self.config), 0.0,
         )  # fmt: skip
 
-    def update(self, dt_s: float, depth: Any, sent: Planar, depth_given: bool) -> ObstacleStatus:
-        """Advance by ``dt_s`` with this tick's depth image (``depth_given`` False: none came)."""
+    def update(
+        self,
+        dt_s: float,
+        depth: Any,
+        sent: Planar,
+        depth_given: bool,
+        path_xy: FloatArray | None = None,
+    ) -> ObstacleStatus:
+        """Advance by ``dt_s`` with this tick's depth image (``depth_given`` False: none came);
+        ``path_xy``: the path about to be followed, for the corridor (None: the sent arc)."""
         cfg, mem = self.config, self._memory
         dt = dt_s if math.isfinite(dt_s) and dt_s > 0 else 0.0
         if not cfg.enabled:
@@ -389,7 +450,7 @@ class ObstacleStage:
         armed_now = self._armed or arms(depth, self.scanner.camera if self.scanner else None)
         if depth_given and self.scanner is not None and armed_now:
             self._armed = True
-            scan = self.scanner.scan(depth, sent)
+            scan = self.scanner.scan(depth, sent, path_xy)
         if not self._armed:
             return self.status
         clear_from = cfg.clearance_m + cfg.resume_margin_m

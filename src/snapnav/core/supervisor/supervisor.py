@@ -233,6 +233,12 @@ class Supervisor:
         return self.config.sparse.double_check_tolerance_nodes
 
     @property
+    def taught_motion(self) -> tuple[FloatArray, FloatArray]:
+        """The repeated path's node stamps (N,) and recorded commands (N×6), read once by
+        :meth:`start_repeat` (empty before)."""
+        return self._stamps, self._commands
+
+    @property
     def attempt(self) -> int:
         """0 while following the best candidate, 1 after a recovery to the second."""
         return self._attempt
