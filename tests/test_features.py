@@ -95,13 +95,59 @@ def test_unknown_type_and_bad_params_raise_config_error() -> None:
         FeatureConfig(max_features=0)
 
 
-def test_max_features_keeps_the_strongest(cam: CameraModel, texture: NDArray[np.uint8]) -> None:
-    full = describe(texture, camera=cam)
-    capped = describe(texture, camera=cam, config=FeatureConfig(max_features=25))
+def test_max_features_without_a_grid_keeps_the_strongest(
+    cam: CameraModel, texture: NDArray[np.uint8]
+) -> None:
+    full = describe(texture, camera=cam, config=FeatureConfig(max_features=None))
+    capped = describe(texture, camera=cam, config=FeatureConfig(max_features=25, grid=None))
     assert full.n > 25
     assert capped.n == 25
     threshold = np.sort(full.response)[-25]
     assert capped.response.min() >= threshold
+
+
+def test_the_grid_cap_keeps_every_cells_strongest(
+    cam: CameraModel, texture: NDArray[np.uint8]
+) -> None:
+    full = describe(texture, camera=cam, config=FeatureConfig(max_features=None))
+    grid = (4, 3)
+    capped = describe(texture, camera=cam, config=FeatureConfig(max_features=24, grid=grid))
+    assert capped.n == 24
+
+    def cells(v: View) -> NDArray[np.intp]:
+        cx = np.minimum((v.uv[:, 0] * grid[0] / W).astype(np.intp), grid[0] - 1)
+        cy = np.minimum((v.uv[:, 1] * grid[1] / H).astype(np.intp), grid[1] - 1)
+        return np.asarray(cy * grid[0] + cx)
+
+    have = cells(full)
+    for cell in np.unique(have):  # each cell with keypoints keeps its strongest (12 cells, 24)
+        strongest = full.uv[have == cell][np.argmax(full.response[have == cell])]
+        assert np.any(np.all(np.isclose(capped.uv, strongest), axis=1))
+    # a grid spreads the points: more cells covered than by the strongest 24 of the image
+    strongest = describe(texture, camera=cam, config=FeatureConfig(max_features=24, grid=None))
+    assert len(np.unique(cells(capped))) >= len(np.unique(cells(strongest)))
+
+
+def test_selecting_before_describing_gives_the_descriptors_of_the_whole_image(
+    cam: CameraModel, texture: NDArray[np.uint8]
+) -> None:
+    """BRISK describes only the kept keypoints, and their descriptors are those it computes
+    when it describes every keypoint of the image (OpenCV's ``compute`` on ``detect``'s
+    keypoints equals ``detectAndCompute``)."""
+    full = describe(texture, camera=cam, config=FeatureConfig(max_features=None))
+    capped = describe(texture, camera=cam, config=FeatureConfig(max_features=40))
+    assert capped.n == 40
+    for uv, desc in zip(capped.uv, capped.descriptors, strict=True):
+        same = np.flatnonzero(np.all(np.isclose(full.uv, uv), axis=1))
+        assert any(np.array_equal(full.descriptors[i], desc) for i in same)
+
+
+def test_grid_must_be_two_positive_ints() -> None:
+    with pytest.raises(ConfigError, match="grid"):
+        FeatureConfig(grid=(0, 3))
+    with pytest.raises(ConfigError, match="grid"):
+        FeatureConfig(grid=(8,))  # type: ignore[arg-type]
+    assert FeatureConfig(grid=[4, 3]).grid == (4, 3)  # type: ignore[arg-type]
 
 
 def test_bgr_is_converted_to_grey(cam: CameraModel, texture: NDArray[np.uint8]) -> None:

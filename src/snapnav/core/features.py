@@ -22,6 +22,16 @@ hazy regions, so that a detector's fixed threshold (BRISK's FAST score) finds th
 again: binary descriptors compare intensities and survive a monotonic brightness change, the
 detection threshold does not.
 
+*Selection* (``FeatureConfig.max_features``, ``grid``): a 640×480 frame of a textured scene
+gives BRISK 1,500–2,000 keypoints, crowded where the texture is strongest. The cap keeps at
+most ``max_features`` spread over a grid of cells: in round r every cell gives its r-th
+strongest keypoint, rounds are taken in order (within a round the stronger first) until the cap
+is reached (:func:`select_keypoints`). Every cell with texture keeps its strongest keypoints, so
+the points cover the image (what constrains a twist) instead of piling up on one poster. For
+detectors whose detection and description are separate steps (BRISK, and the upright
+detectors, registered with ``select_before_compute``) the selection runs between them: only the
+kept keypoints are described, and fewer are matched.
+
 :func:`describe` turns one camera frame (grey or BGR image, optional depth image) into a
 :class:`~snapnav.core.view.View`: keypoint positions (undistorted when the camera has distortion),
 descriptors, and a depth per keypoint sampled robustly from the depth image, with the camera's
@@ -67,6 +77,7 @@ __all__ = [
     "normalize_grey",
     "register_detector",
     "sample_depth",
+    "select_keypoints",
     "to_grey",
 ]
 
@@ -85,6 +96,9 @@ CLAHE_TILES = (8, 8)
 
 #: Half-width of the depth neighbourhood sampled around each keypoint (2 → 5×5 pixels).
 DEPTH_WINDOW_RADIUS = 2
+
+#: The default grid (columns, rows) the keypoint cap spreads over: cells of 80×80 px at 640×480.
+DEFAULT_GRID = (8, 6)
 
 
 @runtime_checkable
@@ -105,6 +119,19 @@ class Detector(Protocol):
     def descriptorType(self) -> int: ...
 
 
+@runtime_checkable
+class SplitDetector(Detector, Protocol):
+    """A :class:`Detector` whose detection and description can run apart (OpenCV's
+    ``Feature2D``): ``detect(grey, None)`` gives keypoints, ``compute(grey, keypoints)`` their
+    descriptors (and the keypoints it kept: it may drop some near the border)."""
+
+    def detect(self, image: NDArray[np.uint8], mask: None) -> Sequence[Any]: ...
+
+    def compute(
+        self, image: NDArray[np.uint8], keypoints: Sequence[Any]
+    ) -> tuple[Sequence[Any], NDArray[Any] | None]: ...
+
+
 #: A factory builds a detector from keyword parameters and an optional keypoint budget.
 DetectorFactory = Callable[[Mapping[str, Any], int | None], Detector]
 
@@ -118,9 +145,12 @@ class FeatureConfig:
             4.2.2), ``"orb"``, ``"akaze"``, ``"sift"``.
         params: keyword arguments of the OpenCV constructor (``{"thresh": 40}`` for BRISK,
             ``{"nfeatures": 1000}`` for ORB, …).
-        max_features: keep at most this many keypoints, the strongest by detector response
-            (None: all). ORB and SIFT also get it as their own ``nfeatures`` budget; for BRISK and
-            AKAZE it caps the keypoints after detection, which mainly saves matching time.
+        max_features: keep at most this many keypoints, spread over ``grid`` by response
+            (:func:`select_keypoints`; None: all). ORB and SIFT also get it as their own
+            ``nfeatures`` budget. BRISK and the upright detectors select before description
+            (only the kept keypoints are described); AKAZE after it (saves matching only).
+        grid: (columns, rows) of the cells the cap spreads the keypoints over; None: the
+            strongest of the whole image.
         normalize: ``"none"`` or ``"clahe"``: equalise the grey image before detection
             (contrast-limited adaptive histogram equalisation, :func:`normalize_grey`).
     """
@@ -128,6 +158,7 @@ class FeatureConfig:
     type: str = DEFAULT_FEATURE_TYPE
     params: Mapping[str, Any] = field(default_factory=dict)
     max_features: int | None = None
+    grid: tuple[int, int] | None = DEFAULT_GRID
     normalize: Normalize = "none"
 
     def __post_init__(self) -> None:
@@ -142,6 +173,14 @@ class FeatureConfig:
                 f"FeatureConfig.max_features must be a positive int or None, "
                 f"got {self.max_features!r}"
             )
+        if self.grid is not None:
+            g = tuple(self.grid)
+            if len(g) != 2 or not all(isinstance(c, int) and c >= 1 for c in g):
+                raise ConfigError(
+                    f"FeatureConfig.grid must be (columns, rows) of positive ints or None, "
+                    f"got {self.grid!r}"
+                )
+            object.__setattr__(self, "grid", g)
         if self.normalize not in ("none", "clahe"):
             raise ConfigError(
                 f"FeatureConfig.normalize must be 'none' or 'clahe', got {self.normalize!r}"
@@ -157,17 +196,28 @@ class FeatureConfig:
 
 _REGISTRY: dict[str, DetectorFactory] = {}
 _CACHE: dict[tuple[Any, ...], Detector] = {}
+_SELECT_FIRST: set[str] = set()
 
 
-def register_detector(name: str, factory: DetectorFactory) -> None:
+def register_detector(
+    name: str, factory: DetectorFactory, *, select_before_compute: bool = False
+) -> None:
     """Register (or replace) a detector factory under ``name`` (case-insensitive).
 
     ``factory(params, max_features)`` returns a :class:`Detector`; ``max_features`` is a hint that
     detectors with their own budget (ORB, SIFT) may use — :func:`describe` enforces it anyway.
+    ``select_before_compute``: the detector is a :class:`SplitDetector` whose separate
+    ``detect`` and ``compute`` cost no more than ``detectAndCompute`` (BRISK; not ORB, SIFT or
+    AKAZE, whose ``compute`` builds the scale space again), so :func:`describe` selects the
+    capped keypoints between the two and describes only those.
     """
     if not name or not isinstance(name, str):
         raise ConfigError(f"detector name must be a non-empty string, got {name!r}")
     _REGISTRY[name.lower()] = factory
+    if select_before_compute:
+        _SELECT_FIRST.add(name.lower())
+    else:
+        _SELECT_FIRST.discard(name.lower())
     for key in [k for k in _CACHE if k[0] == name.lower()]:
         del _CACHE[key]
 
@@ -240,18 +290,26 @@ class UprightDetector:
         self._detector = detector
         self._extractor = extractor
 
-    def detectAndCompute(
-        self, image: NDArray[np.uint8], mask: None
+    def detect(self, image: NDArray[np.uint8], mask: None) -> Sequence[Any]:
+        found: Sequence[Any] = self._detector.detect(image, mask)
+        return found
+
+    def compute(
+        self, image: NDArray[np.uint8], keypoints: Sequence[Any]
     ) -> tuple[Sequence[Any], NDArray[Any] | None]:
-        found = self._detector.detect(image, mask)
         upright = [
             cv2.KeyPoint(k.pt[0], k.pt[1], k.size, 0.0, k.response, k.octave, k.class_id)
-            for k in found
+            for k in keypoints
         ]
         if not upright:
             return (), None
-        keypoints, descriptors = self._extractor.compute(image, upright)
-        return keypoints, descriptors
+        kept, descriptors = self._extractor.compute(image, upright)
+        return kept, descriptors
+
+    def detectAndCompute(
+        self, image: NDArray[np.uint8], mask: None
+    ) -> tuple[Sequence[Any], NDArray[Any] | None]:
+        return self.compute(image, self.detect(image, mask))
 
     def descriptorSize(self) -> int:
         return int(self._extractor.descriptorSize())
@@ -293,16 +351,16 @@ def _star_brief(params: Mapping[str, Any], max_features: int | None) -> Detector
     return UprightDetector(star, x2d.BriefDescriptorExtractor.create(32))
 
 
-register_detector("brisk", _brisk)
+register_detector("brisk", _brisk, select_before_compute=True)
 register_detector("orb", _orb)
 register_detector("akaze", _akaze)
 register_detector("sift", _sift)
-register_detector("orb_upright", _orb_upright)
+register_detector("orb_upright", _orb_upright, select_before_compute=True)
 register_detector("akaze_upright", _akaze_upright)
 if _xfeatures2d() is not None:  # opencv-contrib installed instead of opencv
-    register_detector("brisk_teblid", _brisk_teblid)
-    register_detector("orb_teblid", _orb_teblid)
-    register_detector("star_brief", _star_brief)
+    register_detector("brisk_teblid", _brisk_teblid, select_before_compute=True)
+    register_detector("orb_teblid", _orb_teblid, select_before_compute=True)
+    register_detector("star_brief", _star_brief, select_before_compute=True)
 
 
 def normalize_grey(grey: NDArray[np.uint8], method: Normalize) -> NDArray[np.uint8]:
@@ -423,14 +481,48 @@ def sample_depth(
 # -- describe ---------------------------------------------------------------------------------
 
 _KEYPOINT_ATTRS = operator.attrgetter("size", "angle", "response", "octave")
+_RESPONSE = operator.attrgetter("response")
 
 
-def _strongest(response: NDArray[np.float64], max_features: int | None) -> NDArray[np.intp] | None:
-    """Indices of the ``max_features`` highest responses in keypoint order (None: keep all)."""
-    if max_features is None or response.shape[0] <= max_features:
+def select_keypoints(
+    uv: NDArray[np.float64],
+    response: NDArray[Any],
+    max_features: int | None,
+    size: tuple[int, int],
+    grid: tuple[int, int] | None = DEFAULT_GRID,
+) -> NDArray[np.intp] | None:
+    """Which of N keypoints the cap keeps: sorted indices, or None to keep all (N ≤ cap).
+
+    With ``grid`` = (C, R) the W×H image (``size``) is cut into C×R cells. A keypoint's *rank*
+    is its place among its cell's keypoints by descending response (0: the cell's strongest).
+    The kept keypoints are the first ``max_features`` ordered by (rank, −response): every cell's
+    strongest first, then every cell's second, …, a round ordered by response. Without a grid
+    the ``max_features`` strongest are kept. Ties go to the earlier keypoint.
+
+    >>> uv = np.array([[10.0, 10], [20, 10], [30, 10], [600, 400]])
+    >>> select_keypoints(uv, np.array([5.0, 9, 7, 1]), 2, (640, 480), (2, 1)).tolist()
+    [1, 3]
+    >>> select_keypoints(uv, np.array([5.0, 9, 7, 1]), 2, (640, 480), None).tolist()
+    [1, 2]
+    """
+    n = int(response.shape[0])
+    if max_features is None or n <= max_features:
         return None
-    keep = np.argpartition(-response, max_features - 1)[:max_features]
-    return np.sort(keep)
+    neg = -np.asarray(response, dtype=np.float64)
+    if grid is None:
+        keep = np.lexsort((np.arange(n), neg))[:max_features]
+        return np.sort(keep).astype(np.intp)
+    cols, rows = grid
+    w, h = size
+    cx = np.clip((uv[:, 0] * (cols / w)).astype(np.intp), 0, cols - 1)
+    cy = np.clip((uv[:, 1] * (rows / h)).astype(np.intp), 0, rows - 1)
+    cell = cy * cols + cx
+    order = np.lexsort((neg, cell))  # by cell, strongest first within a cell (stable)
+    in_order = cell[order]
+    rank = np.empty(n, dtype=np.intp)
+    rank[order] = np.arange(n) - np.searchsorted(in_order, in_order, side="left")
+    keep = np.lexsort((neg, rank))[:max_features]
+    return np.sort(keep).astype(np.intp)
 
 
 def _undistort(uv: NDArray[np.float64], camera: CameraModel) -> NDArray[np.float64]:
@@ -486,8 +578,26 @@ def describe(
     depth_img = None if depth is None else _check_depth(depth, grey.shape)
     det = detector if detector is not None else create_detector(cfg)
 
+    split = (
+        det
+        if cfg.max_features is not None
+        and cfg.type in _SELECT_FIRST
+        and isinstance(det, SplitDetector)
+        else None
+    )
+    wh = (grey.shape[1], grey.shape[0])
     try:
-        keypoints, descriptors = det.detectAndCompute(grey, None)
+        if split is not None:  # detect, select, then describe only the kept keypoints
+            keypoints = split.detect(grey, None)
+            if len(keypoints) > 0:
+                uv0 = np.asarray(cv2.KeyPoint.convert(keypoints), np.float64).reshape(-1, 2)
+                response = np.fromiter(map(_RESPONSE, keypoints), np.float64, len(keypoints))
+                chosen = select_keypoints(uv0, response, cfg.max_features, wh, cfg.grid)
+                if chosen is not None:
+                    keypoints = [keypoints[i] for i in chosen]
+            keypoints, descriptors = split.compute(grey, keypoints)
+        else:
+            keypoints, descriptors = det.detectAndCompute(grey, None)
     except cv2.error as exc:  # e.g. an image smaller than the detector's border or pyramid
         raise ImageError(
             f"the {cfg.type} detector cannot describe a {grey.shape[1]}×{grey.shape[0]} image "
@@ -501,7 +611,7 @@ def describe(
     # Attribute extraction runs in C (map + attrgetter), not in a Python-level loop.
     uv_raw = np.asarray(cv2.KeyPoint.convert(keypoints), dtype=np.float64).reshape(-1, 2)
     attrs = np.array(list(map(_KEYPOINT_ATTRS, keypoints)), dtype=np.float64).reshape(-1, 4)
-    keep = _strongest(attrs[:, 2], cfg.max_features)
+    keep = select_keypoints(uv_raw, attrs[:, 2], cfg.max_features, wh, cfg.grid)
     if keep is not None:
         uv_raw, attrs, descriptors = uv_raw[keep], attrs[keep], descriptors[keep]
     if depth_img is None:
