@@ -57,6 +57,28 @@ def test_backends_agree_with_brute_force_hamming(nq: int, nt: int, seed: int) ->
         np.testing.assert_array_equal(D[np.arange(nq), idx[:, 0]], best[:, 0])
 
 
+def test_faiss_searches_on_one_thread_and_leaves_the_callers_setting() -> None:
+    """The faiss backend runs on one OpenMP thread (its workers busy-wait on loaded cores) and
+    restores the thread count the caller had, also when the caller set its own."""
+    faiss = pytest.importorskip("faiss")
+    q, t = _binary(30, 1), _binary(40, 2)
+    before = faiss.omp_get_max_threads()
+    try:
+        faiss.omp_set_num_threads(2)
+        for backend in ("auto", "faiss"):
+            knn2(q, t, 2, backend)  # type: ignore[arg-type]
+            assert faiss.omp_get_max_threads() == 2
+    finally:
+        faiss.omp_set_num_threads(before)
+
+
+def test_auto_finds_the_same_neighbours_as_opencv() -> None:
+    q, t = _binary(120, 3, width=64), _binary(150, 4, width=64)
+    d_auto, _ = knn2(q, t, 2, "auto")
+    d_cv, _ = knn2(q, t, 2, "opencv")
+    np.testing.assert_array_equal(d_auto, d_cv)
+
+
 def test_l2_for_float_descriptors() -> None:
     rng = np.random.default_rng(0)
     train = rng.random((50, 128), dtype=np.float32)

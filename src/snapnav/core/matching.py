@@ -11,15 +11,19 @@ neighbour. The result is a :class:`Matches` of index arrays; no per-match Python
 
 Two exact brute-force backends give the same neighbours (ties aside):
 
+- ``"faiss"``: ``faiss.IndexBinaryFlat`` / ``IndexFlatL2``, run on **one OpenMP thread** (set
+  for the calling thread around each search and restored after). On the rendered benchmark
+  frames (``bench/homing.py``, 500 features a frame) a 2-NN search took 0.61 ms for BRISK and
+  0.37 ms for ORB where ``cv2.batchDistance`` took 1.20 and 1.31 ms; with the two cores loaded
+  (load average 11) its 99th percentile stayed at 0.7 ms (OpenCV: 3.0–3.2 ms). faiss with its
+  default of one thread per core is a different matter: its OpenMP workers busy-wait, and on
+  cores that other processes load a search was seen to take over 1.5 s instead of 3 ms — hence
+  the single thread.
 - ``"opencv"``: ``cv2.batchDistance`` with K = 2, which returns distance and index arrays
   directly (``BFMatcher.knnMatch`` computes the same but returns a list of ``DMatch`` objects
   that must be converted in Python: slower).
-- ``"faiss"``: ``faiss.IndexBinaryFlat`` / ``IndexFlatL2``: on an idle two-core machine about
-  2× (binary) to 5× (SIFT) faster for 500–1500 descriptors, but its OpenMP threads busy-wait;
-  when other processes load the cores (as on a robot computer) its 95th-percentile matching time
-  went from 3 ms to over 1.5 s in our measurements. Opt-in only.
 
-``"auto"`` (the default) is OpenCV; it exists so the default can change without breaking configs.
+``"auto"`` (the default) is faiss when it can be imported, else OpenCV.
 """
 
 from __future__ import annotations
@@ -142,8 +146,13 @@ def _knn_faiss(
         index = faiss.IndexBinaryFlat(train.shape[1] * 8)
     else:
         index = faiss.IndexFlatL2(train.shape[1])
-    index.add(np.ascontiguousarray(train))
-    dist, idx = index.search(np.ascontiguousarray(query), k)
+    before = faiss.omp_get_max_threads()
+    faiss.omp_set_num_threads(1)  # this thread's setting only (an OpenMP ICV per thread)
+    try:
+        index.add(np.ascontiguousarray(train))
+        dist, idx = index.search(np.ascontiguousarray(query), k)
+    finally:
+        faiss.omp_set_num_threads(before)
     dist = np.asarray(dist, dtype=np.float64)
     if not binary:
         dist = np.sqrt(np.maximum(dist, 0.0))  # IndexFlatL2 returns squared distances
@@ -159,17 +168,18 @@ def knn2(
         query: Nq×D descriptors (uint8 binary → Hamming, float32 → L2).
         train: Nt×D descriptors of the same kind, Nt ≥ k.
         k: neighbours per query (1 or 2).
-        backend: ``"auto"`` (= ``"opencv"``), ``"opencv"`` or ``"faiss"``.
+        backend: ``"auto"`` (faiss if importable, else OpenCV), ``"opencv"`` or ``"faiss"``.
 
     Returns:
         ``(distance, index)``, both Nq×k, sorted nearest first.
     """
     binary = _check_descriptors(query, train)
-    if backend == "faiss":
+    if backend != "opencv":
         faiss = _get_faiss()
-        if faiss is None:
+        if faiss is not None:
+            return _knn_faiss(faiss, query, train, k, binary)
+        if backend == "faiss":
             raise ConfigError("matching backend 'faiss' requested but faiss cannot be imported")
-        return _knn_faiss(faiss, query, train, k, binary)
     return _knn_opencv(query, train, k, binary)
 
 
