@@ -130,7 +130,16 @@ def _solve(J: FloatArray, b: FloatArray) -> FloatArray:
     one step of iterative refinement on the residual, which recovers the accuracy that forming
     the Gram matrix costs (agrees with ``np.linalg.lstsq`` to ~1e-12 at condition numbers ≤ 1e5).
     """
+    return _solve_conditioned(J, b)[0]
+
+
+def _solve_conditioned(J: FloatArray, b: FloatArray) -> tuple[FloatArray, float]:
+    """:func:`_solve` and :func:`jacobian_condition` of J from one eigen-decomposition
+    (the condition is +∞ for a J that is not finite; its solution is then meaningless)."""
+    if not np.isfinite(J).all():
+        return np.full(J.shape[1], math.nan), math.inf
     norms, w, V = _gram_eig(J)
+    degenerate = bool(np.any(norms == 1.0)) and not np.all(np.einsum("ki,ki->i", J, J) > 0.0)
     keep = w > w[-1] * 1e-24  # σ² > (1e-12·σ_max)²
     w_inv = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
 
@@ -140,7 +149,8 @@ def _solve(J: FloatArray, b: FloatArray) -> FloatArray:
 
     nu = apply(b)
     nu = nu + apply(b - np.einsum("ki,i->k", J, nu))
-    return nu
+    cond = math.inf if degenerate or w[0] <= w[-1] * 1e-30 else float(math.sqrt(w[-1] / w[0]))
+    return nu, cond
 
 
 def ibvs_twist(
@@ -208,8 +218,10 @@ def camera_to_robot(cam: CameraModel, twist_camera: Any) -> FloatArray:
     t = _as_twist(twist_camera, "twist_camera")
     A_RC = cam.A_RC
     w_R = A_RC @ t[3:]
-    v_R = A_RC @ t[:3] - np.cross(w_R, cam.r_RC)
-    return np.concatenate((v_R, w_R))
+    r = cam.r_RC
+    cross = np.array([w_R[1] * r[2] - w_R[2] * r[1], w_R[2] * r[0] - w_R[0] * r[2],
+                      w_R[0] * r[1] - w_R[1] * r[0]])  # fmt: skip  # ω_R × r_RC
+    return np.concatenate((A_RC @ t[:3] - cross, w_R))
 
 
 #: Which robot motions the homing solve estimates (:func:`motion_basis`).

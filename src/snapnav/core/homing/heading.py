@@ -63,8 +63,10 @@ def vote_horizontal_shift(
     b = bin_px * width / 640.0
     nbins = max(1, math.ceil(2 * width / b))
     k = np.clip(((d + width) // b).astype(np.intp), 0, nbins - 1)
-    h = np.bincount(k, minlength=nbins).astype(np.float64)
-    smooth = h + np.r_[0.0, h[:-1]] + np.r_[h[1:], 0.0]
+    h = np.bincount(k, minlength=nbins)
+    smooth = h.copy()
+    smooth[1:] += h[:-1]
+    smooth[:-1] += h[1:]
     best = int(np.argmax(smooth))
     centre = (best + 0.5) * b - width
     near = d[np.abs(d - centre) <= 1.5 * b]

@@ -29,15 +29,14 @@ from snapnav.core.homing.control_law import (
     _as_depth,
     _as_uv,
     _jacobian_blocks,
+    _solve_conditioned,
     camera_to_robot,
-    jacobian_condition,
     motion_basis,
     translation_prior,
 )
 from snapnav.core.homing.heading import DEFAULT_BIN_PX, vote_horizontal_shift
 from snapnav.core.homing.ransac import (
     Prefilter,
-    _solve_with_prior,
     geometric_prefilter,
     prior_rows,
     ransac_twist,
@@ -227,10 +226,13 @@ def _check_views(cam: CameraModel, current: View, target: View) -> None:
 
 
 def _minor_spread(uv: FloatArray) -> float:
-    """Standard deviation (px) of points (N×2) along their minor principal axis."""
+    """Standard deviation (px) of points (N×2) along their minor principal axis: the square
+    root of the smaller eigenvalue of their 2×2 covariance [[a, b], [b, c]],
+    (a + c)/2 − √(((a − c)/2)² + b²)."""
     c = uv - uv.mean(axis=0)
-    cov = np.einsum("ki,kj->ij", c, c) / max(uv.shape[0], 1)
-    return float(math.sqrt(max(float(np.linalg.eigvalsh(cov)[0]), 0.0)))
+    a, b, d = np.einsum("ki,kj->ij", c, c).ravel()[[0, 1, 3]] / max(uv.shape[0], 1)
+    minor = 0.5 * (a + d) - math.hypot(0.5 * (a - d), b)
+    return math.sqrt(max(minor, 0.0))
 
 
 class VisualHoming:
@@ -444,21 +446,26 @@ class VisualHoming:
         J = _jacobian_blocks(cam, p_in, Zs[inl]).reshape(-1, 6)
         if self._basis is not None:
             J = J @ self._basis  # 2N×k: the unknowns are the robot's motions q
-        cond = jacobian_condition(np.vstack((J, self._prior_rows)))
+        b = cfg.gain * (ps_in - p_in).reshape(-1)
+        rows = self._prior_rows  # the ridge rows·q = 0, in the condition and the solve
+        # eq. 4.6 on exactly the reported inliers; the condition of the column-scaled [J; rows]
+        q, cond = _solve_conditioned(
+            np.vstack((J, rows)), np.concatenate((b, np.zeros(rows.shape[0])))
+        )
         if not cond <= cfg.max_condition:
             return fail(
                 FailureReason.DEGENERATE_GEOMETRY,
                 f"ill-conditioned image Jacobian (condition {cond:.3g} > {cfg.max_condition:.3g})",
                 n_inliers,
             )
-        b = cfg.gain * (ps_in - p_in).reshape(-1)
-        q = _solve_with_prior(J, b, self._prior_rows)  # eq. 4.6 on exactly the reported inliers
         twist_camera = q if self._basis is None else np.asarray(self._basis @ q)
         twist_robot = camera_to_robot(cam, twist_camera)
         twist_robot[self._absent] = 0.0  # exact zeros where the motion model has none
         if not (np.all(np.isfinite(twist_camera)) and np.all(np.isfinite(twist_robot))):
             return fail(FailureReason.NOT_FINITE, "the solved twist is not finite", n_inliers)
         r = (np.einsum("ki,i->k", J, q) - b).reshape(-1, 2)
+        rejected = np.ones(p.shape[0], dtype=bool)
+        rejected[inl] = False
         residual_px = float(np.sqrt(np.mean(np.sum(r * r, axis=1)))) / cfg.gain
         return HomingResult(
             ok=True,
@@ -474,8 +481,8 @@ class VisualHoming:
             n_target_features=counts["n_target_features"],
             residual_px=residual_px,
             inlier_depth_m=Z_in,
-            rejected_current_uv=np.delete(p, inl, axis=0),
-            rejected_target_uv=np.delete(p_star, inl, axis=0),
+            rejected_current_uv=p[rejected],
+            rejected_target_uv=p_star[rejected],
             gain=cfg.gain,
             inlier_shift_px=float(np.median(ps_in[:, 0] - p_in[:, 0])),
             shift_px=shift_px,
