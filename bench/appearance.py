@@ -45,7 +45,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from provenance import git_commit
+from provenance import git_commit, load_average, provenance
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -78,6 +78,9 @@ CONTRIB_FEATURES = "brisk_teblid,brisk_teblid+clahe,star_brief"
 #: ORB's own default budget (500) is far below BRISK's ~1500 keypoints on these images
 PARAMS: dict[str, dict[str, Any]] = {"orb_upright": {"nfeatures": 1500},
                                      "orb_teblid": {"nfeatures": 1500}}  # fmt: skip
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def log(msg: str) -> None:
@@ -431,6 +434,7 @@ def main(argv: list[str] | None = None) -> int:
             results["closed_loop"] = loop | {"command": results["command"]}
         results["wall_s"] = time.perf_counter() - started
         args.out.parent.mkdir(parents=True, exist_ok=True)
+        results["provenance"] = provenance(LOAD_AT_START)
         args.out.write_text(json.dumps(results, indent=1, default=float) + "\n", encoding="utf-8")
 
     if "closed_loop" in parts:

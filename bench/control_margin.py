@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 from lagged_world import TAUGHT_SPEED_MPS, make_world, repeat, settled_metrics, teach  # noqa: E402
+from provenance import load_average, provenance  # noqa: E402
 from snapnav.core.arbiter import ArbiterConfig  # noqa: E402
 from snapnav.core.arbiter.config import DenseControlConfig  # noqa: E402
 from snapnav.core.navigator import NavigatorConfig  # noqa: E402
@@ -41,6 +42,9 @@ RATES_HZ = (10.0, 15.0, 30.0)
 LAGS_S = (0.05, 0.15, 0.3)
 LATENCIES_S = (0.0, 0.05, 0.1)
 START = (0.3, math.radians(10.0))
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def config(law: str) -> NavigatorConfig:
@@ -77,6 +81,7 @@ def write(out: dict[str, Any], path: Path) -> None:
     for law in ("time_constant", "thesis"):
         runs = [r for r in out["runs"] if r["law"] == law]
         out[f"passing_{law}"] = f"{sum(r['passes'] for r in runs)}/{len(runs)}"
+    out["provenance"] = provenance(LOAD_AT_START)
     path.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
 
 

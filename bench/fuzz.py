@@ -44,8 +44,12 @@ from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 import test_guarantee_bad_files as targets  # noqa: E402
+from provenance import load_average, provenance  # noqa: E402
 
 TARGETS = ("map", *targets.BAG_KINDS, "cli")
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def cli_target(cases: int, tmp: Path) -> dict[str, Any]:
@@ -225,6 +229,7 @@ def main() -> None:
         "cpus": os.cpu_count(),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    report["provenance"] = provenance(LOAD_AT_START)
     args.out.write_text(json.dumps(report, indent=2) + "\n")
     console.print(f"wrote {args.out}")
     if any(r["failure"] for r in results.values()):

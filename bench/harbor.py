@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from closed_loop import git_commit, log
+from provenance import load_average, provenance
 from snapnav.report.simulation import jsonable
 from snapnav.sim import render
 from snapnav.sim.dynamics import BoatPhysics, BoatPlant, Water
@@ -67,6 +68,9 @@ STARTS = {
     "turned_left_5deg": (0.0, math.radians(5.0)),
     "turned_right_5deg": (0.0, math.radians(-5.0)),
 }
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def water(wind_mps: float, seed: int) -> Water:
@@ -254,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.append and args.out.exists():
         results = merged(json.loads(args.out.read_text()), results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    results["provenance"] = provenance(LOAD_AT_START)
     args.out.write_text(json.dumps(jsonable(results), indent=2) + "\n", encoding="utf-8")
     log(f"wrote {args.out} ({results['wall_s']:.0f} s)")
     return 0

@@ -54,6 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 from skimage import color, data
 
+from provenance import load_average, provenance
 from snapnav import CameraModel
 from snapnav.core.homing import VisualHoming
 from snapnav.core.localize import (
@@ -83,6 +84,9 @@ PAIRS = (
 )
 #: the route: panel indices in order; 0,1 and 2,3 appear twice
 ROUTE = (0, 1, 2, 3, 4, 5, 0, 1, 6, 7, 2, 3, 8, 9, 10, 11)
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def _normalise(img: NDArray[Any]) -> NDArray[np.uint8]:
@@ -276,6 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         "rows": rows,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    out["provenance"] = provenance(LOAD_AT_START)
     args.out.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
     print(json.dumps(summary, indent=1))
     return 0

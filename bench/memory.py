@@ -35,12 +35,16 @@ from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
 
 sys.path.insert(0, str(FilePath(__file__).resolve().parent))
 from localize import STEP_PX, W, query_image, strip, strip_map
+from provenance import load_average, provenance
 
 RESULTS = FilePath(__file__).resolve().parent / "results" / "memory.json"
 CAMERA = snapnav.CameraModel(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=W, height=480)
 CONFIG = NavigatorConfig(
     variant="dense", homing=HomingConfig(features=FeatureConfig("brisk", max_features=500))
 )
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def _vm_hwm_mb() -> float:
@@ -112,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     result["map_file_mb"] = file.stat().st_size / 2**20
     result["load_avg"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    result["provenance"] = provenance(LOAD_AT_START)
     args.out.write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
     return 0

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from provenance import git_commit
+from provenance import git_commit, load_average, provenance
 
 RESULTS = Path(__file__).resolve().parent / "results" / "monitor.json"
 
@@ -57,6 +57,10 @@ async def _clients(url: str, n: int) -> None:
 
     async with aiohttp.ClientSession() as session:
         await asyncio.gather(*(one(session) for _ in range(n)))
+
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def _stalled(host: str, port: int) -> None:
@@ -187,6 +191,7 @@ def main() -> None:
         **run(args.rounds),
     }  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    result["provenance"] = provenance(LOAD_AT_START)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result["summary"], indent=2))
 

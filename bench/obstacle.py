@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from provenance import git_commit
+from provenance import git_commit, load_average, provenance
 from snapnav.report.simulation import jsonable
 from snapnav.sim import render
 from snapnav.sim.procedural import Variation, procedural_scenario
@@ -53,6 +53,9 @@ from snapnav.sim.simulation import Simulation
 RESULTS = Path(__file__).parent / "results" / "obstacle.json"
 KINDS = ("crossing", "standing")
 KEEP = ("people", "false_stops")  # the suites; each records its own commit, command, machine
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def log(msg: str) -> None:
@@ -200,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     merged = {"benchmark": "obstacle", **{k: v for k, v in previous.items() if k in KEEP},
               **results}  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    merged["provenance"] = provenance(LOAD_AT_START)
     args.out.write_text(json.dumps(jsonable(merged), indent=2) + "\n", encoding="utf-8")
     log(f"wrote {args.out}")
     return 0

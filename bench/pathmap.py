@@ -28,12 +28,16 @@ import cv2
 import numpy as np
 from skimage import color, data
 
+from provenance import load_average, provenance
 from snapnav import View, kinect_camera
 from snapnav.core.path import MapMetadata, TaughtPath
 from snapnav.io.pathmap import PathMap
 
 N_FEATURES = 500
 PHOTOS = ("camera", "astronaut", "coffee", "chelsea", "rocket", "brick")
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def brisk_views(rng: np.random.Generator) -> list[View]:
@@ -186,6 +190,7 @@ def main() -> None:
         "python": platform.python_version(),
         "machine": platform.machine(),
     }
+    result["provenance"] = provenance(LOAD_AT_START)
     text = json.dumps(result, indent=2)
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -1,9 +1,21 @@
-"""Where a benchmark's figures come from: the commit they were measured on."""
+"""Where a benchmark's figures come from: the commit, the command line and the machine.
+
+Every results file under ``bench/results/`` carries :func:`provenance` under the key
+``"provenance"``: the commit (with ``-dirty`` when tracked files differed from it), the command
+that wrote it, and the machine (cores, CPU model, library versions, load average before and
+after) — timings from a loaded machine are then recognisable as such.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import platform
+import shlex
 import subprocess
+import sys
 from pathlib import Path
+from typing import Any
 
 
 def git_commit() -> str:
@@ -18,3 +30,64 @@ def git_commit() -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return sha + ("-dirty" if dirty else "")
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; the platform's processor string elsewhere)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def load_average() -> list[float]:
+    """The 1-, 5- and 15-minute load averages (NaN where the platform has none)."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return [float("nan")] * 3
+
+
+def machine() -> dict[str, Any]:
+    """Cores, CPU model, OS and the versions of what the timings depend on."""
+    import cv2
+    import numpy as np
+
+    out: dict[str, Any] = {
+        "cores": os.cpu_count(),
+        "cpu_model": cpu_model(),
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "opencv": cv2.__version__,
+        "opencv_threads": cv2.getNumThreads(),
+    }
+    try:
+        import faiss
+
+        out["faiss"] = getattr(faiss, "__version__", "unknown")
+    except ImportError:  # pragma: no cover - a declared dependency
+        out["faiss"] = None
+    return out
+
+
+def command_line() -> str:
+    """The command that is running, as typed (``python bench/x.py --flag``)."""
+    script = Path(sys.argv[0])
+    with contextlib.suppress(ValueError):
+        script = script.resolve().relative_to(Path(__file__).resolve().parent.parent)
+    return shlex.join(["python", str(script), *sys.argv[1:]])
+
+
+def provenance(load_at_start: list[float] | None = None) -> dict[str, Any]:
+    """Commit, command line, machine and load averages (at the start, if given, and now)."""
+    return {
+        "commit": git_commit(),
+        "command": command_line(),
+        "machine": machine(),
+        "load_average_start": load_at_start,
+        "load_average_end": load_average(),
+    }

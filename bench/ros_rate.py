@@ -46,7 +46,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from provenance import git_commit
+from provenance import git_commit, load_average, provenance
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from localize import STEP_PX, W, query_image, strip
@@ -56,6 +56,9 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "ros_rate.json"
 H = 480
 FX = 525.0
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def _machine() -> dict[str, Any]:
@@ -344,6 +347,7 @@ def main(argv: list[str] | None = None) -> int:
         "runs": runs,
     }  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    result["provenance"] = provenance(LOAD_AT_START)
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     print(f"wrote {args.out}")
     shutil.rmtree(work, ignore_errors=True)

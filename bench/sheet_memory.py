@@ -30,11 +30,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
+from provenance import load_average, provenance  # noqa: E402
 from snapnav.core.camera import kinect_camera  # noqa: E402
 from snapnav.core.path import MapMetadata  # noqa: E402
 from snapnav.core.view import View  # noqa: E402
 from snapnav.io.pathmap import PathMap  # noqa: E402
 from test_guarantee_bad_files import build_map, png_bomb  # noqa: E402
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def bomb_map(file: Path) -> None:
@@ -84,6 +88,7 @@ def main() -> None:
         print(f"{name:12s} exit {res['exit_code']}, peak RSS {res['peak_rss_mb']} MB, "
               f"map {res['map_bytes'] / 1e6:.2f} MB {res['error']}")  # fmt: skip
     out = ROOT / "bench" / "results" / "sheet_memory.json"
+    results["provenance"] = provenance(LOAD_AT_START)
     out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {out}")
 

@@ -42,12 +42,16 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 import snapnav  # noqa: E402
+from provenance import load_average, provenance  # noqa: E402
 from snapnav.core.navigator import Navigator, NavigatorConfig  # noqa: E402
 from snapnav.core.path import MapMetadata, TaughtPath  # noqa: E402
 from snapnav.core.supervisor import SupervisorState  # noqa: E402
 from snapnav.core.view import View  # noqa: E402
 from snapnav.runtime.realtime import LatestFrame  # noqa: E402
 from synthetic_world import PointWorld, Unicycle  # noqa: E402
+
+#: The load average when the benchmark started (its results record it beside the end's).
+LOAD_AT_START = load_average()
 
 
 def proc_status_kb(field: str) -> int:
@@ -221,6 +225,7 @@ def main() -> None:
     args = parser.parse_args()
     result = run(args.frames, args.sample_every, args.camera_hz, args.trace)
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    result["provenance"] = provenance(LOAD_AT_START)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     summary = {k: v for k, v in result.items() if k != "rss_samples"}
     Console().print_json(json.dumps(summary))
