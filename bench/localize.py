@@ -9,6 +9,11 @@ first N nodes of the strip.
 The queries. A window at a random, non-integer offset between nodes, warped a little (rotation
 up to 2°, scale up to 3 %), with grey-level gain, offset and noise: the robot back on the path.
 
+This is a synthetic map (no parallax, no depth, no change of appearance: every query is a
+warped window of the strip that made the map); ``bench/localize_map.py`` measures localization
+on a 10,000-node map of rendered worlds against ground truth. Here, a localization that returns
+no node counts as a disagreement.
+
 Measured per map size: the time of one localization (describe excluded: the frame is described
 once either way) with the index (``NavigatorConfig(localization="index")``: bag-of-words
 shortlist, full homing on the widened shortlist) and exhaustively (homing against every node,
@@ -45,6 +50,9 @@ from snapnav.core.features import FeatureConfig
 from snapnav.core.homing import HomingConfig
 from snapnav.core.navigator import Navigator, NavigatorConfig
 from snapnav.core.path import MapMetadata, TaughtPath
+
+sys.path.insert(0, str(FilePath(__file__).resolve().parent))
+from provenance import load_average, provenance
 
 W, H, STEP_PX = 640, 480, 5
 PHOTOS = ("astronaut", "camera", "coffee", "chelsea", "rocket", "brick", "grass", "gravel",
@@ -132,6 +140,12 @@ def strip_map(
     return file
 
 
+def _within(rows: list[dict[str, Any]], key: str, nodes: float = 2.0) -> float:
+    """Share of the queries whose ``key`` node is within ``nodes`` of the truth (a localization
+    that returned nothing is a miss)."""
+    return float(np.mean([r[key] is not None and abs(r[key] - r["truth"]) <= nodes for r in rows]))
+
+
 def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -146,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workdir", type=FilePath, default=FilePath("/tmp/snapnav-bench"),
                     help="where the described map is cached between runs")  # fmt: skip
     args = ap.parse_args(argv)
+    load0 = load_average()
 
     camera = snapnav.CameraModel(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=W, height=H)
     homing_cfg = HomingConfig(features=FeatureConfig("brisk", max_features=500))
@@ -186,16 +201,15 @@ def main(argv: list[str] | None = None) -> int:
                 t_exh = time.perf_counter() - t0
                 best_ref = ref.best.index if ref.best is not None else None
                 best_fast = fast.best.index if fast.best is not None else None
+                same = best_fast is not None and best_ref == best_fast  # nothing is no agreement
                 rows.append({"truth": offset / STEP_PX, "exhaustive": best_ref, "index": best_fast,
-                             "same": best_ref == best_fast, "t_index_s": t_index,
+                             "same": same, "t_index_s": t_index,
                              "t_exhaustive_s": t_exh,
                              "homed_index": int(np.isfinite(fast.raw).sum())})  # fmt: skip
                 progress.advance(qtask)
             ti = np.array([r["t_index_s"] for r in rows])
             te = np.array([r["t_exhaustive_s"] for r in rows])
-            truth_err = [
-                abs(r["exhaustive"] - r["truth"]) for r in rows if r["exhaustive"] is not None
-            ]
+
             results["sizes"][str(n)] = {
                 "queries": n_q,
                 "agreement": float(np.mean([r["same"] for r in rows])),
@@ -204,7 +218,9 @@ def main(argv: list[str] | None = None) -> int:
                 "exhaustive_median_s": float(np.median(te)),
                 "exhaustive_p95_s": float(np.percentile(te, 95)),
                 "homed_per_index_query": float(np.median([r["homed_index"] for r in rows])),
-                "exhaustive_within_2_nodes_of_truth": float(np.mean(np.array(truth_err) <= 2.0)),
+                "exhaustive_within_2_nodes_of_truth": _within(rows, "exhaustive"),
+                "index_within_2_nodes_of_truth": _within(rows, "index"),
+                "index_returned_nothing": sum(r["index"] is None for r in rows),
                 "rows": rows,
             }  # fmt: skip
             s = results["sizes"][str(n)]
@@ -216,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
             )
     results["peak_rss_mb"] = _rss_mb()
     results["machine"]["load_avg_end"] = os.getloadavg()
+    results["provenance"] = provenance(load0)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1))
     _plot(results, args.out.with_suffix(".png"))

@@ -1,0 +1,354 @@
+"""Benchmark of localization on a 10,000-node map of rendered worlds, against ground truth.
+
+The map. Procedural worlds of the simulator (``corridor``, ``hall`` and ``open``, seeds 0, 1, …;
+``Variation.fixed()``: a 10 Hz camera at 640×480, taught at 0.35 m/s, so dense nodes are 3.5 cm
+apart) are taught one after the other with the default dense navigator, and their nodes joined
+into one ``PathMap`` file of 10,000 nodes (about 30 worlds, 350 m of routes), with the place
+index stored in it as ``Navigator.stop_teach`` does. Every node's true pose and world are kept
+beside it. The map file and the rendered frames are cached under ``bench/cache/`` (ignored by
+git); the map is rebuilt when the feature configuration changes.
+
+The queries. In every world, poses *between* two consecutive nodes (a random fraction of the
+way), moved up to ±0.1 m sideways and turned up to ±3°, rendered under the teach run's light
+(``same``) and under the appearance presets ``dusk`` and ``bright`` (``snapnav.sim.appearance``).
+Each is localized with ``Navigator.localize`` (default configuration: the place index's
+shortlist, then homing): *correct* when the best node is in the query's world and within
+0.3 m of the query's true position. A localization that returns no node is a failure.
+
+Time to the first command. In a fresh process (imports done before the clock starts): open the
+map file, construct the navigator, ``start_repeat``, and ``step`` the first frame — describe,
+load the stored place index, localize — until the step returns its command. Then the process
+steps on through frames rendered along the taught path of that world (open loop, 10 Hz): the
+step's latency on the 10,000-node map, and the peak resident memory (``VmHWM``).
+
+    .venv/bin/python bench/localize_map.py        # writes bench/results/localize_map.json
+
+A benchmark, never a test: it asserts nothing and reports what it measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import snapnav
+from snapnav.core.features import FeatureConfig
+from snapnav.core.frame import Frame
+from snapnav.core.localize.place_index import PlaceIndex
+from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
+from snapnav.core.path import MapMetadata
+from snapnav.sim import runner
+from snapnav.sim.appearance import PRESETS
+from snapnav.sim.poses import Pose2D, wrap_angle
+from snapnav.sim.procedural.scenario import procedural_scenario
+from snapnav.sim.procedural.variation import Variation
+from snapnav.sim.simulation import Simulation
+
+sys.path.insert(0, str(FilePath(__file__).resolve().parent))
+from provenance import git_commit, load_average, provenance
+from sequences import _pack, _unpack
+
+RESULTS = FilePath(__file__).resolve().parent / "results" / "localize_map.json"
+CACHE = FilePath(__file__).resolve().parent / "cache" / "localize_map"
+KINDS = ("corridor", "hall", "open")
+LIGHTS = ("same", "dusk", "bright")
+CORRECT_M = 0.3
+CACHE_VERSION = 1
+
+
+def _worlds() -> Any:
+    """(kind, seed) in the order the map joins them."""
+    seed = 0
+    while True:
+        for kind in KINDS:
+            yield kind, seed
+        seed += 1
+
+
+def _feature_key(cfg: NavigatorConfig) -> str:
+    f: FeatureConfig = cfg.homing.features
+    text = json.dumps([f.type, sorted(f.params.items()), f.max_features, f.grid, f.normalize,
+                       CACHE_VERSION])  # fmt: skip
+    return hashlib.sha1(text.encode()).hexdigest()[:10]
+
+
+def _between(a: tuple[float, ...], b: tuple[float, ...], u: float) -> Pose2D:
+    yaw = a[2] + u * wrap_angle(b[2] - a[2])
+    return Pose2D(a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]), wrap_angle(yaw))
+
+
+def build(
+    n_nodes: int, per_world: int, drive_frames: int, cfg: NavigatorConfig, seed: int,
+    fresh: bool = False,
+) -> tuple[FilePath, dict[str, Any]]:  # fmt: skip
+    """The joined map file, its ground truth, and the rendered query and drive frames (cached;
+    ``fresh``: render and build again)."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    key = f"{n_nodes}_{_feature_key(cfg)}"
+    file, truth_file = CACHE / f"map_{key}.snapmap", CACHE / f"map_{key}.json"
+    frames_file = CACHE / f"frames_{n_nodes}_{per_world}_{drive_frames}_{seed}.npz"
+    if not fresh and file.exists() and truth_file.exists() and frames_file.exists():
+        return file, json.loads(truth_file.read_text())
+    rng = np.random.default_rng(seed)
+    tmp = file.with_suffix(".tmp")
+    tmp.unlink(missing_ok=True)
+    cam = procedural_scenario("corridor", 0, Variation.fixed()).camera
+    meta = MapMetadata(camera=cam, variant="dense", robot="diff_drive", name="joined worlds")
+    node_world: list[int] = []
+    node_pose: list[list[float]] = []
+    worlds: list[str] = []
+    q_img: list[NDArray[np.uint8]] = []
+    q_dep: list[NDArray[np.float32]] = []
+    queries: list[dict[str, Any]] = []
+    drive: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    offset = 0.0
+    with snapnav.PathMap.create(tmp, meta) as store:
+        for kind, wseed in _worlds():
+            if len(store) >= n_nodes:
+                break
+            sc = procedural_scenario(kind, wseed, Variation.fixed())
+            with Simulation(sc) as sim:
+                taught = runner.teach(sim, ["dense"])
+                path = taught.paths["dense"]
+                poses = taught.node_poses["dense"]
+                w = len(worlds)
+                worlds.append(sc.name)
+                first = len(store)
+                take = min(len(path), n_nodes - first)
+                for i in range(take):
+                    store.append(path.view(i), offset + path.stamp(i), path.command(i))
+                    node_world.append(w)
+                    node_pose.append(list(poses[i]))
+                offset += path.stamp(take - 1) + 10.0
+                _render_queries(sim, w, poses[:take], first, per_world, rng, q_img, q_dep, queries)
+                if not drive and take > drive_frames + 40:
+                    drive = _render_drive(sim, w, poses, first, drive_frames, q_img, q_dep)
+            print(f"  {sc.name}: {take} nodes, {len(store)} in the map "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
+        index = PlaceIndex.build(store.views(), cfg.place_index)
+        store.store_derived(PLACE_INDEX_KEY, index.to_bytes())
+    tmp.replace(file)
+    img, img_off = _pack(q_img)
+    dep, dep_off = _pack(q_dep)
+    np.savez(frames_file, img=img, img_off=img_off, dep=dep, dep_off=dep_off)
+    truth = {"worlds": worlds, "node_world": node_world, "node_pose": node_pose,
+             "queries": queries, "drive": drive, "build_s": time.perf_counter() - t0,
+             "built_at_commit": git_commit(), "frames_file": frames_file.name,
+             "size": [cam.width, cam.height]}  # fmt: skip
+    truth_file.write_text(json.dumps(truth))
+    return file, truth
+
+
+def _render_queries(
+    sim: Simulation, world: int, poses: list[tuple[float, float, float]], first: int, n: int,
+    rng: np.random.Generator, images: list[Any], depths: list[Any], out: list[dict[str, Any]],
+) -> None:  # fmt: skip
+    """``n`` poses between consecutive nodes, each rendered under every light."""
+    for k in rng.choice(np.arange(5, len(poses) - 6), n, replace=False):
+        u = float(rng.uniform(0.1, 0.9))
+        base = _between(poses[int(k)], poses[int(k) + 1], u)
+        pose = base.offset(lateral_m=float(rng.uniform(-0.1, 0.1)),
+                           heading_rad=math.radians(float(rng.uniform(-3, 3))))  # fmt: skip
+        for light in LIGHTS:
+            sim.set_appearance(None if light == "same" else PRESETS[light])
+            sim.place(pose)
+            frame = sim.capture(0.0)
+            out.append({"world": world, "pose": [pose.x, pose.y, pose.yaw], "light": light,
+                        "near_node": first + int(k), "frame": len(images)})  # fmt: skip
+            images.append(frame.image)
+            depths.append(np.asarray(frame.depth, np.float32))
+    sim.set_appearance(None)
+
+
+def _render_drive(
+    sim: Simulation, world: int, poses: list[tuple[float, float, float]], first: int, n: int,
+    images: list[Any], depths: list[Any],
+) -> dict[str, Any]:  # fmt: skip
+    """Frames along the taught path from node 20 on, between consecutive nodes (open loop)."""
+    start = len(images)
+    for j in range(n):
+        pose = _between(poses[20 + j], poses[21 + j], 0.5)
+        sim.place(pose)
+        frame = sim.capture(0.0)
+        images.append(frame.image)
+        depths.append(np.asarray(frame.depth, np.float32))
+    return {"world": world, "first_frame": start, "frames": n, "start_node": first + 20}
+
+
+def _frames(truth: dict[str, Any]) -> tuple[list[Any], list[Any]]:
+    z = np.load(CACHE / truth["frames_file"])
+    w, h = truth["size"]
+    return (list(_unpack(z["img"], z["img_off"], (h, w, 3), np.uint8)),
+            list(_unpack(z["dep"], z["dep_off"], (h, w), np.float32)))  # fmt: skip
+
+
+def evaluate(file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig) -> dict[str, Any]:
+    """Localize every query; accuracy against the true pose, per light."""
+    images, depths = _frames(truth)
+    path = snapnav.PathMap.open(file)
+    nav = Navigator(path.metadata.camera, cfg)
+    nav.place_index(path)
+    node_world = np.asarray(truth["node_world"])
+    node_pose = np.asarray(truth["node_pose"])
+    rows: list[dict[str, Any]] = []
+    for q in truth["queries"]:
+        k = q["frame"]
+        t0 = time.perf_counter()
+        res = nav.localize(Frame(images[k], 1.0, depths[k]), path)
+        dt = time.perf_counter() - t0
+        best = res.best.index if (res.ok and res.best is not None) else None
+        row: dict[str, Any] = {"light": q["light"], "seconds": dt, "best": best}
+        if best is None:
+            row.update(correct=False, failed=True, error_m=math.inf, same_world=False)
+        else:
+            same = bool(node_world[best] == q["world"])
+            err = float(np.hypot(*(node_pose[best, :2] - np.asarray(q["pose"][:2]))))
+            err = err if same else math.inf
+            row.update(correct=same and err <= CORRECT_M, failed=False, error_m=err,
+                       same_world=same)  # fmt: skip
+        rows.append(row)
+    path.close()
+    out: dict[str, Any] = {"queries": len(rows), "correct_within_m": CORRECT_M, "per_light": {}}
+    for light in ("all", *LIGHTS):
+        sel = [r for r in rows if light in ("all", r["light"])]
+        err = np.asarray([r["error_m"] for r in sel])
+        t = np.asarray([r["seconds"] for r in sel]) * 1e3
+        out["per_light"][light] = {
+            "queries": len(sel),
+            "correct": round(float(np.mean([r["correct"] for r in sel])), 4),
+            "failed_no_node": int(sum(r["failed"] for r in sel)),
+            "wrong_world": int(sum(not r["failed"] and not r["same_world"] for r in sel)),
+            "within_0.1m": round(float(np.mean(err <= 0.1)), 4),
+            "within_1m": round(float(np.mean(err <= 1.0)), 4),
+            "error_m_median_of_correct": (
+                round(float(np.median(err[err <= CORRECT_M])), 4) if np.any(err <= CORRECT_M)
+                else None
+            ),
+            "localize_ms": {"median": float(np.median(t)), "p95": float(np.percentile(t, 95)),
+                            "max": float(t.max())},
+        }  # fmt: skip
+    return out
+
+
+def _vm_hwm_mb() -> float:
+    for line in FilePath("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+def child(file: FilePath, truth_file: FilePath, start_query: int, drive: bool) -> dict[str, Any]:
+    """One fresh start (see the module docstring); run in its own process."""
+    truth = json.loads(truth_file.read_text())
+    images, depths = _frames(truth)
+    d = truth["drive"]
+    if drive:
+        k0 = d["first_frame"]
+        frames = [
+            Frame(images[k0 + j], 100.0 + j / 10.0, depths[k0 + j]) for j in range(d["frames"])
+        ]
+    else:
+        q = truth["queries"][start_query]
+        frames = [Frame(images[q["frame"]], 100.0, depths[q["frame"]])]
+    del images, depths
+    cfg = NavigatorConfig(variant="dense")
+    out: dict[str, Any] = {"rss_mb_before_open": _vm_hwm_mb()}
+    t0 = time.perf_counter()
+    path = snapnav.PathMap.open(file)
+    t_open = time.perf_counter()
+    nav = Navigator(path.metadata.camera, cfg)
+    nav.start_repeat(path)
+    first = nav.step(frames[0])
+    t1 = time.perf_counter()
+    loc = first.localization
+    out.update(first_command_s=t1 - t0, open_s=t_open - t0,
+               localized_node=None if loc is None or loc.best is None else loc.best.index,
+               state_after_first=first.state.name)  # fmt: skip
+    steps: list[float] = []
+    for f in frames[1:]:
+        t = time.perf_counter()
+        nav.step(f)
+        steps.append(time.perf_counter() - t)
+    if steps:
+        a = np.asarray(steps) * 1e3
+        out.update(steps=len(steps), step_median_ms=float(np.median(a)),
+                   step_p95_ms=float(np.percentile(a, 95)), step_max_ms=float(a.max()),
+                   final_state=nav.state.name, true_start_node=d["start_node"])  # fmt: skip
+    out["peak_rss_mb"] = _vm_hwm_mb()
+    path.close()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--nodes", type=int, default=10000)
+    ap.add_argument("--per-world", type=int, default=7, help="query poses per world")
+    ap.add_argument("--drive-frames", type=int, default=150)
+    ap.add_argument("--starts", type=int, default=5, help="fresh processes timed from a query")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--fresh", action="store_true", help="render and build the map again")
+    ap.add_argument("--out", type=FilePath, default=RESULTS)
+    ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child is not None:
+        file, tfile, q, drive = args.child
+        print(json.dumps(child(FilePath(file), FilePath(tfile), int(q), drive == "drive")))
+        return 0
+    load0 = load_average()
+    cfg = NavigatorConfig(variant="dense")
+    file, truth = build(args.nodes, args.per_world, args.drive_frames, cfg, args.seed, args.fresh)
+    truth_file = file.with_suffix(".json")
+    out: dict[str, Any] = {
+        "benchmark": "localize_map",
+        "map": {"file_mb": file.stat().st_size / 2**20, "nodes": len(truth["node_world"]),
+                "worlds": truth["worlds"], "size": truth["size"],
+                "built_at_commit": truth["built_at_commit"], "build_s": truth["build_s"]},
+    }  # fmt: skip
+    print(f"map: {out['map']['nodes']} nodes in {len(truth['worlds'])} worlds, "
+          f"{out['map']['file_mb']:.0f} MB; {len(truth['queries'])} queries")  # fmt: skip
+    out["accuracy"] = evaluate(file, truth, cfg)
+    for light, r in out["accuracy"]["per_light"].items():
+        ms = r["localize_ms"]
+        print(f"  {light:6s}: correct {r['correct']:.1%} of {r['queries']} (failed "
+              f"{r['failed_no_node']}, wrong world {r['wrong_world']}), median "
+              f"{ms['median']:.0f} ms, p95 {ms['p95']:.0f} ms")  # fmt: skip
+
+    def fresh(q: int, mode: str) -> dict[str, Any]:
+        proc = subprocess.run(
+            [sys.executable, __file__, "--child", str(file), str(truth_file), str(q), mode],
+            capture_output=True, text=True, check=True,
+        )  # fmt: skip
+        return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+    same = [i for i, q in enumerate(truth["queries"]) if q["light"] == "same"]
+    picks = [same[int(j)] for j in np.linspace(0, len(same) - 1, args.starts).round()]
+    starts = [fresh(q, "query") for q in picks]
+    out["first_command"] = {
+        "starts": starts,
+        "seconds_median": float(np.median([s["first_command_s"] for s in starts])),
+        "seconds_max": float(max(s["first_command_s"] for s in starts)),
+    }
+    out["drive"] = fresh(0, "drive")
+    out["provenance"] = provenance(load0)
+    fc = out["first_command"]
+    print(f"first command: median {fc['seconds_median']:.3f} s, max {fc['seconds_max']:.3f} s; "
+          f"drive: {json.dumps(out['drive'])}")  # fmt: skip
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
