@@ -162,9 +162,12 @@ class DepthScan(NamedTuple):
         return cls(math.nan, 0.0, True, math.nan, reason)
 
 
-def _depth_metres(depth: Any, camera: CameraModel) -> tuple[FloatArray | None, str]:
-    """The depth image as float metres (H×W), or None and why it cannot be used (the types
-    ``describe`` takes: float metres, or uint16 times ``camera.depth.scale``)."""
+def _depth_metres(
+    depth: Any, camera: CameraModel, rows: NDArray[np.intp], cols: NDArray[np.intp]
+) -> tuple[FloatArray | None, str]:
+    """The depth image's samples at (``rows``, ``cols``) as float metres, or None and why it
+    cannot be used (the types ``describe`` takes: float metres, or uint16 times
+    ``camera.depth.scale``). Only the samples are converted, not the whole image."""
     if depth is None:
         return None, "no depth image"
     arr = np.asarray(depth) if isinstance(depth, np.ndarray) else None
@@ -179,7 +182,7 @@ def _depth_metres(depth: Any, camera: CameraModel) -> tuple[FloatArray | None, s
     shape = (camera.height, camera.width)
     if arr.shape != shape:
         return None, f"depth image has shape {arr.shape}, the camera {shape}"
-    d = arr.astype(np.float64)
+    d = arr[rows, cols].astype(np.float64)
     if arr.dtype == np.uint16:
         d *= camera.depth.scale
     return d, ""
@@ -228,12 +231,11 @@ class DepthScanner:
     def scan(self, depth: Any, sent: Planar) -> DepthScan:
         """The :class:`DepthScan` of one depth image for the corridor along ``sent``'s arc.
         Never raises for bad data: an unusable image is a blind scan with the reason."""
-        d, why = _depth_metres(depth, self.camera)
-        if d is None:
+        z, why = _depth_metres(depth, self.camera, self._rows, self._cols)
+        if z is None:
             return DepthScan.cannot_see(why)
         cfg, cam = self.config, self.camera
         corridor = corridor_for(sent, cfg, self.limits)
-        z = d[self._rows, self._cols]
         valid = cam.depth.valid(z)
         if not np.any(valid):
             return DepthScan.cannot_see("no valid depth in the image")
