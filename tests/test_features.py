@@ -73,8 +73,10 @@ def test_register_a_custom_detector(cam: CameraModel, texture: NDArray[np.uint8]
 
     register_detector("test-orb200", fast_brief)
     assert "test-orb200" in detector_names()
-    view = describe(texture, camera=cam, config=FeatureConfig(type="test-orb200"))
-    assert 0 < view.n <= 200
+    view = describe(
+        texture, camera=cam, config=FeatureConfig(type="test-orb200", max_features=None)
+    )
+    assert 0 < view.n <= 200  # without a cap the factory's own budget of 200
     assert view.feature_type == "test-orb200"
 
 

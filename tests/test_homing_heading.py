@@ -58,8 +58,13 @@ def test_homing_reports_the_shift_of_a_sideways_view(prior: str) -> None:
     assert result.shift_px == pytest.approx(40.0, abs=2.0)
     assert result.inlier_shift_px == pytest.approx(40.0, abs=2.0)
     assert result.shift_support > 0.5
-    # …so the snapshot faces to the left: the homing turns left (ω_z > 0), as the vote says
-    assert result.twist_robot[5] > 0
+    # …so the homing moves the scene 40 px to the right, as the vote says: by turning left
+    # (ω_z > 0) or moving left (v_y > 0). Without depth (every point at the fallback depth Z)
+    # the two move the image alike (fx·ω_z and fx·v_y/Z), and the solve may split it either way
+    vy, wz = result.twist_robot[1], result.twist_robot[5]
+    assert CAM.fx * (wz + vy / CAM.depth.fallback_m) == pytest.approx(40.0, rel=0.1)
+    assert vy >= 0  # neither part points the other way
+    assert wz > -1e-3
 
 
 def test_a_failed_homing_still_reports_the_vote() -> None:

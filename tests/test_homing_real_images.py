@@ -86,8 +86,11 @@ def test_inliers_agree_with_ground_truth_homography(
 ) -> None:
     img1, img3, H = graf
     wall1, wall3 = img1[:CAR_ROW].copy(), img3[:CAR_ROW].copy()
+    # every keypoint: graf 1 → 3 is a 40° change of viewpoint, far beyond a repeat's; with the
+    # default cap of 500 the inliers still agree with the homography, but AKAZE keeps only 10
+    # (bench/homing.py measures the capped defaults on this pair, ``photo_viewpoint``)
     cfg = HomingConfig(
-        features=FeatureConfig(type=feature_type), prefilter="homography",
+        features=FeatureConfig(type=feature_type, max_features=None), prefilter="homography",
         prefilter_threshold_px=2.0,
     )  # fmt: skip
     homing = VisualHoming(_camera(wall1), cfg)

@@ -100,6 +100,14 @@ DEPTH_WINDOW_RADIUS = 2
 #: The default grid (columns, rows) the keypoint cap spreads over: cells of 80×80 px at 640×480.
 DEFAULT_GRID = (8, 6)
 
+#: The default keypoint cap. ORB's own default budget; for BRISK on the rendered benchmark
+#: frames (``bench/homing.py``: 1,500–1,900 keypoints on a textured 640×480 office frame) the
+#: twist error against the simulator's true pose was the same as with every keypoint (median
+#: 2.1° and 4.4° against 2.3° and 4.4° on offset pairs and repeat frames), at 15 ms less per
+#: frame on textured views; 300 lost accuracy on repeat frames (5.2–5.7°), and the same 500
+#: without the grid lost more (3.5° and 7.3°).
+DEFAULT_MAX_FEATURES = 500
+
 
 @runtime_checkable
 class Detector(Protocol):
@@ -145,8 +153,8 @@ class FeatureConfig:
             4.2.2), ``"orb"``, ``"akaze"``, ``"sift"``.
         params: keyword arguments of the OpenCV constructor (``{"thresh": 40}`` for BRISK,
             ``{"nfeatures": 1000}`` for ORB, …).
-        max_features: keep at most this many keypoints, spread over ``grid`` by response
-            (:func:`select_keypoints`; None: all). ORB and SIFT also get it as their own
+        max_features: keep at most this many keypoints (default 500), spread over ``grid`` by
+            response (:func:`select_keypoints`; None: all). ORB and SIFT also get it as their own
             ``nfeatures`` budget. BRISK and the upright detectors select before description
             (only the kept keypoints are described); AKAZE after it (saves matching only).
         grid: (columns, rows) of the cells the cap spreads the keypoints over; None: the
@@ -157,7 +165,7 @@ class FeatureConfig:
 
     type: str = DEFAULT_FEATURE_TYPE
     params: Mapping[str, Any] = field(default_factory=dict)
-    max_features: int | None = None
+    max_features: int | None = DEFAULT_MAX_FEATURES
     grid: tuple[int, int] | None = DEFAULT_GRID
     normalize: Normalize = "none"
 
