@@ -267,6 +267,22 @@ def test_resume_appends_after_the_last_node(small_map: tuple[FilePath, list[View
         assert m.stamp(6) == 20.0
 
 
+def test_commands_are_the_nodes_commands_also_after_appending(
+    small_map: tuple[FilePath, list[View]],
+) -> None:
+    """command(i) reads all commands at once on first use; appending a node extends them."""
+    file, _ = small_map
+    with PathMap.resume(file) as m:
+        for i in range(-6, 6):
+            np.testing.assert_array_equal(m.command(i), m.node(i).command_twist)
+        m.command(2)[0] = 99.0  # a copy: the map's commands do not change
+        assert m.command(2)[0] == pytest.approx(0.2)
+        m.append(View.empty("brisk", 640, 480), 20.0, [0.3, 0, 0, 0, 0, 0.1])
+        np.testing.assert_array_equal(m.command(6), [0.3, 0, 0, 0, 0, 0.1])
+        with pytest.raises(IndexError):
+            m.command(7)
+
+
 # -- writing rules --------------------------------------------------------------------------------
 
 

@@ -126,6 +126,7 @@ class PathMap:
         self._writer_lock: WriterLock | None = None
         self._thumb_pixels = thumbnail_pixel_limit(metadata.camera.width, metadata.camera.height)
         self._stamps = self._read_stamps()
+        self._commands: NDArray[np.float64] | None = None  # read on the first command()
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
@@ -335,8 +336,17 @@ class PathMap:
         return self.node(index).view
 
     def command(self, index: int) -> NDArray[np.float64]:
-        """Recorded robot-frame command (6,) of node ``index``: (vx, vy, vz, wx, wy, wz)."""
-        return self.node(index).command_twist
+        """Recorded robot-frame command (6,) of node ``index``: (vx, vy, vz, wx, wy, wz).
+
+        The first call reads every node's command in one query (:meth:`commands`), not the
+        nodes themselves: a repeat reads all of them at its start, and decoding 10,000 nodes
+        with their views for that took seconds. A node's CRC is checked when it is read."""
+        i = self._check_index(index)
+        with self._lock:
+            if self._commands is None or self._commands.shape[0] != len(self):
+                self._commands = self.commands()
+            row: NDArray[np.float64] = self._commands[i].copy()
+            return row
 
     def stamp(self, index: int) -> float:
         """Timestamp (s) of node ``index``."""
@@ -467,6 +477,7 @@ class PathMap:
             with _transaction(conn, self._file, f"node {index}", kept):
                 conn.execute(_INSERT_NODE, row)
             self._stamps = np.append(self._stamps, stamp)
+            self._commands = None
         return index
 
     # -- derived data ----------------------------------------------------------------------------
