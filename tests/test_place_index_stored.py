@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import sqlite3
 from pathlib import Path as FilePath
 
@@ -27,6 +28,36 @@ def test_bytes_round_trip_scores_the_same() -> None:
     for v in views[::7]:
         np.testing.assert_allclose(back.scores(v), index.scores(v))
     assert PlaceIndex.from_bytes(index.to_bytes()).config.branching == 8  # config from the data
+
+
+def _rewritten(data: bytes, drop: tuple[str, ...] = (), **replace: np.ndarray) -> bytes:
+    """Stored index bytes with some arrays dropped or replaced."""
+    with np.load(io.BytesIO(data)) as z:
+        arrays = {k: z[k] for k in z.files if k not in drop}
+    arrays.update(replace)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    return buf.getvalue()
+
+
+def test_the_stored_inverted_file_loads_as_built_and_without_it_is_rebuilt() -> None:
+    """The inverted file is stored (loading skips the rebuild); bytes without it (as indexes
+    were stored before) load to the same scores, and an inconsistent one is refused."""
+    rng = np.random.default_rng(3)
+    views = [_view(d) for d in _path_of_places(30, rng)]
+    index = PlaceIndex.build(views, CFG)
+    data = index.to_bytes()
+    old = _rewritten(data, drop=("ptr", "entry_node", "entry_weight", "idf"))
+    for loaded in (PlaceIndex.from_bytes(data, CFG), PlaceIndex.from_bytes(old, CFG)):
+        for v in views[::5]:
+            np.testing.assert_array_equal(loaded.scores(v), index.scores(v))
+    with np.load(io.BytesIO(data)) as z:
+        node, ptr = z["entry_node"].copy(), z["ptr"].copy()
+    node[0] = 30  # a node the map does not have
+    ptr[-1] += 1  # more entries than there are
+    for bad in (_rewritten(data, entry_node=node), _rewritten(data, ptr=ptr)):
+        with pytest.raises(InputError, match="inverted file"):
+            PlaceIndex.from_bytes(bad, CFG)
 
 
 def test_foreign_or_mismatched_bytes_are_refused() -> None:

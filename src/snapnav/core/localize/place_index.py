@@ -299,6 +299,36 @@ def _distinct_peaks(scores: NDArray[np.float64], k: int, separation: int) -> Int
     return np.asarray(picked, dtype=np.int64)
 
 
+#: Largest node × word table the inverted file is counted in directly (8 bytes a cell).
+_COUNTED_PAIRS = 1 << 25
+#: The stored inverted file's arrays (:meth:`PlaceIndex.to_bytes`).
+_INVERTED = ("ptr", "entry_node", "entry_weight", "idf")
+
+
+def _checked_inverted(
+    arrays: tuple[NDArray[Any], ...], n_words: int, n_nodes: int
+) -> tuple[IntArray, IntArray, NDArray[np.float64], NDArray[np.float64]]:
+    """A stored inverted file, checked: word pointers (n_words + 1,) rising from 0 to the number
+    of entries, every entry's node in range, finite weights and idf (n_words,)."""
+    ptr, node, weight, idf = arrays
+    ok = (
+        ptr.dtype.kind in "iu" and node.dtype.kind in "iu"
+        and weight.dtype.kind == "f" and idf.dtype.kind == "f"
+        and ptr.shape == (n_words + 1,) and idf.shape == (n_words,)
+        and node.ndim == 1 and weight.shape == node.shape
+    )  # fmt: skip
+    if ok:
+        ptr = ptr.astype(np.int64)
+        ok = (
+            int(ptr[0]) == 0 and int(ptr[-1]) == node.shape[0] and bool(np.all(np.diff(ptr) >= 0))
+            and (node.size == 0 or (int(node.min()) >= 0 and int(node.max()) < n_nodes))
+            and bool(np.all(np.isfinite(weight))) and bool(np.all(np.isfinite(idf)))
+        )  # fmt: skip
+    if not ok:
+        raise InputError("the stored place index's inverted file is inconsistent")
+    return ptr, node.astype(np.int64), weight.astype(np.float64), idf.astype(np.float64)
+
+
 class PlaceIndex:
     """TF-IDF inverted file over the nodes of a path (see the module docstring).
 
@@ -360,9 +390,15 @@ class PlaceIndex:
         n_nodes = int(counts.shape[0])
         node_of = np.repeat(np.arange(n_nodes, dtype=np.int64), counts)
         n_words = vocab.n_words
-        # unique (node, word) pairs with their counts
+        # unique (node, word) pairs with their counts, in (node, word) order: one counting
+        # pass when the table of all pairs is small (10,000 nodes × 1,024 words: 10⁷), else a sort
         key = node_of * n_words + words
-        ukey, cnt = np.unique(key, return_counts=True)
+        if n_nodes * n_words <= _COUNTED_PAIRS:
+            pair_counts = np.bincount(key, minlength=n_nodes * n_words)
+            ukey = np.flatnonzero(pair_counts)
+            cnt = pair_counts[ukey]
+        else:
+            ukey, cnt = np.unique(key, return_counts=True)
         u_node, u_word = ukey // n_words, ukey % n_words
         df = np.bincount(u_word, minlength=n_words).astype(np.float64)
         idf = np.where(df > 0, np.log(n_nodes / np.maximum(df, 1.0)), 0.0)
@@ -370,7 +406,9 @@ class PlaceIndex:
         w = tf * idf[u_word]
         norm = np.sqrt(np.bincount(u_node, weights=w * w, minlength=n_nodes))
         w = w / np.where(norm > 0, norm, 1.0)[u_node]
-        order = np.argsort(u_word, kind="stable")
+        # stable: within a word the nodes stay in order; 16-bit keys sort by radix
+        sort_key = u_word.astype(np.uint16) if n_words <= 1 << 16 else u_word
+        order = np.argsort(sort_key, kind="stable")
         ptr = np.searchsorted(u_word[order], np.arange(n_words + 1)).astype(np.int64)
         index = cls(vocab, ptr, u_node[order], w[order], idf, n_nodes)
         index._words, index._counts = words, counts
@@ -380,7 +418,10 @@ class PlaceIndex:
     def to_bytes(self) -> bytes:
         """The index as bytes (NumPy ``.npz``, no pickle): the vocabulary's centroids, every
         descriptor's word (uint16) and the per-node feature counts — about 1 KB per node with
-        500 features; the inverted file is rebuilt from them in a fraction of a second."""
+        500 features — and the inverted file itself (word pointers, entries' nodes as int32 and
+        weights as float64: about 4.5 KB per node more), so that loading it takes no rebuild
+        (0.4 s on a 10,000-node map); :meth:`from_bytes` rebuilds it from the words when the
+        inverted file is absent."""
         arrays: dict[str, NDArray[Any]] = {
             "config": np.array(json.dumps(dataclasses.asdict(self.config))),
             "binary": np.array(self.vocabulary.binary),
@@ -388,6 +429,10 @@ class PlaceIndex:
                 np.uint16 if self.vocabulary.n_words <= 65536 else np.int64
             ),
             "counts": self._counts.astype(np.int32),
+            "ptr": self._ptr.astype(np.int64),
+            "entry_node": self._node.astype(np.int32),
+            "entry_weight": self._weight.astype(np.float64),
+            "idf": self._idf.astype(np.float64),
         }
         for key, level in self.vocabulary._levels.items():
             arrays["level:" + ".".join(map(str, key))] = level.centroids
@@ -410,6 +455,9 @@ class PlaceIndex:
                 keys = [tuple(int(k) for k in name[6:].split(".") if k) for name in names]
                 _check_tree(keys, stored)
                 centroids = [z[name] for name in names]
+                inverted = (
+                    tuple(z[k] for k in _INVERTED) if all(k in z.files for k in _INVERTED) else None
+                )
         except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
             if isinstance(exc, InputError):
                 raise
@@ -420,7 +468,13 @@ class PlaceIndex:
             raise InputError("the stored place index is inconsistent")
         levels = {key: _Level(c, binary) for key, c in zip(keys, centroids, strict=True)}
         use = config if config is not None else stored
-        return cls._from_words(Vocabulary(levels, use, binary), words, counts)
+        vocab = Vocabulary(levels, use, binary)
+        if inverted is None:
+            return cls._from_words(vocab, words, counts)
+        ptr, node, weight, idf = _checked_inverted(inverted, stored.n_words, counts.shape[0])
+        index = cls(vocab, ptr, node, weight, idf, int(counts.shape[0]))
+        index._words, index._counts = words, counts
+        return index
 
     def _query_vector(self, view: View) -> tuple[IntArray, NDArray[np.float64]]:
         words = self.vocabulary.words(view.descriptors)
