@@ -15,11 +15,15 @@ Each is localized with ``Navigator.localize`` (default configuration: the place 
 shortlist, then homing): *correct* when the best node is in the query's world and within
 0.3 m of the query's true position. A localization that returns no node is a failure.
 
-Time to the first command. In a fresh process (imports done before the clock starts): open the
-map file, construct the navigator, ``start_repeat``, and ``step`` the first frame — describe,
-load the stored place index, localize — until the step returns its command. Then the process
-steps on through frames rendered along the taught path of that world (open loop, 10 Hz): the
-step's latency on the 10,000-node map, and the peak resident memory (``VmHWM``).
+Time to the first command. In a fresh process (imports done before the clock starts; the map
+file is in the page cache, it was just written): open the map file, construct the navigator,
+``start_repeat``, and ``step`` the first frame — describe, load the stored place index, localize
+— until the step returns its command (a stop: the navigator is localizing). The supervisor
+localizes over start frames until its belief is confident; the same frame is fed again at 30 Hz
+(the robot stands still) until it repeats, and the time to that first command of the repeat is
+reported too. One more process then drives on through frames rendered along the taught path of
+one world (open loop, 10 Hz): the step's latency on the 10,000-node map, and the peak resident
+memory (``VmHWM``) of that process, which holds only its own frames.
 
     .venv/bin/python bench/localize_map.py        # writes bench/results/localize_map.json
 
@@ -241,6 +245,12 @@ def evaluate(file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig) -> dic
     return out
 
 
+def _near(start: dict[str, Any], truth: dict[str, Any], nodes: int = 9) -> bool:
+    """Whether a start localized in its world within ``nodes`` (9 × 3.5 cm ≈ 0.3 m)."""
+    got, want, world = start["localized_node"], start["true_start_node"], truth["node_world"]
+    return got is not None and world[got] == world[want] and abs(got - want) <= nodes
+
+
 def _vm_hwm_mb() -> float:
     for line in FilePath("/proc/self/status").read_text().splitlines():
         if line.startswith("VmHWM:"):
@@ -248,43 +258,43 @@ def _vm_hwm_mb() -> float:
     return math.nan
 
 
-def child(file: FilePath, truth_file: FilePath, start_query: int, drive: bool) -> dict[str, Any]:
-    """One fresh start (see the module docstring); run in its own process."""
-    truth = json.loads(truth_file.read_text())
-    images, depths = _frames(truth)
-    d = truth["drive"]
-    if drive:
-        k0 = d["first_frame"]
-        frames = [
-            Frame(images[k0 + j], 100.0 + j / 10.0, depths[k0 + j]) for j in range(d["frames"])
-        ]
-    else:
-        q = truth["queries"][start_query]
-        frames = [Frame(images[q["frame"]], 100.0, depths[q["frame"]])]
-    del images, depths
+def child(file: FilePath, frames_file: FilePath, start_node: int) -> dict[str, Any]:
+    """One fresh start (see the module docstring); run in its own process. ``frames_file``
+    holds only this start's frames: the first is the robot standing at its start (fed again,
+    30 frames a second, while the navigator localizes), the rest a drive on from there."""
+    z = np.load(frames_file)
+    images, depths = list(z["images"]), list(z["depths"])
     cfg = NavigatorConfig(variant="dense")
-    out: dict[str, Any] = {"rss_mb_before_open": _vm_hwm_mb()}
+    out: dict[str, Any] = {"rss_mb_before_open": _vm_hwm_mb(), "true_start_node": start_node}
     t0 = time.perf_counter()
     path = snapnav.PathMap.open(file)
     t_open = time.perf_counter()
     nav = Navigator(path.metadata.camera, cfg)
     nav.start_repeat(path)
-    first = nav.step(frames[0])
+    stamp, k = 100.0, 0
+    first = nav.step(Frame(images[0], stamp, depths[0]))
     t1 = time.perf_counter()
-    loc = first.localization
-    out.update(first_command_s=t1 - t0, open_s=t_open - t0,
-               localized_node=None if loc is None or loc.best is None else loc.best.index,
-               state_after_first=first.state.name)  # fmt: skip
+    step, localizing = first, 1
+    while step.state is snapnav.SupervisorState.LOCALIZING and localizing < 30:
+        stamp += 1.0 / 30.0
+        step = nav.step(Frame(images[0], stamp, depths[0]))
+        localizing += 1
+    t2 = time.perf_counter()
+    best = next((e.node_index for e in step.events if e.trigger.value == "localized"), None)
+    out.update(first_command_s=t1 - t0, open_s=t_open - t0, start_frames=localizing,
+               repeating_command_s=t2 - t0, state_after_start=step.state.name,
+               localized_node=best if best is not None else step.node_index)  # fmt: skip
     steps: list[float] = []
-    for f in frames[1:]:
+    for k in range(1, len(images)):
+        stamp += 0.1
         t = time.perf_counter()
-        nav.step(f)
+        nav.step(Frame(images[k], stamp, depths[k]))
         steps.append(time.perf_counter() - t)
     if steps:
         a = np.asarray(steps) * 1e3
         out.update(steps=len(steps), step_median_ms=float(np.median(a)),
                    step_p95_ms=float(np.percentile(a, 95)), step_max_ms=float(a.max()),
-                   final_state=nav.state.name, true_start_node=d["start_node"])  # fmt: skip
+                   final_state=nav.state.name)  # fmt: skip
     out["peak_rss_mb"] = _vm_hwm_mb()
     path.close()
     return out
@@ -299,16 +309,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--fresh", action="store_true", help="render and build the map again")
     ap.add_argument("--out", type=FilePath, default=RESULTS)
-    ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
+    ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
-        file, tfile, q, drive = args.child
-        print(json.dumps(child(FilePath(file), FilePath(tfile), int(q), drive == "drive")))
+        file, frames_file, node = args.child
+        print(json.dumps(child(FilePath(file), FilePath(frames_file), int(node))))
         return 0
     load0 = load_average()
     cfg = NavigatorConfig(variant="dense")
     file, truth = build(args.nodes, args.per_world, args.drive_frames, cfg, args.seed, args.fresh)
-    truth_file = file.with_suffix(".json")
     out: dict[str, Any] = {
         "benchmark": "localize_map",
         "map": {"file_mb": file.stat().st_size / 2**20, "nodes": len(truth["node_world"]),
@@ -324,25 +333,39 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['failed_no_node']}, wrong world {r['wrong_world']}), median "
               f"{ms['median']:.0f} ms, p95 {ms['p95']:.0f} ms")  # fmt: skip
 
-    def fresh(q: int, mode: str) -> dict[str, Any]:
+    images, depths = _frames(truth)
+
+    def fresh(frames: list[int], node: int) -> dict[str, Any]:
+        """A fresh process that starts from ``frames`` (indices into the rendered frames)."""
+        part = CACHE / "child_frames.npz"
+        np.savez(part, images=np.stack([images[k] for k in frames]),
+                 depths=np.stack([depths[k] for k in frames]))  # fmt: skip
         proc = subprocess.run(
-            [sys.executable, __file__, "--child", str(file), str(truth_file), str(q), mode],
+            [sys.executable, __file__, "--child", str(file), str(part), str(node)],
             capture_output=True, text=True, check=True,
         )  # fmt: skip
         return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
 
-    same = [i for i, q in enumerate(truth["queries"]) if q["light"] == "same"]
+    same = [q for q in truth["queries"] if q["light"] == "same"]
     picks = [same[int(j)] for j in np.linspace(0, len(same) - 1, args.starts).round()]
-    starts = [fresh(q, "query") for q in picks]
+    starts = [fresh([q["frame"]], q["near_node"]) for q in picks]
+    first = [s["first_command_s"] for s in starts]
+    moving = [s["repeating_command_s"] for s in starts]
     out["first_command"] = {
         "starts": starts,
-        "seconds_median": float(np.median([s["first_command_s"] for s in starts])),
-        "seconds_max": float(max(s["first_command_s"] for s in starts)),
+        "seconds_median": float(np.median(first)),
+        "seconds_max": float(max(first)),
+        "repeating_seconds_median": float(np.median(moving)),
+        "repeating_seconds_max": float(max(moving)),
+        "localized_within_9_nodes": float(np.mean([_near(s, truth) for s in starts])),
     }
-    out["drive"] = fresh(0, "drive")
+    d = truth["drive"]
+    out["drive"] = fresh(list(range(d["first_frame"], d["first_frame"] + d["frames"])),
+                         d["start_node"])  # fmt: skip
     out["provenance"] = provenance(load0)
     fc = out["first_command"]
     print(f"first command: median {fc['seconds_median']:.3f} s, max {fc['seconds_max']:.3f} s; "
+          f"first command of the repeat: median {fc['repeating_seconds_median']:.3f} s; "
           f"drive: {json.dumps(out['drive'])}")  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1) + "\n")
