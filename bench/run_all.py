@@ -1,0 +1,344 @@
+"""Regenerate every benchmark figure in one run, then the README's performance table.
+
+Each job below is one benchmark command and the results file it writes under
+``bench/results/``; the jobs run one after another in fresh processes (so that no benchmark
+times another's leftovers), and every results file records its commit, command line and
+machine (``bench/provenance.py``). ``run_all.json`` records what ran, how long it took, the
+load average before each job and the exit codes. Files listed in ``HISTORICAL`` are records of
+earlier code (a figure *before* a change, kept for the comparison the docs make) and are not
+regenerated; ``tests/test_readme_numbers.py`` checks that every results file is one or the
+other.
+
+Groups: ``performance`` (the README's table: rendered sequences, homing against the plain
+OpenCV loop, the repeat step, localization on the 10,000-node map, map files), ``checks``
+(fuzzing, soak, memory, the monitor and the ROS node's rate), ``appearance`` and ``obstacle``
+(simulated repeat runs, an hour and more), ``long`` (``closed_loop``, ``generalize``, ``harbor``:
+hours; ``--skip-long`` leaves them out).
+
+    .venv/bin/python bench/run_all.py                         # everything
+    .venv/bin/python bench/run_all.py --skip-long --wait-quiet 1.5      # all but the long ones
+    .venv/bin/python bench/run_all.py --groups performance --fresh      # the README's table,
+                                                                        # rendering afresh
+    .venv/bin/python bench/run_all.py --list
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+BENCH = Path(__file__).resolve().parent
+ROOT = BENCH.parent
+sys.path.insert(0, str(BENCH))
+import readme_table  # noqa: E402
+from provenance import load_average, provenance  # noqa: E402
+
+
+@dataclass(frozen=True)
+class Job:
+    name: str
+    group: str
+    argv: tuple[str, ...]
+    outputs: tuple[str, ...]
+    #: timings: waits for a quiet machine with ``--wait-quiet``
+    timed: bool = False
+    #: takes ``--fresh`` (render or build its cached inputs again)
+    fresh: bool = False
+
+
+JOBS: tuple[Job, ...] = (
+    Job("sequences", "performance", ("sequences.py",), (), fresh=True),
+    Job("homing", "performance", ("homing.py", "--floor", "--profile"), ("homing.json",), True),
+    Job("frame_rate", "performance", ("frame_rate.py",), ("frame_rate.json",), True),
+    Job("localize_map", "performance", ("localize_map.py",), ("localize_map.json",), True, True),
+    Job("localize", "performance", ("localize.py",), ("localize.json", "localize.png"), True),
+    Job("pathmap", "performance", ("pathmap.py",), ("pathmap.json",), True),
+    Job("memory", "checks", ("memory.py",), ("memory.json",), True),
+    Job("fuzz", "checks", ("fuzz.py",), ("fuzz.json",)),
+    Job(
+        "fuzz_cli",
+        "checks",
+        (
+            "fuzz.py",
+            "--targets",
+            "cli",
+            "--cli-cases",
+            "2000",
+            "--out",
+            "bench/results/fuzz_cli.json",
+        ),
+        ("fuzz_cli.json",),
+    ),
+    Job("soak", "checks", ("soak.py",), ("soak.json",), True),
+    Job(
+        "soak_trace",
+        "checks",
+        ("soak.py", "--trace", "--out", "bench/results/soak_trace.json"),
+        ("soak_trace.json",),
+    ),
+    Job("sheet_memory", "checks", ("sheet_memory.py",), ("sheet_memory.json",)),
+    Job("monitor", "checks", ("monitor.py", "--rounds", "3"), ("monitor.json",), True),
+    Job("ros_rate", "checks", ("ros_rate.py",), ("ros_rate.json",), True),
+    Job("control_margin", "checks", ("control_margin.py",), ("control_margin.json",)),
+    Job(
+        "localize_real",
+        "appearance",
+        ("localize_real.py", "--queries", "12"),
+        ("localize_real.json",),
+    ),
+    Job(
+        "appearance_heading",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "heading",
+            "--pairs",
+            "12",
+            "--features",
+            "brisk,brisk+clahe,orb_upright,orb_upright+clahe,brisk_teblid,star_brief",
+            "--out",
+            "bench/results/appearance_heading.json",
+        ),
+        ("appearance_heading.json",),
+    ),
+    Job(
+        "appearance_localize",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "localize",
+            "--queries",
+            "3",
+            "--features",
+            "brisk,brisk+clahe,orb_upright+clahe",
+            "--out",
+            "bench/results/appearance_localize.json",
+        ),
+        ("appearance_localize.json",),
+    ),
+    Job(
+        "appearance_closed_loop_brisk",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "closed_loop",
+            "--loop-features",
+            "brisk",
+            "--variants",
+            "dense",
+            "--out",
+            "bench/results/appearance_closed_loop_brisk.json",
+        ),
+        ("appearance_closed_loop_brisk.json",),
+    ),
+    Job(
+        "appearance_closed_loop_upright",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "closed_loop",
+            "--loop-features",
+            "orb_upright+clahe",
+            "--variants",
+            "dense",
+            "--out",
+            "bench/results/appearance_closed_loop_upright.json",
+        ),
+        ("appearance_closed_loop_upright.json",),
+    ),
+    Job(
+        "appearance_closed_loop_sparse_brisk",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "closed_loop",
+            "--loop-features",
+            "brisk",
+            "--variants",
+            "sparse",
+            "--presets",
+            "same,dusk,season",
+            "--out",
+            "bench/results/appearance_closed_loop_sparse_brisk.json",
+        ),
+        ("appearance_closed_loop_sparse_brisk.json",),
+    ),
+    Job(
+        "appearance_closed_loop_sparse_upright",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "closed_loop",
+            "--loop-features",
+            "orb_upright+clahe",
+            "--variants",
+            "sparse",
+            "--presets",
+            "same,dusk,season",
+            "--out",
+            "bench/results/appearance_closed_loop_sparse_upright.json",
+        ),
+        ("appearance_closed_loop_sparse_upright.json",),
+    ),
+    Job("obstacle", "obstacle", ("obstacle.py",), ("obstacle.json",)),
+    Job("closed_loop", "long", ("closed_loop.py",), ("closed_loop.json",)),
+    Job(
+        "generalize",
+        "long",
+        ("generalize.py", "--fixed", "--seeds", "20", "--jobs", "2"),
+        ("generalize.json", "generalize.png"),
+    ),
+    Job(
+        "generalize_sampled",
+        "long",
+        (
+            "generalize.py",
+            "--seeds",
+            "10",
+            "--jobs",
+            "1",
+            "--out",
+            "bench/results/generalize_sampled.json",
+        ),
+        ("generalize_sampled.json", "generalize_sampled.png"),
+    ),
+    Job(
+        "harbor",
+        "long",
+        ("harbor.py", "--winds", "3", "4.5", "--all-starts", "3"),
+        ("harbor.json",),
+    ),
+    Job(
+        "harbor_calm",
+        "long",
+        ("harbor.py", "--winds", "0", "1.5", "--all-starts", "--mismatch", "--append"),
+        ("harbor.json",),
+    ),
+)
+
+#: Results of earlier code, kept as the "before" of a comparison the docs make; not regenerated.
+HISTORICAL = {
+    "closed_loop_before_layout.json": "closed loop before the dense-repeat layout change",
+    "closed_loop_after_layout.json": "closed loop right after that change",
+    "closed_loop_belief.json": "closed loop before the planar homing solve",
+    "closed_loop_localize.json": "localization curves before and after the place ranking",
+    "generalize_baseline.json": "evaluation worlds before the belief",
+    "generalize_baseline.png": "its plot",
+    "generalize_belief.json": "evaluation worlds before the planar homing solve",
+    "generalize_belief.png": "its plot",
+    "generalize_fallback3m.json": "evaluation worlds with the 3 m fallback depth",
+    "generalize_fallback3m.png": "its plot",
+    "generalize_fullres_check.json": "a 640×480 check of the 320×240 evaluation",
+    "generalize_fullres_check.png": "its plot",
+    "generalize_sampled_belief.json": "sampled variations before the planar homing solve",
+    "generalize_sampled_belief.png": "its plot",
+    "harbor_before.json": "the first version of bench/harbor.py (before the boat law)",
+}
+
+
+def _wait_quiet(limit: float, timeout_s: float) -> list[float]:
+    """Wait until the 1-minute load average is below ``limit`` (at most ``timeout_s``)."""
+    t0 = time.monotonic()
+    while load_average()[0] >= limit and time.monotonic() - t0 < timeout_s:
+        time.sleep(15)
+    return load_average()
+
+
+def _select(args: argparse.Namespace) -> list[Job]:
+    jobs = [j for j in JOBS if j.group in args.groups]
+    if args.skip_long:
+        jobs = [j for j in jobs if j.group != "long"]
+    if args.only:
+        jobs = [j for j in JOBS if j.name in args.only]
+    return [j for j in jobs if j.name not in (args.skip or [])]
+
+
+def main(argv: list[str] | None = None) -> int:
+    groups = sorted({j.group for j in JOBS})
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--groups", nargs="+", default=groups, choices=groups)
+    ap.add_argument("--skip-long", action="store_true", help="not closed_loop, generalize, harbor")
+    ap.add_argument("--only", nargs="+", choices=[j.name for j in JOBS])
+    ap.add_argument("--skip", nargs="+", choices=[j.name for j in JOBS])
+    ap.add_argument("--fresh", action="store_true", help="render sequences and maps again")
+    ap.add_argument(
+        "--wait-quiet",
+        type=float,
+        metavar="LOAD",
+        help="before each timed job, wait until the 1-minute load is below LOAD",
+    )
+    ap.add_argument("--wait-timeout", type=float, default=3600.0, help="seconds, per job")
+    ap.add_argument("--list", action="store_true", help="print the jobs and exit")
+    args = ap.parse_args(argv)
+    jobs = _select(args)
+    if args.list:
+        for j in jobs:
+            print(f"{j.group:12s} {j.name:40s} python bench/{' '.join(j.argv)}")
+        return 0
+    load0 = load_average()
+    record: dict[str, Any] = {"benchmark": "run_all", "jobs": []}
+    failed = 0
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(ROOT / "src"),
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+    }
+    for j in jobs:
+        load = (
+            _wait_quiet(args.wait_quiet, args.wait_timeout)
+            if (args.wait_quiet and j.timed)
+            else load_average()
+        )
+        cmd = [sys.executable, str(BENCH / j.argv[0]), *j.argv[1:]]
+        if args.fresh and j.fresh:
+            cmd.append("--fresh")
+        shown = " ".join([f"bench/{j.argv[0]}", *cmd[2:]])
+        print(f"[run_all] {j.name}: python {shown} (load {load[0]})", flush=True)
+        t0 = time.perf_counter()
+        rc = subprocess.run(cmd, cwd=ROOT, env=env).returncode
+        wall = time.perf_counter() - t0
+        failed += rc != 0
+        record["jobs"].append(
+            {
+                "name": j.name,
+                "group": j.group,
+                "command": f"python {shown}",
+                "outputs": list(j.outputs),
+                "returncode": rc,
+                "wall_s": wall,
+                "load_average_before": load,
+            }
+        )
+        print(f"[run_all] {j.name}: exit {rc} after {wall:.0f} s", flush=True)
+    try:
+        before = readme_table.readme_block(readme_table.README.read_text())
+        changed = readme_table.write()
+        record["readme_table_changed"] = changed
+        if changed:
+            print("[run_all] README.md performance table rewritten; the old one was:\n" + before)
+    except (OSError, KeyError, ValueError) as exc:  # a results file missing or incomplete
+        record["readme_table_error"] = f"{type(exc).__name__}: {exc}"
+        print(f"[run_all] README table not rewritten: {exc}")
+        failed += 1
+    record["provenance"] = provenance(load0)
+    out = BENCH / "results" / "run_all.json"
+    out.write_text(json.dumps(record, indent=1) + "\n")
+    print(f"[run_all] wrote {out}; {failed} failed")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
