@@ -241,6 +241,8 @@ HISTORICAL = {
     "generalize_belief.png": "its plot",
     "generalize_fallback3m.json": "evaluation worlds with the 3 m fallback depth",
     "generalize_fallback3m.png": "its plot",
+    "generalize_planar.json": "evaluation worlds before the triangulated snapshot depth",
+    "generalize_planar.png": "its plot",
     "generalize_fullres_check.json": "a 640×480 check of the 320×240 evaluation",
     "generalize_fullres_check.png": "its plot",
     "generalize_sampled_belief.json": "sampled variations before the planar homing solve",
