@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 from snapnav.core.camera import CameraModel
 from snapnav.core.matching import MatchConfig, match_descriptors
 from snapnav.core.path import PathLike
+from snapnav.core.path_ahead import dead_reckoned_poses
 from snapnav.core.view import View
 from snapnav.errors import ConfigError
 
@@ -126,20 +127,14 @@ class Triangulation:
 
 def integrate_commands(path: PathLike, first: int, last: int) -> PlanarMotion:
     """The unicycle integral of the recorded commands from node ``first`` to node ``last``
-    (either order): x += v·cos θ·Δt, y += v·sin θ·Δt, θ += ω·Δt with command k held from
-    stamp k to stamp k+1. Reversed, the pose is inverted."""
+    (either order; :func:`~snapnav.core.path_ahead.dead_reckoned_poses`), as the pose of node
+    ``last`` in node ``first``'s frame, with the path length driven between them."""
     lo, hi = (first, last) if first <= last else (last, first)
-    x = y = th = length = 0.0
-    for k in range(lo, hi):
-        dt = path.stamp(k + 1) - path.stamp(k)
-        cmd = path.command(k)
-        v, w = float(cmd[0]), float(cmd[5])
-        # midpoint heading: exact for a constant-curvature step to second order
-        mid = th + 0.5 * w * dt
-        x += v * math.cos(mid) * dt
-        y += v * math.sin(mid) * dt
-        th += w * dt
-        length += abs(v) * dt
+    stamps = [path.stamp(k) for k in range(lo, hi + 1)]
+    commands = np.array([path.command(k) for k in range(lo, hi + 1)], dtype=np.float64)
+    poses = dead_reckoned_poses(stamps, commands)
+    length = float(np.sum(np.abs(commands[:-1, 0]) * np.diff(stamps)))
+    x, y, th = (float(v) for v in poses[-1])
     if first <= last:
         return PlanarMotion(x, y, th, length)
     c, s = math.cos(th), math.sin(th)
