@@ -85,7 +85,14 @@ __all__ = [
 DEFAULT_FEATURE_TYPE = "brisk"
 
 #: The detectors that describe keypoints at orientation 0 (those registered, see the docstring).
-UPRIGHT_TYPES = ("orb_upright", "akaze_upright", "brisk_teblid", "orb_teblid", "star_brief")
+UPRIGHT_TYPES = (
+    "orb_upright",
+    "akaze_upright",
+    "fast_orb",
+    "brisk_teblid",
+    "orb_teblid",
+    "star_brief",
+)
 
 #: Image normalisations before detection (:func:`normalize_grey`).
 Normalize = Literal["none", "clahe"]
@@ -359,8 +366,141 @@ def _star_brief(params: Mapping[str, Any], max_features: int | None) -> Detector
     return UprightDetector(star, x2d.BriefDescriptorExtractor.create(32))
 
 
+class PyramidCorners:
+    """FAST-9 corners on a small image pyramid, described by BRISK or ORB (``fast_brisk``,
+    ``fast_orb``).
+
+    Level l of ``levels`` is the grey image resized by 1/sˡ (s = ``scale``, bilinear);
+    FAST-9/16 (Rosten & Drummond 2006, the segment test BRISK's AGAST also runs) with
+    non-maximum suppression finds corners on each level at ``threshold``. A corner found at
+    (u, v) on level l is the keypoint (sˡu, sˡv) of size ``size``·sˡ, octave l and the FAST
+    score as response; corners within ``border`` · size of the image edge, where the
+    descriptor's pattern would not fit, are dropped before the cap so that it is not spent on
+    them. The descriptor is computed only for the keypoints :func:`describe` keeps.
+
+    It does less than BRISK's own detector on purpose: BRISK searches 3 octaves and their
+    intra-octaves with a 3-D non-maximum suppression and refines every keypoint's position and
+    scale, then computes an orientation for each of the 1,500–2,000 keypoints of a textured
+    640×480 frame before the cap keeps 500. In teach and repeat the scale between a snapshot
+    and the current view changes little (the robot is within a metre of the taught pose), so
+    three levels 1.5× apart cover it; the orientation and descriptor are computed for the kept
+    keypoints only. ``bench/homing.py`` measures it against BRISK (speed and twist accuracy).
+    """
+
+    def __init__(
+        self,
+        extractor: Any,
+        *,
+        threshold: int = 20,
+        levels: int = 3,
+        scale: float = 1.5,
+        size: float = 12.0,
+        border: float = 1.7,
+        upright: bool = False,
+    ) -> None:
+        if not 1 <= int(levels) <= 8 or not 1.0 < float(scale) <= 2.0:
+            raise ValueError(f"levels must be 1..8 and scale in (1, 2], got {levels}, {scale}")
+        self._fast = cv2.FastFeatureDetector.create(
+            int(threshold), True, cv2.FAST_FEATURE_DETECTOR_TYPE_9_16
+        )
+        self._extractor = extractor
+        self.levels = int(levels)
+        self.scale = float(scale)
+        self.size = float(size)
+        self.border = float(border)
+        self.upright = bool(upright)
+
+    def candidates(
+        self, image: NDArray[np.uint8]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+        """Every corner of every level: positions (N×2, level-0 pixels), FAST scores (N,) and
+        levels (N,)."""
+        h, w = image.shape[:2]
+        uvs, responses, octaves = [], [], []
+        for level in range(self.levels):
+            f = self.scale**level
+            img: NDArray[Any] = image
+            if level > 0:
+                lw, lh = round(w / f), round(h / f)
+                if min(lw, lh) < 16:
+                    break
+                img = cv2.resize(image, (lw, lh), interpolation=cv2.INTER_LINEAR)
+            kps = self._fast.detect(img, None)
+            if not kps:
+                continue
+            uv = np.asarray(cv2.KeyPoint.convert(kps), np.float64).reshape(-1, 2) * f
+            margin = self.border * self.size * f
+            inside = (
+                (uv[:, 0] >= margin)
+                & (uv[:, 0] < w - margin)
+                & (uv[:, 1] >= margin)
+                & (uv[:, 1] < h - margin)
+            )
+            uvs.append(uv[inside])
+            responses.append(np.fromiter(map(_RESPONSE, kps), np.float64, len(kps))[inside])
+            octaves.append(np.full(int(inside.sum()), level, np.intp))
+        if not uvs:
+            return np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.intp)
+        return np.concatenate(uvs), np.concatenate(responses), np.concatenate(octaves)
+
+    def keypoints(self, uv: NDArray[np.float64], octave: NDArray[np.intp]) -> list[Any]:
+        """``cv2.KeyPoint`` objects for the given corners (size ``size``·sˡ, octave l, angle
+        and response unset), grouped by level in the order given (built in C, one call per
+        level)."""
+        out: list[Any] = []
+        for level in np.unique(octave).tolist():
+            pts = np.ascontiguousarray(uv[octave == level], np.float32)
+            size = float(self.size * self.scale**level)
+            out.extend(cv2.KeyPoint.convert(pts, size, 0.0, int(level)))  # type: ignore[call-overload]
+        if self.upright:  # the extractor keeps a given angle (ORB): describe at 0, upright
+            for k in out:
+                k.angle = 0.0
+        return out
+
+    def detect(self, image: NDArray[np.uint8], mask: None) -> Sequence[Any]:
+        uv, response, octave = self.candidates(image)
+        kps = self.keypoints(uv, octave)
+        for k, r in zip(kps, response[np.argsort(octave, kind="stable")].tolist(), strict=True):
+            k.response = r
+        return kps
+
+    def compute(
+        self, image: NDArray[np.uint8], keypoints: Sequence[Any]
+    ) -> tuple[Sequence[Any], NDArray[Any] | None]:
+        if len(keypoints) == 0:
+            return (), None
+        kept, descriptors = self._extractor.compute(image, list(keypoints))
+        return kept, descriptors
+
+    def detectAndCompute(
+        self, image: NDArray[np.uint8], mask: None
+    ) -> tuple[Sequence[Any], NDArray[Any] | None]:
+        return self.compute(image, self.detect(image, mask))
+
+    def descriptorSize(self) -> int:
+        return int(self._extractor.descriptorSize())
+
+    def descriptorType(self) -> int:
+        return int(self._extractor.descriptorType())
+
+
+def _fast_brisk(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    kw = dict(params)
+    return PyramidCorners(cv2.BRISK.create(), **kw)
+
+
+def _fast_orb(params: Mapping[str, Any], max_features: int | None) -> Detector:
+    kw = {"scale": 1.5, "levels": 3, "size": 31.0, "border": 1.0, "upright": True, **params}
+    # ORB's compute reads each keypoint's level from its octave and builds its own pyramid
+    # with scaleFactor; it must be the corners' pyramid
+    orb = cv2.ORB.create(nlevels=int(kw["levels"]), scaleFactor=float(kw["scale"]))
+    return PyramidCorners(orb, **kw)
+
+
 register_detector("brisk", _brisk, select_before_compute=True)
 register_detector("orb", _orb)
+register_detector("fast_brisk", _fast_brisk, select_before_compute=True)
+register_detector("fast_orb", _fast_orb, select_before_compute=True)
 register_detector("akaze", _akaze)
 register_detector("sift", _sift)
 register_detector("orb_upright", _orb_upright, select_before_compute=True)
@@ -490,6 +630,7 @@ def sample_depth(
 
 _KEYPOINT_ATTRS = operator.attrgetter("size", "angle", "response", "octave")
 _RESPONSE = operator.attrgetter("response")
+_ANGLE = operator.attrgetter("angle")
 
 
 def select_keypoints(
@@ -549,6 +690,78 @@ def _cv2_message(exc: Exception) -> str:
     return line.split("error:", 1)[-1].strip()
 
 
+def _describe_corners(
+    det: PyramidCorners,
+    grey: NDArray[np.uint8],
+    depth_img: NDArray[Any] | None,
+    camera: CameraModel,
+    cfg: FeatureConfig,
+    stamp: float | None,
+) -> View:
+    """:func:`describe` for a :class:`PyramidCorners` detector: the cap selects on the corners'
+    arrays, and only the kept corners become keypoints and are described."""
+    uv0, response, octave = det.candidates(grey)
+    chosen = select_keypoints(uv0, response, cfg.max_features, grey.shape[::-1], cfg.grid)
+    if chosen is not None:
+        uv0, response, octave = uv0[chosen], response[chosen], octave[chosen]
+    order = np.argsort(octave, kind="stable")  # keypoints() groups them by level
+    uv0, response, octave = uv0[order], response[order], octave[order]
+    keypoints, descriptors = det.compute(grey, det.keypoints(uv0, octave))
+    if descriptors is None or len(keypoints) == 0:
+        binary = det.descriptorType() == cv2.CV_8U
+        return View.empty(
+            cfg.type, camera.width, camera.height, det.descriptorSize(), binary, stamp
+        )
+    uv_raw = np.asarray(cv2.KeyPoint.convert(keypoints), dtype=np.float64).reshape(-1, 2)
+    angle = np.fromiter(map(_ANGLE, keypoints), np.float32, len(keypoints))
+    if len(keypoints) != len(uv0):  # the extractor dropped some: find the kept ones' corners
+        index = {(round(u, 1), round(v, 1)): i for i, (u, v) in enumerate(uv0.tolist())}
+        kept = [index.get((round(u, 1), round(v, 1)), -1) for u, v in uv_raw.tolist()]
+        ok = np.asarray(kept) >= 0
+        uv_raw, angle, descriptors = uv_raw[ok], angle[ok], descriptors[ok]
+        take = np.asarray(kept, np.intp)[ok]
+        response, octave = response[take], octave[take]
+    size = (det.size * det.scale ** octave.astype(np.float64)).astype(np.float32)
+    return _view(uv_raw, size, angle, response, octave, descriptors, depth_img, camera, cfg, stamp)
+
+
+def _view(
+    uv_raw: NDArray[np.float64],
+    size: NDArray[Any],
+    angle: NDArray[Any],
+    response: NDArray[Any],
+    octave: NDArray[Any],
+    descriptors: NDArray[Any],
+    depth_img: NDArray[Any] | None,
+    camera: CameraModel,
+    cfg: FeatureConfig,
+    stamp: float | None,
+) -> View:
+    """The :class:`View` of described keypoints (raw pixel positions): depth sampled at the raw
+    positions, positions undistorted."""
+    if depth_img is None:
+        n = uv_raw.shape[0]
+        depth_m = np.full(n, camera.depth.fallback_m)
+        depth_valid = np.zeros(n, dtype=bool)
+    else:
+        depth_m, depth_valid = sample_depth(depth_img, uv_raw, camera)
+    uv = _undistort(uv_raw, camera) if camera.has_distortion else uv_raw
+    return View(
+        uv=uv,
+        size=np.asarray(size, np.float32),
+        angle=np.asarray(angle, np.float32),
+        response=np.asarray(response, np.float32),
+        octave=np.asarray(octave, np.int32),
+        descriptors=np.ascontiguousarray(descriptors),
+        depth_m=depth_m,
+        depth_valid=depth_valid,
+        feature_type=cfg.type,
+        image_width=camera.width,
+        image_height=camera.height,
+        stamp=stamp,
+    )
+
+
 def describe(
     image: NDArray[Any],
     depth: NDArray[Any] | None = None,
@@ -595,6 +808,8 @@ def describe(
     )
     wh = (grey.shape[1], grey.shape[0])
     try:
+        if split is not None and isinstance(split, PyramidCorners):
+            return _describe_corners(split, grey, depth_img, camera, cfg, stamp)
         if split is not None:  # detect, select, then describe only the kept keypoints
             keypoints = split.detect(grey, None)
             if len(keypoints) > 0:
@@ -622,24 +837,5 @@ def describe(
     keep = select_keypoints(uv_raw, attrs[:, 2], cfg.max_features, wh, cfg.grid)
     if keep is not None:
         uv_raw, attrs, descriptors = uv_raw[keep], attrs[keep], descriptors[keep]
-    if depth_img is None:
-        n = uv_raw.shape[0]
-        depth_m = np.full(n, camera.depth.fallback_m)
-        depth_valid = np.zeros(n, dtype=bool)
-    else:
-        depth_m, depth_valid = sample_depth(depth_img, uv_raw, camera)
-    uv = _undistort(uv_raw, camera) if camera.has_distortion else uv_raw
-    return View(
-        uv=uv,
-        size=attrs[:, 0].astype(np.float32),
-        angle=attrs[:, 1].astype(np.float32),
-        response=attrs[:, 2].astype(np.float32),
-        octave=attrs[:, 3].astype(np.int32),
-        descriptors=np.ascontiguousarray(descriptors),
-        depth_m=depth_m,
-        depth_valid=depth_valid,
-        feature_type=cfg.type,
-        image_width=camera.width,
-        image_height=camera.height,
-        stamp=stamp,
-    )
+    return _view(uv_raw, attrs[:, 0], attrs[:, 1], attrs[:, 2], attrs[:, 3], descriptors,
+                 depth_img, camera, cfg, stamp)  # fmt: skip
