@@ -250,7 +250,7 @@ def test_evaluate_localizes_a_run_and_leaves_the_map_alone(tmp_path: Path) -> No
     # a map of every 3rd frame of the taught run (built directly: no Navigator needed)
     homing = VisualHoming(WALL_CAM, homing_cfg)
     map_path = tmp_path / "wall.snapmap"
-    meta = MapMetadata(camera=WALL_CAM, feature_type="brisk")
+    meta = MapMetadata(camera=WALL_CAM, feature_type=homing_cfg.features.type)
     with PathMap.create(map_path, meta) as m:
         for f in frames[::3]:
             m.append(homing.describe(f.image, f.depth), stamp=f.stamp, command_twist=commands[0][1])

@@ -48,12 +48,12 @@ def texture() -> NDArray[np.uint8]:
     return img
 
 
-def test_registry_has_the_four_detectors() -> None:
-    assert {"brisk", "orb", "akaze", "sift"} <= set(detector_names())
-    assert FeatureConfig().type == "brisk"
+def test_registry_has_the_detectors() -> None:
+    assert {"brisk", "orb", "akaze", "sift", "fast_brisk", "fast_orb"} <= set(detector_names())
+    assert FeatureConfig().type == "fast_brisk"
 
 
-@pytest.mark.parametrize("name", ["brisk", "orb", "akaze", "sift"])
+@pytest.mark.parametrize("name", ["brisk", "orb", "akaze", "sift", "fast_brisk", "fast_orb"])
 def test_each_detector_describes(name: str, cam: CameraModel, texture: NDArray[np.uint8]) -> None:
     view = describe(texture, camera=cam, config=FeatureConfig(type=name))
     assert view.feature_type == name

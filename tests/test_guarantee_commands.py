@@ -68,7 +68,10 @@ BAD_CONFIGS = {
     "wheel_base_zero": ("diff_drive: {wheel_base_m: 0}\n", "wheel_base_m"),
     "negative_wheel_speed": ("diff_drive: {max_wheel_mps: -1}\n", "max_wheel_mps"),
     "unknown_detector_param": ("homing: {features: {params: {thresholdd: 30}}}\n", "detector"),
-    "brisk_12_octaves": ("homing: {features: {params: {octaves: 12}}}\n", "test frame"),
+    "brisk_12_octaves": (
+        "homing: {features: {type: brisk, params: {octaves: 12}}}\n",
+        "test frame",
+    ),
 }
 
 

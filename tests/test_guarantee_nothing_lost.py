@@ -206,7 +206,7 @@ def taught_map(tmp_path: FilePath) -> FilePath:
     (tmp_path / "map").mkdir()
     file = tmp_path / "map" / "wall.snapmap"
     nav = Navigator(CAM, NavigatorConfig(variant="dense", homing=HOMING))
-    with PathMap.create(file, MapMetadata(camera=CAM, feature_type="brisk")) as store:
+    with PathMap.create(file, MapMetadata(camera=CAM, feature_type=HOMING.features.type)) as store:
         nav.start_teach(store)
         for frame in run_frames(0.0):
             nav.teach_step(frame, (0.3, 0, 0, 0, 0, 0))

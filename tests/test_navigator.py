@@ -231,11 +231,13 @@ def test_config_is_validated() -> None:
         NavigatorConfig(robot="tank")  # type: ignore[arg-type]
 
 
-def test_repeating_a_path_taught_with_other_features_is_a_clear_error() -> None:
+def test_repeating_a_path_taught_with_other_features_uses_the_paths_detector() -> None:
     """A map names its detector in every view; frames described with another one could never
-    match it, so the first frame says so instead of driving on failed homings."""
-    path = TaughtPath(MapMetadata(camera=CAM, variant="dense"))
-    teacher = Navigator(CAM, NavigatorConfig(variant="dense"))
+    match it, so a navigator configured with another detector repeats the path with the path's
+    (and warns) instead of driving on failed homings."""
+    path = TaughtPath(MapMetadata(camera=CAM, variant="dense", feature_type="brisk"))
+    teach_cfg = HomingConfig(features=FeatureConfig(type="brisk"))
+    teacher = Navigator(CAM, NavigatorConfig(variant="dense", homing=teach_cfg))
     teacher.start_teach(path)
     for k in range(3):
         teacher.teach_step(Frame(np.roll(textured(), 4 * k, axis=1), 0.1 * k), FWD)
@@ -243,6 +245,9 @@ def test_repeating_a_path_taught_with_other_features_is_a_clear_error() -> None:
     assert path.view(0).feature_type == "brisk"
     homing = HomingConfig(features=FeatureConfig(type="orb_upright"))
     nav = Navigator(CAM, NavigatorConfig(variant="dense", homing=homing))
-    nav.start_repeat(path, localize=False)
-    with pytest.raises(ConfigError, match=r"taught with 'brisk' features.*'orb_upright'"):
-        nav.step(Frame(textured(), 1.0))
+    with pytest.warns(UserWarning, match=r"taught with 'brisk' features.*'orb_upright'"):
+        nav.start_repeat(path, localize=False)
+    assert nav.homing.config.features.type == "brisk"
+    step = nav.step(Frame(np.roll(textured(), 4, axis=1), 1.0))
+    assert step.homing is not None
+    assert step.homing.ok

@@ -52,6 +52,7 @@ This module is core: it reads no files and keeps no state besides a cache of con
 
 from __future__ import annotations
 
+import math
 import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -82,7 +83,7 @@ __all__ = [
 ]
 
 #: The thesis's detector (4.2.2).
-DEFAULT_FEATURE_TYPE = "brisk"
+DEFAULT_FEATURE_TYPE = "fast_brisk"
 
 #: The detectors that describe keypoints at orientation 0 (those registered, see the docstring).
 UPRIGHT_TYPES = (
@@ -416,6 +417,12 @@ class PyramidCorners:
         """Every corner of every level: positions (N×2, level-0 pixels), FAST scores (N,) and
         levels (N,)."""
         h, w = image.shape[:2]
+        need = math.ceil(2 * self.border * self.size) + 1
+        if min(h, w) < need:
+            raise ImageError(
+                f"a {w}×{h} image is too small for these keypoints: the descriptor needs at "
+                f"least {need}×{need} pixels"
+            )
         uvs, responses, octaves = [], [], []
         for level in range(self.levels):
             f = self.scale**level

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
@@ -506,6 +507,33 @@ class Navigator:
         self._store, self._thumbs = None, {}
         return n
 
+    def _adopt_features(self, path: PathLike) -> None:
+        """Describe the repeat's frames with the detector the path was taught with.
+
+        Only descriptors of the same detector can match the snapshots', so a path taught with
+        another registered detector than this navigator's (an older map taught with ``brisk``
+        before the default became ``fast_brisk``, or a map from another configuration) is
+        repeated with the path's detector and its parameters from the map's metadata; a
+        :class:`UserWarning` says so. A detector not registered here is left to
+        :meth:`_check_features`.
+        """
+        taught = self._node_view(0).feature_type
+        mine = self.homing.config.features
+        if taught == mine.type or taught not in detector_names():
+            return
+        meta: Any = getattr(path, "metadata", None)
+        same = meta is not None and getattr(meta, "feature_type", None) == taught
+        params = dict(meta.feature_params) if same else {}
+        features = dataclasses.replace(mine, type=taught, params=params)
+        self.homing = VisualHoming(
+            self.camera, dataclasses.replace(self.homing.config, features=features)
+        )
+        warnings.warn(
+            f"the path was taught with {taught!r} features; repeating it with {taught!r} "
+            f"(params {params}) instead of the configured {mine.type!r}",
+            stacklevel=3,
+        )
+
     def _check_features(self, path: PathLike) -> None:
         """Frames described here must match the path's snapshots: the same detector (a path
         of views from a detector not registered here was described elsewhere: not checked)."""
@@ -691,6 +719,7 @@ class Navigator:
         self._poses = None
         self._path, self._store = path, None
         self._features_checked = False
+        self._adopt_features(path)
         self.arbiter.reset()
         self._last_stamp = -math.inf
         self._offset, self._jump_from = 0.0, None

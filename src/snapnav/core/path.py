@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.core.camera import CameraModel
+from snapnav.core.features import DEFAULT_FEATURE_TYPE
 from snapnav.core.view import View
 from snapnav.errors import InputError
 
@@ -44,7 +45,7 @@ class MapMetadata:
     """What a path map says about itself (stored once per map)."""
 
     camera: CameraModel
-    feature_type: str = "brisk"
+    feature_type: str = DEFAULT_FEATURE_TYPE
     feature_params: dict[str, Any] = field(default_factory=dict)
     variant: Variant = "dense"
     robot: RobotType = "diff_drive"
