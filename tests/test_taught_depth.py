@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from snapnav.core.camera import kinect_camera
 from snapnav.core.path import MapMetadata, TaughtPath
 from snapnav.core.taught_depth import (
+    PathOdometry,
     PlanarMotion,
     TaughtDepthConfig,
     integrate_commands,
@@ -176,6 +177,35 @@ def test_the_partner_is_a_baseline_ahead_or_behind_at_the_end() -> None:
     tri = triangulated_view(CAM, standing, 10, standing.view, cfg)
     assert tri.n_triangulated == 0
     assert tri.view is standing.view(10)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    speeds=st.lists(st.floats(-0.2, 0.6), min_size=2, max_size=60),
+    turn=st.floats(-0.8, 0.8),
+    index=st.integers(0, 59),
+    baseline=st.floats(0.1, 1.5),
+)
+def test_the_path_odometry_gives_the_same_partner_and_motion_as_the_walk(
+    speeds: list[float], turn: float, index: int, baseline: float
+) -> None:
+    """The navigator integrates the path once (PathOdometry); the partner it finds and the
+    motion to it are those of walking the recorded commands node by node."""
+    path = TaughtPath(MapMetadata(CAM))
+    empty = View.empty("brisk", CAM.width, CAM.height)
+    for k, v in enumerate(speeds):
+        path.append(empty, 0.1 * k, (v, 0.0, 0.0, 0.0, 0.0, turn))
+    index = min(index, len(speeds) - 1)
+    cfg = TaughtDepthConfig(baseline_m=baseline, min_baseline_m=0.5 * baseline)
+    stamps = [path.stamp(k) for k in range(len(path))]
+    odometry = PathOdometry.of(stamps, np.array([path.command(k) for k in range(len(path))]))
+    j = partner_node(path, index, cfg)
+    assert odometry.partner(index, cfg) == j
+    if j is not None:
+        walked, once = integrate_commands(path, index, j), odometry.motion(index, j)
+        for a, b in ((walked.x, once.x), (walked.y, once.y), (walked.length_m, once.length_m)):
+            assert b == pytest.approx(a, abs=1e-9)
+        assert math.sin(once.yaw - walked.yaw) == pytest.approx(0.0, abs=1e-9)
 
 
 @pytest.mark.parametrize(

@@ -88,7 +88,7 @@ from snapnav.core.localize.search import (
     stored_index,
 )
 from snapnav.core.path import ROBOT_TYPES, VARIANTS, PathLike, RobotType, Variant
-from snapnav.core.path_ahead import dead_reckoned_poses, path_ahead
+from snapnav.core.path_ahead import path_ahead
 from snapnav.core.supervisor import (
     Drive,
     Event,
@@ -99,7 +99,7 @@ from snapnav.core.supervisor import (
     TrackingRequest,
     Trigger,
 )
-from snapnav.core.taught_depth import TaughtDepthConfig, triangulated_view
+from snapnav.core.taught_depth import PathOdometry, TaughtDepthConfig, triangulated_view
 from snapnav.core.view import View
 from snapnav.errors import ConfigError, InputError, StateError
 
@@ -283,7 +283,7 @@ class Navigator:
         self._path: PathLike | None = None
         self._views: dict[int, View] = {}
         self._target_views: dict[int, View] = {}  # snapshots with triangulated far depths
-        self._poses: FloatArray | None = None  # the repeated path dead-reckoned (N×3)
+        self._odometry: PathOdometry | None = None  # the repeated path dead-reckoned
         self._features_checked = False
         self._last_stamp = -math.inf
         self._offset = 0.0  # caller's stamp − internal stamp (changes when the clock re-anchors)
@@ -572,13 +572,12 @@ class Navigator:
         """
         if drive is not Drive.DENSE or node is None or not self.arbiter.config.obstacle.enabled:
             return None
-        if self._poses is None:
-            self._poses = dead_reckoned_poses(*self.supervisor.taught_motion)
+        poses = self._path_odometry().poses
         cfg = self.arbiter.config
         length = cfg.obstacle.front_m + corridor_length(cfg.obstacle, cfg.limits) + 0.5
-        if not 0 <= node < self._poses.shape[0]:
+        if not 0 <= node < poses.shape[0]:
             return None
-        ahead = path_ahead(self._poses, node, length)
+        ahead = path_ahead(poses, node, length)
         if ahead is None or homing is None or not homing.ok or not homing.gain > 0:
             return ahead
         q = np.asarray(homing.twist_robot, dtype=np.float64) / homing.gain
@@ -605,9 +604,19 @@ class Navigator:
             ):
                 return self._node_view(index)
             assert self._path is not None
-            view = triangulated_view(self.camera, self._path, index, self._node_view, cfg).view
+            odometry = self._path_odometry()
+            view = triangulated_view(
+                self.camera, self._path, index, self._node_view, cfg, odometry
+            ).view
             self._target_views[index] = view
         return view
+
+    def _path_odometry(self) -> PathOdometry:
+        """The repeated path's nodes dead-reckoned from the recorded commands, once per
+        repeat (:class:`~snapnav.core.taught_depth.PathOdometry`)."""
+        if self._odometry is None:
+            self._odometry = PathOdometry.of(*self.supervisor.taught_motion)
+        return self._odometry
 
     def place_index(self, path: PathLike | None = None) -> PlaceIndex:
         """The bag-of-words index of ``path`` (default: the current one), built on first use.
@@ -716,7 +725,7 @@ class Navigator:
             raise StateError(f"start_repeat() is not allowed in state {self.state.name}")
         if path is not self._path:
             self._views, self._index, self._target_views = {}, None, {}
-        self._poses = None
+        self._odometry = None
         self._path, self._store = path, None
         self._features_checked = False
         self._adopt_features(path)

@@ -14,6 +14,8 @@ of two metres — centimetres.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -67,9 +69,13 @@ def path_ahead(
     if arc[-1] > length_m and within.shape[0] < local.shape[0]:
         within = np.vstack((within, local[within.shape[0]]))  # the first node beyond the length
     keep = [0]
-    for k in range(1, within.shape[0]):
-        if np.hypot(*(within[k] - within[keep[-1]])) >= step_m:
+    pts = within.tolist()  # plain floats: this loop runs once per repeat step
+    lx, ly = pts[0]
+    for k in range(1, len(pts)):
+        x, y = pts[k]
+        if math.hypot(x - lx, y - ly) >= step_m:
             keep.append(k)
+            lx, ly = x, y
     if len(keep) < 2:
         return None
     return np.asarray(within[keep])

@@ -36,7 +36,7 @@ solve at their estimated depths.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -141,6 +141,51 @@ def integrate_commands(path: PathLike, first: int, last: int) -> PlanarMotion:
     return PlanarMotion(-(c * x + s * y), -(-s * x + c * y), -th, length)
 
 
+@dataclass(frozen=True)
+class PathOdometry:
+    """The whole path dead-reckoned once: node poses (N×3: x, y, yaw in node 0's frame,
+    :func:`~snapnav.core.path_ahead.dead_reckoned_poses`) and the recorded driving from node
+    0 to each node, arc[k] = Σ_{m<k} |v_m|·(t_{m+1} − t_m) (N,)."""
+
+    poses: FloatArray
+    arc: FloatArray
+
+    @classmethod
+    def of(cls, stamps: Sequence[float] | FloatArray, commands: FloatArray) -> PathOdometry:
+        """From the node stamps (N,) and recorded commands (N×6)."""
+        t = np.asarray(stamps, dtype=np.float64)
+        v = np.abs(np.asarray(commands, dtype=np.float64).reshape(-1, 6)[:, 0])
+        arc = np.concatenate([[0.0], np.cumsum(v[:-1] * np.diff(t))])
+        return cls(dead_reckoned_poses(t, commands), arc)
+
+    def motion(self, first: int, last: int) -> PlanarMotion:
+        """Node ``last``'s pose in node ``first``'s frame and the driving between them (the
+        same as :func:`integrate_commands`, from the poses integrated once)."""
+        x0, y0, th0 = (float(v) for v in self.poses[first])
+        x1, y1, th1 = (float(v) for v in self.poses[last])
+        c, s = math.cos(th0), math.sin(th0)
+        dx, dy = x1 - x0, y1 - y0
+        yaw = math.atan2(math.sin(th1 - th0), math.cos(th1 - th0))
+        length = abs(float(self.arc[last] - self.arc[first]))
+        return PlanarMotion(c * dx + s * dy, -s * dx + c * dy, yaw, length)
+
+    def partner(self, index: int, config: TaughtDepthConfig) -> int | None:
+        """:func:`partner_node` from the arc lengths (a search instead of a walk)."""
+        arc, n = self.arc, self.arc.shape[0]
+        ahead = int(np.searchsorted(arc, arc[index] + config.baseline_m, side="left"))
+        if ahead < n:
+            return ahead
+        best: int | None = None
+        if index < n - 1 and arc[-1] - arc[index] >= config.min_baseline_m:
+            best = n - 1
+        behind = int(np.searchsorted(arc, arc[index] - config.baseline_m, side="right")) - 1
+        if index > 0 and behind >= 0:
+            return behind
+        if best is None and index > 0 and arc[index] - arc[0] >= config.min_baseline_m:
+            best = 0
+        return best
+
+
 def partner_node(path: PathLike, index: int, config: TaughtDepthConfig) -> int | None:
     """The node about ``baseline_m`` of recorded driving after ``index`` (before it near the
     path's end), or None when no node is at least ``min_baseline_m`` away."""
@@ -213,9 +258,13 @@ def triangulate_view(
     T = np.array([motion.x, motion.y, 0.0])
     f = 0.5 * (cam.fx + cam.fy)
     tol = cfg.inlier_px / f
-    # coarse vote at ~0.5 px of yaw, then a fine least-squares step over the inliers
+    # vote at ~2 px of yaw over the search range, again at ~0.5 px around the best, then a
+    # fine least-squares step over the inliers
+    coarse = 2.0 / f
+    yaws = motion.yaw + np.arange(-cfg.yaw_search_rad, cfg.yaw_search_rad + coarse, coarse)
+    counts = np.count_nonzero(_out_of_plane(yaws, T, r, d_i, d_j) < tol, axis=1)
     step = 0.5 / f
-    yaws = motion.yaw + np.arange(-cfg.yaw_search_rad, cfg.yaw_search_rad + step, step)
+    yaws = yaws[int(np.argmax(counts))] + np.arange(-4, 5) * step
     e = _out_of_plane(yaws, T, r, d_i, d_j)
     counts = np.count_nonzero(e < tol, axis=1)
     k = int(np.argmax(counts))
@@ -272,11 +321,21 @@ def triangulated_view(
     index: int,
     view_of: Callable[[int], View],
     config: TaughtDepthConfig | None = None,
+    odometry: PathOdometry | None = None,
 ) -> Triangulation:
-    """:func:`triangulate_view` of node ``index`` with its :func:`partner_node`."""
+    """:func:`triangulate_view` of node ``index`` with its :func:`partner_node`; with the
+    path's ``odometry`` (integrated once by the caller) the partner and the motion come from it
+    instead of walking the recorded commands."""
     cfg = config or TaughtDepthConfig()
     view = view_of(index)
-    j = partner_node(path, index, cfg) if cfg.enabled else None
+    if not cfg.enabled or bool(np.all(view.depth_valid)):
+        return Triangulation(view, 0, math.nan, 0, 1.0)  # nothing to triangulate
+    if odometry is not None:
+        j = odometry.partner(index, cfg)
+        if j is None:
+            return Triangulation(view, 0, math.nan, 0, 1.0)
+        return triangulate_view(cam, view, view_of(j), odometry.motion(index, j), cfg)
+    j = partner_node(path, index, cfg)
     if j is None:
         return Triangulation(view, 0, math.nan, 0, 1.0)
     return triangulate_view(cam, view, view_of(j), integrate_commands(path, index, j), cfg)

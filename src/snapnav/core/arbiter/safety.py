@@ -74,6 +74,9 @@ _STRAIGHT = 1e-6
 #: Fewer expected floor samples than this: the camera does not see the corridor's floor, and
 #: blindness is judged from the valid depth alone.
 _MIN_FLOOR_SAMPLES = 20
+#: At most this many of the floor rays judge blindness (evenly thinned: at 160×120 samples
+#: about 9,000 rays meet the floor; 2,000 give the share without depth to about 1 %).
+_FLOOR_SAMPLES = 2000
 
 
 def stopping_distance(speed_mps: float, config: ObstacleConfig) -> float:
@@ -186,11 +189,31 @@ def along_path(x: FloatArray, y: FloatArray, path_xy: FloatArray) -> tuple[Float
 
 
 def _corridor_coordinates(
-    x: FloatArray, y: FloatArray, corridor: Corridor, path_xy: FloatArray | None
+    x: FloatArray, y: FloatArray, corridor: Corridor, path_xy: FloatArray | None, s_max: float
 ) -> tuple[FloatArray, FloatArray]:
-    if path_xy is not None:
-        return along_path(x, y, path_xy)
-    return along_arc(x, y, corridor.curvature_1pm)
+    """(s, e) of the points along the corridor (:func:`along_path` or :func:`along_arc`).
+
+    Along a polyline only the points inside its bounding box grown by the corridor's half
+    width (with the last segment extended to ``s_max``) are measured; the others, which cannot
+    lie in the corridor, get s = +∞ and e = +∞. A depth image has thousands of points and the
+    polyline tens of segments: the box keeps the point-to-segment table small.
+    """
+    if path_xy is None:
+        return along_arc(x, y, corridor.curvature_1pm)
+    box = path_xy
+    d = path_xy[-1] - path_xy[-2]
+    seg = math.hypot(float(d[0]), float(d[1]))
+    beyond = s_max - float(np.sum(np.hypot(*np.diff(path_xy, axis=0).T)))
+    if beyond > 0.0 and seg > 1e-9:
+        box = np.vstack((path_xy, path_xy[-1] + d * (beyond / seg)))
+    lo = box.min(axis=0) - corridor.half_width_m
+    hi = box.max(axis=0) + corridor.half_width_m
+    near = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+    s_out = np.full(x.shape, math.inf)
+    e_out = np.full(x.shape, math.inf)
+    if np.any(near):
+        s_out[near], e_out[near] = along_path(x[near], y[near], path_xy)
+    return s_out, e_out
 
 
 class DepthScan(NamedTuple):
@@ -278,6 +301,15 @@ class DepthScanner:
         with np.errstate(divide="ignore", invalid="ignore"):
             z_floor = np.where(dz < -1e-9, -self._origin[2] / dz, np.inf)
         self._z_floor = z_floor  # camera depth at which each ray meets the floor (inf: never)
+        # the rays that meet the floor within the sensor's range, thinned evenly to at most
+        # _FLOOR_SAMPLES (the share of them without depth is what blindness is judged by)
+        d = camera.depth
+        expect = np.flatnonzero(np.isfinite(z_floor) & (z_floor >= d.min_m) & (z_floor <= d.max_m))
+        self._floor_idx = expect[:: max(1, -(-expect.size // _FLOOR_SAMPLES))]
+        self._floor_xy = (
+            self._origin[None, :2]
+            + z_floor[self._floor_idx, None] * self._rays[self._floor_idx, :2]
+        )
 
     def scan(self, depth: Any, sent: Planar, path_xy: FloatArray | None = None) -> DepthScan:
         """The :class:`DepthScan` of one depth image for the corridor along ``sent``'s arc, or
@@ -293,12 +325,11 @@ class DepthScanner:
         if not np.any(valid):
             return DepthScan.cannot_see("no valid depth in the image")
         # expected floor samples inside the corridor, within the sensor's range
-        zf = self._z_floor
-        expect = np.isfinite(zf) & (zf >= cam.depth.min_m) & (zf <= cam.depth.max_m)
         unseen = math.nan
-        if np.count_nonzero(expect) > 0:
-            pf = self._origin[None, :2] + zf[expect, None] * self._rays[expect, :2]
-            sf, ef = _corridor_coordinates(pf[:, 0], pf[:, 1], corridor, path_xy)
+        if self._floor_idx.size > 0:
+            pf = self._floor_xy
+            s_max = cfg.front_m + corridor.length_m
+            sf, ef = _corridor_coordinates(pf[:, 0], pf[:, 1], corridor, path_xy, s_max)
             inside = (
                 (np.abs(ef) <= corridor.half_width_m)
                 & (sf >= cfg.front_m)
@@ -306,13 +337,14 @@ class DepthScanner:
             )
             n_expected = int(np.count_nonzero(inside))
             if n_expected >= _MIN_FLOOR_SAMPLES:
-                seen = valid[expect][inside]
+                seen = valid[self._floor_idx][inside]
                 unseen = 1.0 - float(np.count_nonzero(seen)) / n_expected
         # obstacle points inside the corridor
         zv = z[valid]
         p = self._origin[None, :] + zv[:, None] * self._rays[valid]
         height_ok = (p[:, 2] > cfg.floor_band_m) & (p[:, 2] < cfg.robot_height_m)
-        s, e = _corridor_coordinates(p[height_ok, 0], p[height_ok, 1], corridor, path_xy)
+        s_max = cfg.front_m + corridor.length_m
+        s, e = _corridor_coordinates(p[height_ok, 0], p[height_ok, 1], corridor, path_xy, s_max)
         inside = (
             (np.abs(e) <= corridor.half_width_m)
             & (s >= 0.0)
