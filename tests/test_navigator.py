@@ -251,3 +251,43 @@ def test_repeating_a_path_taught_with_other_features_uses_the_paths_detector() -
     step = nav.step(Frame(np.roll(textured(), 4, axis=1), 1.0))
     assert step.homing is not None
     assert step.homing.ok
+
+
+@pytest.mark.parametrize("hz", [30.0, 10.0])
+def test_the_beliefs_homings_are_spread_over_the_frames_of_a_fast_camera(hz: float) -> None:
+    """Each observation of the belief homes the frame to about nine nodes. At 30 Hz a frame
+    does at most three of them (``track_homings_per_s`` = 90), so no frame's step grows by the
+    whole observation; at 10 Hz one frame does them all. The belief still gets every node's
+    score, in one update, and the repeat (closed loop) stays on the path."""
+    path, world = taught_path(60)
+    nav = Navigator(CAM)
+    counts: list[int] = []
+    observed: list[int] = []
+    home, observe = nav.homing.home, nav.supervisor.observe
+
+    def counting_home(*args: Any, **kwargs: Any) -> Any:
+        counts[-1] += 1
+        return home(*args, **kwargs)
+
+    def recording_observe(stamp: float, nodes: Any, *rest: Any, **kwargs: Any) -> None:
+        observed.append(len(nodes))
+        observe(stamp, nodes, *rest, **kwargs)
+
+    nav.start_repeat(path)
+    nav.homing.home = counting_home  # type: ignore[method-assign]
+    nav.supervisor.observe = recording_observe  # type: ignore[method-assign]
+    robot = Unicycle(y=0.03)
+    for k in range(int(4.0 * hz)):
+        counts.append(0)
+        out = nav.step(world.view(*robot.pose, stamp=10.0 + k / hz))
+        if out.localization is not None:
+            counts[-1] = 0  # a localization homes to every node: not the tracking's share
+        if k > 0 and out.state is SupervisorState.REPEATING:
+            robot.move(out.command.twist_robot[0], out.command.twist_robot[5], 1.0 / hz)
+    assert len(observed) >= 5
+    assert min(observed) >= 4  # the tracked nodes around the modes, all scored together
+    if hz > 20.0:  # the target homing, three of the observation's, at most one more
+        assert max(counts) <= 1 + 3 + 1
+    else:  # the whole observation (its target homing reused) in one frame
+        assert max(counts) >= min(observed)
+    assert abs(robot.pose[1]) < 0.03  # ground truth: it converged onto the path (y = 0)

@@ -284,6 +284,8 @@ class Navigator:
         self._views: dict[int, View] = {}
         self._target_views: dict[int, View] = {}  # snapshots with triangulated far depths
         self._odometry: PathOdometry | None = None  # the repeated path dead-reckoned
+        #: an observation of the belief under way: nodes still to home, homings done
+        self._tracking: tuple[list[int], dict[int, HomingResult]] | None = None
         self._features_checked = False
         self._last_stamp = -math.inf
         self._offset = 0.0  # caller's stamp − internal stamp (changes when the clock re-anchors)
@@ -683,27 +685,50 @@ class Navigator:
         belief = evidence.belief()
         return dataclasses.replace(result, confidence=belief.confidence, posterior=belief.p)
 
-    def _track(
+    def _track_step(
+        self, view: View, stamp: float, dt: float, target: Target | None, homing: HomingResult
+    ) -> None:
+        """The belief's observation (:meth:`Supervisor.tracking_request`), spread over frames:
+        this frame homes at most max(1, ⌊``track_homings_per_s``·Δt⌋) of the observation's
+        nodes; the place scores and magnitudes go to :meth:`Supervisor.observe` once all are
+        done (at the frame that finishes them)."""
+        sup = self.supervisor
+        if sup.state not in (SupervisorState.REPEATING, SupervisorState.PAUSED):
+            self._tracking = None
+            return
+        if self._tracking is None:
+            request = sup.tracking_request(stamp)
+            if request is None:
+                return
+            self._tracking = self._track_plan(view, request, target, homing)
+        wanted, done = self._tracking
+        rate = sup.belief_config.track_homings_per_s
+        budget = max(1, int(rate * dt + 1e-9)) if math.isfinite(dt) and dt > 0 else len(wanted)
+        for i in wanted[:budget]:
+            done[i] = self.homing.home(view, self._node_view(i))
+        del wanted[:budget]
+        if wanted:
+            return
+        self._tracking = None
+        sup.observe(
+            stamp, list(done), [place_score(h) for h in done.values()],
+            [h.magnitude for h in done.values()],
+        )  # fmt: skip
+
+    def _track_plan(
         self, view: View, request: TrackingRequest, target: Target | None, homing: HomingResult
-    ) -> tuple[list[int], list[float], list[float]]:
-        """Place scores and magnitudes of the frame at the tracked nodes (the target's homing is
-        reused) and at the best few of the place index's shortlist, when the index is in use."""
+    ) -> tuple[list[int], dict[int, HomingResult]]:
+        """The nodes an observation homes to (the tracked nodes and, when the index is in use,
+        the best few of its shortlist) and the homings already done (the target's)."""
         assert self._path is not None
         done: dict[int, HomingResult] = {}
         if target is not None and target.from_map:
             done[target.index] = homing
-        wanted = list(request.nodes)
+        wanted = [int(i) for i in request.nodes]
         n = len(self._path)
         if request.shortlist > 0 and self._uses_index(n) and view.n:
             wanted += self.place_index().shortlist(view, request.shortlist).nodes.tolist()
-        for i in wanted:
-            if i not in done:
-                done[i] = self.homing.home(view, self._node_view(int(i)))
-        return (
-            list(done),
-            [place_score(h) for h in done.values()],
-            [h.magnitude for h in done.values()],
-        )
+        return [i for i in dict.fromkeys(wanted) if i not in done], done
 
     # -- repeat (thesis 5.2) -------------------------------------------------------------------
     def start_repeat(
@@ -728,6 +753,7 @@ class Navigator:
         self._odometry = None
         self._path, self._store = path, None
         self._features_checked = False
+        self._tracking = None
         self._adopt_features(path)
         self.arbiter.reset()
         self._last_stamp = -math.inf
@@ -763,6 +789,7 @@ class Navigator:
         localization: LocalizationResult | None = None
         request = sup.localization_request(sstamp)
         if request is not None and view is not None:
+            self._tracking = None  # a localization supersedes an observation under way
             mags, scores = self._curves(
                 view, request.first, request.stop, request.config, request.include
             )
@@ -781,9 +808,7 @@ class Navigator:
                         target.view if target.view is not None else self._target_view(target.index)
                     )
                     homing = self.homing.home(view, tview)
-                    track = sup.tracking_request(sstamp)
-                    if track is not None:
-                        sup.observe(sstamp, *self._track(view, track, target, homing))
+                    self._track_step(view, sstamp, stamp - previous, target, homing)
             record_ref = sup.record_reference
             record_homing = (
                 self.homing.home(view, record_ref)

@@ -90,6 +90,11 @@ class BeliefConfig:
         track_modes: how many separated modes of the belief are tracked.
         track_shortlist: with a place index, this many of its shortlist's best nodes are scored
             as well each frame (0: none).
+        track_homings_per_s: the homings of one observation are spread over frames so that a
+            frame does at most max(1, ⌊track_homings_per_s · Δt⌋) of them (Δt: the time since
+            the previous frame): at 10 Hz the up to 9 of an observation in one frame, at 30 Hz
+            three a frame over three frames; the belief is updated when all are done. A fast
+            camera's period then holds the step that observes.
         diverge_confidence: while the first double check is pending, a belief this confident on
             a node more than the double check's tolerance away from the played-back node brings
             the double check forward.
@@ -119,6 +124,7 @@ class BeliefConfig:
     track_offsets: tuple[int, ...] = (-3, 0, 3)
     track_modes: int = 2
     track_shortlist: int = 2
+    track_homings_per_s: float = 90.0
     diverge_confidence: float = 0.8
     check_mass: float = 0.5
     check_min_score: float = 0.1
@@ -133,6 +139,7 @@ class BeliefConfig:
         check_non_negative("belief.spread_per_node", self.spread_per_node)
         check_non_negative("belief.check_min_score", self.check_min_score)
         check_non_negative("belief.track_period_s", self.track_period_s)
+        check_positive("belief.track_homings_per_s", self.track_homings_per_s)
         for name in (
             "jump",
             "confident",
