@@ -53,7 +53,7 @@ import sequences
 from provenance import load_average, provenance
 
 RESULTS = FilePath(__file__).resolve().parent / "results" / "frame_rate.json"
-DETECTORS = ("brisk", "orb")
+DETECTORS = ("fast_brisk", "orb", "brisk")
 
 
 def _stats(seconds: list[float]) -> dict[str, float]:

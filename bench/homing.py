@@ -1,13 +1,15 @@
 """Benchmark of visual homing: describe + home per 640×480 frame, against the plain OpenCV loop.
 
-What is timed, per configuration (snapnav's BRISK and ORB defaults, and BRISK without the
-keypoint cap, the default before it), is one ``describe`` of the current frame (image and depth)
-and one ``home`` against the snapshot's View, computed once as in repeat mode. Beside it, on
-the same frames in the same run and alternating with it, the **floor**: the loop any homing
-with that detector must run at the least, ``detectAndCompute`` of the current frame and
-``BFMatcher(NORM_HAMMING).knnMatch(k=2)`` against the snapshot's precomputed descriptors, with
-the detector snapnav constructs (BRISK with its parameters; ORB with its ``nfeatures``) and,
-where different, with OpenCV's defaults. The ratio floor / snapnav (medians) is the figure: > 1
+What is timed, per configuration (snapnav's default ``fast_brisk``: FAST corners on a 3-level
+pyramid, BRISK descriptors; OpenCV's BRISK detector with the same cap, the default before it;
+ORB; ``fast_orb``: the same corners, upright ORB descriptors), is one ``describe`` of the
+current frame (image and depth) and one ``home`` against the snapshot's View, computed once as
+in repeat mode. Beside it, on the same frames in the same run and alternating with it, the
+**floor**: the loop any homing with those descriptors must run at the least,
+``detectAndCompute`` of the current frame and ``BFMatcher(NORM_HAMMING).knnMatch(k=2)`` against
+the snapshot's precomputed descriptors, with OpenCV's BRISK (for ``fast_brisk`` and ``brisk``)
+or ORB (with the configuration's ``nfeatures``) and, where different, with OpenCV's defaults.
+The ratio floor / snapnav (medians) is the figure: > 1
 means snapnav's whole homing is faster than the floor's detection and matching alone.
 
 The frames (``bench/sequences.py`` renders and caches the simulated ones):
@@ -319,8 +321,15 @@ def _stats(ms: list[float]) -> dict[str, float]:
 
 def floor_detector(config: HomingConfig, opencv_defaults: bool = False) -> Any:
     """The detector of the plain loop: the one snapnav constructs for ``config`` (BRISK with its
-    parameters, which have no budget; ORB with its ``nfeatures``), or OpenCV's default one."""
+    parameters, which have no budget; ORB with its ``nfeatures``), or OpenCV's default one. For
+    ``fast_brisk`` and ``fast_orb``, whose corners are not an OpenCV detector, the floor is
+    OpenCV's BRISK and ORB (with the same budget): the loop any homing with those descriptors
+    would run."""
     f = config.features
+    if f.type == "fast_brisk":
+        return cv2.BRISK.create()
+    if f.type == "fast_orb":
+        return cv2.ORB.create() if opencv_defaults else cv2.ORB.create(nfeatures=f.max_features)
     if f.type == "brisk":
         return cv2.BRISK.create() if opencv_defaults else cv2.BRISK.create(**f.params)
     if f.type == "orb":
@@ -590,11 +599,13 @@ def study_threshold(seed: int) -> dict[str, Any]:
 
 
 def configs() -> dict[str, HomingConfig]:
-    """snapnav's defaults (BRISK, ORB) and BRISK as it was before the keypoint cap."""
+    """snapnav's default (``fast_brisk``: FAST corners, BRISK descriptors), OpenCV's BRISK
+    detector (the default before it), ORB, and ORB's descriptors on the same corners."""
     return {
-        "brisk": HomingConfig(),
-        "brisk_uncapped": HomingConfig(features=FeatureConfig(max_features=None)),
+        "fast_brisk": HomingConfig(),
+        "brisk": HomingConfig(features=FeatureConfig(type="brisk")),
         "orb": HomingConfig(features=FeatureConfig(type="orb")),
+        "fast_orb": HomingConfig(features=FeatureConfig(type="fast_orb")),
     }
 
 
@@ -651,7 +662,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{floors}  ok {a['success_rate']:.0%}, {acc}")  # fmt: skip
     if args.profile:
         prof = [c for c in rendered if c.set.startswith("rendered_pairs")]
-        report["profile_brisk_rendered_pairs"] = profile_loop(configs()["brisk"], prof)
+        report["profile_brisk_rendered_pairs"] = profile_loop(configs()["fast_brisk"], prof)
         print("\n".join(report["profile_brisk_rendered_pairs"]))
     if not args.no_study:
         report["prefilter_synthetic"] = study_synthetic(args.trials, args.seed)

@@ -68,25 +68,24 @@ def _ratio_row(h: dict[str, Any], cfg: str, label: str, floor: str) -> str:
     )
 
 
-def _accuracy_row(h: dict[str, Any]) -> str:
-    def err(cfg: str, s: str) -> str:
-        a = h["speed"][cfg]["sets"][s]["accuracy"]
+def _accuracy_row(h: dict[str, Any], cfg: str, against: str, label: str) -> str:
+    def err(c: str, s: str) -> str:
+        a = h["speed"][c]["sets"][s]["accuracy"]
         return f"{a['twist_error_deg']['median']:.1f}° (p90 {a['twist_error_deg']['p90']:.1f}°)"
 
-    sets = [s for s in h["speed"]["brisk"]["sets"] if s.startswith("rendered_")]
+    sets = [s for s in h["speed"][cfg]["sets"] if s.startswith("rendered_")]
     cells = "; ".join(
-        f"{s.split('_', 1)[1].replace('/', ' ')} {err('brisk', s)} against "
-        f"{err('brisk_uncapped', s)}"
+        f"{s.split('_', 1)[1].replace('/', ' ')} {err(cfg, s)} against {err(against, s)}"
         for s in sets
     )
-    ok = min(h["speed"]["brisk"]["sets"][s]["accuracy"]["success_rate"] for s in sets)
-    true = h["speed"]["brisk"]["sets"]["photo_stereo"]["accuracy"]["inliers_true"]["median"]
-    true0 = h["speed"]["brisk_uncapped"]["sets"]["photo_stereo"]["accuracy"]["inliers_true"]
+    ok = min(h["speed"][cfg]["sets"][s]["accuracy"]["success_rate"] for s in sets)
+    true = h["speed"][cfg]["sets"]["photo_stereo"]["accuracy"]["inliers_true"]["median"]
+    true0 = h["speed"][against]["sets"]["photo_stereo"]["accuracy"]["inliers_true"]
     return (
-        "| homing accuracy, BRISK defaults against all keypoints (the previous default): twist "
-        "error against the simulator's true relative pose | equal or better | "
-        f"{cells}; success {_pct(ok)}; stereo photographs: inliers within 3 px of the true "
-        f"disparity {_pct(true)} against {_pct(true0['median'])} | `bench/homing.py --floor` |"
+        f"| homing accuracy, {label}: twist error against the simulator's true relative pose "
+        f"| equal or better | {cells}; success {_pct(ok)}; stereo photographs: inliers within "
+        f"3 px of the true disparity {_pct(true)} against {_pct(true0['median'])} | "
+        f"`bench/homing.py --floor` |"
     )
 
 
@@ -105,7 +104,8 @@ def _step_row(f: dict[str, Any], det: str) -> str:
         for r in runs
         if "pipelined" in r
     )
-    name = "BRISK defaults" if det == "brisk" else "ORB"
+    name = {"fast_brisk": "defaults (`fast_brisk`)", "brisk": "OpenCV's BRISK detector",
+            "orb": "ORB", "fast_orb": "`fast_orb`"}.get(det, det)  # fmt: skip
     return (
         f"| whole repeat step (`Navigator.step`: describe, home, taught depth, tracking, "
         f"supervisor, arbiter), {name}, rendered 640×480 repeat frames | p95 ≤ 33 ms | {cells}"
@@ -193,17 +193,30 @@ def table(results: Path = RESULTS) -> str:
         "| --- | --- | --- | --- |",
         _ratio_row(
             h,
-            "brisk",
+            "fast_brisk",
             "describe + home against the plain OpenCV loop (BRISK "
             "`detectAndCompute` + `BFMatcher.knnMatch` k = 2, same frames, same run), "
-            "BRISK defaults",
+            "defaults (`fast_brisk`: FAST corners, BRISK descriptors)",
+            "same_detector",
+        ),
+        _ratio_row(
+            h,
+            "brisk",
+            "the same with OpenCV's BRISK detector (the previous default)",
             "same_detector",
         ),
         _ratio_row(
             h, "orb", "the same with ORB (the floor: OpenCV's default ORB)", "same_detector"
         ),
-        _accuracy_row(h),
-        _step_row(f, "brisk"),
+        _ratio_row(
+            h,
+            "fast_orb",
+            "the same with `fast_orb` (FAST corners, upright ORB; the floor: OpenCV's default ORB)",
+            "same_detector",
+        ),
+        _accuracy_row(h, "fast_brisk", "brisk", "`fast_brisk` against OpenCV's BRISK detector"),
+        _accuracy_row(h, "fast_orb", "orb", "`fast_orb` against ORB"),
+        _step_row(f, "fast_brisk"),
         _step_row(f, "orb"),
         *_localize_rows(m),
         *_pathmap_rows(_load("pathmap.json", results)),

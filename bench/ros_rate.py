@@ -17,7 +17,7 @@ both ways, synchronization and the step), the rate of commands computed from fra
 ``cmd_vel`` messages, frames dropped (newest frame wins), and depth coverage (frames stepped with
 their depth image) from ``/snapnav/diagnostics``.
 
-    .venv/bin/python bench/ros_rate.py                       # ORB and BRISK, every order
+    .venv/bin/python bench/ros_rate.py               # fast_brisk (default), ORB, BRISK, every order
     .venv/bin/python bench/ros_rate.py --detector orb --order image_first --frames 300
 
 Writes ``bench/results/ros_rate.json`` (with the commit, the command line and the machine, and
@@ -297,13 +297,13 @@ def _play_bag(frames: list[Any], warm: int, hz: float, work: Path, tag: str,
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--detector", action="append", choices=["orb", "brisk"])
+    ap.add_argument("--detector", action="append", choices=["fast_brisk", "orb", "brisk"])
     ap.add_argument("--order", action="append", choices=["image_first", "depth_first", "rosbag"])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--hz", type=float, default=30.0)
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
-    detectors = args.detector or ["orb", "brisk"]
+    detectors = args.detector or ["fast_brisk", "orb", "brisk"]
     orders = args.order or ["image_first", "depth_first", "rosbag"]
     if DIST_PACKAGES not in sys.path:
         sys.path.append(DIST_PACKAGES)

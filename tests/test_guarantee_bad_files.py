@@ -604,10 +604,10 @@ def test_thumbnails_beyond_the_pixel_cap_are_refused_when_written(tmp_path: File
 
 def _crafted_index(data: bytes, edit: str) -> bytes:
     """A stored place index with one structural lie (the CRC is recomputed by store_derived)."""
-    import io
+    from snapnav.core.localize.place_index import _arrays_of, _pack_arrays
 
-    with np.load(io.BytesIO(data), allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
+    with _arrays_of(data) as z:
+        arrays = {k: np.array(z[k]) for k in z.files}
     levels = sorted(k for k in arrays if k.startswith("level:"))
     if edit == "narrow_level":  # one level's centroids of another width
         arrays[levels[3]] = arrays[levels[3]][:, : arrays[levels[3]].shape[1] // 2].copy()
@@ -622,9 +622,7 @@ def _crafted_index(data: bytes, edit: str) -> bytes:
     elif edit == "all_levels_narrow":  # consistent, but not the map's descriptor width
         for k in levels:
             arrays[k] = arrays[k][:, : arrays[k].shape[1] // 2].copy()
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    return buf.getvalue()
+    return _pack_arrays(arrays)
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import snapnav
-from snapnav.core.localize.place_index import PlaceIndex, PlaceIndexConfig
+from snapnav.core.localize.place_index import PlaceIndex, PlaceIndexConfig, _arrays_of, _pack_arrays
 from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
 from snapnav.errors import InputError
 from synthetic_world import PointWorld
@@ -30,11 +30,16 @@ def test_bytes_round_trip_scores_the_same() -> None:
     assert PlaceIndex.from_bytes(index.to_bytes()).config.branching == 8  # config from the data
 
 
-def _rewritten(data: bytes, drop: tuple[str, ...] = (), **replace: np.ndarray) -> bytes:
-    """Stored index bytes with some arrays dropped or replaced."""
-    with np.load(io.BytesIO(data)) as z:
-        arrays = {k: z[k] for k in z.files if k not in drop}
+def _rewritten(
+    data: bytes, drop: tuple[str, ...] = (), npz: bool = False, **replace: np.ndarray
+) -> bytes:
+    """Stored index bytes with some arrays dropped or replaced; ``npz``: as a NumPy ``.npz``,
+    the way maps stored their index before the packed format."""
+    with _arrays_of(data) as z:
+        arrays = {k: np.array(z[k]) for k in z.files if k not in drop}
     arrays.update(replace)
+    if not npz:
+        return _pack_arrays(arrays)
     buf = io.BytesIO()
     np.savez(buf, **arrays)  # type: ignore[arg-type]
     return buf.getvalue()
@@ -47,12 +52,16 @@ def test_the_stored_inverted_file_loads_as_built_and_without_it_is_rebuilt() -> 
     views = [_view(d) for d in _path_of_places(30, rng)]
     index = PlaceIndex.build(views, CFG)
     data = index.to_bytes()
+    assert data.startswith(b"SNAPIDX1")  # packed: read back as views, without a copy
     old = _rewritten(data, drop=("ptr", "entry_node", "entry_weight", "idf"))
-    for loaded in (PlaceIndex.from_bytes(data, CFG), PlaceIndex.from_bytes(old, CFG)):
+    npz = _rewritten(data, npz=True)  # as older maps stored it
+    old_npz = _rewritten(data, drop=("ptr", "entry_node", "entry_weight", "idf"), npz=True)
+    for stored in (data, old, npz, old_npz):
+        loaded = PlaceIndex.from_bytes(stored, CFG)
         for v in views[::5]:
             np.testing.assert_array_equal(loaded.scores(v), index.scores(v))
-    with np.load(io.BytesIO(data)) as z:
-        node, ptr = z["entry_node"].copy(), z["ptr"].copy()
+    with _arrays_of(data) as z:
+        node, ptr = np.array(z["entry_node"]), np.array(z["ptr"])
     node[0] = 30  # a node the map does not have
     ptr[-1] += 1  # more entries than there are
     for bad in (_rewritten(data, entry_node=node), _rewritten(data, ptr=ptr)):
@@ -65,6 +74,10 @@ def test_foreign_or_mismatched_bytes_are_refused() -> None:
     index = PlaceIndex.build([_view(d) for d in _path_of_places(10, rng)], CFG)
     with pytest.raises(InputError):
         PlaceIndex.from_bytes(b"not an index")
+    data = index.to_bytes()
+    for bad in (data[:100], data[:-64], b"SNAPIDX1" + (10**9).to_bytes(8, "little")):
+        with pytest.raises(InputError):
+            PlaceIndex.from_bytes(bad)  # cut short or a header that lies
     with pytest.raises(InputError, match="another vocabulary"):
         PlaceIndex.from_bytes(index.to_bytes(), PlaceIndexConfig(branching=16, depth=2))
 

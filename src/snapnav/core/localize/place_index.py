@@ -302,6 +302,73 @@ def _distinct_peaks(scores: NDArray[np.float64], k: int, separation: int) -> Int
 #: Largest node × word table the inverted file is counted in directly (8 bytes a cell).
 _COUNTED_PAIRS = 1 << 25
 #: The stored inverted file's arrays (:meth:`PlaceIndex.to_bytes`).
+
+#: The first bytes of an index stored by :func:`_pack_arrays` (older maps store a ``.npz``).
+_PACK_MAGIC = b"SNAPIDX1"
+
+
+def _pack_arrays(arrays: dict[str, NDArray[Any]]) -> bytes:
+    """Arrays as one buffer: ``_PACK_MAGIC``, the header's length (8 bytes, little endian), a
+    JSON header (per array its name, dtype, shape and offset) and the arrays' bytes, each at an
+    offset that is a multiple of 16 (so that :func:`_unpack_arrays` can view them in place)."""
+    header: list[dict[str, Any]] = []
+    blobs: list[bytes] = []
+    offset = 0
+    for name, a in arrays.items():
+        a = np.asarray(a)  # (ascontiguousarray would make a 0-d array 1-d)
+        if a.dtype.hasobject:
+            raise InputError(f"array {name!r} holds Python objects")
+        raw = a.tobytes(order="C")
+        header.append({"name": name, "dtype": a.dtype.str, "shape": list(a.shape),
+                       "offset": offset})  # fmt: skip
+        pad = -len(raw) % 16
+        blobs.append(raw + b"\0" * pad)
+        offset += len(raw) + pad
+    head = json.dumps(header).encode()
+    head += b" " * (-(len(_PACK_MAGIC) + 8 + len(head)) % 16)
+    return b"".join([_PACK_MAGIC, len(head).to_bytes(8, "little"), head, *blobs])
+
+
+def _unpack_arrays(data: bytes) -> dict[str, NDArray[Any]]:
+    """The arrays of :func:`_pack_arrays`, as read-only views into ``data`` (no copy); raises
+    ValueError for a buffer that is not one (a bad header, an array beyond the end)."""
+    start = len(_PACK_MAGIC) + 8
+    n = int.from_bytes(data[len(_PACK_MAGIC) : start], "little")
+    if n <= 0 or start + n > len(data):
+        raise ValueError("bad header length")
+    header = json.loads(bytes(data[start : start + n]))
+    base, out = start + n, {}
+    for h in header:
+        dtype = np.dtype(str(h["dtype"]))
+        if dtype.hasobject:
+            raise ValueError(f"array {h['name']!r} would hold Python objects")
+        shape = tuple(int(d) for d in h["shape"])
+        count = math.prod(shape)
+        at = base + int(h["offset"])
+        if at < base or at + count * dtype.itemsize > len(data):
+            raise ValueError(f"array {h['name']!r} lies beyond the data")
+        out[str(h["name"])] = np.frombuffer(data, dtype, count, at).reshape(shape)
+    return out
+
+
+@contextmanager
+def _arrays_of(data: bytes) -> Iterator[Any]:
+    """A name → array mapping with ``files`` of a stored index, packed or ``.npz``."""
+    if data[: len(_PACK_MAGIC)] != _PACK_MAGIC:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            yield z
+        return
+    yield _PackedArrays(_unpack_arrays(data))
+
+
+class _PackedArrays(dict[str, NDArray[Any]]):
+    """The arrays of :func:`_unpack_arrays` with ``files`` like ``np.load``'s ``NpzFile``."""
+
+    @property
+    def files(self) -> list[str]:
+        return list(self)
+
+
 _INVERTED = ("ptr", "entry_node", "entry_weight", "idf")
 
 
@@ -326,7 +393,8 @@ def _checked_inverted(
         )  # fmt: skip
     if not ok:
         raise InputError("the stored place index's inverted file is inconsistent")
-    return ptr, node.astype(np.int64), weight.astype(np.float64), idf.astype(np.float64)
+    # the entries' nodes stay as stored (int32, as np.bincount takes them): no 20 MB copy
+    return ptr, node, weight.astype(np.float64, copy=False), idf.astype(np.float64, copy=False)
 
 
 class PlaceIndex:
@@ -416,7 +484,9 @@ class PlaceIndex:
 
     # -- persistence ---------------------------------------------------------------------------
     def to_bytes(self) -> bytes:
-        """The index as bytes (NumPy ``.npz``, no pickle): the vocabulary's centroids, every
+        """The index as bytes (:func:`_pack_arrays`: raw arrays behind a JSON header, read back
+        without a copy; older maps store a NumPy ``.npz``, still read): the vocabulary's
+        centroids, every
         descriptor's word (uint16) and the per-node feature counts — about 1 KB per node with
         500 features — and the inverted file itself (word pointers, entries' nodes as int32 and
         weights as float64: about 4.5 KB per node more), so that loading it takes no rebuild
@@ -436,16 +506,14 @@ class PlaceIndex:
         }
         for key, level in self.vocabulary._levels.items():
             arrays["level:" + ".".join(map(str, key))] = level.centroids
-        buf = io.BytesIO()
-        np.savez(buf, **arrays)  # type: ignore[arg-type]  # keyword names are array names
-        return buf.getvalue()
+        return _pack_arrays(arrays)
 
     @classmethod
     def from_bytes(cls, data: bytes, config: PlaceIndexConfig | None = None) -> PlaceIndex:
         """Inverse of :meth:`to_bytes`; raises :class:`InputError` if ``data`` is not an index
         or was built with another vocabulary configuration than ``config`` (default: any)."""
         try:
-            with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            with _arrays_of(data) as z:
                 stored = PlaceIndexConfig(**json.loads(str(z["config"])))
                 if config is not None and _vocabulary_fields(config) != _vocabulary_fields(stored):
                     raise InputError("the stored place index was built with another vocabulary")
@@ -463,7 +531,7 @@ class PlaceIndex:
                 raise
             raise InputError(f"not a stored place index: {exc}") from exc
         _check_arrays(words, counts, centroids, stored, binary)
-        words, counts = words.astype(np.int64), counts.astype(np.int64)
+        counts = counts.astype(np.int64)  # words stay as stored (uint16): only re-stored
         if int(counts.sum()) != words.shape[0] or (words.size and words.max() >= stored.n_words):
             raise InputError("the stored place index is inconsistent")
         levels = {key: _Level(c, binary) for key, c in zip(keys, centroids, strict=True)}

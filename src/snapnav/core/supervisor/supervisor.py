@@ -149,6 +149,20 @@ class SupervisorStep:
     playback_rate: float = 1.0
 
 
+def _stamps_and_commands(path: PathLike, n: int) -> tuple[FloatArray, FloatArray]:
+    """All node stamps (N,) and recorded commands (N×6) of ``path``: with one query each where
+    the path reads them in bulk (a ``PathMap``: ``stamps()``, ``commands()``), else node by
+    node."""
+    bulk_stamps, bulk_commands = getattr(path, "stamps", None), getattr(path, "commands", None)
+    if callable(bulk_stamps) and callable(bulk_commands):
+        stamps = np.asarray(bulk_stamps(), dtype=np.float64).reshape(-1)
+        commands = np.asarray(bulk_commands(), dtype=np.float64).reshape(-1, 6)
+        if stamps.shape[0] == n and commands.shape[0] == n:
+            return stamps, commands
+    stamps = np.array([path.stamp(i) for i in range(n)], dtype=np.float64)
+    return stamps, np.array([path.command(i) for i in range(n)], dtype=np.float64).reshape(-1, 6)
+
+
 class Supervisor:
     """The state machine of thesis ch. 5 for one robot and one variant (``"dense"`` or
     ``"sparse"``). See the module docstring for the calling sequence."""
@@ -367,8 +381,7 @@ class Supervisor:
             raise StateError(f"start_repeat() needs IDLE, FINISHED or LOST, not {self._state.name}")
         self._clear_run()
         self._n_nodes = n
-        self._stamps = np.array([path.stamp(i) for i in range(n)], dtype=np.float64)
-        self._commands = np.array([path.command(i) for i in range(n)], dtype=np.float64)
+        self._stamps, self._commands = _stamps_and_commands(path, n)
         if np.any(np.diff(self._stamps) <= 0.0):
             raise InputError("the path's node stamps must increase")
         self._spacing_m = node_spacing_m(self._stamps, self._commands)
