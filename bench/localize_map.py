@@ -67,7 +67,8 @@ CACHE = FilePath(__file__).resolve().parent / "cache" / "localize_map"
 KINDS = ("corridor", "hall", "open")
 LIGHTS = ("same", "dusk", "bright")
 CORRECT_M = 0.3
-CACHE_VERSION = 1
+#: Bumped when what the cached map holds changes (2: the place index stored as packed arrays).
+CACHE_VERSION = 2
 
 
 def _worlds() -> Any:

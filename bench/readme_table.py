@@ -214,8 +214,16 @@ def table(results: Path = RESULTS) -> str:
             "the same with `fast_orb` (FAST corners, upright ORB; the floor: OpenCV's default ORB)",
             "same_detector",
         ),
+        _ratio_row(
+            h,
+            "fast_orb_300",
+            "the same with `fast_orb` capped at 300 keypoints (the floor: OpenCV's default ORB, "
+            "500)",
+            "opencv_defaults",
+        ),
         _accuracy_row(h, "fast_brisk", "brisk", "`fast_brisk` against OpenCV's BRISK detector"),
         _accuracy_row(h, "fast_orb", "orb", "`fast_orb` against ORB"),
+        _accuracy_row(h, "fast_orb_300", "orb", "`fast_orb` capped at 300 against ORB"),
         _step_row(f, "fast_brisk"),
         _step_row(f, "orb"),
         *_localize_rows(m),

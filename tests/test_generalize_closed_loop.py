@@ -54,38 +54,55 @@ def test_offset_and_turned_starts_reach_the_end_on_the_path(world: str, seed: in
 
 
 def test_open_world_beyond_the_depth_range_converges_with_triangulated_snapshot_depth() -> None:
-    """Open world 17: the matched points lie beyond the 4 m depth range, so at one fallback depth
-    a sideways offset looks like a turn. With depths triangulated between taught nodes
-    (``NavigatorConfig.taught_depth``, the default) the 0.3 m start converges onto the path;
-    with it switched off the same start stays beside it."""
-    import dataclasses
+    """Open world 17: most matched points lie beyond the 4 m depth range, so at one fallback
+    depth a sideways offset looks like a turn. With depths triangulated between taught nodes
+    (``NavigatorConfig.taught_depth``, the default) the 0.3 m start converges onto the path. With
+    OpenCV's BRISK detector, whose keypoints there are 76 % beyond the range, switching the
+    triangulation off leaves the same start beside the path (the default ``fast_brisk`` finds
+    enough near corners to converge either way)."""
 
+    from snapnav.core.features import FeatureConfig
+    from snapnav.core.homing import HomingConfig
     from snapnav.core.navigator import Navigator, NavigatorConfig
     from snapnav.core.taught_depth import TaughtDepthConfig
 
-    def without(camera, variant, robot):  # type: ignore[no-untyped-def]
-        cfg = NavigatorConfig(variant=variant, robot=robot)
-        off = dataclasses.replace(cfg, taught_depth=TaughtDepthConfig(enabled=False))
-        return Navigator(camera, off)
+    def brisk(enabled: bool):  # type: ignore[no-untyped-def]
+        def factory(camera, variant, robot):  # type: ignore[no-untyped-def]
+            cfg = NavigatorConfig(
+                variant=variant,
+                robot=robot,
+                homing=HomingConfig(features=FeatureConfig(type="brisk")),
+                taught_depth=TaughtDepthConfig(enabled=enabled),
+            )
+            return Navigator(camera, cfg)
+
+        return factory
 
     sc = procedural_scenario(
         "open", 17, Variation.fixed(), half_resolution=True, time_limit_factor=2.0, route_m=7.0
     )
     with Simulation(sc) as sim:
-        taught = teach(sim, ["dense"])
-        ref = taught.path_poses()
-        limit = time_limit(sc, taught.duration_s)
+        ref_and_views = {}
+        for label, factory in (("default", None), ("brisk", brisk(True))):
+            kw = {} if factory is None else {"factory": factory}
+            taught = teach(sim, ["dense"], **kw)
+            ref_and_views[label] = (taught.path_poses(), taught.paths["dense"], taught.duration_s)
         start = repeat_start(sc, 0.3, 0.0)
-        views = taught.paths["dense"]
-        far = np.mean([views.view(i).fallback_fraction for i in range(len(views))])
-        assert far > 0.6  # most keypoints have no measured depth
-        r = repeat(sim, views, ref, "dense", start, limit)
-        assert r.log.states[-1] == "FINISHED"
-        assert r.metrics.completed
-        after = lateral_after(r.log.pose_array(), ref, 3.0)
-        assert after.rms_m <= 0.03, after
-        assert after.max_m <= 0.08, after
-        r_off = repeat(sim, views, ref, "dense", start, limit, factory=without)
-        off = lateral_after(r_off.log.pose_array(), ref, 3.0)
-        assert off.rms_m > 2 * after.rms_m, off
+        results = {}
+        for label, factory in (("default", None), ("brisk", brisk(True)), ("off", brisk(False))):
+            ref, views, duration = ref_and_views["default" if label == "default" else "brisk"]
+            if label != "default":
+                far = np.mean([views.view(i).fallback_fraction for i in range(len(views))])
+                assert far > 0.6  # most BRISK keypoints have no measured depth
+            kw = {} if factory is None else {"factory": factory}
+            r = repeat(sim, views, ref, "dense", start, time_limit(sc, duration), **kw)
+            if label != "off":
+                assert r.log.states[-1] == "FINISHED", label
+                assert r.metrics.completed, label
+            results[label] = lateral_after(r.log.pose_array(), ref, 3.0)
+        for label in ("default", "brisk"):
+            assert results[label].rms_m <= 0.03, (label, results[label])
+            assert results[label].max_m <= 0.08, (label, results[label])
+        off = results["off"]
+        assert off.rms_m > 2 * results["brisk"].rms_m, off
         assert off.max_m > 0.1, off
