@@ -256,8 +256,8 @@ def test_repeating_a_path_taught_with_other_features_uses_the_paths_detector() -
 @pytest.mark.parametrize("hz", [30.0, 10.0])
 def test_the_beliefs_homings_are_spread_over_the_frames_of_a_fast_camera(hz: float) -> None:
     """Each observation of the belief homes the frame to about nine nodes. At 30 Hz a frame
-    does at most three of them (``track_homings_per_s`` = 90), so no frame's step grows by the
-    whole observation; at 10 Hz one frame does them all. The belief still gets every node's
+    does at most two of them (``track_homings_per_s`` = 60), at 10 Hz six, so no frame's step
+    grows by the whole observation. The belief still gets every node's
     score, in one update, and the repeat (closed loop) stays on the path."""
     path, world = taught_path(60)
     nav = Navigator(CAM)
@@ -286,8 +286,7 @@ def test_the_beliefs_homings_are_spread_over_the_frames_of_a_fast_camera(hz: flo
             robot.move(out.command.twist_robot[0], out.command.twist_robot[5], 1.0 / hz)
     assert len(observed) >= 5
     assert min(observed) >= 4  # the tracked nodes around the modes, all scored together
-    if hz > 20.0:  # the target homing, three of the observation's, at most one more
-        assert max(counts) <= 1 + 3 + 1
-    else:  # the whole observation (its target homing reused) in one frame
-        assert max(counts) >= min(observed)
+    share = 2 if hz > 20.0 else 6  # ⌊60/s · Δt⌋
+    assert max(counts) <= 1 + share + 1  # the target homing, the share, at most one more
+    assert max(counts) >= share  # (a frame that did its full share)
     assert abs(robot.pose[1]) < 0.03  # ground truth: it converged onto the path (y = 0)

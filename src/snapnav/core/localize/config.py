@@ -92,9 +92,9 @@ class BeliefConfig:
             as well each frame (0: none).
         track_homings_per_s: the homings of one observation are spread over frames so that a
             frame does at most max(1, ⌊track_homings_per_s · Δt⌋) of them (Δt: the time since
-            the previous frame): at 10 Hz the up to 9 of an observation in one frame, at 30 Hz
-            three a frame over three frames; the belief is updated when all are done. A fast
-            camera's period then holds the step that observes.
+            the previous frame): at 10 Hz six a frame (an observation of up to 8 takes two), at
+            30 Hz two a frame; the belief is updated when all are done. The step that observes
+            then fits a 30 Hz camera's period (``bench/frame_rate.py``).
         diverge_confidence: while the first double check is pending, a belief this confident on
             a node more than the double check's tolerance away from the played-back node brings
             the double check forward.
@@ -124,7 +124,7 @@ class BeliefConfig:
     track_offsets: tuple[int, ...] = (-3, 0, 3)
     track_modes: int = 2
     track_shortlist: int = 2
-    track_homings_per_s: float = 90.0
+    track_homings_per_s: float = 60.0
     diverge_confidence: float = 0.8
     check_mass: float = 0.5
     check_min_score: float = 0.1
