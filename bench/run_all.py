@@ -243,6 +243,8 @@ HISTORICAL = {
     "generalize_fallback3m.png": "its plot",
     "generalize_planar.json": "evaluation worlds before the triangulated snapshot depth",
     "generalize_planar.png": "its plot",
+    "generalize_brisk.json": "evaluation worlds with OpenCV's BRISK detector, before fast_brisk",
+    "generalize_brisk.png": "its plot",
     "generalize_fullres_check.json": "a 640×480 check of the 320×240 evaluation",
     "generalize_fullres_check.png": "its plot",
     "generalize_sampled_belief.json": "sampled variations before the planar homing solve",
