@@ -294,7 +294,34 @@ def _sift(params: Mapping[str, Any], max_features: int | None) -> Detector:
     return det
 
 
-class UprightDetector:
+class _ExtractorDescribed:
+    """What a detector whose descriptors come from ``self._extractor`` (an OpenCV
+    ``Feature2D``) shares: ``detectAndCompute`` as ``compute(detect(…))`` and the extractor's
+    descriptor size and type. Subclasses set ``_extractor`` and define ``detect``/``compute``."""
+
+    _extractor: Any
+
+    def detect(self, image: NDArray[np.uint8], mask: None) -> Sequence[Any]:
+        raise NotImplementedError
+
+    def compute(
+        self, image: NDArray[np.uint8], keypoints: Sequence[Any]
+    ) -> tuple[Sequence[Any], NDArray[Any] | None]:
+        raise NotImplementedError
+
+    def detectAndCompute(
+        self, image: NDArray[np.uint8], mask: None
+    ) -> tuple[Sequence[Any], NDArray[Any] | None]:
+        return self.compute(image, self.detect(image, mask))
+
+    def descriptorSize(self) -> int:
+        return int(self._extractor.descriptorSize())
+
+    def descriptorType(self) -> int:
+        return int(self._extractor.descriptorType())
+
+
+class UprightDetector(_ExtractorDescribed):
     """Keypoints of one detector, described at orientation 0 by another extractor.
 
     ``detectAndCompute`` runs ``detector.detect``, sets every keypoint's angle to 0 and runs
@@ -321,17 +348,6 @@ class UprightDetector:
             return (), None
         kept, descriptors = self._extractor.compute(image, upright)
         return kept, descriptors
-
-    def detectAndCompute(
-        self, image: NDArray[np.uint8], mask: None
-    ) -> tuple[Sequence[Any], NDArray[Any] | None]:
-        return self.compute(image, self.detect(image, mask))
-
-    def descriptorSize(self) -> int:
-        return int(self._extractor.descriptorSize())
-
-    def descriptorType(self) -> int:
-        return int(self._extractor.descriptorType())
 
 
 def _orb_upright(params: Mapping[str, Any], max_features: int | None) -> Detector:
@@ -367,7 +383,7 @@ def _star_brief(params: Mapping[str, Any], max_features: int | None) -> Detector
     return UprightDetector(star, x2d.BriefDescriptorExtractor.create(32))
 
 
-class PyramidCorners:
+class PyramidCorners(_ExtractorDescribed):
     """FAST-9 corners on a small image pyramid, described by BRISK or ORB (``fast_brisk``,
     ``fast_orb``).
 
@@ -478,17 +494,6 @@ class PyramidCorners:
             return (), None
         kept, descriptors = self._extractor.compute(image, list(keypoints))
         return kept, descriptors
-
-    def detectAndCompute(
-        self, image: NDArray[np.uint8], mask: None
-    ) -> tuple[Sequence[Any], NDArray[Any] | None]:
-        return self.compute(image, self.detect(image, mask))
-
-    def descriptorSize(self) -> int:
-        return int(self._extractor.descriptorSize())
-
-    def descriptorType(self) -> int:
-        return int(self._extractor.descriptorType())
 
 
 def _fast_brisk(params: Mapping[str, Any], max_features: int | None) -> Detector:
