@@ -298,10 +298,9 @@ def test_degenerate_match_set_makes_usac_raise_and_becomes_a_failed_homing() -> 
     assert "!model.empty()" in reason
     # 3. through the Navigator (sparse, fundamental-matrix pre-filter): a failed homing with
     #    that reason on every frame, and a stop command — never an exception
-    config = NavigatorConfig(
-        variant="sparse", homing=HomingConfig(prefilter="fundamental"), thumbnail_px=None
-    )
-    path = TaughtPath(MapMetadata(camera=CAM, variant="sparse"))
+    homing = HomingConfig(prefilter="fundamental", features=FeatureConfig(type="brisk"))
+    config = NavigatorConfig(variant="sparse", homing=homing, thumbnail_px=None)
+    path = TaughtPath(MapMetadata(camera=CAM, variant="sparse", feature_type="brisk"))
     path.append(points_view(q), 0.0)
     nav = Navigator(CAM, config)
     nav.start_repeat(path, localize=False)
