@@ -317,3 +317,16 @@ def test_view_round_trip_types(cam: CameraModel, texture: NDArray[np.uint8]) -> 
     assert view.size.dtype == view.angle.dtype == view.response.dtype == np.float32
     assert view.octave.dtype == np.int32
     assert view.depth_m.dtype == np.float64
+
+
+@pytest.mark.parametrize("name", ["fast_brisk", "fast_orb"])
+def test_pyramid_corner_detectors_on_blank_and_too_small_images(
+    name: str, cam: CameraModel
+) -> None:
+    """A uniform frame has no corners (an empty view, no error); a frame smaller than the
+    descriptor's pattern is an ImageError naming the size, not an OpenCV exception."""
+    cfg = FeatureConfig(type=name)
+    assert describe(np.full((cam.height, cam.width), 90, np.uint8), camera=cam, config=cfg).n == 0
+    small = cam.with_(width=40, height=30, cx=20.0, cy=15.0)
+    with pytest.raises(ImageError, match="too small"):
+        describe(np.zeros((30, 40), np.uint8), camera=small, config=cfg)

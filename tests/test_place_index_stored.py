@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 import sqlite3
 from pathlib import Path as FilePath
 
@@ -75,7 +76,12 @@ def test_foreign_or_mismatched_bytes_are_refused() -> None:
     with pytest.raises(InputError):
         PlaceIndex.from_bytes(b"not an index")
     data = index.to_bytes()
-    for bad in (data[:100], data[:-64], b"SNAPIDX1" + (10**9).to_bytes(8, "little")):
+    with _arrays_of(data) as z:
+        arrays = {k: np.array(z[k]) for k in z.files}
+    head = json.dumps([{"name": "counts", "dtype": "<i4", "shape": [-1], "offset": 0}]).encode()
+    negative = b"SNAPIDX1" + len(head).to_bytes(8, "little") + head + bytes(64)
+    assert PlaceIndex.from_bytes(_pack_arrays(arrays)).n_nodes == 10  # repacked: the same
+    for bad in (data[:100], data[:-64], b"SNAPIDX1" + (10**9).to_bytes(8, "little"), negative):
         with pytest.raises(InputError):
             PlaceIndex.from_bytes(bad)  # cut short or a header that lies
     with pytest.raises(InputError, match="another vocabulary"):

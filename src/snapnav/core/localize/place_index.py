@@ -343,6 +343,8 @@ def _unpack_arrays(data: bytes) -> dict[str, NDArray[Any]]:
         if dtype.hasobject:
             raise ValueError(f"array {h['name']!r} would hold Python objects")
         shape = tuple(int(d) for d in h["shape"])
+        if any(d < 0 for d in shape):
+            raise ValueError(f"array {h['name']!r} has a negative dimension")
         count = math.prod(shape)
         at = base + int(h["offset"])
         if at < base or at + count * dtype.itemsize > len(data):
