@@ -53,6 +53,15 @@ class Job:
     fresh: bool = False
 
 
+def _appearance_loop(label: str, features: str, variant: str, presets: str = "") -> Job:
+    """A closed-loop part of ``appearance.py``: one detector, one variant (and presets)."""
+    out = f"appearance_closed_loop_{label}.json"
+    argv = ("appearance.py", "--parts", "closed_loop", "--loop-features", features,
+            "--variants", variant, *(("--presets", presets) if presets else ()),
+            "--out", f"bench/results/{out}")  # fmt: skip
+    return Job(f"appearance_closed_loop_{label}", "appearance", argv, (out,))
+
+
 JOBS: tuple[Job, ...] = (
     Job("sequences", "performance", ("sequences.py",), (), fresh=True),
     Job("homing", "performance", ("homing.py", "--floor", "--profile"), ("homing.json",), True),
@@ -125,74 +134,10 @@ JOBS: tuple[Job, ...] = (
         ),
         ("appearance_localize.json",),
     ),
-    Job(
-        "appearance_closed_loop_brisk",
-        "appearance",
-        (
-            "appearance.py",
-            "--parts",
-            "closed_loop",
-            "--loop-features",
-            "brisk",
-            "--variants",
-            "dense",
-            "--out",
-            "bench/results/appearance_closed_loop_brisk.json",
-        ),
-        ("appearance_closed_loop_brisk.json",),
-    ),
-    Job(
-        "appearance_closed_loop_upright",
-        "appearance",
-        (
-            "appearance.py",
-            "--parts",
-            "closed_loop",
-            "--loop-features",
-            "orb_upright+clahe",
-            "--variants",
-            "dense",
-            "--out",
-            "bench/results/appearance_closed_loop_upright.json",
-        ),
-        ("appearance_closed_loop_upright.json",),
-    ),
-    Job(
-        "appearance_closed_loop_sparse_brisk",
-        "appearance",
-        (
-            "appearance.py",
-            "--parts",
-            "closed_loop",
-            "--loop-features",
-            "brisk",
-            "--variants",
-            "sparse",
-            "--presets",
-            "same,dusk,season",
-            "--out",
-            "bench/results/appearance_closed_loop_sparse_brisk.json",
-        ),
-        ("appearance_closed_loop_sparse_brisk.json",),
-    ),
-    Job(
-        "appearance_closed_loop_sparse_upright",
-        "appearance",
-        (
-            "appearance.py",
-            "--parts",
-            "closed_loop",
-            "--loop-features",
-            "orb_upright+clahe",
-            "--variants",
-            "sparse",
-            "--presets",
-            "same,dusk,season",
-            "--out",
-            "bench/results/appearance_closed_loop_sparse_upright.json",
-        ),
-        ("appearance_closed_loop_sparse_upright.json",),
-    ),
+    _appearance_loop("brisk", "brisk", "dense"),
+    _appearance_loop("upright", "orb_upright+clahe", "dense"),
+    _appearance_loop("sparse_brisk", "brisk", "sparse", "same,dusk,season"),
+    _appearance_loop("sparse_upright", "orb_upright+clahe", "sparse", "same,dusk,season"),
     Job("obstacle", "obstacle", ("obstacle.py",), ("obstacle.json",)),
     Job("closed_loop", "long", ("closed_loop.py",), ("closed_loop.json",)),
     Job(

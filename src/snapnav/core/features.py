@@ -716,8 +716,8 @@ def _describe_corners(
     chosen = select_keypoints(uv0, response, cfg.max_features, grey.shape[::-1], cfg.grid)
     if chosen is not None:
         uv0, response, octave = uv0[chosen], response[chosen], octave[chosen]
-    order = np.argsort(octave, kind="stable")  # keypoints() groups them by level
-    uv0, response, octave = uv0[order], response[order], octave[order]
+    # candidates() concatenates the levels in order and the selection keeps it (sorted indices),
+    # so the corners are grouped by level as keypoints() returns them
     keypoints, descriptors = det.compute(grey, det.keypoints(uv0, octave))
     if descriptors is None or len(keypoints) == 0:
         binary = det.descriptorType() == cv2.CV_8U
