@@ -10,10 +10,13 @@ git); the map is rebuilt when the feature configuration changes.
 
 The queries. In every world, poses *between* two consecutive nodes (a random fraction of the
 way), moved up to ±0.1 m sideways and turned up to ±3°, rendered under the teach run's light
-(``same``) and under the appearance presets ``dusk`` and ``bright`` (``snapnav.sim.appearance``).
-Each is localized with ``Navigator.localize`` (default configuration: the place index's
-shortlist, then homing): *correct* when the best node is in the query's world and within
-0.3 m of the query's true position. A localization that returns no node is a failure.
+(``same``) and under every other appearance preset (``snapnav.sim.appearance.PRESETS``: bright,
+dark, dusk, gamma, hunting, shadows, season), each query at its own time (0–10 s: the hunting
+exposure and the moving shadows depend on it). Each is localized with ``Navigator.localize``
+(default configuration: the place index's shortlist, then homing): *correct* when the best node
+is in the query's world and within 0.3 m of the query's true position; also reported, within 2
+nodes of the two nodes the query lies between. A localization that returns no node is a
+failure.
 
 Time to the first command. In a fresh process (imports done before the clock starts; the map
 file is in the page cache, it was just written): open the map file, construct the navigator,
@@ -65,10 +68,11 @@ from sequences import _pack, _unpack
 RESULTS = FilePath(__file__).resolve().parent / "results" / "localize_map.json"
 CACHE = FilePath(__file__).resolve().parent / "cache" / "localize_map"
 KINDS = ("corridor", "hall", "open")
-LIGHTS = ("same", "dusk", "bright")
+LIGHTS = tuple(PRESETS)  # "same" first
 CORRECT_M = 0.3
-#: Bumped when what the cached map holds changes (2: the place index stored as packed arrays).
-CACHE_VERSION = 2
+#: Bumped when what the cached map holds changes (2: the place index stored as packed arrays;
+#: 3: the nodes' thumbnails, as a taught map has them).
+CACHE_VERSION = 3
 
 
 def _worlds() -> Any:
@@ -101,7 +105,7 @@ def build(
     CACHE.mkdir(parents=True, exist_ok=True)
     key = f"{n_nodes}_{_feature_key(cfg)}"
     file, truth_file = CACHE / f"map_{key}.snapmap", CACHE / f"map_{key}.json"
-    frames_file = CACHE / f"frames_{n_nodes}_{per_world}_{drive_frames}_{seed}.npz"
+    frames_file = CACHE / f"frames_{n_nodes}_{per_world}_{drive_frames}_{seed}_{len(LIGHTS)}.npz"
     if not fresh and file.exists() and truth_file.exists() and frames_file.exists():
         return file, json.loads(truth_file.read_text())
     rng = np.random.default_rng(seed)
@@ -132,7 +136,9 @@ def build(
                 first = len(store)
                 take = min(len(path), n_nodes - first)
                 for i in range(take):
-                    store.append(path.view(i), offset + path.stamp(i), path.command(i))
+                    node = path.node(i)
+                    store.append(node.view, offset + node.stamp, node.command_twist,
+                                 node.thumbnail)  # fmt: skip
                     node_world.append(w)
                     node_pose.append(list(poses[i]))
                 offset += path.stamp(take - 1) + 10.0
@@ -159,18 +165,22 @@ def _render_queries(
     sim: Simulation, world: int, poses: list[tuple[float, float, float]], first: int, n: int,
     rng: np.random.Generator, images: list[Any], depths: list[Any], out: list[dict[str, Any]],
 ) -> None:  # fmt: skip
-    """``n`` poses between consecutive nodes, each rendered under every light."""
+    """``n`` poses between consecutive nodes, each rendered under every light (one light at a
+    time: a change of season rebuilds the world)."""
+    picks = []
     for k in rng.choice(np.arange(5, len(poses) - 6), n, replace=False):
         u = float(rng.uniform(0.1, 0.9))
         base = _between(poses[int(k)], poses[int(k) + 1], u)
         pose = base.offset(lateral_m=float(rng.uniform(-0.1, 0.1)),
                            heading_rad=math.radians(float(rng.uniform(-3, 3))))  # fmt: skip
-        for light in LIGHTS:
-            sim.set_appearance(None if light == "same" else PRESETS[light])
+        picks.append((int(k), pose, float(rng.uniform(0.0, 10.0))))
+    for light in LIGHTS:
+        sim.set_appearance(None if light == "same" else PRESETS[light])
+        for k, pose, stamp in picks:
             sim.place(pose)
-            frame = sim.capture(0.0)
+            frame = sim.capture(stamp)
             out.append({"world": world, "pose": [pose.x, pose.y, pose.yaw], "light": light,
-                        "near_node": first + int(k), "frame": len(images)})  # fmt: skip
+                        "near_node": first + k, "stamp": stamp, "frame": len(images)})  # fmt: skip
             images.append(frame.image)
             depths.append(np.asarray(frame.depth, np.float32))
     sim.set_appearance(None)
@@ -215,13 +225,15 @@ def evaluate(file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig) -> dic
         best = res.best.index if (res.ok and res.best is not None) else None
         row: dict[str, Any] = {"light": q["light"], "seconds": dt, "best": best}
         if best is None:
-            row.update(correct=False, failed=True, error_m=math.inf, same_world=False)
+            row.update(correct=False, within_2_nodes=False, failed=True, error_m=math.inf,
+                       same_world=False)  # fmt: skip
         else:
             same = bool(node_world[best] == q["world"])
             err = float(np.hypot(*(node_pose[best, :2] - np.asarray(q["pose"][:2]))))
             err = err if same else math.inf
-            row.update(correct=same and err <= CORRECT_M, failed=False, error_m=err,
-                       same_world=same)  # fmt: skip
+            near = q["near_node"] - 2 <= best <= q["near_node"] + 3  # nodes k, k+1 ± 2
+            row.update(correct=same and err <= CORRECT_M, within_2_nodes=same and near,
+                       failed=False, error_m=err, same_world=same)  # fmt: skip
         rows.append(row)
     path.close()
     out: dict[str, Any] = {"queries": len(rows), "correct_within_m": CORRECT_M, "per_light": {}}
@@ -232,6 +244,7 @@ def evaluate(file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig) -> dic
         out["per_light"][light] = {
             "queries": len(sel),
             "correct": round(float(np.mean([r["correct"] for r in sel])), 4),
+            "within_2_nodes": round(float(np.mean([r["within_2_nodes"] for r in sel])), 4),
             "failed_no_node": int(sum(r["failed"] for r in sel)),
             "wrong_world": int(sum(not r["failed"] and not r["same_world"] for r in sel)),
             "within_0.1m": round(float(np.mean(err <= 0.1)), 4),
@@ -330,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
     out["accuracy"] = evaluate(file, truth, cfg)
     for light, r in out["accuracy"]["per_light"].items():
         ms = r["localize_ms"]
-        print(f"  {light:6s}: correct {r['correct']:.1%} of {r['queries']} (failed "
+        print(f"  {light:7s}: correct {r['correct']:.1%} of {r['queries']} (failed "
               f"{r['failed_no_node']}, wrong world {r['wrong_world']}), median "
               f"{ms['median']:.0f} ms, p95 {ms['p95']:.0f} ms")  # fmt: skip
 

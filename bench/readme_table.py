@@ -116,12 +116,14 @@ def _step_row(f: dict[str, Any], det: str) -> str:
 def _localize_rows(m: dict[str, Any]) -> list[str]:
     acc = m["accuracy"]["per_light"]
     worlds = len(m["map"]["worlds"])
+    lights = [light for light in acc if light != "all"]
     cells = "; ".join(
-        f"{light} {_pct(acc[light]['correct'])} of {acc[light]['queries']} "
-        f"({acc[light]['failed_no_node']} returned nothing, {acc[light]['wrong_world']} in "
-        f"another world)"
-        for light in ("same", "dusk", "bright")
-    )
+        f"{light} {_pct(acc[light]['correct'])}"
+        + (f" ({acc[light]['failed_no_node']} returned nothing)" if acc[light]["failed_no_node"]
+           else "")
+        for light in lights
+    )  # fmt: skip
+    cells = f"{acc[lights[0]]['queries']} queries under each light: {cells}"
     t = acc["all"]["localize_ms"]
     fc = m["first_command"]
     d = m["drive"]

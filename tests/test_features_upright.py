@@ -99,9 +99,11 @@ def test_clahe_restores_the_local_contrast_of_a_dark_photograph() -> None:
 
 def test_normalisation_is_an_option_of_the_feature_config(texture: NDArray[np.uint8]) -> None:
     dark = (texture.astype(np.float64) * 0.3).astype(np.uint8)
-    plain = describe(dark, camera=CAM, config=FeatureConfig())
+    plain = describe(dark, camera=CAM, config=FeatureConfig(normalize="none"))
     eq = describe(dark, camera=CAM, config=FeatureConfig(normalize="clahe"))
     assert eq.n > plain.n  # the dark image's weak corners are found again
+    auto = describe(dark, camera=CAM, config=FeatureConfig())  # the default: CLAHE
+    assert np.array_equal(auto.descriptors, eq.descriptors)
     assert create_detector(FeatureConfig(normalize="clahe")) is create_detector(FeatureConfig())
     with pytest.raises(ConfigError, match="normalize"):
         FeatureConfig(normalize="histogram")  # type: ignore[arg-type]

@@ -57,9 +57,9 @@ def test_open_world_beyond_the_depth_range_converges_with_triangulated_snapshot_
     """Open world 17: most matched points lie beyond the 4 m depth range, so at one fallback
     depth a sideways offset looks like a turn. With depths triangulated between taught nodes
     (``NavigatorConfig.taught_depth``, the default) the 0.3 m start converges onto the path. With
-    OpenCV's BRISK detector, whose keypoints there are 76 % beyond the range, switching the
-    triangulation off leaves the same start beside the path (the default ``fast_brisk`` finds
-    enough near corners to converge either way)."""
+    OpenCV's BRISK detector without normalisation, whose keypoints there are 76 % beyond the
+    range, switching the triangulation off leaves the same start beside the path (the default
+    ``fast_brisk`` with CLAHE finds enough near corners to converge either way)."""
 
     from snapnav.core.features import FeatureConfig
     from snapnav.core.homing import HomingConfig
@@ -71,7 +71,7 @@ def test_open_world_beyond_the_depth_range_converges_with_triangulated_snapshot_
             cfg = NavigatorConfig(
                 variant=variant,
                 robot=robot,
-                homing=HomingConfig(features=FeatureConfig(type="brisk")),
+                homing=HomingConfig(features=FeatureConfig(type="brisk", normalize="none")),
                 taught_depth=TaughtDepthConfig(enabled=enabled),
             )
             return Navigator(camera, cfg)

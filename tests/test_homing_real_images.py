@@ -80,23 +80,28 @@ def test_sample_data_is_readable(
     assert H[2, 2] == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("feature_type", ["brisk", "orb", "akaze", "sift"])
+@pytest.mark.parametrize("normalize", ["none", "clahe"])
+@pytest.mark.parametrize("feature_type", ["brisk", "fast_brisk", "orb", "akaze", "sift"])
 def test_inliers_agree_with_ground_truth_homography(
-    feature_type: str, graf: tuple[NDArray[np.uint8], NDArray[np.uint8], NDArray[np.float64]]
+    feature_type: str,
+    normalize: str,
+    graf: tuple[NDArray[np.uint8], NDArray[np.uint8], NDArray[np.float64]],
 ) -> None:
     img1, img3, H = graf
     wall1, wall3 = img1[:CAR_ROW].copy(), img3[:CAR_ROW].copy()
     # every keypoint: graf 1 → 3 is a 40° change of viewpoint, far beyond a repeat's; with the
     # default cap of 500 the inliers still agree with the homography, but AKAZE keeps only 10
-    # (bench/homing.py measures the capped defaults on this pair, ``photo_viewpoint``)
+    # (bench/homing.py measures the capped defaults on this pair, ``photo_viewpoint``).
+    # CLAHE (the default) costs inliers on this pair (ORB 15 → 10, BRISK 109 → 99, SIFT 101 →
+    # 109, measured) but not their agreement with the homography.
     cfg = HomingConfig(
-        features=FeatureConfig(type=feature_type, max_features=None), prefilter="homography",
-        prefilter_threshold_px=2.0,
+        features=FeatureConfig(type=feature_type, max_features=None, normalize=normalize),  # type: ignore[arg-type]
+        prefilter="homography", prefilter_threshold_px=2.0,
     )  # fmt: skip
     homing = VisualHoming(_camera(wall1), cfg)
     result = homing.home(homing.describe(wall1), homing.describe(wall3))
     assert result.ok, result.detail
-    assert result.n_inliers >= 15
+    assert result.n_inliers >= (15 if normalize == "none" else 8)
     err = _gt_error(result.current_uv, result.target_uv, H)
     assert err.max() < 3.0
     assert np.median(err) < 1.5

@@ -466,7 +466,9 @@ def test_newer_version_names_both(small_map: tuple[FilePath, list[View]]) -> Non
     conn.commit()
     conn.close()
     before = file.read_bytes()
-    with pytest.raises(MapVersionError, match=f"version {FORMAT_VERSION + 1}.*version 1"):
+    with pytest.raises(
+        MapVersionError, match=f"version {FORMAT_VERSION + 1}.*version {FORMAT_VERSION}"
+    ):
         PathMap.open(file)
     with pytest.raises(MapVersionError):
         PathMap.resume(file)

@@ -88,6 +88,7 @@ def run(
     monitor: Any = None,
     obstacle: str | None = None,
     appearance: str | None = None,
+    experience: str | None = None,
 ) -> tuple[Path, dict[str, Any], float]:
     """Run a scenario and write its report; returns (report path, summary, wall seconds)."""
     from snapnav.report.simulation import write_report
@@ -128,6 +129,7 @@ def run(
             progress=update,
             recorder=recorder,
             monitor=monitor,
+            experience=experience,
         )
     report = write_report(result, out, title=title)
     return report, result.summary(), time.perf_counter() - start
@@ -227,6 +229,14 @@ def register(app: typer.Typer) -> None:
                 "hunting, shadows, season (docs/simulator.md).",
             ),
         ] = None,
+        experience: Annotated[
+            str | None,
+            typer.Option(
+                "--experience",
+                help="First repeat once recording this experience of the path (under "
+                "--appearance), then repeat homing to it (docs/appearance.md).",
+            ),
+        ] = None,
         monitor: Annotated[
             bool, typer.Option("--monitor", help="Serve the live monitor page while it runs.")
         ] = False,
@@ -254,12 +264,16 @@ def register(app: typer.Typer) -> None:
                 from snapnav.sim.appearance import appearance_preset
 
                 appearance_preset(appearance)  # so does an unknown appearance
+            if experience is not None:
+                from snapnav.core.path import check_experience_name
+
+                check_experience_name(experience)  # and a name a map cannot keep
             writable_directory(out)
             with monitor_server(monitor, monitor_host, monitor_port, token) as hub:
                 report, summary, wall = run(
                     scenario, variants, offsets, out, robot, wind, waves, not quiet,
                     record=record, monitor=runner_hook(hub), obstacle=obstacle,
-                    appearance=appearance,
+                    appearance=appearance, experience=experience,
                 )  # fmt: skip
         except SnapnavError as exc:
             typer.echo(f"error: {' '.join(str(exc).split())}", err=True)

@@ -14,7 +14,7 @@ contrib modules (``cv2.xfeatures2d``, opencv-contrib-python) ``brisk_teblid`` (B
 upright TEBLID, Suárez et al. 2021), ``orb_teblid`` and ``star_brief`` (CenSurE + BRIEF, Calonder
 et al. 2010) are registered too.
 
-*Normalisation* (``FeatureConfig.normalize = "clahe"``) equalises the grey image before
+*Normalisation* (``FeatureConfig.normalize = "clahe"``, the default) equalises the grey image before
 detection with contrast-limited adaptive histogram equalisation (Zuiderveld 1994): the histogram
 of each of 8×8 tiles is clipped at ``clip`` × its mean bin count, equalised, and the tiles'
 mappings are interpolated bilinearly. It restores the local contrast of dark, washed-out or
@@ -52,12 +52,13 @@ This module is core: it reads no files and keeps no state besides a cache of con
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Literal, Protocol, runtime_checkable
+from typing import Any, Final, Literal, Protocol, runtime_checkable
 
 import cv2
 import numpy as np
@@ -95,8 +96,9 @@ UPRIGHT_TYPES = (
     "star_brief",
 )
 
-#: Image normalisations before detection (:func:`normalize_grey`).
-Normalize = Literal["none", "clahe"]
+#: Image normalisations before detection (:func:`normalize_grey`); ``"auto"`` is CLAHE, except
+#: that a boat's :class:`~snapnav.core.navigator.Navigator` resolves it to ``"none"``.
+Normalize = Literal["auto", "none", "clahe"]
 
 #: CLAHE's clip limit (× the mean bin count of a tile) and tile grid.
 CLAHE_CLIP = 2.0
@@ -157,8 +159,9 @@ class FeatureConfig:
     """Which detector to use and how.
 
     Attributes:
-        type: a registered detector name (:func:`detector_names`): ``"brisk"`` (default, thesis
-            4.2.2), ``"orb"``, ``"akaze"``, ``"sift"``.
+        type: a registered detector name (:func:`detector_names`): ``"fast_brisk"`` (default:
+            FAST corners, BRISK descriptors), ``"brisk"`` (OpenCV's BRISK, thesis 4.2.2),
+            ``"orb"``, ``"akaze"``, ``"sift"``, …
         params: keyword arguments of the OpenCV constructor (``{"thresh": 40}`` for BRISK,
             ``{"nfeatures": 1000}`` for ORB, …).
         max_features: keep at most this many keypoints (default 500), spread over ``grid`` by
@@ -167,15 +170,21 @@ class FeatureConfig:
             (only the kept keypoints are described); AKAZE after it (saves matching only).
         grid: (columns, rows) of the cells the cap spreads the keypoints over; None: the
             strongest of the whole image.
-        normalize: ``"none"`` or ``"clahe"``: equalise the grey image before detection
-            (contrast-limited adaptive histogram equalisation, :func:`normalize_grey`).
+        normalize: ``"clahe"``, ``"none"`` or ``"auto"`` (default): equalise the grey image
+            before detection (contrast-limited adaptive histogram equalisation,
+            :func:`normalize_grey`). On the 10,000-node map of ``bench/localize_map.py`` it
+            took localization at dusk from 91 % to 100 % correct with the closed loop of the
+            evaluation worlds unchanged (``docs/appearance.md``). ``"auto"`` is CLAHE for a
+            ground robot and none for a boat (the navigator resolves it): on water CLAHE turns
+            the waves' glitter into corners (harbor at 4.5 m/s: 3.4 m off the path instead of
+            under 2.5 m).
     """
 
     type: str = DEFAULT_FEATURE_TYPE
     params: Mapping[str, Any] = field(default_factory=dict)
     max_features: int | None = DEFAULT_MAX_FEATURES
     grid: tuple[int, int] | None = DEFAULT_GRID
-    normalize: Normalize = "none"
+    normalize: Normalize = "auto"
 
     def __post_init__(self) -> None:
         if not isinstance(self.type, str) or not self.type:
@@ -197,9 +206,9 @@ class FeatureConfig:
                     f"got {self.grid!r}"
                 )
             object.__setattr__(self, "grid", g)
-        if self.normalize not in ("none", "clahe"):
+        if self.normalize not in ("auto", "none", "clahe"):
             raise ConfigError(
-                f"FeatureConfig.normalize must be 'none' or 'clahe', got {self.normalize!r}"
+                f"FeatureConfig.normalize must be 'auto', 'none' or 'clahe', got {self.normalize!r}"
             )
 
     def key(self) -> tuple[Any, ...]:
@@ -525,7 +534,8 @@ if _xfeatures2d() is not None:  # opencv-contrib installed instead of opencv
 
 def normalize_grey(grey: NDArray[np.uint8], method: Normalize) -> NDArray[np.uint8]:
     """The grey image (H×W uint8) normalised before detection: ``"none"`` returns it unchanged,
-    ``"clahe"`` equalises it tile by tile (8×8 tiles, clip limit 2, see the module docstring).
+    ``"clahe"`` (and ``"auto"``) equalises it tile by tile (8×8 tiles, clip limit 2, see the
+    module docstring).
 
     >>> flat = np.full((32, 32), 40, np.uint8)
     >>> int(normalize_grey(flat, "clahe").std())   # a uniform image stays uniform
@@ -539,6 +549,27 @@ def normalize_grey(grey: NDArray[np.uint8], method: Normalize) -> NDArray[np.uin
 
 
 # -- input checks -----------------------------------------------------------------------------
+
+
+#: The (width, height) of the grey thumbnail of every described frame (``View.thumbnail``).
+THUMBNAIL_PX: Final = (80, 60)
+
+
+def thumbnail(
+    image: NDArray[Any], size: tuple[int, int] = THUMBNAIL_PX
+) -> NDArray[np.uint8] | None:
+    """The grey ``size`` = (width, height) thumbnail of an H×W grey or H×W×3 uint8 image (area
+    interpolation; the colour image is shrunk first, which equals grey-then-shrink up to
+    rounding since both are linear); None for anything else."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.ndim not in (2, 3) or min(img.shape[:2]) < 1:
+        return None
+    small = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+    if small.ndim == 3:
+        if small.shape[2] != 3:
+            return None
+        small = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
+    return np.asarray(small, dtype=np.uint8)
 
 
 def to_grey(image: NDArray[Any], camera: CameraModel | None = None) -> NDArray[np.uint8]:
@@ -807,7 +838,21 @@ def describe(
             of a few pixels, or with a pyramid deeper than the image allows).
     """
     cfg = config if config is not None else FeatureConfig()
-    grey = normalize_grey(to_grey(image, camera), cfg.normalize)
+    raw = to_grey(image, camera)
+    view = _describe_grey(normalize_grey(raw, cfg.normalize), depth, camera, cfg, stamp, detector)
+    small = cv2.resize(raw, THUMBNAIL_PX, interpolation=cv2.INTER_AREA)
+    return dataclasses.replace(view, thumbnail=np.asarray(small, dtype=np.uint8))
+
+
+def _describe_grey(
+    grey: NDArray[np.uint8],
+    depth: NDArray[Any] | None,
+    camera: CameraModel,
+    cfg: FeatureConfig,
+    stamp: float | None,
+    detector: Detector | None,
+) -> View:
+    """:func:`describe` after the grey conversion and normalisation (no thumbnail)."""
     depth_img = None if depth is None else _check_depth(depth, grey.shape)
     det = detector if detector is not None else create_detector(cfg)
 

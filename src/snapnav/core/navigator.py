@@ -68,7 +68,8 @@ from snapnav.core.arbiter import (
 from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams
 from snapnav.core.arbiter.safety import ObstacleStatus, corridor_length
 from snapnav.core.camera import CameraModel
-from snapnav.core.features import detector_names
+from snapnav.core.experiences import ExperienceConfig, Experiences
+from snapnav.core.features import Normalize, detector_names, thumbnail
 from snapnav.core.frame import Frame
 from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.core.homing.result import FailureReason, HomingResult
@@ -130,14 +131,17 @@ class NavigatorConfig:
         supervisor: thresholds of teach, repeat, localization and recovery.
         arbiter: the arbiter's stages.
         diff_drive, boat: the robot model's parameters (the one matching ``robot`` is used).
-        thumbnail_px: (width, height) of the grey thumbnail stored with each taught node for
-            plots (None: none). Only made from :class:`Frame` images.
+        thumbnail_px: (width, height) of the grey thumbnail stored with each taught node, for
+            plots and for the place index's glance (None: none); the described view's own
+            80×60 thumbnail when that is the size, else made from a :class:`Frame` image.
         localization: how the magnitude curve of a localization is computed: ``"exhaustive"``
             homes against every node in the range (thesis 5.3, the reference); ``"index"`` homes
             only against a shortlist from the bag-of-words
             :class:`~snapnav.core.localize.place_index.PlaceIndex` (the other nodes count as +∞);
             ``"auto"`` uses the index when the range has more than ``exhaustive_max_nodes`` nodes.
-        place_index: the vocabulary and shortlist options of the index.
+        place_index: the vocabulary, glance and shortlist options of the index.
+        experiences: recording and homing to a path's experiences
+            (:mod:`snapnav.core.experiences`).
         exhaustive_max_nodes: the ``"auto"`` switch-over (homing costs a few ms per node).
         max_stamp_jump_s: a frame more than this after the previous one is rejected as a clock
             jump (one stamp of 1e300, nanoseconds passed as seconds); if the next frame agrees
@@ -155,6 +159,7 @@ class NavigatorConfig:
     thumbnail_px: tuple[int, int] | None = (80, 60)
     localization: Literal["auto", "exhaustive", "index"] = "auto"
     place_index: PlaceIndexConfig = field(default_factory=PlaceIndexConfig)
+    experiences: ExperienceConfig = field(default_factory=ExperienceConfig)
     exhaustive_max_nodes: int = 150
     max_stamp_jump_s: float = 3600.0
     taught_depth: TaughtDepthConfig = field(default_factory=TaughtDepthConfig)
@@ -228,6 +233,16 @@ def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
     return dataclasses.replace(sup, dense=dense)
 
 
+def _homing_config(config: NavigatorConfig) -> HomingConfig:
+    """The homing config with ``features.normalize = "auto"`` resolved: CLAHE for a ground
+    robot, none for a boat (:class:`~snapnav.core.features.FeatureConfig`)."""
+    h = config.homing
+    if h.features.normalize != "auto":
+        return h
+    norm: Normalize = "none" if config.robot == "boat" else "clahe"
+    return dataclasses.replace(h, features=dataclasses.replace(h.features, normalize=norm))
+
+
 #: The lowest playback rate of a boat's dense repeat (``dense.playback = "auto"``).
 BOAT_MIN_RATE = 0.3
 
@@ -236,15 +251,15 @@ def _make_robot(config: NavigatorConfig) -> RobotModel:
     return config.boat.stage() if config.robot == "boat" else config.diff_drive.stage()
 
 
-def _thumbnail(image: NDArray[Any], size: tuple[int, int]) -> NDArray[np.uint8] | None:
-    import cv2
-
-    img = np.asarray(image)
-    if img.ndim == 3 and img.shape[2] == 3:
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-    if img.ndim != 2 or img.dtype != np.uint8:
-        return None
-    return np.asarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
+def _node_thumbnail(
+    frame: Frame | View, view: View, size: tuple[int, int]
+) -> NDArray[np.uint8] | None:
+    """The thumbnail a taught node keeps: the view's own when it has this size (what the
+    glance of a repeat frame is made from, so both are made alike), else one of the frame."""
+    t = view.thumbnail
+    if t is not None and t.shape == (size[1], size[0]):
+        return t
+    return thumbnail(frame.image, size) if isinstance(frame, Frame) else None
 
 
 def _view_fault(view: View) -> str:
@@ -275,7 +290,7 @@ class Navigator:
     ) -> None:
         self.camera = camera
         self.config = config if config is not None else NavigatorConfig()
-        self.homing = VisualHoming(camera, self.config.homing)
+        self.homing = VisualHoming(camera, _homing_config(self.config))
         self.supervisor = Supervisor(self.config.variant, _supervisor_config(self.config))
         self.robot = robot_model if robot_model is not None else _make_robot(self.config)
         self.arbiter = Arbiter(self.config.arbiter, self.robot, camera)
@@ -286,6 +301,7 @@ class Navigator:
         self._odometry: PathOdometry | None = None  # the repeated path dead-reckoned
         #: an observation of the belief under way: nodes still to home, homings done
         self._tracking: tuple[list[int], dict[int, HomingResult]] | None = None
+        self._experiences = Experiences(None)  # of the repeated path (none until a repeat)
         self._features_checked = False
         self._last_stamp = -math.inf
         self._offset = 0.0  # caller's stamp − internal stamp (changes when the clock re-anchors)
@@ -451,8 +467,8 @@ class Navigator:
         if view is None:
             events.append(self.supervisor.note(stamp, Trigger.DESCRIBE_FAILED, why))
         else:
-            if self.config.thumbnail_px is not None and isinstance(frame, Frame):
-                thumb = _thumbnail(frame.image, self.config.thumbnail_px)
+            if self.config.thumbnail_px is not None:
+                thumb = _node_thumbnail(frame, view, self.config.thumbnail_px)
                 if thumb is not None:
                     self._thumbs = {t: v for t, v in self._thumbs.items() if t >= stamp - 1.0}
                     self._thumbs[stamp] = thumb
@@ -654,9 +670,11 @@ class Navigator:
         """Homing magnitudes and place scores of ``view`` to nodes ``first..stop-1``
         (:func:`~snapnav.core.localize.search.homing_curves`), ``include`` homed in any case."""
         index = self.place_index if self._uses_index(stop - first) else None
+        alternatives = self._experiences.views if self._experiences.active else None
         return homing_curves(
-            self.homing, view, self._node_view, first, stop, config, index, include=include
-        )
+            self.homing, view, self._node_view, first, stop, config, index, include=include,
+            alternatives=alternatives,
+        )  # fmt: skip
 
     def localize(self, frame: Frame | View, path: PathLike | None = None) -> LocalizationResult:
         """Where on ``path`` (default: the path being repeated) the frame was taken, from this
@@ -738,11 +756,20 @@ class Navigator:
         *,
         stamp: float | None = None,
         start_index: int = 0,
+        experience: str | None = None,
     ) -> tuple[Event, ...]:
         """Repeat ``path``: localize on the first frame (``localize``) or start at
-        ``start_index``. The supervisor starts at ``stamp`` or, if None, at the first frame."""
+        ``start_index``. The supervisor starts at ``stamp`` or, if None, at the first frame.
+
+        A path with experiences (:mod:`snapnav.core.experiences`) is homed to whichever of a
+        node's views matches best. ``experience`` (a name) records this run as that
+        experience of the path: the frame closest to each node is added to it (the path must
+        be writable: a ``TaughtPath`` or a ``PathMap`` opened with ``resume``)."""
         if len(path) == 0:
             raise InputError("cannot repeat a path with no nodes")
+        experiences = Experiences(
+            path, experience, self.config.experiences, self.homing.config.magnitude_length_m
+        )
         if self._pending is not None:
             raise StateError(f"start_{self._pending[0]}() was already called; call stop() first")
         if self.state not in (SupervisorState.IDLE, SupervisorState.FINISHED,
@@ -751,7 +778,9 @@ class Navigator:
         if path is not self._path:
             self._views, self._index, self._target_views = {}, None, {}
         self._odometry = None
+        self._experiences.flush()
         self._path, self._store = path, None
+        self._experiences = experiences
         self._features_checked = False
         self._tracking = None
         self._adopt_features(path)
@@ -808,6 +837,10 @@ class Navigator:
                         target.view if target.view is not None else self._target_view(target.index)
                     )
                     homing = self.homing.home(view, tview)
+                    if target.view is None:
+                        homing = self._experiences.best(
+                            lambda v: self.homing.home(view, v), target.index, homing
+                        )
                     self._track_step(view, sstamp, stamp - previous, target, homing)
             record_ref = sup.record_reference
             record_homing = (
@@ -816,6 +849,10 @@ class Navigator:
                 else None
             )
             sstep = sup.update(sstamp, homing, view, record_homing)
+            self._experiences.observe(
+                sup.state is SupervisorState.REPEATING and target is not None,
+                None if target is None else target.index, view, homing,
+            )  # fmt: skip
         events.extend(sstep.events)
         command = self.arbiter.step(
             ArbiterInput(
@@ -913,7 +950,9 @@ class Navigator:
         )
 
     def stop(self, reason: str = "stopped by the caller") -> tuple[Event, ...]:
-        """Abandon teaching or repeating: back to IDLE (the next command should be a stop)."""
+        """Abandon teaching or repeating: back to IDLE (the next command should be a stop).
+        An experience being recorded keeps what it recorded so far."""
+        self._experiences.flush()
         self._pending = None
         self._store = None
         at = self._last_stamp if math.isfinite(self._last_stamp) else 0.0

@@ -9,6 +9,7 @@ little and helps evaluation). :class:`TaughtPath` is the in-memory form;
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol, get_args, runtime_checkable
@@ -69,6 +70,44 @@ class Node:
     thumbnail: NDArray[np.uint8] | None = None
 
 
+#: Longest experience name a map keeps.
+MAX_EXPERIENCE_NAME = 64
+
+
+def check_experience_name(name: Any) -> str:
+    """``name`` if it can name an experience (1–64 printable characters), else InputError."""
+    if (
+        not isinstance(name, str)
+        or not 0 < len(name) <= MAX_EXPERIENCE_NAME
+        or not name.isprintable()
+    ):
+        raise InputError(
+            f"an experience name must be 1–{MAX_EXPERIENCE_NAME} printable characters, got {name!r}"
+        )
+    return name
+
+
+@dataclass(frozen=True, eq=False)
+class Experience:
+    """One node's view in an experience, and ``offset`` (x, y, θ): the node's pose relative to
+    the frame the view was taken from (metres ahead, metres to the left, radians to the left;
+    to first order, from the homing to the node when it was recorded)."""
+
+    view: View
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def check_offset(offset: Any) -> tuple[float, float, float]:
+    """``offset`` as three finite floats (x, y, θ), else InputError."""
+    try:
+        x, y, th = (float(v) for v in offset)
+    except (TypeError, ValueError):
+        raise InputError(f"an experience offset is (x, y, θ), got {offset!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, th)):
+        raise InputError(f"an experience offset must be finite, got {offset!r}")
+    return (x, y, th)
+
+
 @runtime_checkable
 class PathLike(Protocol):
     """Read access to a taught path: what the supervisor and navigator need."""
@@ -99,8 +138,31 @@ class TaughtPath:
     def __init__(self, metadata: MapMetadata, nodes: Sequence[Node] = ()) -> None:
         self._metadata = metadata
         self._nodes: list[Node] = []
+        self._experiences: dict[int, dict[str, Experience]] = {}
         for n in nodes:
             self.append(n.view, n.stamp, n.command_twist, n.thumbnail)
+
+    # -- experiences (the same path seen under other conditions) -------------------------------
+    def add_experience(
+        self, name: str, index: int, view: View, offset: Any = (0.0, 0.0, 0.0)
+    ) -> None:
+        """Keep ``view`` as how node ``index`` looked in experience ``name`` (another light or
+        season, recorded by a repeat run: ``Navigator.start_repeat(experience=…)``), taken
+        ``offset`` (:class:`Experience`) away from the node; one view per node and
+        experience, a later one replaces it."""
+        check_experience_name(name)
+        i = self._check(index)
+        if not isinstance(view, View):
+            raise InputError(f"an experience needs a View, got {type(view).__name__}")
+        self._experiences.setdefault(i, {})[name] = Experience(view, check_offset(offset))
+
+    def experiences(self, index: int) -> dict[str, Experience]:
+        """Node ``index``'s experiences by name (empty when it has none)."""
+        return dict(self._experiences.get(self._check(index), {}))
+
+    def experience_names(self) -> list[str]:
+        """The names of the experiences any node has, sorted."""
+        return sorted({n for views in self._experiences.values() for n in views})
 
     @property
     def metadata(self) -> MapMetadata:

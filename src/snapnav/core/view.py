@@ -30,6 +30,9 @@ class View:
     - ``depth_m`` (N, float64): depth Z of each keypoint in metres; the depth model's constant
       where the depth image had no valid value (thesis 4.2.1).
     - ``depth_valid`` (N, bool): True where ``depth_m`` came from the depth image.
+    - ``thumbnail`` (optional h×w uint8): the grey frame shrunk to 80×60, which the place index
+      compares as a whole (:mod:`snapnav.core.localize.glance`). ``describe`` sets it; a view
+      read back from a map has None (a map keeps its nodes' thumbnails beside the views).
     """
 
     uv: NDArray[np.float64]
@@ -44,6 +47,7 @@ class View:
     image_width: int
     image_height: int
     stamp: float | None = None
+    thumbnail: NDArray[np.uint8] | None = None
 
     def __post_init__(self) -> None:
         n = self.uv.shape[0]
@@ -57,6 +61,9 @@ class View:
             raise InputError(f"View.descriptors must be {n}×D, got shape {self.descriptors.shape}")
         if self.stamp is not None:
             object.__setattr__(self, "stamp", as_stamp(self.stamp, "View.stamp"))
+        t = self.thumbnail
+        if t is not None and (not isinstance(t, np.ndarray) or t.ndim != 2 or t.dtype != np.uint8):
+            raise InputError("View.thumbnail must be an h×w uint8 array or None")
 
     @property
     def n(self) -> int:
@@ -99,4 +106,5 @@ class View:
             descriptors=self.descriptors[index], depth_m=self.depth_m[index],
             depth_valid=self.depth_valid[index], feature_type=self.feature_type,
             image_width=self.image_width, image_height=self.image_height, stamp=self.stamp,
+            thumbnail=self.thumbnail,
         )  # fmt: skip

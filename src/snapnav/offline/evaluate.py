@@ -47,8 +47,14 @@ class AlongRun:
 def _homing_for_map(pathmap: PathMap, settings: Settings) -> VisualHoming:
     homing_cfg = getattr(settings.navigator, "homing", None) or HomingConfig()
     meta = pathmap.metadata
+    norm = homing_cfg.features.normalize
+    if norm == "auto":  # as the navigator resolves it: none for a boat, CLAHE otherwise
+        norm = "none" if meta.robot == "boat" else "clahe"
     features = dataclasses.replace(
-        homing_cfg.features, type=meta.feature_type, params=dict(meta.feature_params)
+        homing_cfg.features,
+        type=meta.feature_type,
+        params=dict(meta.feature_params),
+        normalize=norm,
     )  # the map's detector, whatever the config says: descriptors must be comparable
     return VisualHoming(meta.camera, dataclasses.replace(homing_cfg, features=features))
 

@@ -41,6 +41,7 @@ from snapnav.core.homing import VisualHoming
 from snapnav.core.localize.config import LocalizationConfig
 from snapnav.core.localize.search import magnitude_curve
 from snapnav.core.path import MapMetadata, RobotType, TaughtPath, Variant
+from snapnav.errors import InputError
 from snapnav.sim.metrics import ObstacleMetrics, RepeatMetrics, obstacle_metrics, repeat_metrics
 from snapnav.sim.operator import Operator
 from snapnav.sim.poses import Pose2D
@@ -274,12 +275,18 @@ def teach(
 # --------------------------------------------------------------------------------------------------
 
 
-def _start_repeat(nav: NavigatorLike, path: Any, stamp: float) -> None:
+def _start_repeat(
+    nav: NavigatorLike, path: Any, stamp: float, experience: str | None = None
+) -> None:
     try:
         params = inspect.signature(nav.start_repeat).parameters
     except (TypeError, ValueError):  # pragma: no cover - builtins
         params = {}  # type: ignore[assignment]
     kwargs: dict[str, Any] = {}
+    if experience is not None:
+        if "experience" not in params:
+            raise InputError("this navigator cannot record experiences")
+        kwargs["experience"] = experience
     if "localize" in params:
         kwargs["localize"] = True
     if "stamp" in params:
@@ -342,15 +349,17 @@ def repeat(
     with_localization_curve: bool = False,
     completion_radius_m: float = 0.3,
     monitor: StepHook | None = None,
+    experience: str | None = None,
 ) -> RepeatResult:
-    """Repeat ``path`` from ``start`` and measure against ``reference`` (the taught poses, N×3)."""
+    """Repeat ``path`` from ``start`` and measure against ``reference`` (the taught poses, N×3).
+    ``experience``: record the run as that experience of ``path`` (a writable path)."""
     sc = sim.scenario
     label = label or variant
     nav = factory(sc.camera, variant, sc.robot)
     sim.set_appearance(sc.repeat_appearance)
     sim.place(start)
     sim.start_obstacle()
-    _start_repeat(nav, path, 0.0)
+    _start_repeat(nav, path, 0.0, experience)
     log = RunLog(label)
     curve: list[float] | None = None
     last_node: int | None = None
@@ -384,6 +393,9 @@ def repeat(
         sim.actuate(getattr(step, "command", None))
         k += 1
     sim.stop_obstacle()
+    stop = getattr(nav, "stop", None)
+    if experience is not None and callable(stop):
+        stop("the run ended")  # writes what the experience recorded last
     finished = log.states[-1] == "FINISHED"
     metrics = repeat_metrics(
         log.pose_array(), reference, log.stamps, finished, len(path), completion_radius_m
@@ -437,18 +449,30 @@ def run_scenario(
     sensor: SensorConfig | None = None,
     recorder: Recorder | None = None,
     monitor: StepHook | None = None,
+    experience: str | None = None,
 ) -> ScenarioResult:
     """Teach ``scenario`` once, then repeat every variant from every (lateral m, heading rad).
 
     ``recorder``: also hand every frame, command and true pose to it, e.g. a
     :class:`snapnav.sim.recording.BagRecorder` (closed with the simulation). ``monitor``: a
-    :class:`StepHook` that sees every teach and repeat step.
+    :class:`StepHook` that sees every teach and repeat step. ``experience``: first repeat each
+    variant once from the taught start recording that experience of its path (under the
+    scenario's repeat appearance; labelled ``"<variant> records <name>"``), so the repeats
+    after it home to it.
     """
     with Simulation(scenario, sensor, recorder=recorder) as sim:
         taught = teach(sim, variants, factory, progress, monitor)
         reference = taught.path_poses()
         limit = time_limit(scenario, taught.duration_s)
         results: list[RepeatResult] = []
+        for v in variants if experience is not None else ():
+            results.append(
+                repeat(
+                    sim, taught.paths[v], reference, v, repeat_start(scenario), limit, factory,
+                    f"{v} records {experience}", progress, monitor=monitor,
+                    experience=experience,
+                )
+            )  # fmt: skip
         for lat, head in offsets:
             for v in variants:
                 label = (

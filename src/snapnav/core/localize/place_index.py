@@ -14,7 +14,14 @@ Method (a vocabulary tree with TF-IDF scoring, after Nistér & Stewénius 2006 a
    tf_{n,t} = (count of word t in n)/(words in n) and idf_t = ln(N / N_t), N nodes, N_t nodes that
    contain t; vectors are L2-normalised, so the score of a query q against node n is the cosine
    s_n = Σ_t q_t·w_{n,t}, computed over an inverted file (only the query's words are visited).
-3. **Shortlist**: the ``shortlist`` best-scoring *distinct places* — a node is taken only if no
+3. **Glance** (optional, default on): each node's thumbnail as a whole-image code
+   (:mod:`snapnav.core.localize.glance`), compared with the query's by normalised cross
+   correlation c_n. The ranking score is r_n = max(z(s)_n, z(c)_n) with
+   z(x) = (x − median x) / (p₉₉(x) − median x): a place ranks high when its local features or
+   its whole picture match. Under another light the words move and the glance holds (on the
+   10,000-node map of ``bench/localize_map.py`` at +1.5 EV the true place was among the
+   shortlist for 37 % of queries by words alone, 100 % with the glance).
+4. **Shortlist**: the ``shortlist`` best-ranking *distinct places* — a node is taken only if no
    better one lies within ±``separation`` nodes (non-maximum suppression along the path), so that
    one look-alike stretch cannot fill the whole list and hide the second candidate that the
    double check needs (thesis 5.3, fig. 5.2) — each widened by ±``neighbourhood`` nodes (on a
@@ -39,6 +46,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from snapnav.core.localize.glance import (
+    GlanceConfig,
+    fused_scores,
+    node_code,
+    query_codes,
+    similarities,
+)
 from snapnav.core.view import View
 from snapnav.errors import ConfigError, InputError, import_extra
 
@@ -59,6 +73,9 @@ class PlaceIndexConfig:
     best node the filtered curve is the same as exhaustive homing would give. ``threads`` caps
     faiss's OpenMP threads while the index trains and searches: on two cores shared with OpenCV,
     more threads spin against each other and were seen to make a query 10× slower.
+    ``glance`` ranks by the nodes' thumbnails too (step 3 of the module docstring) with a
+    :class:`~snapnav.core.localize.glance.GlanceConfig` of ``glance_width`` × ``glance_height``
+    pixels, window ``glance_window`` and shift ``glance_shift``.
     """
 
     branching: int = 32
@@ -70,8 +87,14 @@ class PlaceIndexConfig:
     neighbourhood: int = 6
     separation: int = 12
     threads: int = 1
+    glance: bool = True
+    glance_width: int = 32
+    glance_height: int = 24
+    glance_window: int = 5
+    glance_shift: int = 2
 
     def __post_init__(self) -> None:
+        self.glance_config()  # raises ConfigError for bad glance options
         if not 2 <= self.branching <= 4096:
             raise ConfigError(f"place index branching must be in 2..4096, got {self.branching}")
         if not 1 <= self.depth <= 3:
@@ -88,6 +111,12 @@ class PlaceIndexConfig:
     @property
     def n_words(self) -> int:
         return int(self.branching**self.depth)
+
+    def glance_config(self) -> GlanceConfig | None:
+        """The glance options, None when ``glance`` is off."""
+        g = GlanceConfig(self.glance_width, self.glance_height, self.glance_window,
+                         self.glance_shift)  # fmt: skip
+        return g if self.glance else None
 
 
 @contextmanager
@@ -399,6 +428,25 @@ def _checked_inverted(
     return ptr, node, weight.astype(np.float64, copy=False), idf.astype(np.float64, copy=False)
 
 
+def _checked_glances(
+    glances: NDArray[Any] | None, stored: PlaceIndexConfig, use: PlaceIndexConfig, n_nodes: int
+) -> NDArray[np.float32] | None:
+    """The stored glance codes as float32, or None when there are none or they were made
+    with other glance options than ``use`` asks for (the caller codes the thumbnails afresh);
+    raises :class:`InputError` when they do not fit the stored options."""
+    if glances is None:
+        return None
+    g = stored.glance_config()
+    if g is None or glances.dtype != np.float16 or glances.shape != (n_nodes, g.code_size):
+        raise InputError("the stored place index has damaged glance codes")
+    if use.glance_config() != g:
+        return None
+    out = np.asarray(glances, dtype=np.float32)
+    if not np.isfinite(out).all():
+        raise InputError("the stored place index has non-finite glance codes")
+    return out
+
+
 class PlaceIndex:
     """TF-IDF inverted file over the nodes of a path (see the module docstring).
 
@@ -434,6 +482,32 @@ class PlaceIndex:
         self.n_nodes = n_nodes
         self._words: IntArray = np.zeros(0, np.int64)
         self._counts: IntArray = np.zeros(0, np.int64)
+        self._glances: NDArray[np.float32] | None = None
+
+    @property
+    def has_glance(self) -> bool:
+        """Whether the index compares whole images too (its nodes' thumbnails are coded)."""
+        return self._glances is not None
+
+    def attach_glances(self, thumbnails: Sequence[NDArray[np.uint8] | None]) -> None:
+        """Code the nodes' thumbnails (one per node, None where a node has none) for the glance
+        ranking; does nothing when ``glance`` is off or no node has a thumbnail."""
+        g = self.config.glance_config()
+        if g is None or not any(t is not None for t in thumbnails):
+            self._glances = None
+            return
+        if len(thumbnails) != self.n_nodes:
+            raise InputError(f"{len(thumbnails)} thumbnails for {self.n_nodes} nodes")
+        self._glances = np.stack([node_code(t, g) for t in thumbnails])
+
+    def glance_scores(self, view: View) -> NDArray[np.float64] | None:
+        """The glance similarity (N,) of the query view's thumbnail to every node; None when
+        the index or the view has none."""
+        g = self.config.glance_config()
+        if self._glances is None or g is None or view.thumbnail is None:
+            return None
+        q = query_codes(view.thumbnail, g)
+        return None if q is None else similarities(self._glances, q)
 
     @classmethod
     def build(
@@ -441,8 +515,11 @@ class PlaceIndex:
         views: Sequence[View],
         config: PlaceIndexConfig | None = None,
         vocabulary: Vocabulary | None = None,
+        thumbnails: Sequence[NDArray[np.uint8] | None] | None = None,
     ) -> PlaceIndex:
-        """Index the views of a path (node i = views[i]); trains a vocabulary if none is given."""
+        """Index the views of a path (node i = views[i]); trains a vocabulary if none is given.
+        ``thumbnails`` (one per node, or None) are coded for the glance
+        (:meth:`attach_glances`)."""
         config = config or PlaceIndexConfig()
         if len(views) == 0:
             raise InputError("cannot index a path with no nodes")
@@ -452,7 +529,10 @@ class PlaceIndex:
             raise InputError("cannot index a path whose nodes have no features")
         all_desc = np.concatenate(nonempty, axis=0)
         vocab = vocabulary or Vocabulary.train(all_desc, config)
-        return cls._from_words(vocab, vocab.words(all_desc), counts)
+        index = cls._from_words(vocab, vocab.words(all_desc), counts)
+        if thumbnails is not None:
+            index.attach_glances(thumbnails)
+        return index
 
     @classmethod
     def _from_words(cls, vocab: Vocabulary, words: IntArray, counts: IntArray) -> PlaceIndex:
@@ -508,6 +588,8 @@ class PlaceIndex:
         }
         for key, level in self.vocabulary._levels.items():
             arrays["level:" + ".".join(map(str, key))] = level.centroids
+        if self._glances is not None:
+            arrays["glance"] = self._glances.astype(np.float16)
         return _pack_arrays(arrays)
 
     @classmethod
@@ -528,6 +610,7 @@ class PlaceIndex:
                 inverted = (
                     tuple(z[k] for k in _INVERTED) if all(k in z.files for k in _INVERTED) else None
                 )
+                glances = z["glance"] if "glance" in z.files else None
         except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
             if isinstance(exc, InputError):
                 raise
@@ -540,10 +623,12 @@ class PlaceIndex:
         use = config if config is not None else stored
         vocab = Vocabulary(levels, use, binary)
         if inverted is None:
-            return cls._from_words(vocab, words, counts)
-        ptr, node, weight, idf = _checked_inverted(inverted, stored.n_words, counts.shape[0])
-        index = cls(vocab, ptr, node, weight, idf, int(counts.shape[0]))
-        index._words, index._counts = words, counts
+            index = cls._from_words(vocab, words, counts)
+        else:
+            ptr, node, weight, idf = _checked_inverted(inverted, stored.n_words, counts.shape[0])
+            index = cls(vocab, ptr, node, weight, idf, int(counts.shape[0]))
+            index._words, index._counts = words, counts
+        index._glances = _checked_glances(glances, stored, use, index.n_nodes)
         return index
 
     def _query_vector(self, view: View) -> tuple[IntArray, NDArray[np.float64]]:
@@ -570,9 +655,11 @@ class PlaceIndex:
         )
 
     def shortlist(self, view: View, k: int | None = None) -> Shortlist:
-        """The ``k`` best nodes (default ``config.shortlist``) and the widened set to verify."""
+        """The ``k`` best nodes (default ``config.shortlist``) by the ranking score (the
+        bag-of-words score fused with the glance where both the index and the view have one)
+        and the widened set to verify."""
         k = min(k or self.config.shortlist, self.n_nodes)
-        s = self.scores(view)
+        s = fused_scores(self.scores(view), self.glance_scores(view))
         top = _distinct_peaks(s, k, self.config.separation)
         h = self.config.neighbourhood
         widened = (top[:, None] + np.arange(-h, h + 1)[None, :]).ravel()

@@ -42,10 +42,20 @@ class Homer(Protocol):
 
 
 def build_index(path: Any, config: PlaceIndexConfig) -> PlaceIndex:
-    """A :class:`PlaceIndex` over every node of ``path`` (reads each view once)."""
+    """A :class:`PlaceIndex` over every node of ``path`` (reads each view and thumbnail once)."""
     views_of = getattr(path, "views", None)
     views = list(views_of()) if callable(views_of) else [path.view(i) for i in range(len(path))]
-    return PlaceIndex.build(views, config)
+    thumbs = node_thumbnails(path) if config.glance else None
+    return PlaceIndex.build(views, config, thumbnails=thumbs)
+
+
+def node_thumbnails(path: Any) -> list[Any]:
+    """Every node's thumbnail (None where it has none): one query on a ``PathMap``
+    (``thumbnails()``), else ``node(i).thumbnail``."""
+    bulk = getattr(path, "thumbnails", None)
+    if callable(bulk):
+        return list(bulk())
+    return [getattr(path.node(i), "thumbnail", None) for i in range(len(path))]
 
 
 def stored_index(path: Any, config: PlaceIndexConfig) -> PlaceIndex | None:
@@ -63,6 +73,8 @@ def stored_index(path: Any, config: PlaceIndexConfig) -> PlaceIndex | None:
     width = _descriptor_width(path)
     if width is not None and index.vocabulary.descriptor_width != width:
         return None  # trained on other descriptors than the map's: never handed to faiss
+    if config.glance and not index.has_glance:
+        index.attach_glances(node_thumbnails(path))  # stored before the glance, or other options
     return index
 
 
@@ -111,6 +123,7 @@ def homing_curves(
     index: Callable[[], PlaceIndex] | None = None,
     results: dict[int, HomingResult] | None = None,
     include: Sequence[int] = (),
+    alternatives: Callable[[int], Sequence[View]] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Homing magnitudes and place scores (each (stop − first,)) of ``view`` to nodes
     ``first..stop-1``, from one homing per evaluated node.
@@ -124,6 +137,9 @@ def homing_curves(
     ``results``, if given, receives every homing result by node index (for callers that need
     more than the curves, without homing again). ``include`` (map indices) are homed in any
     case: the nodes a double check must judge, whether or not the index shortlists them.
+    ``alternatives(i)`` (map index) are other views of node i (its experiences,
+    :mod:`snapnav.core.experiences`): the node's homing is the one of the highest place score
+    among its views.
     """
     n = stop - first
     out = np.full(n, math.inf)
@@ -133,6 +149,10 @@ def homing_curves(
     def home(local: NDArray[np.intp]) -> None:
         for i in local:
             r = homing.home(view, node_view(first + int(i)))
+            for other in alternatives(first + int(i)) if alternatives is not None else ():
+                r2 = homing.home(view, other)
+                if place_score(r2) > place_score(r):
+                    r = r2
             out[i] = r.magnitude
             score[i] = place_score(r)
             if results is not None:

@@ -20,11 +20,13 @@ from collections.abc import Sequence
 from pathlib import Path as FilePath
 
 from snapnav.core.path import MapMetadata, Node, as_twist
+from snapnav.core.view import View
 from snapnav.errors import MapExistsError, MapWriteError
 from snapnav.io.pathmap.codec import _encode_node, _encode_thumbnail, thumbnail_pixel_limit
 from snapnav.io.pathmap.schema import (
+    _INSERT_EXPERIENCE,
     _INSERT_NODE,
-    _SCHEMA,
+    _SCHEMA_V2,
     APPLICATION_ID,
     FORMAT_VERSION,
     _encode_meta,
@@ -50,8 +52,25 @@ def _refuse_existing(path: FilePath, overwrite: bool) -> None:
         raise MapExistsError(f"{path}: exists; pass overwrite=True to replace it")
 
 
-def _build(path: FilePath, metadata: MapMetadata, nodes: Sequence[Node]) -> FilePath:
-    """Write a complete map to a temporary file beside ``path``; return the temporary file."""
+def experience_row(
+    name: str, index: int, view: View, offset: tuple[float, float, float], limit: int
+) -> tuple[object, ...]:
+    """One ``experiences`` row: the node columns of ``view`` after the experience's name;
+    stamp = its capture time or 0, the offset (x, y, θ) in the vx, vy and wz columns, its
+    thumbnail."""
+    stamp = 0.0 if view.stamp is None else float(view.stamp)
+    cols = as_twist((offset[0], offset[1], 0.0, 0.0, 0.0, offset[2]), "offset")
+    return (name, *_encode_node(index, stamp, view, cols, _encode_thumbnail(view.thumbnail, limit)))
+
+
+def _build(
+    path: FilePath,
+    metadata: MapMetadata,
+    nodes: Sequence[Node],
+    experiences: Sequence[tuple[str, int, View, tuple[float, float, float]]] = (),
+) -> FilePath:
+    """Write a complete map to a temporary file beside ``path``; return the temporary file.
+    ``experiences`` are (name, node index, view, offset)."""
     directory = path.absolute().parent
     tmp = directory / f".{path.name}.{uuid.uuid4().hex[:12]}.tmp"
     entries = _encode_meta(metadata)
@@ -61,6 +80,7 @@ def _build(path: FilePath, metadata: MapMetadata, nodes: Sequence[Node]) -> File
                      _encode_thumbnail(n.thumbnail, limit))
         for i, n in enumerate(nodes)
     ]  # fmt: skip
+    extra = [experience_row(name, i, v, o, limit) for name, i, v, o in experiences]
     try:
         conn = sqlite3.connect(tmp, isolation_level=None)
         try:
@@ -68,10 +88,11 @@ def _build(path: FilePath, metadata: MapMetadata, nodes: Sequence[Node]) -> File
             conn.execute("BEGIN")
             conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             conn.execute(f"PRAGMA user_version = {FORMAT_VERSION}")
-            for stmt in filter(str.strip, _SCHEMA.split(";")):
+            for stmt in filter(str.strip, _SCHEMA_V2.split(";")):
                 conn.execute(stmt)
             conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", entries.items())
             conn.executemany(_INSERT_NODE, rows)
+            conn.executemany(_INSERT_EXPERIENCE, extra)
             conn.execute("COMMIT")
         finally:
             conn.close()

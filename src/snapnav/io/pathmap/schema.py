@@ -6,7 +6,7 @@ recognised before SQLite reads anything else (:func:`_check_header`). This snapn
 :data:`FORMAT_VERSION` and reads every version up to it; a larger one is a
 :class:`MapVersionError` naming both.
 
-Two tables (``docs/pathmap.md`` has every column):
+Three tables (``docs/pathmap.md`` has every column):
 
 - ``meta`` (key TEXT PRIMARY KEY → JSON text): ``format`` (:data:`FORMAT_NAME`),
   ``format_version`` (equal to ``user_version``), ``writer``, ``camera``, ``feature_type``,
@@ -15,6 +15,8 @@ Two tables (``docs/pathmap.md`` has every column):
 - ``nodes``: one row per node, small columns first, so that stamps, commands, counts and depth
   flags are read without touching the descriptors and views without touching the thumbnails
   (their encoding is :mod:`snapnav.io.pathmap.codec`).
+- ``experiences`` (version 2): the same path seen under other conditions, one row per
+  (experience name, node) with the node's view columns.
 
 Beside a map SQLite may keep ``-wal``, ``-shm`` and ``-journal`` files (:func:`_sidecars`); a
 WAL log holds committed nodes, a non-empty journal an interrupted rollback-mode write.
@@ -47,8 +49,10 @@ from snapnav.errors import (
 APPLICATION_ID: Final = 0x534E4150
 #: The ``format`` entry of the ``meta`` table.
 FORMAT_NAME: Final = "snapnav.pathmap"
-#: The format this snapnav writes; it reads every version up to this one.
-FORMAT_VERSION: Final = 1
+#: The format this snapnav writes; it reads every version up to this one (1: nodes only;
+#: 2: the ``experiences`` table; a version-1 map gains it, and version 2, the first time an
+#: experience is added: :func:`_migrate`).
+FORMAT_VERSION: Final = 2
 
 _SQLITE_MAGIC: Final = b"SQLite format 3\x00"
 _HEADER_SIZE: Final = 100
@@ -89,6 +93,19 @@ CREATE TABLE nodes (
     thumbnail    BLOB
 );
 """
+# The same path seen under other conditions: one row per (experience, node) with the node's
+# columns (``idx`` is the node it belongs to, ``stamp`` the view's capture time, vx, vy and wz
+# the offset (x, y, θ) of the node from the view, the other command columns zero), so rows
+# encode and decode exactly like nodes.
+_EXPERIENCE_SCHEMA: Final = (
+    _SCHEMA.split("CREATE TABLE nodes (", 1)[1]
+    .replace("idx          INTEGER PRIMARY KEY,", "name TEXT NOT NULL, idx INTEGER NOT NULL,")
+    .rsplit(")", 1)[0]
+)
+_CREATE_EXPERIENCES: Final = (
+    f"CREATE TABLE IF NOT EXISTS experiences ({_EXPERIENCE_SCHEMA}, PRIMARY KEY (name, idx))"
+)
+_SCHEMA_V2: Final = _SCHEMA + _CREATE_EXPERIENCES + ";\n"
 # Small columns first: SQLite stores a row's head on the b-tree page and the rest in overflow
 # pages, so stamps, commands, counts and the depth-valid bits are read without touching the
 # descriptors, and the views are read without touching the thumbnails.
@@ -126,6 +143,17 @@ _SELECT_VIEW: Final = f"SELECT {', '.join(map(_capped, _VIEW_COLUMNS))} FROM nod
 _SELECT_ALL: Final = f"SELECT {', '.join(map(_capped, _ALL_COLUMNS))} FROM nodes"
 _SELECT_NODE: Final = f"{_SELECT_ALL} WHERE idx = ?"
 _SELECT_THUMBNAIL: Final = f"SELECT {_capped('thumbnail')} FROM nodes WHERE idx = ?"
+_SELECT_THUMBNAILS: Final = (
+    f"SELECT idx, {_capped('thumbnail')} FROM nodes WHERE idx < ? ORDER BY idx"
+)
+_INSERT_EXPERIENCE: Final = (
+    f"INSERT OR REPLACE INTO experiences (name, {', '.join(_ALL_COLUMNS)}) "
+    f"VALUES ({', '.join('?' * (len(_ALL_COLUMNS) + 1))})"
+)
+_SELECT_EXPERIENCES: Final = (
+    f"SELECT name, {', '.join(map(_capped, _VIEW_COLUMNS))} FROM experiences WHERE idx = ? "
+    "ORDER BY name"
+)
 _INSERT_NODE: Final = (
     f"INSERT INTO nodes ({', '.join(_ALL_COLUMNS)}) VALUES ({', '.join('?' * len(_ALL_COLUMNS))})"
 )
@@ -325,6 +353,21 @@ def _read_error(file: FilePath, exc: Exception, what: str) -> MapError:
 #: The memory map ``PRAGMA quick_check`` reads the file through (SQLite caps it at its own
 #: maximum; beyond it the rest is read as usual).
 _CHECK_MMAP_BYTES = 1 << 30
+
+
+def _migrate(conn: sqlite3.Connection) -> None:
+    """Bring a version-1 map to :data:`FORMAT_VERSION` inside the caller's transaction: create
+    the ``experiences`` table and set the version in the header and the metadata (checksum
+    renewed). The nodes are not touched."""
+    entries = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+    entries["format_version"] = json.dumps(FORMAT_VERSION)
+    entries["checksum"] = json.dumps(_meta_crc(entries))
+    conn.execute(_CREATE_EXPERIENCES)
+    conn.executemany(
+        "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
+        [(k, entries[k]) for k in ("format_version", "checksum")],
+    )
+    conn.execute(f"PRAGMA user_version = {FORMAT_VERSION}")
 
 
 def _validate(conn: sqlite3.Connection, path: FilePath) -> tuple[MapMetadata, int]:

@@ -46,7 +46,16 @@ from urllib.parse import quote
 import numpy as np
 from numpy.typing import NDArray
 
-from snapnav.core.path import MapMetadata, Node, PathLike, TaughtPath, as_twist
+from snapnav.core.path import (
+    Experience,
+    MapMetadata,
+    Node,
+    PathLike,
+    TaughtPath,
+    as_twist,
+    check_experience_name,
+    check_offset,
+)
 from snapnav.core.view import View
 from snapnav.errors import CorruptMapError, InputError, MapWriteError, StateError
 from snapnav.io.pathmap.codec import (
@@ -57,19 +66,29 @@ from snapnav.io.pathmap.codec import (
     thumbnail_pixel_limit,
 )
 from snapnav.io.pathmap.lock import WriterLock
-from snapnav.io.pathmap.publish import _build, _complete, _publish, _refuse_existing
+from snapnav.io.pathmap.publish import (
+    _build,
+    _complete,
+    _publish,
+    _refuse_existing,
+    experience_row,
+)
 from snapnav.io.pathmap.schema import (
     _DB_ERRORS,
+    _INSERT_EXPERIENCE,
     _INSERT_NODE,
     _SELECT_ALL,
+    _SELECT_EXPERIENCES,
     _SELECT_NODE,
     _SELECT_THUMBNAIL,
+    _SELECT_THUMBNAILS,
     _SELECT_VIEW,
     _VIEW_COLUMNS,
     FORMAT_VERSION,
     MAX_KEYPOINTS,
     MAX_THUMBNAIL_BYTES,
     _check_header,
+    _migrate,
     _read_error,
     _sidecars,
     _validate,
@@ -97,6 +116,12 @@ def _transaction(
             with contextlib.suppress(sqlite3.Error):
                 conn.execute("ROLLBACK")
         raise MapWriteError(f"{file}: {what} was not written ({exc}){kept}") from exc
+
+
+def _experiences_of(path: Any, index: int) -> dict[str, Experience]:
+    """A path's experiences of node ``index`` (none for a path without experiences)."""
+    of = getattr(path, "experiences", None)
+    return dict(of(index)) if callable(of) else {}
 
 
 class PathMap:
@@ -162,7 +187,12 @@ class PathMap:
         path = FilePath(file)
         _refuse_existing(path, overwrite)
         nodes = [path_obj.node(i) for i in range(len(path_obj))]
-        _publish(_build(path, _complete(path_obj.metadata), nodes), path, overwrite)
+        experiences = [
+            (name, i, e.view, e.offset)
+            for i in range(len(path_obj))
+            for name, e in _experiences_of(path_obj, i).items()
+        ]
+        _publish(_build(path, _complete(path_obj.metadata), nodes, experiences), path, overwrite)
 
     @classmethod
     def open(cls, file: str | os.PathLike[str]) -> PathMap:
@@ -422,6 +452,23 @@ class PathMap:
             raise CorruptMapError(f"{self._file}: node {i} is missing")
         return self._decode_thumb(i, rows[0][0])
 
+    def thumbnails(self) -> list[NDArray[np.uint8] | None]:
+        """Every node's thumbnail in order (None where a node has none), read with one query:
+        what the place index compares as whole images (about 5 KB each)."""
+        sql = _SELECT_THUMBNAILS
+        out: list[NDArray[np.uint8] | None] = []
+        try:
+            with self._lock:
+                for k, (idx, blob) in enumerate(self._live().execute(sql, (len(self),))):
+                    if idx != k:
+                        raise CorruptMapError(f"{self._file}: node {k} is missing")
+                    out.append(self._decode_thumb(k, blob))
+        except _DB_ERRORS as exc:
+            raise _read_error(self._file, exc, "reading thumbnails") from exc
+        if len(out) != len(self):
+            raise CorruptMapError(f"{self._file}: {len(out)} nodes readable, {len(self)} expected")
+        return out
+
     def thumbnail_indices(self) -> list[int]:
         """Indices of the nodes that have a thumbnail."""
         rows = self._query(
@@ -431,12 +478,25 @@ class PathMap:
         return [int(r[0]) for r in rows]
 
     def to_path(self) -> TaughtPath:
-        """An in-memory :class:`snapnav.core.path.Path` copy of the whole map."""
+        """An in-memory :class:`snapnav.core.path.Path` copy of the whole map, experiences
+        included."""
         sql = f"{_SELECT_ALL} WHERE idx < ? ORDER BY idx"
         rows = self._query(sql, (len(self),), "reading all nodes")
         if len(rows) != len(self):
             raise CorruptMapError(f"{self._file}: {len(rows)} nodes readable, {len(self)} expected")
-        return TaughtPath(self._metadata, [self._decode_node(r) for r in rows])
+        path = TaughtPath(self._metadata, [self._decode_node(r) for r in rows])
+        for name in self.experience_names():
+            for i in self._experience_nodes(name):
+                e = self.experiences(i)[name]
+                path.add_experience(name, i, e.view, e.offset)
+        return path
+
+    def _experience_nodes(self, name: str) -> list[int]:
+        rows = self._query(
+            "SELECT idx FROM experiences WHERE name = ? AND idx < ? ORDER BY idx",
+            (name, len(self)), "reading experiences",
+        )  # fmt: skip
+        return [int(r[0]) for r in rows]
 
     # -- writing -------------------------------------------------------------------------------
     def append(
@@ -479,6 +539,61 @@ class PathMap:
             self._stamps = np.append(self._stamps, stamp)
             self._commands = None
         return index
+
+    # -- experiences -----------------------------------------------------------------------------
+    def add_experience(
+        self, name: str, index: int, view: View, offset: Any = (0.0, 0.0, 0.0)
+    ) -> None:
+        """Keep ``view`` as how node ``index`` looked in experience ``name`` (another light or
+        season, recorded by a repeat run: ``Navigator.start_repeat(experience=…)``), taken
+        ``offset`` = (x, y, θ) away from the node (:class:`~snapnav.core.path.Experience`);
+        one view per node and experience, a later one replaces it. Committed at once, like
+        :meth:`append`. A version-1 map becomes version 2 (the ``experiences`` table is
+        added, its nodes are untouched) in the same transaction."""
+        conn = self._live()
+        if not self._writable:
+            raise MapWriteError(
+                f"{self._file}: opened read-only (PathMap.open); use PathMap.resume to add "
+                "experiences"
+            )
+        check_experience_name(name)
+        i = self._check_index(index)
+        if not isinstance(view, View):
+            raise InputError(f"an experience needs a View, got {type(view).__name__}")
+        row = experience_row(name, i, view, check_offset(offset), self._thumb_pixels)
+        with self._lock:
+            with _transaction(conn, self._file, f"experience {name!r} of node {i}"):
+                if self._format_version < FORMAT_VERSION:
+                    _migrate(conn)
+                conn.execute(_INSERT_EXPERIENCE, row)
+            self._format_version = FORMAT_VERSION
+
+    def experience_names(self) -> list[str]:
+        """The names of the experiences any node has, sorted (none in a version-1 map)."""
+        if self._format_version < 2:
+            return []
+        rows = self._query(
+            "SELECT DISTINCT name FROM experiences ORDER BY name", (), "reading experiences"
+        )
+        return [str(r[0]) for r in rows]
+
+    def experiences(self, index: int) -> dict[str, Experience]:
+        """Node ``index``'s experiences by name (empty when it has none)."""
+        i = self._check_index(index)
+        if self._format_version < 2:
+            return {}
+        rows = self._query(_SELECT_EXPERIENCES, (i,), f"reading the experiences of node {i}")
+        out: dict[str, Experience] = {}
+        for row in rows:
+            name, offset = row[0], (row[3], row[4], row[8])  # the vx, vy and wz columns
+            if not isinstance(name, str) or row[1] != i:
+                raise CorruptMapError(f"{self._file}: node {i}: damaged experience row")
+            view = self._decode_row_view(row[1:])
+            try:
+                out[name] = Experience(view, check_offset(offset))
+            except InputError as exc:
+                raise CorruptMapError(f"{self._file}: node {i}: damaged experience offset") from exc
+        return out
 
     # -- derived data ----------------------------------------------------------------------------
     def store_derived(self, key: str, data: bytes) -> None:

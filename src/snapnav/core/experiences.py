@@ -1,0 +1,182 @@
+"""Experiences: the taught path seen again under other conditions, and homing to the best one.
+
+A path taught in the morning looks different at dusk or after the leaves came out. Instead of
+hoping that one set of snapshots matches every light, a map can keep several *experiences* of
+each node (VT&R3's multi-experience idea, on the snapnav map): the privileged one recorded when
+the path was taught, and others recorded by later repeat runs under other conditions
+(``Navigator.start_repeat(path, experience="dusk")``). Every experience is a :class:`View` of
+the node's place, so homing to it is ordinary homing.
+
+**Recording** (:meth:`Experiences.observe`). While a run records experience *E*, each frame that
+homes successfully to its target node *k* (with at least ``min_inliers`` inliers) is a candidate
+for *k*; of those, the one with the smallest homing magnitude — the frame taken closest to the
+node — is written as *E*'s view of *k* when the target moves on (or the run ends), together with
+the node's pose relative to that frame, o = (x, y, θ) = ν_R / λ of its homing (eq. 4.6, first
+order: :meth:`~snapnav.core.homing.result.HomingResult.pose_error`). Only frames of the
+``REPEATING`` state count, so a localization or a double check never records anything.
+
+**Homing** (:meth:`Experiences.best`). The frame is homed to the privileged view first. Only
+when that homing is *weak* — failed, or fewer than ``weak_inliers`` inliers — is it also homed to
+the node's experience views (at most ``max_per_frame`` of them, those whose past homings had the
+most inliers first), and the result with the most inliers is used:
+
+    h* = argmax_{v ∈ {privileged} ∪ experiences(k)} n_in(home(frame, v))   if h_priv is weak
+
+so the robot homes to whichever recorded appearance the present one resembles when the taught
+one no longer serves. An experience view was taken a repeat's error away from the node (about
+1 cm dense, about 10 cm sparse in the simulator's office), so a homing to it is moved by the
+recorded offset: with p_e = (x_e, y_e, θ_e) the experience's pose relative to the robot from its
+homing, the node lies at
+
+    p = (x_e + x cos θ_e − y sin θ_e,  y_e + x sin θ_e + y cos θ_e,  θ_e + θ)
+
+and the homing's robot twist becomes λ·p in (vx, vy, ωz) (the other components kept), its
+magnitude recomputed (:func:`shifted`). A good privileged homing is still kept: the offset is
+only first order. Localization verifies its candidates against every
+view of a node and keeps the best place score (:meth:`Experiences.views`,
+``homing_curves(alternatives=…)``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from snapnav.core.homing.result import DEFAULT_MAGNITUDE_LENGTH_M, HomingResult, homing_magnitude
+from snapnav.core.path import Experience, check_experience_name
+from snapnav.core.view import View
+from snapnav.errors import ConfigError
+
+
+def shifted(
+    result: HomingResult, offset: tuple[float, float, float], magnitude_length_m: float
+) -> HomingResult:
+    """The homing to an experience view moved to the node by the recorded ``offset`` (the
+    module docstring's equation); a failed homing or a zero offset unchanged."""
+    if not result.ok or offset == (0.0, 0.0, 0.0):
+        return result
+    xe, ye, te = result.pose_error()
+    ox, oy, ot = offset
+    c, s = math.cos(te), math.sin(te)
+    x, y, t = xe + c * ox - s * oy, ye + s * ox + c * oy, te + ot
+    g = result.gain if (result.gain > 0 and math.isfinite(result.gain)) else 1.0
+    twist = np.array(result.twist_robot, dtype=np.float64, copy=True)
+    twist[0], twist[1], twist[5] = g * x, g * y, g * t
+    magnitude = homing_magnitude(twist, g, magnitude_length_m)
+    return dataclasses.replace(result, twist_robot=twist, magnitude=magnitude)
+
+
+@dataclass(frozen=True)
+class ExperienceConfig:
+    """``min_inliers``: a frame is recorded only from a homing with at least this many inliers;
+    ``weak_inliers``: experiences are homed to only when the privileged view's homing failed or
+    has fewer inliers than this; ``max_per_frame``: experience views homed to per frame then."""
+
+    min_inliers: int = 20
+    weak_inliers: int = 60
+    max_per_frame: int = 2
+
+    def __post_init__(self) -> None:
+        if self.min_inliers < 1 or self.max_per_frame < 0 or self.weak_inliers < 0:
+            raise ConfigError(
+                "experiences need min_inliers ≥ 1, weak_inliers ≥ 0 and max_per_frame ≥ 0"
+            )
+
+
+class Experiences:
+    """The experiences of the path being repeated: cached views per node, the choice of the
+    best one per frame, and the recording of this run as experience ``record`` (None: none)."""
+
+    def __init__(
+        self,
+        path: Any,
+        record: str | None = None,
+        config: ExperienceConfig | None = None,
+        magnitude_length_m: float = DEFAULT_MAGNITUDE_LENGTH_M,
+    ) -> None:
+        self.config = config or ExperienceConfig()
+        self._length = magnitude_length_m
+        self._path = path
+        self._record = None if record is None else check_experience_name(record)
+        if self._record is not None:
+            add = getattr(path, "add_experience", None)
+            if not callable(add) or getattr(path, "writable", True) is False:
+                raise ConfigError(
+                    f"recording experience {record!r} needs a writable path (a TaughtPath or a "
+                    "PathMap opened with PathMap.resume)"
+                )
+        names = getattr(path, "experience_names", None)
+        self.names: list[str] = list(names()) if callable(names) else []
+        self._of: dict[int, dict[str, Experience]] = {}
+        self._inliers: dict[str, float] = {}  # running mean of each experience's inliers
+        #: node, magnitude, view and the node's pose relative to it
+        self._pending: tuple[int, float, View, tuple[float, float, float]] | None = None
+        self.recorded = 0
+
+    @property
+    def active(self) -> bool:
+        """Whether the path has experiences to home to."""
+        return bool(self.names)
+
+    def of(self, index: int) -> dict[str, Experience]:
+        """Node ``index``'s experiences (cached; empty without experiences)."""
+        if not self.names:
+            return {}
+        got = self._of.get(index)
+        if got is None:
+            got = dict(self._path.experiences(index))
+            got.pop(self._record or "", None)  # never home to what this run is writing
+            self._of[index] = got
+        return got
+
+    def views(self, index: int) -> list[View]:
+        """Node ``index``'s experience views (what localization verifies against as well)."""
+        return [e.view for e in self.of(index).values()]
+
+    def best(
+        self, home: Callable[[View], HomingResult], index: int, first: HomingResult
+    ) -> HomingResult:
+        """``first`` (the homing to the privileged view) unless it is weak; then the homing
+        with the most inliers among it and ``home(v)`` for at most ``max_per_frame`` of node
+        ``index``'s experience views."""
+        if not self.names or self.config.max_per_frame == 0:
+            return first
+        if first.ok and first.n_inliers >= self.config.weak_inliers:
+            return first
+        named = sorted(self.of(index).items(), key=lambda kv: -self._inliers.get(kv[0], 0.0))
+        best = first
+        for name, e in named[: self.config.max_per_frame]:
+            r = shifted(home(e.view), e.offset, self._length)
+            seen = float(r.n_inliers if r.ok else 0)
+            self._inliers[name] = 0.8 * self._inliers.get(name, seen) + 0.2 * seen
+            if r.ok and (not best.ok or r.n_inliers > best.n_inliers):
+                best = r
+        return best
+
+    def observe(self, repeating: bool, index: int | None, view: View | None,
+                homing: HomingResult | None) -> None:  # fmt: skip
+        """One repeat frame: its target node, view and homing (see the module docstring)."""
+        if self._record is None:
+            return
+        if self._pending is not None and (not repeating or index != self._pending[0]):
+            self.flush()
+        if not repeating or index is None or view is None or homing is None:
+            return
+        if not homing.ok or homing.n_inliers < self.config.min_inliers:
+            return
+        if self._pending is None or homing.magnitude < self._pending[1]:
+            self._pending = (index, float(homing.magnitude), view, homing.pose_error())
+
+    def flush(self) -> None:
+        """Write the pending recorded view (the run ended or moved on)."""
+        if self._pending is None or self._record is None:
+            return
+        index, _, view, offset = self._pending
+        self._pending = None
+        self._path.add_experience(self._record, index, view, offset)
+        self.recorded += 1

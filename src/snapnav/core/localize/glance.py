@@ -1,0 +1,138 @@
+"""A glance: the whole-image descriptor that finds places through changes of light.
+
+The bag-of-words :class:`~snapnav.core.localize.place_index.PlaceIndex` votes with local
+features; under another light most of them change (a frame 1.5 EV brighter keeps ~15 % of
+its corners' matches and its words move), so on a 10,000-node map its shortlist held the true
+place for only 37 % of such queries. A *glance* compares the whole picture at very low
+resolution after normalising every pixel by its neighbourhood (the patch normalisation of
+SeqSLAM, Milford & Wyeth 2012), which removes any locally affine change of brightness —
+exposure, gamma to first order, a tint, a sun gradient — and keeps the layout of the scene.
+
+Definition. The frame is shrunk (area interpolation) to the thumbnail the map keeps of every
+node (80×60 grey: ``View.thumbnail``, :func:`snapnav.core.features.thumbnail`), then to
+``width`` × ``height`` pixels g(u, v), and each pixel normalised over the k×k window around
+it (k = ``window``):
+
+    n(u, v) = clip((g − μ_k(u, v)) / √(σ²_k(u, v) + ε), −3, 3),   ε = 4 grey levels²
+
+A node's code is the central crop of n, ``shift`` pixels narrower on each side, with its mean
+removed and scaled to unit length; the query's codes are the same crops moved by
+s = −shift … +shift pixels. The similarity of query q to node j is the best normalised cross
+correlation over those shifts,
+
+    c_j = max_s ⟨q_s, m_j⟩ ∈ [−1, 1],
+
+so a turn of up to ``shift`` pixels (±5° with the defaults at a 60° field of view) costs
+nothing. :func:`fused_scores` combines it with the bag-of-words score. Pure NumPy and OpenCV.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Final
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from snapnav.errors import ConfigError
+
+FloatArray = NDArray[np.float64]
+
+_EPS: Final = 4.0
+_CLIP: Final = 3.0
+
+
+@dataclass(frozen=True)
+class GlanceConfig:
+    """Size of the normalised image (``width`` × ``height`` pixels), the normalisation window
+    ``window`` (odd, pixels) and the horizontal ``shift`` (pixels) searched at query time."""
+
+    width: int = 32
+    height: int = 24
+    window: int = 5
+    shift: int = 2
+
+    def __post_init__(self) -> None:
+        if not (8 <= self.width <= 256 and 6 <= self.height <= 256):
+            raise ConfigError(
+                f"glance size must be 8..256 × 6..256, got {self.width}×{self.height}"
+            )
+        if self.window < 3 or self.window % 2 == 0:
+            raise ConfigError(f"glance window must be odd and ≥ 3, got {self.window}")
+        if not 0 <= self.shift <= (self.width - 4) // 2:
+            raise ConfigError(f"glance shift must be in 0..{(self.width - 4) // 2}")
+
+    @property
+    def code_size(self) -> int:
+        """Values in one code: (width − 2·shift) × height."""
+        return (self.width - 2 * self.shift) * self.height
+
+
+def normalised(grey: NDArray[Any], config: GlanceConfig) -> NDArray[np.float32] | None:
+    """n(u, v) of the module docstring for a grey image of any size; None if it is not a
+    non-empty 2-D array with finite values."""
+    g = np.asarray(grey)
+    if g.ndim != 2 or g.size == 0:
+        return None
+    g = g.astype(np.float32, copy=False)
+    if not np.isfinite(g).all():
+        return None
+    g = cv2.resize(g, (config.width, config.height), interpolation=cv2.INTER_AREA)
+    k = (config.window, config.window)
+    mu = cv2.blur(g, k, borderType=cv2.BORDER_REFLECT)
+    var = np.maximum(cv2.blur(g * g, k, borderType=cv2.BORDER_REFLECT) - mu * mu, 0.0)
+    return np.clip((g - mu) / np.sqrt(var + _EPS), -_CLIP, _CLIP).astype(np.float32)
+
+
+def _unit(crop: NDArray[np.float32]) -> NDArray[np.float32]:
+    c = crop.ravel() - crop.mean()
+    norm = float(np.linalg.norm(c))
+    out = c / norm if norm > 1e-6 else np.zeros_like(c)
+    return np.asarray(out, dtype=np.float32)
+
+
+def node_code(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.float32]:
+    """A node's code (``config.code_size``,): the central crop, unit length; zeros (similar to
+    nothing) for a missing or unusable thumbnail or a uniform one."""
+    n = None if grey is None else normalised(grey, config)
+    if n is None:
+        return np.zeros(config.code_size, np.float32)
+    s = config.shift
+    return _unit(n[:, s : config.width - s])
+
+
+def query_codes(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.float32] | None:
+    """The query's codes (2·shift + 1, code_size): the crop moved by −shift … +shift pixels;
+    None for a missing or unusable image."""
+    n = None if grey is None else normalised(grey, config)
+    if n is None:
+        return None
+    w = config.width - 2 * config.shift
+    return np.stack([_unit(n[:, o : o + w]) for o in range(2 * config.shift + 1)])
+
+
+def similarities(codes: NDArray[np.float32], query: NDArray[np.float32]) -> FloatArray:
+    """c_j = max_s ⟨q_s, m_j⟩ (N,) of the query codes (S, D) to the node codes (N, D)."""
+    if codes.shape[0] == 0:
+        return np.zeros(0)
+    return np.asarray((codes @ query.T).max(axis=1), dtype=np.float64)
+
+
+def robust_z(scores: FloatArray) -> FloatArray:
+    """Scores rescaled so that the median node is 0 and the 99th percentile is 1:
+    z = (s − median) / (p₉₉ − median); all zeros when they do not spread."""
+    if scores.size == 0:
+        return scores
+    med = float(np.median(scores))
+    spread = float(np.percentile(scores, 99)) - med
+    return (scores - med) / spread if spread > 1e-12 else np.zeros_like(scores)
+
+
+def fused_scores(bow: FloatArray, glance: FloatArray | None) -> FloatArray:
+    """The shortlist's ranking score: s_j = max(z(bow)_j, z(glance)_j) (:func:`robust_z`), so
+    a node ranks high when either the local features or the whole picture say it is the place;
+    the bag-of-words scores alone when there is no glance."""
+    if glance is None or glance.shape != bow.shape:
+        return bow
+    return np.maximum(robust_z(bow), robust_z(glance))
