@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 import snapnav
 from snapnav.core.features import FeatureConfig
 from snapnav.core.frame import Frame
-from snapnav.core.localize.place_index import PlaceIndex
+from snapnav.core.localize.search import build_index
 from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
 from snapnav.core.path import MapMetadata
 from snapnav.sim import runner
@@ -147,7 +147,7 @@ def build(
                     drive = _render_drive(sim, w, poses, first, drive_frames, q_img, q_dep)
             print(f"  {sc.name}: {take} nodes, {len(store)} in the map "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
-        index = PlaceIndex.build(store.views(), cfg.place_index)
+        index = build_index(store, cfg.place_index)  # as Navigator.stop_teach builds it
         store.store_derived(PLACE_INDEX_KEY, index.to_bytes())
     tmp.replace(file)
     img, img_off = _pack(q_img)

@@ -190,6 +190,8 @@ HISTORICAL = {
     "generalize_planar.png": "its plot",
     "generalize_brisk.json": "evaluation worlds with OpenCV's BRISK detector, before fast_brisk",
     "generalize_brisk.png": "its plot",
+    "generalize_fast_brisk.json": "evaluation worlds with fast_brisk, before the glance and CLAHE",
+    "generalize_fast_brisk.png": "its plot",
     "generalize_fullres_check.json": "a 640×480 check of the 320×240 evaluation",
     "generalize_fullres_check.png": "its plot",
     "generalize_sampled_belief.json": "sampled variations before the planar homing solve",
