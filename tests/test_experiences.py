@@ -158,3 +158,16 @@ def test_a_homing_to_an_experience_is_moved_to_the_node_by_its_offset() -> None:
     assert np.allclose(t.twist_robot[[0, 1, 5]], [0.0, 0.2, np.pi + 0.2])
     assert shifted(result(0), (1.0, 1.0, 1.0), 0.5).ok is False
     assert shifted(r, (0.0, 0.0, 0.0), 0.5) is r
+
+
+def test_the_sim_command_refuses_a_bad_experience_name_before_running(tmp_path: FilePath) -> None:
+    from typer.testing import CliRunner
+
+    from snapnav.cli import _register_all, app
+
+    _register_all()
+    out = tmp_path / "report"
+    result = CliRunner().invoke(app, ["sim", "office", "--experience", "", "--out", str(out)])
+    assert result.exit_code == 1
+    assert "experience name" in result.output
+    assert not out.exists()  # nothing ran, nothing was written
