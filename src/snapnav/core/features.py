@@ -532,6 +532,18 @@ if _xfeatures2d() is not None:  # opencv-contrib installed instead of opencv
     register_detector("star_brief", _star_brief, select_before_compute=True)
 
 
+def resolved_normalize(method: Normalize, robot: str) -> Normalize:
+    """``method`` with ``"auto"`` resolved for a robot type: ``"none"`` for a boat (on water CLAHE
+    turns the waves' glitter into corners), ``"clahe"`` otherwise.
+
+    >>> resolved_normalize("auto", "boat"), resolved_normalize("auto", "diff_drive")
+    ('none', 'clahe')
+    """
+    if method != "auto":
+        return method
+    return "none" if robot == "boat" else "clahe"
+
+
 def normalize_grey(grey: NDArray[np.uint8], method: Normalize) -> NDArray[np.uint8]:
     """The grey image (H×W uint8) normalised before detection: ``"none"`` returns it unchanged,
     ``"clahe"`` (and ``"auto"``) equalises it tile by tile (8×8 tiles, clip limit 2, see the

@@ -69,7 +69,7 @@ from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams
 from snapnav.core.arbiter.safety import ObstacleStatus, corridor_length
 from snapnav.core.camera import CameraModel
 from snapnav.core.experiences import ExperienceConfig, Experiences
-from snapnav.core.features import Normalize, detector_names, thumbnail
+from snapnav.core.features import detector_names, resolved_normalize, thumbnail
 from snapnav.core.frame import Frame
 from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.core.homing.result import FailureReason, HomingResult
@@ -237,9 +237,9 @@ def _homing_config(config: NavigatorConfig) -> HomingConfig:
     """The homing config with ``features.normalize = "auto"`` resolved: CLAHE for a ground
     robot, none for a boat (:class:`~snapnav.core.features.FeatureConfig`)."""
     h = config.homing
-    if h.features.normalize != "auto":
+    norm = resolved_normalize(h.features.normalize, config.robot)
+    if norm == h.features.normalize:
         return h
-    norm: Normalize = "none" if config.robot == "boat" else "clahe"
     return dataclasses.replace(h, features=dataclasses.replace(h.features, normalize=norm))
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from snapnav.config import Settings
+from snapnav.core.features import resolved_normalize
 from snapnav.core.frame import Frame
 from snapnav.core.homing import HomingConfig, HomingResult, VisualHoming
 from snapnav.core.localize import LocalizationConfig
@@ -47,9 +48,7 @@ class AlongRun:
 def _homing_for_map(pathmap: PathMap, settings: Settings) -> VisualHoming:
     homing_cfg = getattr(settings.navigator, "homing", None) or HomingConfig()
     meta = pathmap.metadata
-    norm = homing_cfg.features.normalize
-    if norm == "auto":  # as the navigator resolves it: none for a boat, CLAHE otherwise
-        norm = "none" if meta.robot == "boat" else "clahe"
+    norm = resolved_normalize(homing_cfg.features.normalize, meta.robot)  # as the navigator
     features = dataclasses.replace(
         homing_cfg.features,
         type=meta.feature_type,
