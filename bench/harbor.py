@@ -134,14 +134,14 @@ def twist_only_navigator(response_s: float | None) -> Any:
     return make
 
 
-def taught_depth_navigator(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
-    """The default navigator with the triangulated snapshot depth switched on for the boat."""
+def no_taught_depth_navigator(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
+    """The default navigator without the triangulated snapshot depth (the boat's default)."""
     from snapnav.core.navigator import Navigator, NavigatorConfig
     from snapnav.core.taught_depth import TaughtDepthConfig
 
     return Navigator(
         camera,
-        NavigatorConfig(variant=variant, robot=robot, taught_depth=TaughtDepthConfig(boat=True)),
+        NavigatorConfig(variant=variant, robot=robot, taught_depth=TaughtDepthConfig(boat=False)),
     )
 
 
@@ -224,9 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mismatch", action="store_true", help="also the mismatched twist-only boat")
     ap.add_argument("--half", action="store_true", help="320×240 instead of 640×480")
     ap.add_argument(
-        "--taught-depth",
+        "--no-taught-depth",
         action="store_true",
-        help="triangulate far snapshot points for the boat too (taught_depth.boat)",
+        help="without the triangulated snapshot depth (TaughtDepthConfig(boat=False))",
     )
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
@@ -252,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         results["teach"] = {"duration_s": taught.duration_s, "wall_s": time.perf_counter() - t0,
                             "nodes": {v: len(p) for v, p in taught.paths.items()}}  # fmt: skip
     log(f"taught: {results['teach']}")
-    factory = taught_depth_navigator if args.taught_depth else default_navigator
+    factory = no_taught_depth_navigator if args.no_taught_depth else default_navigator
     for wind in args.winds:
         every = not args.quick and wind in args.all_starts
         starts = STARTS if every else {"on_path": STARTS["on_path"]}

@@ -10,6 +10,7 @@ the snapshot as it was.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from snapnav.core.taught_depth import (
     PathOdometry,
     PlanarMotion,
     TaughtDepthConfig,
+    command_scale,
     integrate_commands,
     partner_node,
     triangulate_view,
@@ -218,8 +220,120 @@ def test_the_path_odometry_gives_the_same_partner_and_motion_as_the_walk(
         {"inlier_px": 0.0},
         {"min_points": 2},
         {"match_ratio": 1.5},
+        {"far_min_m": 0.0},
+        {"fill_radius_px": -1.0},
+        {"fill_radius_px": math.inf},
+        {"fill_min": 0},
+        {"scale_nodes": 1},
     ],
 )
 def test_bad_options_are_refused(bad: dict[str, float]) -> None:
     with pytest.raises(ConfigError):
         TaughtDepthConfig(**bad)  # type: ignore[arg-type]
+
+
+def _lake(seed: int, n_near: int = 200, n_far: int = 200):
+    """A boathouse-like cluster 6–15 m ahead and a far shore 80–300 m away, both in view."""
+    rng = np.random.default_rng(seed)
+    near = np.stack((rng.uniform(6, 15, n_near), rng.uniform(-2, 2, n_near),
+                     rng.uniform(-0.3, 2.5, n_near)), axis=1)  # fmt: skip
+    dist, bearing = rng.uniform(80, 300, n_far), rng.uniform(-0.45, 0.45, n_far)
+    far = np.stack((dist * np.cos(bearing), dist * np.sin(bearing),
+                    rng.uniform(0.0, 20.0, n_far)), axis=1)  # fmt: skip
+    pts = np.vstack((near, far))
+    return rng, pts, rng.integers(0, 256, size=(pts.shape[0], 64), dtype=np.uint8)
+
+
+def _lake_pair(seed: int, unmatched: float = 0.0):
+    rng, pts, desc = _lake(seed)
+    uv_i, z_i = _project(pts, 0.0, 0.0, 0.0)
+    uv_j, z_j = _project(pts, 1.0, 0.0, 0.0)
+    seen = CAM.in_image(uv_i) & CAM.in_image(uv_j) & (z_i > 0) & (z_j > 0)
+    uv_i, z_i, uv_j, z_j, d = uv_i[seen], z_i[seen], uv_j[seen], z_j[seen], desc[seen]
+    d_j = d.copy()
+    lost = rng.random(d.shape[0]) < unmatched  # the partner does not see these again
+    d_j[lost] = rng.integers(0, 256, size=(int(lost.sum()), 64), dtype=np.uint8)
+    none = np.zeros(d.shape[0], bool)
+    view_i = _view(uv_i + rng.normal(0, 0.3, uv_i.shape), z_i, none, d)
+    view_j = _view(uv_j + rng.normal(0, 0.3, uv_j.shape), z_j, none, d_j)
+    return view_i, view_j, z_i, lost
+
+
+def test_far_points_get_a_far_depth_and_near_points_are_never_taken_for_far() -> None:
+    """Points beyond what a metre of baseline can range get the lower bound of their depth
+    (≥ far_min_m) instead of the fallback: they then measure rotation, not translation."""
+    view_i, view_j, z_true, _ = _lake_pair(4)
+    motion = PlanarMotion(1.0, 0.0, 0.0, 1.0)
+    off = triangulate_view(CAM, view_i, view_j, motion, TaughtDepthConfig(far_points=False))
+    on = triangulate_view(CAM, view_i, view_j, motion, TaughtDepthConfig(far_points=True))
+    cfg = TaughtDepthConfig()
+    far = on.view.depth_valid & (on.view.depth_m >= cfg.far_min_m)
+    assert np.count_nonzero(far) >= 0.2 * np.count_nonzero(z_true > 80)
+    assert np.all(z_true[far] >= cfg.far_min_m)  # a lower bound: never a near point
+    assert np.all(on.view.depth_m[far] <= z_true[far] * 1.05)
+    assert np.count_nonzero(off.view.depth_valid & (z_true > 80)) < np.count_nonzero(far)
+    near = off.view.depth_valid  # the points ranged without the option keep their depth
+    assert np.array_equal(on.view.depth_m[near], off.view.depth_m[near])
+
+
+def test_unmatched_keypoints_take_the_depth_of_their_neighbours() -> None:
+    view_i, view_j, z_true, lost = _lake_pair(5, unmatched=0.5)
+    motion = PlanarMotion(1.0, 0.0, 0.0, 1.0)
+    plain = triangulate_view(CAM, view_i, view_j, motion, TaughtDepthConfig(fill_radius_px=0.0))
+    filled = triangulate_view(CAM, view_i, view_j, motion, TaughtDepthConfig(fill_radius_px=60.0))
+    got = filled.view.depth_valid & ~plain.view.depth_valid
+    assert np.count_nonzero(got) >= 0.3 * np.count_nonzero(lost)
+    assert filled.n_triangulated == plain.n_triangulated + np.count_nonzero(got)
+    near = got & (z_true < 20)  # on the cluster the neighbours' depth is the point's
+    inv_err = np.abs(1 / filled.view.depth_m[near] - 1 / z_true[near])
+    assert np.median(inv_err) < 0.03
+    kept = plain.view.depth_valid
+    assert np.array_equal(filled.view.depth_m[kept], plain.view.depth_m[kept])
+
+
+def _overstated_path(factor: float, n: int = 12):
+    """Nodes 0.35 m apart in truth whose commands claim 0.35/``factor`` m; every snapshot measures
+    the points nearer than 4 m (a Kinect)."""
+    rng = np.random.default_rng(6)
+    m = 400
+    pts = np.stack((rng.uniform(2.5, 30.0, m), rng.uniform(-3, 3, m), rng.uniform(-0.3, 2.0, m)),
+                   axis=1)  # fmt: skip
+    desc = rng.integers(0, 256, size=(m, 64), dtype=np.uint8)
+    views = []
+    for k in range(n):
+        uv, z = _project(pts, 0.35 * k, 0.0, 0.0)
+        seen = CAM.in_image(uv) & (z > 0)
+        uv_s = np.full_like(uv, -100.0)
+        uv_s[seen] = uv[seen] + rng.normal(0, 0.3, (int(seen.sum()), 2))
+        view = _view(uv_s, z, seen & (z < 4.0), desc).subset(np.flatnonzero(seen))
+        views.append(view)
+    stamps = 0.1 * np.arange(n)
+    commands = np.zeros((n, 6))
+    commands[:, 0] = 3.5 / factor  # m/s over 0.1 s: 0.35/factor m per node
+    return PathOdometry.of(stamps, commands), views
+
+
+@pytest.mark.parametrize("factor", [0.7, 1.0, 1.3])
+def test_the_command_scale_is_measured_where_the_snapshots_measured_depth(factor: float) -> None:
+    odometry, views = _overstated_path(factor)
+    k = command_scale(CAM, odometry, views.__getitem__, TaughtDepthConfig())
+    assert k == pytest.approx(factor, rel=0.05)
+    # scaled, the translation between nodes is the true one
+    j = odometry.partner(0, TaughtDepthConfig())
+    assert j is not None
+    assert odometry.scaled(k).motion(0, j).x == pytest.approx(0.35 * j, rel=0.05)
+
+
+def test_without_measured_depth_the_command_scale_is_one() -> None:
+    odometry, views = _overstated_path(0.7)
+    blind = [replace(v, depth_valid=np.zeros(v.n, bool)) for v in views]
+    assert command_scale(CAM, odometry, blind.__getitem__, TaughtDepthConfig()) == 1.0
+
+
+def test_the_boat_gets_far_points_fill_and_scale_a_ground_robot_none() -> None:
+    boat = TaughtDepthConfig().resolved("boat", 320)
+    assert (boat.far_points, boat.fill_radius_px, boat.calibrate_scale) == (True, 40.0, True)
+    ground = TaughtDepthConfig().resolved("diff_drive", 320)
+    assert (ground.far_points, ground.fill_radius_px, ground.calibrate_scale) == (False, 0.0, False)
+    mine = TaughtDepthConfig(fill_radius_px=0.0, far_points=False).resolved("boat", 320)
+    assert (mine.far_points, mine.fill_radius_px) == (False, 0.0)  # a choice is kept

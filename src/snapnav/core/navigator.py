@@ -100,7 +100,12 @@ from snapnav.core.supervisor import (
     TrackingRequest,
     Trigger,
 )
-from snapnav.core.taught_depth import PathOdometry, TaughtDepthConfig, triangulated_view
+from snapnav.core.taught_depth import (
+    PathOdometry,
+    TaughtDepthConfig,
+    command_scale,
+    triangulated_view,
+)
 from snapnav.core.view import View
 from snapnav.errors import ConfigError, InputError, StateError
 
@@ -610,11 +615,11 @@ class Navigator:
     def _target_view(self, index: int) -> View:
         """Node ``index``'s view with depths triangulated for its unmeasured keypoints
         (:mod:`snapnav.core.taught_depth`), computed once per node; the plain view when the
-        option is off, for a boat unless ``taught_depth.boat`` (its commands do not tell its
-        drift) and for a sparse path unless ``taught_depth.sparse``."""
+        option is off, for a boat unless ``taught_depth.boat`` and for a sparse path unless
+        ``taught_depth.sparse``."""
         view = self._target_views.get(index)
         if view is None:
-            cfg = self.config.taught_depth
+            cfg = self._taught_depth()
             if (
                 not cfg.enabled
                 or (self.config.robot == "boat" and not cfg.boat)
@@ -629,11 +634,21 @@ class Navigator:
             self._target_views[index] = view
         return view
 
+    def _taught_depth(self) -> TaughtDepthConfig:
+        """``config.taught_depth`` with its per-robot defaults resolved."""
+        return self.config.taught_depth.resolved(self.config.robot, self.camera.width)
+
     def _path_odometry(self) -> PathOdometry:
         """The repeated path's nodes dead-reckoned from the recorded commands, once per
         repeat (:class:`~snapnav.core.taught_depth.PathOdometry`)."""
         if self._odometry is None:
-            self._odometry = PathOdometry.of(*self.supervisor.taught_motion)
+            odometry = PathOdometry.of(*self.supervisor.taught_motion)
+            cfg = self._taught_depth()
+            if cfg.calibrate_scale:
+                odometry = odometry.scaled(
+                    command_scale(self.camera, odometry, self._node_view, cfg)
+                )
+            self._odometry = odometry
         return self._odometry
 
     def place_index(self, path: PathLike | None = None) -> PlaceIndex:

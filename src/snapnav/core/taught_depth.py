@@ -68,10 +68,25 @@ class TaughtDepthConfig:
         yaw_search_rad: half-width of the yaw search around the integrated heading.
         min_points: fewest epipolar inliers for the yaw to count (else the snapshot is kept).
         match_ratio: ratio test of the node-to-node matching.
-        boat: also for a boat (off by default: the commands of a boat taught in a current or
-            wind do not tell its drift, so the translation between nodes would be wrong).
+        boat: also for a boat (default; there with ``far_points``, ``fill_radius_px`` and
+            ``calibrate_scale`` on unless set: without them the far points sit at the fallback
+            depth and the boat's commands overstate its distances, ``docs/boat.md``).
         sparse: also for a sparse path (off by default: in the simulated office the sparse
             repeat tracked 1 cm worse with it, 11.7 against 10.6 cm RMS).
+        far_points: also give the epipolar inliers that are certainly farther than
+            ``far_min_m`` their depth's lower bound (:func:`_far_points`), so that they
+            measure rotation instead of sitting at the fallback depth (None: on for a boat,
+            off for a ground robot).
+        far_min_m: the least lower bound of a far point's depth (2.5 × the Kinect's 10 m
+            fallback).
+        fill_radius_px: a keypoint left without a depth gets the median inverse depth of
+            the keypoints with one within this radius (:func:`_fill_from_neighbours`); 0: off
+            (None: an eighth of the image width for a boat, off for a ground robot).
+        fill_min: the fewest neighbours with a depth for a fill.
+        calibrate_scale: rescale the recorded commands' distances by :func:`command_scale`
+            before triangulating (for a robot that does not reach its commanded speed; None:
+            on for a boat, off for a ground robot).
+        scale_nodes: how many nodes with measured depth :func:`command_scale` uses.
     """
 
     enabled: bool = True
@@ -83,8 +98,14 @@ class TaughtDepthConfig:
     yaw_search_rad: float = 0.12
     min_points: int = 12
     match_ratio: float = 0.8
-    boat: bool = False
+    boat: bool = True
     sparse: bool = False
+    far_points: bool | None = None
+    far_min_m: float = 25.0
+    fill_radius_px: float | None = None
+    fill_min: int = 3
+    calibrate_scale: bool | None = None
+    scale_nodes: int = 8
 
     def __post_init__(self) -> None:
         checks = {
@@ -97,9 +118,38 @@ class TaughtDepthConfig:
             "min_points must be >= 3": self.min_points >= 3,
             "match_ratio must be in (0, 1]": 0 < self.match_ratio <= 1,
         }
+        fill = self.fill_radius_px
+        checks.update({
+            "far_min_m must be > 0": self.far_min_m > 0,
+            "fill_radius_px must be None or >= 0": (
+                fill is None or (fill >= 0 and math.isfinite(fill))
+            ),
+            "fill_min must be >= 1": self.fill_min >= 1,
+            "scale_nodes must be >= 2": self.scale_nodes >= 2,
+        })  # fmt: skip
         for what, ok in checks.items():
             if not (ok and math.isfinite(float(self.baseline_m))):
                 raise ConfigError(f"TaughtDepthConfig: {what}")
+
+    def resolved(self, robot: str, image_width: int) -> TaughtDepthConfig:
+        """The options left None set for ``robot``: on for a boat (the fill radius an eighth
+        of ``image_width``), off for a ground robot.
+
+        >>> c = TaughtDepthConfig().resolved("boat", 640)
+        >>> c.far_points, c.fill_radius_px, c.calibrate_scale
+        (True, 80.0, True)
+        >>> TaughtDepthConfig().resolved("diff_drive", 640).fill_radius_px
+        0.0
+        """
+        boat = robot == "boat"
+        return replace(
+            self,
+            far_points=boat if self.far_points is None else self.far_points,
+            fill_radius_px=(image_width / 8.0 if boat else 0.0)
+            if self.fill_radius_px is None
+            else self.fill_radius_px,
+            calibrate_scale=boat if self.calibrate_scale is None else self.calibrate_scale,
+        )
 
 
 @dataclass(frozen=True)
@@ -123,6 +173,8 @@ class Triangulation:
     yaw: float
     n_inliers: int
     scale: float
+    #: median measured / triangulated depth over the points with both (NaN: too few)
+    ratio: float = math.nan
 
 
 def integrate_commands(path: PathLike, first: int, last: int) -> PlanarMotion:
@@ -149,6 +201,8 @@ class PathOdometry:
 
     poses: FloatArray
     arc: FloatArray
+    #: true metres per recorded-command metre (:func:`command_scale`; 1: as recorded)
+    length_scale: float = 1.0
 
     @classmethod
     def of(cls, stamps: Sequence[float] | FloatArray, commands: FloatArray) -> PathOdometry:
@@ -166,8 +220,15 @@ class PathOdometry:
         c, s = math.cos(th0), math.sin(th0)
         dx, dy = x1 - x0, y1 - y0
         yaw = math.atan2(math.sin(th1 - th0), math.cos(th1 - th0))
-        length = abs(float(self.arc[last] - self.arc[first]))
+        length = abs(float(self.arc[last] - self.arc[first])) * self.length_scale
         return PlanarMotion(c * dx + s * dy, -s * dx + c * dy, yaw, length)
+
+    def scaled(self, factor: float) -> PathOdometry:
+        """The same path with every translation × ``factor`` (yaws unchanged); the arc, by
+        which partners are chosen, stays in recorded-command metres."""
+        poses = self.poses.copy()
+        poses[:, :2] *= factor
+        return PathOdometry(poses, self.arc, self.length_scale * factor)
 
     def partner(self, index: int, config: TaughtDepthConfig) -> int | None:
         """:func:`partner_node` from the arc lengths (a search instead of a walk)."""
@@ -184,6 +245,45 @@ class PathOdometry:
         if best is None and index > 0 and arc[index] - arc[0] >= config.min_baseline_m:
             best = 0
         return best
+
+
+def command_scale(
+    cam: CameraModel,
+    odometry: PathOdometry,
+    view_of: Callable[[int], View],
+    config: TaughtDepthConfig | None = None,
+) -> float:
+    """True metres per recorded-command metre, from the nodes whose snapshots measured depth.
+
+    A robot that does not reach its commanded speed — a boat whose thrusters were set from a
+    model, a robot against its acceleration limits — covers less than its recorded commands
+    say, and every triangulated depth is then too long by the same factor. Where a snapshot
+    measured ``min_points`` of its triangulated points, k_i = median(Z_measured/Z_triangulated)
+    measures that factor; the path's k is the median over up to ``scale_nodes`` such nodes
+    (checked among ``16·scale_nodes`` spread evenly), clipped to [0.5, 2]; 1 when fewer than
+    two nodes measure it.
+    """
+    cfg = config or TaughtDepthConfig()
+    n = odometry.arc.shape[0]
+    if n < 2:
+        return 1.0
+    probe = np.unique(np.linspace(0, n - 1, min(n, 16 * cfg.scale_nodes)).round().astype(int))
+    ratios: list[float] = []
+    for i in probe:
+        view = view_of(int(i))
+        if int(np.count_nonzero(view.depth_valid)) < cfg.min_points or view.depth_valid.all():
+            continue
+        j = odometry.partner(int(i), cfg)
+        if j is None:
+            continue
+        t = triangulate_view(cam, view, view_of(j), odometry.motion(int(i), j), cfg)
+        if math.isfinite(t.ratio) and t.ratio > 0.0:
+            ratios.append(t.ratio)
+        if len(ratios) >= cfg.scale_nodes:
+            break
+    if len(ratios) < 2:
+        return 1.0
+    return float(np.clip(np.median(ratios), 0.5, 2.0))
 
 
 def partner_node(path: PathLike, index: int, config: TaughtDepthConfig) -> int | None:
@@ -234,6 +334,35 @@ def _out_of_plane(
     dj = np.einsum("kab,nb->kna", R, d_j)
     dj /= np.linalg.norm(dj, axis=2, keepdims=True)
     return np.asarray(np.abs(np.einsum("kna,kna->kn", n, dj)))
+
+
+def _far_points(
+    idx: NDArray[np.intp],
+    rays: FloatArray,
+    baseline: FloatArray,
+    parallax: FloatArray,
+    tol: float,
+    cfg: TaughtDepthConfig,
+) -> tuple[NDArray[np.intp], FloatArray]:
+    """The epipolar inliers that are certainly beyond ``far_min_m``, with that lower bound.
+
+    A point at depth Z seen at angle α from the baseline B shows a parallax p ≈ |B|·sin α / Z;
+    with the measured p and the epipolar tolerance σ (rad), Z ≥ Z_low = |B|·sin α / (p + σ).
+    Where Z_low > ``far_min_m`` the point is far: its depth is set to Z_low, so that its
+    translation columns (∝ 1/Z) nearly vanish and it measures rotation, not translation at the
+    fallback depth (thesis 8). Points near the direction of travel (small α) never qualify:
+    any depth fits them.
+    """
+    if not cfg.far_points or idx.size == 0:
+        return idx[:0], np.zeros(0)
+    b = float(np.linalg.norm(baseline))
+    if b <= 0.0:
+        return idx[:0], np.zeros(0)
+    cos_a = (rays @ baseline) / (np.linalg.norm(rays, axis=1) * b)
+    sin_a = np.sqrt(np.clip(1.0 - cos_a**2, 0.0, 1.0))
+    z_low = b * sin_a / (parallax + tol)
+    far = np.isfinite(z_low) & (z_low > cfg.far_min_m)
+    return idx[far], np.asarray(z_low[far], dtype=np.float64)
 
 
 def triangulate_view(
@@ -299,20 +428,52 @@ def triangulate_view(
     )
     idx = qi[inl][ok]
     Z = lam[ok]  # the camera ray has z = 1, so λ is the depth Z in node i's camera
+    far_idx, far_Z = _far_points(qi[inl], d_i[inl], T + R @ r - r, parallax, tol, cfg)
+    keep = ~np.isin(far_idx, idx)
+    far_mask = np.concatenate((np.zeros(idx.size, bool), np.ones(int(keep.sum()), bool)))
+    idx, Z = np.concatenate((idx, far_idx[keep])), np.concatenate((Z, far_Z[keep]))
     measured = view.depth_valid[idx]
-    scale = 1.0
+    scale, ratio = 1.0, math.nan
     if np.count_nonzero(measured) >= cfg.min_points:
-        ratio = view.depth_m[idx[measured]] / Z[measured]
-        scale = float(np.clip(np.median(ratio), 0.8, 1.25))
-    new = ~measured & (Z * scale <= cfg.max_depth_m)
+        ratio = float(np.median(view.depth_m[idx[measured]] / Z[measured]))
+        scale = float(np.clip(ratio, 0.8, 1.25))
+    new = ~measured & ((Z * scale <= cfg.max_depth_m) | far_mask)
     if not np.any(new):
-        return Triangulation(view, 0, yaw, int(np.count_nonzero(inl)), scale)
+        return Triangulation(view, 0, yaw, int(np.count_nonzero(inl)), scale, ratio)
     depth = view.depth_m.copy()
     valid = view.depth_valid.copy()
     depth[idx[new]] = Z[new] * scale
     valid[idx[new]] = True
+    n_new = int(np.count_nonzero(new))
+    if cfg.fill_radius_px:
+        filled = _fill_from_neighbours(view.uv, depth, valid, cfg.fill_radius_px, cfg.fill_min)
+        n_new += int(np.count_nonzero(filled & ~valid))
+        valid = valid | filled
     out = replace(view, depth_m=depth, depth_valid=valid)
-    return Triangulation(out, int(np.count_nonzero(new)), yaw, int(np.count_nonzero(inl)), scale)
+    return Triangulation(out, n_new, yaw, int(np.count_nonzero(inl)), scale, ratio)
+
+
+def _fill_from_neighbours(
+    uv: FloatArray, depth: FloatArray, valid: NDArray[np.bool_], radius_px: float, least: int
+) -> NDArray[np.bool_]:
+    """Depth for keypoints without one from the keypoints with one around them, in place.
+
+    A keypoint gets 1/median(1/Z_k) of the keypoints k with a depth within ``radius_px``
+    when there are at least ``least`` of them (the median of inverse depths is robust to a
+    few neighbours across a depth edge). Returns the mask of keypoints filled.
+    """
+    filled = np.zeros(valid.shape, dtype=bool)
+    todo, have = np.flatnonzero(~valid), np.flatnonzero(valid)
+    if todo.size == 0 or have.size < least:
+        return filled
+    d2 = np.sum((uv[todo, None, :] - uv[None, have, :]) ** 2, axis=2)
+    near = d2 <= radius_px * radius_px
+    count = np.count_nonzero(near, axis=1)
+    inv = np.where(near, 1.0 / depth[have][None, :], np.nan)
+    for row in np.flatnonzero(count >= least):
+        depth[todo[row]] = 1.0 / float(np.nanmedian(inv[row]))
+        filled[todo[row]] = True
+    return filled
 
 
 def triangulated_view(

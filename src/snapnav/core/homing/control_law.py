@@ -224,6 +224,24 @@ def camera_to_robot(cam: CameraModel, twist_camera: Any) -> FloatArray:
     return np.concatenate((A_RC @ t[:3] - cross, w_R))
 
 
+def robot_to_camera(cam: CameraModel, twist_robot: Any) -> FloatArray:
+    """The inverse of :func:`camera_to_robot`: ω_C = A_RCᵀ·ω_R, v_C = A_RCᵀ·(v_R + ω_R × r_RC).
+
+    >>> from snapnav.core.camera import kinect_camera
+    >>> cam = kinect_camera((0.2, 0.0, 0.3))
+    >>> nu = np.array([0.1, -0.05, 0.0, 0.0, 0.0, 0.3])
+    >>> bool(np.allclose(camera_to_robot(cam, robot_to_camera(cam, nu)), nu))
+    True
+    """
+    t = _as_twist(twist_robot, "twist_robot")
+    A_RC = cam.A_RC
+    w = t[3:]
+    r = cam.r_RC
+    cross = np.array([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2],
+                      w[0] * r[1] - w[1] * r[0]])  # fmt: skip  # ω_R × r_RC
+    return np.concatenate((A_RC.T @ (t[:3] + cross), A_RC.T @ w))
+
+
 #: Which robot motions the homing solve estimates (:func:`motion_basis`).
 MOTIONS = ("free", "planar", "planar_tilt")
 

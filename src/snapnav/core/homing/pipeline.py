@@ -32,8 +32,10 @@ from snapnav.core.homing.control_law import (
     _solve_conditioned,
     camera_to_robot,
     motion_basis,
+    robot_to_camera,
     translation_prior,
 )
+from snapnav.core.homing.derotate import composed_pose, derotated_points
 from snapnav.core.homing.heading import DEFAULT_BIN_PX, vote_horizontal_shift
 from snapnav.core.homing.ransac import (
     Prefilter,
@@ -58,6 +60,7 @@ DepthSource = Literal["current", "current_then_target"]
 Motion = Literal["free", "planar", "planar_tilt"]
 FarPoints = Literal["fallback", "infinity"]
 HeadingPrior = Literal["report", "seed"]
+Derotate = Literal["on", "off"]
 
 
 # -- configuration and the pipeline -----------------------------------------------------------
@@ -120,6 +123,12 @@ class HomingConfig:
         heading_window: half-width of the seed window, a fraction of the image width (the
             parallax of a translation widens the spread of correct shifts).
         heading_min_support: least share of the matches in the winning bins for seeding.
+        derotate: ``"on"``: when the first solve finds a heading difference of at least
+            ``derotate_min_rad``, remove that rotation from the current points exactly and solve
+            again (:mod:`~snapnav.core.homing.derotate`; planar motion models only). ``"off"``
+            (default): measured on the harbor it halves the errors at 17–24° of heading
+            difference but not the closed loop's in wind (``docs/homing.md``).
+        derotate_min_rad: the least first-pass heading difference that gets the second pass.
     """
 
     gain: float = 1.0
@@ -148,6 +157,8 @@ class HomingConfig:
     heading_bin_px: float = DEFAULT_BIN_PX
     heading_window: float = 0.1
     heading_min_support: float = 0.1
+    derotate: Derotate = "off"
+    derotate_min_rad: float = 0.05
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -186,6 +197,14 @@ class HomingConfig:
             f"translation_prior must be >= 0, got {self.translation_prior}",
         )
         need(self.water_features in ("keep", "drop"), "water_features must be 'keep' or 'drop'")
+        need(
+            self.derotate in ("on", "off"),
+            f"derotate must be 'on' or 'off', got {self.derotate!r}",
+        )
+        need(
+            self.derotate_min_rad >= 0 and math.isfinite(self.derotate_min_rad),
+            f"derotate_min_rad must be >= 0, got {self.derotate_min_rad}",
+        )
         need(
             self.heading_prior in ("report", "seed"),
             f"heading_prior must be 'report' or 'seed', got {self.heading_prior!r}",
@@ -273,6 +292,37 @@ class VisualHoming:
             stamp=stamp,
             detector=self._detector,
         )
+
+    def _derotated(
+        self, p: FloatArray, p_star: FloatArray, Z: FloatArray, yaw: float, rows: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None:
+        """The second pass of :mod:`.derotate`: (twist_robot, twist_camera, J, q, b) of the
+        solve after the rotation ``yaw`` is removed; None when it is not finite or well
+        conditioned (the first pass then stands)."""
+        cam, cfg = self.camera, self.config
+        p2, Z2 = derotated_points(cam, p, Z, yaw)
+        if not (np.all(np.isfinite(p2)) and np.all(Z2 > 0.0)):
+            return None
+        J = _jacobian_blocks(cam, p2, Z2).reshape(-1, 6)
+        if self._basis is not None:
+            J = J @ self._basis
+        b = cfg.gain * (p_star - p2).reshape(-1)
+        q, cond = _solve_conditioned(
+            np.vstack((J, rows)), np.concatenate((b, np.zeros(rows.shape[0])))
+        )
+        if not cond <= cfg.max_condition:
+            return None
+        tc2 = q if self._basis is None else np.asarray(self._basis @ q)
+        tr2 = camera_to_robot(cam, tc2)
+        pose = composed_pose(cam, yaw, tr2[[0, 1, 5]] / cfg.gain)
+        twist_robot = np.zeros(6)
+        twist_robot[[0, 1, 5]] = cfg.gain * pose
+        twist_robot[3:5] = tr2[3:5]  # a tilt model's roll and pitch rates, unchanged
+        twist_robot[self._absent] = 0.0
+        twist_camera = robot_to_camera(cam, twist_robot)
+        if not (np.all(np.isfinite(twist_robot)) and np.all(np.isfinite(twist_camera))):
+            return None
+        return twist_robot, twist_camera, J, q, b
 
     def home(self, current: View, target: View) -> HomingResult:
         """Homing twist from the current view towards the target (snapshot) view (thesis 4.2).
@@ -463,6 +513,11 @@ class VisualHoming:
         twist_robot[self._absent] = 0.0  # exact zeros where the motion model has none
         if not (np.all(np.isfinite(twist_camera)) and np.all(np.isfinite(twist_robot))):
             return fail(FailureReason.NOT_FINITE, "the solved twist is not finite", n_inliers)
+        yaw0 = float(twist_robot[5]) / cfg.gain
+        if cfg.derotate == "on" and cfg.motion != "free" and abs(yaw0) >= cfg.derotate_min_rad:
+            second = self._derotated(p_in, ps_in, Zs[inl], yaw0, rows)
+            if second is not None:
+                twist_robot, twist_camera, J, q, b = second
         r = (np.einsum("ki,i->k", J, q) - b).reshape(-1, 2)
         rejected = np.ones(p.shape[0], dtype=bool)
         rejected[inl] = False
