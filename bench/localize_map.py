@@ -71,8 +71,8 @@ KINDS = ("corridor", "hall", "open")
 LIGHTS = tuple(PRESETS)  # "same" first
 CORRECT_M = 0.3
 #: Bumped when what the cached map holds changes (2: the place index stored as packed arrays;
-#: 3: the nodes' thumbnails, as a taught map has them).
-CACHE_VERSION = 3
+#: 3: the nodes' thumbnails, as a taught map has them; 4: int8 glance codes in the index).
+CACHE_VERSION = 4
 
 
 def _worlds() -> Any:

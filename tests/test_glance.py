@@ -152,7 +152,7 @@ def test_the_index_finds_a_place_by_its_picture_when_the_words_say_nothing() -> 
     back = PlaceIndex.from_bytes(index.to_bytes(), cfg)
     assert back.has_glance
     q = _random_view(rng, thumbs[17])
-    assert np.allclose(back.glance_scores(q), index.glance_scores(q), atol=2e-3)  # float16
+    assert np.allclose(back.glance_scores(q), index.glance_scores(q), atol=2e-3)  # int8 codes
     # other glance options than stored: codes dropped (made afresh by the caller), not misused
     other = PlaceIndexConfig(**{**cfg.__dict__, "glance_width": 40, "glance_height": 30})
     assert not PlaceIndex.from_bytes(index.to_bytes(), other).has_glance
@@ -167,10 +167,37 @@ def test_damaged_glance_codes_are_refused() -> None:
     index = PlaceIndex.build([_random_view(rng, None) for _ in thumbs],
                              PlaceIndexConfig(branching=4, depth=2), thumbnails=thumbs)  # fmt: skip
     arrays = dict(_unpack_arrays(index.to_bytes()))
-    for bad in (arrays["glance"][:5], arrays["glance"].astype(np.float32),
-                np.full_like(arrays["glance"], math.nan)):  # fmt: skip
+    codes, scale = arrays["glance"], arrays["glance_scale"]
+    for bad in (
+        {"glance": codes[:5]},  # fewer nodes than the index
+        {"glance": codes.astype(np.float32)},  # another type
+        {"glance_scale": scale[:5]},
+        {"glance_scale": np.full_like(scale, math.nan)},
+        {"glance_scale": -scale},
+    ):
         with pytest.raises(InputError, match="glance"):
-            PlaceIndex.from_bytes(_pack_arrays({**arrays, "glance": bad}))
+            PlaceIndex.from_bytes(_pack_arrays({**arrays, **bad}))
+    no_scale = {k: v for k, v in arrays.items() if k != "glance_scale"}
+    with pytest.raises(InputError, match="glance"):  # int8 codes without their scale
+        PlaceIndex.from_bytes(_pack_arrays(no_scale))
+
+
+def test_an_index_stored_with_float16_glance_codes_still_loads() -> None:
+    """Indexes stored before the int8 codes kept them as float16: they load the same."""
+    from snapnav.core.localize.place_index import _pack_arrays, _unpack_arrays
+
+    rng = np.random.default_rng(3)
+    thumbs = [scene(i) for i in range(20)]
+    index = PlaceIndex.build([_random_view(rng, None) for _ in thumbs],
+                             PlaceIndexConfig(branching=4, depth=2), thumbnails=thumbs)  # fmt: skip
+    arrays = {k: v for k, v in _unpack_arrays(index.to_bytes()).items() if k != "glance_scale"}
+    arrays["glance"] = index._glances.astype(np.float16)  # the earlier format
+    old = PlaceIndex.from_bytes(_pack_arrays(arrays))
+    q = _random_view(rng, thumbs[4])
+    assert np.allclose(old.glance_scores(q), index.glance_scores(q), atol=2e-3)
+    arrays["glance"] = np.full_like(arrays["glance"], np.nan)
+    with pytest.raises(InputError, match="glance"):
+        PlaceIndex.from_bytes(_pack_arrays(arrays))
 
 
 def test_a_map_indexed_before_the_glance_gets_it_from_its_thumbnails(tmp_path: Path) -> None:
