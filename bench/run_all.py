@@ -169,9 +169,10 @@ JOBS: tuple[Job, ...] = (
     Job(
         "harbor_calm",
         "long",
-        ("harbor.py", "--winds", "0", "1.5", "--all-starts", "--mismatch", "--append"),
+        ("harbor.py", "--winds", "0", "1.5", "--all-starts", "0", "--mismatch", "--append"),
         ("harbor.json",),
     ),
+    Job("boat_observability", "long", ("boat_observability.py",), ("boat_observability.json",)),
 )
 
 #: Results of earlier code, kept as the "before" of a comparison the docs make; not regenerated.
@@ -197,6 +198,7 @@ HISTORICAL = {
     "generalize_sampled_belief.json": "sampled variations before the planar homing solve",
     "generalize_sampled_belief.png": "its plot",
     "harbor_before.json": "the first version of bench/harbor.py (before the boat law)",
+    "harbor_boat_law.json": "the boat law before the snapshot depth on the water",
 }
 
 
