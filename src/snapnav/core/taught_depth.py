@@ -469,10 +469,12 @@ def _fill_from_neighbours(
     d2 = np.sum((uv[todo, None, :] - uv[None, have, :]) ** 2, axis=2)
     near = d2 <= radius_px * radius_px
     count = np.count_nonzero(near, axis=1)
-    inv = np.where(near, 1.0 / depth[have][None, :], np.nan)
-    for row in np.flatnonzero(count >= least):
-        depth[todo[row]] = 1.0 / float(np.nanmedian(inv[row]))
-        filled[todo[row]] = True
+    rows = np.flatnonzero(count >= least)
+    if rows.size == 0:
+        return filled
+    inv = np.where(near[rows], 1.0 / depth[have][None, :], np.nan)
+    depth[todo[rows]] = 1.0 / np.nanmedian(inv, axis=1)
+    filled[todo[rows]] = True
     return filled
 
 
