@@ -172,6 +172,23 @@ JOBS: tuple[Job, ...] = (
         ("harbor.py", "--winds", "0", "1.5", "--all-starts", "0", "--mismatch", "--append"),
         ("harbor.json",),
     ),
+    Job(
+        "harbor_seeds",
+        "long",
+        (
+            "harbor.py",
+            "--winds",
+            "1.5",
+            "3",
+            "--quick",
+            "--no-sparse",
+            "--seeds",
+            "3",
+            "--out",
+            "bench/results/harbor_seeds.json",
+        ),
+        ("harbor_seeds.json",),
+    ),
     Job("boat_observability", "long", ("boat_observability.py",), ("boat_observability.json",)),
 )
 
