@@ -44,8 +44,7 @@ import numpy as np
 from provenance import provenance
 from snapnav.core.camera import CameraModel
 from snapnav.core.homing.pipeline import VisualHoming
-from snapnav.core.navigator import NavigatorConfig
-from snapnav.core.navigator import _homing_config as navigator_homing_config
+from snapnav.core.navigator import Navigator, NavigatorConfig
 from snapnav.core.taught_depth import (
     PathOdometry,
     PlanarMotion,
@@ -152,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.half:
         sc = replace(sc, camera=half_resolution(sc.camera))
     nav_cfg = NavigatorConfig(variant="dense", robot="boat")
-    base = replace(navigator_homing_config(nav_cfg), derotate=args.derotate)
+    base = replace(Navigator(sc.camera, nav_cfg).homing.config, derotate=args.derotate)
     with Simulation(sc) as sim:
         taught = teach(sim, ["dense"])
         path = taught.paths["dense"]

@@ -296,6 +296,8 @@ class Navigator:
         self.camera = camera
         self.config = config if config is not None else NavigatorConfig()
         self.homing = VisualHoming(camera, _homing_config(self.config))
+        #: ``config.taught_depth`` with its per-robot defaults resolved, once
+        self._depth_config = self.config.taught_depth.resolved(self.config.robot, camera.width)
         self.supervisor = Supervisor(self.config.variant, _supervisor_config(self.config))
         self.robot = robot_model if robot_model is not None else _make_robot(self.config)
         self.arbiter = Arbiter(self.config.arbiter, self.robot, camera)
@@ -619,7 +621,7 @@ class Navigator:
         ``taught_depth.sparse``."""
         view = self._target_views.get(index)
         if view is None:
-            cfg = self._taught_depth()
+            cfg = self._depth_config
             if (
                 not cfg.enabled
                 or (self.config.robot == "boat" and not cfg.boat)
@@ -634,16 +636,12 @@ class Navigator:
             self._target_views[index] = view
         return view
 
-    def _taught_depth(self) -> TaughtDepthConfig:
-        """``config.taught_depth`` with its per-robot defaults resolved."""
-        return self.config.taught_depth.resolved(self.config.robot, self.camera.width)
-
     def _path_odometry(self) -> PathOdometry:
         """The repeated path's nodes dead-reckoned from the recorded commands, once per
         repeat (:class:`~snapnav.core.taught_depth.PathOdometry`)."""
         if self._odometry is None:
             odometry = PathOdometry.of(*self.supervisor.taught_motion)
-            cfg = self._taught_depth()
+            cfg = self._depth_config
             if cfg.calibrate_scale:
                 odometry = odometry.scaled(
                     command_scale(self.camera, odometry, self._node_view, cfg)

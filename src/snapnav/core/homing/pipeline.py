@@ -293,8 +293,23 @@ class VisualHoming:
             detector=self._detector,
         )
 
+    def _solve(
+        self, p: FloatArray, p_star: FloatArray, Z: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+        """(J, b, q, condition) of ν = λ·J⁺·(p* − p) in the motion model's unknowns q, with the
+        ridge rows of the translation prior in the condition and the solve (eq. 4.6)."""
+        J = _jacobian_blocks(self.camera, p, Z).reshape(-1, 6)
+        if self._basis is not None:
+            J = J @ self._basis  # 2N×k: the unknowns are the robot's motions q
+        b = self.config.gain * (p_star - p).reshape(-1)
+        rows = self._prior_rows
+        q, cond = _solve_conditioned(
+            np.vstack((J, rows)), np.concatenate((b, np.zeros(rows.shape[0])))
+        )
+        return J, b, q, cond
+
     def _derotated(
-        self, p: FloatArray, p_star: FloatArray, Z: FloatArray, yaw: float, rows: FloatArray
+        self, p: FloatArray, p_star: FloatArray, Z: FloatArray, yaw: float
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None:
         """The second pass of :mod:`.derotate`: (twist_robot, twist_camera, J, q, b) of the
         solve after the rotation ``yaw`` is removed; None when it is not finite or well
@@ -303,13 +318,7 @@ class VisualHoming:
         p2, Z2 = derotated_points(cam, p, Z, yaw)
         if not (np.all(np.isfinite(p2)) and np.all(Z2 > 0.0)):
             return None
-        J = _jacobian_blocks(cam, p2, Z2).reshape(-1, 6)
-        if self._basis is not None:
-            J = J @ self._basis
-        b = cfg.gain * (p_star - p2).reshape(-1)
-        q, cond = _solve_conditioned(
-            np.vstack((J, rows)), np.concatenate((b, np.zeros(rows.shape[0])))
-        )
+        J, b, q, cond = self._solve(p2, p_star, Z2)
         if not cond <= cfg.max_condition:
             return None
         tc2 = q if self._basis is None else np.asarray(self._basis @ q)
@@ -493,15 +502,8 @@ class VisualHoming:
                 f"inlier points are collinear or coincident (minor spread {spread:.2g} px)",
                 n_inliers,
             )
-        J = _jacobian_blocks(cam, p_in, Zs[inl]).reshape(-1, 6)
-        if self._basis is not None:
-            J = J @ self._basis  # 2N×k: the unknowns are the robot's motions q
-        b = cfg.gain * (ps_in - p_in).reshape(-1)
-        rows = self._prior_rows  # the ridge rows·q = 0, in the condition and the solve
-        # eq. 4.6 on exactly the reported inliers; the condition of the column-scaled [J; rows]
-        q, cond = _solve_conditioned(
-            np.vstack((J, rows)), np.concatenate((b, np.zeros(rows.shape[0])))
-        )
+        # eq. 4.6 on exactly the reported inliers
+        J, b, q, cond = self._solve(p_in, ps_in, Zs[inl])
         if not cond <= cfg.max_condition:
             return fail(
                 FailureReason.DEGENERATE_GEOMETRY,
@@ -515,7 +517,7 @@ class VisualHoming:
             return fail(FailureReason.NOT_FINITE, "the solved twist is not finite", n_inliers)
         yaw0 = float(twist_robot[5]) / cfg.gain
         if cfg.derotate == "on" and cfg.motion != "free" and abs(yaw0) >= cfg.derotate_min_rad:
-            second = self._derotated(p_in, ps_in, Zs[inl], yaw0, rows)
+            second = self._derotated(p_in, ps_in, Zs[inl], yaw0)
             if second is not None:
                 twist_robot, twist_camera, J, q, b = second
         r = (np.einsum("ki,i->k", J, q) - b).reshape(-1, 2)
