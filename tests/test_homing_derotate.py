@@ -100,3 +100,16 @@ def test_robot_to_camera_inverts_camera_to_robot() -> None:
 def test_bad_derotate_options_are_refused(bad) -> None:
     with pytest.raises(ConfigError):
         HomingConfig(**bad)
+
+
+def test_derotation_keeps_points_at_infinity_and_fails_safely_on_nothing() -> None:
+    uv = np.array([[100.0, 200.0], [400.0, 250.0]])
+    turned, z = derotated_points(CAM, uv, np.array([np.inf, 8.0]), 0.3)
+    assert np.all(np.isfinite(turned))
+    assert np.isinf(z[0])
+    assert np.isfinite(z[1])
+    black = np.zeros((CAM.height, CAM.width), np.uint8)
+    homing = VisualHoming(CAM, HomingConfig(derotate="on"))
+    res = homing.home(homing.describe(black), homing.describe(black))
+    assert not res.ok
+    assert res.reason.name == "TOO_FEW_FEATURES"

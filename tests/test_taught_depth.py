@@ -337,3 +337,31 @@ def test_the_boat_gets_far_points_fill_and_scale_a_ground_robot_none() -> None:
     assert (ground.far_points, ground.fill_radius_px, ground.calibrate_scale) == (False, 0.0, False)
     mine = TaughtDepthConfig(fill_radius_px=0.0, far_points=False).resolved("boat", 320)
     assert (mine.far_points, mine.fill_radius_px) == (False, 0.0)  # a choice is kept
+
+
+def test_damaged_depths_never_spread_or_rescale() -> None:
+    """A snapshot whose 'measured' depths are NaN, zero or infinite (a damaged map, a driver
+    that flags garbage as valid) keeps them as they are; they neither rescale the triangulation
+    nor fill a neighbour, and every depth given is finite and positive."""
+    view_i, view_j, _, _ = _lake_pair(7, unmatched=0.5)
+    bad = np.zeros(view_i.n, bool)
+    bad[::4] = True
+    depth = view_i.depth_m.copy()
+    depth[bad] = np.resize(np.array([np.nan, 0.0, np.inf]), int(bad.sum()))
+    damaged = replace(view_i, depth_m=depth, depth_valid=bad)
+    cfg = TaughtDepthConfig(far_points=True, fill_radius_px=60.0)
+    tri = triangulate_view(CAM, damaged, view_j, PlanarMotion(1.0, 0.0, 0.0, 1.0), cfg)
+    assert tri.scale == 1.0
+    assert math.isnan(tri.ratio)
+    given = tri.view.depth_valid & ~bad
+    assert np.count_nonzero(given) > 0
+    assert np.all(np.isfinite(tri.view.depth_m[given]) & (tri.view.depth_m[given] > 0))
+    assert np.array_equal(tri.view.depth_m[bad], depth[bad], equal_nan=True)
+
+
+def test_the_command_scale_of_a_path_too_short_or_blind_is_one() -> None:
+    odometry, views = _overstated_path(0.7)
+    one = PathOdometry(odometry.poses[:1], odometry.arc[:1])
+    assert command_scale(CAM, one, views.__getitem__) == 1.0
+    nan = [replace(v, depth_m=np.full(v.n, np.nan)) for v in views]
+    assert command_scale(CAM, odometry, nan.__getitem__) == 1.0

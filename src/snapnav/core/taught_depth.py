@@ -433,9 +433,11 @@ def triangulate_view(
     far_mask = np.concatenate((np.zeros(idx.size, bool), np.ones(int(keep.sum()), bool)))
     idx, Z = np.concatenate((idx, far_idx[keep])), np.concatenate((Z, far_Z[keep]))
     measured = view.depth_valid[idx]
+    d_idx = view.depth_m[idx]
+    usable = measured & np.isfinite(d_idx) & (d_idx > 0.0)  # a damaged depth never rescales
     scale, ratio = 1.0, math.nan
-    if np.count_nonzero(measured) >= cfg.min_points:
-        ratio = float(np.median(view.depth_m[idx[measured]] / Z[measured]))
+    if np.count_nonzero(usable) >= cfg.min_points:
+        ratio = float(np.median(d_idx[usable] / Z[usable]))
         scale = float(np.clip(ratio, 0.8, 1.25))
     new = ~measured & ((Z * scale <= cfg.max_depth_m) | far_mask)
     if not np.any(new):
@@ -463,7 +465,8 @@ def _fill_from_neighbours(
     few neighbours across a depth edge). Returns the mask of keypoints filled.
     """
     filled = np.zeros(valid.shape, dtype=bool)
-    todo, have = np.flatnonzero(~valid), np.flatnonzero(valid)
+    todo = np.flatnonzero(~valid)
+    have = np.flatnonzero(valid & np.isfinite(depth) & (depth > 0.0))
     if todo.size == 0 or have.size < least:
         return filled
     d2 = np.sum((uv[todo, None, :] - uv[None, have, :]) ** 2, axis=2)
