@@ -136,7 +136,8 @@ def image_to_bgr_or_gray(msg: Any) -> NDArray[np.uint8]:
     if encoding == "rgba8":
         return np.ascontiguousarray(arr[..., 2::-1])
     # mono16
-    return (arr >> 8).astype(np.uint8)
+    high: NDArray[np.uint8] = (arr >> 8).astype(np.uint8)
+    return high
 
 
 def depth_to_metres(msg: Any, invalid: float = 0.0) -> NDArray[np.float32]:

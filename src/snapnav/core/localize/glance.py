@@ -82,7 +82,10 @@ def normalised(grey: NDArray[Any], config: GlanceConfig) -> NDArray[np.float32] 
     k = (config.window, config.window)
     mu = cv2.blur(g, k, borderType=cv2.BORDER_REFLECT)
     var = np.maximum(cv2.blur(g * g, k, borderType=cv2.BORDER_REFLECT) - mu * mu, 0.0)
-    return np.clip((g - mu) / np.sqrt(var + _EPS), -_CLIP, _CLIP).astype(np.float32)
+    code: NDArray[np.float32] = np.clip((g - mu) / np.sqrt(var + _EPS), -_CLIP, _CLIP).astype(
+        np.float32
+    )
+    return code
 
 
 def _unit(crop: NDArray[np.float32]) -> NDArray[np.float32]:

@@ -104,7 +104,7 @@ def _encode_angle(angle: NDArray[np.float32]) -> bytes:
 
 def _decode_angle(blob: bytes, n: int) -> NDArray[np.float32]:
     q = np.frombuffer(blob, dtype="<u2", count=n)
-    out = (q * (360.0 / _ANGLE_STEPS)).astype(np.float32)
+    out: NDArray[np.float32] = (q * (360.0 / _ANGLE_STEPS)).astype(np.float32)
     out[q == _ANGLE_NONE] = -1.0
     return out
 
