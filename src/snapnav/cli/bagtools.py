@@ -89,11 +89,31 @@ def teach_command(
     camera_info_topic: InfoTopic = None,
     config: ConfigOpt = None,
     depth_tolerance: ToleranceOpt = 0.05,
+    experience: Annotated[
+        str | None,
+        typer.Option(
+            "--experience",
+            help="Add the run to the existing map --out as this experience (the path driven "
+            "again under another light or season) instead of creating a map.",
+        ),
+    ] = None,
 ) -> None:
-    """Build a map from a recorded run (ROS 1 .bag or ROS 2 bag directory)."""
+    """Build a map from a recorded run (ROS 1 .bag or ROS 2 bag directory), or add the run to
+    an existing map as an experience."""
     try:
         settings = _settings(config)
         topics = _topics(image_topic, depth_topic, camera_info_topic, cmd_topic, joy_topic, None)
+        if experience is not None:
+            from snapnav.offline.experience import record_experience
+
+            done = record_experience(bag, out, experience, topics, settings,
+                                     depth_tolerance_s=depth_tolerance)  # fmt: skip
+            typer.echo(
+                f"experience {experience!r}: {done['recorded']} of {done['nodes']} nodes "
+                f"recorded from {done['frames']} frames ({done['localized_frames']} placed on "
+                f"the path, median {done['median_inliers']:.0f} inliers) → {out}"
+            )
+            return
         from snapnav.offline.teach import teach_from_bag
 
         summary = teach_from_bag(bag, out, topics, settings, depth_tolerance_s=depth_tolerance)
