@@ -11,7 +11,7 @@ from skimage import data
 
 from snapnav.core.camera import CameraModel
 from snapnav.core.homing import HomingConfig, VisualHoming
-from snapnav.core.homing.heading import vote_horizontal_shift
+from snapnav.core.homing.heading import centre_shifts, vote_horizontal_shift
 from snapnav.errors import ConfigError
 
 W, H = 640, 480
@@ -47,23 +47,43 @@ def test_the_bin_scales_with_the_image_width() -> None:
     assert 100.0 <= wide.shift_px <= 112.0
 
 
-@pytest.mark.parametrize("prior", ["report", "seed"])
-def test_homing_reports_the_shift_of_a_sideways_view(prior: str) -> None:
+def turned(img: np.ndarray, shift_px: float) -> np.ndarray:
+    """The view of the camera at ``window(img, 100)`` turned right by ψ = atan(shift/fx): the
+    wide photo seen through K·R_y·K_wide⁻¹ (a pure rotation), so every point's azimuth falls
+    by ψ and target − current is fx·tan ψ = ``shift_px`` at the image centre."""
+    psi = math.atan(shift_px / CAM.fx)
+    K = CAM.K
+    K_wide = K.copy()
+    K_wide[0, 2] += 100.0
+    c, s = math.cos(psi), math.sin(psi)
+    R = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+    M = K @ R @ np.linalg.inv(K_wide)
+    return np.asarray(cv2.warpPerspective(img, M, (W, H), flags=cv2.INTER_LINEAR), np.uint8)
+
+
+@pytest.mark.parametrize(("prior", "shift"), [("report", 40.0), ("seed", 40.0), ("report", 130.0)])
+def test_homing_reports_the_turn_of_a_turned_view(prior: str, shift: float) -> None:
     img = photo()
     homing = VisualHoming(CAM, HomingConfig(heading_prior=prior))  # type: ignore[arg-type]
     target = homing.describe(window(img, 100))
-    result = homing.home(current=homing.describe(window(img, 140)), target=target)
+    current = homing.describe(turned(img, shift))
+    result = homing.home(current=current, target=target)
     assert result.ok
-    # the snapshot's scene sits 40 px to the right in the current view: target − current = +40…
-    assert result.shift_px == pytest.approx(40.0, abs=2.0)
-    assert result.inlier_shift_px == pytest.approx(40.0, abs=2.0)
+    # the camera turned right by ψ: the snapshot's scene lies fx·tan ψ to the left of the view's
+    # centre, target − current = +shift there (and more towards the edges: the votes are
+    # centre-equivalent, :func:`centre_shifts`, so every match says the same)
+    assert result.shift_px == pytest.approx(shift, abs=2.0)
+    assert result.inlier_shift_px == pytest.approx(shift, abs=2.0)
     assert result.shift_support > 0.5
-    # …so the homing moves the scene 40 px to the right, as the vote says: by turning left
-    # (ω_z > 0) or moving left (v_y > 0). Without depth (every point at the fallback depth Z)
-    # the two move the image alike (fx·ω_z and fx·v_y/Z), and the solve may split it either way
+    if shift > 100:  # the raw shifts u* − u of the inliers would have said much more
+        raw = np.median(result.target_uv[:, 0] - result.current_uv[:, 0])
+        assert raw > shift + 3.0
+    # the homing turns left (ω_z > 0) or moves left (v_y > 0); without depth (every point at
+    # the fallback depth Z) the two move the image alike (fx·ω_z and fx·v_y/Z) and the solve may
+    # split it either way, never the other way
     vy, wz = result.twist_robot[1], result.twist_robot[5]
-    assert CAM.fx * (wz + vy / CAM.depth.fallback_m) == pytest.approx(40.0, rel=0.1)
-    assert vy >= 0  # neither part points the other way
+    assert CAM.fx * (wz + vy / CAM.depth.fallback_m) == pytest.approx(shift, rel=0.15)
+    assert vy >= 0
     assert wz > -1e-3
 
 
@@ -71,10 +91,22 @@ def test_a_failed_homing_still_reports_the_vote() -> None:
     img = photo()
     homing = VisualHoming(CAM, HomingConfig(min_inliers=10_000))
     target = homing.describe(window(img, 100))
-    result = homing.home(current=homing.describe(window(img, 60)), target=target)
+    result = homing.home(current=homing.describe(turned(img, -40.0)), target=target)
     assert not result.ok
     assert result.shift_px == pytest.approx(-40.0, abs=2.0)
     assert math.isnan(result.inlier_shift_px)
+
+
+def test_centre_shifts_of_a_pure_turn_are_equal_everywhere() -> None:
+    rng = np.random.default_rng(3)
+    u = rng.uniform(0, W, 200)
+    for turn_deg in (-25.0, -5.0, 0.0, 14.0, 25.0):
+        psi = math.radians(turn_deg)
+        u_star = CAM.cx + CAM.fx * np.tan(np.arctan((u - CAM.cx) / CAM.fx) + psi)
+        shifts = centre_shifts(u, u_star, CAM.cx, CAM.fx)
+        np.testing.assert_allclose(shifts, CAM.fx * math.tan(psi), atol=1e-6)
+    # azimuths 90° or more apart have no centre shift
+    assert math.isnan(float(centre_shifts(np.array([-2.0]), np.array([2.0]), 0.0, 1.0)[0]))
 
 
 def test_bad_heading_options_are_refused() -> None:

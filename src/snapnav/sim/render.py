@@ -21,7 +21,6 @@ body ``camera_rig`` holding a camera ``eye`` with identity orientation (``worlds
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -189,8 +188,10 @@ class WorldRenderer:
         self.close()
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
-        with contextlib.suppress(Exception):
+        try:  # noqa: SIM105 - no module globals: at interpreter exit they may be None already
             self.close()
+        except Exception:
+            pass
 
 
 def compile_world(world: Any) -> Any:

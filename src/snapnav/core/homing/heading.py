@@ -12,8 +12,19 @@ ratio-test matches:
 with W the image width, b the bin width (``bin_px``, scaled with the image: 8 px at 640 px) and
 c_k the centre of bin k. ``s`` is the horizontal shift that takes the current view onto the
 target's. A snapshot taken facing Δθ to the left of the current heading (robot z up) shows a
-point straight ahead of it at u = cx − fx·tan Δθ in the current image, so s ≈ fx·Δθ: s > 0
+point straight ahead of it at u = cx − fx·tan Δθ in the current image, so s = fx·tan Δθ: s > 0
 means the robot homes by turning left (ω_z > 0).
+
+**Centre-equivalent shifts** (:func:`centre_shifts`). Under perspective a turn does not move
+every pixel by the same amount: a point at azimuth φ, tan φ = (u − cx)/fx, moves by
+fx·(tan(φ + Δθ) − tan φ), a quarter more at the edge of a 57° view than at the centre when
+Δθ = 14°. What a turn keeps is the azimuth difference, φ* − φ = Δθ for every point (a rotation
+about the camera's vertical axis), so each match votes with the shift of the image centre that
+its azimuth difference means:
+
+    Δuᵢ = fx·tan(φ*ᵢ − φᵢ) = (u*ᵢ − uᵢ) / (1 + (u*ᵢ − cx)(uᵢ − cx)/fx²)
+
+(the tangent of a difference); equal to u* − u at the centre, exact for a pure turn anywhere.
 
 :func:`vote_horizontal_shift` is pure and costs one ``np.bincount``. The pipeline reports the
 vote in :class:`~snapnav.core.homing.result.HomingResult` (``shift_px``, ``shift_support``) and,
@@ -43,6 +54,27 @@ class ShiftVote:
     shift_px: float
     support: float
     n: int
+
+
+def centre_shifts(u_current: FloatArray, u_target: FloatArray, cx: float, fx: float) -> FloatArray:
+    """The centre-equivalent horizontal shifts fx·tan(φ* − φ) (N,) of matches at columns
+    ``u_current`` and ``u_target`` (px) of a camera with principal point ``cx`` and focal
+    length ``fx`` (module docstring); NaN where the azimuths differ by 90° or more.
+
+    >>> f, cx, turn = 500.0, 320.0, math.radians(14)
+    >>> u = np.array([320.0, 100.0, 600.0])                  # three points, a pure turn
+    >>> phi = np.arctan((u - cx) / f)
+    >>> u_star = cx + f * np.tan(phi + turn)
+    >>> (u_star - u).round(1).tolist()                        # raw shifts differ …
+    [124.7, 113.0, 167.0]
+    >>> centre_shifts(u, u_star, cx, f).round(1).tolist()     # … the turn does not
+    [124.7, 124.7, 124.7]
+    """
+    a = (np.asarray(u_target, np.float64) - cx) / fx
+    b = (np.asarray(u_current, np.float64) - cx) / fx
+    den = 1.0 + a * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 1e-6, fx * (a - b) / den, math.nan)
 
 
 def vote_horizontal_shift(

@@ -36,7 +36,7 @@ from snapnav.core.homing.control_law import (
     translation_prior,
 )
 from snapnav.core.homing.derotate import composed_pose, derotated_points
-from snapnav.core.homing.heading import DEFAULT_BIN_PX, vote_horizontal_shift
+from snapnav.core.homing.heading import DEFAULT_BIN_PX, centre_shifts, vote_horizontal_shift
 from snapnav.core.homing.ransac import (
     Prefilter,
     geometric_prefilter,
@@ -423,7 +423,7 @@ class VisualHoming:
         counts: dict[str, int],
     ) -> HomingResult:
         cfg, cam = self.config, self.camera
-        du = p_star[:, 0] - p[:, 0]
+        du = centre_shifts(p[:, 0], p_star[:, 0], cam.cx, cam.fx)
         vote = vote_horizontal_shift(du, cam.width, cfg.heading_bin_px)
         shift_px = math.nan if vote is None else vote.shift_px
         shift_support = 0.0 if vote is None else vote.support
@@ -541,7 +541,9 @@ class VisualHoming:
             rejected_current_uv=p[rejected],
             rejected_target_uv=p_star[rejected],
             gain=cfg.gain,
-            inlier_shift_px=float(np.median(ps_in[:, 0] - p_in[:, 0])),
+            inlier_shift_px=float(np.nanmedian(du[inl]))
+            if np.isfinite(du[inl]).any()
+            else math.nan,
             shift_px=shift_px,
             shift_support=shift_support,
         )
