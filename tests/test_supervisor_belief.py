@@ -177,6 +177,35 @@ def test_double_check_fails_when_the_expected_place_is_not_recognised() -> None:
     assert "place score" in list(sup.log)[-1].reason
 
 
+def dim(t: int, look_alike: float = 0.0) -> NDArray[np.float64]:
+    """Place scores in another light: every homing weaker, the right place peaks at 0.08 (below
+    ``check_min_score``), optionally a look-alike 60 nodes on peaking at ``look_alike``."""
+    i = np.arange(N, dtype=np.float64)
+    s = 0.01 + 0.07 * np.exp(-(((i - t) / 3.0) ** 2))
+    return s + look_alike * np.exp(-(((i - t - 60) / 3.0) ** 2))
+
+
+def test_double_check_recognises_the_place_in_another_light() -> None:
+    """Scores below ``check_min_score`` still recognise the place when the fresh look prefers
+    it to everything far away (``check_distinct_ratio``); a look-alike scoring nearly as high
+    does not let such a check pass."""
+    for look_alike, passes in ((0.0, True), (0.07, False)):
+        sup = Supervisor("dense")
+        sup.start_repeat(0.0, scripted_path(N), localize=True)
+        sup.feed_localization(0.0, located(scores_at(0), sup))
+        stamp = drive(sup, 0.0, {"start": 0, "played_from": 0}, scores_at, {S.DOUBLE_CHECK})
+        expected = list(sup.log)[-1].node_index
+        assert expected is not None
+        step = sup.feed_localization(stamp + 0.5, located(dim(expected, look_alike), sup))
+        reasons = [e.reason for e in step.events]
+        if passes:
+            assert step.events[-1].trigger is Trigger.DOUBLE_CHECK_PASSED, reasons
+            assert sup.state is S.REPEATING
+        else:
+            assert Trigger.DOUBLE_CHECK_PASSED not in [e.trigger for e in step.events], reasons
+            assert "place score 0.08" in reasons[-1]
+
+
 def test_confidence_is_low_for_look_alikes_and_high_for_one_place() -> None:
     cfg = BeliefConfig()
     alike = StartEvidence(N, cfg)

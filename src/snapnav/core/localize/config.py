@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
 from snapnav.errors import ConfigError
 
 
@@ -101,7 +104,10 @@ class BeliefConfig:
         check_mass: the double check passes when the posterior mass within the tolerance of the
             expected node is at least this …
         check_min_score: … and the expected place is recognised: some node within the tolerance
-            has at least this place score.
+            has at least this place score, or (under another light or season, where every
+            score is lower) at least ``check_distinct_score`` and ``check_distinct_ratio`` times
+            the best score more than twice the tolerance away (:func:`recognised`).
+        check_distinct_score, check_distinct_ratio: see ``check_min_score``.
         relocate_confidence: a double check that does not pass re-anchors the playback at the
             posterior's most likely node instead of reversing (``relocalized``) when the
             posterior is at least this confident there …
@@ -128,6 +134,8 @@ class BeliefConfig:
     diverge_confidence: float = 0.8
     check_mass: float = 0.5
     check_min_score: float = 0.1
+    check_distinct_score: float = 0.03
+    check_distinct_ratio: float = 1.25
     relocate_confidence: float = 0.8
     relocate_prior_mass: float = 0.2
 
@@ -138,6 +146,8 @@ class BeliefConfig:
         check_non_negative("belief.spread_nodes", self.spread_nodes)
         check_non_negative("belief.spread_per_node", self.spread_per_node)
         check_non_negative("belief.check_min_score", self.check_min_score)
+        check_non_negative("belief.check_distinct_score", self.check_distinct_score)
+        check_positive("belief.check_distinct_ratio", self.check_distinct_ratio)
         check_non_negative("belief.track_period_s", self.track_period_s)
         check_positive("belief.track_homings_per_s", self.track_homings_per_s)
         for name in (
@@ -157,3 +167,44 @@ class BeliefConfig:
             raise ConfigError("belief needs confidence_radius ≥ 0 and start_max_frames ≥ 1")
         if self.track_modes < 0 or self.track_shortlist < 0:
             raise ConfigError("belief.track_modes and track_shortlist must be ≥ 0")
+
+
+def recognised(
+    scores: NDArray[np.float64] | None, first: int, node: int, tol: int, config: BeliefConfig
+) -> tuple[bool, float, float]:
+    """Whether a localization's place scores (``scores[j]`` for node ``first + j``; NaN where
+    a node was not homed to) recognise the place around ``node`` (± ``tol``): with
+    s_near = max s_i over |i − node| ≤ tol and s_far = max s_i over |i − node| > 2·tol,
+
+        s_near ≥ check_min_score   ∨   (s_near ≥ check_distinct_score ∧ s_near ≥ r·s_far)
+
+    with r = ``check_distinct_ratio``: the fresh look alone must prefer the expected place to
+    every place well away from it. The second clause keeps a place recognised when a change of
+    light lowers every score (+1.5 EV in the office, 0.5 m beside the path: 0.08 at the right
+    place, 0.05 at the best look-alike) but not when the scene repeats exactly (look-alikes
+    score alike: the first clause alone decides). s ≥ 0.03 is a real homing (about 15 of 500
+    features verified). Returns the verdict, s_near and s_far (0 where nothing was homed).
+
+    >>> cfg = BeliefConfig()
+    >>> s = np.full(100, 0.01); s[40:45] = 0.08
+    >>> recognised(s, 0, 42, 10, cfg)[0], recognised(s, 0, 80, 10, cfg)[0]
+    (True, False)
+    >>> s[90] = 0.07                                   # a look-alike far away: not distinct
+    >>> recognised(s, 0, 42, 10, cfg)[0]
+    False
+    """
+    if scores is None:
+        return False, 0.0, 0.0
+    s = np.asarray(scores, dtype=np.float64)
+    idx = np.arange(first, first + s.shape[0])
+    gap = np.abs(idx - node)
+
+    def best(sel: NDArray[np.bool_]) -> float:
+        v = s[sel & np.isfinite(s)]
+        return float(v.max()) if v.size else 0.0
+
+    near, far = best(gap <= tol), best(gap > 2 * tol)
+    ok = near >= config.check_min_score or (
+        near >= config.check_distinct_score and near >= config.check_distinct_ratio * far
+    )
+    return ok, near, far

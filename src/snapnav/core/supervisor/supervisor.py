@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from snapnav.core.homing.result import HomingResult
 from snapnav.core.localize.belief import NodeBelief, StartEvidence
-from snapnav.core.localize.config import BeliefConfig, LocalizationConfig
+from snapnav.core.localize.config import BeliefConfig, LocalizationConfig, recognised
 from snapnav.core.localize.curve import Candidate, LocalizationResult, filtered_scores
 from snapnav.core.path import PathLike, Variant
 from snapnav.core.supervisor.arrival import make_arrival
@@ -600,15 +600,15 @@ class Supervisor:
             nodes = np.arange(first, first + fs.shape[0])
             post = NodeBelief(prior.posterior(nodes, fs, magnitudes=result.filtered), prior.config)
             mass = post.mass_near(expected, tol)
-            lo, hi = max(first, expected - tol), min(first + fs.shape[0], expected + tol + 1)
-            near = result.scores[lo - first : hi - first] if hi > lo else np.zeros(0)
-            s_exp = float(np.nanmax(near)) if np.isfinite(near).any() else 0.0
             bcfg = self.belief_config
-            passed = result.ok and mass >= bcfg.check_mass and s_exp >= bcfg.check_min_score
+            known, s_exp, s_far = recognised(result.scores, first, expected, tol, bcfg)
+            passed = result.ok and mass >= bcfg.check_mass and known
             found = post.map_index if result.ok else None
             detail = (
                 f"; posterior mass {mass:.2f} within ± {tol} (need {bcfg.check_mass:.2f}), "
-                f"place score {s_exp:.2f} there (need {bcfg.check_min_score:.2f})"
+                f"place score {s_exp:.2f} there (need {bcfg.check_min_score:.2f}, or "
+                f"{bcfg.check_distinct_score:.2f} and {bcfg.check_distinct_ratio:g}× the "
+                f"{s_far:.2f} elsewhere)"
             )
             result = dataclasses.replace(
                 result, confidence=post.confidence, posterior=post.p.copy()
@@ -676,8 +676,7 @@ class Supervisor:
             score = float(scores[j]) if scores is not None else math.nan
             return Candidate(k, float(result.raw[j]), float(result.filtered[j]), score)
 
-        score = candidate(found).score
-        if not (math.isfinite(score) and score >= bcfg.check_min_score):
+        if not recognised(scores, first, found, tol, bcfg)[0]:
             return False
         sep = max(self.localization_config.min_separation_nodes, 1)
         others = [m for m in post.modes(2, sep) if m != found and first <= m < first + n_res]
