@@ -299,9 +299,11 @@ def closed_loop_part(
     variants: list[str],
     presets: list[str],
     save: Any = None,
+    starts: tuple[tuple[float, float], ...] = ((0.0, 0.0),),
 ) -> Any:
-    """Teach ``scenario`` per detector, repeat it in every preset; ``save(out)`` after each run
-    (a run takes minutes: an interrupted benchmark keeps what it measured)."""
+    """Teach ``scenario`` per detector, repeat it in every preset from every start offset
+    (lateral m, heading °; (0, 0) is the taught start); ``save(out)`` after each run (a run
+    takes minutes: an interrupted benchmark keeps what it measured)."""
     import dataclasses
 
     from snapnav.core.navigator import Navigator, NavigatorConfig
@@ -309,7 +311,7 @@ def closed_loop_part(
     from snapnav.sim.scenarios import make_scenario
     from snapnav.sim.simulation import Simulation
 
-    out: dict[str, Any] = {"scenario": scenario, "start": "taught start", "runs": []}
+    out: dict[str, Any] = {"scenario": scenario, "starts": [list(s) for s in starts], "runs": []}
     for spec in features:
         homing = dataclasses.replace(HomingConfig(), features=feature_config(spec))
 
@@ -324,21 +326,24 @@ def closed_loop_part(
             limit = time_limit(sc, taught.duration_s)
             for name in presets:
                 sim.scenario = sc.with_(repeat_appearance=PRESETS[name])
-                for v in variants:
-                    r = repeat(sim, taught.paths[v], reference, v, repeat_start(sc), limit,
-                               factory=make, label=f"{v} {name}")  # type: ignore[arg-type]  # fmt: skip
+                for v, (lat, deg) in ((v, st) for v in variants for st in starts):
+                    start = repeat_start(sc, lat, math.radians(deg))
+                    r = repeat(sim, taught.paths[v], reference, v, start, limit, factory=make,
+                               label=f"{v} {name}")  # type: ignore[arg-type]  # fmt: skip
                     s = r.summary()
                     row = {"features": spec, "appearance": name, "variant": v,
+                           "start_lateral_m": lat, "start_heading_deg": deg,
                            "completed": bool(s["completed"]), "final_state": s["final_state"],
                            "lateral_rms_m": s["lateral_rms_m"], "lateral_max_m": s["lateral_max_m"],
+                           "lateral_rms_settled_m": s.get("lateral_rms_settled_m", math.nan),
                            "progress_fraction": s["progress_fraction"],
                            "localized_node": s["localized_node"]}  # fmt: skip
                     out["runs"].append(row)
                     if save is not None:
                         save(out)
-                    log(f"closed loop {spec} {name} {v}: completed {row['completed']}, lateral "
-                        f"RMS {100 * row['lateral_rms_m']:.1f} cm, {row['final_state']} "
-                        f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+                    log(f"closed loop {spec} {name} {v} {lat:+.2f} m {deg:+.0f}°: completed "
+                        f"{row['completed']}, lateral RMS {100 * row['lateral_rms_m']:.1f} cm, "
+                        f"{row['final_state']} ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
     return out
 
 
@@ -390,6 +395,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variants", default="dense,sparse")
     ap.add_argument("--scenario", default="office", help="closed loop: the simulated scenario")
     ap.add_argument("--presets", default=",".join(PRESETS))
+    ap.add_argument(
+        "--starts",
+        default="0:0",
+        help="closed loop: start offsets LATERAL_M:HEADING_DEG, comma-separated",
+    )
     ap.add_argument("--pairs", type=int, default=20, help="heading: photographs × changes")
     ap.add_argument("--queries", type=int, default=12, help="localize: queries per preset")
     ap.add_argument("--seed", type=int, default=0)
@@ -444,6 +454,7 @@ def main(argv: list[str] | None = None) -> int:
             args.variants.split(","),
             args.presets.split(","),
             save,
+            tuple((float(a), float(b)) for a, b in (x.split(":") for x in args.starts.split(","))),
         )
         save(loop)
     save()

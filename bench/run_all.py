@@ -62,6 +62,9 @@ def _appearance_loop(label: str, features: str, variant: str, presets: str = "")
     return Job(f"appearance_closed_loop_{label}", "appearance", argv, (out,))
 
 
+#: The office basin's corners and sides (the taught start is ``appearance_closed_loop_default``)
+BASIN_STARTS = "-0.5:-20,-0.5:0,-0.5:20,0:-20,0:20,0.5:-20,0.5:0,0.5:20"
+
 JOBS: tuple[Job, ...] = (
     Job("sequences", "performance", ("sequences.py",), (), fresh=True),
     Job("homing", "performance", ("homing.py", "--floor", "--profile"), ("homing.json",), True),
@@ -112,7 +115,8 @@ JOBS: tuple[Job, ...] = (
             "--pairs",
             "12",
             "--features",
-            "brisk,brisk+clahe,orb_upright,orb_upright+clahe,brisk_teblid,star_brief",
+            "fast_brisk+clahe,brisk,brisk+clahe,orb_upright,orb_upright+clahe,brisk_teblid,"
+            "star_brief",
             "--out",
             "bench/results/appearance_heading.json",
         ),
@@ -133,6 +137,31 @@ JOBS: tuple[Job, ...] = (
             "bench/results/appearance_localize.json",
         ),
         ("appearance_localize.json",),
+    ),
+    Job(
+        "appearance_heading_rendered",
+        "appearance",
+        ("appearance_heading.py",),
+        ("appearance_heading_rendered.json",),
+    ),
+    _appearance_loop("default", "fast_brisk+clahe", "dense"),
+    _appearance_loop("sparse_default", "fast_brisk+clahe", "sparse", "same,bright,dusk,season"),
+    Job(
+        "appearance_basin_default",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "closed_loop",
+            "--loop-features",
+            "fast_brisk+clahe",
+            "--variants",
+            "dense",
+            "--starts=" + BASIN_STARTS,
+            "--out",
+            "bench/results/appearance_basin_default.json",
+        ),
+        ("appearance_basin_default.json",),
     ),
     _appearance_loop("brisk", "brisk", "dense"),
     _appearance_loop("upright", "orb_upright+clahe", "dense"),
