@@ -18,15 +18,17 @@ is in the query's world and within 0.3 m of the query's true position; also repo
 nodes of the two nodes the query lies between. A localization that returns no node is a
 failure.
 
-Time to the first command. In a fresh process (imports done before the clock starts; the map
-file is in the page cache, it was just written): open the map file, construct the navigator,
-``start_repeat``, and ``step`` the first frame — describe, load the stored place index, localize
-— until the step returns its command (a stop: the navigator is localizing). The supervisor
-localizes over start frames until its belief is confident; the same frame is fed again at 30 Hz
-(the robot stands still) until it repeats, and the time to that first command of the repeat is
-reported too. One more process then drives on through frames rendered along the taught path of
-one world (open loop, 10 Hz): the step's latency on the 10,000-node map, and the peak resident
-memory (``VmHWM``) of that process, which holds only its own frames.
+Time to the first command. In a fresh process (imports done before the clock starts, faiss's
+included, which snapnav imports on first use: a node imports it when it starts, not when the
+robot is put down; the map file is in the page cache, it was just written): open the map file,
+construct the navigator, ``start_repeat``, and ``step`` the first frame — describe, load the
+stored place index, localize — until the step returns its command (a stop: the navigator is
+localizing). The supervisor localizes over start frames until its belief is confident; the same
+frame is fed again at 30 Hz (the robot stands still) until it repeats, and the time to that
+first command of the repeat is reported too. One more process then drives on through frames
+rendered along the taught path of one world (open loop, 10 Hz): the step's latency on the
+10,000-node map, and the peak resident memory (``VmHWM``) of that process, which holds only its
+own frames.
 
     .venv/bin/python bench/localize_map.py        # writes bench/results/localize_map.json
 
@@ -71,8 +73,9 @@ KINDS = ("corridor", "hall", "open")
 LIGHTS = tuple(PRESETS)  # "same" first
 CORRECT_M = 0.3
 #: Bumped when what the cached map holds changes (2: the place index stored as packed arrays;
-#: 3: the nodes' thumbnails, as a taught map has them; 4: int8 glance codes in the index).
-CACHE_VERSION = 4
+#: 3: the nodes' thumbnails, as a taught map has them; 4: int8 glance codes in the index;
+#: 5: the inverted file's entries as uint16 nodes and float32 weights).
+CACHE_VERSION = 5
 
 
 def _worlds() -> Any:
@@ -276,6 +279,8 @@ def child(file: FilePath, frames_file: FilePath, start_node: int) -> dict[str, A
     """One fresh start (see the module docstring); run in its own process. ``frames_file``
     holds only this start's frames: the first is the robot standing at its start (fed again,
     30 frames a second, while the navigator localizes), the rest a drive on from there."""
+    import faiss  # noqa: F401 - an import, done at start-up like the others (module docstring)
+
     z = np.load(frames_file)
     images, depths = list(z["images"]), list(z["depths"])
     cfg = NavigatorConfig(variant="dense")

@@ -70,6 +70,27 @@ def test_the_stored_inverted_file_loads_as_built_and_without_it_is_rebuilt() -> 
             PlaceIndex.from_bytes(bad, CFG)
 
 
+def test_entries_are_stored_compact_and_wide_ones_still_load() -> None:
+    """The inverted file's entries are stored as uint16 nodes and float32 weights (a third of
+    the bytes of int32 + float64, read before the first localization); an index stored with the
+    wide types loads to the same scores."""
+    rng = np.random.default_rng(4)
+    views = [_view(d) for d in _path_of_places(30, rng)]
+    index = PlaceIndex.build(views, CFG)
+    data = index.to_bytes()
+    with _arrays_of(data) as z:
+        assert z["entry_node"].dtype == np.uint16
+        assert z["entry_weight"].dtype == np.float32
+        wide = _rewritten(data, entry_node=np.array(z["entry_node"], np.int32),
+                          entry_weight=np.array(z["entry_weight"], np.float64))  # fmt: skip
+    assert len(wide) > len(data)
+    loaded = PlaceIndex.from_bytes(wide, CFG)
+    for v in views[::6]:
+        np.testing.assert_allclose(loaded.scores(v), index.scores(v), rtol=1e-12)
+    back = PlaceIndex.from_bytes(loaded.to_bytes(), CFG)  # re-stored as it was read
+    np.testing.assert_allclose(back.scores(views[3]), index.scores(views[3]), rtol=1e-12)
+
+
 def test_foreign_or_mismatched_bytes_are_refused() -> None:
     rng = np.random.default_rng(1)
     index = PlaceIndex.build([_view(d) for d in _path_of_places(10, rng)], CFG)

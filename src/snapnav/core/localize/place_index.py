@@ -405,7 +405,7 @@ _INVERTED = ("ptr", "entry_node", "entry_weight", "idf")
 
 def _checked_inverted(
     arrays: tuple[NDArray[Any], ...], n_words: int, n_nodes: int
-) -> tuple[IntArray, IntArray, NDArray[np.float64], NDArray[np.float64]]:
+) -> tuple[IntArray, NDArray[Any], NDArray[Any], NDArray[np.float64]]:
     """A stored inverted file, checked: word pointers (n_words + 1,) rising from 0 to the number
     of entries, every entry's node in range, finite weights and idf (n_words,)."""
     ptr, node, weight, idf = arrays
@@ -424,8 +424,10 @@ def _checked_inverted(
         )  # fmt: skip
     if not ok:
         raise InputError("the stored place index's inverted file is inconsistent")
-    # the entries' nodes stay as stored (int32, as np.bincount takes them): no 20 MB copy
-    return ptr, node, weight.astype(np.float64, copy=False), idf.astype(np.float64, copy=False)
+    # entries stay as stored (nodes uint16 or int32, weights float32 or float64): no copy
+    if weight.dtype not in (np.float32, np.float64):
+        weight = weight.astype(np.float64)
+    return ptr, node, weight, idf.astype(np.float64, copy=False)
 
 
 def glance_bytes(codes: NDArray[np.float32]) -> tuple[NDArray[np.int8], NDArray[np.float32]]:
@@ -502,8 +504,8 @@ class PlaceIndex:
         self,
         vocabulary: Vocabulary,
         word_ptr: IntArray,
-        entry_node: IntArray,
-        entry_weight: NDArray[np.float64],
+        entry_node: NDArray[Any],
+        entry_weight: NDArray[Any],
         idf: NDArray[np.float64],
         n_nodes: int,
     ) -> None:
@@ -594,7 +596,11 @@ class PlaceIndex:
         sort_key = u_word.astype(np.uint16) if n_words <= 1 << 16 else u_word
         order = np.argsort(sort_key, kind="stable")
         ptr = np.searchsorted(u_word[order], np.arange(n_words + 1)).astype(np.int64)
-        index = cls(vocab, ptr, u_node[order], w[order], idf, n_nodes)
+        # the entries as stored and scored: nodes in 16 bits where they fit, weights float32
+        # (a third of the bytes a map reads before its first localization)
+        node_dtype = np.uint16 if n_nodes <= 1 << 16 else np.int32
+        entry_node = u_node[order].astype(node_dtype)
+        index = cls(vocab, ptr, entry_node, w[order].astype(np.float32), idf, n_nodes)
         index._words, index._counts = words, counts
         return index
 
@@ -604,8 +610,9 @@ class PlaceIndex:
         without a copy; older maps store a NumPy ``.npz``, still read): the vocabulary's
         centroids, every
         descriptor's word (uint16) and the per-node feature counts — about 1 KB per node with
-        500 features — and the inverted file itself (word pointers, entries' nodes as int32 and
-        weights as float64: about 4.5 KB per node more), so that loading it takes no rebuild
+        500 features — and the inverted file itself (word pointers, entries' nodes as uint16 —
+        int32 beyond 65,536 nodes — and weights as float32: about 2.2 KB per node more; indexes
+        stored before kept int32 and float64, still read), so that loading it takes no rebuild
         (0.4 s on a 10,000-node map); :meth:`from_bytes` rebuilds it from the words when the
         inverted file is absent."""
         arrays: dict[str, NDArray[Any]] = {
@@ -616,8 +623,8 @@ class PlaceIndex:
             ),
             "counts": self._counts.astype(np.int32),
             "ptr": self._ptr.astype(np.int64),
-            "entry_node": self._node.astype(np.int32),
-            "entry_weight": self._weight.astype(np.float64),
+            "entry_node": self._node,
+            "entry_weight": self._weight,
             "idf": self._idf.astype(np.float64),
         }
         for key, level in self.vocabulary._levels.items():
