@@ -120,3 +120,21 @@ def test_teach_and_blind_replay_in_the_mini_world() -> None:
     assert "teach" in seen
     assert "dense" in seen
     assert result.summary()["final_state"] == "FINISHED"
+
+
+def test_another_light_adds_one_repeat_in_that_light_and_restores_the_scenario() -> None:
+    """``run_scenario(another_light=…)`` (what ``snapnav demo`` shows): after the usual repeats,
+    the first variant once more under the preset, closed loop, on ground truth."""
+    from snapnav.sim.appearance import PRESETS
+    from snapnav.sim.runner import run_scenario
+
+    sc = make_scenario("mini")
+    result = run_scenario(sc, ("dense",), another_light=PRESETS["dark"],
+                          with_localization_curve=False)  # fmt: skip
+    labels = [r.label for r in result.repeats]
+    assert labels == ["dense", "dense at dark"]
+    dark = result.repeats[-1]
+    assert dark.log.states[-1] == "FINISHED"
+    assert dark.metrics.completed
+    assert dark.metrics.lateral_rms_m < 0.05
+    assert result.scenario.repeat_appearance == PRESETS["same"]  # the scenario is unchanged

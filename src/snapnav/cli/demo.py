@@ -4,7 +4,9 @@
 
 A scripted operator drives the ≈13 m U-shaped path once; the dense and the sparse navigator learn
 it from the same frames and each repeats it on its own in closed loop (MuJoCo rendering, Kinect-
-like sensor, differential-drive dynamics with wheel slip). About 2 minutes on 2 cores.
+like sensor, differential-drive dynamics with wheel slip); then the dense one repeats it once
+more at dusk (1 EV darker, warm light from the left, γ 1.4: the ``dusk`` appearance preset), the
+light changed since the path was taught. About 3 minutes on 2 cores.
 """
 
 from __future__ import annotations
@@ -35,13 +37,14 @@ def register(app: typer.Typer) -> None:
         monitor_port: PortOption = 8090,
         token: TokenOption = None,
     ) -> None:
-        """Teach and repeat in a simulated office (sparse and dense); write report.html."""
+        """Teach and repeat in a simulated office (sparse and dense, and dense again at dusk);
+        write report.html."""
         try:
             with monitor_server(monitor, monitor_host, monitor_port, token) as hub:
                 report, summary, wall = run(
                     "office", ["dense", "sparse"], [(0.0, 0.0)], out, show_progress=not quiet,
                     title="snapnav demo: teach and repeat in a simulated office",
-                    monitor=runner_hook(hub),
+                    monitor=runner_hook(hub), another_light="dusk",
                 )  # fmt: skip
         except SnapnavError as exc:
             typer.echo(f"error: {exc}", err=True)

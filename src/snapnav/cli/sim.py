@@ -89,6 +89,7 @@ def run(
     obstacle: str | None = None,
     appearance: str | None = None,
     experience: str | None = None,
+    another_light: str | None = None,
 ) -> tuple[Path, dict[str, Any], float]:
     """Run a scenario and write its report; returns (report path, summary, wall seconds)."""
     from snapnav.report.simulation import write_report
@@ -130,9 +131,16 @@ def run(
             recorder=recorder,
             monitor=monitor,
             experience=experience,
+            another_light=None if another_light is None else _preset(another_light),
         )
     report = write_report(result, out, title=title)
     return report, result.summary(), time.perf_counter() - start
+
+
+def _preset(name: str) -> Any:
+    from snapnav.sim.appearance import appearance_preset
+
+    return appearance_preset(name)
 
 
 def writable_directory(out: Path) -> None:

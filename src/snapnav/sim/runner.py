@@ -42,6 +42,7 @@ from snapnav.core.localize.config import LocalizationConfig
 from snapnav.core.localize.search import magnitude_curve
 from snapnav.core.path import MapMetadata, RobotType, TaughtPath, Variant
 from snapnav.errors import InputError
+from snapnav.sim.appearance import Appearance
 from snapnav.sim.metrics import ObstacleMetrics, RepeatMetrics, obstacle_metrics, repeat_metrics
 from snapnav.sim.operator import Operator
 from snapnav.sim.poses import Pose2D
@@ -450,6 +451,7 @@ def run_scenario(
     recorder: Recorder | None = None,
     monitor: StepHook | None = None,
     experience: str | None = None,
+    another_light: Appearance | None = None,
 ) -> ScenarioResult:
     """Teach ``scenario`` once, then repeat every variant from every (lateral m, heading rad).
 
@@ -458,7 +460,9 @@ def run_scenario(
     :class:`StepHook` that sees every teach and repeat step. ``experience``: first repeat each
     variant once from the taught start recording that experience of its path (under the
     scenario's repeat appearance; labelled ``"<variant> records <name>"``), so the repeats
-    after it home to it.
+    after it home to it. ``another_light``: last, one more repeat of the first variant from the
+    taught start under that appearance (labelled ``"<variant> at <name>"``): the same path in
+    another light, as ``snapnav demo`` shows it.
     """
     with Simulation(scenario, sensor, recorder=recorder) as sim:
         taught = teach(sim, variants, factory, progress, monitor)
@@ -488,6 +492,18 @@ def run_scenario(
                         monitor=monitor,
                     )
                 )  # fmt: skip
+        if another_light is not None and variants:
+            v = variants[0]
+            sim.scenario = scenario.with_(repeat_appearance=another_light)
+            try:
+                results.append(
+                    repeat(
+                        sim, taught.paths[v], reference, v, repeat_start(scenario), limit,
+                        factory, f"{v} at {another_light.name}", progress, monitor=monitor,
+                    )
+                )  # fmt: skip
+            finally:
+                sim.scenario = scenario
     return ScenarioResult(scenario, taught, results)
 
 
