@@ -75,7 +75,11 @@ class PlaceIndexConfig:
     more threads spin against each other and were seen to make a query 10× slower.
     ``glance`` ranks by the nodes' thumbnails too (step 3 of the module docstring) with a
     :class:`~snapnav.core.localize.glance.GlanceConfig` of ``glance_width`` × ``glance_height``
-    pixels, window ``glance_window`` and shift ``glance_shift``.
+    pixels, window ``glance_window`` and shift ``glance_shift``. ``second_look`` more distinct
+    places (their peak nodes only) are homed to when the shortlist's best verified place score
+    stays below ``second_look_below`` — a weak look, typically another light or season, where
+    the true place can rank beyond the shortlist (:func:`~snapnav.core.localize.search.
+    homing_curves`); 0 turns it off.
     """
 
     branching: int = 32
@@ -92,6 +96,8 @@ class PlaceIndexConfig:
     glance_height: int = 24
     glance_window: int = 5
     glance_shift: int = 2
+    second_look: int = 42
+    second_look_below: float = 0.05
 
     def __post_init__(self) -> None:
         self.glance_config()  # raises ConfigError for bad glance options
@@ -105,6 +111,8 @@ class PlaceIndexConfig:
             raise ConfigError("kmeans_iterations and shortlist must be ≥ 1, neighbourhood ≥ 0")
         if self.separation < 0:
             raise ConfigError(f"place index separation must be ≥ 0, got {self.separation}")
+        if self.second_look < 0 or not 0.0 <= self.second_look_below <= 1.0:
+            raise ConfigError("place index second_look must be ≥ 0, second_look_below in [0, 1]")
         if self.threads < 1:
             raise ConfigError(f"place index threads must be ≥ 1, got {self.threads}")
 
@@ -261,12 +269,14 @@ class Vocabulary:
 
 @dataclass(frozen=True)
 class Shortlist:
-    """Ranked candidates of one query: ``nodes`` (K,) best first, their ``scores`` (K,), and the
-    widened, sorted set ``verify`` of node indices to home against."""
+    """Ranked candidates of one query: ``nodes`` (K,) best first, their ``scores`` (K,), the
+    widened, sorted set ``verify`` of node indices to home against, and ``more`` (M,): the
+    next distinct places' peak nodes, best first, for a second look."""
 
     nodes: IntArray
     scores: NDArray[np.float64]
     verify: IntArray
+    more: IntArray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
 
 
 def _vocabulary_fields(c: PlaceIndexConfig) -> tuple[int, int, int, int, int]:
@@ -696,14 +706,15 @@ class PlaceIndex:
             np.float64
         )
 
-    def shortlist(self, view: View, k: int | None = None) -> Shortlist:
+    def shortlist(self, view: View, k: int | None = None, more: int = 0) -> Shortlist:
         """The ``k`` best nodes (default ``config.shortlist``) by the ranking score (the
-        bag-of-words score fused with the glance where both the index and the view have one)
-        and the widened set to verify."""
+        bag-of-words score fused with the glance where both the index and the view have one),
+        the widened set to verify, and the peaks of the ``more`` distinct places after them."""
         k = min(k or self.config.shortlist, self.n_nodes)
         s = fused_scores(self.scores(view), self.glance_scores(view))
-        top = _distinct_peaks(s, k, self.config.separation)
+        ranked = _distinct_peaks(s, k + max(more, 0), self.config.separation)
+        top, rest = ranked[:k], ranked[k:]
         h = self.config.neighbourhood
         widened = (top[:, None] + np.arange(-h, h + 1)[None, :]).ravel()
         verify = np.unique(widened[(widened >= 0) & (widened < self.n_nodes)])
-        return Shortlist(nodes=top, scores=s[top], verify=verify.astype(np.int64))
+        return Shortlist(nodes=top, scores=s[top], verify=verify.astype(np.int64), more=rest)

@@ -2,7 +2,10 @@
 
 Thesis 5.3 homes the frame to every node and reads the minima of that curve. On a long path that
 is too slow, so the bag-of-words :class:`~snapnav.core.localize.place_index.PlaceIndex` gives a
-shortlist first and only those nodes are homed to; the rest count as +∞. The evaluated stretch is
+shortlist first and only those nodes are homed to; the rest count as +∞. When no shortlisted
+node scores at least ``second_look_below`` (a weak look: another light or season, where the true
+place can rank far down), the peak nodes of the next ``second_look`` distinct places are homed
+to as well (one homing each, about 0.1 s for 42). The evaluated stretch is
 then grown around the best node and around the best one well separated from it until each lies
 at least ``margin = 2·(median_window // 2) + radius`` nodes inside it, so the median-filtered curve
 near both candidates is exactly what exhaustive homing would give.
@@ -164,9 +167,17 @@ def homing_curves(
         return out, score
     must = np.asarray(sorted(set(include)), dtype=np.intp) - first
     must = must[(must >= 0) & (must < n)]
-    verify = index().shortlist(view).verify - first
+    pi = index()
+    shortlist = pi.shortlist(view, more=pi.config.second_look)
+    verify = shortlist.verify - first
     verify = verify[(verify >= 0) & (verify < n)].astype(np.intp)
     home(np.union1d(verify, must).astype(np.intp))
+    if np.nan_to_num(score[done]).max(initial=0.0) < pi.config.second_look_below:
+        # a weak look (another light, another season): the true place may rank lower, so home
+        # the peaks of the next distinct places too; the growth below widens the best of them
+        more = shortlist.more - first
+        more = more[(more >= 0) & (more < n)].astype(np.intp)
+        home(more[~done[more]])
     margin = 2 * (config.median_window // 2) + config.radius
     for _ in range(64):  # each round walks at most ``margin`` nodes down a slope
         missing: set[int] = set()
