@@ -373,13 +373,18 @@ def markdown(paths: list[Path]) -> str:
                              + " |")  # fmt: skip
             lines.append("")
         if "closed_loop" in d:
-            lines.append("| detector | preset | variant | completed | lateral RMS cm | max cm |")
-            lines.append("| --- | --- | --- | --- | --- | --- |")
+            lines.append("| detector | preset | variant | start | completed | lateral RMS cm | "
+                         "after 1 m cm | max cm |")  # fmt: skip
+            lines.append("| --- | --- | --- | --- | --- | --- | --- | --- |")
             for r in d["closed_loop"]["runs"]:
                 done = "yes" if r["completed"] else f"no ({r['final_state']})"
                 rms, worst = 100 * r["lateral_rms_m"], 100 * r["lateral_max_m"]
-                lines.append(f"| `{r['features']}` | {r['appearance']} | {r['variant']} | "
-                             f"{done} | {rms:.1f} | {worst:.1f} |")  # fmt: skip
+                settled = 100 * float(r.get("lateral_rms_settled_m", math.nan))
+                start = (
+                    f"{r.get('start_lateral_m', 0.0):+.2f} m {r.get('start_heading_deg', 0):+.0f}°"
+                )
+                lines.append(f"| `{r['features']}` | {r['appearance']} | {r['variant']} | {start} "
+                             f"| {done} | {rms:.1f} | {settled:.1f} | {worst:.1f} |")  # fmt: skip
             lines.append("")
     return "\n".join(lines)
 
