@@ -45,7 +45,9 @@ class AlongRun:
     yaw: float = math.nan
 
 
-def _homing_for_map(pathmap: PathMap, settings: Settings) -> VisualHoming:
+def homing_for_map(pathmap: PathMap, settings: Settings) -> VisualHoming:
+    """The homing a navigator would repeat ``pathmap`` with: the config's options with the
+    map's own detector and the normalisation for the map's robot."""
     homing_cfg = getattr(settings.navigator, "homing", None) or HomingConfig()
     meta = pathmap.metadata
     norm = resolved_normalize(homing_cfg.features.normalize, meta.robot)  # as the navigator
@@ -98,7 +100,7 @@ def evaluate_run(
         loc_cfg = getattr(variant_cfg, "localization", None) or LocalizationConfig()
         if n_nodes == 0:
             raise SnapnavError(f"map {map_path} has no nodes")
-        homing = _homing_for_map(pathmap, settings)
+        homing = homing_for_map(pathmap, settings)
         views = [pathmap.view(i) for i in range(n_nodes)]
         with RunReader(bag, topics, depth_tolerance_s=depth_tolerance_s, joy=settings.joy) as run:
             frames: list[tuple[int, Frame]] = []

@@ -35,7 +35,7 @@ from snapnav.core.view import View
 from snapnav.errors import SnapnavError
 from snapnav.io.bags import RunReader, RunTopics
 from snapnav.io.pathmap import PathMap
-from snapnav.offline.evaluate import _homing_for_map
+from snapnav.offline.evaluate import homing_for_map
 
 
 def record_experience(
@@ -64,7 +64,7 @@ def record_experience(
             raise SnapnavError(f"map {map_path} has no nodes")
         variant_cfg = getattr(supervisor, pathmap.metadata.variant, None)
         loc_cfg = getattr(variant_cfg, "localization", None) or LocalizationConfig()
-        homing = _homing_for_map(pathmap, settings)
+        homing = homing_for_map(pathmap, settings)
         views = [pathmap.view(i) for i in range(n)]
         index = stored_index(pathmap, PlaceIndexConfig())
         kept, frames, localized = _best_frames(
