@@ -66,7 +66,8 @@ def record_experience(
         loc_cfg = getattr(variant_cfg, "localization", None) or LocalizationConfig()
         homing = homing_for_map(pathmap, settings)
         views = [pathmap.view(i) for i in range(n)]
-        index = stored_index(pathmap, PlaceIndexConfig())
+        index_cfg = getattr(settings.navigator, "place_index", None) or PlaceIndexConfig()
+        index = stored_index(pathmap, index_cfg)
         kept, frames, localized = _best_frames(
             bag, topics, settings, depth_tolerance_s, homing, views, index, loc_cfg, window,
             experiences.min_inliers,
