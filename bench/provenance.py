@@ -82,10 +82,18 @@ def command_line() -> str:
     return shlex.join(["python", str(script), *sys.argv[1:]])
 
 
+#: The commit when the benchmark started (imported this module): the code that ran, even if
+#: commits land while a long benchmark runs.
+COMMIT_AT_START = git_commit()
+
+
 def provenance(load_at_start: list[float] | None = None) -> dict[str, Any]:
-    """Commit, command line, machine and load averages (at the start, if given, and now)."""
+    """Commit (the one the benchmark started from; ``commit_at_end`` as well when HEAD moved
+    while it ran), command line, machine and load averages (at the start, if given, and now)."""
+    now = git_commit()
     return {
-        "commit": git_commit(),
+        "commit": COMMIT_AT_START,
+        **({"commit_at_end": now} if now != COMMIT_AT_START else {}),
         "command": command_line(),
         "machine": machine(),
         "load_average_start": load_at_start,
