@@ -39,6 +39,18 @@ def test_the_vote_survives_a_majority_of_scattered_matches() -> None:
     assert vote_horizontal_shift(np.array([math.nan]), W) is None
 
 
+def test_shifts_beyond_the_image_width_never_give_a_nan_vote() -> None:
+    # centre-equivalent shifts near a 90° azimuth difference are huge: they fell into the edge
+    # bin, nothing lay near its centre, and the vote's shift was the median of nothing (NaN)
+    huge = np.array([5000.0, -8000.0, 1e6, 700.0])
+    assert vote_horizontal_shift(huge, W) is None
+    vote = vote_horizontal_shift(np.r_[huge, np.full(3, 12.0)], W)
+    assert vote is not None
+    assert vote.shift_px == pytest.approx(12.0)
+    assert vote.n == 3
+    assert vote.support == pytest.approx(1.0)
+
+
 def test_the_bin_scales_with_the_image_width() -> None:
     du = np.r_[np.full(10, 100.0), np.full(12, 112.0)]  # one bin apart at 640, the same at 1280
     assert vote_horizontal_shift(du, 640, bin_px=4.0).shift_px == pytest.approx(112.0)  # type: ignore[union-attr]

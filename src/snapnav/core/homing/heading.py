@@ -81,7 +81,8 @@ def vote_horizontal_shift(
     du: FloatArray, width: int, bin_px: float = DEFAULT_BIN_PX
 ) -> ShiftVote | None:
     """The mode of the horizontal shifts ``du`` (N,) of one image ``width`` px wide (see the
-    module docstring); None for no matches. ``bin_px`` is at 640 px and scales with ``width``.
+    module docstring); None for no matches (shifts of a whole width or more do not count).
+    ``bin_px`` is at 640 px and scales with ``width``.
 
     >>> du = np.r_[np.full(30, 41.0), np.linspace(-300, 300, 20)]   # 30 agree, 20 scattered
     >>> v = vote_horizontal_shift(du, 640)
@@ -89,7 +90,7 @@ def vote_horizontal_shift(
     (41.0, 0.62)
     """
     d = np.asarray(du, dtype=np.float64).reshape(-1)
-    d = d[np.isfinite(d)]
+    d = d[np.isfinite(d) & (np.abs(d) < width)]  # a shift beyond the image is no turn seen
     if d.size == 0:
         return None
     b = bin_px * width / 640.0
