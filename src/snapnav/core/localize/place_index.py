@@ -68,11 +68,16 @@ def _faiss() -> Any:
 class PlaceIndexConfig:
     """Options of the vocabulary and the shortlist (defaults measured in ``bench/localize.py``).
 
-    ``neighbourhood`` widens each shortlisted node by ± that many nodes; it is at least the
-    localization's median window plus its refinement radius (5 // 2 + 2 + 2), so that around the
-    best node the filtered curve is the same as exhaustive homing would give. ``threads`` caps
-    faiss's OpenMP threads while the index trains and searches: on two cores shared with OpenCV,
-    more threads spin against each other and were seen to make a query 10× slower.
+    ``neighbourhood`` widens each shortlisted node by ± that many nodes before homing. 0 by
+    default: the search then grows the homed stretch around its best two candidates until each
+    lies the median window plus the refinement radius inside it
+    (:func:`~snapnav.core.localize.search.homing_curves`), so around the best node the filtered
+    curve is the one exhaustive homing gives anyway; widening every shortlisted node by 6 as
+    before homed 88 nodes a query on the 10,000-node map of ``bench/localize_map.py`` instead of
+    40, at the same accuracy (1,606 against 1,607 of 1,624 queries over eight lights).
+    ``threads`` caps faiss's OpenMP threads while the index trains and searches: on two cores
+    shared with OpenCV, more threads spin against each other and were seen to make a query 10×
+    slower.
     ``glance`` ranks by the nodes' thumbnails too (step 3 of the module docstring) with a
     :class:`~snapnav.core.localize.glance.GlanceConfig` of ``glance_width`` × ``glance_height``
     pixels, window ``glance_window`` and shift ``glance_shift``. ``second_look`` more distinct
@@ -88,7 +93,7 @@ class PlaceIndexConfig:
     kmeans_iterations: int = 10
     seed: int = 0
     shortlist: int = 6
-    neighbourhood: int = 6
+    neighbourhood: int = 0
     separation: int = 12
     threads: int = 1
     glance: bool = True
