@@ -170,19 +170,23 @@ def _strip_row(s: dict[str, Any]) -> str:
 
 
 def _provenance_line(results: Path) -> str:
+    """Where each timing file was measured; the CPU is named once when all files share it, else
+    per file (timings from two machines are not comparable with each other)."""
+    provs = [_load(name, results).get("provenance", {}) for name in SOURCES]
+    cpus = [str(p.get("machine", {}).get("cpu_model", "?")) for p in provs]
     parts = []
-    for name in SOURCES:
-        pr = _load(name, results).get("provenance", {})
+    for name, pr, cpu in zip(SOURCES, provs, cpus, strict=True):
         load = pr.get("load_average_start") or pr.get("load_average_end") or ["?"]
+        on = "" if len(set(cpus)) == 1 else f" on {cpu}"
         parts.append(
-            f"`{name}` at {_short(str(pr.get('commit', '?')))} (1-min load {load[0]} at the start)"
+            f"`{name}` at {_short(str(pr.get('commit', '?')))}{on} "
+            f"(1-min load {load[0]} at the start)"
         )
-    m = _load(SOURCES[0], results).get("provenance", {}).get("machine", {})
-    return (
-        f"Measured on {m.get('cores', '?')} cores ({m.get('cpu_model', '?')}, no GPU): "
-        + "; ".join(parts)
-        + "."
+    cores = provs[0].get("machine", {}).get("cores", "?")
+    machine = (
+        f"{cores} cores ({cpus[0]}, no GPU)" if len(set(cpus)) == 1 else f"{cores} cores, no GPU"
     )
+    return f"Measured on {machine}: " + "; ".join(parts) + "."
 
 
 def table(results: Path = RESULTS) -> str:
