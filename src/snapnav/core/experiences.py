@@ -138,6 +138,28 @@ class Experiences:
         """Node ``index``'s experience views (what localization verifies against as well)."""
         return [e.view for e in self.of(index).values()]
 
+    @property
+    def path(self) -> Any:
+        """The path these are the experiences of."""
+        return self._path
+
+    @property
+    def key(self) -> tuple[tuple[str, ...], str | None] | None:
+        """What :meth:`all_views` returns depends on: the names and the one being recorded
+        (None without experiences)."""
+        return (tuple(self.names), self._record) if self.names else None
+
+    def all_views(self, n_nodes: int) -> tuple[list[int], list[View]]:
+        """Every experience view of nodes 0..n_nodes-1 with its node (for the place index's
+        shortlist: :meth:`~snapnav.core.localize.place_index.PlaceIndex.attach_experiences`)."""
+        nodes: list[int] = []
+        views: list[View] = []
+        for i in range(n_nodes if self.names else 0):
+            for v in self.views(i):
+                nodes.append(i)
+                views.append(v)
+        return nodes, views
+
     def best(
         self, home: Callable[[View], HomingResult], index: int, first: HomingResult
     ) -> HomingResult:

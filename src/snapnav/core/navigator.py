@@ -655,7 +655,8 @@ class Navigator:
         A map that stores its index (written by :meth:`stop_teach` into a ``PathMap``) loads it
         in well under a second; otherwise building reads every node's view once (seconds on a
         10,000-node map): call this before driving to keep that time out of the first
-        localization.
+        localization. While repeating a path with experiences, their views rank their nodes in
+        the shortlist as well (read once per repeat).
         """
         if path is not None and path is not self._path:
             self._path, self._views, self._index = path, {}, None
@@ -666,6 +667,13 @@ class Navigator:
             self._index = stored_index(self._path, self.config.place_index)
         if self._index is None:
             self._index = build_index(self._path, self.config.place_index)
+        exp = self._experiences
+        key = exp.key if exp.path is self._path else None
+        if self._index.experience_key != key:
+            # the repeated path's experiences rank their nodes too (views read once)
+            nodes, views = exp.all_views(len(self._path)) if key is not None else ([], [])
+            self._index.attach_experiences(views, nodes)
+            self._index.experience_key = key
         return self._index
 
     def _uses_index(self, n: int) -> bool:

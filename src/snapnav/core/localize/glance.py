@@ -122,13 +122,16 @@ def similarities(codes: NDArray[np.float32], query: NDArray[np.float32]) -> Floa
     return np.asarray((codes @ query.T).max(axis=1), dtype=np.float64)
 
 
-def robust_z(scores: FloatArray) -> FloatArray:
+def robust_z(scores: FloatArray, reference: FloatArray | None = None) -> FloatArray:
     """Scores rescaled so that the median node is 0 and the 99th percentile is 1:
-    z = (s − median) / (p₉₉ − median); all zeros when they do not spread."""
-    if scores.size == 0:
-        return scores
-    med = float(np.median(scores))
-    spread = float(np.percentile(scores, 99)) - med
+    z = (s − median) / (p₉₉ − median), the median and percentile those of ``reference``
+    (default: the scores themselves; the taught nodes' scores for experience views, so both
+    are on one scale); all zeros when the reference does not spread."""
+    ref = scores if reference is None else reference
+    if scores.size == 0 or ref.size == 0:
+        return np.zeros_like(scores)
+    med = float(np.median(ref))
+    spread = float(np.percentile(ref, 99)) - med
     return (scores - med) / spread if spread > 1e-12 else np.zeros_like(scores)
 
 

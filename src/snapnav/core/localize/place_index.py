@@ -51,12 +51,14 @@ from snapnav.core.localize.glance import (
     fused_scores,
     node_code,
     query_codes,
+    robust_z,
     similarities,
 )
 from snapnav.core.view import View
 from snapnav.errors import ConfigError, InputError, import_extra
 
 IntArray = NDArray[np.int64]
+FloatArray = NDArray[np.float64]
 
 
 def _faiss() -> Any:
@@ -534,6 +536,40 @@ class PlaceIndex:
         self._words: IntArray = np.zeros(0, np.int64)
         self._counts: IntArray = np.zeros(0, np.int64)
         self._glances: NDArray[np.float32] | None = None
+        self._experience_index: PlaceIndex | None = None
+        self._experience_node: IntArray = np.zeros(0, np.int64)
+        #: what the attached experiences are (set by their owner, None: none attached)
+        self.experience_key: Any = None
+
+    @property
+    def has_experiences(self) -> bool:
+        """Whether experience views rank their nodes too (:meth:`attach_experiences`)."""
+        return self._experience_index is not None
+
+    def attach_experiences(self, views: Sequence[View], nodes: Sequence[int]) -> None:
+        """Let the views of a path's experiences (:mod:`snapnav.core.experiences`; view j
+        shows node ``nodes[j]``) rank their nodes as well: each is a document of a second
+        inverted file over the same vocabulary (and glance, where it has a thumbnail), and a
+        node's ranking score is the best of its taught view's and its experiences'
+        (:meth:`shortlist`). Not stored with the index: made when a repeat with experiences
+        loads it (the words of every experience view, about 0.1 ms a view). No views: none."""
+        node = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        if len(views) != node.shape[0]:
+            raise InputError(f"{len(views)} experience views for {node.shape[0]} nodes")
+        if node.size and (node.min() < 0 or node.max() >= self.n_nodes):
+            raise InputError(f"experience nodes must lie in 0..{self.n_nodes - 1}")
+        keep = [j for j, v in enumerate(views) if v.n > 0]
+        if not keep:
+            self._experience_index, self._experience_node = None, np.zeros(0, np.int64)
+            return
+        views = [views[j] for j in keep]
+        counts = np.array([v.n for v in views], np.int64)
+        words = self.vocabulary.words(np.concatenate([v.descriptors for v in views], axis=0))
+        exp = PlaceIndex._from_words(self.vocabulary, words, counts, idf=self._idf)
+        thumbs = [v.thumbnail for v in views]
+        if self._glances is not None and any(t is not None for t in thumbs):
+            exp.attach_glances(thumbs)
+        self._experience_index, self._experience_node = exp, node[keep]
 
     @property
     def has_glance(self) -> bool:
@@ -586,8 +622,12 @@ class PlaceIndex:
         return index
 
     @classmethod
-    def _from_words(cls, vocab: Vocabulary, words: IntArray, counts: IntArray) -> PlaceIndex:
-        """The TF-IDF inverted file from every descriptor's word (M,) and the per-node counts."""
+    def _from_words(
+        cls, vocab: Vocabulary, words: IntArray, counts: IntArray, idf: FloatArray | None = None
+    ) -> PlaceIndex:
+        """The TF-IDF inverted file from every descriptor's word (M,) and the per-node counts;
+        ``idf`` (n_words,), if given, instead of the documents' own (an experience's views are
+        weighted as the taught nodes are)."""
         n_nodes = int(counts.shape[0])
         node_of = np.repeat(np.arange(n_nodes, dtype=np.int64), counts)
         n_words = vocab.n_words
@@ -602,7 +642,8 @@ class PlaceIndex:
             ukey, cnt = np.unique(key, return_counts=True)
         u_node, u_word = ukey // n_words, ukey % n_words
         df = np.bincount(u_word, minlength=n_words).astype(np.float64)
-        idf = np.where(df > 0, np.log(n_nodes / np.maximum(df, 1.0)), 0.0)
+        if idf is None:
+            idf = np.where(df > 0, np.log(n_nodes / np.maximum(df, 1.0)), 0.0)
         tf = cnt / np.maximum(counts[u_node], 1)
         w = tf * idf[u_word]
         norm = np.sqrt(np.bincount(u_node, weights=w * w, minlength=n_nodes))
@@ -716,7 +757,20 @@ class PlaceIndex:
         bag-of-words score fused with the glance where both the index and the view have one),
         the widened set to verify, and the peaks of the ``more`` distinct places after them."""
         k = min(k or self.config.shortlist, self.n_nodes)
-        s = fused_scores(self.scores(view), self.glance_scores(view))
+        words, glance = self.scores(view), self.glance_scores(view)
+        s = fused_scores(words, glance)
+        exp = self._experience_index
+        if exp is not None:
+            # the experience views' scores on the taught nodes' robust z scale (fused_scores is
+            # on it when there is a glance): a node ranks by its best view
+            s = s if glance is not None else robust_z(words)
+            e = robust_z(exp.scores(view), words)
+            exp_glance = exp.glance_scores(view)
+            if glance is not None and exp_glance is not None:
+                e = np.maximum(e, robust_z(exp_glance, glance))
+            best_e = np.full(self.n_nodes, -np.inf)
+            np.maximum.at(best_e, self._experience_node, e)
+            s = np.maximum(s, best_e)
         ranked = _distinct_peaks(s, k + max(more, 0), self.config.separation)
         top, rest = ranked[:k], ranked[k:]
         h = self.config.neighbourhood
