@@ -19,13 +19,15 @@ from typing import Any
 
 
 def git_commit() -> str:
-    """HEAD of the repository the benchmarks live in, with ``-dirty`` when tracked files differ
-    from it ("unknown" outside a git checkout)."""
+    """HEAD of the repository the benchmarks live in, with ``-dirty`` when tracked files other
+    than ``bench/results`` differ from it ("unknown" outside a git checkout)."""
     here = Path(__file__).parent
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
                              text=True, check=True).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+        # results files being written by another benchmark do not make the code dirty
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                                ":/", ":(exclude,top)bench/results"],
                                cwd=here, capture_output=True, text=True).stdout.strip()  # fmt: skip
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
