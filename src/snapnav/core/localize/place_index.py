@@ -70,13 +70,17 @@ def _faiss() -> Any:
 class PlaceIndexConfig:
     """Options of the vocabulary and the shortlist (defaults measured in ``bench/localize.py``).
 
-    ``neighbourhood`` widens each shortlisted node by ± that many nodes before homing. 0 by
-    default: the search then grows the homed stretch around its best two candidates until each
-    lies the median window plus the refinement radius inside it
+    ``neighbourhood`` widens each shortlisted node by ± that many nodes before homing: 2 by
+    default, half the localization's median window, so that every shortlisted place gets a
+    filtered cost (a window more than half unhomed filters to +∞, and such a place could never
+    win); the search then grows the homed stretch around its best two candidates until each lies
+    the median window plus the refinement radius inside it
     (:func:`~snapnav.core.localize.search.homing_curves`), so around the best node the filtered
-    curve is the one exhaustive homing gives anyway; widening every shortlisted node by 6 as
-    before homed 88 nodes a query on the 10,000-node map of ``bench/localize_map.py`` instead of
-    40, at the same accuracy (1,606 against 1,607 of 1,624 queries over eight lights).
+    curve is the one exhaustive homing gives. On the 10,000-node map of
+    ``bench/localize_map.py`` a widening of 6 homed 88 nodes a query, 2 homed 57 and 0 (only
+    the peaks) 40, at the same accuracy over eight lights (1,607, 1,606 and 1,606 of 1,624
+    queries); with 0 the evaluation worlds' start localization was wrong twice in 100 instead
+    of once.
     ``threads`` caps faiss's OpenMP threads while the index trains and searches: on two cores
     shared with OpenCV, more threads spin against each other and were seen to make a query 10×
     slower.
@@ -95,7 +99,7 @@ class PlaceIndexConfig:
     kmeans_iterations: int = 10
     seed: int = 0
     shortlist: int = 6
-    neighbourhood: int = 0
+    neighbourhood: int = 2
     separation: int = 12
     threads: int = 1
     glance: bool = True
