@@ -79,8 +79,7 @@ class PlaceIndexConfig:
     curve is the one exhaustive homing gives. On the 10,000-node map of
     ``bench/localize_map.py`` a widening of 6 homed 88 nodes a query, 2 homed 57 and 0 (only
     the peaks) 40, at the same accuracy over eight lights (1,607, 1,606 and 1,606 of 1,624
-    queries); with 0 the evaluation worlds' start localization was wrong twice in 100 instead
-    of once.
+    queries), and ±2 and 0 gave the same evaluation worlds (``bench/generalize.py``).
     ``threads`` caps faiss's OpenMP threads while the index trains and searches: on two cores
     shared with OpenCV, more threads spin against each other and were seen to make a query 10×
     slower.
