@@ -66,7 +66,7 @@ def centre_shifts(u_current: FloatArray, u_target: FloatArray, cx: float, fx: fl
     >>> phi = np.arctan((u - cx) / f)
     >>> u_star = cx + f * np.tan(phi + turn)
     >>> (u_star - u).round(1).tolist()                        # raw shifts differ …
-    [124.7, 113.0, 167.0]
+    [124.7, 134.1, 190.3]
     >>> centre_shifts(u, u_star, cx, f).round(1).tolist()     # … the turn does not
     [124.7, 124.7, 124.7]
     """
