@@ -504,6 +504,37 @@ def test_damaged_node_payload_is_reported(small_map: tuple[FilePath, list[View]]
             m.views()
 
 
+@pytest.mark.parametrize(
+    ("value", "why"),
+    [("'fast'", "text"), ("x'00ff'", "blob"), ("9e999", "infinite"), ("-9e999", "infinite")],
+)
+def test_damaged_command_column_is_reported(
+    small_map: tuple[FilePath, list[View]], value: str, why: str
+) -> None:
+    """A command column holding text, a BLOB or ±inf (SQLite's REAL affinity keeps them) is a
+    damaged map, named by node, never a number the arbiter would play back."""
+    file, _ = small_map
+    with sqlite3.connect(file) as conn:
+        conn.execute(f"UPDATE nodes SET wz = {value} WHERE idx = 4")
+    with PathMap.open(file) as m:
+        assert np.isfinite(m.stamps()).all()
+        with pytest.raises(CorruptMapError, match="node 4: damaged command"):
+            m.commands()
+
+
+def test_commands_read_back_in_bulk(small_map: tuple[FilePath, list[View]]) -> None:
+    file, _ = small_map
+    with PathMap.open(file) as m:
+        c = m.commands()
+        assert c.shape == (6, 6)
+        assert c.dtype == np.float64
+        assert c.flags.c_contiguous
+        np.testing.assert_allclose(c[:, 0], 0.1 * np.arange(6))
+        np.testing.assert_allclose(c[:, 5], -0.05 * np.arange(6))
+        np.testing.assert_array_equal(c[:, 1:5], 0.0)
+        np.testing.assert_array_equal(c[2], m.command(2))
+
+
 def test_damaged_metadata_is_reported(small_map: tuple[FilePath, list[View]]) -> None:
     file, _ = small_map
     data = file.read_bytes()

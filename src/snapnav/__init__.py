@@ -4,6 +4,11 @@ The names a user needs are here; everything else lives in its module (``docs/arc
 maps them). A tour is in the README.
 """
 
+# NumPy 2 imports numpy.ma on the first np.median and numpy.random on first use (about 45 ms
+# together); imported with the package, a robot's first localization does not pay for them
+import numpy.ma
+import numpy.random  # noqa: F401
+
 from snapnav import errors
 from snapnav.core import homing
 from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams

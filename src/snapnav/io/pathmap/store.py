@@ -95,6 +95,7 @@ from snapnav.io.pathmap.schema import (
 )
 
 _CACHE_NODES: Final = 256
+_COMMAND_COLUMNS: Final = ("vx", "vy", "vz", "wx", "wy", "wz")
 
 
 @contextlib.contextmanager
@@ -389,14 +390,22 @@ class PathMap:
 
     def commands(self) -> NDArray[np.float64]:
         """Recorded commands of all nodes (N×6), robot frame."""
+        # the column types are checked by SQLite in the same scan (a Python check of each of
+        # the 60,000 values of a 10,000-node map took 35 ms of the first command)
+        numeric = " + ".join(f"(typeof({c}) IN ('real', 'integer'))" for c in _COMMAND_COLUMNS)
         rows = self._query(
-            "SELECT vx, vy, vz, wx, wy, wz FROM nodes WHERE idx < ? ORDER BY idx",
-            (len(self),), "reading commands",
+            f"SELECT {', '.join(_COMMAND_COLUMNS)}, {numeric} FROM nodes WHERE idx < ? "
+            "ORDER BY idx", (len(self),), "reading commands",
         )  # fmt: skip
-        for k, row in enumerate(rows):
-            if not all(type(c) in (int, float) and math.isfinite(c) for c in row):
-                raise CorruptMapError(f"{self._file}: node {k}: damaged command columns")
-        return np.array(rows, dtype=np.float64).reshape(len(rows), 6)
+        bad = next((k for k, row in enumerate(rows) if row[6] != 6), None)
+        if bad is not None:
+            raise CorruptMapError(f"{self._file}: node {bad}: damaged command columns")
+        commands = np.array(rows, dtype=np.float64).reshape(len(rows), 7)[:, :6].copy()
+        finite = np.isfinite(commands).all(axis=1)
+        if not finite.all():
+            k = int(np.argmin(finite))
+            raise CorruptMapError(f"{self._file}: node {k}: damaged command columns")
+        return commands
 
     def views(self) -> list[View]:
         """The views of all nodes in order, read with one query (no thumbnails)."""
