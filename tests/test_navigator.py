@@ -256,9 +256,10 @@ def test_repeating_a_path_taught_with_other_features_uses_the_paths_detector() -
 @pytest.mark.parametrize("hz", [30.0, 10.0])
 def test_the_beliefs_homings_are_spread_over_the_frames_of_a_fast_camera(hz: float) -> None:
     """Each observation of the belief homes the frame to about nine nodes. At 30 Hz a frame
-    does at most two of them (``track_homings_per_s`` = 60), at 10 Hz six, so no frame's step
-    grows by the whole observation. The belief still gets every node's
-    score, in one update, and the repeat (closed loop) stays on the path."""
+    does at most two of them (``track_homings_per_s`` = 60), at 10 Hz three
+    (``track_homings_per_frame``), so no frame's step grows by the whole observation. The
+    belief still gets every node's score, in one update, and the repeat (closed loop) stays on
+    the path."""
     path, world = taught_path(60)
     nav = Navigator(CAM)
     counts: list[int] = []
@@ -286,7 +287,7 @@ def test_the_beliefs_homings_are_spread_over_the_frames_of_a_fast_camera(hz: flo
             robot.move(out.command.twist_robot[0], out.command.twist_robot[5], 1.0 / hz)
     assert len(observed) >= 5
     assert min(observed) >= 4  # the tracked nodes around the modes, all scored together
-    share = 2 if hz > 20.0 else 6  # ⌊60/s · Δt⌋
+    share = 2 if hz > 20.0 else 3  # min(3, ⌊60/s · Δt⌋)
     assert max(counts) <= 1 + share + 1  # the target homing, the share, at most one more
     assert max(counts) >= share  # (a frame that did its full share)
     assert abs(robot.pose[1]) < 0.03  # ground truth: it converged onto the path (y = 0)

@@ -6,6 +6,7 @@ the confidence says when one frame cannot tell."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from numpy.typing import NDArray
 
 from snapnav.core.localize import (
@@ -16,6 +17,7 @@ from snapnav.core.localize import (
     localize_places,
 )
 from snapnav.core.supervisor import Supervisor, SupervisorState, Trigger
+from snapnav.errors import ConfigError
 from synthetic_world import homing_ok, scripted_path, tiny_view
 
 S = SupervisorState
@@ -223,3 +225,9 @@ def test_the_belief_follows_the_progress_and_never_loses_a_node() -> None:
     assert abs(b.map_index - 37) <= 1
     assert float(b.p.min()) > 0.0  # the uniform jump keeps every node possible
     assert abs(float(b.p.sum()) - 1.0) < 1e-12
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.5, True, "3"])
+def test_track_homings_per_frame_must_be_a_positive_integer(bad: object) -> None:
+    with pytest.raises(ConfigError, match="track_homings_per_frame"):
+        BeliefConfig(track_homings_per_frame=bad)  # type: ignore[arg-type]

@@ -728,9 +728,10 @@ class Navigator:
         self, view: View, stamp: float, dt: float, target: Target | None, homing: HomingResult
     ) -> None:
         """The belief's observation (:meth:`Supervisor.tracking_request`), spread over frames:
-        this frame homes at most max(1, ⌊``track_homings_per_s``·Δt⌋) of the observation's
-        nodes; the place scores and magnitudes go to :meth:`Supervisor.observe` once all are
-        done (at the frame that finishes them)."""
+        this frame homes at most max(1, min(``track_homings_per_frame``,
+        ⌊``track_homings_per_s``·Δt⌋)) of the observation's nodes; the place scores and
+        magnitudes go to :meth:`Supervisor.observe` once all are done (at the frame that
+        finishes them)."""
         sup = self.supervisor
         if sup.state not in (SupervisorState.REPEATING, SupervisorState.PAUSED):
             self._tracking = None
@@ -741,8 +742,12 @@ class Navigator:
                 return
             self._tracking = self._track_plan(view, request, target, homing)
         wanted, done = self._tracking
-        rate = sup.belief_config.track_homings_per_s
-        budget = max(1, int(rate * dt + 1e-9)) if math.isfinite(dt) and dt > 0 else len(wanted)
+        bc = sup.belief_config
+        cap = bc.track_homings_per_frame
+        if math.isfinite(dt) and dt > 0:
+            budget = max(1, min(cap, int(bc.track_homings_per_s * dt + 1e-9)))
+        else:
+            budget = cap
         for i in wanted[:budget]:
             done[i] = self.homing.home(view, self._node_view(i))
         del wanted[:budget]

@@ -93,11 +93,14 @@ class BeliefConfig:
         track_modes: how many separated modes of the belief are tracked.
         track_shortlist: with a place index, this many of its shortlist's best nodes are scored
             as well each frame (0: none).
-        track_homings_per_s: the homings of one observation are spread over frames so that a
-            frame does at most max(1, ⌊track_homings_per_s · Δt⌋) of them (Δt: the time since
-            the previous frame): at 10 Hz six a frame (an observation of up to 8 takes two), at
-            30 Hz two a frame; the belief is updated when all are done. The step that observes
-            then fits a 30 Hz camera's period (``bench/frame_rate.py``).
+        track_homings_per_s, track_homings_per_frame: the homings of one observation are
+            spread over frames so that a frame does at most
+            max(1, min(track_homings_per_frame, ⌊track_homings_per_s · Δt⌋)) of them (Δt: the
+            time since the previous frame): at 30 Hz two a frame, at 10 Hz three (an
+            observation of up to 8 takes three frames, 0.3 s: the ``track_period_s``); the
+            belief is updated when all are done. A step that observes then fits a 30 Hz
+            camera's period whatever the camera's rate (``bench/frame_rate.py``: at 10 Hz six
+            a frame made every fifth step 46 ms).
         diverge_confidence: while the first double check is pending, a belief this confident on
             a node more than the double check's tolerance away from the played-back node brings
             the double check forward.
@@ -131,6 +134,7 @@ class BeliefConfig:
     track_modes: int = 2
     track_shortlist: int = 2
     track_homings_per_s: float = 60.0
+    track_homings_per_frame: int = 3
     diverge_confidence: float = 0.8
     check_mass: float = 0.5
     check_min_score: float = 0.1
@@ -167,6 +171,13 @@ class BeliefConfig:
             raise ConfigError("belief needs confidence_radius ≥ 0 and start_max_frames ≥ 1")
         if self.track_modes < 0 or self.track_shortlist < 0:
             raise ConfigError("belief.track_modes and track_shortlist must be ≥ 0")
+        if isinstance(self.track_homings_per_frame, bool) or not isinstance(
+            self.track_homings_per_frame, int
+        ) or self.track_homings_per_frame < 1:  # fmt: skip
+            raise ConfigError(
+                f"belief.track_homings_per_frame must be an integer ≥ 1, "
+                f"got {self.track_homings_per_frame!r}"
+            )
 
 
 def recognised(
