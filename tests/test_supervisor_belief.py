@@ -16,7 +16,7 @@ from snapnav.core.localize import (
     StartEvidence,
     localize_places,
 )
-from snapnav.core.supervisor import Supervisor, SupervisorState, Trigger
+from snapnav.core.supervisor import Supervisor, SupervisorState, TrackingRequest, Trigger
 from snapnav.errors import ConfigError
 from synthetic_world import homing_ok, scripted_path, tiny_view
 
@@ -231,3 +231,49 @@ def test_the_belief_follows_the_progress_and_never_loses_a_node() -> None:
 def test_track_homings_per_frame_must_be_a_positive_integer(bad: object) -> None:
     with pytest.raises(ConfigError, match="track_homings_per_frame"):
         BeliefConfig(track_homings_per_frame=bad)  # type: ignore[arg-type]
+
+
+def _observe_late(seen_at: bool, delay: int = 5) -> list[tuple[int, int]]:
+    """Repeat from node 10 at 10 Hz; each observation's scores are of the view taken when it was
+    requested (the true node is then the played-back one) but reach the supervisor ``delay``
+    frames later, as the navigator's spread homings do. (belief's best node, played-back node)
+    at each frame that observes."""
+    sup = Supervisor("dense")
+    sup.start_repeat(0.0, scripted_path(N), localize=True)
+    stamp = 0.0
+    while sup.state is S.LOCALIZING:
+        sup.feed_localization(stamp, located(scores_at(10), sup))
+        stamp += 0.1
+    pending: list[tuple[int, TrackingRequest]] = []
+    out: list[tuple[int, int]] = []
+    for k in range(40):
+        stamp += 0.1
+        req = sup.tracking_request(stamp)
+        if req is not None and not pending:
+            pending.append((k + delay, req))
+        best = None
+        if pending and pending[0][0] == k:
+            _, r = pending.pop()
+            s = scores_at(r.node)
+            sup.observe(stamp, list(r.nodes), [float(s[i]) for i in r.nodes],
+                        seen_at=r.node if seen_at else None)  # fmt: skip
+            assert sup.belief is not None
+            best = sup.belief.map_index
+        step = sup.update(stamp, homing_ok(0.05), tiny_view(stamp=stamp))
+        if best is not None:
+            assert step.node_index is not None
+            out.append((best, step.node_index))
+        sup.commanded(stamp, np.zeros(6))
+    return out
+
+
+def test_scores_homed_over_later_frames_are_moved_on_by_the_progress_since_their_view() -> None:
+    """The navigator homes one observation's nodes over several frames from the view of the first
+    (``Navigator._track_step``); the supervisor moves them on by the playback's progress since
+    (``seen_at``), so the belief is where the robot is now, not where it was."""
+    late = _observe_late(seen_at=True)
+    naive = _observe_late(seen_at=False)
+    assert len(late) >= 2
+    assert all(abs(best - played) <= 1 for best, played in late[:2]), late
+    # without seen_at the belief lags the robot by the progress since the view
+    assert any(played - best >= 2 for best, played in naive[:2]), naive

@@ -52,7 +52,7 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -278,6 +278,15 @@ def _view_fault(view: View) -> str:
     return ""
 
 
+class _Observation(NamedTuple):
+    """An observation of the belief spread over frames (:meth:`Navigator._track_step`)."""
+
+    wanted: list[int]
+    done: dict[int, HomingResult]
+    view: View
+    node: int
+
+
 class Navigator:
     """Visual teach and repeat for one robot (DESIGN.md ``snapnav.Navigator``).
 
@@ -306,8 +315,9 @@ class Navigator:
         self._views: dict[int, View] = {}
         self._target_views: dict[int, View] = {}  # snapshots with triangulated far depths
         self._odometry: PathOdometry | None = None  # the repeated path dead-reckoned
-        #: an observation of the belief under way: nodes still to home, homings done
-        self._tracking: tuple[list[int], dict[int, HomingResult]] | None = None
+        #: an observation of the belief under way (nodes still to home, homings done, the view
+        #: they are homed from and the played-back node when it was taken)
+        self._tracking: _Observation | None = None
         self._experiences = Experiences(None)  # of the repeated path (none until a repeat)
         self._features_checked = False
         self._last_stamp = -math.inf
@@ -729,9 +739,10 @@ class Navigator:
     ) -> None:
         """The belief's observation (:meth:`Supervisor.tracking_request`), spread over frames:
         this frame homes at most max(1, min(``track_homings_per_frame``,
-        ⌊``track_homings_per_s``·Δt⌋)) of the observation's nodes; the place scores and
-        magnitudes go to :meth:`Supervisor.observe` once all are done (at the frame that
-        finishes them)."""
+        ⌊``track_homings_per_s``·Δt⌋)) of the observation's nodes. Every homing of one
+        observation is from the view of the frame that began it, so its scores and magnitudes
+        compare one moment; they go to :meth:`Supervisor.observe` once all are done (at the
+        frame that finishes them), moved on by the playback's progress since that view."""
         sup = self.supervisor
         if sup.state not in (SupervisorState.REPEATING, SupervisorState.PAUSED):
             self._tracking = None
@@ -740,8 +751,9 @@ class Navigator:
             request = sup.tracking_request(stamp)
             if request is None:
                 return
-            self._tracking = self._track_plan(view, request, target, homing)
-        wanted, done = self._tracking
+            wanted0, done0 = self._track_plan(view, request, target, homing)
+            self._tracking = _Observation(wanted0, done0, view, request.node)
+        wanted, done, seen, seen_at = self._tracking
         bc = sup.belief_config
         cap = bc.track_homings_per_frame
         if math.isfinite(dt) and dt > 0:
@@ -749,14 +761,14 @@ class Navigator:
         else:
             budget = cap
         for i in wanted[:budget]:
-            done[i] = self.homing.home(view, self._node_view(i))
+            done[i] = self.homing.home(seen, self._node_view(i))
         del wanted[:budget]
         if wanted:
             return
         self._tracking = None
         sup.observe(
             stamp, list(done), [place_score(h) for h in done.values()],
-            [h.magnitude for h in done.values()],
+            [h.magnitude for h in done.values()], seen_at=seen_at,
         )  # fmt: skip
 
     def _track_plan(

@@ -557,11 +557,17 @@ class Supervisor:
         nodes: Sequence[int] | NDArray[np.intp],
         scores: Sequence[float],
         magnitudes: Sequence[float] | None = None,
+        *,
+        seen_at: int | None = None,
     ) -> None:
         """One repeat frame's place scores (and homing magnitudes) at ``nodes``
         (:meth:`tracking_request`): predict the belief by the playback's progress, update it; a
         confident belief far from the played-back node brings a pending double check forward.
-        Call before :meth:`update`."""
+        Call before :meth:`update`.
+
+        ``seen_at``: the played-back node when the scored view was taken (the request's
+        ``node``), for scores homed over the frames since: each observed node moves on by the
+        playback's progress since then, node − ``seen_at`` (nodes moved off the path drop)."""
         if self._state not in (S.REPEATING, S.PAUSED) or self._belief is None:
             return
         self._check_stamp(stamp)
@@ -569,6 +575,21 @@ class Supervisor:
         node = self._map_node_at(stamp)
         self._belief.predict(node - self._belief_node)
         self._belief_node = node
+        if seen_at is not None and node != seen_at:
+            moved = [
+                (i + node - seen_at, s, m)
+                for i, s, m in zip(
+                    nodes, scores, magnitudes if magnitudes is not None else [None] * len(scores),
+                    strict=True,
+                )
+                if 0 <= i + node - seen_at < self._n_nodes
+            ]  # fmt: skip
+            nodes = [int(i) for i, _, _ in moved]
+            scores = [s for _, s, _ in moved]
+            if magnitudes is not None:
+                magnitudes = [float(m) for _, _, m in moved if m is not None]
+            if not nodes:
+                return
         self._belief.update(nodes, scores, magnitudes=magnitudes)
         cfg = self.belief_config
         tol = self._tolerance
