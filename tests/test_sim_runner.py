@@ -138,3 +138,39 @@ def test_another_light_adds_one_repeat_in_that_light_and_restores_the_scenario()
     assert dark.metrics.completed
     assert dark.metrics.lateral_rms_m < 0.05
     assert result.scenario.repeat_appearance == PRESETS["same"]  # the scenario is unchanged
+
+
+def _blind(sim: Simulation, taught: Any, start: Any) -> np.ndarray:
+    r = repeat(sim, taught.paths["dense"], taught.path_poses(), "dense", start,
+               time_limit(sim.scenario, taught.duration_s), replay_factory)  # fmt: skip
+    return r.log.pose_array()
+
+
+def test_a_repeat_sees_the_same_noise_whichever_runs_came_before_it() -> None:
+    """Each repeat restarts the slip and sensor noise from (seed, its start): a start measured
+    after other starts in one simulation drives exactly as when it runs alone, so a benchmark's
+    runs do not depend on their order; two starts still get different noise."""
+    sc = make_scenario("mini")
+    a, b = sc.start, sc.start.offset(lateral_m=0.1)
+    with Simulation(sc) as sim:
+        taught = teach(sim, ["dense"], replay_factory)
+        b_alone = _blind(sim, taught, b)
+    with Simulation(sc) as sim:
+        taught = teach(sim, ["dense"], replay_factory)
+        a_first = _blind(sim, taught, a)
+        b_after = _blind(sim, taught, b)
+        a_again = _blind(sim, taught, a)
+        sim.place(a, stream="one")
+        one = sim.capture(0.0).image
+        sim.place(a, stream="two")
+        two = sim.capture(0.0).image
+        sim.place(a, stream="one")
+        one_again = sim.capture(0.0).image
+    np.testing.assert_array_equal(b_after, b_alone)
+    np.testing.assert_array_equal(a_again, a_first)
+    # the same slip noise from another start: the blind drive's drift differs
+    drift_a = a_first[:, 1] - a_first[0, 1]
+    drift_b = b_after[: len(drift_a), 1] - b_after[0, 1]
+    assert np.abs(drift_a[: len(drift_b)] - drift_b[: len(drift_a)]).max() > 1e-4
+    np.testing.assert_array_equal(one, one_again)
+    assert np.any(one != two)

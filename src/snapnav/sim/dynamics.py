@@ -91,6 +91,8 @@ class RobotDynamics(Protocol):
 
     def reset(self, pose: Pose2D, stamp: float = 0.0) -> None: ...
 
+    def reseed(self, seed: int) -> None: ...
+
     def step(self, twist_robot: Any, duration_s: float) -> None: ...
 
     @property
@@ -153,6 +155,10 @@ class DiffDrivePlant:
         self.dt_s = self.physics.dt_s
         self._rng = np.random.default_rng(self.physics.seed)
         self.reset(Pose2D(0.0, 0.0, 0.0))
+
+    def reseed(self, seed: int) -> None:
+        """Restart the wheel-slip noise from ``seed``."""
+        self._rng = np.random.default_rng(seed)
 
     def reset(self, pose: Pose2D, stamp: float = 0.0) -> None:
         """Place the robot at rest at ``pose``."""
@@ -338,6 +344,10 @@ class BoatPlant:
     def with_water(self, water: Water) -> BoatPlant:
         """A fresh boat with the same parameters in other water."""
         return BoatPlant(replace(self.physics), water, self.robot)
+
+    def reseed(self, seed: int) -> None:
+        """Restart the gusts', waves' and yaw disturbance's noise from ``seed``."""
+        self._rng = np.random.default_rng(seed)
 
     def reset(self, pose: Pose2D, stamp: float = 0.0) -> None:
         """Place the boat at rest (relative to the water) at ``pose``."""

@@ -358,7 +358,8 @@ def repeat(
     label = label or variant
     nav = factory(sc.camera, variant, sc.robot)
     sim.set_appearance(sc.repeat_appearance)
-    sim.place(start)
+    # the run's noise depends on the run alone, not on the runs before it in this simulation
+    sim.place(start, stream=f"repeat {variant} {start.x:.6f} {start.y:.6f} {start.yaw:.6f}")
     sim.start_obstacle()
     _start_repeat(nav, path, 0.0, experience)
     log = RunLog(label)

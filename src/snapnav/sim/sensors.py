@@ -139,6 +139,10 @@ class RGBDSensor:
         """Current exposure gain (1.0 with automatic exposure off)."""
         return self._gain
 
+    def reseed(self, seed: int) -> None:
+        """Restart the random stream from ``seed`` (the noise fields already drawn are kept)."""
+        self._rng = np.random.default_rng(seed)
+
     def reset(self) -> None:
         """Forget the exposure state (keeps the random stream going)."""
         self._gain = 1.0

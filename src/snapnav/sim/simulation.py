@@ -12,6 +12,7 @@ being tested; the ground robot takes the twist (its dynamics model wheels and sl
 from __future__ import annotations
 
 import math
+import zlib
 from collections import deque
 from collections.abc import Callable
 from typing import Any, Protocol
@@ -115,6 +116,7 @@ class Simulation:
         recorder: Recorder | None = None,
     ) -> None:
         self.recorder = recorder
+        self.seed = seed
         if matcher_threads is not None:
             limit_matcher_threads(matcher_threads)
         self.scenario = scenario
@@ -156,9 +158,20 @@ class Simulation:
         robot = rectangle(self.dynamics.pose, front, rear, half)
         return polygon_gap(robot, self.obstacle.footprint(self.obstacle_pose))
 
-    def place(self, pose: Pose2D) -> None:
+    def place(self, pose: Pose2D, stream: str | None = None) -> None:
         """Put the robot at rest at ``pose``, empty the command queue and reset the camera's
-        exposure."""
+        exposure. ``stream`` (a run's name) restarts the sensor's and the dynamics' random
+        noise from (``seed``, ``stream``), so that a run sees the same noise whichever runs
+        came before it in this simulation; None keeps the streams going."""
+        if stream is not None:
+            sensor_seed, dynamics_seed = (
+                int(v)
+                for v in np.random.SeedSequence(
+                    [self.seed, zlib.crc32(stream.encode("utf-8"))]
+                ).generate_state(2)
+            )  # fmt: skip
+            self.sensor.reseed(sensor_seed)
+            self.dynamics.reseed(dynamics_seed)
         self.dynamics.reset(pose)
         self.delay.reset()
         self.sensor.reset()
