@@ -37,6 +37,7 @@ from snapnav.core.homing.control_law import (
 )
 from snapnav.core.homing.derotate import composed_pose, derotated_points
 from snapnav.core.homing.heading import DEFAULT_BIN_PX, centre_shifts, vote_horizontal_shift
+from snapnav.core.homing.planar_pose import refine_planar_pose
 from snapnav.core.homing.ransac import (
     Prefilter,
     geometric_prefilter,
@@ -61,6 +62,7 @@ Motion = Literal["free", "planar", "planar_tilt"]
 FarPoints = Literal["fallback", "infinity"]
 HeadingPrior = Literal["report", "seed"]
 Derotate = Literal["on", "off"]
+RefinePose = Literal["on", "off"]
 
 
 # -- configuration and the pipeline -----------------------------------------------------------
@@ -129,6 +131,14 @@ class HomingConfig:
             (default): measured on the harbor it halves the errors at 17–24° of heading
             difference but not the closed loop's in wind (``docs/homing.md``).
         derotate_min_rad: the least first-pass heading difference that gets the second pass.
+        refine_pose: ``"on"``: where the first solve (and the derotation) finds a heading
+            difference of at least ``refine_min_rad``, the planar pose is refined by
+            Gauss–Newton on the reprojection of the snapshot's inliers at their depth
+            (:mod:`~snapnav.core.homing.planar_pose`; planar motion models only) and the twist
+            is λ times that pose. Off by default: it is as good as the snapshot's depths (on
+            the placed boat at 20–24° and 1 m: lateral error 0.65 → 0.09 m with the true
+            depth, but 0.43 → 0.62 m with depths triangulated along the path).
+        refine_min_rad: the least first-pass heading difference that gets the refinement.
     """
 
     gain: float = 1.0
@@ -159,6 +169,8 @@ class HomingConfig:
     heading_min_support: float = 0.1
     derotate: Derotate = "off"
     derotate_min_rad: float = 0.05
+    refine_pose: RefinePose = "off"
+    refine_min_rad: float = 0.1
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -204,6 +216,14 @@ class HomingConfig:
         need(
             self.derotate_min_rad >= 0 and math.isfinite(self.derotate_min_rad),
             f"derotate_min_rad must be >= 0, got {self.derotate_min_rad}",
+        )
+        need(
+            self.refine_pose in ("on", "off"),
+            f"refine_pose must be 'on' or 'off', got {self.refine_pose!r}",
+        )
+        need(
+            self.refine_min_rad >= 0 and math.isfinite(self.refine_min_rad),
+            f"refine_min_rad must be >= 0, got {self.refine_min_rad}",
         )
         need(
             self.heading_prior in ("report", "seed"),
@@ -375,10 +395,16 @@ class VisualHoming:
             if borrow.any():
                 Z = np.where(borrow, target.depth_m[matches.train_idx], Z)
                 valid_depth = valid_depth | borrow
+        # the snapshot's own depth of each match (for the pose refinement): measured or
+        # triangulated where it has one, else the depth the solve uses
+        Z_star = np.where(
+            target.depth_valid[matches.train_idx], target.depth_m[matches.train_idx], Z
+        )
         if cfg.water_features == "drop":  # features on the water do not vote (homing/water.py)
             dry = off_water(self.camera, p, p_star, Z, valid_depth)
             p, p_star, Z, valid_depth = p[dry], p_star[dry], Z[dry], valid_depth[dry]
-        return self._solve_matches(p, p_star, Z, valid_depth, n_matches, counts)
+            Z_star = Z_star[dry]
+        return self._solve_matches(p, p_star, Z, valid_depth, n_matches, counts, Z_star)
 
     def home_matches(
         self,
@@ -386,11 +412,14 @@ class VisualHoming:
         target_uv: Any,
         depth: Any,
         depth_valid: Any | None = None,
+        target_depth: Any | None = None,
     ) -> HomingResult:
         """Homing from already matched pixel pairs (N×2 each) and current depths (N,).
 
         The same pipeline as :meth:`home` after matching: pre-filter, RANSAC, solve, transform.
         ``depth_valid`` (N, bool) marks depths that were measured (default: all fallback).
+        ``target_depth`` (N,): the snapshot's depth of each pair, for ``refine_pose`` (default:
+        ``depth``).
         """
         p = _as_uv(current_uv, "current_uv")
         p_star = _as_uv(target_uv, "target_uv")
@@ -411,7 +440,8 @@ class VisualHoming:
                 n_matches=n,
                 **counts,
             )
-        return self._solve_matches(p, p_star, Z, valid, n, counts)
+        Z_star = None if target_depth is None else _as_depth(target_depth, n)
+        return self._solve_matches(p, p_star, Z, valid, n, counts, Z_star)
 
     def _solve_matches(
         self,
@@ -421,6 +451,7 @@ class VisualHoming:
         depth_valid: BoolArray,
         n_matches: int,
         counts: dict[str, int],
+        Z_star: FloatArray | None = None,
     ) -> HomingResult:
         cfg, cam = self.config, self.camera
         du = centre_shifts(p[:, 0], p_star[:, 0], cam.cx, cam.fx)
@@ -520,6 +551,22 @@ class VisualHoming:
             second = self._derotated(p_in, ps_in, Zs[inl], yaw0)
             if second is not None:
                 twist_robot, twist_camera, J, q, b = second
+        first_yaw = float(twist_robot[5]) / cfg.gain
+        if (
+            cfg.refine_pose == "on"
+            and cfg.motion != "free"
+            and abs(first_yaw) >= cfg.refine_min_rad
+        ):
+            depth_star = Zs[inl] if Z_star is None else Z_star[inl]
+            refined = refine_planar_pose(
+                cam, p_in, ps_in, depth_star, twist_robot[[0, 1, 5]] / cfg.gain,
+                huber_px=cfg.ransac_threshold_px,
+            )  # fmt: skip
+            if refined is not None:
+                twist_robot = twist_robot.copy()
+                twist_robot[[0, 1, 5]] = cfg.gain * refined
+                twist_robot[self._absent] = 0.0
+                twist_camera = robot_to_camera(cam, twist_robot)
         r = (np.einsum("ki,i->k", J, q) - b).reshape(-1, 2)
         rejected = np.ones(p.shape[0], dtype=bool)
         rejected[inl] = False
