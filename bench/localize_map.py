@@ -30,7 +30,18 @@ rendered along the taught path of one world (open loop, 10 Hz): the step's laten
 10,000-node map, and the peak resident memory (``VmHWM``) of that process, which holds only its
 own frames.
 
+Experiences (``--experience PRESET``, a separate results file). A copy of the map gets an
+experience named after an appearance preset (``snapnav.core.experiences``): every node seen once
+more under that preset, from its taught pose moved up to ±3 cm sideways and ±1° (a person
+driving the path again), at its own time, described with the map's detector and added with the
+node's pose relative to the view (``PathMap.add_experience``). The queries of that light and of
+the teach run's light are localized again by a navigator repeating the copy (its experiences
+then rank their nodes in the place index's shortlist and are homed to as well), beside the same
+queries on the map without the experience. The experience views are rendered at other poses
+and times than the queries.
+
     .venv/bin/python bench/localize_map.py        # writes bench/results/localize_map.json
+    .venv/bin/python bench/localize_map.py --experience season   # localize_map_experience.json
 
 A benchmark, never a test: it asserts nothing and reports what it measured.
 """
@@ -41,6 +52,7 @@ import argparse
 import hashlib
 import json
 import math
+import shutil
 import subprocess
 import sys
 import time
@@ -211,16 +223,27 @@ def _frames(truth: dict[str, Any]) -> tuple[list[Any], list[Any]]:
             list(_unpack(z["dep"], z["dep_off"], (h, w), np.float32)))  # fmt: skip
 
 
-def evaluate(file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig) -> dict[str, Any]:
-    """Localize every query; accuracy against the true pose, per light."""
+def evaluate(
+    file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig,
+    lights: tuple[str, ...] = LIGHTS, repeating: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """Localize every query of ``lights``; accuracy against the true pose, per light.
+    ``repeating``: as a navigator repeating the map does (its experiences rank and are homed
+    to), not as a bare ``localize`` of the map."""
     images, depths = _frames(truth)
     path = snapnav.PathMap.open(file)
     nav = Navigator(path.metadata.camera, cfg)
+    if repeating:
+        nav.start_repeat(path)
+    t_index = time.perf_counter()
     nav.place_index(path)
+    index_s = time.perf_counter() - t_index
     node_world = np.asarray(truth["node_world"])
     node_pose = np.asarray(truth["node_pose"])
     rows: list[dict[str, Any]] = []
     for q in truth["queries"]:
+        if q["light"] not in lights:
+            continue
         k = q["frame"]
         t0 = time.perf_counter()
         res = nav.localize(Frame(images[k], 1.0, depths[k]), path)
@@ -239,8 +262,9 @@ def evaluate(file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig) -> dic
                        failed=False, error_m=err, same_world=same)  # fmt: skip
         rows.append(row)
     path.close()
-    out: dict[str, Any] = {"queries": len(rows), "correct_within_m": CORRECT_M, "per_light": {}}
-    for light in ("all", *LIGHTS):
+    out: dict[str, Any] = {"queries": len(rows), "correct_within_m": CORRECT_M,
+                           "index_ready_s": index_s, "per_light": {}}  # fmt: skip
+    for light in ("all", *lights):
         sel = [r for r in rows if light in ("all", r["light"])]
         err = np.asarray([r["error_m"] for r in sel])
         t = np.asarray([r["seconds"] for r in sel]) * 1e3
@@ -260,6 +284,53 @@ def evaluate(file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig) -> dic
                             "max": float(t.max())},
         }  # fmt: skip
     return out
+
+
+def experience_map(
+    file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig, preset: str, seed: int,
+    fresh: bool = False,
+) -> tuple[FilePath, dict[str, Any]]:  # fmt: skip
+    """A copy of ``file`` with experience ``preset``: every node seen again under that preset
+    from its pose moved ±3 cm sideways and ±1°, at a random time (cached beside the map)."""
+    out = file.with_name(f"{file.stem}_experience_{preset}.snapmap")
+    info_file = out.with_suffix(".json")
+    if not fresh and out.exists() and info_file.exists():
+        return out, json.loads(info_file.read_text())
+    rng = np.random.default_rng(seed + 1)
+    tmp = out.with_suffix(".tmp")
+    shutil.copyfile(file, tmp)
+    t0 = time.perf_counter()
+    node_world = np.asarray(truth["node_world"])
+    node_pose = truth["node_pose"]
+    added = 0
+    with snapnav.PathMap.resume(tmp) as store:
+        homing = Navigator(store.metadata.camera, cfg).homing
+        for w, (kind, wseed) in zip(range(len(truth["worlds"])), _worlds(), strict=False):
+            sc = procedural_scenario(kind, wseed, Variation.fixed())
+            assert sc.name == truth["worlds"][w], (sc.name, truth["worlds"][w])
+            with Simulation(sc) as sim:
+                sim.set_appearance(PRESETS[preset])
+                for node in np.flatnonzero(node_world == w).tolist():
+                    x, y, yaw = node_pose[node]
+                    seen = Pose2D(x, y, yaw).offset(
+                        lateral_m=float(rng.uniform(-0.03, 0.03)),
+                        heading_rad=math.radians(float(rng.uniform(-1.0, 1.0))),
+                    )  # fmt: skip
+                    sim.place(seen)
+                    frame = sim.capture(float(rng.uniform(0.0, 10.0)))
+                    view = homing.describe(frame.image, frame.depth)
+                    c, s_ = math.cos(seen.yaw), math.sin(seen.yaw)
+                    dx, dy = x - seen.x, y - seen.y  # the node's pose in the view's frame
+                    offset = (c * dx + s_ * dy, -s_ * dx + c * dy, wrap_angle(yaw - seen.yaw))
+                    store.add_experience(preset, node, view, offset)
+                    added += 1
+            print(f"  {sc.name}: experience {preset!r}, {added} nodes "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
+    tmp.replace(out)
+    info = {"preset": preset, "nodes": added, "build_s": time.perf_counter() - t0,
+            "built_at_commit": git_commit(), "file_mb": out.stat().st_size / 2**20}  # fmt: skip
+    info_file.write_text(json.dumps(info))
+    return out, info
 
 
 def _near(start: dict[str, Any], truth: dict[str, Any], nodes: int = 9) -> bool:
@@ -329,6 +400,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fresh", action="store_true", help="render and build the map again")
     ap.add_argument("--out", type=FilePath, default=RESULTS)
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
+    ap.add_argument("--experience", choices=[p for p in PRESETS if p != "same"],
+                    help="instead: the queries of this light with an experience of it "
+                         "(module docstring); writes localize_map_experience.json")  # fmt: skip
     args = ap.parse_args(argv)
     if args.child is not None:
         file, frames_file, node = args.child
@@ -337,6 +411,8 @@ def main(argv: list[str] | None = None) -> int:
     load0 = load_average()
     cfg = NavigatorConfig(variant="dense")
     file, truth = build(args.nodes, args.per_world, args.drive_frames, cfg, args.seed, args.fresh)
+    if args.experience is not None:
+        return _with_experience(args, file, truth, cfg, load0)
     out: dict[str, Any] = {
         "benchmark": "localize_map",
         "map": {"file_mb": file.stat().st_size / 2**20, "nodes": len(truth["node_world"]),
@@ -389,6 +465,35 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {args.out}")
+    return 0
+
+
+def _with_experience(
+    args: argparse.Namespace, file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig,
+    load0: Any,
+) -> int:  # fmt: skip
+    """``--experience``: the queries of that light and of the teach run's light, on the map and
+    on its copy with the experience."""
+    preset = args.experience
+    lights = ("same", preset)
+    exp_file, info = experience_map(file, truth, cfg, preset, args.seed, args.fresh)
+    out: dict[str, Any] = {"benchmark": "localize_map_experience", "experience": info,
+                           "map": {"nodes": len(truth["node_world"]),
+                                   "worlds": len(truth["worlds"])}}  # fmt: skip
+    for name, f, repeating in (("without", file, False), ("with", exp_file, True)):
+        r = evaluate(f, truth, cfg, lights, repeating=repeating)
+        out[f"{name}_experience"] = r
+        for light in lights:
+            x = r["per_light"][light]
+            print(f"  {name} the experience, {light:7s}: correct {x['correct']:.1%} of "
+                  f"{x['queries']} (failed {x['failed_no_node']}, wrong world "
+                  f"{x['wrong_world']}), median {x['localize_ms']['median']:.0f} ms, p95 "
+                  f"{x['localize_ms']['p95']:.0f} ms")  # fmt: skip
+    out["provenance"] = provenance(load0)
+    target = args.out if args.out != RESULTS else RESULTS.with_name("localize_map_experience.json")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {target}")
     return 0
 
 
