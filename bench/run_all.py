@@ -147,6 +147,14 @@ JOBS: tuple[Job, ...] = (
     _appearance_loop("default", "fast_brisk+clahe", "dense"),
     _appearance_loop("sparse_default", "fast_brisk+clahe", "sparse", "same,bright,dusk,season"),
     Job(
+        "localize_map_experience",
+        "appearance",
+        ("localize_map.py", "--experience", "season"),
+        ("localize_map_experience.json",),
+        True,
+        True,
+    ),
+    Job(
         "appearance_basin_default",
         "appearance",
         (
