@@ -38,7 +38,9 @@ node's pose relative to the view (``PathMap.add_experience``). The queries of th
 the teach run's light are localized again by a navigator repeating the copy (its experiences
 then rank their nodes in the place index's shortlist and are homed to as well), beside the same
 queries on the map without the experience. The experience views are rendered at other poses
-and times than the queries.
+and times than the queries. The copy stores the experiences' index, as a repeat on a writable
+map does (made once: ``experience_index_s``); ``index_ready_s`` is the time the repeating
+navigator then takes to have its index with the experiences.
 
     .venv/bin/python bench/localize_map.py        # writes bench/results/localize_map.json
     .venv/bin/python bench/localize_map.py --experience season   # localize_map_experience.json
@@ -295,7 +297,11 @@ def experience_map(
     out = file.with_name(f"{file.stem}_experience_{preset}.snapmap")
     info_file = out.with_suffix(".json")
     if not fresh and out.exists() and info_file.exists():
-        return out, json.loads(info_file.read_text())
+        info = json.loads(info_file.read_text())
+        if "experience_index_s" not in info:  # a copy made before maps stored it
+            info["experience_index_s"] = _store_experience_index(out, cfg)
+            info_file.write_text(json.dumps(info))
+        return out, info
     rng = np.random.default_rng(seed + 1)
     tmp = out.with_suffix(".tmp")
     shutil.copyfile(file, tmp)
@@ -326,11 +332,25 @@ def experience_map(
                     added += 1
             print(f"  {sc.name}: experience {preset!r}, {added} nodes "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
+    build_s = time.perf_counter() - t0
+    index_s = _store_experience_index(tmp, cfg)
     tmp.replace(out)
-    info = {"preset": preset, "nodes": added, "build_s": time.perf_counter() - t0,
-            "built_at_commit": git_commit(), "file_mb": out.stat().st_size / 2**20}  # fmt: skip
+    info = {"preset": preset, "nodes": added, "build_s": build_s,
+            "experience_index_s": index_s, "built_at_commit": git_commit(),
+            "file_mb": out.stat().st_size / 2**20}  # fmt: skip
     info_file.write_text(json.dumps(info))
     return out, info
+
+
+def _store_experience_index(file: FilePath, cfg: NavigatorConfig) -> float:
+    """Make and store the experiences' index in ``file`` as a repeat on the writable map does
+    (``Navigator.place_index``); the seconds it took."""
+    t0 = time.perf_counter()
+    with snapnav.PathMap.resume(file) as store:
+        nav = Navigator(store.metadata.camera, cfg)
+        nav.start_repeat(store)
+        assert nav.place_index().has_experiences
+    return time.perf_counter() - t0
 
 
 def _near(start: dict[str, Any], truth: dict[str, Any], nodes: int = 9) -> bool:

@@ -72,6 +72,9 @@ def test_a_run_at_dusk_becomes_an_experience_of_every_node(tmp_path: Path, taugh
         assert len(m) == n  # no node added, none changed
         assert all(np.array_equal(m.view(i).descriptors, before[i]) for i in range(n))
         assert m.experience_names() == ["dusk"]
+        # 24 nodes are searched exhaustively: no place index, so no experiences' index stored
+        assert m.read_derived("place_index") is None
+        assert m.read_derived("place_index/experiences") is None
         recorded = {i: m.experiences(i)["dusk"] for i in range(n) if m.experiences(i)}
         assert len(recorded) == n
         offsets = np.array([e.offset for e in recorded.values()])

@@ -84,3 +84,64 @@ def test_bad_experience_views_are_refused() -> None:
     assert int(index.shortlist(tiny_view(seed=42)).nodes[0]) == 3
     index.attach_experiences([], [])
     assert not index.has_experiences
+
+
+def test_a_map_stores_its_experiences_index_and_reads_it_back_while_current(
+    corridor: tuple[PointWorld, PointWorld, TaughtPath], tmp_path, monkeypatch
+) -> None:
+    """Reading and indexing every experience view took 23 s before the first localization on
+    a 10,000-node map. A writable map stores the experiences' index once; a map opened later
+    reads it back instead (the same shortlists), and ignores it once the experiences change or
+    it is damaged."""
+    from snapnav.core.experiences import Experiences
+    from snapnav.core.navigator import EXPERIENCE_INDEX_KEY
+
+    _, season, taught_only = corridor
+    file = tmp_path / "corridor.snapmap"
+    with snapnav.PathMap.create(file, taught_only.metadata) as m:
+        for i in range(N):
+            node = taught_only.node(i)
+            m.append(node.view, node.stamp, node.command_twist)
+        for i in range(N):
+            m.add_experience("season", i, season.view(-2.0 + 0.1 * i, 0.02, 0.0, 30.0 + i))
+    query = season.view(-2.0 + 0.1 * 120 + 0.04, 0.01, 0.0, 77.0)
+
+    def shortlist(path: object) -> tuple[bool, list[int]]:
+        nav = Navigator(season.camera, NavigatorConfig(variant="dense"))
+        nav.start_repeat(path)  # type: ignore[arg-type]
+        index = nav.place_index()
+        return index.has_experiences, index.shortlist(query).nodes.tolist()
+
+    with snapnav.PathMap.resume(file) as m:
+        assert m.read_derived(EXPERIENCE_INDEX_KEY) is None
+        made = shortlist(m)  # made from the views, and stored
+        assert m.read_derived(EXPERIENCE_INDEX_KEY) is not None
+    assert made[0]
+    assert abs(made[1][0] - 120) <= 2
+
+    calls: list[int] = []
+    real = Experiences.all_views
+
+    def counting(self: Experiences, n: int) -> object:
+        calls.append(n)
+        return real(self, n)
+
+    monkeypatch.setattr(Experiences, "all_views", counting)
+    with snapnav.PathMap.open(file) as m:
+        assert shortlist(m) == made  # read back: no view read
+    assert calls == []
+
+    with snapnav.PathMap.resume(file) as m:  # one more experience view: the stored one is stale
+        m.add_experience("dusk", 5, season.view(-1.5, 0.0, 0.0, 99.0))
+    with snapnav.PathMap.open(file) as m:
+        assert shortlist(m)[0]
+    assert len(calls) == 1
+
+    with snapnav.PathMap.resume(file) as m:  # damaged behind a valid stamp: made afresh
+        stored = m.read_derived(EXPERIENCE_INDEX_KEY)
+        assert stored is not None
+        stamp = stored[: stored.index(b"\0") + 1]
+        m.store_derived(EXPERIENCE_INDEX_KEY, stamp + b"not an index")
+    with snapnav.PathMap.open(file) as m:
+        assert shortlist(m)[0]
+    assert len(calls) == 2

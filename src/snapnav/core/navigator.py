@@ -278,6 +278,42 @@ def _view_fault(view: View) -> str:
     return ""
 
 
+#: where a map stores its experiences' index (:meth:`Navigator.place_index`)
+EXPERIENCE_INDEX_KEY = PLACE_INDEX_KEY + "/experiences"
+
+
+def _experience_stamp(path: PathLike, index: PlaceIndex) -> bytes | None:
+    """What a stored index of ``path``'s experiences must have been made from: the
+    experiences' content (``experience_signature``, a ``PathMap``'s) and the place index's
+    vocabulary; None where the path cannot say (then nothing is stored or read)."""
+    signature = getattr(path, "experience_signature", None)
+    if not callable(signature) or not callable(getattr(path, "read_derived", None)):
+        return None
+    sig = signature()
+    if sig is None:
+        return None
+    return f"{sig}|{index.vocabulary_fingerprint()}".encode() + b"\0"
+
+
+def _load_experiences(path: PathLike, index: PlaceIndex, stamp: bytes) -> bool:
+    data = path.read_derived(EXPERIENCE_INDEX_KEY)  # type: ignore[attr-defined]
+    if not isinstance(data, bytes) or not data.startswith(stamp):
+        return False
+    try:
+        index.load_experiences(data[len(stamp) :])
+    except InputError:
+        return False  # damaged or foreign: made afresh from the views
+    return True
+
+
+def _store_experiences(path: PathLike, index: PlaceIndex, stamp: bytes) -> None:
+    blob = index.experiences_bytes()
+    store = getattr(path, "store_derived", None)
+    if blob is None or not getattr(path, "writable", False) or not callable(store):
+        return
+    store(EXPERIENCE_INDEX_KEY, stamp + blob)
+
+
 class _Observation(NamedTuple):
     """An observation of the belief spread over frames (:meth:`Navigator._track_step`)."""
 
@@ -680,9 +716,15 @@ class Navigator:
         exp = self._experiences
         key = exp.key if exp.path is self._path else None
         if self._index.experience_key != key:
-            # the repeated path's experiences rank their nodes too (views read once)
-            nodes, views = exp.all_views(len(self._path)) if key is not None else ([], [])
-            self._index.attach_experiences(views, nodes)
+            # the repeated path's experiences rank their nodes too: their index stored in the
+            # map when it is there and current, else made from the views (read once) and stored
+            # where the map is writable
+            stamp = _experience_stamp(self._path, self._index) if key is not None else None
+            if not (stamp is not None and _load_experiences(self._path, self._index, stamp)):
+                nodes, views = exp.all_views(len(self._path)) if key is not None else ([], [])
+                self._index.attach_experiences(views, nodes)
+                if stamp is not None:
+                    _store_experiences(self._path, self._index, stamp)
             self._index.experience_key = key
         return self._index
 

@@ -29,7 +29,7 @@ from snapnav.core.frame import Frame
 from snapnav.core.homing import HomingResult
 from snapnav.core.localize import LocalizationConfig, localize_places
 from snapnav.core.localize.place_index import PlaceIndexConfig
-from snapnav.core.localize.search import homing_curves, stored_index
+from snapnav.core.localize.search import PLACE_INDEX_KEY, homing_curves, stored_index
 from snapnav.core.path import check_experience_name
 from snapnav.core.view import View
 from snapnav.errors import SnapnavError
@@ -84,9 +84,11 @@ def record_experience(
         for k in sorted(kept):
             _, view, offset, _ = kept[k]
             store.add_experience(name, k, view, offset)
+        indexed = _store_experience_index(store, settings)
     inliers = [v[3] for v in kept.values()]
     return {"map": str(map_path), "experience": name, "frames": frames, "nodes": n,
             "recorded": len(kept), "localized_frames": localized,
+            "experience_index_stored": indexed,
             "median_inliers": float(np.median(inliers))}  # fmt: skip
 
 
@@ -139,3 +141,18 @@ def _best_frames(
                 if k not in kept or r.magnitude < kept[k][0]:
                     kept[k] = (float(r.magnitude), view, r.pose_error(), int(r.n_inliers))
     return kept, frames, localized
+
+
+def _store_experience_index(store: PathMap, settings: Settings) -> bool:
+    """Store the index of the map's experiences for its place index, as a repeat on the
+    writable map would (``Navigator.place_index``), so that a repeat of the map does not read
+    every experience view before its first localization; only where the map stores a place
+    index (a path short enough to be searched exhaustively has none). Whether it did."""
+    from snapnav.core.navigator import Navigator, NavigatorConfig
+
+    if store.read_derived(PLACE_INDEX_KEY) is None:
+        return False
+    cfg = settings.navigator if isinstance(settings.navigator, NavigatorConfig) else None
+    nav = Navigator(store.metadata.camera, cfg or NavigatorConfig())
+    nav.start_repeat(store)
+    return nav.place_index().has_experiences

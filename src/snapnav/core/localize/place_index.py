@@ -38,6 +38,7 @@ import io
 import json
 import math
 import zipfile
+import zlib
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -573,6 +574,43 @@ class PlaceIndex:
         if self._glances is not None and any(t is not None for t in thumbs):
             exp.attach_glances(thumbs)
         self._experience_index, self._experience_node = exp, node[keep]
+
+    def vocabulary_fingerprint(self) -> str:
+        """A CRC-32 of the vocabulary's centroids (hex): two indexes with the same fingerprint
+        map descriptors to the same words."""
+        crc = 0
+        for key in sorted(self.vocabulary._levels):
+            crc = zlib.crc32(
+                np.ascontiguousarray(self.vocabulary._levels[key].centroids).tobytes(), crc
+            )
+        return f"{crc:08x}"
+
+    def experiences_bytes(self) -> bytes | None:
+        """The attached experiences' index as bytes (its inverted file by :meth:`to_bytes` and
+        each document's node), for a map to store beside its own index; None when none is
+        attached."""
+        if self._experience_index is None:
+            return None
+        blob = np.frombuffer(self._experience_index.to_bytes(), dtype=np.uint8)
+        return _pack_arrays({"index": blob, "node": self._experience_node.astype(np.int64)})
+
+    def load_experiences(self, data: bytes) -> None:
+        """Attach experiences stored by :meth:`experiences_bytes` instead of computing them from
+        the views (:meth:`attach_experiences`); raises :class:`InputError` when ``data`` is not
+        such an index, or not one over this index's vocabulary and nodes."""
+        try:
+            with _arrays_of(data) as z:
+                blob, node = bytes(np.asarray(z["index"])), np.array(z["node"], dtype=np.int64)
+        except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
+            raise InputError(f"not a stored experience index: {exc}") from exc
+        exp = PlaceIndex.from_bytes(blob, self.config)
+        if exp.vocabulary.n_words != self.vocabulary.n_words or node.shape != (exp.n_nodes,):
+            raise InputError("the stored experience index does not fit this place index")
+        if node.size and (node.min() < 0 or node.max() >= self.n_nodes):
+            raise InputError(f"stored experience nodes must lie in 0..{self.n_nodes - 1}")
+        if self._glances is None:
+            exp._glances = None
+        self._experience_index, self._experience_node = exp, node
 
     @property
     def has_glance(self) -> bool:

@@ -604,6 +604,20 @@ class PathMap:
                 raise CorruptMapError(f"{self._file}: node {i}: damaged experience offset") from exc
         return out
 
+    def experience_signature(self) -> str | None:
+        """What the experiences hold, in one short string (None without any): per name its
+        rows and the sum of their checksums, so it changes whenever an experience view is added
+        or replaced (a stored index of the experiences is valid for one signature)."""
+        if self._format_version < 2:
+            return None
+        rows = self._query(
+            "SELECT name, count(*), total(crc) FROM experiences GROUP BY name ORDER BY name",
+            (), "reading the experiences",
+        )  # fmt: skip
+        if not rows:
+            return None
+        return ";".join(f"{name}:{int(n)}:{int(t)}" for name, n, t in rows)
+
     # -- derived data ----------------------------------------------------------------------------
     def store_derived(self, key: str, data: bytes) -> None:
         """Store ``data`` computed from the nodes (e.g. the place index) under ``key``.
