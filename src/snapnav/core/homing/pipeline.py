@@ -395,15 +395,16 @@ class VisualHoming:
             if borrow.any():
                 Z = np.where(borrow, target.depth_m[matches.train_idx], Z)
                 valid_depth = valid_depth | borrow
-        # the snapshot's own depth of each match (for the pose refinement): measured or
+        # the snapshot's own depth of each match, for the pose refinement only: measured or
         # triangulated where it has one, else the depth the solve uses
-        Z_star = np.where(
-            target.depth_valid[matches.train_idx], target.depth_m[matches.train_idx], Z
-        )
+        Z_star = None
+        if cfg.refine_pose == "on":
+            own = target.depth_valid[matches.train_idx]
+            Z_star = np.where(own, target.depth_m[matches.train_idx], Z)
         if cfg.water_features == "drop":  # features on the water do not vote (homing/water.py)
             dry = off_water(self.camera, p, p_star, Z, valid_depth)
             p, p_star, Z, valid_depth = p[dry], p_star[dry], Z[dry], valid_depth[dry]
-            Z_star = Z_star[dry]
+            Z_star = None if Z_star is None else Z_star[dry]
         return self._solve_matches(p, p_star, Z, valid_depth, n_matches, counts, Z_star)
 
     def home_matches(

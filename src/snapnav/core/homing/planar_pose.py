@@ -41,20 +41,12 @@ FloatArray = NDArray[np.float64]
 FAR_M = 1.0e4
 
 
-def snapshot_points(
-    cam: CameraModel, uv_star: FloatArray, depth_m: FloatArray, beyond_m: float = math.inf
-) -> FloatArray:
-    """The snapshot's pixels (N×2) at ``depth_m`` (N,) as points in its robot frame (N×3);
-    a depth that is not finite and positive, or at least ``beyond_m``, is ``FAR_M``."""
-    ok = np.isfinite(depth_m) & (depth_m > 0.0) & (depth_m < beyond_m)
-    z = np.where(ok, depth_m, FAR_M)
-    rays = np.stack(
-        ((uv_star[:, 0] - cam.cx) / cam.fx, (uv_star[:, 1] - cam.cy) / cam.fy, np.ones(z.size)),
-        axis=1,
-    )
+def snapshot_points(cam: CameraModel, uv_star: FloatArray, depth_m: FloatArray) -> FloatArray:
+    """The snapshot's pixels (N×2) at ``depth_m`` (N,) as points in its robot frame (N×3); a
+    depth that is not finite and positive is ``FAR_M``."""
+    z = np.where(np.isfinite(depth_m) & (depth_m > 0.0), depth_m, FAR_M)
     A = np.asarray(cam.A_RC, dtype=np.float64)
-    r = np.asarray(cam.r_RC, dtype=np.float64)
-    out: FloatArray = (rays * z[:, None]) @ A.T + r
+    out: FloatArray = cam.back_project(uv_star, z) @ A.T + np.asarray(cam.r_RC, dtype=np.float64)
     return out
 
 
@@ -77,10 +69,9 @@ def reproject(
     A = np.asarray(cam.A_RC, dtype=np.float64)
     r = np.asarray(cam.r_RC, dtype=np.float64)
     pc = (moved - r) @ A  # A_RCᵀ·(P − r), row-wise
-    z = pc[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        uv = np.stack((cam.fx * pc[:, 0] / z + cam.cx, cam.fy * pc[:, 1] / z + cam.cy), axis=1)
-    return uv, z
+    with np.errstate(divide="ignore", invalid="ignore"):  # behind the camera: checked by callers
+        uv = cam.project(pc)
+    return uv, pc[:, 2]
 
 
 def _robust_cost(res: FloatArray, huber_px: float) -> float:
@@ -101,7 +92,6 @@ def refine_planar_pose(
     max_step_m: float = 2.0,
     max_step_rad: float = 0.35,
     min_depth_m: float = 0.05,
-    beyond_m: float = math.inf,
 ) -> FloatArray | None:
     """The snapshot pose (x, y, θ) in the robot frame that reprojects the snapshot's inliers
     (``uv_star`` at ``depth_star_m``) onto the current ``uv`` (module docstring), started from
@@ -123,9 +113,7 @@ def refine_planar_pose(
     uv = np.asarray(uv, dtype=np.float64)
     if uv.shape[0] < 3:
         return None
-    P = snapshot_points(
-        cam, np.asarray(uv_star, dtype=np.float64), np.asarray(depth_star_m, float), beyond_m
-    )
+    P = snapshot_points(cam, np.asarray(uv_star, dtype=np.float64), np.asarray(depth_star_m, float))
     x0 = np.asarray(pose0, dtype=np.float64).reshape(3)
     if not np.all(np.isfinite(x0)):
         return None

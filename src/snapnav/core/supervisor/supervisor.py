@@ -555,8 +555,8 @@ class Supervisor:
         self,
         stamp: float,
         nodes: Sequence[int] | NDArray[np.intp],
-        scores: Sequence[float],
-        magnitudes: Sequence[float] | None = None,
+        scores: Sequence[float] | NDArray[np.float64],
+        magnitudes: Sequence[float] | NDArray[np.float64] | None = None,
         *,
         seen_at: int | None = None,
     ) -> None:
@@ -576,20 +576,13 @@ class Supervisor:
         self._belief.predict(node - self._belief_node)
         self._belief_node = node
         if seen_at is not None and node != seen_at:
-            moved = [
-                (i + node - seen_at, s, m)
-                for i, s, m in zip(
-                    nodes, scores, magnitudes if magnitudes is not None else [None] * len(scores),
-                    strict=True,
-                )
-                if 0 <= i + node - seen_at < self._n_nodes
-            ]  # fmt: skip
-            nodes = [int(i) for i, _, _ in moved]
-            scores = [s for _, s, _ in moved]
-            if magnitudes is not None:
-                magnitudes = [float(m) for _, _, m in moved if m is not None]
-            if not nodes:
+            moved = np.asarray(nodes, dtype=np.intp) + (node - seen_at)
+            on = (moved >= 0) & (moved < self._n_nodes)
+            if not on.any():
                 return
+            nodes, scores = moved[on], np.asarray(scores, dtype=np.float64)[on]
+            if magnitudes is not None:
+                magnitudes = np.asarray(magnitudes, dtype=np.float64)[on]
         self._belief.update(nodes, scores, magnitudes=magnitudes)
         cfg = self.belief_config
         tol = self._tolerance
