@@ -52,6 +52,7 @@ from snapnav.core.arbiter.boat_tracking import (
     heading_reference,
 )
 from snapnav.core.arbiter.config import ArbiterConfig
+from snapnav.core.arbiter.response_estimate import ResponseEstimate
 from snapnav.core.arbiter.robots import BoatStage, RobotModel, Unicycle
 from snapnav.core.arbiter.safety import ObstacleStage, ObstacleStatus
 from snapnav.core.arbiter.stages import (
@@ -255,6 +256,8 @@ class Arbiter:
         self._sparse = SparseCorrection(config.sparse)
         self._drift = DriftEstimate()
         self._yaw_bias = YawBias()
+        self._yaw_response = ResponseEstimate(wrap=True)
+        self._surge_response = ResponseEstimate(wrap=False)
         self._frames = FrameInterval(config.control.frame_interval_s)
         self.obstacle = ObstacleStage(config.obstacle, config.limits, camera)
         law = config.control.law
@@ -269,6 +272,8 @@ class Arbiter:
         self._sparse.reset()
         self._drift.reset()
         self._yaw_bias.reset()
+        self._yaw_response.reset()
+        self._surge_response.reset()
         self._dt = 0.0  # this tick's time step (s)
         self._mode: ArbiterMode | None = None
         self._from_mode: ArbiterMode | None = None  # the mode before the current one
@@ -297,6 +302,12 @@ class Arbiter:
         return self._drift.value
 
     @property
+    def response_s(self) -> tuple[float, float]:
+        """The boat's measured (yaw, surge) response times τ̂ in s (NaN: not measured yet;
+        :mod:`snapnav.core.arbiter.response_estimate`), for plots and logs."""
+        return self._yaw_response.value, self._surge_response.value
+
+    @property
     def c_theta(self) -> float:
         """The sparse y-offset integral cθ (rad/s), for plots and logs."""
         return self._sparse.c_theta
@@ -322,6 +333,8 @@ class Arbiter:
 
         self._advance(inp, dt, note)
         operator_now = self._receive(inp, note)
+        if self.dense_law == "boat" and self.config.boat.measure_response:
+            self._measure_response(inp)
         target, factor, stop_stage, stop_reason = self._autonomy(inp.mode, stalled, note)
 
         cmd, reason = rate_limit(target, self._sent, dt_int, lim)
@@ -364,6 +377,8 @@ class Arbiter:
             self._sparse.reset()
             self._drift.reset()
             self._yaw_bias.reset()
+            self._yaw_response.restart_window()
+            self._surge_response.restart_window()
             self._recorded = None
         else:
             self._mode_age += dt
@@ -503,7 +518,11 @@ class Arbiter:
             note("watchdog", "homing term dropped: failed or stale, feed-forward only")
         elif usable and w < 1.0:
             note("watchdog", f"homing term × {w:.3g}: no successful homing recently")
-        timing = boat_timing(self._frames.value, cfg, self.config.control.frame_interval_s)
+        yaw_s = math.nan
+        if cfg.measure_response:  # cautious until measured: a slow boat on a fast loop swings
+            yaw_s = self._yaw_response.value
+            yaw_s = yaw_s if math.isfinite(yaw_s) else cfg.initial_response_s
+        timing = boat_timing(self._frames.value, cfg, self.config.control.frame_interval_s, yaw_s)
         if usable and w == 1.0 and self._error is not None:
             note("drift", self._drift.update(self._error, recorded.vx, self._dt, timing, cfg))
             psi_ref = heading_reference(self._error, recorded.vx, self._drift.value, timing, cfg)
@@ -514,6 +533,26 @@ class Arbiter:
         )  # fmt: skip
         note("tracking", reason)
         return self._dense_tail(cmd, note)
+
+    def _measure_response(self, inp: ArbiterInput) -> None:
+        """Advance the boat's response models by this tick with the command sent over it and,
+        after a fresh homing of the dense playback, learn from its heading and along-track
+        errors (:mod:`snapnav.core.arbiter.response_estimate`)."""
+        recorded = self._recorded if self._recorded is not None else Planar.zero()
+        fresh = (
+            inp.mode is ArbiterMode.DENSE
+            and self._homing_age == 0.0
+            and self._failure_age >= self._homing_age
+        )
+        error = self._error if fresh else None
+        self._yaw_response.update(
+            self._sent.wz, recorded.wz, self._dt, None if error is None else error.heading_rad,
+            inp.stamp,
+        )  # fmt: skip
+        self._surge_response.update(
+            self._sent.vx, recorded.vx, self._dt, None if error is None else error.along_m,
+            inp.stamp,
+        )  # fmt: skip
 
     def _dense_tail(self, cmd: Planar, note: Note) -> tuple[Planar, float, str, str]:
         """Theta first and the dense blind-driving bound, common to both dense laws."""

@@ -67,19 +67,41 @@ class BoatTiming(NamedTuple):
     along_s: float
 
 
-def boat_timing(frame_s: float, config: BoatControlConfig, prior_s: float = 0.1) -> BoatTiming:
+def boat_timing(
+    frame_s: float,
+    config: BoatControlConfig,
+    prior_s: float = 0.1,
+    yaw_response_s: float = math.nan,
+    surge_response_s: float = math.nan,
+) -> BoatTiming:
     """Time constants from the frame interval Δt: D = latency + response + Δt,
-    T_θ = max(margin·D, T_θ,min, 2Δt), T_y = 4·T_θ, T_I = 16·T_θ, T_x = max(margin·D, T_x,min, 2Δt).
+    T_θ = max(margin·D, T_θ,min, 2Δt), T_y = 4·T_θ, T_I = 16·T_θ, T_x = max(margin·D_x, T_x,min,
+    2Δt).
+
+    ``yaw_response_s`` and ``surge_response_s`` are the measured responses
+    (:class:`~snapnav.core.arbiter.response_estimate.ResponseEstimate`; NaN: not known yet):
+    the heading loop's D uses max(``response_s``, measured yaw response), the along-track
+    loop's D_x max(``response_s``, measured surge response), each at most
+    ``max_response_s`` — never faster than configured, slower when the boat is.
 
     >>> t = boat_timing(0.1, BoatControlConfig())
     >>> round(t.delay_s, 3), round(t.heading_s, 3), round(t.cross_s, 3), round(t.drift_s, 3)
     (0.7, 1.4, 5.6, 22.4)
+    >>> round(boat_timing(0.1, BoatControlConfig(), yaw_response_s=4.0).heading_s, 3)
+    8.4
     """
     c = config
     dt = frame_s if (math.isfinite(frame_s) and frame_s > 0.0) else prior_s
-    delay = c.latency_s + c.response_s + dt
+
+    def response(measured: float) -> float:
+        if not math.isfinite(measured):
+            return c.response_s
+        return max(c.response_s, min(measured, c.max_response_s))
+
+    delay = c.latency_s + response(yaw_response_s) + dt
+    delay_x = c.latency_s + response(surge_response_s) + dt
     heading = max(c.margin * delay, c.min_heading_time_s, 2.0 * dt)
-    along = max(c.margin * delay, c.min_along_time_s, 2.0 * dt)
+    along = max(c.margin * delay_x, c.min_along_time_s, 2.0 * dt)
     return BoatTiming(
         dt, delay, heading, CROSS_PER_HEADING * heading, DRIFT_PER_HEADING * heading, along
     )

@@ -185,19 +185,31 @@ class BoatControlConfig:
     The loop delay is ``D = latency_s + response_s + Δt`` and the time constants
 
         T_θ = max(margin·D, min_heading_time_s, 2Δt)    heading
-        T_y = 3·T_θ                                      cross track (look-ahead v·T_y)
-        T_I = 9·T_θ                                      drift estimate (crab angle)
-        T_x = max(margin·D, min_along_time_s, 2Δt)       along track
+        T_y = 4·T_θ                                      cross track (look-ahead v·T_y)
+        T_I = 16·T_θ                                     drift estimate (crab angle)
+        T_x = max(margin·D_x, min_along_time_s, 2Δt)     along track
 
-    put the three lateral poles (heading, cross track, drift integral) together at −1/(3·T_θ):
-    a lateral offset halves in 8.0·T_θ and a constant drift leaves no lasting offset.
+    put the three lateral poles (heading, cross track, drift integral) on the real axis (no
+    overshoot; the slowest, the drift being learnt, at ≈ −0.095/T_θ) and a constant drift
+    leaves no lasting offset. With ``measure_response`` (off by default) the response in the
+    heading loop's D is the larger of ``response_s`` and the yaw response the arbiter measures
+    (:mod:`snapnav.core.arbiter.response_estimate`), at most ``max_response_s``; the along-track
+    loop's D_x keeps ``response_s``.
 
     Defaults, for a small catamaran that is not known better:
 
     - ``latency_s = 0.1``: image to thrust (as the ground robot's).
-    - ``response_s = 1.0``: how long the boat takes to follow a speed or yaw-rate command (the
-      :class:`~snapnav.core.arbiter.robots.BoatStage` inverts its model with a proportional
-      boost; a heavier or slower boat than its model: give its measured response time).
+    - ``response_s = 0.5``: how long the boat takes at least to follow a speed or yaw-rate
+      command (the :class:`~snapnav.core.arbiter.robots.BoatStage` inverts its model with a
+      proportional boost). A slower boat is measured while it drives (below).
+    - ``measure_response = False``: True identifies the boat's yaw response online (a bank of
+      first-order models against the heading error homing measures,
+      :class:`~snapnav.core.arbiter.response_estimate.ResponseEstimate`; the surge response is
+      measured and reported too) and schedules the heading loop on the larger of it and
+      ``response_s``, on ``initial_response_s = 4.0`` until it is measured;
+      ``max_response_s = 12.0`` bounds what it may assume. Off by default: in gusts the
+      response is seldom measured and the cautious start keeps the loop too slow to hold the
+      crab (``docs/boat.md``).
     - ``margin = 2.0``: T_θ ≥ 2·D (phase margin in ``docs/arbiter.md``).
     - ``min_heading_time_s = 1.0``, ``min_along_time_s = 1.0``: never faster than that.
     - ``max_approach_rad = 0.3``: the heading towards the path, as the ground robot's (the
@@ -224,13 +236,18 @@ class BoatControlConfig:
     max_along_correction_mps: float = 0.15
     min_steerage_mps: float = 0.12
     min_lookahead_speed_mps: float = 0.1
+    measure_response: bool = False
+    initial_response_s: float = 4.0
+    max_response_s: float = 12.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.measure_response, bool):
+            raise ConfigError("BoatControlConfig.measure_response must be true or false")
         _check(
             self,
             positive=(
                 "min_heading_time_s", "min_along_time_s", "max_approach_rad",
-                "min_lookahead_speed_mps",
+                "min_lookahead_speed_mps", "max_response_s", "initial_response_s",
             ),
             non_negative=(
                 "latency_s", "response_s", "max_crab_rad", "max_turn_correction_radps",
