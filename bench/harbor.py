@@ -13,7 +13,8 @@ scale with the wind (:func:`water`):
   the navigator's model (mass and added mass × 2, every drag × 0.5, thrusts lagging 1 s),
   commanded through the twist only (its own steady-state inverse turns the twist into thrusts,
   as a user wiring ``cmd_vel`` to thrusters would), with the default ``response_s`` and with
-  ``response_s = 2`` s.
+  ``response_s = 2`` s; ``--mismatch-starts``: that boat also from the other four starts, and
+  from all five with ``measure_response`` on.
 - ``--append``: keep the runs of an earlier invocation in ``--out`` (each invocation's command
   and commit are recorded), so that parts can run in parallel.
 
@@ -119,16 +120,18 @@ class TwistOnly:
         return SimpleNamespace(**{**vars(st), "command": SimpleNamespace(twist_robot=twist)})
 
 
-def twist_only_navigator(response_s: float | None) -> Any:
-    """A factory of twist-only navigators, with ``arbiter.boat.response_s`` (None: default)."""
+def twist_only_navigator(response_s: float | None, measure: bool = False) -> Any:
+    """A factory of twist-only navigators, with ``arbiter.boat.response_s`` (None: default) and
+    ``measure_response``."""
 
     def make(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
         from snapnav.core.navigator import Navigator, NavigatorConfig
 
         cfg = NavigatorConfig(variant=variant, robot=robot)
+        boat = replace(cfg.arbiter.boat, measure_response=measure)
         if response_s is not None:
-            boat = replace(cfg.arbiter.boat, response_s=response_s)
-            cfg = replace(cfg, arbiter=replace(cfg.arbiter, boat=boat))
+            boat = replace(boat, response_s=response_s)
+        cfg = replace(cfg, arbiter=replace(cfg.arbiter, boat=boat))
         return TwistOnly(Navigator(camera, cfg))
 
     return make
@@ -145,18 +148,23 @@ def no_taught_depth_navigator(camera: Any, variant: Any, robot: Any) -> Navigato
     )
 
 
-def mismatched_run(sc_w: Any, taught: Any, response_s: float | None) -> dict[str, Any]:
-    """The on-path dense run of the mismatched boat commanded through the twist only."""
+def mismatched_run(
+    sc_w: Any, taught: Any, response_s: float | None, start: str = "on_path",
+    measure: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """A dense run of the mismatched boat commanded through the twist only."""
     sim = Simulation(sc_w, seed=0)
     try:
         sim.dynamics = BoatPlant(mismatched_physics(0), sc_w.water)
-        label = f"dense calm on_path mismatched twist-only response_s {response_s or 'default'}"
-        s = run_one(sim, taught, "dense", STARTS["on_path"], label,
-                    twist_only_navigator(response_s))  # fmt: skip
+        label = (f"dense calm {start} mismatched twist-only response_s {response_s or 'default'}"
+                 + (" measure_response" if measure else ""))  # fmt: skip
+        s = run_one(sim, taught, "dense", STARTS[start], label,
+                    twist_only_navigator(response_s, measure))  # fmt: skip
     finally:
         sim.close()
-    names = {"wind_mps": 0.0, "seed": 0, "variant": "dense", "start": "on_path",
-             "boat": "mismatched_twist_only", "response_s": response_s}  # fmt: skip
+    names = {"wind_mps": 0.0, "seed": 0, "variant": "dense", "start": start,
+             "boat": "mismatched_twist_only" + ("_measured" if measure else ""),
+             "response_s": response_s}  # fmt: skip
     return {**s, "start_pose": s.get("start"), **names}
 
 
@@ -222,6 +230,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=1, help="gust seeds / wind directions (on path)")
     ap.add_argument("--no-sparse", action="store_true")
     ap.add_argument("--mismatch", action="store_true", help="also the mismatched twist-only boat")
+    ap.add_argument(
+        "--mismatch-starts",
+        action="store_true",
+        help="with --mismatch: the mismatched boat from every start, also measuring its response",
+    )
     ap.add_argument("--half", action="store_true", help="320×240 instead of 640×480")
     ap.add_argument(
         "--no-taught-depth",
@@ -271,6 +284,10 @@ def main(argv: list[str] | None = None) -> int:
             if args.mismatch and seed == 0 and wind == 0.0:
                 for response in (None, 2.0):
                     results["runs"].append(mismatched_run(sc_w, taught, response))
+                for name in STARTS if args.mismatch_starts else ():
+                    if name != "on_path":
+                        results["runs"].append(mismatched_run(sc_w, taught, None, name))
+                    results["runs"].append(mismatched_run(sc_w, taught, None, name, True))
     results["wall_s"] = time.perf_counter() - started
     if args.append and args.out.exists():
         results = merged(json.loads(args.out.read_text()), results)

@@ -99,6 +99,7 @@ JOBS: tuple[Job, ...] = (
     Job("monitor", "checks", ("monitor.py", "--rounds", "3"), ("monitor.json",), True),
     Job("ros_rate", "checks", ("ros_rate.py",), ("ros_rate.json",), True),
     Job("control_margin", "checks", ("control_margin.py",), ("control_margin.json",)),
+    Job("boat_response", "checks", ("boat_response.py",), ("boat_response.json",)),
     Job(
         "localize_real",
         "appearance",
@@ -206,7 +207,17 @@ JOBS: tuple[Job, ...] = (
     Job(
         "harbor_calm",
         "long",
-        ("harbor.py", "--winds", "0", "1.5", "--all-starts", "0", "--mismatch", "--append"),
+        (
+            "harbor.py",
+            "--winds",
+            "0",
+            "1.5",
+            "--all-starts",
+            "0",
+            "--mismatch",
+            "--mismatch-starts",
+            "--append",
+        ),
         ("harbor.json",),
     ),
     Job(

@@ -9,57 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from snapnav.core.arbiter import Arbiter, ArbiterConfig, ArbiterInput, ArbiterMode, BoatStage
+from boat_world import V, heavy_boat, run
 from snapnav.core.arbiter.boat_tracking import DriftEstimate, boat_timing, boat_track
 from snapnav.core.arbiter.config import BoatControlConfig
 from snapnav.core.arbiter.stages import Planar
 from snapnav.core.arbiter.tracking import PathError
-from snapnav.core.homing.result import HomingResult
 from snapnav.errors import ConfigError
-from snapnav.sim.dynamics import BoatPhysics, BoatPlant, Water
-from snapnav.sim.poses import Pose2D
-
-V = 0.3  # the recorded speed (m/s), a straight path along +x from the origin
-
-
-def homing_from_truth(pose: Pose2D, node_x: float) -> HomingResult:
-    """The exact homing result towards a path node at (node_x, 0, 0): the snapshot pose in the
-    robot frame as ν_R = λ·(x, y, θ), λ = 1."""
-    dx, dy = node_x - pose.x, -pose.y
-    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-    t = np.array([c * dx + s * dy, -s * dx + c * dy, 0.0, 0.0, 0.0, -pose.yaw])
-    return HomingResult(
-        ok=True, twist_camera=t.copy(), twist_robot=t, magnitude=float(np.hypot(t[0], t[1])),
-        n_matches=40, n_inliers=30, current_uv=np.zeros((0, 2)), target_uv=np.zeros((0, 2)),
-        fallback_fraction=0.0,
-    )  # fmt: skip
-
-
-def run(water: Water, start_y: float, seconds: float, physics: BoatPhysics | None = None,
-        thrusts: bool = True, config: BoatControlConfig | None = None,
-        ) -> tuple[np.ndarray, Arbiter, list[float]]:  # fmt: skip
-    """Closed loop at 10 Hz: returns the true (t, x, y, yaw) rows, the arbiter and the sent vx."""
-    arb = Arbiter(ArbiterConfig(boat=config or BoatControlConfig()), BoatStage())
-    assert arb.dense_law == "boat"
-    boat = BoatPlant(physics or BoatPhysics(seed=3), water)
-    boat.reset(Pose2D(0.0, start_y, 0.0))
-    recorded = np.array([V, 0.0, 0.0, 0.0, 0.0, 0.0])
-    rows, sent = [], []
-    dt = 0.1
-    for k in range(int(seconds / dt)):
-        t = k * dt
-        pose = boat.pose
-        node_x = V * t  # the playback reference: the node of this frame, no lead
-        out = arb.step(ArbiterInput(t, ArbiterMode.DENSE, homing_from_truth(pose, node_x),
-                                    recorded_twist=recorded))  # fmt: skip
-        assert np.all(np.isfinite(out.actuators))
-        if thrusts:
-            boat.step_thrust(float(out.actuators[0]), float(out.actuators[1]), dt)
-        else:
-            boat.step(out.twist_robot, dt)
-        rows.append((t, pose.x, pose.y, pose.yaw))
-        sent.append(float(out.twist_robot[0]))
-    return np.array(rows), arb, sent
+from snapnav.sim.dynamics import Water
 
 
 def test_the_boat_crabs_into_a_cross_wind_and_holds_its_line() -> None:
@@ -90,17 +46,8 @@ def test_from_a_metre_beside_the_path_the_boat_returns_without_crossing_far(star
 def test_a_heavier_draggier_boat_commanded_by_twist_only_returns_to_its_line() -> None:
     """Masses × 2, drag × 0.5, thrusts lagging 1 s, its own steady-state inverse of the twist:
     with ``response_s`` set to its slower response (docs/boat.md) it converges from 1 m."""
-    p = BoatPhysics(seed=5)
-    heavy = BoatPhysics(
-        mass_kg=2 * p.mass_kg, inertia_kgm2=2 * p.inertia_kgm2,
-        added_mass_surge_kg=2 * p.added_mass_surge_kg, added_mass_sway_kg=2 * p.added_mass_sway_kg,
-        added_inertia_kgm2=2 * p.added_inertia_kgm2, drag_surge_lin=0.5 * p.drag_surge_lin,
-        drag_surge_quad=0.5 * p.drag_surge_quad, drag_sway_lin=0.5 * p.drag_sway_lin,
-        drag_sway_quad=0.5 * p.drag_sway_quad, drag_yaw_lin=0.5 * p.drag_yaw_lin,
-        drag_yaw_quad=0.5 * p.drag_yaw_quad, thrust_lag_s=1.0, seed=5,
-    )  # fmt: skip
     slow = BoatControlConfig(response_s=2.0)
-    rows, _, _ = run(Water.calm(), 1.0, 150.0, heavy, thrusts=False, config=slow)
+    rows, _, _ = run(Water.calm(), 1.0, 150.0, heavy_boat(), thrusts=False, config=slow)
     y = rows[:, 2]
     assert np.abs(y[rows[:, 0] > 100.0]).max() < 0.3
     assert y.min() > -1.0  # bounded: measured overshoot 0.88 m (its yaw lags 8 s; docs/boat.md)

@@ -10,12 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from boat_world import heavy_boat, run
 from snapnav.core.arbiter.boat_tracking import boat_timing
 from snapnav.core.arbiter.config import BoatControlConfig
 from snapnav.core.arbiter.response_estimate import ResponseEstimate
 from snapnav.errors import ConfigError
-from snapnav.sim.dynamics import BoatPhysics, Water
-from test_arbiter_boat import run
+from snapnav.sim.dynamics import Water
 
 
 def drive(
@@ -146,19 +146,7 @@ def test_the_timing_uses_the_slower_of_configured_and_measured_within_the_bound(
     with pytest.raises(ConfigError):
         BoatControlConfig(measure_response="yes")  # type: ignore[arg-type]
     with pytest.raises(ConfigError):
-        BoatControlConfig(initial_response_s=-1.0)
-
-
-def heavy_boat() -> BoatPhysics:
-    p = BoatPhysics(seed=5)
-    return BoatPhysics(
-        mass_kg=2 * p.mass_kg, inertia_kgm2=2 * p.inertia_kgm2,
-        added_mass_surge_kg=2 * p.added_mass_surge_kg, added_mass_sway_kg=2 * p.added_mass_sway_kg,
-        added_inertia_kgm2=2 * p.added_inertia_kgm2, drag_surge_lin=0.5 * p.drag_surge_lin,
-        drag_surge_quad=0.5 * p.drag_surge_quad, drag_sway_lin=0.5 * p.drag_sway_lin,
-        drag_sway_quad=0.5 * p.drag_sway_quad, drag_yaw_lin=0.5 * p.drag_yaw_lin,
-        drag_yaw_quad=0.5 * p.drag_yaw_quad, thrust_lag_s=1.0, seed=5,
-    )  # fmt: skip
+        BoatControlConfig(max_response_boost=-1.0)
 
 
 MEASURED = BoatControlConfig(measure_response=True)
@@ -166,8 +154,8 @@ MEASURED = BoatControlConfig(measure_response=True)
 
 def test_a_slow_boat_holds_its_heading_when_its_response_is_measured() -> None:
     """Masses × 2, drag × 0.5, thrusts lagging 1 s, commanded through the twist only: scheduled
-    on the configured 0.5 s response its heading swings ever wider; with ``measure_response``
-    (cautious 4 s until measured) it returns from 1 m beside the path and stays there."""
+    on the configured 0.5 s response (the default) its heading swings ever wider; with its
+    response measured it returns from 1 m beside the path and stays there."""
     t_end = 150.0
     rows, arb, _ = run(Water.calm(), 1.0, t_end, heavy_boat(), thrusts=False, config=MEASURED)
     t, y, yaw = rows[:, 0], rows[:, 2], rows[:, 3]
@@ -175,11 +163,19 @@ def test_a_slow_boat_holds_its_heading_when_its_response_is_measured() -> None:
     assert np.abs(y[late]).max() < 0.5
     assert np.degrees(np.abs(yaw[late])).max() < 5.0
     assert arb.response_s[0] > 4.0  # its yaw responds in ≈ 8 s + the 1 s lag
-    rows, _, _ = run(Water.calm(), 1.0, t_end, heavy_boat(), thrusts=False)  # the default
+    rows, _, _ = run(Water.calm(), 1.0, t_end, heavy_boat(), thrusts=False)
     assert np.degrees(np.abs(rows[rows[:, 0] > 100.0, 3])).max() > 30.0  # measured 152°
 
 
-def test_the_nominal_boat_measures_fast_and_keeps_its_tuning() -> None:
+def test_the_nominal_boat_is_not_compensated_and_keeps_its_tuning() -> None:
     rows, arb, _ = run(Water.calm(), 1.0, 150.0, config=MEASURED)
-    assert arb.response_s[0] < 1.0
-    assert np.abs(rows[rows[:, 0] > 100.0, 2]).max() < 0.15
+    tau = arb.response_s[0]
+    assert math.isnan(tau) or tau < 4 * MEASURED.response_s  # not slow: nothing changes
+    plain, _, _ = run(Water.calm(), 1.0, 150.0)
+    np.testing.assert_allclose(rows, plain)
+
+
+def test_a_slow_boat_commanded_by_twist_only_never_gets_a_wild_command() -> None:
+    rows, arb, sent = run(Water.calm(), -1.0, 60.0, heavy_boat(), thrusts=False, config=MEASURED)
+    lim = arb.config.limits
+    assert np.all(np.abs(sent) <= lim.max_vx_mps + 1e-9)

@@ -51,7 +51,7 @@ from snapnav.core.arbiter.boat_tracking import (
     boat_track,
     heading_reference,
 )
-from snapnav.core.arbiter.config import ArbiterConfig
+from snapnav.core.arbiter.config import ArbiterConfig, BoatControlConfig
 from snapnav.core.arbiter.response_estimate import ResponseEstimate
 from snapnav.core.arbiter.robots import BoatStage, RobotModel, Unicycle
 from snapnav.core.arbiter.safety import ObstacleStage, ObstacleStatus
@@ -229,6 +229,10 @@ class StampClock:
 
 
 _DEFAULT_CONFIG = ArbiterConfig()
+#: A yaw response measured this many times slower than ``response_s`` is compensated (and
+#: resets the boat law's integrals once: they were learnt by a loop far too fast for this
+#: boat); a nearer one is left to the loop's margin (a boat in gusts measures 1–2 s).
+SLOW_RATIO = 4.0
 _AUTONOMOUS = (ArbiterMode.SPARSE, ArbiterMode.DENSE, ArbiterMode.REVERSE)
 
 
@@ -274,6 +278,7 @@ class Arbiter:
         self._yaw_bias.reset()
         self._yaw_response.reset()
         self._surge_response.reset()
+        self._boosted = False
         self._dt = 0.0  # this tick's time step (s)
         self._mode: ArbiterMode | None = None
         self._from_mode: ArbiterMode | None = None  # the mode before the current one
@@ -518,10 +523,18 @@ class Arbiter:
             note("watchdog", "homing term dropped: failed or stale, feed-forward only")
         elif usable and w < 1.0:
             note("watchdog", f"homing term × {w:.3g}: no successful homing recently")
-        yaw_s = math.nan
-        if cfg.measure_response:  # cautious until measured: a slow boat on a fast loop swings
-            yaw_s = self._yaw_response.value
-            yaw_s = yaw_s if math.isfinite(yaw_s) else cfg.initial_response_s
+        yaw_s, boost = math.nan, 1.0
+        if cfg.measure_response:
+            boost = self._boost(cfg)
+            slow = self._yaw_response.value > SLOW_RATIO * max(cfg.response_s, 1e-3)
+            if slow and not self._boosted:
+                # the integrals were learnt by a loop now known to be too fast for this boat
+                self._boosted = True
+                self._drift.reset()
+                self._yaw_bias.reset()
+                note("response", "slow response measured: drift estimate and yaw bias reset")
+            if boost > 1.0:  # else: as configured (NaN: response_s)
+                yaw_s = self._yaw_response.value / boost
         timing = boat_timing(self._frames.value, cfg, self.config.control.frame_interval_s, yaw_s)
         if usable and w == 1.0 and self._error is not None:
             note("drift", self._drift.update(self._error, recorded.vx, self._dt, timing, cfg))
@@ -532,7 +545,32 @@ class Arbiter:
             cfg, w, self._yaw_bias.value,
         )  # fmt: skip
         note("tracking", reason)
+        if boost > 1.0:
+            cmd, reason = self._compensate(cmd, boost)
+            note("response", reason)
         return self._dense_tail(cmd, note)
+
+    def _boost(self, cfg: BoatControlConfig) -> float:
+        """b = min(τ̂/response_s, max_response_boost) for a yaw response measured clearly slower
+        than configured (τ̂ > SLOW_RATIO·response_s), else 1."""
+        tau = self._yaw_response.value
+        target = max(cfg.response_s, 1e-3)
+        if not (math.isfinite(tau) and tau > SLOW_RATIO * target):
+            return 1.0
+        return min(tau / target, cfg.max_response_boost)
+
+    def _compensate(self, cmd: Planar, boost: float) -> tuple[Planar, str]:
+        """Speed up a slow yaw response by its measured model: ωz = r̂ + b·(u − r̂) (u the law's
+        yaw rate, r̂ the one the model predicts now for the commands sent): a first-order boat,
+        ṙ = (ωz − r)/τ, then follows u as ṙ = b·(u − r)/τ, its time constant divided by b (while
+        r̂ = r; the visual loop closes around the difference). The surge speed is not boosted:
+        the along-track error homing measures on open water is too weak to close a faster speed
+        loop (``docs/boat.md``)."""
+        r_hat, _ = self._yaw_response.predicted()
+        wz = r_hat + boost * (cmd.wz - r_hat)
+        if not math.isfinite(wz):
+            return cmd, ""
+        return cmd._replace(wz=wz), f"yaw response boost ×{boost:.2g}: ωz {cmd.wz:+.3g} → {wz:+.3g}"
 
     def _measure_response(self, inp: ArbiterInput) -> None:
         """Advance the boat's response models by this tick with the command sent over it and,

@@ -191,25 +191,30 @@ class BoatControlConfig:
 
     put the three lateral poles (heading, cross track, drift integral) on the real axis (no
     overshoot; the slowest, the drift being learnt, at ≈ −0.095/T_θ) and a constant drift
-    leaves no lasting offset. With ``measure_response`` (off by default) the response in the
-    heading loop's D is the larger of ``response_s`` and the yaw response the arbiter measures
-    (:mod:`snapnav.core.arbiter.response_estimate`), at most ``max_response_s``; the along-track
-    loop's D_x keeps ``response_s``.
+    leaves no lasting offset. With ``measure_response`` (opt-in) the arbiter measures how long
+    the boat takes to follow its yaw-rate commands (:mod:`snapnav.core.arbiter.response_estimate`)
+    and, for a boat that turns far slower than ``response_s``, speeds its yaw response up
+    through the measured model and schedules the heading loop on what remains
+    (``docs/boat.md``).
 
     Defaults, for a small catamaran that is not known better:
 
     - ``latency_s = 0.1``: image to thrust (as the ground robot's).
     - ``response_s = 0.5``: how long the boat takes at least to follow a speed or yaw-rate
       command (the :class:`~snapnav.core.arbiter.robots.BoatStage` inverts its model with a
-      proportional boost). A slower boat is measured while it drives (below).
-    - ``measure_response = False``: True identifies the boat's yaw response online (a bank of
-      first-order models against the heading error homing measures,
-      :class:`~snapnav.core.arbiter.response_estimate.ResponseEstimate`; the surge response is
-      measured and reported too) and schedules the heading loop on the larger of it and
-      ``response_s``, on ``initial_response_s = 4.0`` until it is measured;
-      ``max_response_s = 12.0`` bounds what it may assume. Off by default: in gusts the
-      response is seldom measured and the cautious start keeps the loop too slow to hold the
-      crab (``docs/boat.md``).
+      proportional boost). A slower boat: its measured value, or ``measure_response``.
+    - ``measure_response = False``: True identifies the boat's yaw-rate (and, reported only,
+      surge) response online (a bank of first-order models with fitted gain against the
+      heading error homing measures,
+      :class:`~snapnav.core.arbiter.response_estimate.ResponseEstimate`).
+      A yaw response measured at τ̂ > 4·``response_s`` gets its command boosted by b =
+      min(τ̂/``response_s``, ``max_response_boost`` = 4) through the model, ωz = r̂ + b·(u − r̂)
+      (r̂: the yaw rate the model predicts now), the heading loop is scheduled on the τ̂/b
+      that remains (at most ``max_response_s = 12.0``), and the drift estimate and the yaw
+      bias are reset once (a loop far too fast for the boat learnt them). A response nearer
+      ``response_s`` (a boat in gusts measures 1–2 s) is left to the loop's margin. Off by
+      default: in 3 m/s gusts the wind turns the bow more than the commands do and the
+      identification is sometimes fooled into 16 s (``docs/boat.md``).
     - ``margin = 2.0``: T_θ ≥ 2·D (phase margin in ``docs/arbiter.md``).
     - ``min_heading_time_s = 1.0``, ``min_along_time_s = 1.0``: never faster than that.
     - ``max_approach_rad = 0.3``: the heading towards the path, as the ground robot's (the
@@ -237,8 +242,8 @@ class BoatControlConfig:
     min_steerage_mps: float = 0.12
     min_lookahead_speed_mps: float = 0.1
     measure_response: bool = False
-    initial_response_s: float = 4.0
     max_response_s: float = 12.0
+    max_response_boost: float = 4.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.measure_response, bool):
@@ -247,7 +252,7 @@ class BoatControlConfig:
             self,
             positive=(
                 "min_heading_time_s", "min_along_time_s", "max_approach_rad",
-                "min_lookahead_speed_mps", "max_response_s", "initial_response_s",
+                "min_lookahead_speed_mps", "max_response_s", "max_response_boost",
             ),
             non_negative=(
                 "latency_s", "response_s", "max_crab_rad", "max_turn_correction_radps",

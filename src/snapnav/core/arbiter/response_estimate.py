@@ -39,8 +39,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 #: A best model whose gain is below this does not describe a response to the command (it
-#: moves the other way, or not at all): nothing is reported from it.
-MIN_GAIN = 0.1
+#: moves the other way, hardly at all, or the wind turns the bow more than the command does):
+#: nothing is reported from it.
+MIN_GAIN = 0.5
 #: The candidate time constants (s): 0.25 s to 16 s, a factor √2 apart.
 CANDIDATES_S: NDArray[np.float64] = 0.25 * np.sqrt(2.0) ** np.arange(13)
 
@@ -62,7 +63,7 @@ class ResponseEstimate:
         self,
         window_s: float = 2.0,
         memory_s: float = 30.0,
-        min_data_s: float = 4.0,
+        min_data_s: float = 2.0,
         min_contrast: float = 3.0,
         doubling_s: float = 5.0,
         wrap: bool = True,
@@ -124,6 +125,15 @@ class ResponseEstimate:
         cxy = self._mxy - self._mx * self._my
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(vx > 1e-15, cxy / vx, math.nan)
+
+    def predicted(self) -> tuple[float, float]:
+        """(r̂, K̂): the response the measured model predicts now for the commands sent so far,
+        and its gain — of the candidate nearest to τ̂; (NaN, NaN) until measured."""
+        if not math.isfinite(self._value):
+            return math.nan, math.nan
+        i = int(np.argmin(np.abs(np.log(CANDIDATES_S / self._value))))
+        gain = float(self.gains()[i])
+        return gain * float(self._r[i]), gain
 
     def update(
         self, command: float, path_rate: float, dt_s: float, error: float | None, stamp: float
