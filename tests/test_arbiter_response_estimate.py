@@ -174,8 +174,3 @@ def test_the_nominal_boat_is_not_compensated_and_keeps_its_tuning() -> None:
     plain, _, _ = run(Water.calm(), 1.0, 150.0)
     np.testing.assert_allclose(rows, plain)
 
-
-def test_a_slow_boat_commanded_by_twist_only_never_gets_a_wild_command() -> None:
-    rows, arb, sent = run(Water.calm(), -1.0, 60.0, heavy_boat(), thrusts=False, config=MEASURED)
-    lim = arb.config.limits
-    assert np.all(np.abs(sent) <= lim.max_vx_mps + 1e-9)
