@@ -173,4 +173,3 @@ def test_the_nominal_boat_is_not_compensated_and_keeps_its_tuning() -> None:
     assert math.isnan(tau) or tau < 4 * MEASURED.response_s  # not slow: nothing changes
     plain, _, _ = run(Water.calm(), 1.0, 150.0)
     np.testing.assert_allclose(rows, plain)
-
