@@ -9,13 +9,15 @@ import math
 import numpy as np
 import pytest
 
-from boat_world import V, heavy_boat, run
+from boat_world import V, heavy_boat, homing_from_truth, run
+from snapnav.core.arbiter import Arbiter, ArbiterConfig, ArbiterInput, ArbiterMode, BoatStage
 from snapnav.core.arbiter.boat_tracking import DriftEstimate, boat_timing, boat_track
 from snapnav.core.arbiter.config import BoatControlConfig
 from snapnav.core.arbiter.stages import Planar
 from snapnav.core.arbiter.tracking import PathError
 from snapnav.errors import ConfigError
 from snapnav.sim.dynamics import Water
+from snapnav.sim.poses import Pose2D
 
 
 def test_the_boat_crabs_into_a_cross_wind_and_holds_its_line() -> None:
@@ -92,3 +94,19 @@ def test_bad_boat_control_config_is_a_clear_error() -> None:
         BoatControlConfig(max_crab_rad=1.4)
     with pytest.raises(ConfigError, match="response_s"):
         BoatControlConfig(response_s=math.nan)
+
+
+def test_theta_first_never_takes_the_steerage_away() -> None:
+    """A boat whose bow is far off and turning hard still moves at the steerage speed: theta
+    first (thesis 6.1.3) would stop it, and a boat that stops to turn drifts, or never gets
+    under way when it turns slowly."""
+    arb = Arbiter(ArbiterConfig(), BoatStage())
+    recorded = np.array([V, 0.0, 0.0, 0.0, 0.0, 0.0])
+    far_off = homing_from_truth(Pose2D(0.0, 0.0, 1.2), 0.0)  # 69° off: |ωz| saturates
+    sent = []
+    for k in range(300):  # 30 s: the yaw bias adds its share to the turn
+        out = arb.step(ArbiterInput(0.1 * k, ArbiterMode.DENSE, far_off, recorded_twist=recorded))
+        sent.append((float(out.twist_robot[0]), float(out.twist_robot[5])))
+    vx, wz = np.array(sent).T
+    assert np.abs(wz[-10:]).min() > ArbiterConfig().theta_first.k6  # theta first would act …
+    assert vx[-10:].min() >= BoatControlConfig().min_steerage_mps - 1e-9  # … but it moves

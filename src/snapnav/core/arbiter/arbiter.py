@@ -548,7 +548,17 @@ class Arbiter:
         if boost > 1.0:
             cmd, reason = self._compensate(cmd, boost)
             note("response", reason)
-        return self._dense_tail(cmd, note)
+        out, f, stage, why = self._dense_tail(cmd, note)
+        v = recorded.vx
+        if v != 0.0 and f == 1.0:
+            # theta first must not take the steerage away: a boat that stops to turn drifts,
+            # and one that turns slowly would never get under way
+            floor = min(cfg.min_steerage_mps, abs(v))
+            held = abs(out.vx) if out.vx * v > 0.0 else 0.0
+            if held < floor:
+                out = out._replace(vx=math.copysign(floor, v))
+                note("steerage", f"theta first slowed vx below the steerage: held at {floor:.3g}")
+        return out, f, stage, why
 
     def _boost(self, cfg: BoatControlConfig) -> float:
         """b = min(τ̂/response_s, max_response_boost) for a yaw response measured clearly slower
