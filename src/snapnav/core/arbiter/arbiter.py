@@ -11,8 +11,10 @@
    time constants scheduled on the loop delay (:mod:`snapnav.core.arbiter.tracking`; replaces the
    sum of 6.2.1 and the correction of 6.2.2, still available as ``control.law = "thesis"``);
    a boat: the same loops plus a crab angle from an online drift estimate and a yaw-rate bias
-   (:mod:`snapnav.core.arbiter.boat_tracking`, ``control.law = "boat"``);
-4. theta first (6.1.3, eq. 6.1);
+   (:mod:`snapnav.core.arbiter.boat_tracking`, ``control.law = "boat"``), and with
+   ``boat.measure_response`` a yaw response measured far slower than configured compensated
+   through its model (:mod:`snapnav.core.arbiter.response_estimate`);
+4. theta first (6.1.3, eq. 6.1); a boat keeps its steerage speed through it;
 5. rate limiting and clipping (6.1.2);
 6. stop envelope: watchdog (no successful homing), failed homing, dense blind driving,
    STOP mode, TEACH without operator — each a bound on |vx|, |ωz| falling linearly from the

@@ -16,18 +16,20 @@ with what homing measures of the same motion: the error e against the path (head
 yaw rate, along-track a for the surge speed), whose rate is the response less the path's own
 rate p (the recorded command, scaled by the playback)::
 
-    ė = r − p     ⇒  over a window W:  Δe_meas(W) ≈ ∫_W (r_i − p) dt  for the right model
+    ė = r − p     ⇒  over a window W:  y = Δe_meas(W) + ∫_W p dt ≈ K·x_i,  x_i = ∫_W r_i dt
 
-Each model's window residual ε_i = Δe_meas − ∫_W (r_i − p) dt is averaged with an exponential
-memory; the model with the smallest residual *variance* wins (a constant disturbance — the
-wind's yaw moment, a current — shifts every model's mean alike and does not choose one). The
-estimate is the minimum of a parabola through the best model's and its neighbours' variances
-in log τ. It is reported only once the models have been told apart: ``min_data_s`` of windows
-and the best variance at most ``1/min_contrast`` of the worst (a boat driving straight at a
-constant command tells every τ the same story).
+for the right model, with an unknown steady-state gain K (a boat that turns at half the
+commanded rate) and an offset (a constant disturbance — the wind's yaw moment, a current). Per
+model, K_i and the offset are fitted by least squares over the windows (exponentially weighted
+moments, memory ``memory_s``); the model with the smallest residual variance wins, and the
+estimate is the minimum of a parabola through its and its neighbours' variances in log τ. It
+is reported only once the models have been told apart — ``min_data_s`` of windows, the best
+variance at most ``1/min_contrast`` of the worst (a boat driving straight at a constant
+command tells every τ the same story) — and when the best model's gain is at least
+:data:`MIN_GAIN` (the response follows the command). Later estimates move towards the best
+model by at most ×2 per ``doubling_s``.
 
-Pure and allocation-free apart from a short ring of window samples; no clock is read (dt and
-stamps are passed in).
+Pure (no clock is read: dt and stamps are passed in), with a short ring of window samples.
 """
 
 from __future__ import annotations
@@ -68,9 +70,13 @@ class ResponseEstimate:
         doubling_s: float = 5.0,
         wrap: bool = True,
     ) -> None:
-        if not (window_s > 0 and memory_s >= window_s and min_data_s >= 0 and min_contrast > 1):
+        if not (
+            window_s > 0 and memory_s >= window_s and min_data_s >= 0 and min_contrast > 1
+            and doubling_s > 0
+        ):  # fmt: skip
             raise ValueError(
-                "ResponseEstimate needs window_s > 0, memory_s ≥ window_s, min_contrast > 1"
+                "ResponseEstimate needs window_s > 0, memory_s ≥ window_s, min_contrast > 1, "
+                "doubling_s > 0"
             )
         self.window_s = float(window_s)
         self.memory_s = float(memory_s)
