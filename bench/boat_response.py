@@ -45,8 +45,8 @@ SECONDS = 150.0
 NOISE = 0.01  # σ of the homing's x, y (m) and heading (rad) per frame
 
 CONFIGS: dict[str, BoatControlConfig] = {
-    "configured": BoatControlConfig(measure_response=False),  # scheduled on response_s alone
-    "measured": BoatControlConfig(measure_response=True),  # the default
+    "configured": BoatControlConfig(measure_response=False),  # the default: response_s alone
+    "measured": BoatControlConfig(measure_response=True),  # opt-in: the response measured
 }
 
 
