@@ -52,6 +52,7 @@ from snapnav.core.arbiter.boat_tracking import (
     boat_timing,
     boat_track,
     heading_reference,
+    steerage,
 )
 from snapnav.core.arbiter.config import ArbiterConfig, BoatControlConfig
 from snapnav.core.arbiter.response_estimate import ResponseEstimate
@@ -528,8 +529,7 @@ class Arbiter:
         yaw_s, boost = math.nan, 1.0
         if cfg.measure_response:
             boost = self._boost(cfg)
-            slow = self._yaw_response.value > SLOW_RATIO * max(cfg.response_s, 1e-3)
-            if slow and not self._boosted:
+            if boost > 1.0 and not self._boosted:
                 # the integrals were learnt by a loop now known to be too fast for this boat
                 self._boosted = True
                 self._drift.reset()
@@ -551,15 +551,13 @@ class Arbiter:
             cmd, reason = self._compensate(cmd, boost)
             note("response", reason)
         out, f, stage, why = self._dense_tail(cmd, note)
-        v = recorded.vx
-        if v != 0.0 and f == 1.0:
+        if f == 1.0:
             # theta first must not take the steerage away: a boat that stops to turn drifts,
             # and one that turns slowly would never get under way
-            floor = min(cfg.min_steerage_mps, abs(v))
-            held = abs(out.vx) if out.vx * v > 0.0 else 0.0
-            if held < floor:
-                out = out._replace(vx=math.copysign(floor, v))
-                note("steerage", f"theta first slowed vx below the steerage: held at {floor:.3g}")
+            vx = steerage(out.vx, recorded.vx, cfg)
+            if vx != out.vx:
+                out = out._replace(vx=vx)
+                note("steerage", f"theta first slowed vx below the steerage: held at {vx:.3g}")
         return out, f, stage, why
 
     def _boost(self, cfg: BoatControlConfig) -> float:

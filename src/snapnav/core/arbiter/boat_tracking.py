@@ -72,17 +72,15 @@ def boat_timing(
     config: BoatControlConfig,
     prior_s: float = 0.1,
     yaw_response_s: float = math.nan,
-    surge_response_s: float = math.nan,
 ) -> BoatTiming:
     """Time constants from the frame interval Δt: D = latency + response + Δt,
     T_θ = max(margin·D, T_θ,min, 2Δt), T_y = 4·T_θ, T_I = 16·T_θ, T_x = max(margin·D_x, T_x,min,
-    2Δt).
+    2Δt) with D_x = latency + ``response_s`` + Δt.
 
-    ``yaw_response_s`` and ``surge_response_s`` are the measured responses
-    (:class:`~snapnav.core.arbiter.response_estimate.ResponseEstimate`; NaN: not known yet):
-    the heading loop's D uses max(``response_s``, measured yaw response), the along-track
-    loop's D_x max(``response_s``, measured surge response), each at most
-    ``max_response_s`` — never faster than configured, slower when the boat is.
+    ``yaw_response_s`` is the yaw response still to schedule on after the arbiter's
+    compensation (:mod:`snapnav.core.arbiter.response_estimate`; NaN: none measured): the
+    heading loop's D uses max(``response_s``, it), at most ``max_response_s`` — never faster
+    than configured.
 
     >>> t = boat_timing(0.1, BoatControlConfig())
     >>> round(t.delay_s, 3), round(t.heading_s, 3), round(t.cross_s, 3), round(t.drift_s, 3)
@@ -93,13 +91,11 @@ def boat_timing(
     c = config
     dt = frame_s if (math.isfinite(frame_s) and frame_s > 0.0) else prior_s
 
-    def response(measured: float) -> float:
-        if not math.isfinite(measured):
-            return c.response_s
-        return max(c.response_s, min(measured, c.max_response_s))
-
-    delay = c.latency_s + response(yaw_response_s) + dt
-    delay_x = c.latency_s + response(surge_response_s) + dt
+    yaw = c.response_s
+    if math.isfinite(yaw_response_s):
+        yaw = max(c.response_s, min(yaw_response_s, c.max_response_s))
+    delay = c.latency_s + yaw + dt
+    delay_x = c.latency_s + c.response_s + dt
     heading = max(c.margin * delay, c.min_heading_time_s, 2.0 * dt)
     along = max(c.margin * delay_x, c.min_along_time_s, 2.0 * dt)
     return BoatTiming(
@@ -199,6 +195,20 @@ def heading_reference(
     return -fade * (approach + crab)
 
 
+def steerage(vx: float, v_ff: float, config: BoatControlConfig) -> float:
+    """vx held at least at the steerage speed while the feed-forward v_ff moves:
+    |vx| ≥ min(v_steer, |v_ff|), in v_ff's direction (a boat that stops drifts); vx itself when
+    v_ff = 0.
+
+    >>> steerage(0.02, 0.3, BoatControlConfig()), steerage(-0.1, 0.3, BoatControlConfig())
+    (0.12, 0.12)
+    """
+    if v_ff == 0.0:
+        return vx
+    floor = min(config.min_steerage_mps, abs(v_ff))
+    return math.copysign(max(abs(vx) if vx * v_ff > 0 else 0.0, floor), v_ff)
+
+
 def boat_track(
     feed_forward: Planar,
     error: PathError | None,
@@ -232,11 +242,7 @@ def boat_track(
             + yaw_bias_radps
         )
         dv, dw = (dv if math.isfinite(dv) else 0.0), (dw if math.isfinite(dw) else 0.0)
-    vx = v - dv
-    if v != 0.0:
-        floor = min(c.min_steerage_mps, abs(v))
-        vx = math.copysign(max(abs(vx) if vx * v > 0 else 0.0, floor), v)
-    out = Planar(_saturate(vx), 0.0, _saturate(w_ff - dw))
+    out = Planar(_saturate(steerage(v - dv, v, c)), 0.0, _saturate(w_ff - dw))
     if error is None or weight <= 0.0:
         return out, ""
     return out, (
