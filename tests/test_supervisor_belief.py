@@ -5,8 +5,12 @@ the confidence says when one frame cannot tell."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from snapnav.core.localize import (
@@ -16,6 +20,7 @@ from snapnav.core.localize import (
     StartEvidence,
     localize_places,
 )
+from snapnav.core.localize.belief import magnitude_penalty
 from snapnav.core.supervisor import Supervisor, SupervisorState, TrackingRequest, Trigger
 from snapnav.errors import ConfigError
 from synthetic_world import homing_ok, scripted_path, tiny_view
@@ -277,3 +282,30 @@ def test_scores_homed_over_later_frames_are_moved_on_by_the_progress_since_their
     assert all(abs(best - played) <= 1 for best, played in late[:2]), late
     # without seen_at the belief lags the robot by the progress since the view
     assert any(played - best >= 2 for best, played in naive[:2]), naive
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, 40),
+            st.one_of(st.floats(0.0, 2.0), st.just(math.nan), st.just(math.inf)),
+        ),
+        min_size=1,
+        max_size=30,
+    ),
+    st.integers(0, 5),
+)
+def test_magnitude_penalty_is_its_definition(obs: list[tuple[int, float]], radius: int) -> None:
+    """½((m_i − m̲_i)/σ)² with m̲_i the smallest finite magnitude observed within ± radius nodes
+    of node i (repeated nodes included), 0 where m_i is not finite: the vectorised sliding
+    minimum against the definition written out."""
+    nodes = np.array([n for n, _ in obs])
+    mags = np.array([m for _, m in obs])
+    sigma = 0.1
+    want = np.zeros(len(obs))
+    for k, (n, m) in enumerate(obs):
+        if math.isfinite(m):
+            near = [v for j, v in obs if abs(j - n) <= radius and math.isfinite(v)]
+            want[k] = 0.5 * ((m - min(near)) / sigma) ** 2
+    np.testing.assert_allclose(magnitude_penalty(nodes, mags, radius, sigma), want, atol=1e-12)

@@ -55,7 +55,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import operator
+import threading
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Final, Literal, Protocol, runtime_checkable
@@ -505,9 +507,43 @@ class PyramidCorners(_ExtractorDescribed):
         return kept, descriptors
 
 
+class BuiltAside:
+    """An OpenCV extractor constructed on a worker thread, for an extractor slow to construct.
+
+    ``cv2.BRISK.create`` spends about 40 ms building its sampling pattern (its 60 points and
+    their rotations). OpenCV releases the GIL while it works, so a navigator's start goes on
+    meanwhile — the map's recorded commands are read, the first frame is converted, normalised
+    and its corners found — and the first call that needs the extractor waits for it
+    (``result()``; an exception raised by ``factory`` is raised there). Attribute access is
+    forwarded to the built extractor.
+    """
+
+    def __init__(self, factory: Callable[[], Any]) -> None:
+        self._future = _builder().submit(factory)
+
+    def result(self) -> Any:
+        """The built extractor (waits for it)."""
+        return self._future.result()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._future.result(), name)
+
+
+_BUILDER: list[ThreadPoolExecutor] = []
+_BUILDER_LOCK = threading.Lock()
+
+
+def _builder() -> ThreadPoolExecutor:
+    """The one worker thread that builds extractors aside (started on first use)."""
+    with _BUILDER_LOCK:
+        if not _BUILDER:
+            _BUILDER.append(ThreadPoolExecutor(1, thread_name_prefix="snapnav-extractor"))
+        return _BUILDER[0]
+
+
 def _fast_brisk(params: Mapping[str, Any], max_features: int | None) -> Detector:
     kw = dict(params)
-    return PyramidCorners(cv2.BRISK.create(), **kw)
+    return PyramidCorners(BuiltAside(cv2.BRISK.create), **kw)
 
 
 def _fast_orb(params: Mapping[str, Any], max_features: int | None) -> Detector:

@@ -55,6 +55,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
 from snapnav.core.localize.config import BeliefConfig
@@ -93,15 +94,16 @@ def magnitude_penalty(
     out = np.zeros(idx.shape[0])
     if not finite.any():
         return out
-    order = np.argsort(idx, kind="stable")
-    si, sm = idx[order], np.where(finite[order], m[order], np.inf)
-    lo = np.searchsorted(si, si - radius, side="left")
-    hi = np.searchsorted(si, si + radius, side="right")
-    floor = np.array([sm[a:b].min() for a, b in zip(lo, hi, strict=True)])
+    # m̲ by a sliding minimum over the node axis: the observed magnitudes scattered onto
+    # nodes first−r … last+r (inf where none was observed), windows of 2r + 1 nodes
+    r = max(int(radius), 0)
+    first = int(idx.min())
+    dense = np.full(int(idx.max()) - first + 1 + 2 * r, np.inf)
+    np.minimum.at(dense, idx - first + r, np.where(finite, m, np.inf))
+    floor = sliding_window_view(dense, 2 * r + 1).min(axis=1)[idx - first]
     with np.errstate(invalid="ignore"):
-        pen = np.where(np.isfinite(sm), 0.5 * ((sm - floor) / sigma) ** 2, 0.0)
-    out[order] = pen
-    return out
+        out = np.where(finite, 0.5 * ((m - floor) / sigma) ** 2, 0.0)
+    return np.asarray(out, dtype=np.float64)
 
 
 def _gaussian_kernel(sigma: float) -> FloatArray:
