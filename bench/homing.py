@@ -601,13 +601,16 @@ def study_threshold(seed: int) -> dict[str, Any]:
 def configs() -> dict[str, HomingConfig]:
     """snapnav's default (``fast_brisk``: FAST corners, BRISK descriptors), OpenCV's BRISK
     detector (the default before it), ORB, and ORB's descriptors on the same corners (with the
-    default cap of 500 and with 300: ORB's floor is a fast loop)."""
+    default cap of 500, with 300, and on the image reduced by 2: ORB's floor is a fast loop)."""
     return {
         "fast_brisk": HomingConfig(),
         "brisk": HomingConfig(features=FeatureConfig(type="brisk")),
         "orb": HomingConfig(features=FeatureConfig(type="orb")),
         "fast_orb": HomingConfig(features=FeatureConfig(type="fast_orb")),
         "fast_orb_300": HomingConfig(features=FeatureConfig(type="fast_orb", max_features=300)),
+        "fast_orb_half": HomingConfig(
+            features=FeatureConfig(type="fast_orb", params={"downscale": 2})
+        ),
     }
 
 

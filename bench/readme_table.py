@@ -227,9 +227,17 @@ def table(results: Path = RESULTS) -> str:
             "500)",
             "opencv_defaults",
         ),
+        _ratio_row(
+            h,
+            "fast_orb_half",
+            "the same with `fast_orb` on the image reduced by 2 (`downscale`; the floor: "
+            "OpenCV's default ORB on the full image)",
+            "same_detector",
+        ),
         _accuracy_row(h, "fast_brisk", "brisk", "`fast_brisk` against OpenCV's BRISK detector"),
         _accuracy_row(h, "fast_orb", "orb", "`fast_orb` against ORB"),
         _accuracy_row(h, "fast_orb_300", "orb", "`fast_orb` capped at 300 against ORB"),
+        _accuracy_row(h, "fast_orb_half", "orb", "`fast_orb` reduced by 2 against ORB"),
         _step_row(f, "fast_brisk"),
         _step_row(f, "orb"),
         *_localize_rows(m),

@@ -20,7 +20,7 @@ from snapnav.core.features import (
     register_detector,
     sample_depth,
 )
-from snapnav.core.homing import VisualHoming
+from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.errors import ConfigError, DepthError, ImageError
 
 W, H = 320, 240
@@ -330,3 +330,56 @@ def test_pyramid_corner_detectors_on_blank_and_too_small_images(
     small = cam.with_(width=40, height=30, cx=20.0, cy=15.0)
     with pytest.raises(ImageError, match="too small"):
         describe(np.zeros((30, 40), np.uint8), camera=small, config=cfg)
+
+
+@pytest.mark.parametrize("name", ["fast_brisk", "fast_orb"])
+def test_downscale_finds_the_same_corners_in_full_image_pixels(
+    name: str, texture: NDArray[np.uint8]
+) -> None:
+    """``downscale=2`` finds and describes corners on the image reduced by 2 and reports them
+    in the full image's pixels: each lies where the full-resolution detector found one (within
+    2 px for most), with twice the keypoint size, and its depth is sampled there."""
+    big = cv2.resize(texture, (2 * W, 2 * H), interpolation=cv2.INTER_CUBIC)
+    cam2 = CameraModel(fx=600.0, fy=600.0, cx=319.5, cy=239.5, width=2 * W, height=2 * H,
+                       depth=DepthModel(0.5, 4.0, 3.0, 0.001))  # fmt: skip
+    depth = np.tile(np.linspace(1.0, 3.0, 2 * W, dtype=np.float32), (2 * H, 1))
+    full = describe(big, depth, camera=cam2, config=FeatureConfig(type=name, max_features=None))
+    half_cfg = FeatureConfig(type=name, params={"downscale": 2}, max_features=None)
+    half = describe(big, depth, camera=cam2, config=half_cfg)
+    assert half.n > 50
+    offsets = half.uv[:, None, :] - full.uv[None, :, :]
+    nearest = offsets[np.arange(half.n), np.linalg.norm(offsets, axis=2).argmin(axis=1)]
+    dist = np.linalg.norm(nearest, axis=1)
+    assert np.median(dist) <= 1.5
+    assert np.mean(dist <= 3.0) > 0.85
+    # no bias: reduced-image pixel centres mapped as d·(u + ½) − ½ (d·u would be 0.5 px off)
+    assert np.linalg.norm(nearest[dist <= 3.0].mean(axis=0)) < 0.3
+    level0 = half.octave == 0
+    same = full.size[full.octave == 0][0]
+    np.testing.assert_allclose(half.size[level0], 2 * same)
+    np.testing.assert_allclose(half.depth_m, 1.0 + 2.0 * half.uv[:, 0] / (2 * W - 1), atol=0.02)
+    assert half.thumbnail is not None
+    assert half.thumbnail.shape == full.thumbnail.shape
+
+
+def test_downscale_homes_a_shifted_view() -> None:
+    """Homing between two views described with ``downscale=2`` matches the same places: a
+    frame shifted 12 px right gives matches displaced 12 px in full image pixels."""
+    rng = np.random.default_rng(3)
+    img = cv2.GaussianBlur(rng.integers(0, 256, (520, 680), dtype=np.uint8), (0, 0), 2.0)
+    cam = CameraModel(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=640, height=480)
+    homing = VisualHoming(cam, HomingConfig(features=FeatureConfig(params={"downscale": 2})))
+    snapshot = homing.describe(np.ascontiguousarray(img[20:500, 20:660]))
+    current = homing.describe(np.ascontiguousarray(img[20:500, 8:648]))  # the scene 12 px right
+    r = homing.home(current, snapshot)
+    assert r.ok
+    assert r.n_inliers > 30
+    shift = np.median(r.current_uv - r.target_uv, axis=0)
+    assert abs(shift[0] - 12.0) < 1.0
+    assert abs(shift[1]) < 1.0
+
+
+@pytest.mark.parametrize("bad", [0, 5, 1.5, "2"])
+def test_downscale_must_be_a_small_integer(bad: Any) -> None:
+    with pytest.raises(ConfigError, match="downscale"):
+        create_detector(FeatureConfig(type="fast_brisk", params={"downscale": bad}))

@@ -270,7 +270,7 @@ def create_detector(config: FeatureConfig) -> Detector:
         )
     try:
         detector = factory(config.params, config.max_features)
-    except (TypeError, cv2.error) as exc:
+    except (TypeError, ValueError, cv2.error) as exc:
         raise ConfigError(
             f"cannot create {config.type} detector with params {dict(config.params)}: {exc}"
         ) from exc
@@ -413,6 +413,12 @@ class PyramidCorners(_ExtractorDescribed):
     and the current view changes little (the robot is within a metre of the taught pose), so
     three levels 1.5× apart cover it; the orientation and descriptor are computed for the kept
     keypoints only. ``bench/homing.py`` measures it against BRISK (speed and twist accuracy).
+
+    With ``downscale`` d > 1 level 0 is the image reduced by d (area averaging): corners are
+    found and described there, a quarter of the pixels for d = 2, and a corner at (u, v) of the
+    reduced image is the keypoint (d·(u + ½) − ½, d·(v + ½) − ½) of size d·``size``·sˡ in
+    the full image, where its depth is sampled. Teach and repeat should use the same d (it is
+    one of the map's feature parameters).
     """
 
     def __init__(
@@ -425,9 +431,12 @@ class PyramidCorners(_ExtractorDescribed):
         size: float = 12.0,
         border: float = 1.7,
         upright: bool = False,
+        downscale: int = 1,
     ) -> None:
         if not 1 <= int(levels) <= 8 or not 1.0 < float(scale) <= 2.0:
             raise ValueError(f"levels must be 1..8 and scale in (1, 2], got {levels}, {scale}")
+        if int(downscale) != downscale or not 1 <= int(downscale) <= 4:
+            raise ValueError(f"downscale must be an integer 1..4, got {downscale!r}")
         self._fast = cv2.FastFeatureDetector.create(
             int(threshold), True, cv2.FAST_FEATURE_DETECTOR_TYPE_9_16
         )
@@ -437,6 +446,19 @@ class PyramidCorners(_ExtractorDescribed):
         self.size = float(size)
         self.border = float(border)
         self.upright = bool(upright)
+        self.downscale = int(downscale)
+
+    def reduced(self, grey: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """The image the corners are found and described on: ``grey`` itself, or reduced by
+        ``downscale`` d (area averaging, ⌊W/d⌋×⌊H/d⌋)."""
+        d = self.downscale
+        if d == 1:
+            return grey
+        h, w = grey.shape[:2]
+        if min(w // d, h // d) < 1:
+            raise ImageError(f"a {w}×{h} image cannot be reduced by {d}")
+        small = cv2.resize(grey, (w // d, h // d), interpolation=cv2.INTER_AREA)
+        return np.asarray(small, dtype=np.uint8)
 
     def candidates(
         self, image: NDArray[np.uint8]
@@ -812,7 +834,10 @@ def _describe_corners(
         uv_raw, angle, descriptors = uv_raw[ok], angle[ok], descriptors[ok]
         take = np.asarray(kept, np.intp)[ok]
         response, octave = response[take], octave[take]
-    size = (det.size * det.scale ** octave.astype(np.float64)).astype(np.float32)
+    d = det.downscale
+    size = (d * det.size * det.scale ** octave.astype(np.float64)).astype(np.float32)
+    if d > 1:  # reduced-image pixel centres to full-image ones
+        uv_raw = d * (uv_raw + 0.5) - 0.5
     return _view(uv_raw, size, angle, response, octave, descriptors, depth_img, camera, cfg, stamp)
 
 
@@ -887,8 +912,18 @@ def describe(
     """
     cfg = config if config is not None else FeatureConfig()
     raw = to_grey(image, camera)
-    view = _describe_grey(normalize_grey(raw, cfg.normalize), depth, camera, cfg, stamp, detector)
-    small = cv2.resize(raw, THUMBNAIL_PX, interpolation=cv2.INTER_AREA)
+    det = detector if detector is not None else create_detector(cfg)
+    if isinstance(det, PyramidCorners) and det.downscale > 1:
+        # reduced first, then normalised: CLAHE on a quarter of the pixels
+        reduced = det.reduced(raw)
+        view = _describe_grey(
+            normalize_grey(reduced, cfg.normalize), depth, camera, cfg, stamp, det, raw.shape
+        )
+        source = reduced  # area averaging composes: the same thumbnail up to rounding
+    else:
+        view = _describe_grey(normalize_grey(raw, cfg.normalize), depth, camera, cfg, stamp, det)
+        source = raw
+    small = cv2.resize(source, THUMBNAIL_PX, interpolation=cv2.INTER_AREA)
     return dataclasses.replace(view, thumbnail=np.asarray(small, dtype=np.uint8))
 
 
@@ -899,9 +934,13 @@ def _describe_grey(
     cfg: FeatureConfig,
     stamp: float | None,
     detector: Detector | None,
+    full_shape: tuple[int, ...] | None = None,
 ) -> View:
-    """:func:`describe` after the grey conversion and normalisation (no thumbnail)."""
-    depth_img = None if depth is None else _check_depth(depth, grey.shape)
+    """:func:`describe` after the grey conversion and normalisation (no thumbnail);
+    ``full_shape`` the (H, W) of the camera image when ``grey`` is a :class:`PyramidCorners`
+    detector's reduced image."""
+    shape = grey.shape if full_shape is None else full_shape
+    depth_img = None if depth is None else _check_depth(depth, (shape[0], shape[1]))
     det = detector if detector is not None else create_detector(cfg)
 
     split = (
@@ -913,8 +952,8 @@ def _describe_grey(
     )
     wh = (grey.shape[1], grey.shape[0])
     try:
-        if split is not None and isinstance(split, PyramidCorners):
-            return _describe_corners(split, grey, depth_img, camera, cfg, stamp)
+        if isinstance(det, PyramidCorners):  # with or without the cap
+            return _describe_corners(det, grey, depth_img, camera, cfg, stamp)
         if split is not None:  # detect, select, then describe only the kept keypoints
             keypoints = split.detect(grey, None)
             if len(keypoints) > 0:
