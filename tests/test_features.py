@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -383,3 +384,32 @@ def test_downscale_homes_a_shifted_view() -> None:
 def test_downscale_must_be_a_small_integer(bad: Any) -> None:
     with pytest.raises(ConfigError, match="downscale"):
         create_detector(FeatureConfig(type="fast_brisk", params={"downscale": bad}))
+
+
+def test_a_navigator_warns_when_the_map_was_described_at_another_downscale(
+    texture: NDArray[np.uint8], cam: CameraModel
+) -> None:
+    """Snapshots described on the image reduced by 2, repeated by a navigator that describes
+    the full image: the keypoint sizes give it away and a warning names the factor to set."""
+    from snapnav import Frame, MapMetadata, Navigator, NavigatorConfig, TaughtPath
+    from snapnav.core.features import taught_downscale
+
+    half = HomingConfig(features=FeatureConfig(params={"downscale": 2}))
+    teacher = Navigator(cam, NavigatorConfig(variant="dense", homing=half))
+    path = TaughtPath(MapMetadata(camera=cam, variant="dense"))
+    teacher.start_teach(path)
+    for k in range(3):
+        teacher.teach_step(
+            Frame(np.roll(texture, 2 * k, axis=1), 0.5 * k), np.array([0.2, 0, 0, 0, 0, 0.0])
+        )
+    teacher.stop_teach()
+    assert taught_downscale(path.view(0), teacher.homing.detector) == 2
+    nav = Navigator(cam, NavigatorConfig(variant="dense"))
+    nav.start_repeat(path)
+    with pytest.warns(UserWarning, match="reduced by 2"):  # checked with the first frame
+        nav.step(Frame(texture, 10.0))
+    same = Navigator(cam, NavigatorConfig(variant="dense", homing=half))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        same.start_repeat(path)
+        same.step(Frame(texture, 10.0))

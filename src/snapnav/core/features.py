@@ -82,6 +82,7 @@ __all__ = [
     "register_detector",
     "sample_depth",
     "select_keypoints",
+    "taught_downscale",
     "to_grey",
 ]
 
@@ -561,6 +562,18 @@ def _builder() -> ThreadPoolExecutor:
         if not _BUILDER:
             _BUILDER.append(ThreadPoolExecutor(1, thread_name_prefix="snapnav-extractor"))
         return _BUILDER[0]
+
+
+def taught_downscale(view: View, detector: Any) -> int | None:
+    """The ``downscale`` a :class:`PyramidCorners` detector's ``view`` was described with, read
+    from its level-0 keypoint sizes (d·``size``); None for another detector or no level-0
+    keypoint."""
+    if not isinstance(detector, PyramidCorners) or view.n == 0:
+        return None
+    level0 = view.size[view.octave == 0]
+    if level0.size == 0:
+        return None
+    return max(1, round(float(np.median(level0)) / detector.size))
 
 
 def _fast_brisk(params: Mapping[str, Any], max_features: int | None) -> Detector:

@@ -69,7 +69,12 @@ from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams
 from snapnav.core.arbiter.safety import ObstacleStatus, corridor_length
 from snapnav.core.camera import CameraModel
 from snapnav.core.experiences import ExperienceConfig, Experiences
-from snapnav.core.features import detector_names, resolved_normalize, thumbnail
+from snapnav.core.features import (
+    detector_names,
+    resolved_normalize,
+    taught_downscale,
+    thumbnail,
+)
 from snapnav.core.frame import Frame
 from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.core.homing.result import FailureReason, HomingResult
@@ -616,6 +621,16 @@ class Navigator:
                 f"the path was taught with {taught!r} features but this navigator describes "
                 f"frames with {mine!r}; set homing.features.type to {taught!r} to repeat it, "
                 f"or teach it again"
+            )
+        taught_d = taught_downscale(self._node_view(0), self.homing.detector)
+        mine_d = getattr(self.homing.detector, "downscale", 1)
+        if taught_d is not None and taught_d != mine_d:
+            warnings.warn(
+                f"the path's snapshots were described on the image reduced by {taught_d} "
+                f"(their keypoint sizes say so), this navigator's frames are reduced by "
+                f"{mine_d}: fewer features will match; set the feature param downscale to "
+                f"{taught_d}",
+                stacklevel=3,
             )
 
     # -- localize (thesis 5.3) -----------------------------------------------------------------

@@ -300,6 +300,11 @@ class VisualHoming:
         #: robot-frame components a restricted motion model does not have (exact zeros)
         self._absent = {"free": [], "planar": [2, 3, 4], "planar_tilt": [2]}[self.config.motion]
 
+    @property
+    def detector(self) -> Any:
+        """The detector this homing describes frames with (built once, from ``config``)."""
+        return self._detector
+
     def describe(
         self, image: NDArray[Any], depth: NDArray[Any] | None = None, stamp: float | None = None
     ) -> View:
