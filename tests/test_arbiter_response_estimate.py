@@ -163,7 +163,14 @@ def test_a_slow_boat_holds_its_heading_when_its_response_is_measured() -> None:
     assert np.abs(y[late]).max() < 0.5
     assert np.degrees(np.abs(yaw[late])).max() < 5.0
     assert arb.response_s[0] > 4.0  # its yaw responds in ≈ 8 s + the 1 s lag
-    rows, _, _ = run(Water.calm(), 1.0, t_end, heavy_boat(), thrusts=False)
+    # its speed lags too (measured 9.2 s): the feed-forward's speed is to be taken that much
+    # ahead, less the configured response, within max_response_s
+    surge = arb.response_s[1]
+    assert surge > 4 * MEASURED.response_s
+    want = min(surge, MEASURED.max_response_s) - MEASURED.response_s
+    assert arb.surge_lead_s == pytest.approx(want)
+    rows, plain_arb, _ = run(Water.calm(), 1.0, t_end, heavy_boat(), thrusts=False)
+    assert plain_arb.surge_lead_s == 0.0  # measure_response off: no lead
     assert np.degrees(np.abs(rows[rows[:, 0] > 100.0, 3])).max() > 30.0  # measured 152°
 
 
@@ -171,5 +178,6 @@ def test_the_nominal_boat_is_not_compensated_and_keeps_its_tuning() -> None:
     rows, arb, _ = run(Water.calm(), 1.0, 150.0, config=MEASURED)
     tau = arb.response_s[0]
     assert math.isnan(tau) or tau < 4 * MEASURED.response_s  # not slow: nothing changes
+    assert arb.surge_lead_s == 0.0  # its speed responds in ≈ 1.1 s: no lead either
     plain, _, _ = run(Water.calm(), 1.0, 150.0)
     np.testing.assert_allclose(rows, plain)

@@ -5,6 +5,8 @@ at the end the default playback rate that homing slows down smoothly."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -284,3 +286,42 @@ def test_rate_playback_passes_the_reference_lead() -> None:
     step = tick(sup, frame(3))  # 0.05 s after node 3 became current, at 0.3 m/s
     assert step.node_index == 3
     assert step.reference_lead_m == pytest.approx(0.015)
+
+
+def _ramp_path(n: int) -> object:
+    """A dense path whose recorded speed rises 1 cm/s per node (node i: vx = 0.01·i), turning at
+    0.1 rad/s throughout."""
+    from snapnav import MapMetadata, TaughtPath
+    from synthetic_world import kinect_camera, tiny_view
+
+    path = TaughtPath(MapMetadata(camera=kinect_camera(), variant="dense"))
+    for i in range(n):
+        path.append(tiny_view(seed=i), 0.1 * i, (0.01 * i, 0.0, 0.0, 0.0, 0.0, 0.1))
+    return path
+
+
+@pytest.mark.parametrize("playback", ["pause", "rate"])
+def test_a_surge_lead_takes_the_recorded_speed_that_far_ahead(playback: str) -> None:
+    """set_surge_lead(L): the feed-forward's vx is the recorded speed L ahead on the path (0
+    beyond its end), its yaw rate that of the node itself; L = 0, NaN or < 0 leaves the
+    recorded command as it is."""
+    n = 30
+    sup = Supervisor("dense", SupervisorConfig(dense=DenseConfig(playback=playback)))  # type: ignore[arg-type]
+    sup.start_repeat(T0, _ramp_path(n), localize=False)  # type: ignore[arg-type]
+    sup.update(T0, homing_ok(0.01))
+    seen: list[tuple[int, float, float, float]] = []
+    for k in range(1, n - 1):
+        lead = 0.5 if k % 2 else (math.nan, -1.0, 0.0)[k % 3]
+        sup.set_surge_lead(lead)
+        step = tick(sup, frame(k))
+        if step.node_index is None or step.recorded_twist is None:
+            continue
+        seen.append((step.node_index, lead, *step.recorded_twist[[0, 5]]))
+    assert len(seen) > 20
+    for node, lead, vx, wz in seen:
+        rate = wz / 0.1  # the playback rate scales the whole command (1 without the rate mode)
+        assert rate == pytest.approx(1.0, abs=0.3)
+        ahead = node + 5 if lead == 0.5 else node
+        want = 0.01 * ahead * rate if ahead < n else 0.0
+        assert vx == pytest.approx(want, abs=1e-9)
+    assert any(node + 5 >= n and lead == 0.5 for node, lead, _, _ in seen)  # past the end: 0

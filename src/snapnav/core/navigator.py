@@ -963,6 +963,7 @@ class Navigator:
             )
         )
         events.extend(sup.commanded(sstamp, command.twist_robot))
+        sup.set_surge_lead(self.arbiter.surge_lead_s)  # 0 unless a slow boat was measured
         if self._sup_shift:
             events = [dataclasses.replace(e, stamp=e.stamp + self._sup_shift) for e in events]
         self._drive, self._node = sstep.drive, sstep.node_index

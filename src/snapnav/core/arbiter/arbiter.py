@@ -316,6 +316,22 @@ class Arbiter:
         return self._yaw_response.value, self._surge_response.value
 
     @property
+    def surge_lead_s(self) -> float:
+        """How far ahead on the taught path the dense feed-forward's speed is to be taken for
+        this boat (s; :meth:`Supervisor.set_surge_lead`): τ̂ − ``response_s`` for a surge
+        response τ̂ measured more than ``SLOW_RATIO`` times slower than ``response_s`` (τ̂ at
+        most ``max_response_s``), else 0 — also without ``measure_response``, for a ground
+        robot and before anything is measured. A boat whose speed lags the command by τ̂ then
+        gets each recorded speed change about τ̂ early."""
+        cfg = self.config.boat
+        tau = self._surge_response.value
+        if not (self.dense_law == "boat" and cfg.measure_response and math.isfinite(tau)):
+            return 0.0
+        if tau <= SLOW_RATIO * cfg.response_s:
+            return 0.0
+        return max(min(tau, cfg.max_response_s) - cfg.response_s, 0.0)
+
+    @property
     def c_theta(self) -> float:
         """The sparse y-offset integral cθ (rad/s), for plots and logs."""
         return self._sparse.c_theta

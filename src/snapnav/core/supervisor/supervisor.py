@@ -185,6 +185,7 @@ class Supervisor:
         self._stamps: FloatArray = np.zeros(0)
         self._commands: FloatArray = np.zeros((0, 6))
         self._spacing_m = 0.0  # median node spacing of the path (m)
+        self._surge_lead_s = 0.0  # the dense feed-forward's speed taken this far ahead
         self._localized = False
         self._best: Candidate | None = None
         self._second: Candidate | None = None
@@ -361,6 +362,28 @@ class Supervisor:
         self._fire(stamp, Trigger.STOP_TEACH, f"{n} nodes taught")
         self._rule = None
         return TeachStep(decision.store, self._state, self._take_events(), n)
+
+    def set_surge_lead(self, seconds: float) -> None:
+        """Take the dense feed-forward's forward speed ``seconds`` ahead on the taught path
+        (0 beyond its end): vx_ff(t) = v_rec(t + L)·rate, the yaw rate and the rest unchanged.
+
+        For a robot whose speed responds much slower than its arbiter's model — a boat
+        commanded through ``cmd_vel`` only, with more mass or less drag than configured — the
+        recorded speed then changes L early, as much as its response lags: it slows for the end
+        of the path in time instead of coasting past it. The navigator sets L from the boat's
+        measured surge response (``BoatControlConfig.measure_response``); 0 (the default) is the
+        recorded command itself. Non-finite or negative values are 0.
+        """
+        self._surge_lead_s = float(seconds) if math.isfinite(seconds) and seconds > 0 else 0.0
+
+    def _feed_forward(self, node: int, rate: float) -> FloatArray:
+        """The recorded command of ``node`` × ``rate`` with its forward speed ``_surge_lead_s``
+        ahead (:meth:`set_surge_lead`)."""
+        out = np.asarray(self._commands[node] * rate, dtype=np.float64)
+        if self._surge_lead_s > 0.0:
+            ahead = int(np.searchsorted(self._stamps, self._stamps[node] + self._surge_lead_s))
+            out[0] = self._commands[ahead, 0] * rate if ahead < self._n_nodes else 0.0
+        return out
 
     # -- repeat: start and localization (thesis 5.2, 5.3) --------------------------------------
     def start_repeat(
@@ -917,7 +940,7 @@ class Supervisor:
                 f"{homing.magnitude:.3f} in the direction of the recorded command",
                 node,
             )  # fmt: skip
-        return self._step(node=node, recorded=recorded, held=pb.held)
+        return self._step(node=node, recorded=self._feed_forward(node, 1.0), held=pb.held)
 
     def _dense_end(
         self, stamp: float, homing: HomingResult | None, pb: DensePlayback, node: int
@@ -989,7 +1012,8 @@ class Supervisor:
                 node,
             )  # fmt: skip
             return self._step()
-        return self._step(node=node, recorded=raw * rate, held=stopped, lead_m=lead, rate=rate)
+        ff = self._feed_forward(node, rate)
+        return self._step(node=node, recorded=ff, held=stopped, lead_m=lead, rate=rate)
 
     def _enter_double_check(self, stamp: float, node: int, why: str = "") -> None:
         if self._playback is not None:
