@@ -413,3 +413,23 @@ def test_a_navigator_warns_when_the_map_was_described_at_another_downscale(
         warnings.simplefilter("error")
         same.start_repeat(path)
         same.step(Frame(texture, 10.0))
+
+
+def test_a_forked_child_builds_its_own_extractors(
+    cam: CameraModel, texture: NDArray[np.uint8]
+) -> None:
+    """BRISK's extractor is built on a worker thread; a process forked after that thread
+    started (a multiprocessing pool) gets a worker of its own and describes as the parent."""
+    import multiprocessing
+
+    describe(texture, camera=cam, config=FeatureConfig())  # starts the parent's worker
+    cfg = FeatureConfig(params={"threshold": 25})  # a detector the child must build anew
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        n = pool.apply_async(_describe_count, (texture, cam, 25)).get(timeout=60)
+    assert n == describe(texture, camera=cam, config=cfg).n > 0
+
+
+def _describe_count(image: NDArray[np.uint8], cam: CameraModel, threshold: int) -> int:
+    cfg = FeatureConfig(params={"threshold": threshold})
+    return describe(image, camera=cam, config=cfg).n

@@ -55,6 +55,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import operator
+import os
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -542,14 +543,25 @@ class BuiltAside:
     """
 
     def __init__(self, factory: Callable[[], Any]) -> None:
+        self._factory = factory
+        self._pid = os.getpid()
         self._future = _builder().submit(factory)
+        self._built: Any = None
 
     def result(self) -> Any:
-        """The built extractor (waits for it)."""
-        return self._future.result()
+        """The built extractor (waits for it; built here in a process forked before it was
+        ready, where the worker thread does not exist)."""
+        if self._built is None:
+            if os.getpid() != self._pid and not self._future.done():
+                self._built = self._factory()
+            else:
+                self._built = self._future.result()
+        return self._built
 
     def __getattr__(self, name: str) -> Any:
-        return getattr(self._future.result(), name)
+        if name.startswith("_"):  # not forwarded (and unset while unpickling or copying)
+            raise AttributeError(name)
+        return getattr(self.result(), name)
 
 
 _BUILDER: list[ThreadPoolExecutor] = []
@@ -562,6 +574,14 @@ def _builder() -> ThreadPoolExecutor:
         if not _BUILDER:
             _BUILDER.append(ThreadPoolExecutor(1, thread_name_prefix="snapnav-extractor"))
         return _BUILDER[0]
+
+
+def _forget_builder() -> None:
+    """In a forked child: the parent's worker thread does not exist there; start another."""
+    _BUILDER.clear()
+
+
+os.register_at_fork(after_in_child=_forget_builder)
 
 
 def taught_downscale(view: View, detector: Any) -> int | None:
