@@ -13,7 +13,8 @@
    a boat: the same loops plus a crab angle from an online drift estimate and a yaw-rate bias
    (:mod:`snapnav.core.arbiter.boat_tracking`, ``control.law = "boat"``), and with
    ``boat.measure_response`` a yaw response measured far slower than configured compensated
-   through its model (:mod:`snapnav.core.arbiter.response_estimate`);
+   through its model (:mod:`snapnav.core.arbiter.response_estimate`) and a slow surge given a
+   feed-forward lead (:attr:`Arbiter.surge_lead_s`);
 4. theta first (6.1.3, eq. 6.1); a boat keeps its steerage speed through it;
 5. rate limiting and clipping (6.1.2);
 6. stop envelope: watchdog (no successful homing), failed homing, dense blind driving,

@@ -203,8 +203,8 @@ class BoatControlConfig:
     - ``response_s = 0.5``: how long the boat takes at least to follow a speed or yaw-rate
       command (the :class:`~snapnav.core.arbiter.robots.BoatStage` inverts its model with a
       proportional boost). A slower boat: its measured value, or ``measure_response``.
-    - ``measure_response = False``: True identifies the boat's yaw-rate (and, reported only,
-      surge) response online (a bank of first-order models with fitted gain against the
+    - ``measure_response = False``: True identifies the boat's yaw-rate and surge response
+      online (a bank of first-order models with fitted gain against the
       heading error homing measures,
       :class:`~snapnav.core.arbiter.response_estimate.ResponseEstimate`).
       A yaw response measured at τ̂ > 4·``response_s`` gets its command boosted by b =
@@ -212,9 +212,13 @@ class BoatControlConfig:
       (r̂: the yaw rate the model predicts now), the heading loop is scheduled on the τ̂/b
       that remains (at most ``max_response_s = 12.0``), and the drift estimate and the yaw
       bias are reset once (a loop far too fast for the boat learnt them). A response nearer
-      ``response_s`` (a boat in gusts measures 1–2 s) is left to the loop's margin. Off by
-      default: in 3 m/s gusts the wind turns the bow more than the commands do and the
-      identification is sometimes fooled into 16 s (``docs/boat.md``).
+      ``response_s`` (a boat in gusts measures 1–2 s) is left to the loop's margin. A surge
+      response measured at τ̂ > 4·``response_s`` takes the dense feed-forward's speed
+      min(τ̂, ``max_response_s``) − ``response_s`` ahead on the path
+      (:attr:`~snapnav.core.arbiter.arbiter.Arbiter.surge_lead_s`), so that the boat slows for
+      the path's end in time. Off by default: in 3 m/s gusts the wind turns the bow more
+      than the commands do and the identification is sometimes fooled into 16 s
+      (``docs/boat.md``).
     - ``margin = 2.0``: T_θ ≥ 2·D (phase margin in ``docs/arbiter.md``).
     - ``min_heading_time_s = 1.0``, ``min_along_time_s = 1.0``: never faster than that.
     - ``max_approach_rad = 0.3``: the heading towards the path, as the ground robot's (the
