@@ -321,7 +321,8 @@ def test_a_surge_lead_takes_the_recorded_speed_that_far_ahead(playback: str) -> 
     for node, lead, vx, wz in seen:
         rate = wz / 0.1  # the playback rate scales the whole command (1 without the rate mode)
         assert rate == pytest.approx(1.0, abs=0.3)
-        ahead = node + 5 if lead == 0.5 else node
+        # the node whose time the playback reaches 0.5 s from now: 0.5·rate of path time ahead
+        ahead = node + math.ceil(round(5.0 * rate, 9)) if lead == 0.5 else node
         want = 0.01 * ahead * rate if ahead < n else 0.0
         assert vx == pytest.approx(want, abs=1e-9)
     assert any(node + 5 >= n and lead == 0.5 for node, lead, _, _ in seen)  # past the end: 0

@@ -365,7 +365,9 @@ class Supervisor:
 
     def set_surge_lead(self, seconds: float) -> None:
         """Take the dense feed-forward's forward speed ``seconds`` ahead on the taught path
-        (0 beyond its end): vx_ff(t) = v_rec(t + L)·rate, the yaw rate and the rest unchanged.
+        (0 beyond its end): vx_ff = v_rec(σ + L·r)·r at playback time σ and rate r (the
+        recorded speed the playback reaches L seconds from now), the yaw rate and the rest
+        unchanged.
 
         For a robot whose speed responds much slower than its arbiter's model — a boat
         commanded through ``cmd_vel`` only, with more mass or less drag than configured — the
@@ -378,10 +380,12 @@ class Supervisor:
 
     def _feed_forward(self, node: int, rate: float) -> FloatArray:
         """The recorded command of ``node`` × ``rate`` with its forward speed ``_surge_lead_s``
-        ahead (:meth:`set_surge_lead`)."""
+        ahead (:meth:`set_surge_lead`): L·rate of the path's time, which the playback covers in
+        L seconds."""
         out = np.asarray(self._commands[node] * rate, dtype=np.float64)
-        if self._surge_lead_s > 0.0:
-            ahead = int(np.searchsorted(self._stamps, self._stamps[node] + self._surge_lead_s))
+        if self._surge_lead_s > 0.0 and rate > 0.0:
+            when = self._stamps[node] + self._surge_lead_s * rate
+            ahead = int(np.searchsorted(self._stamps, when))
             out[0] = self._commands[ahead, 0] * rate if ahead < self._n_nodes else 0.0
         return out
 
