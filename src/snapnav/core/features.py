@@ -946,17 +946,13 @@ def describe(
     cfg = config if config is not None else FeatureConfig()
     raw = to_grey(image, camera)
     det = detector if detector is not None else create_detector(cfg)
-    if isinstance(det, PyramidCorners) and det.downscale > 1:
-        # reduced first, then normalised: CLAHE on a quarter of the pixels
-        reduced = det.reduced(raw)
-        view = _describe_grey(
-            normalize_grey(reduced, cfg.normalize), depth, camera, cfg, stamp, det, raw.shape
-        )
-        source = reduced  # area averaging composes: the same thumbnail up to rounding
-    else:
-        view = _describe_grey(normalize_grey(raw, cfg.normalize), depth, camera, cfg, stamp, det)
-        source = raw
-    small = cv2.resize(source, THUMBNAIL_PX, interpolation=cv2.INTER_AREA)
+    # a PyramidCorners detector's image reduced first (itself for downscale 1), then normalised:
+    # CLAHE on a quarter of the pixels for 2; area averaging composes, so the thumbnail of the
+    # reduced image is the same up to rounding
+    work = det.reduced(raw) if isinstance(det, PyramidCorners) else raw
+    view = _describe_grey(normalize_grey(work, cfg.normalize), depth, camera, cfg, stamp, det,
+                          raw.shape)  # fmt: skip
+    small = cv2.resize(work, THUMBNAIL_PX, interpolation=cv2.INTER_AREA)
     return dataclasses.replace(view, thumbnail=np.asarray(small, dtype=np.uint8))
 
 
@@ -966,15 +962,13 @@ def _describe_grey(
     camera: CameraModel,
     cfg: FeatureConfig,
     stamp: float | None,
-    detector: Detector | None,
-    full_shape: tuple[int, ...] | None = None,
+    det: Detector,
+    full_shape: tuple[int, ...],
 ) -> View:
-    """:func:`describe` after the grey conversion and normalisation (no thumbnail);
-    ``full_shape`` the (H, W) of the camera image when ``grey`` is a :class:`PyramidCorners`
-    detector's reduced image."""
-    shape = grey.shape if full_shape is None else full_shape
-    depth_img = None if depth is None else _check_depth(depth, (shape[0], shape[1]))
-    det = detector if detector is not None else create_detector(cfg)
+    """:func:`describe` after the grey conversion, reduction and normalisation (no
+    thumbnail); ``full_shape`` the (H, W) of the camera image, which a :class:`PyramidCorners`
+    detector's reduced ``grey`` is not."""
+    depth_img = None if depth is None else _check_depth(depth, (full_shape[0], full_shape[1]))
 
     split = (
         det

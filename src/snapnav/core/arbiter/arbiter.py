@@ -240,6 +240,12 @@ SLOW_RATIO = 4.0
 _AUTONOMOUS = (ArbiterMode.SPARSE, ArbiterMode.DENSE, ArbiterMode.REVERSE)
 
 
+def _clearly_slower(tau: float, cfg: BoatControlConfig) -> bool:
+    """Whether a measured response τ̂ (s; NaN: none) is more than ``SLOW_RATIO`` times the
+    configured ``response_s``: the one test for compensating the yaw and leading the surge."""
+    return math.isfinite(tau) and tau > SLOW_RATIO * max(cfg.response_s, 1e-3)
+
+
 class Arbiter:
     """The arbiter of thesis ch. 6 as a chain of small stages (see the module docstring).
 
@@ -326,9 +332,7 @@ class Arbiter:
         gets each recorded speed change about τ̂ early."""
         cfg = self.config.boat
         tau = self._surge_response.value
-        if not (self.dense_law == "boat" and cfg.measure_response and math.isfinite(tau)):
-            return 0.0
-        if tau <= SLOW_RATIO * cfg.response_s:
+        if not (self.dense_law == "boat" and cfg.measure_response and _clearly_slower(tau, cfg)):
             return 0.0
         return max(min(tau, cfg.max_response_s) - cfg.response_s, 0.0)
 
@@ -581,10 +585,9 @@ class Arbiter:
         """b = min(τ̂/response_s, max_response_boost) for a yaw response measured clearly slower
         than configured (τ̂ > SLOW_RATIO·response_s), else 1."""
         tau = self._yaw_response.value
-        target = max(cfg.response_s, 1e-3)
-        if not (math.isfinite(tau) and tau > SLOW_RATIO * target):
+        if not _clearly_slower(tau, cfg):
             return 1.0
-        return min(tau / target, cfg.max_response_boost)
+        return min(tau / max(cfg.response_s, 1e-3), cfg.max_response_boost)
 
     def _compensate(self, cmd: Planar, boost: float) -> tuple[Planar, str]:
         """Speed up a slow yaw response by its measured model: ωz = r̂ + b·(u − r̂) (u the law's
