@@ -433,3 +433,11 @@ def test_a_forked_child_builds_its_own_extractors(
 def _describe_count(image: NDArray[np.uint8], cam: CameraModel, threshold: int) -> int:
     cfg = FeatureConfig(params={"threshold": threshold})
     return describe(image, camera=cam, config=cfg).n
+
+
+def test_an_image_too_small_for_its_downscale_says_so(cam: CameraModel) -> None:
+    """A 320×240 frame reduced by 4 is 80×60, less than fast_orb's 63-pixel pattern needs in
+    height: an ImageError names the full and the reduced size, never an OpenCV exception."""
+    cfg = FeatureConfig(type="fast_orb", params={"downscale": 4})
+    with pytest.raises(ImageError, match=r"320×240 image reduced by 4 \(80×60\) is too small"):
+        describe(np.zeros((cam.height, cam.width), np.uint8), camera=cam, config=cfg)

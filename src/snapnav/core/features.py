@@ -457,8 +457,13 @@ class PyramidCorners(_ExtractorDescribed):
         if d == 1:
             return grey
         h, w = grey.shape[:2]
-        if min(w // d, h // d) < 1:
-            raise ImageError(f"a {w}×{h} image cannot be reduced by {d}")
+        need = math.ceil(2 * self.border * self.size) + 1
+        if min(w // d, h // d) < need:
+            raise ImageError(
+                f"a {w}×{h} image reduced by {d} ({w // d}×{h // d}) is too small for these "
+                f"keypoints: the descriptor needs at least {need}×{need} pixels there; use a "
+                f"smaller downscale"
+            )
         small = cv2.resize(grey, (w // d, h // d), interpolation=cv2.INTER_AREA)
         return np.asarray(small, dtype=np.uint8)
 
