@@ -679,7 +679,9 @@ def test_ros1_operator_commands_ramp_when_idle(harness: Any) -> None:
 
     h.wait(hold_stick, 10.0, "the operator's full speed")
     rising = [c for c in h.stamped if c[0] >= t0]
-    assert rising[-1][1:] == pytest.approx((0.3, -0.25))  # full stick × the joystick scales
+    # full stick × the joystick scales; the wait above accepts the ramp's last step within
+    # 1e-6 of its target (a step of a·dt can land a rounding error short of it), so must this
+    assert rising[-1][1:] == pytest.approx((0.3, -0.25), abs=1e-6)
     assert _ramped(rising)
     assert len([c for c in rising if 0.0 < c[1] < 0.3]) >= 5  # 0.6 s at 0.5 m/s², not a step
     h.joy(forward=1.0, turn=0.0, held=False)  # dead-man released: down to zero, as fast as allowed
