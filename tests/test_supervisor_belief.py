@@ -5,6 +5,7 @@ the confidence says when one frame cannot tell."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -309,3 +310,78 @@ def test_magnitude_penalty_is_its_definition(obs: list[tuple[int, float]], radiu
             near = [v for j, v in obs if abs(j - n) <= radius and math.isfinite(v)]
             want[k] = 0.5 * ((m - min(near)) / sigma) ** 2
     np.testing.assert_allclose(magnitude_penalty(nodes, mags, radius, sigma), want, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_weakly_recognised_start_outranks_the_nodes_it_could_not_be_homed_to(seed: int) -> None:
+    """Under another light the right place scores only 0.02–0.05 and its magnitudes scatter
+    (the office at +1.5 EV, turned 20°: measured), every other node's homing fails (s = 0,
+    m = +∞). Three start frames must put the belief's mode at that place: the magnitude term
+    sharpens a place but may not rank a recognised node below a failed one (with it unbounded
+    the mode fell 100–430 nodes away, where nothing had been homed)."""
+    rng = np.random.default_rng(seed)
+    n, cfg = 440, BeliefConfig()
+    ev = StartEvidence(n, cfg)
+    for _ in range(3):
+        s = np.zeros(n)
+        m = np.full(n, math.inf)
+        s[0:14] = rng.uniform(0.02, 0.05, 14)
+        m[0:14] = rng.uniform(0.25, 1.3, 14)
+        ev.add(s, m)
+    belief = ev.belief()
+    assert belief.map_index <= cfg.confidence_radius + 13
+    far = max(belief.mass_near(k, cfg.confidence_radius) for k in range(40, n))
+    assert belief.confidence > far
+
+
+def weakly_located(t: int, sup: Supervisor, place: int | None = None) -> LocalizationResult:
+    """A look under another light from node ``t``: every place scores 0.05 and the place a
+    little more (0.056 at its peak: below ``check_min_score``, and not the distinct 1.25× of the
+    best elsewhere), the magnitudes grow from the place ``place`` (default: the true node)."""
+    s = 0.05 + 0.01 * scores_at(t)
+    i = np.arange(N)
+    mags = np.minimum(0.05 + 0.025 * np.abs(i - (t if place is None else place)), 1.0)
+    return localize_places(mags, s, sup.localization_config)
+
+
+@pytest.mark.parametrize("defer_max", [0, 2])
+def test_a_weak_look_that_agrees_defers_the_double_check(defer_max: int) -> None:
+    """Another light: every place score is low, so no check passes on the score, but the look
+    says nothing against the expected place either. The check is deferred by another N nodes
+    (``double_check_deferred``) ``check_defer_max`` times, then fails as before (reverses)."""
+    from snapnav.core.supervisor import DenseConfig, SupervisorConfig
+
+    belief = BeliefConfig(check_defer_max=defer_max)
+    sup = Supervisor("dense", SupervisorConfig(dense=DenseConfig(belief=belief)))
+    sup.start_repeat(0.0, scripted_path(N), localize=True)
+    stamp = 0.0
+    while sup.state is S.LOCALIZING:
+        sup.feed_localization(stamp, located(scores_at(0), sup))
+        stamp += 0.1
+    deferred = []
+    for _ in range(defer_max + 1):
+        stamp = drive(sup, stamp, {"start": 0, "played_from": 0}, scores_at, {S.DOUBLE_CHECK})
+        node = list(sup.log)[-1].node_index
+        assert node is not None
+        stamp += 0.5
+        step = sup.feed_localization(stamp, weakly_located(node, sup))
+        triggers = [e.trigger for e in step.events]
+        if Trigger.DOUBLE_CHECK_DEFERRED not in triggers:
+            break
+        assert sup.state is S.REPEATING
+        deferred.append(node)
+    assert len(deferred) == defer_max
+    assert all(b - a >= 10 for a, b in itertools.pairwise(deferred))
+    assert sup.state is S.REVERSING  # the bound reached: the thesis's way back
+
+
+def test_a_weak_look_elsewhere_is_not_deferred() -> None:
+    """A weak look whose posterior puts the robot far from the expected node fails at once."""
+    sup = Supervisor("dense")
+    sup.start_repeat(0.0, scripted_path(N), localize=True)
+    sup.feed_localization(0.0, located(scores_at(0), sup))
+    stamp = drive(sup, 0.0, {"start": 0, "played_from": 0}, scores_at, {S.DOUBLE_CHECK})
+    stamp += 0.5
+    step = sup.feed_localization(stamp, weakly_located(90, sup))
+    assert Trigger.DOUBLE_CHECK_DEFERRED not in [e.trigger for e in step.events]
+    assert sup.state is S.REVERSING

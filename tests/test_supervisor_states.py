@@ -156,10 +156,25 @@ def scenario_relocalized(sup: Supervisor, clock: Clock) -> None:
     assert sup.state is S.REPEATING
 
 
+def scenario_deferred(sup: Supervisor, clock: Clock) -> None:
+    """A weak look under another light that agrees with the expected place: the double check
+    is deferred (DOUBLE_CHECK → DOUBLE_CHECK_DEFERRED → REPEATING)."""
+    from test_supervisor_belief import N, drive, located, scores_at, weakly_located
+
+    sup.start_repeat(clock(), scripted_path(N), localize=True)
+    while sup.state is S.LOCALIZING:
+        sup.feed_localization(clock(), located(scores_at(0), sup))
+    t = drive(sup, clock(), {"start": 0, "played_from": 0}, scores_at, {S.DOUBLE_CHECK})
+    node = list(sup.log)[-1].node_index
+    assert node is not None
+    sup.feed_localization(t + 0.5, weakly_located(node, sup))
+    assert sup.state is S.REPEATING
+
+
 def test_every_listed_transition_is_exercised() -> None:
     seen: set[tuple[S, Trigger]] = set()
     scenarios = (scenario_teach_and_restarts, scenario_pause, scenario_recovery)
-    for scenario in (*scenarios, scenario_relocalized):
+    for scenario in (*scenarios, scenario_relocalized, scenario_deferred):
         sup = new(event_log_size=10_000)
         scenario(sup, Clock())
         for e in sup.log:

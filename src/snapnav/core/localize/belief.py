@@ -24,11 +24,16 @@ one frame counts. Within one place the score is flat (neighbouring nodes of a de
 the same scene) while the homing magnitude m is a good pose error, so the magnitude's excess over
 its minimum nearby sharpens the likelihood within a place without ranking places:
 
-    log ℓ_i = γ · log(1 + s_i/s₀) − ½ · ((m_i − m̲_i) / σ_m)²,   m̲_i = min_{|j − i| ≤ R} m_j
+    log ℓ_i = max(γ · log(1 + s_i/s₀) − ½ · ((m_i − m̲_i) / σ_m)², 0),   m̲_i = min_{|j − i| ≤ R} m_j
 
 over the observed nodes j, R = ``confidence_radius``, σ_m = ``magnitude_sigma`` (a failed homing
 has s = 0 and no magnitude term). A far look-alike has its own valley floor, m̲ = m there, and
-is judged by its score alone. Nodes not observed in a frame get the smallest observed
+is judged by its score alone. The bound at 0, log ℓ of a failed homing, keeps the term from
+ranking places: a node the frame was homed to, with verified inliers, never counts less than one
+it could not be homed to at all. Without it, under another light (+1.5 EV in the office, where
+the right place scores only 0.02–0.05 and its magnitudes scatter by 0.3) every recognised node
+but the valley floor fell below the failed ones, and the start's belief settled on a stretch of
+the path the frame had not been homed to. Nodes not observed in a frame get the smallest observed
 log-likelihood of that frame (no evidence for them), so that scoring only a window never
 favours the rest.
 
@@ -104,6 +109,16 @@ def magnitude_penalty(
     with np.errstate(invalid="ignore"):
         out = np.where(finite, 0.5 * ((m - floor) / sigma) ** 2, 0.0)
     return np.asarray(out, dtype=np.float64)
+
+
+def _within_place(score_term: FloatArray, penalty: FloatArray) -> FloatArray:
+    """max(score term − magnitude penalty, 0): the within-place term sharpens a place but never
+    takes a recognised node below a failed homing's log ℓ = 0 (module docstring).
+
+    >>> _within_place(np.array([1.4, 1.4, 0.0]), np.array([0.0, 2.0, 0.0])).tolist()
+    [1.4, 0.0, 0.0]
+    """
+    return np.asarray(np.maximum(score_term - penalty, 0.0), dtype=np.float64)
 
 
 def _gaussian_kernel(sigma: float) -> FloatArray:
@@ -217,8 +232,9 @@ class NodeBelief:
             if m.shape != s.shape:
                 raise InputError(f"{s.shape[0]} scores but {m.shape[0]} magnitudes")
             cfg = self.config
-            ll = ll - magnitude_penalty(
-                idx[seen], m[seen], cfg.confidence_radius, cfg.magnitude_sigma
+            ll = _within_place(
+                ll,
+                magnitude_penalty(idx[seen], m[seen], cfg.confidence_radius, cfg.magnitude_sigma),
             )
         out = np.full(self.n, float(ll.min()))
         np.maximum.at(out, idx[seen], ll)  # a node listed twice keeps its best score
@@ -296,8 +312,11 @@ class StartEvidence:
         ll = log_likelihood(s, self.config)
         if magnitudes is not None:
             cfg = self.config
-            ll = ll - magnitude_penalty(
-                np.arange(s.shape[0]), magnitudes, cfg.confidence_radius, cfg.magnitude_sigma
+            ll = _within_place(
+                ll,
+                magnitude_penalty(
+                    np.arange(s.shape[0]), magnitudes, cfg.confidence_radius, cfg.magnitude_sigma
+                ),
             )
         self._sum += ll
         self.frames += 1

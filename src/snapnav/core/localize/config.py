@@ -118,6 +118,11 @@ class BeliefConfig:
             held at least this mass within the tolerance of that node: the sequence and the
             fresh look agree, only the playback was off. Otherwise the thesis's recovery runs
             (reverse to the start, then the second candidate).
+        check_defer_max: a check that neither passes nor re-anchors, whose fresh look
+            recognises no place clearly (every place score below ``check_min_score``) while
+            the posterior's most likely node lies within the tolerance of the expected one, is
+            deferred by another N nodes (``double_check_deferred``) instead of failing, at most
+            this many times per start (0: never; then it fails as before).
     """
 
     score_floor: float = 0.05
@@ -142,6 +147,7 @@ class BeliefConfig:
     check_distinct_ratio: float = 1.25
     relocate_confidence: float = 0.8
     relocate_prior_mass: float = 0.2
+    check_defer_max: int = 2
 
     def __post_init__(self) -> None:
         check_positive("belief.score_floor", self.score_floor)
@@ -169,6 +175,12 @@ class BeliefConfig:
             raise ConfigError("belief.jump must be below 1")
         if self.confidence_radius < 0 or self.start_max_frames < 1:
             raise ConfigError("belief needs confidence_radius ≥ 0 and start_max_frames ≥ 1")
+        if isinstance(self.check_defer_max, bool) or not isinstance(
+            self.check_defer_max, int
+        ) or self.check_defer_max < 0:  # fmt: skip
+            raise ConfigError(
+                f"belief.check_defer_max must be an integer ≥ 0, got {self.check_defer_max!r}"
+            )
         if self.track_modes < 0 or self.track_shortlist < 0:
             raise ConfigError("belief.track_modes and track_shortlist must be ≥ 0")
         if isinstance(self.track_homings_per_frame, bool) or not isinstance(

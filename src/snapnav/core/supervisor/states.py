@@ -68,6 +68,7 @@ class Trigger(Enum):
     DOUBLE_CHECK_PASSED = "double_check_passed"
     DOUBLE_CHECK_FAILED = "double_check_failed"
     RELOCALIZED = "relocalized"  # the double check re-anchored the playback where the robot is
+    DOUBLE_CHECK_DEFERRED = "double_check_deferred"  # a weak look, not against: check again later
     NO_SECOND_CANDIDATE = "no_second_candidate"
     SECOND_FAILED = "second_failed"
     REVERSE_DONE = "reverse_done"
@@ -136,6 +137,7 @@ TRANSITIONS: Mapping[tuple[SupervisorState, Trigger], SupervisorState] = {
     (S.DOUBLE_CHECK, T.DOUBLE_CHECK_PASSED): S.REPEATING,
     (S.DOUBLE_CHECK, T.DOUBLE_CHECK_FAILED): S.REVERSING,
     (S.DOUBLE_CHECK, T.RELOCALIZED): S.REPEATING,
+    (S.DOUBLE_CHECK, T.DOUBLE_CHECK_DEFERRED): S.REPEATING,
     (S.DOUBLE_CHECK, T.NO_SECOND_CANDIDATE): S.LOST,
     (S.DOUBLE_CHECK, T.SECOND_FAILED): S.LOST,
     (S.REVERSING, T.REVERSE_DONE): S.REPEATING,

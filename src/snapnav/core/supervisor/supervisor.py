@@ -192,6 +192,7 @@ class Supervisor:
         self._attempt = 0
         self._start = 0
         self._check_index: int | None = None
+        self._deferred = 0  # double checks of this start deferred on a weak look
         self._playback: DensePlayback | None = None
         self._follower: SparseFollower | None = None
         self._recording = False
@@ -656,8 +657,11 @@ class Supervisor:
             )
             if passed:
                 self._belief, self._belief_node = post, expected
-            elif result.ok and self._relocate(stamp, result, prior, post, expected, detail):
-                return result
+            elif result.ok and (
+                self._relocate(stamp, result, prior, post, expected, detail)
+                or self._defer(stamp, result, post, expected, s_exp, s_far, detail)
+            ):
+                return result  # re-anchored where the robot is, or checking again later
         if passed:
             self._fire(
                 stamp, Trigger.DOUBLE_CHECK_PASSED,
@@ -685,6 +689,53 @@ class Supervisor:
             )  # fmt: skip
             self._begin_reverse(stamp)
         return result
+
+    def _defer(
+        self,
+        stamp: float,
+        result: LocalizationResult,
+        post: NodeBelief,
+        expected: int,
+        s_near: float,
+        s_far: float,
+        detail: str,
+    ) -> bool:
+        """Defer an inconclusive check by another N nodes (``check_defer_max`` times a start):
+        the fresh look recognises no place clearly (every score below ``check_min_score``:
+        another light or season), prefers the expected place to every place well away from it
+        and homed to it for real (s_near > s_far and s_near ≥ ``check_distinct_score``, with
+        s_near and s_far of :func:`recognised`, if not by its ratio) and the posterior's most
+        likely node lies within the tolerance of the expected one. Such a look says nothing
+        against where the robot believes it is, so the robot goes on (its way back still being
+        recorded) instead of reversing on it; a later check decides. Returns False (nothing
+        done) otherwise."""
+        bcfg, tol = self.belief_config, self._tolerance
+        scores = result.scores
+        weak = scores is None or not bool(np.nanmax(scores, initial=0.0) >= bcfg.check_min_score)
+        preferred = s_near > s_far and s_near >= bcfg.check_distinct_score
+        found = post.map_index
+        if (
+            self._deferred >= bcfg.check_defer_max
+            or not (weak and preferred)
+            or abs(found - expected) > tol
+        ):
+            return False
+        check = min(expected + self._check_after(), self._n_nodes - 1)
+        if check <= expected:
+            return False
+        self._deferred += 1
+        self._fire(
+            stamp, Trigger.DOUBLE_CHECK_DEFERRED,
+            f"double check inconclusive at node {expected} (± {tol}): the posterior's most "
+            f"likely node is {found}, but no place scores {bcfg.check_min_score:.2f}{detail}; "
+            f"checking again at node {check} ({self._deferred} of {bcfg.check_defer_max})",
+            expected,
+        )  # fmt: skip
+        self._belief, self._belief_node = post, expected
+        self._check_index = check
+        self._recording = self._attempt == 0 and self._second is not None and self._rule is not None
+        self._resume_forward(stamp)
+        return True
 
     def _relocate(
         self,
@@ -742,13 +793,8 @@ class Supervisor:
         self._rate_at = None
         self._fail_since = None
         self._pause_since = None
-        d = self.config.dense
-        n_check = (
-            self._dense_nodes(d.double_check_after_nodes, d.double_check_after_m)
-            if self.variant == "dense"
-            else self.config.sparse.double_check_after_nodes
-        )
-        check = min(start + n_check, self._n_nodes - 1)
+        check = min(start + self._check_after(), self._n_nodes - 1)
+        self._deferred = 0
         self._check_index = (
             check if (self._localized and self.config.double_check and check > start) else None
         )
@@ -768,6 +814,13 @@ class Supervisor:
         else:
             self._follower = SparseFollower(self._n_nodes - start, make_arrival(self.config.sparse))
         self._last_node = start
+
+    def _check_after(self) -> int:
+        """N, the nodes after a start (or a deferred check) at which the double check is due."""
+        d = self.config.dense
+        if self.variant == "dense":
+            return self._dense_nodes(d.double_check_after_nodes, d.double_check_after_m)
+        return self.config.sparse.double_check_after_nodes
 
     def _resume_forward(self, stamp: float) -> None:
         if self._playback is not None:
