@@ -70,3 +70,15 @@ def test_the_closed_loop_figures_in_the_docs_are_those_of_closed_loop_json() -> 
     dense = cl["office"]["dense"]
     rms = f"{100 * dense['lateral_rms_m']:.1f} cm / {100 * dense['lateral_max_m']:.1f} cm"
     assert rms in _row(sim, "| office | dense, from the teach start")
+
+
+def test_the_appearance_table_in_the_docs_is_the_one_the_results_files_give() -> None:
+    """``docs/appearance.md``'s closed-loop table per preset is ``bench/appearance_table.py``'s
+    output from the three appearance results files, line for line."""
+    import appearance_table
+
+    doc = (ROOT / "docs" / "appearance.md").read_text().splitlines()
+    table = appearance_table.rows()
+    assert table[0] in doc, "the table's header is missing from docs/appearance.md"
+    at = doc.index(table[0])
+    assert doc[at : at + len(table)] == table

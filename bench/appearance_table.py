@@ -1,0 +1,78 @@
+"""The closed-loop table of ``docs/appearance.md`` from three ``bench/appearance.py`` files.
+
+    .venv/bin/python bench/appearance_table.py            # prints the Markdown table
+
+Reads ``bench/results/appearance_closed_loop_default.json`` (dense, taught start),
+``appearance_closed_loop_sparse_default.json`` (sparse, taught start) and
+``appearance_basin_default.json`` (dense basin) and prints one row per preset, in the order the
+dense file lists them. It only formats what the files hold; ``tests/test_readme_numbers.py``
+checks that the table in the docs is this output.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).resolve().parent / "results"
+FILES = (
+    "appearance_closed_loop_default.json",
+    "appearance_closed_loop_sparse_default.json",
+    "appearance_basin_default.json",
+)
+HEADER = (
+    "| preset | dense, taught start: lateral RMS / max | sparse, taught start | dense basin "
+    "(8 starts): completed | basin, completed runs: lateral RMS after 1 m, median / worst |"
+)
+
+
+def _runs(name: str) -> list[dict[str, Any]]:
+    return list(json.loads((RESULTS / name).read_text())["closed_loop"]["runs"])
+
+
+def _cm(run: dict[str, Any]) -> str:
+    return f"{100 * run['lateral_rms_m']:.1f} / {100 * run['lateral_max_m']:.1f} cm"
+
+
+def _start(run: dict[str, Any]) -> str:
+    return f"{run['start_lateral_m']:+.1f} m {run['start_heading_deg']:+.0f}°"
+
+
+def rows() -> list[str]:
+    """The table's lines: header, rule, one row per preset."""
+    dense, sparse, basin = (_runs(f) for f in FILES)
+    out = [HEADER, "| --- | --- | --- | --- | --- |"]
+    for run in dense:
+        name = run["appearance"]
+        sp = [r for r in sparse if r["appearance"] == name]
+        sp_cell = (
+            "not run"
+            if not sp
+            else ("completes, " if sp[0]["completed"] else f"{sp[0]['final_state']}, ") + _cm(sp[0])
+        )
+        ba = [r for r in basin if r["appearance"] == name]
+        done = [r for r in ba if r["completed"]]
+        failed = [r for r in ba if not r["completed"]]
+        ba_cell = f"{len(done)} of {len(ba)}"
+        if failed:
+            ba_cell += " (" + ", ".join(f"{r['final_state']} from {_start(r)}" for r in failed) + ")"
+        settled = [r["lateral_rms_settled_m"] for r in done]
+        st_cell = (
+            f"{100 * statistics.median(settled):.1f} / {100 * max(settled):.1f} cm"
+            if settled
+            else "—"
+        )
+        out.append(f"| {name} | {_cm(run)} | {sp_cell} | {ba_cell} | {st_cell} |")
+    return out
+
+
+def main() -> int:
+    print("\n".join(rows()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
