@@ -58,7 +58,8 @@ def rows() -> list[str]:
         failed = [r for r in ba if not r["completed"]]
         ba_cell = f"{len(done)} of {len(ba)}"
         if failed:
-            ba_cell += " (" + ", ".join(f"{r['final_state']} from {_start(r)}" for r in failed) + ")"
+            lost = ", ".join(f"{r['final_state']} from {_start(r)}" for r in failed)
+            ba_cell += f" ({lost})"
         settled = [r["lateral_rms_settled_m"] for r in done]
         st_cell = (
             f"{100 * statistics.median(settled):.1f} / {100 * max(settled):.1f} cm"
