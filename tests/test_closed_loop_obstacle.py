@@ -71,3 +71,32 @@ def test_without_a_person_the_stage_changes_nothing(taught: TeachResult) -> None
     assert on.obstacle.slowed_s == 0.0
     assert np.array_equal(on.log.pose_array(), off.log.pose_array())
     assert on.metrics.completed
+
+
+def test_a_person_who_stays_beyond_the_end_lets_the_run_finish(taught: TeachResult) -> None:
+    """A person standing for good 0.6 m beyond the path's last pose, inside the stopping
+    corridor that runs on past the end: the robot stops short of them, waits
+    ``dense.pause_timeout_s`` for the way to clear, then ends the repeat where it stands
+    (FINISHED) instead of waiting for ever; on true poses it never came closer than 0.3 m and
+    ended within the completion radius of the end."""
+    from snapnav.sim.obstacles import ObstacleScript
+    from snapnav.sim.scenarios import person_trigger_m
+
+    end = taught.path_poses()[-1]
+    person = ObstacleScript(
+        "standing", (float(end[0]) + 0.6, float(end[1])), 0.0,
+        trigger_m=person_trigger_m("standing", 0.25, 0.8), stand_s=600.0,
+    )  # fmt: skip
+    sc = make_scenario("mini").with_(obstacle=person, name="mini+beyond_the_end")
+    result = run(sc, taught)
+    o = result.obstacle
+    assert o is not None
+    assert o.stops >= 1
+    assert o.min_clearance_m >= MIN_CLEARANCE_M
+    assert result.log.states[-1] == "FINISHED"
+    assert result.metrics.completed
+    end_event = next(e for e in result.log.events if e.trigger == "end_of_path")
+    assert "beyond the path's end" in end_event.reason
+    speed = np.abs(np.array(result.log.command)[:, 0])
+    hold = np.array(result.log.obstacle_hold)
+    assert speed[hold].max() <= 0.25  # held: ramping down, never driving on

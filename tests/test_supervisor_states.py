@@ -256,3 +256,17 @@ def test_supervisor_log_is_bounded_by_config() -> None:
         sup.start_teach(2.0 * k)
         sup.stop_teach(2.0 * k + 1)
     assert len(sup.log) == 4
+
+
+def test_end_run_finishes_a_dense_repeat_and_nothing_else() -> None:
+    """``end_run`` (the navigator's call when an obstacle beyond the path's end never clears):
+    FINISHED from a dense forward repeat, with its reason; a no-op when idle or finished."""
+    sup, clock = new(), Clock()
+    assert sup.end_run(clock(), "blocked") == ()  # IDLE: nothing
+    sup.start_repeat(clock(), scripted_path(N), localize=False)
+    run(sup, clock, good, S.REPEATING)
+    events = sup.end_run(clock(), "held 10 s for an obstacle beyond the path's end")
+    assert [e.trigger for e in events] == [Trigger.END_OF_PATH]
+    assert sup.state is S.FINISHED
+    assert "beyond the path's end" in events[0].reason
+    assert sup.end_run(clock(), "again") == ()  # FINISHED: nothing

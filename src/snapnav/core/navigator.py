@@ -374,6 +374,7 @@ class Navigator:
         self._sup_shift = 0.0  # internal stamp − the supervisor's (grows while paused)
         self._node: int | None = None  # the supervisor's node at the last frame
         self._held = False  # paused for an obstacle at the last frame
+        self._held_since: float | None = None  # … since this stamp
 
     # -- properties ----------------------------------------------------------------------------
     @property
@@ -882,7 +883,7 @@ class Navigator:
         self.arbiter.reset()
         self._last_stamp = -math.inf
         self._offset, self._jump_from = 0.0, None
-        self._sup_shift, self._held = 0.0, False
+        self._sup_shift, self._held, self._held_since = 0.0, False, None
         kw = {"path": path, "localize": localize, "start_index": start_index}
         if stamp is None:
             self._pending = ("repeat", kw)
@@ -904,6 +905,7 @@ class Navigator:
         if sup.state.moving and self.arbiter.obstacle.status.stopped:
             if math.isfinite(previous):
                 self._sup_shift += stamp - previous  # the supervisor's clock stands still
+            self._end_if_blocked(stamp, events)
             return self._obstacle_step(stamp, depth, operator_twist, events)
         sstamp = stamp - self._sup_shift  # the supervisor's clock
         view, why = self._describe(frame, stamp)
@@ -981,6 +983,40 @@ class Navigator:
             obstacle_hold=self._held,
         )
 
+    def _remaining_m(self) -> float:
+        """The taught path left from the played-back node of a dense repeat (m, its recorded
+        driving, ``PathOdometry.arc``); +inf when not known."""
+        path, node = self._path, self._node
+        if self._drive is not Drive.DENSE or path is None or node is None:
+            return math.inf
+        arc = self._path_odometry().arc
+        if not 0 <= node < arc.shape[0]:
+            return math.inf
+        return float(arc[-1] - arc[node])
+
+    def _end_if_blocked(self, stamp: float, events: list[Event]) -> None:
+        """End a dense repeat held for an obstacle *beyond the end* of the path — no nearer than
+        the path left to drive — once the hold has lasted ``dense.pause_timeout_s``
+        (:meth:`Supervisor.end_run`: FINISHED where the robot stands). A person who steps
+        away within that time lets the run resume and finish on the last node; a wall just
+        beyond the end of a path taught up to it, inside the stopping corridor that runs on
+        past the last node, never does, and held the run REPEATING until its time ran out
+        (``bench/generalize.py``, a corridor taught at 0.8 m/s: 3 of 5 repeats)."""
+        sup, status = self.supervisor, self.arbiter.obstacle.status
+        since = self._held_since
+        if since is None or sup.state is not SupervisorState.REPEATING:
+            return
+        held_s = stamp - since
+        left = self._remaining_m()
+        if held_s < sup.config.dense.pause_timeout_s or not status.distance_m >= left:
+            return
+        reason = (
+            f"held {held_s:.1f} s for an obstacle {status.distance_m:.2f} m ahead, beyond the "
+            f"path's end ({left:.2f} m of path left): ending the repeat here"
+        )
+        ended = sup.end_run(stamp - self._sup_shift, reason)
+        events.extend(dataclasses.replace(e, stamp=stamp) for e in ended)
+
     def _obstacle_step(
         self, stamp: float, depth: Any, operator_twist: Any, events: list[Event]
     ) -> NavigatorStep:
@@ -1004,7 +1040,11 @@ class Navigator:
         held = status is not None and status.stopped and self.supervisor.state.moving
         if held == self._held:
             return []
+        if not self.supervisor.state.moving:  # the run ended while held: nothing resumes
+            self._held, self._held_since = False, None
+            return []
         self._held = held
+        self._held_since = stamp if held else None
         sstamp = stamp - self._sup_shift
         if held:
             assert status is not None

@@ -815,6 +815,16 @@ class Supervisor:
             self._follower = SparseFollower(self._n_nodes - start, make_arrival(self.config.sparse))
         self._last_node = start
 
+    def end_run(self, stamp: float, reason: str) -> tuple[Event, ...]:
+        """End a dense forward repeat where the robot stands (``end_of_path`` → FINISHED, the
+        ``reason`` logged): the navigator's call when the way to the path's end stays blocked
+        by an obstacle beyond it. Nothing happens in any other state or variant."""
+        self._check_stamp(stamp)
+        if self._state is not S.REPEATING or self._playback is None:
+            return ()
+        self._fire(stamp, Trigger.END_OF_PATH, reason, self._current_node())
+        return self._take_events()
+
     def _check_after(self) -> int:
         """N, the nodes after a start (or a deferred check) at which the double check is due."""
         d = self.config.dense
