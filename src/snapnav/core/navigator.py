@@ -1008,6 +1008,8 @@ class Navigator:
             return
         held_s = stamp - since
         left = self._remaining_m()
+        if status.zone != "stop" or not math.isfinite(status.distance_m):
+            return  # blind, or a stop for no obstacle seen: wait as before
         if held_s < sup.config.dense.pause_timeout_s or not status.distance_m >= left:
             return
         reason = (
