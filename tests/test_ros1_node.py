@@ -896,7 +896,7 @@ camera: {fx: 300, fy: 300, cx: 159.5, cy: 119.5, width: 320, height: 240}
 
 @pytest.mark.ros
 def test_ros1_commands_keep_coming_while_localizing(harness: Any, tmp_path: Path) -> None:
-    """Localizing on a 100-node map with many features blocks each step for a second or more:
+    """Localizing on a 100-node map with many features blocks the steps for about a second:
     cmd_vel still goes out every tick (zero: the robot stands still meanwhile)."""
     from snapnav.config import map_metadata, read_config
     from snapnav.core.navigator import Navigator
@@ -933,7 +933,10 @@ def test_ros1_commands_keep_coming_while_localizing(harness: Any, tmp_path: Path
     # state message's own way here); the repeat's first commands after it may move the robot
     t_rep = next(t for t, st in h.state_times if st.startswith("repeat:repeating"))
     localizing = [c for c in h.stamped if t0 <= c[0] < t_rep - 0.3]
-    assert len(localizing) > 20
+    span = t_rep - 0.3 - t0  # how long localizing blocked the steps (machine-dependent)
+    assert span > 0.5, f"localizing took {span:.2f} s: too short to show anything"
+    # the harness's node ticks at 20 Hz (``_rate_hz:=20.0``): at least half of those ticks
+    assert len(localizing) >= 0.5 * span * 20.0, (len(localizing), span)
     assert all(c[1:] == (0.0, 0.0) for c in localizing)
 
 
