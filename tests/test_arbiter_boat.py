@@ -14,9 +14,9 @@ from snapnav.core.arbiter import Arbiter, ArbiterConfig, ArbiterInput, ArbiterMo
 from snapnav.core.arbiter.boat_tracking import DriftEstimate, boat_timing, boat_track
 from snapnav.core.arbiter.config import BoatControlConfig
 from snapnav.core.arbiter.stages import Planar
-from snapnav.core.arbiter.tracking import PathError
+from snapnav.core.arbiter.tracking import PathError, path_error
 from snapnav.errors import ConfigError
-from snapnav.sim.dynamics import Water
+from snapnav.sim.dynamics import BoatPhysics, BoatPlant, Water
 from snapnav.sim.poses import Pose2D
 
 
@@ -110,3 +110,73 @@ def test_theta_first_never_takes_the_steerage_away() -> None:
     vx, wz = np.array(sent).T
     assert np.abs(wz[-10:]).min() > ArbiterConfig().theta_first.k6  # theta first would act …
     assert vx[-10:].min() >= BoatControlConfig().min_steerage_mps - 1e-9  # … but it moves
+
+
+def _sparse_run(
+    water: Water, n_nodes: int, seconds: float, config: BoatControlConfig | None = None
+) -> tuple[np.ndarray, list[float]]:
+    """Sparse nodes every 0.3 m along +x, the recorded speed V at each but the last (zero, as
+    the supervisor sends with ``sparse.passing``); the next node once the true pose is past
+    the current one (along ≥ 0, the supervisor's rule). Rows (t, x, y, yaw, node), sent vx."""
+    arb = Arbiter(ArbiterConfig(boat=config or BoatControlConfig()), BoatStage())
+    boat = BoatPlant(BoatPhysics(seed=3), water)
+    boat.reset(Pose2D(0.0, 0.0, 0.0))
+    node, rows, sent = 1, [], []
+    for k in range(int(seconds / 0.1)):
+        t, pose = 0.1 * k, boat.pose
+        homing = homing_from_truth(pose, 0.3 * node)
+        last = node == n_nodes - 1
+        if not last and path_error(*homing.pose_error()).along_m >= 0.0:
+            node += 1
+            homing = homing_from_truth(pose, 0.3 * node)
+        recorded = np.array([0.0 if node == n_nodes - 1 else V, 0, 0, 0, 0, 0], dtype=float)
+        out = arb.step(ArbiterInput(t, ArbiterMode.SPARSE, homing, recorded_twist=recorded))
+        assert np.all(np.isfinite(out.actuators))
+        boat.step_thrust(float(out.actuators[0]), float(out.actuators[1]), 0.1)
+        rows.append((t, pose.x, pose.y, pose.yaw, node))
+        sent.append(float(out.twist_robot[0]))
+    return np.array(rows), sent
+
+
+def test_a_sparse_boat_drives_through_its_nodes_crabbing_into_the_wind() -> None:
+    """``boat.sparse``: node by node with the boat law. In 3 m/s cross wind the boat passes
+    every node at the steerage speed or more, holds its line and stops at the last node."""
+    wind = Water(wind_mps=(0.0, -3.0), gust_sigma=0.2, gust_tau_s=3.0)
+    rows, sent = _sparse_run(wind, 400, 160.0)
+    t, _x, y, yaw, node = rows.T
+    moving = (t > 5.0) & (node < 399)
+    assert min(np.array(sent)[moving]) >= BoatControlConfig().min_steerage_mps - 1e-9
+    late = moving & (t > 100.0)
+    assert late.any()
+    assert np.sqrt(np.mean(y[late] ** 2)) < 0.25
+    assert np.mean(yaw[late]) > math.radians(5.0)  # … by turning the bow into the wind
+
+
+def test_a_sparse_boat_stops_at_its_last_node() -> None:
+    rows, sent = _sparse_run(Water.calm(), 20, 60.0)
+    _t, x, y, _, node = rows.T
+    assert node[-1] == 19
+    assert abs(x[-1] - 0.3 * 19) < 0.1
+    assert abs(y[-1]) < 0.05
+    assert abs(sent[-1]) < 0.02  # homed onto it: at rest
+
+
+def test_without_boat_sparse_a_sparse_boat_homes_the_thesis_way() -> None:
+    """``boat.sparse = False``: the thesis's sparse homing (6.1), which ignores the recorded
+    command: from behind a node the boat drives at the homing's speed, not the recorded one."""
+    arb = Arbiter(ArbiterConfig(boat=BoatControlConfig(sparse=False)), BoatStage())
+    homing = homing_from_truth(Pose2D(0.0, 0.0, 0.0), -0.3)  # the node behind
+    recorded = np.array([V, 0.0, 0.0, 0.0, 0.0, 0.0])
+    vx = [
+        float(arb.step(ArbiterInput(0.1 * k, ArbiterMode.SPARSE, homing, recorded_twist=recorded))
+              .twist_robot[0])
+        for k in range(30)
+    ]  # fmt: skip
+    assert vx[-1] < 0.0  # backs towards it
+    arb = Arbiter(ArbiterConfig(), BoatStage())
+    vx = [
+        float(arb.step(ArbiterInput(0.1 * k, ArbiterMode.SPARSE, homing, recorded_twist=recorded))
+              .twist_robot[0])
+        for k in range(30)
+    ]  # fmt: skip
+    assert vx[-1] >= BoatControlConfig().min_steerage_mps - 1e-9  # the boat law drives on

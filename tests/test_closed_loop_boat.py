@@ -109,3 +109,46 @@ def test_in_the_hardest_wind_every_thrust_is_safe_and_the_boat_never_waits(taugh
     assert result.log.states[-1] in ("FINISHED", "LOST")
     assert result.metrics.lateral_max_m < 2.5
     assert math.isfinite(result.metrics.final_position_error_m)
+
+
+@pytest.fixture(scope="module")
+def taught_sparse() -> Any:
+    with Simulation(make_scenario("harbor_short")) as sim:
+        return teach(sim, ["sparse"])
+
+
+def run_sparse(taught: Any, wind: float, watch: Watch, seed: int = 0) -> Any:
+    sc = make_scenario("harbor_short")
+    with Simulation(sc.with_(water=water(wind, 0)), seed=seed) as sim:
+        return repeat(
+            sim, taught.paths["sparse"], taught.path_poses(), "sparse", repeat_start(sc),
+            time_limit(sc, taught.duration_s), monitor=watch,
+        )  # fmt: skip
+
+
+@pytest.mark.parametrize("wind", [0.0, 1.5])
+def test_a_sparse_boat_drives_through_its_nodes_to_the_dock(
+    taught_sparse: Any, wind: float
+) -> None:
+    """Sparse, calm and in 1.5 m/s of gusting cross wind: the boat drives through its nodes
+    (``sparse.passing``) and finishes at the dock, moving forward up to the last node. The
+    thesis's sparse homing, converging on every node, reversed and drifted here: REPEATING at
+    19 % of the path when the time ran out, 4.2 m from the dock. Over five noise seeds in wind:
+    final 0.34-0.56 m, lateral max 0.34-0.51 m; calm 2 cm."""
+    watch = Watch()
+    result = run_sparse(taught_sparse, wind, watch)
+    m = result.metrics
+    assert result.log.states[-1] == "FINISHED"
+    assert m.final_position_error_m <= (0.1 if wind == 0.0 else 1.5 * DOCK_RADIUS_M)
+    assert m.lateral_max_m < (0.1 if wind == 0.0 else 0.75)
+    passed = [e for e in result.log.events if "passed the node" in e.reason]
+    # in wind every node is passed (19-20 of 19 over five noise seeds); in calm water the
+    # arrival rules reach most of them first (3-8 passed)
+    assert len(passed) >= (1 if wind == 0.0 else len(taught_sparse.paths["sparse"]) // 2)
+    last = len(taught_sparse.paths["sparse"]) - 1
+    through = [v for v, s, n in zip(watch.vx, watch.states, watch.nodes, strict=True)
+               if s == "REPEATING" and n != last]  # fmt: skip
+    assert len(through) > 50
+    assert min(through[10:]) >= 0.0
+    # … but to the last one, where it stops: homed onto it along the path (±0.15 m/s)
+    check_thrusts(watch)

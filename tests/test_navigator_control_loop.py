@@ -9,13 +9,14 @@ deviation ≤ 3 % of it).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
 
 from lagged_world import TAUGHT_SPEED_MPS, Taught, make_world, repeat, settled_metrics, teach
 from snapnav.core.arbiter import ArbiterConfig
-from snapnav.core.arbiter.config import DenseControlConfig
+from snapnav.core.arbiter.config import BoatControlConfig, DenseControlConfig
 from snapnav.core.homing import HomingConfig
 from snapnav.core.navigator import BOAT_MIN_RATE, Navigator, NavigatorConfig
 from snapnav.core.supervisor import DenseConfig, SupervisorConfig, SupervisorState
@@ -127,3 +128,12 @@ def test_a_boat_gets_the_boat_law_and_a_ground_robot_the_time_constant_law() -> 
     )
     old = Navigator(cam, thesis)  # the thesis's boat: its law and hold-and-resume playback
     assert (old.arbiter.dense_law, old.supervisor.config.dense.playback) == ("thesis", "pause")
+    # a sparse boat drives through its nodes unless on the thesis's law or told otherwise
+    assert boat.supervisor.config.sparse.passing == "on"
+    assert (ground.supervisor.config.sparse.passing, old.supervisor.config.sparse.passing) == (
+        "off", "off",
+    )  # fmt: skip
+    homes = dataclasses.replace(thesis.arbiter, control=DenseControlConfig(),
+                                boat=BoatControlConfig(sparse=False))  # fmt: skip
+    no_pass = Navigator(cam, dataclasses.replace(thesis, arbiter=homes))
+    assert no_pass.supervisor.config.sparse.passing == "off"

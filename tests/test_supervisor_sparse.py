@@ -16,6 +16,7 @@ from snapnav.core.supervisor import (
     ThresholdArrival,
     Trigger,
 )
+from snapnav.errors import ConfigError
 from synthetic_world import homing_fail, homing_ok, scripted_path
 
 
@@ -105,3 +106,33 @@ def test_arrival_must_lie_below_node_creation() -> None:
 
     with pytest.raises(ConfigError, match="reachable"):
         SparseConfig(new_node_magnitude=0.1, arrival_magnitude=0.2)
+
+
+def test_with_passing_a_node_the_robot_is_past_counts_as_reached() -> None:
+    """``sparse.passing = "on"`` (a boat's default): past the node (its snapshot behind the
+    robot) is an arrival, however large the magnitude; the node's recorded command is sent as
+    the feed-forward, and zero at the last node, which only the arrival rules reach."""
+    sup = start(n=3, passing="on")
+    ahead, behind = homing_ok(0.4, (0.4, 0, 0, 0, 0, 0)), homing_ok(0.4, (-0.05, 0, 0, 0, 0, 0))
+    step = sup.update(0.1, ahead)
+    assert step.node_index == 0
+    assert step.recorded_twist[0] == pytest.approx(0.3)
+    step = sup.update(0.2, behind)
+    assert step.node_index == 1
+    assert "passed the node" in step.events[0].reason
+    assert sup.update(0.3, behind).node_index == 2
+    for k in range(4, 12):  # the last node: past it is not the end …
+        step = sup.update(0.1 * k, behind)
+    assert step.state is SupervisorState.REPEATING
+    assert not step.recorded_twist.any()
+    for k in range(12, 20):  # … converging on it is
+        step = sup.update(0.1 * k, homing_ok(0.01, (0.01, 0, 0, 0, 0, 0)))
+    assert step.state is SupervisorState.FINISHED
+
+
+def test_without_passing_a_node_behind_is_not_reached() -> None:
+    sup = start(n=3, passing="off", stall_s=None)
+    behind = homing_ok(0.4, (-0.4, 0, 0, 0, 0, 0))
+    assert [sup.update(0.1 * k, behind).node_index for k in range(1, 8)] == [0] * 7
+    with pytest.raises(ConfigError, match="passing"):
+        SparseConfig(passing="sometimes")  # type: ignore[arg-type]

@@ -229,8 +229,15 @@ def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
     the playback rate; so does a boat, with the rate bounded below by :data:`BOAT_MIN_RATE`
     (a drifting boat must not stop to wait for the reference: lag changes its speed, not
     whether it moves). A boat on the thesis's dense law (``arbiter.control.law = "thesis"``)
-    keeps the thesis's hold-and-resume playback."""
+    keeps the thesis's hold-and-resume playback. ``sparse.passing = "auto"`` is resolved too:
+    on for a boat on the boat law with ``arbiter.boat.sparse``, which then drives through the
+    sparse nodes, off otherwise."""
     sup = config.supervisor
+    boat_law = config.robot == "boat" and config.arbiter.control.law in ("auto", "boat")
+    if sup.sparse.passing == "auto":
+        on = boat_law and config.arbiter.boat.sparse
+        sparse = dataclasses.replace(sup.sparse, passing="on" if on else "off")
+        sup = dataclasses.replace(sup, sparse=sparse)
     if sup.dense.playback != "auto":
         return sup
     if config.robot != "boat":

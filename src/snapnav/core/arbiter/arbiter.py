@@ -488,6 +488,13 @@ class Arbiter:
             return zero, f, "teach", "teach: no fresh operator command"
         failed = self._failure_age < self._homing_age
         w = self._watchdog_factor()
+        if mode is ArbiterMode.SPARSE and self.dense_law == "boat" and self.config.boat.sparse:
+            # node by node with the boat law: through a node the teacher drove through (the
+            # along error is not corrected: lead = a), onto one the teacher stopped at
+            recorded = self._recorded if self._recorded is not None else zero
+            e = self._error
+            lead = e.along_m if e is not None and recorded.vx != 0.0 else 0.0
+            return self._boat(recorded, failed, w, note, lead)
         if mode is ArbiterMode.SPARSE:
             if failed:
                 f = min(ramp_down(self._failure_age, 0.0, s.stop_ramp_s), w)
@@ -538,9 +545,11 @@ class Arbiter:
         return self._dense_tail(cmd, note)
 
     def _boat(
-        self, recorded: Planar, failed: bool, w: float, note: Note
+        self, recorded: Planar, failed: bool, w: float, note: Note, lead_m: float | None = None
     ) -> tuple[Planar, float, str, str]:
-        """The boat law (:mod:`snapnav.core.arbiter.boat_tracking`): drift estimate, then track."""
+        """The boat law (:mod:`snapnav.core.arbiter.boat_tracking`): drift estimate, then track;
+        ``lead_m`` (None: the playback's) is where along the node the boat should be."""
+        lead = self._lead if lead_m is None else lead_m
         cfg = self.config.boat
         usable = self._error is not None and not failed and w > 0.0
         if self._error is not None and not usable:
@@ -564,7 +573,7 @@ class Arbiter:
             psi_ref = heading_reference(self._error, recorded.vx, self._drift.value, timing, cfg)
             self._yaw_bias.update(self._error.heading_rad - psi_ref, self._dt, timing, cfg)
         cmd, reason = boat_track(
-            recorded, self._error if usable else None, self._lead, self._drift.value, timing,
+            recorded, self._error if usable else None, lead, self._drift.value, timing,
             cfg, w, self._yaw_bias.value,
         )  # fmt: skip
         note("tracking", reason)

@@ -232,6 +232,12 @@ class BoatControlConfig:
       speed's own magnitude when that is lower.
     - ``min_lookahead_speed_mps = 0.1``: below it the cross-track term and the drift estimate
       fade with the speed (at the end of the path the boat homes along and in heading only).
+    - ``sparse = True``: a sparse repeat is followed by this law too, node by node: the
+      node's recorded command is the feed-forward and the boat passes through the node instead
+      of converging on it (no along-track correction; the supervisor's ``sparse.passing``
+      counts a node reached once the boat is past it), except at the last node, whose
+      feed-forward is zero and which the along-track loop homes on. False: the thesis's sparse
+      homing (6.1), which reverses and drifts in wind (``docs/boat.md``).
     """
 
     latency_s: float = 0.1
@@ -248,10 +254,12 @@ class BoatControlConfig:
     measure_response: bool = False
     max_response_s: float = 12.0
     max_response_boost: float = 4.0
+    sparse: bool = True
 
     def __post_init__(self) -> None:
-        if not isinstance(self.measure_response, bool):
-            raise ConfigError("BoatControlConfig.measure_response must be true or false")
+        for flag in ("measure_response", "sparse"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ConfigError(f"BoatControlConfig.{flag} must be true or false")
         _check(
             self,
             positive=(

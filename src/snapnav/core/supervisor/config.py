@@ -55,6 +55,14 @@ class SparseConfig:
             median window is short and the separation small.
         belief: the filter over the nodes; sparse nodes are far apart, so the confidence radius
             and the tracked offsets are one node.
+        passing: ``"on"``: a node other than the last also counts as reached once the robot is
+            past it — its position along the node, a = −x·cos θ − y·sin θ from the homing's
+            snapshot pose (x, y, θ) in the robot frame (:func:`~snapnav.core.arbiter.tracking.
+            path_error`), is ≥ 0 — and the node's recorded command goes to the arbiter as the
+            feed-forward (zero at the last node), so that a robot that cannot stop at every node
+            drives through them (a boat: stopped, it drifts). ``"auto"``: on for a boat whose
+            arbiter follows sparse nodes with the boat law (``arbiter.boat.sparse``), off
+            otherwise (the thesis's chain: converge on every node, 5.2.1).
     """
 
     new_node_magnitude: float = 0.35
@@ -67,6 +75,7 @@ class SparseConfig:
     stall_magnitude: float = 0.25
     double_check_after_nodes: int = 3
     double_check_tolerance_nodes: int = 1
+    passing: Literal["auto", "on", "off"] = "auto"
     localization: LocalizationConfig = field(
         default_factory=lambda: LocalizationConfig(
             median_window=3, min_separation_nodes=2, ridge_ratio=1.25
@@ -100,6 +109,8 @@ class SparseConfig:
             raise ConfigError(f"sparse.min_node_features must be ≥ 0, got {self.min_node_features}")
         if self.double_check_after_nodes < 1 or self.double_check_tolerance_nodes < 0:
             raise ConfigError("sparse double check needs after_nodes ≥ 1 and tolerance ≥ 0")
+        if self.passing not in ("auto", "on", "off"):
+            raise ConfigError(f"sparse.passing must be 'auto', 'on' or 'off', got {self.passing!r}")
 
 
 @dataclass(frozen=True)

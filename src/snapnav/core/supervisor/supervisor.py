@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from snapnav.core.arbiter.tracking import path_error
 from snapnav.core.homing.result import HomingResult
 from snapnav.core.localize.belief import NodeBelief, StartEvidence
 from snapnav.core.localize.config import BeliefConfig, LocalizationConfig, recognised
@@ -1101,12 +1102,14 @@ class Supervisor:
         assert fol is not None
         node = self._start + fol.position
         m = homing.magnitude if (homing is not None and homing.ok) else math.inf
-        if fol.arrived(stamp, m):
+        along = self._passed(homing) if not fol.at_last else None
+        if fol.arrived(stamp, m) or along is not None:
             value = fol.detector.value
             how = "stalled near the node" if getattr(fol.detector, "stalled", False) else "by"
-            self._fire(
-                stamp, Trigger.ARRIVED, f"{how} {self.config.sparse.arrival} {value:.3f}", node
-            )
+            what = f"{how} {self.config.sparse.arrival} {value:.3f}"
+            if along is not None:
+                what = f"passed the node (along {along:+.3f} m)"
+            self._fire(stamp, Trigger.ARRIVED, what, node)
             if self._check_index is not None and node >= self._check_index:
                 self._enter_double_check(stamp, node)
                 return self._step(arrival_value=value)
@@ -1116,6 +1119,25 @@ class Supervisor:
             fol.advance()
             return self._step(arrival_value=value)
         return self._step(arrival_value=fol.detector.value)
+
+    def _passes_through(self, node: int | None, from_map: bool) -> bool:
+        """Whether this step drives through sparse node ``node`` with its recorded command."""
+        return (
+            self.config.sparse.passing == "on"
+            and self.variant == "sparse"
+            and self._state is S.REPEATING
+            and from_map
+            and node is not None
+            and 0 <= node < self._n_nodes
+        )
+
+    def _passed(self, homing: HomingResult | None) -> float | None:
+        """With ``sparse.passing = "on"``: the robot's position along its node (m, ≥ 0) when a
+        good homing puts it past the node, else None."""
+        if self.config.sparse.passing != "on" or homing is None or not homing.ok:
+            return None
+        along = path_error(*homing.pose_error()).along_m
+        return along if math.isfinite(along) and along >= 0.0 else None
 
     def _tick_dense_reverse(self, stamp: float, homing: HomingResult | None) -> SupervisorStep:
         pb = self._playback
@@ -1214,7 +1236,14 @@ class Supervisor:
         dense_forward = self._state in (S.REPEATING, S.PAUSED) and self.variant == "dense"
         if dense_forward and node is not None and recorded is None:
             recorded = self._commands[node]
-        if recorded is None or self.drive is Drive.STOP or self.variant == "sparse":
+        if self._passes_through(node, from_map):
+            # sparse with passing: the node's recorded command, zero at the last node (homed on)
+            recorded = self._commands[node] if node != self._n_nodes - 1 else _ZERO
+        if (
+            recorded is None
+            or self.drive is Drive.STOP
+            or (self.variant == "sparse" and not self._passes_through(node, from_map))
+        ):
             recorded = _ZERO
         key = (node, from_map)
         changed = node is not None and key != self._prev_key
