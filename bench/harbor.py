@@ -8,7 +8,7 @@ scale with the wind (:func:`water`):
 - gusts σ = 0.2 (τ = 3 s), waves H = 0.25 m × wind/3 m/s, period 2 s;
 - dense and sparse from the on-path start; dense also from ±1 m beside the path and ±5° turned
   at the winds of ``--all-starts`` (default 3 m/s; ``--quick``: none); ``--seeds N`` repeats
-  the on-path dense run with N − 1 more gust seeds and wind directions;
+  the on-path runs (dense and sparse) with N − 1 more gust seeds and wind directions;
 - ``--mismatch``: in calm water also the on-path dense run of a boat whose dynamics differ from
   the navigator's model (mass and added mass × 2, every drag × 0.5, thrusts lagging 1 s),
   commanded through the twist only (its own steady-state inverse turns the twist into thrusts,
@@ -274,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
             with Simulation(sc_w, seed=seed) as sim:
                 plan = [("dense", name, st) for name, st in starts.items() if seed == 0 or
                         name == "on_path"]  # fmt: skip
-                if seed == 0 and not args.no_sparse:
+                if not args.no_sparse:
                     plan.append(("sparse", "on_path", STARTS["on_path"]))
                 for variant, name, st in plan:
                     label = f"{variant} wind {wind:g} seed {seed} {name}"

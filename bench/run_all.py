@@ -229,7 +229,6 @@ JOBS: tuple[Job, ...] = (
             "1.5",
             "3",
             "--quick",
-            "--no-sparse",
             "--seeds",
             "3",
             "--out",
