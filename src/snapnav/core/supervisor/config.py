@@ -57,8 +57,8 @@ class SparseConfig:
             and the tracked offsets are one node.
         passing: ``"on"``: a node other than the last also counts as reached once the robot is
             past it — its position along the node, a = −x·cos θ − y·sin θ from the homing's
-            snapshot pose (x, y, θ) in the robot frame (:func:`~snapnav.core.arbiter.tracking.
-            path_error`), is ≥ 0 — and the node's recorded command goes to the arbiter as the
+            snapshot pose (x, y, θ) in the robot frame (``path_error`` of the arbiter's
+            tracking), is ≥ 0 — and the node's recorded command goes to the arbiter as the
             feed-forward (zero at the last node), so that a robot that cannot stop at every node
             drives through them (a boat: stopped, it drifts). ``"auto"``: on for a boat whose
             arbiter follows sparse nodes with the boat law (``arbiter.boat.sparse``), off
