@@ -20,7 +20,10 @@ Configurations (``--configs``, all by default):
   depth;
 - ``taught_true``: as ``taught`` with the true motion between nodes (what perfect odometry
   would give);
-- ``true_depth``: every snapshot keypoint at the simulator's true depth (the upper bound).
+- ``true_depth``: every snapshot keypoint at the simulator's true depth (the upper bound);
+- ``compass``: as ``taught``, then the pose solved again with the snapshot's yaw known
+  (:func:`~snapnav.core.homing.derotate.pose_with_known_yaw`, the true relative yaw: what a
+  compass on both runs would give); ``compass_2deg``: that yaw with 2° of noise (σ, seeded).
 
 This is a benchmark, never a test: it asserts nothing and reports what it measured.
 
@@ -43,6 +46,7 @@ import numpy as np
 
 from provenance import provenance
 from snapnav.core.camera import CameraModel
+from snapnav.core.homing.derotate import pose_with_known_yaw
 from snapnav.core.homing.pipeline import VisualHoming
 from snapnav.core.navigator import Navigator, NavigatorConfig
 from snapnav.core.taught_depth import (
@@ -59,7 +63,11 @@ from snapnav.sim.scenarios import half_resolution, make_scenario
 from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results" / "boat_observability.json"
-CONFIGS = ("fallback", "infinity", "taught_before", "taught", "taught_true", "true_depth")
+CONFIGS = (
+    "fallback", "infinity", "taught_before", "taught", "taught_true", "true_depth", "compass",
+    "compass_2deg",
+)  # fmt: skip
+COMPASS_NOISE_RAD = math.radians(2.0)
 #: lateral offsets (m) and turns (rad) of the boat from a taught node (every combination)
 LATERAL_M = (-2.0, -1.0, 0.0, 1.0, 2.0)
 TURNS_RAD = (-0.17, 0.0, 0.17)
@@ -102,6 +110,8 @@ def target_view(
     view: View = path.view(i)
     if config == "true_depth":
         return true_depth_view(sim, view, Pose2D(*poses[i]))
+    if config.startswith("compass"):
+        config = "taught"
     if not config.startswith("taught"):
         return view
     if config == "taught_before":
@@ -172,6 +182,7 @@ def main(argv: list[str] | None = None) -> int:
             far = "infinity" if c == "infinity" else "fallback"
             homings[c] = VisualHoming(sc.camera, replace(base, far_points=far))
         rows: list[dict[str, Any]] = []
+        rng = np.random.default_rng(0)  # the compass noise
         for i in nodes:
             node = tuple(float(v) for v in poses[i])
             targets = {
@@ -193,6 +204,16 @@ def main(argv: list[str] | None = None) -> int:
                     res = h.home(view, targets[c])
                     if res.ok:
                         q = np.asarray(res.twist_robot, dtype=np.float64) / res.gain
+                        if c.startswith("compass"):
+                            yaw = truth[2] + (
+                                COMPASS_NOISE_RAD * rng.normal() if c == "compass_2deg" else 0.0
+                            )
+                            known = pose_with_known_yaw(
+                                sc.camera, res.current_uv, res.target_uv, res.inlier_depth_m,
+                                yaw, res.gain,
+                            )  # fmt: skip
+                            if known is not None:
+                                q[[0, 1, 5]] = known
                         row[c] = {"x": float(q[0]), "y": float(q[1]), "yaw": float(q[5]),
                                   "inliers": int(res.n_inliers)}  # fmt: skip
                     else:

@@ -10,7 +10,7 @@ import pytest
 
 from snapnav.core.camera import kinect_camera
 from snapnav.core.homing.control_law import camera_to_robot, robot_to_camera
-from snapnav.core.homing.derotate import composed_pose, derotated_points
+from snapnav.core.homing.derotate import composed_pose, derotated_points, pose_with_known_yaw
 from snapnav.core.homing.pipeline import HomingConfig, VisualHoming
 from snapnav.core.view import View
 from snapnav.errors import ConfigError
@@ -113,3 +113,29 @@ def test_derotation_keeps_points_at_infinity_and_fails_safely_on_nothing() -> No
     res = homing.home(homing.describe(black), homing.describe(black))
     assert not res.ok
     assert res.reason.name == "TOO_FEW_FEATURES"
+
+
+@pytest.mark.parametrize("snapshot", [(0.2, 1.0, 0.42), (0.3, -1.0, -0.35), (0.2, 0.5, -0.42)])
+def test_a_known_yaw_gives_the_sideways_offset(snapshot: tuple[float, float, float]) -> None:
+    """With the snapshot's yaw known (a compass on both runs) the translation is solved on its
+    own: 20–24° turned and up to a metre beside, the first-order solve puts 0.6–1.5 m of
+    forward and 0.2–0.6 m of sideways error into the pose; the known-yaw solve is within a
+    tenth of the offset (measured 0–10 %, its own first-order error in the translation)."""
+    current, target = _views(snapshot)
+    res = VisualHoming(CAM, HomingConfig()).home(current, target)
+    assert res.ok
+    x, y, yaw = snapshot
+    pose = pose_with_known_yaw(CAM, res.current_uv, res.target_uv, res.inlier_depth_m, yaw)
+    assert pose is not None
+    assert pose[2] == yaw
+    assert abs(pose[0] - x) < 0.05
+    assert abs(pose[1] - y) < 0.12 * abs(y) + 0.01
+    first = np.asarray(res.twist_robot)[[0, 1, 5]] / res.gain
+    assert abs(first[1] - y) > 2.0 * abs(pose[1] - y)  # the first-order solve: far worse
+
+
+def test_a_known_yaw_that_cannot_be_used_gives_none() -> None:
+    uv = np.array([[100.0, 200.0], [500.0, 260.0], [320.0, 100.0]])
+    assert pose_with_known_yaw(CAM, uv, uv, np.full(3, 4.0), math.nan) is None
+    assert pose_with_known_yaw(CAM, uv[:1], uv[:1], np.full(1, 4.0), 0.1) is None
+    assert pose_with_known_yaw(CAM, uv, uv, np.full(3, 4.0), 0.1, gain=0.0) is None

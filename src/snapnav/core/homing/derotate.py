@@ -69,3 +69,47 @@ def composed_pose(cam: CameraModel, yaw_rad: float, pose_in_turned: FloatArray) 
     Rt = _rz(yaw_rad)[:2, :2]
     xy = Rt @ (np.asarray(pose_in_turned[:2], dtype=np.float64) + Rt.T @ r - r)
     return np.array([xy[0], xy[1], yaw_rad + float(pose_in_turned[2])])
+
+
+def pose_with_known_yaw(
+    cam: CameraModel,
+    uv: FloatArray,
+    uv_star: FloatArray,
+    depth_m: FloatArray,
+    yaw_rad: float,
+    gain: float = 1.0,
+) -> FloatArray | None:
+    """The snapshot pose (x, y, θ) in the robot frame when its yaw θ is known from outside the
+    image — a compass or an IMU heading recorded on both runs, θ = ψ_snapshot − ψ_robot.
+
+    Steps 2 and 3 with θ̂ = θ and no rotation left to solve: the current points ``uv`` (N×2, at
+    ``depth_m``, matched to ``uv_star``) are turned by θ, then only the translation is solved,
+    λ·(p* − p′) = J_v(p′, Z′)·(vx, vy) (eq. 4.6 with the ωz column of the planar motion
+    removed), and (x₂, y₂) = (vx, vy)/λ composed as in step 3 with θ₂ = 0. With the rotation
+    known the sideways offset no longer trades against it. None when θ, a point or the solve is
+    not finite, or fewer than two points are left.
+
+    >>> from snapnav.core.camera import kinect_camera
+    >>> cam = kinect_camera()
+    >>> uv = np.array([[100.0, 200.0], [500.0, 260.0], [320.0, 100.0]])
+    >>> pose_with_known_yaw(cam, uv, uv, np.full(3, 4.0), 0.0).round(6).tolist()
+    [0.0, 0.0, 0.0]
+    """
+    from snapnav.core.homing.control_law import _jacobian_blocks, motion_basis
+
+    if not math.isfinite(yaw_rad) or not (math.isfinite(gain) and gain > 0.0):
+        return None
+    p = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    ps = np.asarray(uv_star, dtype=np.float64).reshape(-1, 2)
+    p2, z2 = derotated_points(cam, p, np.asarray(depth_m, dtype=np.float64).reshape(-1), yaw_rad)
+    keep = np.all(np.isfinite(p2), axis=1) & np.all(np.isfinite(ps), axis=1) & (z2 > 0.0)
+    if np.count_nonzero(keep) < 2:
+        return None
+    basis = motion_basis(cam, "planar")
+    assert basis is not None
+    J = _jacobian_blocks(cam, p2[keep], z2[keep]).reshape(-1, 6) @ basis[:, :2]
+    b = gain * (ps[keep] - p2[keep]).reshape(-1)
+    v, *_ = np.linalg.lstsq(J, b, rcond=None)
+    if not np.all(np.isfinite(v)):
+        return None
+    return composed_pose(cam, yaw_rad, np.array([v[0] / gain, v[1] / gain, 0.0]))
