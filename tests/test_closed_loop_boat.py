@@ -152,3 +152,26 @@ def test_a_sparse_boat_drives_through_its_nodes_to_the_dock(
     assert min(through[10:]) >= 0.0
     # … but to the last one, where it stops: homed onto it along the path (±0.15 m/s)
     check_thrusts(watch)
+
+
+def test_a_boat_lagging_behind_its_playback_is_not_ended_at_a_wall_short_of_the_end() -> None:
+    """3 m/s of wind from 1 m beside the path: the boat lags 1.7 m behind its playback and
+    stops for the boathouse's wall. The played-back node has 0.9 m of path left, the wall is
+    1.2 m ahead: measured from that node the wall is "beyond the end", and the repeat used to
+    end there, FINISHED, 3.2 m from the dock. Measured from where the boat's homing puts it,
+    the wall is in the way: the run is not ended by that rule (it is LOST when homing fails)."""
+    sc = make_scenario("harbor")
+    with Simulation(sc) as sim:
+        taught = teach(sim, ["dense"])
+    sc_w = sc.with_(water=water(3.0, 0))
+    with Simulation(sc_w, seed=0) as sim:
+        result = repeat(
+            sim, taught.paths["dense"], taught.path_poses(), "dense",
+            repeat_start(sc_w, 1.0, 0.0), time_limit(sc_w, taught.duration_s),
+            label="dense wind 3 seed 0 left_1m",
+        )  # fmt: skip
+    ended = [e for e in result.log.events if "beyond the path's end" in e.reason]
+    far = result.metrics.final_position_error_m > 1.0
+    assert far  # the boat does not get near the dock in this wind (docs/boat.md)
+    assert not ended, ended
+    assert result.log.states[-1] != "FINISHED"

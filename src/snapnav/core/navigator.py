@@ -67,6 +67,7 @@ from snapnav.core.arbiter import (
 )
 from snapnav.core.arbiter.robots import BoatParams, DiffDriveParams
 from snapnav.core.arbiter.safety import ObstacleStatus, corridor_length
+from snapnav.core.arbiter.tracking import path_error
 from snapnav.core.camera import CameraModel
 from snapnav.core.experiences import ExperienceConfig, Experiences
 from snapnav.core.features import (
@@ -382,6 +383,8 @@ class Navigator:
         self._node: int | None = None  # the supervisor's node at the last frame
         self._held = False  # paused for an obstacle at the last frame
         self._held_since: float | None = None  # … since this stamp
+        #: the robot's pose relative to a node (index, along, cross) from its last good homing
+        self._node_error: tuple[int, float, float] | None = None
 
     # -- properties ----------------------------------------------------------------------------
     @property
@@ -891,6 +894,7 @@ class Navigator:
         self._last_stamp = -math.inf
         self._offset, self._jump_from = 0.0, None
         self._sup_shift, self._held, self._held_since = 0.0, False, None
+        self._node_error = None
         kw = {"path": path, "localize": localize, "start_index": start_index}
         if stamp is None:
             self._pending = ("repeat", kw)
@@ -946,6 +950,11 @@ class Navigator:
                             lambda v: self.homing.home(view, v), target.index, homing
                         )
                     self._track_step(view, sstamp, stamp - previous, target, homing)
+                    if target.from_map and place_score(homing) >= sup.belief_config.check_min_score:
+                        # a homing that recognises its place (a person filling the view makes
+                        # one that does not: its pose is not the robot's)
+                        e = path_error(*homing.pose_error())
+                        self._node_error = (target.index, e.along_m, e.cross_m)
             record_ref = sup.record_reference
             record_homing = (
                 self.homing.home(view, record_ref)
@@ -991,15 +1000,25 @@ class Navigator:
         )
 
     def _remaining_m(self) -> float:
-        """The taught path left from the played-back node of a dense repeat (m, its recorded
-        driving, ``PathOdometry.arc``); +inf when not known."""
+        """How far the robot is from the end of a dense path (m); +inf when not known.
+
+        From the played-back node k, L_k = arc_end − arc_k of its recorded driving
+        (``PathOdometry.arc``); with the robot's pose relative to a node j from its last homing
+        that recognised its place (place score ≥ ``belief.check_min_score``; along a, cross d:
+        :func:`~snapnav.core.arbiter.tracking.path_error`), the
+        straight distance to the end as if the path ran straight on from j,
+        √(max(0, L_j − a)² + d²): a robot lagging behind the playback or off to the side has
+        that much further to go than the node says."""
         path, node = self._path, self._node
         if self._drive is not Drive.DENSE or path is None or node is None:
             return math.inf
         arc = self._path_odometry().arc
         if not 0 <= node < arc.shape[0]:
             return math.inf
-        return float(arc[-1] - arc[node])
+        if self._node_error is None or not 0 <= self._node_error[0] < arc.shape[0]:
+            return float(arc[-1] - arc[node])
+        j, along, cross = self._node_error
+        return float(math.hypot(max(0.0, float(arc[-1] - arc[j]) - along), cross))
 
     def _end_if_blocked(self, stamp: float, events: list[Event]) -> None:
         """End a dense repeat held for an obstacle *beyond the end* of the path — no nearer than
