@@ -158,8 +158,9 @@ def test_a_boat_lagging_behind_its_playback_is_not_ended_at_a_wall_short_of_the_
     """3 m/s of wind from 1 m beside the path: the boat lags 1.7 m behind its playback and
     stops for the boathouse's wall. The played-back node has 0.9 m of path left, the wall is
     1.2 m ahead: measured from that node the wall is "beyond the end", and the repeat used to
-    end there, FINISHED, 3.2 m from the dock. Measured from where the boat's homing puts it,
-    the wall is in the way: the run is not ended by that rule (it is LOST when homing fails)."""
+    end there, FINISHED, 3.2 m from the dock. Only a recent homing that shows the boat on its
+    path (recognised, near its node) may place it at the end; none does here, and the run is
+    not ended by that rule (it is LOST when homing fails)."""
     sc = make_scenario("harbor")
     with Simulation(sc) as sim:
         taught = teach(sim, ["dense"])

@@ -383,8 +383,9 @@ class Navigator:
         self._node: int | None = None  # the supervisor's node at the last frame
         self._held = False  # paused for an obstacle at the last frame
         self._held_since: float | None = None  # … since this stamp
-        #: the robot's pose relative to a node (index, along, cross) from its last good homing
-        self._node_error: tuple[int, float, float] | None = None
+        #: the robot's pose relative to a node (index, along, cross, stamp) from its last homing
+        #: that showed it on its path (:meth:`_on_path`)
+        self._node_error: tuple[int, float, float, float] | None = None
 
     # -- properties ----------------------------------------------------------------------------
     @property
@@ -950,11 +951,9 @@ class Navigator:
                             lambda v: self.homing.home(view, v), target.index, homing
                         )
                     self._track_step(view, sstamp, stamp - previous, target, homing)
-                    if target.from_map and place_score(homing) >= sup.belief_config.check_min_score:
-                        # a homing that recognises its place (a person filling the view makes
-                        # one that does not: its pose is not the robot's)
+                    if self._on_path(homing) and target.from_map:
                         e = path_error(*homing.pose_error())
-                        self._node_error = (target.index, e.along_m, e.cross_m)
+                        self._node_error = (target.index, e.along_m, e.cross_m, stamp)
             record_ref = sup.record_reference
             record_homing = (
                 self.homing.home(view, record_ref)
@@ -999,25 +998,35 @@ class Navigator:
             obstacle_hold=self._held,
         )
 
-    def _remaining_m(self) -> float:
+    def _on_path(self, homing: HomingResult) -> bool:
+        """Whether a homing shows the robot on its path: it recognises its place (place score
+        ≥ ``belief.check_min_score``; a person filling the view makes one that does not) and
+        puts the robot near its node (magnitude ≤ ``dense.pause_magnitude``, below which the
+        playback does not wait for the robot)."""
+        sup = self.supervisor
+        return bool(
+            homing.ok
+            and place_score(homing) >= sup.belief_config.check_min_score
+            and homing.magnitude <= sup.config.dense.pause_magnitude
+        )
+
+    def _remaining_m(self, held_since: float) -> float:
         """How far the robot is from the end of a dense path (m); +inf when not known.
 
-        From the played-back node k, L_k = arc_end − arc_k of its recorded driving
-        (``PathOdometry.arc``); with the robot's pose relative to a node j from its last homing
-        that recognised its place (place score ≥ ``belief.check_min_score``; along a, cross d:
-        :func:`~snapnav.core.arbiter.tracking.path_error`), the
-        straight distance to the end as if the path ran straight on from j,
-        √(max(0, L_j − a)² + d²): a robot lagging behind the playback or off to the side has
-        that much further to go than the node says."""
-        path, node = self._path, self._node
-        if self._drive is not Drive.DENSE or path is None or node is None:
+        From the robot's pose relative to node j of its last homing that showed it on its path
+        (:meth:`_on_path`; along a, cross d: :func:`~snapnav.core.arbiter.tracking.path_error`),
+        no older than ``lost_after_s`` when the hold began: the straight distance to the end as
+        if the path ran on straight from j, √(max(0, L_j − a)² + d²), L_j = arc_end − arc_j of
+        the recorded driving (``PathOdometry.arc``). Without such a homing the robot's place is
+        not known well enough to end its run (+inf): measured from the played-back node, a boat
+        lagging 1.7 m behind its playback was taken to be at the end."""
+        path, e = self._path, self._node_error
+        if self._drive is not Drive.DENSE or path is None or e is None:
             return math.inf
+        j, along, cross, seen = e
         arc = self._path_odometry().arc
-        if not 0 <= node < arc.shape[0]:
+        if not 0 <= j < arc.shape[0] or held_since - seen > self.supervisor.config.lost_after_s:
             return math.inf
-        if self._node_error is None or not 0 <= self._node_error[0] < arc.shape[0]:
-            return float(arc[-1] - arc[node])
-        j, along, cross = self._node_error
         return float(math.hypot(max(0.0, float(arc[-1] - arc[j]) - along), cross))
 
     def _end_if_blocked(self, stamp: float, events: list[Event]) -> None:
@@ -1033,7 +1042,7 @@ class Navigator:
         if since is None or sup.state is not SupervisorState.REPEATING:
             return
         held_s = stamp - since
-        left = self._remaining_m()
+        left = self._remaining_m(since)
         if status.zone != "stop" or not math.isfinite(status.distance_m):
             return  # blind, or a stop for no obstacle seen: wait as before
         if held_s < sup.config.dense.pause_timeout_s or not status.distance_m >= left:
