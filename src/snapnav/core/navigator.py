@@ -1031,8 +1031,9 @@ class Navigator:
 
     def _end_if_blocked(self, stamp: float, events: list[Event]) -> None:
         """End a dense repeat held for an obstacle *beyond the end* of the path — no nearer than
-        the path left to drive — once the hold has lasted ``dense.pause_timeout_s``
-        (:meth:`Supervisor.end_run`: FINISHED where the robot stands). A person who steps
+        the robot is from the end (:meth:`_remaining_m`) — once the hold has lasted
+        ``dense.pause_timeout_s`` (:meth:`Supervisor.end_run`: FINISHED where the robot
+        stands). A person who steps
         away within that time lets the run resume and finish on the last node; a wall just
         beyond the end of a path taught up to it, inside the stopping corridor that runs on
         past the last node, never does, and held the run REPEATING until its time ran out
@@ -1049,7 +1050,7 @@ class Navigator:
             return
         reason = (
             f"held {held_s:.1f} s for an obstacle {status.distance_m:.2f} m ahead, beyond the "
-            f"path's end ({left:.2f} m of path left): ending the repeat here"
+            f"path's end (the end {left:.2f} m away): ending the repeat here"
         )
         ended = sup.end_run(stamp - self._sup_shift, reason)
         events.extend(dataclasses.replace(e, stamp=stamp) for e in ended)
