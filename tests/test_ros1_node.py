@@ -926,8 +926,10 @@ def test_ros1_commands_keep_coming_while_localizing(harness: Any, tmp_path: Path
     frame_stamps = np.array(h.frame_stamps)
     ticks = [c[0] for c in h.stamped
              if c[0] >= t0 and np.min(np.abs(frame_stamps - c[0])) > 1e-6]  # fmt: skip
-    assert len(ticks) > 20
-    # the old loop published nothing for as long as a step ran (more than a second here)
+    # enough of the timer's own commands to judge their gaps (a fixed count of more than 20
+    # failed on a machine that localized in 0.95 s: the count below is relative to that time)
+    assert len(ticks) >= 10
+    # the old loop published nothing for as long as a step ran (about a second here)
     assert max(np.diff(ticks)) < 0.5
     # zero while localizing: every command stamped before the state said "repeating" (less the
     # state message's own way here); the repeat's first commands after it may move the robot
