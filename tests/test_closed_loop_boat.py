@@ -50,11 +50,11 @@ class Watch:
         return step
 
 
-def run(taught: Any, wind: float, watch: Watch) -> Any:
+def run(taught: Any, wind: float, watch: Watch, variant: str = "dense", seed: int = 0) -> Any:
     sc = make_scenario("harbor_short")
-    with Simulation(sc.with_(water=water(wind, 0))) as sim:
+    with Simulation(sc.with_(water=water(wind, 0)), seed=seed) as sim:
         return repeat(
-            sim, taught.paths["dense"], taught.path_poses(), "dense", repeat_start(sc),
+            sim, taught.paths[variant], taught.path_poses(), variant, repeat_start(sc),
             time_limit(sc, taught.duration_s), monitor=watch,
         )  # fmt: skip
 
@@ -117,15 +117,6 @@ def taught_sparse() -> Any:
         return teach(sim, ["sparse"])
 
 
-def run_sparse(taught: Any, wind: float, watch: Watch, seed: int = 0) -> Any:
-    sc = make_scenario("harbor_short")
-    with Simulation(sc.with_(water=water(wind, 0)), seed=seed) as sim:
-        return repeat(
-            sim, taught.paths["sparse"], taught.path_poses(), "sparse", repeat_start(sc),
-            time_limit(sc, taught.duration_s), monitor=watch,
-        )  # fmt: skip
-
-
 @pytest.mark.parametrize("wind", [0.0, 1.5])
 def test_a_sparse_boat_drives_through_its_nodes_to_the_dock(
     taught_sparse: Any, wind: float
@@ -136,7 +127,7 @@ def test_a_sparse_boat_drives_through_its_nodes_to_the_dock(
     19 % of the path when the time ran out, 4.2 m from the dock. Over five noise seeds in wind:
     final 0.34-0.56 m, lateral max 0.34-0.51 m; calm 2 cm."""
     watch = Watch()
-    result = run_sparse(taught_sparse, wind, watch)
+    result = run(taught_sparse, wind, watch, "sparse")
     m = result.metrics
     assert result.log.states[-1] == "FINISHED"
     assert m.final_position_error_m <= (0.1 if wind == 0.0 else 1.5 * DOCK_RADIUS_M)

@@ -1033,20 +1033,22 @@ class Navigator:
         """End a dense repeat held for an obstacle *beyond the end* of the path — no nearer than
         the robot is from the end (:meth:`_remaining_m`) — once the hold has lasted
         ``dense.pause_timeout_s`` (:meth:`Supervisor.end_run`: FINISHED where the robot
-        stands). A person who steps
-        away within that time lets the run resume and finish on the last node; a wall just
-        beyond the end of a path taught up to it, inside the stopping corridor that runs on
-        past the last node, never does, and held the run REPEATING until its time ran out
-        (``bench/generalize.py``, a corridor taught at 0.8 m/s: 3 of 5 repeats)."""
+        stands). A person who steps away within that time lets the run resume and finish on the
+        last node; a wall just beyond the end of a path taught up to it, inside the stopping
+        corridor that runs on past the last node, never does, and held the run REPEATING until
+        its time ran out (``bench/generalize.py``, a corridor taught at 0.8 m/s: 3 of 5
+        repeats)."""
         sup, status = self.supervisor, self.arbiter.obstacle.status
         since = self._held_since
         if since is None or sup.state is not SupervisorState.REPEATING:
             return
         held_s = stamp - since
-        left = self._remaining_m(since)
         if status.zone != "stop" or not math.isfinite(status.distance_m):
             return  # blind, or a stop for no obstacle seen: wait as before
-        if held_s < sup.config.dense.pause_timeout_s or not status.distance_m >= left:
+        if held_s < sup.config.dense.pause_timeout_s:
+            return
+        left = self._remaining_m(since)
+        if not status.distance_m >= left:
             return
         reason = (
             f"held {held_s:.1f} s for an obstacle {status.distance_m:.2f} m ahead, beyond the "

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.core.camera import CameraModel
+from snapnav.core.homing.control_law import _jacobian_blocks, motion_basis
 
 FloatArray = NDArray[np.float64]
 
@@ -95,8 +96,6 @@ def pose_with_known_yaw(
     >>> pose_with_known_yaw(cam, uv, uv, np.full(3, 4.0), 0.0).round(6).tolist()
     [0.0, 0.0, 0.0]
     """
-    from snapnav.core.homing.control_law import _jacobian_blocks, motion_basis
-
     if not math.isfinite(yaw_rad) or not (math.isfinite(gain) and gain > 0.0):
         return None
     p = np.asarray(uv, dtype=np.float64).reshape(-1, 2)

@@ -1239,11 +1239,9 @@ class Supervisor:
         if self._passes_through(node, from_map):
             # sparse with passing: the node's recorded command, zero at the last node (homed on)
             recorded = self._commands[node] if node != self._n_nodes - 1 else _ZERO
-        if (
-            recorded is None
-            or self.drive is Drive.STOP
-            or (self.variant == "sparse" and not self._passes_through(node, from_map))
-        ):
+        elif self.variant == "sparse":
+            recorded = _ZERO
+        if recorded is None or self.drive is Drive.STOP:
             recorded = _ZERO
         key = (node, from_map)
         changed = node is not None and key != self._prev_key
