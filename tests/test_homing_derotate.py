@@ -13,7 +13,7 @@ from snapnav.core.homing.control_law import camera_to_robot, robot_to_camera
 from snapnav.core.homing.derotate import composed_pose, derotated_points, pose_with_known_yaw
 from snapnav.core.homing.pipeline import HomingConfig, VisualHoming
 from snapnav.core.view import View
-from snapnav.errors import ConfigError
+from snapnav.errors import ConfigError, InputError
 
 CAM = kinect_camera((0.3, 0.0, 0.5))
 
@@ -139,3 +139,8 @@ def test_a_known_yaw_that_cannot_be_used_gives_none() -> None:
     assert pose_with_known_yaw(CAM, uv, uv, np.full(3, 4.0), math.nan) is None
     assert pose_with_known_yaw(CAM, uv[:1], uv[:1], np.full(1, 4.0), 0.1) is None
     assert pose_with_known_yaw(CAM, uv, uv, np.full(3, 4.0), 0.1, gain=0.0) is None
+    assert pose_with_known_yaw(CAM, uv, uv, np.full(3, np.nan), 0.1) is None  # no usable depth
+    with pytest.raises(InputError, match="N×2"):
+        pose_with_known_yaw(CAM, uv, uv[:2], np.full(3, 4.0), 0.1)
+    with pytest.raises(InputError, match="N×2"):
+        pose_with_known_yaw(CAM, uv, uv, np.full(2, 4.0), 0.1)

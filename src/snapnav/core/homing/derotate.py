@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from snapnav.core.camera import CameraModel
 from snapnav.core.homing.control_law import _jacobian_blocks, motion_basis
+from snapnav.errors import InputError
 
 FloatArray = NDArray[np.float64]
 
@@ -88,7 +89,8 @@ def pose_with_known_yaw(
     λ·(p* − p′) = J_v(p′, Z′)·(vx, vy) (eq. 4.6 with the ωz column of the planar motion
     removed), and (x₂, y₂) = (vx, vy)/λ composed as in step 3 with θ₂ = 0. With the rotation
     known the sideways offset no longer trades against it. None when θ, a point or the solve is
-    not finite, or fewer than two points are left.
+    not finite, or fewer than two points are left; :class:`InputError` for arrays of the wrong
+    shape.
 
     >>> from snapnav.core.camera import kinect_camera
     >>> cam = kinect_camera()
@@ -98,9 +100,13 @@ def pose_with_known_yaw(
     """
     if not math.isfinite(yaw_rad) or not (math.isfinite(gain) and gain > 0.0):
         return None
-    p = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-    ps = np.asarray(uv_star, dtype=np.float64).reshape(-1, 2)
-    p2, z2 = derotated_points(cam, p, np.asarray(depth_m, dtype=np.float64).reshape(-1), yaw_rad)
+    p, ps = np.asarray(uv, dtype=np.float64), np.asarray(uv_star, dtype=np.float64)
+    z = np.asarray(depth_m, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1:] != (2,) or ps.shape != p.shape or z.shape != p.shape[:1]:
+        raise InputError(
+            f"uv and uv_star must be N×2 and depth_m (N,), got {p.shape}, {ps.shape}, {z.shape}"
+        )
+    p2, z2 = derotated_points(cam, p, z, yaw_rad)
     keep = np.all(np.isfinite(p2), axis=1) & np.all(np.isfinite(ps), axis=1) & (z2 > 0.0)
     if np.count_nonzero(keep) < 2:
         return None
