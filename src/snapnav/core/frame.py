@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 from dataclasses import dataclass
 from typing import Any
@@ -9,6 +10,19 @@ from typing import Any
 from numpy.typing import NDArray
 
 from snapnav.errors import InputError, describe
+
+
+def as_heading(value: Any, what: str = "heading_rad") -> float | None:
+    """A heading from a compass or IMU as a float in radians, or None (no heading): a real
+    number, not a string, a bool or another object (:class:`~snapnav.errors.InputError`). A
+    non-finite heading (an IMU that has not settled) is None: homing then uses the image alone.
+    """
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{what} must be a real number of radians or None, got {describe(value)}")
+    out = float(value)
+    return out if math.isfinite(out) else None
 
 
 def as_stamp(value: Any, what: str = "stamp") -> float:
@@ -31,11 +45,17 @@ class Frame:
     ``image``: H×W uint8 grey, or H×W×3 uint8 BGR (converted to grey by ``describe``).
     ``depth``: optional H×W depth image, float metres or uint16 in the depth model's units.
     ``stamp``: capture time in seconds (the core never reads a clock).
+    ``heading_rad``: optional heading ψ of the robot from a compass or an IMU at the capture,
+    radians, counter-clockwise about the robot's z axis in any fixed frame (the same on the
+    teach and the repeat run); homing fuses it with the image's (``HomingConfig.heading_sensor``).
+    None (or not finite): no heading.
     """
 
     image: NDArray[Any]
     stamp: float
     depth: NDArray[Any] | None = None
+    heading_rad: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "stamp", as_stamp(self.stamp, "Frame.stamp"))
+        object.__setattr__(self, "heading_rad", as_heading(self.heading_rad, "Frame.heading_rad"))

@@ -482,7 +482,7 @@ class Navigator:
         if self._path is not None and not self._features_checked:
             self._check_features(self._path)
         try:
-            return self.homing.describe(frame.image, frame.depth, stamp), ""
+            return self.homing.describe(frame.image, frame.depth, stamp, frame.heading_rad), ""
         except InputError as exc:
             return None, str(exc)
 

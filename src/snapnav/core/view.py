@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from snapnav.core.frame import as_stamp
+from snapnav.core.frame import as_heading, as_stamp
 from snapnav.errors import InputError
 
 
@@ -33,6 +33,8 @@ class View:
     - ``thumbnail`` (optional h×w uint8): the grey frame shrunk to 80×60, which the place index
       compares as a whole (:mod:`snapnav.core.localize.glance`). ``describe`` sets it; a view
       read back from a map has None (a map keeps its nodes' thumbnails beside the views).
+    - ``heading_rad`` (optional): the robot's heading from a compass or an IMU when the frame
+      was captured (:attr:`snapnav.Frame.heading_rad`); None: none.
     """
 
     uv: NDArray[np.float64]
@@ -48,6 +50,7 @@ class View:
     image_height: int
     stamp: float | None = None
     thumbnail: NDArray[np.uint8] | None = None
+    heading_rad: float | None = None
 
     def __post_init__(self) -> None:
         n = self.uv.shape[0]
@@ -61,6 +64,7 @@ class View:
             raise InputError(f"View.descriptors must be {n}×D, got shape {self.descriptors.shape}")
         if self.stamp is not None:
             object.__setattr__(self, "stamp", as_stamp(self.stamp, "View.stamp"))
+        object.__setattr__(self, "heading_rad", as_heading(self.heading_rad, "View.heading_rad"))
         t = self.thumbnail
         if t is not None and (not isinstance(t, np.ndarray) or t.ndim != 2 or t.dtype != np.uint8):
             raise InputError("View.thumbnail must be an h×w uint8 array or None")
@@ -106,5 +110,5 @@ class View:
             descriptors=self.descriptors[index], depth_m=self.depth_m[index],
             depth_valid=self.depth_valid[index], feature_type=self.feature_type,
             image_width=self.image_width, image_height=self.image_height, stamp=self.stamp,
-            thumbnail=self.thumbnail,
+            thumbnail=self.thumbnail, heading_rad=self.heading_rad,
         )  # fmt: skip

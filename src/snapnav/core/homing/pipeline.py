@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from snapnav.core.camera import CameraModel
 from snapnav.core.features import FeatureConfig, create_detector, describe
+from snapnav.core.frame import as_heading
 from snapnav.core.homing.control_law import (
     MIN_POINTS,
     MOTIONS,
@@ -63,6 +64,7 @@ FarPoints = Literal["fallback", "infinity"]
 HeadingPrior = Literal["report", "seed"]
 Derotate = Literal["on", "off"]
 RefinePose = Literal["on", "off"]
+HeadingSensor = Literal["hold", "fuse", "off"]
 
 
 # -- configuration and the pipeline -----------------------------------------------------------
@@ -139,6 +141,21 @@ class HomingConfig:
             the placed boat at 20–24° and 1 m: lateral error 0.65 → 0.09 m with the true
             depth, but 0.43 → 0.62 m with depths triangulated along the path).
         refine_min_rad: the least first-pass heading difference that gets the refinement.
+        heading_sensor: what homing does when both views carry a compass / IMU heading
+            (:attr:`snapnav.Frame.heading_rad`), with θ_s = ψ_snapshot − ψ_robot (wrapped) the
+            sensors' heading difference. ``"fuse"`` (default): the current points are turned
+            by θ_s exactly (:mod:`.derotate`), the image measures the heading left over,
+            θ_d = θ_s + θ₂, and the two are averaged by their σ,
+            θ = w·θ_s + (1 − w)·θ_d, w = σ_i²/(σ_i² + σ_s²), where the image's σ grows with
+            the turn it sees first, σ_i = σ_i0 + c·|θ_img| (the first-order model's error and
+            the trade of heading for offset: 4–8° at 22° in ``harbor``, ``docs/boat.md``);
+            then the points are turned by θ and the image solves the translation alone,
+            λ·(p* − p′) = J_v·(vx, vy). Near the snapshot the image's heading wins, across a
+            boat's crab angle the sensors'. ``"hold"``: θ = θ_s. ``"off"``, or no heading in a
+            view: the image alone. Planar motion models only.
+        heading_sensor_sigma_rad: σ_s of the sensors' heading difference between the runs.
+        heading_image_sigma_rad, heading_image_sigma_per_rad: σ_i0 and c of the image's
+            heading for ``"fuse"``.
     """
 
     gain: float = 1.0
@@ -171,6 +188,10 @@ class HomingConfig:
     derotate_min_rad: float = 0.05
     refine_pose: RefinePose = "off"
     refine_min_rad: float = 0.1
+    heading_sensor: HeadingSensor = "fuse"
+    heading_sensor_sigma_rad: float = math.radians(2.0)
+    heading_image_sigma_rad: float = math.radians(0.3)
+    heading_image_sigma_per_rad: float = 0.5
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -228,6 +249,23 @@ class HomingConfig:
         need(
             self.heading_prior in ("report", "seed"),
             f"heading_prior must be 'report' or 'seed', got {self.heading_prior!r}",
+        )
+        need(
+            self.heading_sensor in ("hold", "fuse", "off"),
+            f"heading_sensor must be 'hold', 'fuse' or 'off', got {self.heading_sensor!r}",
+        )
+        need(
+            self.heading_sensor_sigma_rad > 0 and math.isfinite(self.heading_sensor_sigma_rad),
+            f"heading_sensor_sigma_rad must be > 0, got {self.heading_sensor_sigma_rad}",
+        )
+        need(
+            self.heading_image_sigma_rad > 0 and math.isfinite(self.heading_image_sigma_rad),
+            f"heading_image_sigma_rad must be > 0, got {self.heading_image_sigma_rad}",
+        )
+        need(
+            self.heading_image_sigma_per_rad >= 0
+            and math.isfinite(self.heading_image_sigma_per_rad),
+            f"heading_image_sigma_per_rad must be >= 0, got {self.heading_image_sigma_per_rad}",
         )
         need(self.heading_bin_px > 0, "heading_bin_px must be > 0")
         need(0 < self.heading_window <= 1, "heading_window must be in (0, 1]")
@@ -306,10 +344,15 @@ class VisualHoming:
         return self._detector
 
     def describe(
-        self, image: NDArray[Any], depth: NDArray[Any] | None = None, stamp: float | None = None
+        self,
+        image: NDArray[Any],
+        depth: NDArray[Any] | None = None,
+        stamp: float | None = None,
+        heading_rad: float | None = None,
     ) -> View:
-        """One frame → :class:`View` (:func:`snapnav.core.features.describe` with this camera)."""
-        return describe(
+        """One frame → :class:`View` (:func:`snapnav.core.features.describe` with this camera);
+        ``heading_rad``: the robot's compass / IMU heading at the capture (kept in the view)."""
+        view = describe(
             image,
             depth,
             camera=self.camera,
@@ -317,33 +360,43 @@ class VisualHoming:
             stamp=stamp,
             detector=self._detector,
         )
+        return view if heading_rad is None else replace(view, heading_rad=heading_rad)
 
     def _solve(
-        self, p: FloatArray, p_star: FloatArray, Z: FloatArray
+        self, p: FloatArray, p_star: FloatArray, Z: FloatArray, fixed_yaw: bool = False
     ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
         """(J, b, q, condition) of ν = λ·J⁺·(p* − p) in the motion model's unknowns q, with the
-        ridge rows of the translation prior in the condition and the solve (eq. 4.6)."""
+        ridge rows of the translation prior in the condition and the solve (eq. 4.6);
+        ``fixed_yaw`` (a planar model): ωz is known to be zero and not solved for (q keeps
+        its place, 0)."""
         J = _jacobian_blocks(self.camera, p, Z).reshape(-1, 6)
         if self._basis is not None:
             J = J @ self._basis  # 2N×k: the unknowns are the robot's motions q
         b = self.config.gain * (p_star - p).reshape(-1)
         rows = self._prior_rows
+        if fixed_yaw and self._basis is not None:
+            J = J.copy()
+            J[:, 2] = 0.0  # q = (vx, vy, ωz, …): ωz is the third unknown
+            yaw_row = np.zeros((1, self._basis.shape[1]))
+            yaw_row[0, 2] = 1.0  # holds it at 0 and keeps the solve's condition meaningful
+            rows = np.vstack((rows, yaw_row))
         q, cond = _solve_conditioned(
             np.vstack((J, rows)), np.concatenate((b, np.zeros(rows.shape[0])))
         )
         return J, b, q, cond
 
     def _derotated(
-        self, p: FloatArray, p_star: FloatArray, Z: FloatArray, yaw: float
+        self, p: FloatArray, p_star: FloatArray, Z: FloatArray, yaw: float, fixed: bool = False
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None:
         """The second pass of :mod:`.derotate`: (twist_robot, twist_camera, J, q, b) of the
-        solve after the rotation ``yaw`` is removed; None when it is not finite or well
-        conditioned (the first pass then stands)."""
+        solve after the rotation ``yaw`` is removed (``fixed``: no rotation left to solve, the
+        translation only); None when it is not finite or well conditioned (the first pass then
+        stands)."""
         cam, cfg = self.camera, self.config
         p2, Z2 = derotated_points(cam, p, Z, yaw)
         if not (np.all(np.isfinite(p2)) and np.all(Z2 > 0.0)):
             return None
-        J, b, q, cond = self._solve(p2, p_star, Z2)
+        J, b, q, cond = self._solve(p2, p_star, Z2, fixed)
         if not cond <= cfg.max_condition:
             return None
         tc2 = q if self._basis is None else np.asarray(self._basis @ q)
@@ -357,6 +410,26 @@ class VisualHoming:
         if not (np.all(np.isfinite(twist_robot)) and np.all(np.isfinite(twist_camera))):
             return None
         return twist_robot, twist_camera, J, q, b
+
+    def _with_sensor_yaw(
+        self, p: FloatArray, p_star: FloatArray, Z: FloatArray, sensor_yaw: float, image_yaw: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None:
+        """The solve with a heading sensor's θ_s (``HomingConfig.heading_sensor``): for
+        ``"fuse"``, turn by θ_s and let the image measure the heading θ_d = θ_s + θ₂, then
+        θ = w·θ_s + (1 − w)·θ_d with w = σ_i²/(σ_i² + σ_s²) and the image's σ_i growing with
+        the first-order heading θ_img, σ_i = σ_i0 + c·|θ_img|; for ``"hold"``, θ = θ_s. Then
+        turn by θ and solve the translation alone. None when a pass is not usable."""
+        cfg = self.config
+        yaw = sensor_yaw
+        if cfg.heading_sensor == "fuse":
+            free = self._derotated(p, p_star, Z, sensor_yaw)
+            if free is None:
+                return None
+            image = float(free[0][5]) / cfg.gain
+            s_i = cfg.heading_image_sigma_rad + cfg.heading_image_sigma_per_rad * abs(image_yaw)
+            w = s_i**2 / (s_i**2 + cfg.heading_sensor_sigma_rad**2)
+            yaw = w * sensor_yaw + (1.0 - w) * image
+        return self._derotated(p, p_star, Z, yaw, fixed=True)
 
     def home(self, current: View, target: View) -> HomingResult:
         """Homing twist from the current view towards the target (snapshot) view (thesis 4.2).
@@ -410,7 +483,19 @@ class VisualHoming:
             dry = off_water(self.camera, p, p_star, Z, valid_depth)
             p, p_star, Z, valid_depth = p[dry], p_star[dry], Z[dry], valid_depth[dry]
             Z_star = None if Z_star is None else Z_star[dry]
-        return self._solve_matches(p, p_star, Z, valid_depth, n_matches, counts, Z_star)
+        return self._solve_matches(
+            p, p_star, Z, valid_depth, n_matches, counts, Z_star, self._sensor_yaw(current, target)
+        )
+
+    def _sensor_yaw(self, current: View, target: View) -> float | None:
+        """The sensors' heading difference θ_s = ψ_snapshot − ψ_robot, wrapped to (−π, π];
+        None without a heading in both views, with ``heading_sensor="off"`` or free motion."""
+        ps, pc = target.heading_rad, current.heading_rad
+        if ps is None or pc is None or self.config.heading_sensor == "off":
+            return None
+        if self.config.motion == "free":
+            return None
+        return math.remainder(ps - pc, math.tau)
 
     def home_matches(
         self,
@@ -419,13 +504,15 @@ class VisualHoming:
         depth: Any,
         depth_valid: Any | None = None,
         target_depth: Any | None = None,
+        sensor_yaw_rad: float | None = None,
     ) -> HomingResult:
         """Homing from already matched pixel pairs (N×2 each) and current depths (N,).
 
         The same pipeline as :meth:`home` after matching: pre-filter, RANSAC, solve, transform.
         ``depth_valid`` (N, bool) marks depths that were measured (default: all fallback).
         ``target_depth`` (N,): the snapshot's depth of each pair, for ``refine_pose`` (default:
-        ``depth``).
+        ``depth``). ``sensor_yaw_rad``: a heading sensor's θ_s = ψ_snapshot − ψ_robot to fuse
+        (``HomingConfig.heading_sensor``; None: the image alone).
         """
         p = _as_uv(current_uv, "current_uv")
         p_star = _as_uv(target_uv, "target_uv")
@@ -447,7 +534,12 @@ class VisualHoming:
                 **counts,
             )
         Z_star = None if target_depth is None else _as_depth(target_depth, n)
-        return self._solve_matches(p, p_star, Z, valid, n, counts, Z_star)
+        yaw = as_heading(sensor_yaw_rad, "sensor_yaw_rad")
+        if yaw is not None and (
+            self.config.heading_sensor == "off" or self.config.motion == "free"
+        ):
+            yaw = None
+        return self._solve_matches(p, p_star, Z, valid, n, counts, Z_star, yaw)
 
     def _solve_matches(
         self,
@@ -458,6 +550,7 @@ class VisualHoming:
         n_matches: int,
         counts: dict[str, int],
         Z_star: FloatArray | None = None,
+        sensor_yaw: float | None = None,
     ) -> HomingResult:
         cfg, cam = self.config, self.camera
         du = centre_shifts(p[:, 0], p_star[:, 0], cam.cx, cam.fx)
@@ -553,13 +646,19 @@ class VisualHoming:
         if not (np.all(np.isfinite(twist_camera)) and np.all(np.isfinite(twist_robot))):
             return fail(FailureReason.NOT_FINITE, "the solved twist is not finite", n_inliers)
         yaw0 = float(twist_robot[5]) / cfg.gain
-        if cfg.derotate == "on" and cfg.motion != "free" and abs(yaw0) >= cfg.derotate_min_rad:
+        fused = None
+        if sensor_yaw is not None:  # a compass / IMU heading (HomingConfig.heading_sensor)
+            fused = self._with_sensor_yaw(p_in, ps_in, Zs[inl], sensor_yaw, yaw0)
+        if fused is not None:
+            twist_robot, twist_camera, J, q, b = fused
+        elif cfg.derotate == "on" and cfg.motion != "free" and abs(yaw0) >= cfg.derotate_min_rad:
             second = self._derotated(p_in, ps_in, Zs[inl], yaw0)
             if second is not None:
                 twist_robot, twist_camera, J, q, b = second
         first_yaw = float(twist_robot[5]) / cfg.gain
         if (
-            cfg.refine_pose == "on"
+            fused is None
+            and cfg.refine_pose == "on"
             and cfg.motion != "free"
             and abs(first_yaw) >= cfg.refine_min_rad
         ):
@@ -599,4 +698,6 @@ class VisualHoming:
             else math.nan,
             shift_px=shift_px,
             shift_support=shift_support,
+            sensor_yaw_rad=math.nan if fused is None or sensor_yaw is None else sensor_yaw,
+            image_yaw_rad=yaw0,
         )

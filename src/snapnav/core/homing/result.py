@@ -76,6 +76,10 @@ class HomingResult:
     for it; ``inlier_shift_px`` is the median u* − u over the inliers (NaN on failure). A turn
     to the left homes a positive shift; where the vote and the inliers disagree by much more
     than the parallax of a translation, the twist rests on a minority of the matches.
+    ``sensor_yaw_rad`` is the heading sensors' θ_s = ψ_snapshot − ψ_robot that the solve
+    fused (``HomingConfig.heading_sensor``); NaN when the image alone was used.
+    ``image_yaw_rad`` is the image's own first-order heading of the snapshot (the first solve,
+    before any heading sensor or derotation; NaN on failure).
     """
 
     ok: bool
@@ -99,6 +103,8 @@ class HomingResult:
     shift_px: float = math.nan
     shift_support: float = 0.0
     inlier_shift_px: float = math.nan
+    sensor_yaw_rad: float = math.nan
+    image_yaw_rad: float = math.nan
 
     @classmethod
     def failure(
