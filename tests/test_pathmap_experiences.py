@@ -1,4 +1,4 @@
-"""Experiences in a map: the same path seen under other conditions (format version 2)."""
+"""Experiences in a map: the same path seen under other conditions (format version 2 on)."""
 
 from __future__ import annotations
 
@@ -31,9 +31,9 @@ def test_a_version_1_map_opens_and_gains_experiences_without_losing_a_node(
     dusk = make_view(rng, 30, stamp=5.0)
     with PathMap.resume(file) as m:
         m.add_experience("dusk", 2, dusk, offset=(0.05, -0.02, 0.01))
-        assert m.format_version == FORMAT_VERSION == 2
+        assert m.format_version == FORMAT_VERSION == 3
     with PathMap.open(file) as m:  # the migration is on disk, the header agrees with the meta
-        assert m.format_version == 2
+        assert m.format_version == 3
         assert m.experience_names() == ["dusk"]
         assert list(m.experiences(2)) == ["dusk"]
         assert_views_match(dusk, m.experiences(2)["dusk"].view)
@@ -46,7 +46,7 @@ def test_a_version_1_map_opens_and_gains_experiences_without_losing_a_node(
             np.testing.assert_array_equal(again.command_twist, node.command_twist)
             assert (again.thumbnail is None) == (node.thumbnail is None)
     conn = sqlite3.connect(file)
-    assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
+    assert conn.execute("PRAGMA user_version").fetchone()[0] == 3
     assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     conn.close()
 

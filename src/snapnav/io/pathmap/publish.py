@@ -25,8 +25,9 @@ from snapnav.errors import MapExistsError, MapWriteError
 from snapnav.io.pathmap.codec import _encode_node, _encode_thumbnail, thumbnail_pixel_limit
 from snapnav.io.pathmap.schema import (
     _INSERT_EXPERIENCE,
+    _INSERT_HEADING,
     _INSERT_NODE,
-    _SCHEMA_V2,
+    _SCHEMA_V3,
     APPLICATION_ID,
     FORMAT_VERSION,
     _encode_meta,
@@ -81,6 +82,11 @@ def _build(
         for i, n in enumerate(nodes)
     ]  # fmt: skip
     extra = [experience_row(name, i, v, o, limit) for name, i, v, o in experiences]
+    headings = [
+        (i, float(n.view.heading_rad))
+        for i, n in enumerate(nodes)
+        if n.view.heading_rad is not None
+    ]
     try:
         conn = sqlite3.connect(tmp, isolation_level=None)
         try:
@@ -88,10 +94,11 @@ def _build(
             conn.execute("BEGIN")
             conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             conn.execute(f"PRAGMA user_version = {FORMAT_VERSION}")
-            for stmt in filter(str.strip, _SCHEMA_V2.split(";")):
+            for stmt in filter(str.strip, _SCHEMA_V3.split(";")):
                 conn.execute(stmt)
             conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", entries.items())
             conn.executemany(_INSERT_NODE, rows)
+            conn.executemany(_INSERT_HEADING, headings)
             conn.executemany(_INSERT_EXPERIENCE, extra)
             conn.execute("COMMIT")
         finally:

@@ -6,7 +6,7 @@ recognised before SQLite reads anything else (:func:`_check_header`). This snapn
 :data:`FORMAT_VERSION` and reads every version up to it; a larger one is a
 :class:`MapVersionError` naming both.
 
-Three tables (``docs/pathmap.md`` has every column):
+Four tables (``docs/pathmap.md`` has every column):
 
 - ``meta`` (key TEXT PRIMARY KEY → JSON text): ``format`` (:data:`FORMAT_NAME`),
   ``format_version`` (equal to ``user_version``), ``writer``, ``camera``, ``feature_type``,
@@ -17,6 +17,8 @@ Three tables (``docs/pathmap.md`` has every column):
   (their encoding is :mod:`snapnav.io.pathmap.codec`).
 - ``experiences`` (version 2): the same path seen under other conditions, one row per
   (experience name, node) with the node's view columns.
+- ``headings`` (version 3): the compass / IMU heading (radians) of the nodes whose frames
+  carried one (:attr:`snapnav.Frame.heading_rad`), one row per such node.
 
 Beside a map SQLite may keep ``-wal``, ``-shm`` and ``-journal`` files (:func:`_sidecars`); a
 WAL log holds committed nodes, a non-empty journal an interrupted rollback-mode write.
@@ -50,9 +52,10 @@ APPLICATION_ID: Final = 0x534E4150
 #: The ``format`` entry of the ``meta`` table.
 FORMAT_NAME: Final = "snapnav.pathmap"
 #: The format this snapnav writes; it reads every version up to this one (1: nodes only;
-#: 2: the ``experiences`` table; a version-1 map gains it, and version 2, the first time an
-#: experience is added: :func:`_migrate`).
-FORMAT_VERSION: Final = 2
+#: 2: the ``experiences`` table; 3: the ``headings`` table; an older map gains the tables it
+#: lacks, and version 3, the first time an experience or a node with a heading is added to it:
+#: :func:`_migrate`).
+FORMAT_VERSION: Final = 3
 
 _SQLITE_MAGIC: Final = b"SQLite format 3\x00"
 _HEADER_SIZE: Final = 100
@@ -105,7 +108,11 @@ _EXPERIENCE_SCHEMA: Final = (
 _CREATE_EXPERIENCES: Final = (
     f"CREATE TABLE IF NOT EXISTS experiences ({_EXPERIENCE_SCHEMA}, PRIMARY KEY (name, idx))"
 )
-_SCHEMA_V2: Final = _SCHEMA + _CREATE_EXPERIENCES + ";\n"
+_CREATE_HEADINGS: Final = (
+    "CREATE TABLE IF NOT EXISTS headings (idx INTEGER PRIMARY KEY, heading REAL NOT NULL)"
+)
+_SCHEMA_V3: Final = _SCHEMA + _CREATE_EXPERIENCES + ";\n" + _CREATE_HEADINGS + ";\n"
+_INSERT_HEADING: Final = "INSERT OR REPLACE INTO headings (idx, heading) VALUES (?, ?)"
 # Small columns first: SQLite stores a row's head on the b-tree page and the rest in overflow
 # pages, so stamps, commands, counts and the depth-valid bits are read without touching the
 # descriptors, and the views are read without touching the thumbnails.
@@ -356,13 +363,14 @@ _CHECK_MMAP_BYTES = 1 << 30
 
 
 def _migrate(conn: sqlite3.Connection) -> None:
-    """Bring a version-1 map to :data:`FORMAT_VERSION` inside the caller's transaction: create
-    the ``experiences`` table and set the version in the header and the metadata (checksum
-    renewed). The nodes are not touched."""
+    """Bring an older map to :data:`FORMAT_VERSION` inside the caller's transaction: create
+    the tables it lacks (``experiences``, ``headings``) and set the version in the header and
+    the metadata (checksum renewed). The nodes are not touched."""
     entries = dict(conn.execute("SELECT key, value FROM meta").fetchall())
     entries["format_version"] = json.dumps(FORMAT_VERSION)
     entries["checksum"] = json.dumps(_meta_crc(entries))
     conn.execute(_CREATE_EXPERIENCES)
+    conn.execute(_CREATE_HEADINGS)
     conn.executemany(
         "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
         [(k, entries[k]) for k in ("format_version", "checksum")],

@@ -30,6 +30,7 @@ n_nodes, crc, value), created on first use; an entry counts only while the map s
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import os
 import sqlite3
@@ -76,6 +77,7 @@ from snapnav.io.pathmap.publish import (
 from snapnav.io.pathmap.schema import (
     _DB_ERRORS,
     _INSERT_EXPERIENCE,
+    _INSERT_HEADING,
     _INSERT_NODE,
     _SELECT_ALL,
     _SELECT_EXPERIENCES,
@@ -153,6 +155,7 @@ class PathMap:
         self._thumb_pixels = thumbnail_pixel_limit(metadata.camera.width, metadata.camera.height)
         self._stamps = self._read_stamps()
         self._commands: NDArray[np.float64] | None = None  # read on the first command()
+        self._headings: dict[int, float] | None = None  # read on the first decoded view
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
@@ -542,9 +545,19 @@ class PathMap:
         png = _encode_thumbnail(thumbnail, self._thumb_pixels)
         row = _encode_node(index, stamp, view, command, png)
         kept = f"; the map keeps its {index} nodes"
+        heading = view.heading_rad
         with self._lock:
+            headings = self._read_headings() if heading is not None else None
             with _transaction(conn, self._file, f"node {index}", kept):
+                if heading is not None and self._format_version < FORMAT_VERSION:
+                    _migrate(conn)
                 conn.execute(_INSERT_NODE, row)
+                if heading is not None:
+                    conn.execute(_INSERT_HEADING, (index, float(heading)))
+            if heading is not None:
+                self._format_version = FORMAT_VERSION
+                if headings is not None:
+                    headings[index] = float(heading)
             self._stamps = np.append(self._stamps, stamp)
             self._commands = None
         return index
@@ -597,7 +610,7 @@ class PathMap:
             name, offset = row[0], (row[3], row[4], row[8])  # the vx, vy and wz columns
             if not isinstance(name, str) or row[1] != i:
                 raise CorruptMapError(f"{self._file}: node {i}: damaged experience row")
-            view = self._decode_row_view(row[1:])
+            view = self._decode_row_view(row[1:], heading=False)
             try:
                 out[name] = Experience(view, check_offset(offset))
             except InputError as exc:
@@ -738,11 +751,32 @@ class PathMap:
             raise CorruptMapError(f"{self._file}: node stamps are not finite and increasing")
         return stamps
 
-    def _decode_row_view(self, row: Sequence[Any]) -> View:
+    def _read_headings(self) -> dict[int, float]:
+        """The nodes' compass / IMU headings (version 3; none before), read once."""
+        if self._headings is None:
+            headings: dict[int, float] = {}
+            if self._format_version >= 3:
+                rows = self._query(
+                    "SELECT idx, heading, typeof(heading) FROM headings ORDER BY idx", (),
+                    "reading headings",
+                )  # fmt: skip
+                for idx, value, kind in rows:
+                    ok = kind in ("real", "integer") and isinstance(idx, int)
+                    if not ok or not math.isfinite(float(value)) or not 0 <= idx < len(self):
+                        raise CorruptMapError(f"{self._file}: damaged heading of node {idx!r}")
+                    headings[idx] = float(value)
+            self._headings = headings
+        return self._headings
+
+    def _decode_row_view(self, row: Sequence[Any], heading: bool = True) -> View:
+        """A node's view (with its heading; ``heading=False``: an experience's, which has
+        none)."""
         try:
-            return _decode_view(row)
+            view = _decode_view(row)
         except (ValueError, TypeError, KeyError, struct.error, InputError) as exc:
             raise CorruptMapError(f"{self._file}: node {row[0]} is damaged: {exc}") from exc
+        value = self._read_headings().get(int(row[0])) if heading else None
+        return view if value is None else dataclasses.replace(view, heading_rad=value)
 
     def _decode_thumb(self, idx: int, png: Any) -> NDArray[np.uint8] | None:
         if png is None:
