@@ -58,6 +58,7 @@ from snapnav.sim.runner import (
     time_limit,
 )
 from snapnav.sim.scenarios import half_resolution, make_scenario
+from snapnav.sim.sensors import Compass
 from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results" / "harbor.json"
@@ -241,12 +242,19 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="without the triangulated snapshot depth (TaughtDepthConfig(boat=False))",
     )
+    ap.add_argument(
+        "--compass",
+        action="store_true",
+        help="the boat has a compass on both runs (σ 1° a frame, bias σ 1° a run), fused",
+    )
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     started = time.perf_counter()
     sc = make_scenario("harbor")
     if args.half:
         sc = sc.with_(camera=half_resolution(sc.camera))
+    if args.compass:
+        sc = sc.with_(sensor=replace(sc.sensor, compass=Compass(enabled=True)))
     results: dict[str, Any] = {
         "benchmark": "harbor",
         "commit": git_commit(),
@@ -254,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
                     "platform": platform.platform(), "gl_backend": render.BACKEND},
         "command": " ".join(["python bench/harbor.py", *(sys.argv[1:] if argv is None else argv)]),
         "resolution": [sc.camera.width, sc.camera.height],
+        "compass": sc.sensor.compass.enabled,
         "dock_radius_m": DOCK_RADIUS_M,
         "water": "wind towards -y ± U(30°) per seed (seed 0: -y), gusts σ 0.2 τ 3 s, waves "
                  "0.25 m × wind/3 m/s, period 2 s",

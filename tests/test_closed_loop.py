@@ -67,3 +67,20 @@ def test_sim_command_writes_a_report(tmp_path: Path) -> None:
     assert "data:image/png;base64" in html
     for png in ("trajectories.png", "localization.png", "metrics.png"):
         assert (out / png).stat().st_size > 5000
+
+
+def test_sim_command_with_a_compass_repeats_with_the_heading_fused(tmp_path: Path) -> None:
+    """``snapnav sim … --compass``: the frames carry a compass heading on both runs; the
+    ground robot's dense repeat of ``mini`` still completes to the centimetre (near the
+    snapshot the fusion keeps the image's heading)."""
+    from snapnav.cli import _register_all, app
+
+    _register_all()
+    out = tmp_path / "report"
+    res = CliRunner().invoke(
+        app, ["sim", "mini", "--variant", "dense", "--compass", "--out", str(out), "--quiet"]
+    )
+    assert res.exit_code == 0, res.output
+    (run,) = json.loads((out / "summary.json").read_text())["repeats"]
+    assert run["completed"] is True
+    assert run["lateral_rms_m"] < 0.02

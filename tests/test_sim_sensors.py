@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from snapnav.core.camera import kinect_camera
+from snapnav.errors import InputError
 from snapnav.sim.sensors import (
     AutoExposure,
+    Compass,
     DepthNoise,
     RGBDSensor,
     SensorConfig,
@@ -78,3 +80,27 @@ def test_motion_blur_smears_along_the_motion() -> None:
     k = blur_kernel(5.0, 0.0)
     assert k.sum() == pytest.approx(1.0)
     assert k.shape == (5, 5)
+
+
+def test_the_compass_reads_the_yaw_with_a_bias_per_run_and_noise_per_frame() -> None:
+    cam = kinect_camera()
+    z = np.full((48, 64), 2.0)
+    off = RGBDSensor(cam, SensorConfig(seed=2))
+    assert off.measure(flat_rgb(100), z, 0.0, yaw_rad=0.3).heading_rad is None
+    cfg = SensorConfig(seed=2, compass=Compass(enabled=True))
+    sensor = RGBDSensor(cam, cfg)
+    biases = []
+    for run in range(40):
+        sensor.reseed(run)
+        sensor.reset()  # a new run: a new bias
+        errors = [sensor.measure_heading(0.3) - 0.3 for _ in range(50)]  # type: ignore[operator]
+        biases.append(float(np.mean(errors)))
+        assert float(np.std(errors)) == pytest.approx(cfg.compass.sigma_rad, rel=0.35)
+    assert float(np.std(biases)) == pytest.approx(cfg.compass.bias_sigma_rad, rel=0.35)
+    # the compass has its own random stream: the image noise is the same with it on or off
+    a = RGBDSensor(cam, SensorConfig(seed=2)).measure(flat_rgb(100), z, 0.0, yaw_rad=0.3)
+    b = RGBDSensor(cam, cfg).measure(flat_rgb(100), z, 0.0, yaw_rad=0.3)
+    assert np.array_equal(a.image, b.image)
+    assert b.heading_rad is not None
+    with pytest.raises(InputError, match="sigma_rad"):
+        Compass(enabled=True, sigma_rad=-1.0)

@@ -90,6 +90,7 @@ def run(
     appearance: str | None = None,
     experience: str | None = None,
     another_light: str | None = None,
+    compass: bool = False,
 ) -> tuple[Path, dict[str, Any], float]:
     """Run a scenario and write its report; returns (report path, summary, wall seconds)."""
     from snapnav.report.simulation import write_report
@@ -98,6 +99,12 @@ def run(
     from snapnav.sim.scenarios import boat_camera, ground_camera, make_scenario, with_obstacle
 
     sc = make_scenario(scenario_name)
+    if compass:  # a heading sensor on both runs (sim/sensors.py), fused by homing
+        from dataclasses import replace
+
+        from snapnav.sim.sensors import Compass
+
+        sc = sc.with_(sensor=replace(sc.sensor, compass=Compass(enabled=True)))
     if obstacle is not None:
         sc = with_obstacle(sc, obstacle)
     if appearance is not None:
@@ -245,6 +252,14 @@ def register(app: typer.Typer) -> None:
                 "--appearance), then repeat homing to it (docs/appearance.md).",
             ),
         ] = None,
+        compass: Annotated[
+            bool,
+            typer.Option(
+                "--compass",
+                help="A compass / IMU heading on both runs (σ 1° a frame, bias σ 1° a run), "
+                "fused with the image's (docs/boat.md).",
+            ),
+        ] = False,
         monitor: Annotated[
             bool, typer.Option("--monitor", help="Serve the live monitor page while it runs.")
         ] = False,
@@ -281,7 +296,7 @@ def register(app: typer.Typer) -> None:
                 report, summary, wall = run(
                     scenario, variants, offsets, out, robot, wind, waves, not quiet,
                     record=record, monitor=runner_hook(hub), obstacle=obstacle,
-                    appearance=appearance, experience=experience,
+                    appearance=appearance, experience=experience, compass=compass,
                 )  # fmt: skip
         except SnapnavError as exc:
             typer.echo(f"error: {' '.join(str(exc).split())}", err=True)

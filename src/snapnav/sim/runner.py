@@ -247,7 +247,9 @@ def teach(
         first: Any = None
         given: Any = frame
         if describer is not None:
-            given = describer.describe(frame.image, frame.depth, stamp=frame.stamp)
+            given = describer.describe(
+                frame.image, frame.depth, stamp=frame.stamp, heading_rad=frame.heading_rad
+            )
         for name, nav in navs.items():
             before = len(stores[name])
             step = nav.teach_step(given, joystick)

@@ -28,6 +28,15 @@ random sign each frame: successive frames get different noise at a fraction of t
 draws (a 640×480 frame: ~5 ms instead of ~80 ms). Motion blur: a line kernel of
 length L = t_exp·(|ω_yaw|·fx + |ω_pitch|·fy) pixels (robot yaw rate and camera pitch rate, rad/s)
 along the image motion, applied before noise.
+
+Compass (off by default; a boat's or a rover's compass / IMU heading, :class:`Compass`): the
+frame's ``heading_rad`` is the robot's true yaw plus a bias drawn once per run (each
+:meth:`RGBDSensor.reset`: a compass's deviation differs between a teach and a repeat run) and
+white noise per frame,
+
+    ψ_meas = ψ + b + ε,   b ~ N(0, σ_b²) per run,   ε ~ N(0, σ²) per frame,
+
+from a random stream of its own, so that switching it on leaves the image noise as it was.
 """
 
 from __future__ import annotations
@@ -71,11 +80,27 @@ class AutoExposure:
 
 
 @dataclass(frozen=True)
+class Compass:
+    """A heading sensor (see module docstring): off by default; σ per frame, σ_b per run."""
+
+    enabled: bool = False
+    sigma_rad: float = math.radians(1.0)
+    bias_sigma_rad: float = math.radians(1.0)
+
+    def __post_init__(self) -> None:
+        for name in ("sigma_rad", "bias_sigma_rad"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"Compass.{name} must be finite and >= 0, got {v}")
+
+
+@dataclass(frozen=True)
 class SensorConfig:
     """All sensor effects. ``image_noise_sigma`` in grey levels; ``exposure_time_s`` for blur."""
 
     depth: DepthNoise = field(default_factory=DepthNoise)
     exposure: AutoExposure = field(default_factory=AutoExposure)
+    compass: Compass = field(default_factory=Compass)
     image_noise_sigma: float = 2.0
     motion_blur: bool = False
     exposure_time_s: float = 0.02
@@ -117,6 +142,8 @@ class RGBDSensor:
         self.camera = camera
         self.config = config or SensorConfig()
         self._rng = np.random.default_rng(self.config.seed)
+        self._compass_rng = np.random.default_rng([self.config.seed, 0x43])
+        self._bias = 0.0
         self._gain = 1.0
         self._last_stamp: float | None = None
         self._banks: dict[tuple[int, ...], NDArray[np.float32]] = {}
@@ -142,11 +169,21 @@ class RGBDSensor:
     def reseed(self, seed: int) -> None:
         """Restart the random stream from ``seed`` (the noise fields already drawn are kept)."""
         self._rng = np.random.default_rng(seed)
+        self._compass_rng = np.random.default_rng([seed, 0x43])
 
     def reset(self) -> None:
-        """Forget the exposure state (keeps the random stream going)."""
+        """Forget the exposure state and draw the compass's bias of a new run (keeps the random
+        streams going)."""
         self._gain = 1.0
         self._last_stamp = None
+        self._bias = float(self._compass_rng.normal(0.0, self.config.compass.bias_sigma_rad))
+
+    def measure_heading(self, yaw_rad: float) -> float | None:
+        """The compass's heading for the robot's true yaw: ψ + b + ε (None when it is off)."""
+        cfg = self.config.compass
+        if not cfg.enabled:
+            return None
+        return float(yaw_rad) + self._bias + float(self._compass_rng.normal(0.0, cfg.sigma_rad))
 
     def measure_depth(self, z_m: NDArray[np.floating]) -> NDArray[np.float32]:
         """Noisy, range-limited depth (H×W float32 m) from true Z (H×W)."""
@@ -212,7 +249,14 @@ class RGBDSensor:
         stamp: float,
         yaw_rate: float = 0.0,
         pitch_rate: float = 0.0,
+        yaw_rad: float = 0.0,
     ) -> Frame:
-        """A :class:`Frame` (BGR image, float32 depth in m with invalid pixels, stamp)."""
+        """A :class:`Frame` (BGR image, float32 depth in m with invalid pixels, stamp, and the
+        compass's heading for the true ``yaw_rad`` when it is on)."""
         image = self.measure_image(rgb, stamp, yaw_rate, pitch_rate)
-        return Frame(image=image, stamp=float(stamp), depth=self.measure_depth(depth_m))
+        return Frame(
+            image=image,
+            stamp=float(stamp),
+            depth=self.measure_depth(depth_m),
+            heading_rad=self.measure_heading(yaw_rad),
+        )

@@ -202,8 +202,9 @@ class Simulation:
         out = self.renderer.render(self.T_world_camera())
         rgb = apply_appearance(out.rgb, self.appearance, stamp)
         frame = self.sensor.measure(
-            rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate
-        )
+            rgb, out.depth_m, stamp, self.dynamics.yaw_rate, self.dynamics.pitch_rate,
+            self.dynamics.pose.yaw,
+        )  # fmt: skip
         if self.recorder is not None:
             self.recorder.captured(frame, self.dynamics.T_world_robot())
         return frame
