@@ -4,6 +4,7 @@ the true pose: the boat crabs into the wind, holds its line and never stops to w
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -55,8 +56,34 @@ def test_a_heavier_draggier_boat_commanded_by_twist_only_returns_to_its_line() -
     assert y.min() > -1.0  # bounded: measured overshoot 0.88 m (its yaw lags 8 s; docs/boat.md)
 
 
+def test_with_a_trusted_heading_the_drift_observer_holds_the_line_in_strong_wind() -> None:
+    """4.5 m/s of gusting cross wind, exact homing (heading included): the observer of
+    ḋ = u·sin ψ + w learns the drift in seconds where the integral alone takes tens."""
+    wind = Water(wind_mps=(0.0, -4.5), gust_sigma=0.2, gust_tau_s=3.0)
+    rms = {}
+    for option in ("on", "off"):
+        cfg = BoatControlConfig(drift_observer=option, crab_speed=option)
+        rows, _, _ = run(wind, 0.0, 120.0, config=cfg, noise=0.02)
+        late = rows[:, 0] > 20.0
+        rms[option] = float(np.sqrt(np.mean(rows[late, 2] ** 2)))
+    assert rms["on"] < 0.6 * rms["off"]  # measured 1.18 against 2.43 m
+
+
+def test_auto_turns_the_observer_on_only_for_a_heading_from_a_sensor() -> None:
+    for aided in (False, True):
+        arb = Arbiter(ArbiterConfig(boat=BoatControlConfig()), BoatStage())
+        recorded = np.array([V, 0.0, 0.0, 0.0, 0.0, 0.0])
+        for k in range(30):
+            pose = Pose2D(V * k * 0.1, -0.1 * k * 0.1, 0.05)  # drifting right, bow turned
+            h = homing_from_truth(pose, V * k * 0.1)
+            if aided:
+                h = dataclasses.replace(h, sensor_yaw_rad=-pose.yaw)
+            arb.step(ArbiterInput(0.1 * k, ArbiterMode.DENSE, h, recorded_twist=recorded))
+        assert (arb._drift.observed != 0.0) is aided
+
+
 def test_the_drift_estimate_is_bounded_and_held_when_too_slow() -> None:
-    cfg = BoatControlConfig()
+    cfg = BoatControlConfig(drift_observer="on")
     timing = boat_timing(0.1, cfg)
     est = DriftEstimate()
     for _ in range(100_000):
@@ -94,6 +121,10 @@ def test_bad_boat_control_config_is_a_clear_error() -> None:
         BoatControlConfig(max_crab_rad=1.4)
     with pytest.raises(ConfigError, match="response_s"):
         BoatControlConfig(response_s=math.nan)
+    with pytest.raises(ConfigError, match="drift_observer"):
+        BoatControlConfig(drift_observer=True)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="crab_speed"):
+        BoatControlConfig(crab_speed="fast")  # type: ignore[arg-type]
 
 
 def test_theta_first_never_takes_the_steerage_away() -> None:

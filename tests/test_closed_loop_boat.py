@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from snapnav.core.arbiter.robots import BoatModel
 from snapnav.core.navigator import BOAT_MIN_RATE
 from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
 from snapnav.sim.scenarios import make_scenario
+from snapnav.sim.sensors import Compass
 from snapnav.sim.simulation import Simulation
 
 sys.path.insert(0, str(Path(__file__).parent.parent / "bench"))
@@ -167,3 +169,28 @@ def test_a_boat_lagging_behind_its_playback_is_not_ended_at_a_wall_short_of_the_
     assert far  # the boat does not get near the dock in this wind (docs/boat.md)
     assert not ended, ended
     assert result.log.states[-1] != "FINISHED"
+
+
+def test_with_a_compass_the_boat_docks_from_beside_the_path_in_strong_wind() -> None:
+    """The same 3 m/s of wind from 1 m beside the path, with a compass on both runs (σ 1° a
+    frame, a bias of σ 1° a run, fused with the image's heading): the boat holds its line at
+    the crab angle and docks, where without it it ends more than a metre off (above)."""
+    sc = make_scenario("harbor")
+    sc = sc.with_(sensor=replace(sc.sensor, compass=Compass(enabled=True)))
+    with Simulation(sc) as sim:
+        taught = teach(sim, ["dense"])
+    path = taught.paths["dense"]
+    assert all(path.view(i).heading_rad is not None for i in range(len(path)))
+    sc_w = sc.with_(water=water(3.0, 0))
+    watch = Watch()
+    with Simulation(sc_w, seed=0) as sim:
+        result = repeat(
+            sim, path, taught.path_poses(), "dense", repeat_start(sc_w, 1.0, 0.0),
+            time_limit(sc_w, taught.duration_s), label="dense wind 3 seed 0 left_1m",
+            monitor=watch,
+        )  # fmt: skip
+    assert result.log.states[-1] == "FINISHED"
+    assert result.metrics.final_position_error_m <= DOCK_RADIUS_M
+    assert result.metrics.lateral_max_m < 2.0
+    assert "PAUSED" not in watch.states
+    check_thrusts(watch)

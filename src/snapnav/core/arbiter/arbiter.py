@@ -52,6 +52,7 @@ from snapnav.core.arbiter.boat_tracking import (
     YawBias,
     boat_timing,
     boat_track,
+    heading_aided,
     heading_reference,
     steerage,
 )
@@ -298,6 +299,7 @@ class Arbiter:
         self._lead = 0.0  # … and the playback reference's lead past that node (m)
         self._frames.reset()
         self._homing_age = math.inf  # since the last successful homing
+        self._aided = False  # the last successful homing's heading came from a heading sensor
         self._failure_age = math.inf  # since a failed homing newer than the last success
         self._operator: Planar | None = None
         self._operator_age = math.inf
@@ -438,6 +440,8 @@ class Arbiter:
                     self._homing, self._homing_age, self._failure_age = planar, 0.0, math.inf
                     error = path_error(*h.pose_error())
                     self._error = error if all(map(math.isfinite, error)) else None
+                    # the homing's heading came from a compass / IMU (HomingConfig.heading_sensor)
+                    self._aided = math.isfinite(getattr(h, "sensor_yaw_rad", math.nan))
                     self._lead = inp.reference_lead_m
                     if inp.mode is ArbiterMode.SPARSE:
                         self._sparse.update(planar.vy)
@@ -568,8 +572,13 @@ class Arbiter:
             if boost > 1.0:  # else: as configured (NaN: response_s)
                 yaw_s = self._yaw_response.value / boost
         timing = boat_timing(self._frames.value, cfg, self.config.control.frame_interval_s, yaw_s)
+        # a sparse boat's errors are to a node ahead and jump at each node: the integral only
+        cfg = heading_aided(cfg, self._aided and self._mode is ArbiterMode.DENSE)
         if usable and w == 1.0 and self._error is not None:
-            note("drift", self._drift.update(self._error, recorded.vx, self._dt, timing, cfg))
+            speed = self._speed_through_water()
+            note(
+                "drift", self._drift.update(self._error, recorded.vx, self._dt, timing, cfg, speed)
+            )
             psi_ref = heading_reference(self._error, recorded.vx, self._drift.value, timing, cfg)
             self._yaw_bias.update(self._error.heading_rad - psi_ref, self._dt, timing, cfg)
         cmd, reason = boat_track(
@@ -589,6 +598,16 @@ class Arbiter:
                 out = out._replace(vx=vx)
                 note("steerage", f"theta first slowed vx below the steerage: held at {vx:.3g}")
         return out, f, stage, why
+
+    def _speed_through_water(self) -> float:
+        """The boat's surge speed for the drift observer: the robot stage's model estimate
+        where it has one (``BoatStage.estimate``), else the last speed sent."""
+        estimate = getattr(self.robot, "estimate", None)
+        if isinstance(estimate, tuple) and len(estimate) == 2:
+            u = float(estimate[0])
+            if math.isfinite(u):
+                return u
+        return self._sent.vx
 
     def _boost(self, cfg: BoatControlConfig) -> float:
         """b = min(τ̂/response_s, max_response_boost) for a yaw response measured clearly slower

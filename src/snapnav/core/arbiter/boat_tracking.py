@@ -13,7 +13,7 @@ Plant, with the drift w (m/s, sideways over ground, from wind, waves and current
 
 The law (:func:`boat_track`), feed-forward (v_ff, ω_ff), drift estimate ŵ (:class:`DriftEstimate`)::
 
-    vx = v_ff − clip((a − lead)/T_x, Δv_max),  |vx| ≥ min(v_steer, |v_ff|) while v_ff ≠ 0
+    vx = (v_ff − clip((a − lead)/T_x, Δv_max))/cos ψ*,  |vx| ≥ min(v_steer, |v_ff|) while v_ff ≠ 0
     ψ* = −clip(atan(d/(v·T_y)), ψ_approach) − clip(atan(ŵ/v), ψ_crab)     crab into the drift
     ωz = ω_ff − clip((ψ − ψ*)/T_θ, Δω_max) − b
     dŵ/dt = d/(T_y·T_I)                                                  (integral of d)
@@ -35,6 +35,10 @@ The yaw bias b (:class:`YawBias`) makes the heading loop follow ψ* although the
 slower than its model says and the wind turns its bow downwind: without it the heading error
 stays, the drift estimate saturates at the crab limit and the boat drifts off its line.
 
+The 1/cos ψ* (``crab_speed``) keeps the speed along the path while the bow is turned from it:
+without it a boat crabbing 40° made 0.77 of its speed along the path, fell behind, the playback
+slowed its feed-forward, and the crab limit |v|·tan ψ_crab shrank with it until the wind won.
+
 There is no pause while lagging: a boat that stops drifts. The playback rate (the supervisor's
 ``dense.playback = "rate"``, with a lower bound for a boat) slows the reference, and the boat
 keeps at least the steerage speed.
@@ -42,8 +46,9 @@ keeps at least the steerage speed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 from snapnav.core.arbiter.config import BoatControlConfig
 from snapnav.core.arbiter.stages import Planar, StageOut, _saturate, clip
@@ -54,6 +59,8 @@ CROSS_PER_HEADING = 4.0
 DRIFT_PER_HEADING = 16.0
 #: T_b = BIAS_PER_HEADING·T_θ: the yaw-rate bias integral (critically damped heading loop).
 BIAS_PER_HEADING = 9.0
+#: T_o = OBSERVER_PER_HEADING·T_θ: the drift observer's double pole (faster than the cross track).
+OBSERVER_PER_HEADING = 2.0
 
 
 class BoatTiming(NamedTuple):
@@ -65,6 +72,7 @@ class BoatTiming(NamedTuple):
     cross_s: float
     drift_s: float
     along_s: float
+    observer_s: float = math.nan
 
 
 def boat_timing(
@@ -99,8 +107,9 @@ def boat_timing(
     heading = max(c.margin * delay, c.min_heading_time_s, 2.0 * dt)
     along = max(c.margin * delay_x, c.min_along_time_s, 2.0 * dt)
     return BoatTiming(
-        dt, delay, heading, CROSS_PER_HEADING * heading, DRIFT_PER_HEADING * heading, along
-    )
+        dt, delay, heading, CROSS_PER_HEADING * heading, DRIFT_PER_HEADING * heading, along,
+        OBSERVER_PER_HEADING * heading,
+    )  # fmt: skip
 
 
 class YawBias:
@@ -135,11 +144,22 @@ class YawBias:
 
 class DriftEstimate:
     """ŵ, the sideways drift over ground (m/s, > 0 pushes the boat left of the path), estimated
-    online as the integral of the cross-track error: dŵ/dt = d/(T_y·T_I), with anti-windup
-    (module docstring). Reset on a mode change.
+    online (module docstring), with anti-windup; reset on a mode change. Two parts, summed and
+    clipped to the crab limit |v|·tan(ψ_crab):
+
+    - the integral of the cross-track error, dŵ_I/dt = d/(T_y·T_I) (slow: it learns what the
+      model below gets wrong — leeway, a biased heading);
+    - with ``BoatControlConfig.drift_observer``, a Luenberger observer of the plant
+      ḋ = u·sin ψ + w (u: the boat's speed through the water, ψ its heading to the path, both
+      measured every tick), with a double pole at −1/T_o, T_o = 2·T_θ::
+
+          d̂ ← d̂ + Δt·(u·sin ψ + ŵ_o) + Δt·(2/T_o)·(d − d̂)      ŵ_o ← ŵ_o + Δt·(d − d̂)/T_o²
+
+      It sees a gust within a few T_o where the integral takes T_I (22 s by default): the
+      integral alone left the boat a metre off its line in 3 m/s of wind.
 
     >>> est = DriftEstimate()
-    >>> cfg, t = BoatControlConfig(), boat_timing(0.1, BoatControlConfig())
+    >>> cfg, t = BoatControlConfig(drift_observer="off"), boat_timing(0.1, BoatControlConfig())
     >>> _ = est.update(PathError(0.0, -0.2, 0.0), 0.3, 1.0, t, cfg); round(est.value, 5)
     -0.00159
     """
@@ -149,32 +169,83 @@ class DriftEstimate:
 
     def reset(self) -> None:
         self.value = 0.0
+        self.integral = 0.0
+        self.observed = 0.0
+        self._d_hat: float | None = None
         self._last_cross: float | None = None
 
+    def _observe(
+        self, error: PathError, speed_mps: float, dt_s: float, timing: BoatTiming, bound: float
+    ) -> None:
+        d, psi = error.cross_m, error.heading_rad
+        if self._d_hat is None or not (math.isfinite(psi) and math.isfinite(speed_mps)):
+            self._d_hat = d
+            return
+        t_o = timing.observer_s if math.isfinite(timing.observer_s) else 2.0 * timing.heading_s
+        e = d - (self._d_hat + dt_s * (speed_mps * math.sin(psi) + self.observed))
+        self._d_hat = d - e + dt_s * (2.0 / t_o) * e
+        self.observed = clip(self.observed + dt_s * e / (t_o * t_o), bound)
+
     def update(
-        self, error: PathError, v: float, dt_s: float, timing: BoatTiming, config: BoatControlConfig
+        self,
+        error: PathError,
+        v: float,
+        dt_s: float,
+        timing: BoatTiming,
+        config: BoatControlConfig,
+        speed_mps: float | None = None,
     ) -> str:
-        """Integrate one tick of ``dt_s`` with the cross-track error of the last homing; the
-        reason is not empty when anti-windup held the estimate."""
+        """Integrate one tick of ``dt_s`` with the cross-track error of the last homing
+        (``speed_mps``: the boat's speed through the water for the observer; None: ``v``, the
+        feed-forward); the reason is not empty when anti-windup held the estimate."""
         c = config
         speed = abs(v)
         if not (math.isfinite(dt_s) and dt_s > 0.0 and math.isfinite(error.cross_m)):
             return ""
         if speed < c.min_lookahead_speed_mps:
+            self._d_hat = None  # the observer starts again from the next measurement
             return "drift estimate held: too slow"
+        bound = speed * math.tan(c.max_crab_rad)
+        if c.drift_observer == "on":
+            self._observe(error, v if speed_mps is None else speed_mps, dt_s, timing, bound)
         # while the approach angle is saturated and the boat closes in (a start beside the
         # path) the offset is the approach's to remove, not a drift: integrating it would
         # overshoot. Saturated and not closing in, the drift is stronger than the approach:
         # integrate the error at the saturation's value (anti-windup both ways)
         d_sat = speed * timing.cross_s * math.tan(c.max_approach_rad)
         last, self._last_cross = self._last_cross, error.cross_m
+        held = ""
         if abs(error.cross_m) >= d_sat and last is not None and abs(error.cross_m) < abs(last):
-            return "drift estimate held: approach angle saturated, closing in"
-        d = clip(error.cross_m, d_sat)
-        bound = speed * math.tan(c.max_crab_rad)
-        value = self.value + dt_s * d / (timing.cross_s * timing.drift_s)
+            held = "drift estimate held: approach angle saturated, closing in"
+        else:
+            d = clip(error.cross_m, d_sat)
+            self.integral = clip(
+                self.integral + dt_s * d / (timing.cross_s * timing.drift_s), bound
+            )
+        if held and c.drift_observer != "on":
+            return held  # the estimate stays as it was
+        value = self.integral + self.observed
         self.value = clip(value, bound)
+        if held:
+            return held
         return "drift estimate at the crab limit" if abs(value) > bound else ""
+
+
+def heading_aided(config: BoatControlConfig, aided: bool) -> BoatControlConfig:
+    """``config`` with its ``"auto"`` options resolved: ``drift_observer`` and ``crab_speed``
+    are on while homing takes its heading from a compass / IMU (``aided``), off otherwise.
+
+    >>> heading_aided(BoatControlConfig(), True).drift_observer
+    'on'
+    """
+    if "auto" not in (config.drift_observer, config.crab_speed):
+        return config
+    resolved: Literal["on", "off"] = "on" if aided else "off"
+    return dataclasses.replace(
+        config,
+        drift_observer=resolved if config.drift_observer == "auto" else config.drift_observer,
+        crab_speed=resolved if config.crab_speed == "auto" else config.crab_speed,
+    )
 
 
 def heading_reference(
@@ -234,6 +305,7 @@ def boat_track(
     v = feed_forward.vx
     w_ff = feed_forward.wz
     dv = dw = 0.0
+    along = 1.0
     if error is not None and weight > 0.0:
         dv = weight * clip((error.along_m - lead_m) / timing.along_s, c.max_along_correction_mps)
         psi_ref = heading_reference(error, v, drift_mps, timing, c)
@@ -242,7 +314,9 @@ def boat_track(
             + yaw_bias_radps
         )
         dv, dw = (dv if math.isfinite(dv) else 0.0), (dw if math.isfinite(dw) else 0.0)
-    out = Planar(_saturate(steerage(v - dv, v, c)), 0.0, _saturate(w_ff - dw))
+        if c.crab_speed == "on" and math.isfinite(psi_ref):  # |ψ*| < π/2 (config): cos > 0
+            along = 1.0 + weight * (1.0 / math.cos(psi_ref) - 1.0)
+    out = Planar(_saturate(steerage(along * (v - dv), v, c)), 0.0, _saturate(w_ff - dw))
     if error is None or weight <= 0.0:
         return out, ""
     return out, (

@@ -238,6 +238,17 @@ class BoatControlConfig:
       counts a node reached once the boat is past it), except at the last node, whose
       feed-forward is zero and which the along-track loop homes on. False: the thesis's sparse
       homing (6.1), which reverses and drifts in wind (``docs/boat.md``).
+    - ``drift_observer = "auto"``: ``"on"`` adds an observer of ḋ = u·sin ψ + w to the
+      integral of the cross-track error (:class:`~snapnav.core.arbiter.boat_tracking.
+      DriftEstimate`): it learns a gust in a few seconds where the integral takes tens.
+      ``"auto"``: on in dense repeat while homing takes its heading from a compass / IMU
+      (``HomingConfig.heading_sensor``), off otherwise: with the image's heading, which is
+      several degrees off at a crab angle, u·sin ψ misjudges the drift, and a sparse boat's
+      errors, to a node ahead, jump at every node (``docs/boat.md``).
+    - ``crab_speed = "auto"``: ``"on"`` divides the surge command by cos ψ* (the heading the
+      law asks for, turned from the path), so that the speed along the path stays the
+      recorded one while the boat crabs; ``"off"``: the speed through the water is the
+      recorded one. ``"auto"`` as for ``drift_observer``.
     """
 
     latency_s: float = 0.1
@@ -255,11 +266,19 @@ class BoatControlConfig:
     max_response_s: float = 12.0
     max_response_boost: float = 4.0
     sparse: bool = True
+    drift_observer: Literal["auto", "on", "off"] = "auto"
+    crab_speed: Literal["auto", "on", "off"] = "auto"
 
     def __post_init__(self) -> None:
         for flag in ("measure_response", "sparse"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"BoatControlConfig.{flag} must be true or false")
+        for option in ("drift_observer", "crab_speed"):
+            if getattr(self, option) not in ("auto", "on", "off"):
+                raise ConfigError(
+                    f"BoatControlConfig.{option} must be 'auto', 'on' or 'off', "
+                    f"got {getattr(self, option)!r}"
+                )
         _check(
             self,
             positive=(
