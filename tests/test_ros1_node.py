@@ -290,6 +290,40 @@ def test_the_pipeline_steps_frames_described_on_the_other_thread(tmp_path: Path)
     assert "unsupported image encoding" in out.log[0]
 
 
+def imu_msg(t: float, yaw: float, known: bool = True) -> SimpleNamespace:
+    q = SimpleNamespace(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+    cov = [0.01] * 9 if known else [-1.0] + [0.0] * 8
+    return SimpleNamespace(header=header(t), orientation=q, orientation_covariance=cov)
+
+
+def test_frames_take_the_heading_of_the_imu_message_nearest_their_stamp(tmp_path: Path) -> None:
+    """An IMU at 100 Hz, a camera at 10 Hz, each with its own stamps: a frame carries the
+    heading stamped nearest it (within imu_max_age_s), none when the IMU is silent or says it
+    has no orientation."""
+    adapter, clock, navs = make_adapter(tmp_path, imu_max_age_s=0.02)
+    adapter.start_teach()
+    frames: list[Any] = []
+    navs[0].teach_step = lambda frame, op: (frames.append(frame), SimpleNamespace(  # type: ignore[method-assign]
+        command=SimpleNamespace(twist_robot=np.zeros(6)), state="teach", node_index=0,
+        homing=None))[1]  # fmt: skip
+    for k in range(101):  # 1.000 … 2.000 s, yaw 0.5 + 0.1·t, one message out of order
+        t = 1.0 + 0.01 * k
+        adapter.on_imu(imu_msg(t, 0.5 + 0.1 * t))
+    adapter.on_imu(imu_msg(3.0, 9.0, known=False))  # no orientation: counted, not kept
+    for t in (1.503, 1.8, 2.5):
+        adapter.on_image(image_msg(t))
+        clock.t += 0.1
+        adapter.process(0.0)
+    headings = [f.heading_rad for f in frames]
+    assert headings[0] == pytest.approx(0.5 + 0.1 * 1.50)
+    assert headings[1] == pytest.approx(0.5 + 0.1 * 1.80)
+    assert headings[2] is None  # the nearest IMU message is 0.5 s away
+    d = dict(adapter.diagnostics().values)
+    assert d["imu_messages"] == "102"
+    assert d["imu_without_orientation"] == "1"
+    assert d["frames_with_heading"] == "2"
+
+
 def test_frames_wait_for_their_depth(tmp_path: Path) -> None:
     """Image first, depth first, or no depth at all: each frame gets the depth of its stamp."""
     adapter, clock, _navs = make_adapter(tmp_path, sync_roles=("depth",))
@@ -745,6 +779,64 @@ def test_ros1_teach_run_produces_a_map(harness: Any) -> None:
     again = h.call("start_teach")
     assert not again.success
     assert "exists already" in again.message
+
+
+@pytest.mark.ros
+def test_ros1_taught_nodes_carry_the_imu_heading_of_their_frame(harness: Any) -> None:
+    """An IMU driver at 100 Hz (sensor_msgs/Imu, its own stamps, the heading turning 0.05
+    rad/s), a camera at 10 Hz: every taught node stores the heading of its frame's stamp."""
+    import threading
+
+    from sensor_msgs.msg import Imu
+
+    from snapnav.io.pathmap import PathMap
+    from test_bags import synthetic_run
+
+    h = harness(imu_topic="/imu/data")
+    rospy = h.rospy
+    imu_pub = rospy.Publisher("/imu/data", Imu, queue_size=50)
+    h.wait(lambda: imu_pub.get_num_connections() > 0, 15.0, "the node to subscribe the IMU")
+    t0 = h.now()
+
+    def yaw(t: float) -> float:
+        return 0.2 + 0.05 * (t - t0)
+
+    running = threading.Event()
+    running.set()
+
+    def imu() -> None:
+        while running.is_set() and not rospy.is_shutdown():
+            msg = Imu()
+            now = h.now()
+            msg.header.stamp = rospy.Time.from_sec(now)
+            msg.orientation.z, msg.orientation.w = math.sin(yaw(now) / 2), math.cos(yaw(now) / 2)
+            imu_pub.publish(msg)
+            _sleep(0.01)
+
+    thread = threading.Thread(target=imu, daemon=True)
+    thread.start()
+    try:
+        _sleep(0.3)
+        response = h.call("start_teach")
+        assert response.success, response.message
+        for frame in synthetic_run(n=20)[0]:
+            h.joy(forward=2.0 / 3.0, turn=0.0, held=True)
+            h.publish_frame(frame)
+            _sleep(0.1)
+        response = h.call("stop_teach")
+        assert response.success, response.message
+    finally:
+        running.clear()
+        thread.join(timeout=5.0)
+        imu_pub.unregister()
+    with PathMap.open(h.map_path) as m:
+        assert m.format_version == 3
+        views = m.views()
+    assert len(views) >= 2
+    for v in views:
+        assert v.heading_rad is not None
+        assert v.stamp is not None
+        assert v.heading_rad == pytest.approx(yaw(v.stamp), abs=0.005)
 
 
 @pytest.mark.ros

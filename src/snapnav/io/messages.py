@@ -417,3 +417,32 @@ def joy_to_twist(msg: Any, mapping: JoyMapping | None = None) -> FloatArray | No
     elif lin == 0.0 and ang == 0.0:
         return None
     return np.array([m.scale_linear_mps * lin, 0.0, 0.0, 0.0, 0.0, m.scale_angular_radps * ang])
+
+
+def imu_to_heading(msg: Any) -> float | None:
+    """The heading ψ (radians, about z, counter-clockwise) of a ``sensor_msgs/Imu`` message's
+    orientation quaternion (x, y, z, w):
+
+        ψ = atan2(2·(w·z + x·y), 1 − 2·(y² + z²))
+
+    None when the message says it has no orientation (``orientation_covariance[0] = −1``, REP
+    145), or the quaternion is not finite or not of unit length (±10 %): an IMU that has no
+    heading gives none, never a made-up one.
+
+    >>> from types import SimpleNamespace as N
+    >>> q = N(x=0.0, y=0.0, z=math.sin(0.25), w=math.cos(0.25))
+    >>> round(imu_to_heading(N(orientation=q, orientation_covariance=[0.0] * 9)), 6)
+    0.5
+    >>> imu_to_heading(N(orientation=q, orientation_covariance=[-1.0] + [0.0] * 8)) is None
+    True
+    """
+    cov = getattr(msg, "orientation_covariance", None)
+    if cov is not None and len(cov) > 0 and float(cov[0]) == -1.0:
+        return None
+    o = msg.orientation
+    x, y, z, w = (float(getattr(o, k)) for k in ("x", "y", "z", "w"))
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not math.isfinite(norm) or abs(norm - 1.0) > 0.1:
+        return None
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

@@ -54,11 +54,13 @@ from snapnav.io.messages import (
     camera_info_to_model,
     depth_to_metres,
     image_to_bgr_or_gray,
+    imu_to_heading,
     joy_to_twist,
     stamp_to_seconds,
     twist_to_array,
 )
 from snapnav.ros.diagnostics import Diagnostics, NodeMeter
+from snapnav.ros.headings import HeadingBuffer
 from snapnav.ros.output import CommandSmoother
 from snapnav.ros.sync import PARTNERS, ApproximateSync, SyncedFrame
 from snapnav.runtime.realtime import LatestFrame
@@ -96,6 +98,8 @@ class AdapterParams:
             (the config's pose on the robot and depth model are kept).
         publish_when_idle: publish ``cmd_vel`` (zero or the operator's) while idle; set False
             when another node owns ``cmd_vel`` until a run starts.
+        imu_max_age_s: a frame takes the heading of the IMU message stamped nearest it when
+            that is at most this far from the frame's stamp (``imu_topic``; else none).
     """
 
     map_path: str = "snapnav.snapmap"
@@ -107,9 +111,11 @@ class AdapterParams:
     sync_roles: tuple[str, ...] = PARTNERS
     use_camera_info: bool = False
     publish_when_idle: bool = True
+    imu_max_age_s: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "image_timeout_s", "operator_timeout_s", "sync_slop_s"):
+        for name in ("rate_hz", "image_timeout_s", "operator_timeout_s", "sync_slop_s",
+                     "imu_max_age_s"):  # fmt: skip
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise SnapnavError(f"parameter {name} must be a positive number, got {v!r}")
@@ -127,6 +133,7 @@ NODE_PARAMETERS: dict[str, Any] = {
     "depth_topic": "/camera/depth/image_raw",  # "" disables depth
     "camera_info_topic": "/camera/rgb/camera_info",  # "" ignores CameraInfo
     "joy_topic": "/joy",  # "" disables the joystick
+    "imu_topic": "",  # sensor_msgs/Imu whose orientation gives the heading; "" disables
     "operator_cmd_topic": "/teleop/cmd_vel",  # "" disables operator Twist input
     "cmd_topic": "/cmd_vel",
     "cmd_stamped_topic": "",  # "" disables; TwistStamped stamped with the command's image
@@ -139,6 +146,7 @@ NODE_PARAMETERS: dict[str, Any] = {
     "sync_wait_s": AdapterParams.sync_wait_s,
     "use_camera_info": AdapterParams.use_camera_info,
     "publish_when_idle": AdapterParams.publish_when_idle,
+    "imu_max_age_s": AdapterParams.imu_max_age_s,
     "autostart": "",  # "", "repeat" (from the first node) or "localize" (localize, then repeat)
     "diagnostics_period_s": 1.0,  # /snapnav/diagnostics; <= 0 disables
     "monitor_port": 0,  # > 0: serve the live monitor page on this port (snapnav.monitor)
@@ -159,6 +167,7 @@ def adapter_params(values: dict[str, Any]) -> AdapterParams:
         sync_slop_s=float(v["sync_slop_s"]), sync_wait_s=float(v["sync_wait_s"]),
         sync_roles=roles,
         use_camera_info=bool(v["use_camera_info"]), publish_when_idle=bool(v["publish_when_idle"]),
+        imu_max_age_s=float(v["imu_max_age_s"]),
     )  # fmt: skip
 
 
@@ -231,6 +240,9 @@ class AdapterStats:
     frames_with_depth: int = 0
     frames_dropped_stamp: int = 0
     depth_size_mismatch: int = 0
+    imu_messages: int = 0
+    imu_without_orientation: int = 0
+    frames_with_heading: int = 0
     step_errors: int = 0
     watchdog_trips: int = 0
     idle_ticks: int = 0
@@ -308,8 +320,21 @@ class NavigatorAdapter:
         limits = getattr(getattr(settings.navigator, "arbiter", None), "limits", None)
         self._smoother = CommandSmoother(limits if isinstance(limits, LimitsConfig) else None)
         self._last_emit_t = -math.inf
+        self._headings = HeadingBuffer(p.imu_max_age_s)
 
     # -- inputs (called from middleware threads) ------------------------------------------------
+    def on_imu(self, msg: Any) -> None:
+        """A ``sensor_msgs/Imu`` message: its orientation's heading, kept for the frames stamped
+        near it (:mod:`snapnav.ros.headings`); one without orientation is counted, not kept."""
+        heading = imu_to_heading(msg)
+        stamp = _msg_stamp(msg)
+        with self._lock:
+            self.stats.imu_messages += 1
+            if heading is None:
+                self.stats.imu_without_orientation += 1
+        if stamp is not None:
+            self._headings.add(stamp, heading)
+
     def on_image(self, msg: Any) -> None:
         """A camera image message; queued for synchronization (converted in :meth:`process`)."""
         self._add("image", msg)
@@ -494,7 +519,13 @@ class NavigatorAdapter:
         if self.mode is not Mode.REPEAT or nav is None:
             return _Prepared(item, frame, None)  # teaching keeps the image for the thumbnail
         try:
-            return _Prepared(item, frame, nav.homing.describe(frame.image, frame.depth, item.stamp))
+            if frame.heading_rad is None:
+                view = nav.homing.describe(frame.image, frame.depth, item.stamp)
+            else:
+                view = nav.homing.describe(
+                    frame.image, frame.depth, item.stamp, heading_rad=frame.heading_rad
+                )
+            return _Prepared(item, frame, view)
         except (SnapnavError, AttributeError):
             return _Prepared(item, frame, None)  # the step describes it again and says why
 
@@ -525,7 +556,10 @@ class NavigatorAdapter:
                 depth = d
             else:
                 self.stats.depth_size_mismatch += 1
-        return Frame(image=image, stamp=item.stamp, depth=depth)
+        heading = self._headings.at(item.stamp)
+        if heading is not None:
+            self.stats.frames_with_heading += 1
+        return Frame(image=image, stamp=item.stamp, depth=depth, heading_rad=heading)
 
     def _frame_tick(self, prepared: _Prepared) -> TickOutput | None:
         item = prepared.item
@@ -708,7 +742,9 @@ class NavigatorAdapter:
                 "frames_dropped_stamp": st.frames_dropped_stamp,
                 "depth_size_mismatch": st.depth_size_mismatch, "step_errors": st.step_errors,
                 "watchdog_trips": st.watchdog_trips, "idle_ticks": st.idle_ticks,
-                "busy_ticks": st.busy_ticks,
+                "busy_ticks": st.busy_ticks, "imu_messages": st.imu_messages,
+                "imu_without_orientation": st.imu_without_orientation,
+                "frames_with_heading": st.frames_with_heading,
             }  # fmt: skip
             state = f"{self.mode.value}:{self._state}"
             depth = "depth" in self.params.sync_roles

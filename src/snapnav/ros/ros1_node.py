@@ -12,8 +12,10 @@ tick (:meth:`NavigatorAdapter.control_tick`)::
 
 Subscribed: ``~image_topic`` (sensor_msgs/Image, default ``/camera/rgb/image_raw``),
 ``~depth_topic`` (``/camera/depth/image_raw``; empty to disable), ``~camera_info_topic``
-(``/camera/rgb/camera_info``), ``~joy_topic`` (sensor_msgs/Joy, ``/joy``) and
-``~operator_cmd_topic`` (geometry_msgs/Twist, ``/teleop/cmd_vel``). Published: ``~cmd_topic``
+(``/camera/rgb/camera_info``), ``~joy_topic`` (sensor_msgs/Joy, ``/joy``),
+``~operator_cmd_topic`` (geometry_msgs/Twist, ``/teleop/cmd_vel``) and, when set, ``~imu_topic``
+(sensor_msgs/Imu: its orientation's heading goes with the frames stamped near it).
+Published: ``~cmd_topic``
 (geometry_msgs/Twist, ``/cmd_vel``; at least every control tick, ``~rate_hz``), optionally
 ``~cmd_stamped_topic`` (geometry_msgs/TwistStamped, stamped with the command's image),
 ``~state`` (std_msgs/String), ``~node_index`` (std_msgs/Int32), ``~homing_magnitude``
@@ -65,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rospy = import_rospy()
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Twist, TwistStamped
-    from sensor_msgs.msg import CameraInfo, Image, Joy
+    from sensor_msgs.msg import CameraInfo, Image, Imu, Joy
     from std_msgs.msg import Float32, Int32, String
     from std_srvs.srv import SetBool, SetBoolResponse, Trigger, TriggerResponse
 
@@ -92,6 +94,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         rospy.Subscriber(p["camera_info_topic"], CameraInfo, info_cb, queue_size=2)
     if p["joy_topic"]:
         rospy.Subscriber(p["joy_topic"], Joy, _guarded(rospy, adapter.on_joy), queue_size=10)
+    if p["imu_topic"]:
+        rospy.Subscriber(p["imu_topic"], Imu, _guarded(rospy, adapter.on_imu), queue_size=50)
     if p["operator_cmd_topic"]:
         rospy.Subscriber(
             p["operator_cmd_topic"], Twist, _guarded(rospy, adapter.on_operator_twist),

@@ -10,10 +10,12 @@ Python also sees snapnav (e.g. ``pip install`` into a venv created with
     python -m snapnav.ros.ros2_node --ros-args -p config:=snapnav.yaml -p map:=hallway.snapmap
 
 Parameters, topics and services have the same names as in ROS 1, without the ``~``:
-``image_topic``, ``depth_topic``, ``camera_info_topic``, ``joy_topic``, ``operator_cmd_topic``,
+``image_topic``, ``depth_topic``, ``camera_info_topic``, ``joy_topic``, ``imu_topic``,
+``operator_cmd_topic``,
 ``cmd_topic``, ``cmd_stamped_topic``, ``config``, ``map``, ``rate_hz``, ``image_timeout_s``,
 ``operator_timeout_s``, ``sync_slop_s``, ``sync_wait_s``, ``use_camera_info``,
-``publish_when_idle``, ``autostart``, ``diagnostics_period_s``; publishers ``~/state``,
+``publish_when_idle``, ``imu_max_age_s``, ``autostart``, ``diagnostics_period_s``; publishers
+``~/state``,
 ``~/node_index``, ``~/homing_magnitude``, ``~/diagnostics``; services ``~/start_teach``,
 ``~/stop_teach``, ``~/stop`` (std_srvs/Trigger) and ``~/start_repeat`` (std_srvs/SetBool).
 """
@@ -31,7 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from geometry_msgs.msg import Twist, TwistStamped
     from rclpy.qos import qos_profile_sensor_data
-    from sensor_msgs.msg import CameraInfo, Image, Joy
+    from sensor_msgs.msg import CameraInfo, Image, Imu, Joy
     from std_msgs.msg import Float32, Int32, String
     from std_srvs.srv import SetBool, Trigger
 
@@ -82,6 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     if values["joy_topic"]:
         node.create_subscription(Joy, values["joy_topic"], guarded(adapter.on_joy), 10)
+    if values["imu_topic"]:
+        node.create_subscription(Imu, values["imu_topic"], guarded(adapter.on_imu), 50)
     if values["operator_cmd_topic"]:
         node.create_subscription(
             Twist, values["operator_cmd_topic"], guarded(adapter.on_operator_twist), 10
