@@ -24,6 +24,7 @@ from snapnav.io.messages import (
     fill_twist,
     image_to_array,
     image_to_bgr_or_gray,
+    imu_to_heading,
     joy_to_twist,
     seconds_to_sec_nsec,
     stamp_to_seconds,
@@ -266,3 +267,37 @@ def test_stamps() -> None:
         stamp_to_seconds("noon")
     with pytest.raises(InputError):
         seconds_to_sec_nsec(-1.0)
+
+
+def _imu(x: float, y: float, z: float, w: float, cov0: float = 0.0) -> SimpleNamespace:
+    q = SimpleNamespace(x=x, y=y, z=z, w=w)
+    return SimpleNamespace(orientation=q, orientation_covariance=[cov0] + [0.0] * 8)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    yaw=st.floats(-math.pi + 1e-6, math.pi - 1e-6),
+    roll=st.floats(-0.5, 0.5),
+    pitch=st.floats(-0.5, 0.5),
+)
+def test_imu_heading_is_the_yaw_of_the_orientation(yaw: float, roll: float, pitch: float) -> None:
+    """ZYX (yaw, pitch, roll) → quaternion → heading: the yaw back, whatever the swell's roll
+    and pitch."""
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    q = (
+        sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy,
+    )  # fmt: skip
+    heading = imu_to_heading(_imu(*q))
+    assert heading is not None
+    assert math.remainder(heading - yaw, math.tau) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_an_imu_without_a_usable_orientation_gives_no_heading() -> None:
+    assert imu_to_heading(_imu(0.0, 0.0, 0.0, 1.0, cov0=-1.0)) is None  # REP 145: none
+    assert imu_to_heading(_imu(0.0, 0.0, 0.0, 0.0)) is None  # a zero quaternion
+    assert imu_to_heading(_imu(0.0, 0.0, 2.0, 2.0)) is None  # far from unit length
+    assert imu_to_heading(_imu(math.nan, 0.0, 0.0, 1.0)) is None
+    assert imu_to_heading(_imu(0.0, 0.0, 0.0, 1.02)) == pytest.approx(0.0)  # renormalised
