@@ -65,6 +65,15 @@ def _appearance_loop(label: str, features: str, variant: str, presets: str = "")
 #: The office basin's corners and sides (the taught start is ``appearance_closed_loop_default``)
 BASIN_STARTS = "-0.5:-20,-0.5:0,-0.5:20,0:-20,0:20,0.5:-20,0.5:0,0.5:20"
 
+
+def _harbor_seeds(*winds: str, compass: bool = False) -> tuple[str, ...]:
+    """``harbor.py`` on the path only, three gust seeds, at ``winds`` (with ``--compass``)."""
+    out = "harbor_compass_seeds.json" if compass else "harbor_seeds.json"
+    flag = ("--compass",) if compass else ()
+    return ("harbor.py", *flag, "--winds", *winds, "--quick", "--seeds", "3", "--out",
+            f"bench/results/{out}")  # fmt: skip
+
+
 JOBS: tuple[Job, ...] = (
     Job("sequences", "performance", ("sequences.py",), (), fresh=True),
     Job("homing", "performance", ("homing.py", "--floor", "--profile"), ("homing.json",), True),
@@ -220,22 +229,7 @@ JOBS: tuple[Job, ...] = (
         ),
         ("harbor.json",),
     ),
-    Job(
-        "harbor_seeds",
-        "long",
-        (
-            "harbor.py",
-            "--winds",
-            "1.5",
-            "3",
-            "--quick",
-            "--seeds",
-            "3",
-            "--out",
-            "bench/results/harbor_seeds.json",
-        ),
-        ("harbor_seeds.json",),
-    ),
+    Job("harbor_seeds", "long", _harbor_seeds("1.5", "3"), ("harbor_seeds.json",)),
     Job(
         "harbor_compass",
         "long",
@@ -255,19 +249,7 @@ JOBS: tuple[Job, ...] = (
     Job(
         "harbor_compass_seeds",
         "long",
-        (
-            "harbor.py",
-            "--compass",
-            "--winds",
-            "0",
-            "1.5",
-            "3",
-            "--quick",
-            "--seeds",
-            "3",
-            "--out",
-            "bench/results/harbor_compass_seeds.json",
-        ),
+        _harbor_seeds("0", "1.5", "3", compass=True),
         ("harbor_compass_seeds.json",),
     ),
     Job("boat_observability", "long", ("boat_observability.py",), ("boat_observability.json",)),

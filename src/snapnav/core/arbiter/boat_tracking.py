@@ -47,6 +47,7 @@ keeps at least the steerage speed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Literal, NamedTuple
 
@@ -231,6 +232,7 @@ class DriftEstimate:
         return "drift estimate at the crab limit" if abs(value) > bound else ""
 
 
+@functools.lru_cache(maxsize=16)  # called every tick with one of two answers
 def heading_aided(config: BoatControlConfig, aided: bool) -> BoatControlConfig:
     """``config`` with its ``"auto"`` options resolved: ``drift_observer`` and ``crab_speed``
     are on while homing takes its heading from a compass / IMU (``aided``), off otherwise.

@@ -483,19 +483,16 @@ class VisualHoming:
             dry = off_water(self.camera, p, p_star, Z, valid_depth)
             p, p_star, Z, valid_depth = p[dry], p_star[dry], Z[dry], valid_depth[dry]
             Z_star = None if Z_star is None else Z_star[dry]
-        return self._solve_matches(
-            p, p_star, Z, valid_depth, n_matches, counts, Z_star, self._sensor_yaw(current, target)
-        )
-
-    def _sensor_yaw(self, current: View, target: View) -> float | None:
-        """The sensors' heading difference θ_s = ψ_snapshot − ψ_robot, wrapped to (−π, π];
-        None without a heading in both views, with ``heading_sensor="off"`` or free motion."""
         ps, pc = target.heading_rad, current.heading_rad
-        if ps is None or pc is None or self.config.heading_sensor == "off":
+        sensor_yaw = self._sensor_yaw(None if ps is None or pc is None else ps - pc)
+        return self._solve_matches(p, p_star, Z, valid_depth, n_matches, counts, Z_star, sensor_yaw)
+
+    def _sensor_yaw(self, yaw: float | None) -> float | None:
+        """The sensors' heading difference θ_s = ψ_snapshot − ψ_robot wrapped to (−π, π], when
+        this homing uses one: None for None, with ``heading_sensor="off"`` or free motion."""
+        if yaw is None or self.config.heading_sensor == "off" or self.config.motion == "free":
             return None
-        if self.config.motion == "free":
-            return None
-        return math.remainder(ps - pc, math.tau)
+        return math.remainder(yaw, math.tau)
 
     def home_matches(
         self,
@@ -534,11 +531,7 @@ class VisualHoming:
                 **counts,
             )
         Z_star = None if target_depth is None else _as_depth(target_depth, n)
-        yaw = as_heading(sensor_yaw_rad, "sensor_yaw_rad")
-        if yaw is not None and (
-            self.config.heading_sensor == "off" or self.config.motion == "free"
-        ):
-            yaw = None
+        yaw = self._sensor_yaw(as_heading(sensor_yaw_rad, "sensor_yaw_rad"))
         return self._solve_matches(p, p_star, Z, valid, n, counts, Z_star, yaw)
 
     def _solve_matches(
