@@ -80,7 +80,11 @@ def _teach_and_kill(file: FilePath, delay_s: float, after_ready: bool) -> list[i
             assert first == "ready\n", f"child failed to start: {first!r} {proc.stderr.read()!r}"  # type: ignore[union-attr]
         time.sleep(delay_s)
         proc.send_signal(signal.SIGKILL)
-        out, err = proc.communicate(timeout=10)
+        proc.wait(timeout=10)
+        # read through the text streams: readline() above may have buffered the first
+        # commits, which communicate() (reading the pipes directly) would never return
+        out = proc.stdout.read()
+        err = proc.stderr.read()  # type: ignore[union-attr]
     finally:
         if proc.poll() is None:
             proc.kill()
