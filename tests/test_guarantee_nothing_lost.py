@@ -102,7 +102,11 @@ def teach_and_kill(file: FilePath, delay_s: float) -> list[int]:
             proc.wait(timeout=delay_s)
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGKILL)
-        out, err = proc.communicate(timeout=20)
+        proc.wait(timeout=20)
+        # read through the text streams: readline() above may have buffered the first
+        # indices, which communicate() (reading the pipes directly) would never return
+        out = proc.stdout.read()
+        err = proc.stderr.read()  # type: ignore[union-attr]
     finally:
         if proc.poll() is None:
             proc.kill()
