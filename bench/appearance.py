@@ -21,7 +21,9 @@ simulator preset (:data:`snapnav.sim.appearance.PRESETS`, on the grey image). Co
 score's pick (``localize_places``, as ``Navigator.localize``) within ±1 node of the true node.
 
 ``closed_loop`` — the simulated ``office``: taught (dense and sparse) in its own light, repeated
-from the taught start in every preset; completion and lateral RMS from the simulator's metrics.
+from the taught start in every preset; completion and lateral RMS from the simulator's metrics,
+over the whole run, after the first metre, and after 3 m of progress (``lateral_rms_after3_m``,
+the tracking error once a start's approach is over, as ``bench/generalize.py`` reports it).
 
     PYTHONPATH=src MUJOCO_GL=egl .venv/bin/python bench/appearance.py          # all three
     PYTHONPATH=src .venv/bin/python bench/appearance.py --parts heading --pairs 6   # quick
@@ -67,6 +69,7 @@ RESULTS = Path(__file__).resolve().parent / "results" / "appearance.json"
 W, H = 640, 480
 STRIP_W, X_TARGET, MAX_SHIFT = 960, 160, 150
 TOLERANCE_PX = 35.0 * W / 1024.0
+SETTLE_AFTER_M = 3.0  # closed loop: tracking error after this much progress (as generalize.py)
 OPENCV = Path("/usr/share/doc/opencv-doc/examples/data")
 SKIMAGE_COLOUR = ("astronaut", "coffee", "chelsea", "rocket", "motorcycle_left", "cat",
                   "immunohistochemistry")  # fmt: skip
@@ -307,6 +310,7 @@ def closed_loop_part(
     import dataclasses
 
     from snapnav.core.navigator import Navigator, NavigatorConfig
+    from snapnav.sim.metrics import lateral_after
     from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
     from snapnav.sim.scenarios import make_scenario
     from snapnav.sim.simulation import Simulation
@@ -331,11 +335,14 @@ def closed_loop_part(
                     r = repeat(sim, taught.paths[v], reference, v, start, limit, factory=make,
                                label=f"{v} {name}")  # type: ignore[arg-type]  # fmt: skip
                     s = r.summary()
+                    after = lateral_after(r.log.pose_array(), reference, SETTLE_AFTER_M)
                     row = {"features": spec, "appearance": name, "variant": v,
                            "start_lateral_m": lat, "start_heading_deg": deg,
                            "completed": bool(s["completed"]), "final_state": s["final_state"],
                            "lateral_rms_m": s["lateral_rms_m"], "lateral_max_m": s["lateral_max_m"],
                            "lateral_rms_settled_m": s.get("lateral_rms_settled_m", math.nan),
+                           "lateral_rms_after3_m": after.rms_m,
+                           "lateral_max_after3_m": after.max_m,
                            "progress_fraction": s["progress_fraction"],
                            "localized_node": s["localized_node"]}  # fmt: skip
                     out["runs"].append(row)

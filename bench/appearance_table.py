@@ -5,8 +5,10 @@
 Reads ``bench/results/appearance_closed_loop_default.json`` (dense, taught start),
 ``appearance_closed_loop_sparse_default.json`` (sparse, taught start) and
 ``appearance_basin_default.json`` (dense basin) and prints one row per preset, in the order the
-dense file lists them. It only formats what the files hold; ``tests/test_readme_numbers.py``
-checks that the table in the docs is this output.
+dense file lists them; the basin's tracking error after the first metre and after 3 m of progress
+(once the approach from 0.5 m is over; "—" for a file written before that figure existed). It
+only formats what the files hold; ``tests/test_readme_numbers.py`` checks that the table in the
+docs is this output.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ FILES = (
 )
 HEADER = (
     "| preset | dense, taught start: lateral RMS / max | sparse, taught start | dense basin "
-    "(8 starts): completed | basin, completed runs: lateral RMS after 1 m, median / worst |"
+    "(8 starts): completed | basin, completed runs: lateral RMS after 1 m, median / worst | "
+    "after 3 m: RMS median / worst, max worst |"
 )
 
 
@@ -44,7 +47,7 @@ def _start(run: dict[str, Any]) -> str:
 def rows() -> list[str]:
     """The table's lines: header, rule, one row per preset."""
     dense, sparse, basin = (_runs(f) for f in FILES)
-    out = [HEADER, "| --- | --- | --- | --- | --- |"]
+    out = [HEADER, "| --- | --- | --- | --- | --- | --- |"]
     for run in dense:
         name = run["appearance"]
         sp = [r for r in sparse if r["appearance"] == name]
@@ -66,7 +69,15 @@ def rows() -> list[str]:
             if settled
             else "—"
         )
-        out.append(f"| {name} | {_cm(run)} | {sp_cell} | {ba_cell} | {st_cell} |")
+        after = [(r["lateral_rms_after3_m"], r["lateral_max_after3_m"]) for r in done
+                 if "lateral_rms_after3_m" in r]  # fmt: skip
+        a3_cell = (
+            f"{100 * statistics.median(a for a, _ in after):.1f} / "
+            f"{100 * max(a for a, _ in after):.1f} cm, {100 * max(m for _, m in after):.1f} cm"
+            if after
+            else "—"
+        )
+        out.append(f"| {name} | {_cm(run)} | {sp_cell} | {ba_cell} | {st_cell} | {a3_cell} |")
     return out
 
 
