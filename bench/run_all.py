@@ -155,7 +155,7 @@ JOBS: tuple[Job, ...] = (
         ("appearance_heading_rendered.json",),
     ),
     _appearance_loop("default", "fast_brisk+clahe", "dense"),
-    _appearance_loop("sparse_default", "fast_brisk+clahe", "sparse", "same,bright,dusk,season"),
+    _appearance_loop("sparse_default", "fast_brisk+clahe", "sparse"),
     Job(
         "localize_map_experience",
         "appearance",
