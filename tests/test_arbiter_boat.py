@@ -58,7 +58,8 @@ def test_a_heavier_draggier_boat_commanded_by_twist_only_returns_to_its_line() -
 
 def test_with_a_trusted_heading_the_drift_observer_holds_the_line_in_strong_wind() -> None:
     """4.5 m/s of gusting cross wind, exact homing (heading included): the observer of
-    ḋ = u·sin ψ + w learns the drift in seconds where the integral alone takes tens."""
+    ḋ = u·sin ψ + w learns the drift within T_o = 12·T_θ, where the integral alone takes
+    T_y·T_I."""
     wind = Water(wind_mps=(0.0, -4.5), gust_sigma=0.2, gust_tau_s=3.0)
     rms = {}
     for option in ("on", "off"):
@@ -66,7 +67,7 @@ def test_with_a_trusted_heading_the_drift_observer_holds_the_line_in_strong_wind
         rows, _, _ = run(wind, 0.0, 120.0, config=cfg, noise=0.02)
         late = rows[:, 0] > 20.0
         rms[option] = float(np.sqrt(np.mean(rows[late, 2] ** 2)))
-    assert rms["on"] < 0.6 * rms["off"]  # measured 1.18 against 2.43 m
+    assert rms["on"] < 0.6 * rms["off"]  # measured 1.32 against 2.43 m (1.18 with T_o = 2·T_θ)
 
 
 def test_auto_turns_the_observer_on_only_for_a_heading_from_a_sensor() -> None:

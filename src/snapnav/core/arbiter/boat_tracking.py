@@ -60,8 +60,12 @@ CROSS_PER_HEADING = 4.0
 DRIFT_PER_HEADING = 16.0
 #: T_b = BIAS_PER_HEADING·T_θ: the yaw-rate bias integral (critically damped heading loop).
 BIAS_PER_HEADING = 9.0
-#: T_o = OBSERVER_PER_HEADING·T_θ: the drift observer's double pole (faster than the cross track).
-OBSERVER_PER_HEADING = 2.0
+#: T_o = OBSERVER_PER_HEADING·T_θ: the drift observer's double pole. Between the cross-track
+#: loop (T_y = 4·T_θ) and the integral (T_I = 16·T_θ): the homing's offset of a boat turned
+#: 15–20° towards its path scatters by ±0.3–0.4 m, and an observer at 2·T_θ turned that
+#: scatter into a drift of 0.1 m/s that held a boat started 1 m beside the path in calm water
+#: 0.5–0.7 m off it (docs/boat.md).
+OBSERVER_PER_HEADING = 12.0
 
 
 class BoatTiming(NamedTuple):
@@ -152,12 +156,13 @@ class DriftEstimate:
       model below gets wrong — leeway, a biased heading);
     - with ``BoatControlConfig.drift_observer``, a Luenberger observer of the plant
       ḋ = u·sin ψ + w (u: the boat's speed through the water, ψ its heading to the path, both
-      measured every tick), with a double pole at −1/T_o, T_o = 2·T_θ::
+      measured every tick), with a double pole at −1/T_o, T_o = 12·T_θ::
 
           d̂ ← d̂ + Δt·(u·sin ψ + ŵ_o) + Δt·(2/T_o)·(d − d̂)      ŵ_o ← ŵ_o + Δt·(d − d̂)/T_o²
 
-      It sees a gust within a few T_o where the integral takes T_I (22 s by default): the
-      integral alone left the boat a metre off its line in 3 m/s of wind.
+      It follows the drift the model explains (the boat crabbing into the wind) within
+      T_o (17 s by default), where the integral of d alone takes T_y·T_I and left the boat a
+      metre off its line in 3 m/s of wind.
 
     >>> est = DriftEstimate()
     >>> cfg, t = BoatControlConfig(drift_observer="off"), boat_timing(0.1, BoatControlConfig())
@@ -182,7 +187,9 @@ class DriftEstimate:
         if self._d_hat is None or not (math.isfinite(psi) and math.isfinite(speed_mps)):
             self._d_hat = d
             return
-        t_o = timing.observer_s if math.isfinite(timing.observer_s) else 2.0 * timing.heading_s
+        t_o = timing.observer_s
+        if not math.isfinite(t_o):
+            t_o = OBSERVER_PER_HEADING * timing.heading_s
         e = d - (self._d_hat + dt_s * (speed_mps * math.sin(psi) + self.observed))
         self._d_hat = d - e + dt_s * (2.0 / t_o) * e
         self.observed = clip(self.observed + dt_s * e / (t_o * t_o), bound)
