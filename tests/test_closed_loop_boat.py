@@ -22,7 +22,7 @@ from snapnav.sim.sensors import Compass
 from snapnav.sim.simulation import Simulation
 
 sys.path.insert(0, str(Path(__file__).parent.parent / "bench"))
-from harbor import DOCK_RADIUS_M, water
+from harbor import DOCK_RADIUS_M, TwistOnly, water
 
 pytestmark = pytest.mark.slow
 
@@ -46,7 +46,7 @@ class Watch:
     def __call__(self, nav: Any, step: Any, frame: Any, pose: Any) -> Any:
         self.thrusts.append(np.asarray(step.command.actuators, dtype=np.float64))
         self.states.append(step.state.name)
-        self.vx.append(float(step.command.twist_robot[0]))
+        self.vx.append(float(step.command.wanted[0]))  # the law's speed, not the thrusts' twist
         self.homed.append(step.homing is not None and bool(step.homing.ok))
         self.nodes.append(step.node_index)
         return step
@@ -194,3 +194,39 @@ def test_with_a_compass_the_boat_docks_from_beside_the_path_in_strong_wind() -> 
     assert result.metrics.lateral_max_m < 2.0
     assert "PAUSED" not in watch.states
     check_thrusts(watch)
+
+
+def _through_cmd_vel(twist_output: str) -> Any:
+    """Navigators whose commands reach the boat as ``cmd_vel`` only: the simulated boat turns
+    the twist into thrusts by its own steady-state inverse (``BoatPlant.step``), as a user's
+    driver without a speed sensor would."""
+    from snapnav.core.navigator import Navigator, NavigatorConfig
+
+    def make(camera: Any, variant: Any, robot: Any) -> Any:
+        cfg = NavigatorConfig(variant=variant, robot=robot)
+        boat = replace(cfg.arbiter.boat, twist_output=twist_output)
+        return TwistOnly(Navigator(camera, replace(cfg, arbiter=replace(cfg.arbiter, boat=boat))))
+
+    return make
+
+
+def test_through_cmd_vel_alone_the_boat_docks_and_does_not_coast_past_the_end(
+    taught: Any,
+) -> None:
+    """Calm water, the boat driven through the twist only. With the twist of the thrusts it
+    wants (``twist_output="thrust"``, the default) its own inverse brakes it at the dock; with
+    the wanted speed itself a command of 0 gives no thrust at all, and the boat coasts past
+    the end of the path."""
+    sc = make_scenario("harbor_short")
+    final = {}
+    for option in ("thrust", "setpoint"):
+        with Simulation(sc, seed=0) as sim:
+            r = repeat(
+                sim, taught.paths["dense"], taught.path_poses(), "dense", repeat_start(sc),
+                time_limit(sc, taught.duration_s), factory=_through_cmd_vel(option),
+            )  # fmt: skip
+        final[option] = (r.log.states[-1], r.metrics.final_position_error_m)
+        print(option, final[option], r.metrics.lateral_rms_m)
+    assert final["thrust"][0] == "FINISHED"
+    assert final["thrust"][1] <= DOCK_RADIUS_M
+    assert final["setpoint"][1] > final["thrust"][1] + 0.2

@@ -545,7 +545,7 @@ class Navigator:
             ref = self.supervisor.teach_reference
             if ref is not None:
                 homing = self.homing.home(view, ref)
-            ts = self.supervisor.teach(stamp, view, command.twist_robot, homing)
+            ts = self.supervisor.teach(stamp, view, command.wanted, homing)
             events.extend(ts.events)
             if ts.store is not None:
                 stored = self._append(ts.store.view, ts.store.stamp, ts.store.command_twist)
@@ -979,7 +979,7 @@ class Navigator:
                 path_ahead=self._ahead(sstep.drive, sstep.node_index, homing),
             )
         )
-        events.extend(sup.commanded(sstamp, command.twist_robot))
+        events.extend(sup.commanded(sstamp, command.wanted))
         sup.set_surge_lead(self.arbiter.surge_lead_s)  # 0 unless a slow boat was measured
         if self._sup_shift:
             events = [dataclasses.replace(e, stamp=e.stamp + self._sup_shift) for e in events]

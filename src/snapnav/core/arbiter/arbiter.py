@@ -181,7 +181,12 @@ class ArbiterOutput:
     (v_mps, w_radps)). ``source`` is ``"operator"``, ``"autonomy"`` or ``"stop"`` (a stop
     condition is ramping the command to zero). ``notes`` holds (stage name, reason) for each
     stage that changed the command. ``obstacle`` is the obstacle stage's status after this tick
-    (None where no arbiter ran, e.g. a rejected frame).
+    (None where no arbiter ran, e.g. a rejected frame). ``setpoint`` (6,) is the twist the
+    control law wants the robot to have; it is ``twist_robot`` except for a boat with
+    ``BoatControlConfig.twist_output = "thrust"``, whose ``twist_robot`` is the twist that a
+    steady-state-inverse ``cmd_vel`` driver turns into the thrusts in ``actuators``
+    (:meth:`~snapnav.core.arbiter.robots.BoatStage.thrust_twist`). What a taught path records
+    and the way back replays is the setpoint (:attr:`wanted`).
     """
 
     twist_robot: FloatArray
@@ -189,6 +194,12 @@ class ArbiterOutput:
     source: str
     notes: tuple[tuple[str, str], ...]
     obstacle: ObstacleStatus | None = None
+    setpoint: FloatArray | None = None
+
+    @property
+    def wanted(self) -> FloatArray:
+        """The twist the law wants (``setpoint``, or ``twist_robot`` where none is given)."""
+        return self.twist_robot if self.setpoint is None else self.setpoint
 
 
 def _finite_twist(value: FloatArray | None, name: str) -> tuple[FloatArray | None, str]:
@@ -693,6 +704,13 @@ class Arbiter:
         self._sent = Planar(vx_c + 0.0, 0.0, wz_c + 0.0)  # + 0.0 turns -0.0 into 0.0
         actuators = actuators + 0.0
         actuators.setflags(write=False)
-        twist = self._sent.to_twist()
-        twist.setflags(write=False)
-        return ArbiterOutput(twist, actuators, source, tuple(notes), obstacle)
+        wanted = self._sent.to_twist()
+        wanted.setflags(write=False)
+        twist = wanted
+        if isinstance(self.robot, BoatStage) and self.config.boat.twist_output == "thrust":
+            tv, tw = self.robot.thrust_twist()
+            if math.isfinite(tv) and math.isfinite(tw):
+                twist = Planar(clip(tv, lim.max_vx_mps) + 0.0, 0.0,
+                               clip(tw, lim.max_wz_radps) + 0.0).to_twist()  # fmt: skip
+                twist.setflags(write=False)
+        return ArbiterOutput(twist, actuators, source, tuple(notes), obstacle, wanted)

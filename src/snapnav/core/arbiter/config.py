@@ -249,6 +249,13 @@ class BoatControlConfig:
       law asks for, turned from the path), so that the speed along the path stays the
       recorded one while the boat crabs; ``"off"``: the speed through the water is the
       recorded one. ``"auto"`` as for ``drift_observer``.
+    - ``twist_output = "thrust"``: what ``ArbiterOutput.twist_robot`` (``cmd_vel``) carries for
+      a boat: ``"thrust"`` the twist whose steady-state thrusts under ``BoatModel`` are the
+      thrusts in ``actuators`` (:meth:`~snapnav.core.arbiter.robots.BoatStage.thrust_twist`),
+      for a ``cmd_vel`` driver that makes thrusts by its boat's steady-state inverse: it then
+      accelerates and brakes as the thrust path does; ``"setpoint"`` the speed and yaw rate the
+      law wants (what the thrusts track), for a driver with its own speed loop. Both are equal
+      once the boat runs at the wanted speed; ``ArbiterOutput.setpoint`` is always the latter.
     """
 
     latency_s: float = 0.1
@@ -268,11 +275,17 @@ class BoatControlConfig:
     sparse: bool = True
     drift_observer: Literal["auto", "on", "off"] = "auto"
     crab_speed: Literal["auto", "on", "off"] = "auto"
+    twist_output: Literal["thrust", "setpoint"] = "thrust"
 
     def __post_init__(self) -> None:
         for flag in ("measure_response", "sparse"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"BoatControlConfig.{flag} must be true or false")
+        if self.twist_output not in ("thrust", "setpoint"):
+            raise ConfigError(
+                "BoatControlConfig.twist_output must be 'thrust' or 'setpoint', "
+                f"got {self.twist_output!r}"
+            )
         for option in ("drift_observer", "crab_speed"):
             if getattr(self, option) not in ("auto", "on", "off"):
                 raise ConfigError(

@@ -218,6 +218,20 @@ class BoatModel:
         """The drag d_r·r·|r| + d_r1·r, which a steady yaw rate r needs as moment."""
         return self.drag_yaw_quad_nms2 * r_radps * abs(r_radps) + self.drag_yaw_lin_nms * r_radps
 
+    def steady_surge_mps(self, force_n: float) -> float:
+        """The steady surge speed u that a total thrust F holds: the inverse of
+        :meth:`surge_force_n`, u = sign(F)·(√(d_u1² + 4·d_u·|F|) − d_u1)/(2·d_u).
+
+        >>> m = BoatModel(); round(m.steady_surge_mps(m.surge_force_n(-0.3)), 12)
+        -0.3
+        """
+        return _drag_inverse(force_n, self.drag_surge_quad_nsm2, self.drag_surge_lin_nsm)
+
+    def steady_yaw_radps(self, moment_nm: float) -> float:
+        """The steady yaw rate r that a yaw moment N holds (the inverse of
+        :meth:`yaw_moment_nm`)."""
+        return _drag_inverse(moment_nm, self.drag_yaw_quad_nms2, self.drag_yaw_lin_nms)
+
     def step(
         self, u_mps: float, r_radps: float, thrust_left_n: float, thrust_right_n: float, dt_s: float
     ) -> tuple[float, float]:
@@ -245,6 +259,18 @@ class BoatModel:
         return u, r
 
 
+def _drag_inverse(load: float, quad: float, lin: float) -> float:
+    """x ≥ 0 with quad·x² + lin·x = |load|, signed as ``load`` (the inverse of a drag law)."""
+    a = abs(load)
+    if quad > 0.0:
+        x = 2.0 * a / (lin + math.sqrt(lin * lin + 4.0 * quad * a))  # no cancellation
+    elif lin > 0.0:
+        x = a / lin
+    else:
+        return 0.0
+    return math.copysign(x, load) if x else 0.0
+
+
 class BoatStage:
     """Desired twist → thrusts of a differential-thrust catamaran, by inverting :class:`BoatModel`.
 
@@ -263,7 +289,9 @@ class BoatStage:
     corrected (no speed measurement); the visual homing loop closes around it.
 
     ``actuators`` are ``(thrust_left_N, thrust_right_N)``; the returned twist is the desired one
-    (what the thrusts track), ``estimate`` the modelled speed.
+    (what the thrusts track), ``estimate`` the modelled speed, and :meth:`thrust_twist` the
+    twist for a boat driven through ``cmd_vel`` instead: the one whose steady-state thrusts
+    are the thrusts just sent.
     """
 
     def __init__(
@@ -296,6 +324,27 @@ class BoatStage:
     def reset(self) -> None:
         self._u, self._r = 0.0, 0.0
         self._thrusts = (0.0, 0.0)
+
+    def thrust_twist(self) -> tuple[float, float]:
+        """(vx, ωz) whose steady state needs the thrusts sent last, under the model:
+
+            vx = F⁻¹(T_l + T_r),   ωz = N⁻¹((T_r − T_l)·b/2)
+
+        with F⁻¹, N⁻¹ the inverses of the drag laws (:meth:`BoatModel.steady_surge_mps`,
+        :meth:`BoatModel.steady_yaw_radps`). A ``cmd_vel`` driver that turns a twist into
+        thrusts by the steady-state inverse of its boat's drag (thrust = drag at the commanded
+        speed) then applies these thrusts, with the acceleration and braking in them, where the
+        desired twist would give it only the drag of the speed wanted: braking from 0.3 m/s,
+        a desired 0 is no thrust at all. Once the modelled speed has reached the desired one
+        the two twists are equal.
+
+        >>> st = BoatStage(); _ = st.command(0.3, 0.0, 0.1)   # accelerating from rest
+        >>> vx, wz = st.thrust_twist(); round(vx, 3), round(wz, 3)
+        (0.66, 0.0)
+        """
+        m, (tl, tr) = self.model, self._thrusts
+        moment = (tr - tl) * m.thruster_separation_m / 2.0
+        return m.steady_surge_mps(tl + tr), m.steady_yaw_radps(moment)
 
     def allocate(self, force_n: float, moment_nm: float) -> tuple[float, float, bool]:
         """(T_l, T_r, saturated) for a total thrust and yaw moment, yaw first within limits."""
