@@ -15,6 +15,10 @@ scale with the wind (:func:`water`):
   as a user wiring ``cmd_vel`` to thrusters would), with the default ``response_s`` and with
   ``response_s = 2`` s; ``--mismatch-starts``: that boat also from the other four starts, and
   from all five with ``measure_response`` on.
+- ``--twist-only``: the dense runs again (seed 0, the same starts) with the simulated boat
+  commanded through the twist only, its own steady-state inverse turning ``twist_robot`` into
+  thrusts, with ``BoatControlConfig.twist_output`` ``"thrust"`` (the default) and
+  ``"setpoint"``;
 - ``--append``: keep the runs of an earlier invocation in ``--out`` (each invocation's command
   and commit are recorded), so that parts can run in parallel.
 
@@ -121,15 +125,17 @@ class TwistOnly:
         return SimpleNamespace(**{**vars(st), "command": SimpleNamespace(twist_robot=twist)})
 
 
-def twist_only_navigator(response_s: float | None, measure: bool = False) -> Any:
-    """A factory of twist-only navigators, with ``arbiter.boat.response_s`` (None: default) and
-    ``measure_response``."""
+def twist_only_navigator(
+    response_s: float | None, measure: bool = False, twist_output: str = "thrust"
+) -> Any:
+    """A factory of twist-only navigators, with ``arbiter.boat.response_s`` (None: default),
+    ``measure_response`` and ``twist_output``."""
 
     def make(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
         from snapnav.core.navigator import Navigator, NavigatorConfig
 
         cfg = NavigatorConfig(variant=variant, robot=robot)
-        boat = replace(cfg.arbiter.boat, measure_response=measure)
+        boat = replace(cfg.arbiter.boat, measure_response=measure, twist_output=twist_output)
         if response_s is not None:
             boat = replace(boat, response_s=response_s)
         cfg = replace(cfg, arbiter=replace(cfg.arbiter, boat=boat))
@@ -167,6 +173,23 @@ def mismatched_run(
              "boat": "mismatched_twist_only" + ("_measured" if measure else ""),
              "response_s": response_s}  # fmt: skip
     return {**s, "start_pose": s.get("start"), **names}
+
+
+def twist_only_runs(
+    sim: Simulation, taught: Any, wind: float, starts: dict[str, tuple[float, float]]
+) -> list[dict[str, Any]]:
+    """Dense runs of the simulated boat commanded through the twist only (its own steady-state
+    inverse turns ``twist_robot`` into thrusts), with the default ``twist_output = "thrust"``
+    and, for comparison, ``"setpoint"``."""
+    rows = []
+    for output in ("thrust", "setpoint"):
+        for name, st in starts.items():
+            label = f"dense wind {wind:g} {name} twist-only twist_output {output}"
+            s = run_one(sim, taught, "dense", st, label, twist_only_navigator(None, False, output))
+            names = {"wind_mps": wind, "seed": 0, "variant": "dense", "start": name,
+                     "boat": f"twist_only_{output}", "response_s": None}  # fmt: skip
+            rows.append({**s, "start_pose": s.get("start"), **names})
+    return rows
 
 
 def _key(run: dict[str, Any]) -> tuple[Any, ...]:
@@ -236,6 +259,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="with --mismatch: the mismatched boat from every start, also measuring its response",
     )
+    ap.add_argument(
+        "--twist-only",
+        action="store_true",
+        help="also the boat commanded through the twist only (twist_output thrust and setpoint)",
+    )
     ap.add_argument("--half", action="store_true", help="320×240 instead of 640×480")
     ap.add_argument(
         "--no-taught-depth",
@@ -290,6 +318,9 @@ def main(argv: list[str] | None = None) -> int:
                     s = run_one(sim, taught, variant, st, label, factory)
                     names = {"wind_mps": wind, "seed": seed, "variant": variant, "start": name}
                     results["runs"].append({**s, "start_pose": s.get("start"), **names})
+            if args.twist_only and seed == 0:
+                with Simulation(sc_w, seed=seed) as sim:
+                    results["runs"].extend(twist_only_runs(sim, taught, wind, starts))
             if args.mismatch and seed == 0 and wind == 0.0:
                 for response in (None, 2.0):
                     results["runs"].append(mismatched_run(sc_w, taught, response))

@@ -231,6 +231,13 @@ JOBS: tuple[Job, ...] = (
     ),
     Job("harbor_seeds", "long", _harbor_seeds("1.5", "3"), ("harbor_seeds.json",)),
     Job(
+        "harbor_twist_only",
+        "long",
+        ("harbor.py", "--winds", "0", "1.5", "--all-starts", "0", "--no-sparse", "--twist-only",
+         "--out", "bench/results/harbor_twist_only.json"),  # fmt: skip
+        ("harbor_twist_only.json",),
+    ),
+    Job(
         "harbor_compass",
         "long",
         (
