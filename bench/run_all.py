@@ -233,8 +233,18 @@ JOBS: tuple[Job, ...] = (
     Job(
         "harbor_twist_only",
         "long",
-        ("harbor.py", "--winds", "0", "1.5", "--all-starts", "0", "--no-sparse", "--twist-only",
-         "--out", "bench/results/harbor_twist_only.json"),  # fmt: skip
+        (
+            "harbor.py",
+            "--winds",
+            "0",
+            "1.5",
+            "--all-starts",
+            "0",
+            "--no-sparse",
+            "--twist-only",
+            "--out",
+            "bench/results/harbor_twist_only.json",
+        ),
         ("harbor_twist_only.json",),
     ),
     Job(
