@@ -66,6 +66,14 @@ def _appearance_loop(label: str, features: str, variant: str, presets: str = "")
 BASIN_STARTS = "-0.5:-20,-0.5:0,-0.5:20,0:-20,0:20,0.5:-20,0.5:0,0.5:20"
 
 
+TWIST_ONLY = "harbor_twist_only.json"
+
+
+def _harbor_calm(*more: str) -> tuple[str, ...]:
+    """``harbor.py`` in calm water from every start and at 1.5 m/s on the path, with ``more``."""
+    return ("harbor.py", "--winds", "0", "1.5", "--all-starts", "0", *more)
+
+
 def _harbor_seeds(*winds: str, compass: bool = False) -> tuple[str, ...]:
     """``harbor.py`` on the path only, three gust seeds, at ``winds`` (with ``--compass``)."""
     out = "harbor_compass_seeds.json" if compass else "harbor_seeds.json"
@@ -216,36 +224,15 @@ JOBS: tuple[Job, ...] = (
     Job(
         "harbor_calm",
         "long",
-        (
-            "harbor.py",
-            "--winds",
-            "0",
-            "1.5",
-            "--all-starts",
-            "0",
-            "--mismatch",
-            "--mismatch-starts",
-            "--append",
-        ),
+        _harbor_calm("--mismatch", "--mismatch-starts", "--append"),
         ("harbor.json",),
     ),
     Job("harbor_seeds", "long", _harbor_seeds("1.5", "3"), ("harbor_seeds.json",)),
     Job(
         "harbor_twist_only",
         "long",
-        (
-            "harbor.py",
-            "--winds",
-            "0",
-            "1.5",
-            "--all-starts",
-            "0",
-            "--no-sparse",
-            "--twist-only",
-            "--out",
-            "bench/results/harbor_twist_only.json",
-        ),
-        ("harbor_twist_only.json",),
+        _harbor_calm("--no-sparse", "--twist-only", "--out", f"bench/results/{TWIST_ONLY}"),
+        (TWIST_ONLY,),
     ),
     Job(
         "harbor_compass",
