@@ -181,3 +181,26 @@ def test_the_nominal_boat_is_not_compensated_and_keeps_its_tuning() -> None:
     assert arb.surge_lead_s == 0.0  # its speed responds in ≈ 1.1 s: no lead either
     plain, _, _ = run(Water.calm(), 1.0, 150.0)
     np.testing.assert_allclose(rows, plain)
+
+
+def test_a_bow_turned_by_gusts_is_not_taken_for_a_slow_boat() -> None:
+    """The nominal boat in 3 m/s of gusting cross wind (the case of ``bench/boat_response.py``
+    that went wrong: seed 1): the wind turns the bow more than the commands do, and the yaw
+    models fit a 16 s response beside a surge that responds in 0.8 s. Believed, that drove the
+    boat 8 m off its line (settled RMS 8.0 m); the yaw is believed at most ``YAW_PER_SURGE`` ×
+    the surge, so the boat holds its line as with ``measure_response`` off."""
+    from snapnav.core.arbiter.arbiter import YAW_PER_SURGE
+    from snapnav.sim.dynamics import BoatPhysics
+
+    rng = np.random.default_rng(1001)
+    d = -math.pi / 2 + float(rng.uniform(-1.0, 1.0)) * math.pi / 6
+    gusts = Water(wind_mps=(3.0 * math.cos(d), 3.0 * math.sin(d)), gust_sigma=0.2, gust_tau_s=3.0)
+    kw = {"physics": BoatPhysics(seed=11), "noise": 0.01, "seed": 1}
+    rows, arb, _ = run(gusts, 0.0, 150.0, config=MEASURED, **kw)  # type: ignore[arg-type]
+    yaw_s, surge_s = arb.response_s
+    assert yaw_s > 4 * MEASURED.response_s  # the models were fooled …
+    assert yaw_s > YAW_PER_SURGE * surge_s  # … far beyond the surge's response
+    plain, _, _ = run(gusts, 0.0, 150.0, **kw)  # type: ignore[arg-type]
+    late = rows[:, 0] > 100.0
+    rms, rms_plain = (float(np.sqrt(np.mean(r[late, 2] ** 2))) for r in (rows, plain))
+    assert rms < rms_plain + 0.05  # … and the boat holds its line as with it off

@@ -249,6 +249,12 @@ _DEFAULT_CONFIG = ArbiterConfig()
 #: resets the boat law's integrals once: they were learnt by a loop far too fast for this
 #: boat); a nearer one is left to the loop's margin (a boat in gusts measures 1–2 s).
 SLOW_RATIO = 4.0
+#: A yaw response is believed at most this many times slower than the surge response measured
+#: beside it. What makes a boat slow — its mass, a thrust lag, a cmd_vel driver of its own —
+#: slows both channels alike (the simulated boat with 2× mass, ½ drag and 1 s lag: yaw 5–10 s,
+#: surge 7–11 s); a yaw that alone looks 20× slower than the surge (15.8 s against 0.8 s, the
+#: nominal boat in 3 m/s gusts) is the wind turning the bow, not the boat's response.
+YAW_PER_SURGE = 2.0
 _AUTONOMOUS = (ArbiterMode.SPARSE, ArbiterMode.DENSE, ArbiterMode.REVERSE)
 
 
@@ -581,7 +587,7 @@ class Arbiter:
                 self._yaw_bias.reset()
                 note("response", "slow response measured: drift estimate and yaw bias reset")
             if boost > 1.0:  # else: as configured (NaN: response_s)
-                yaw_s = self._yaw_response.value / boost
+                yaw_s = self._yaw_tau() / boost
         timing = boat_timing(self._frames.value, cfg, self.config.control.frame_interval_s, yaw_s)
         # a sparse boat's errors are to a node ahead and jump at each node: the integral only
         cfg = heading_aided(cfg, self._aided and self._mode is ArbiterMode.DENSE)
@@ -620,10 +626,18 @@ class Arbiter:
                 return u
         return self._sent.vx
 
+    def _yaw_tau(self) -> float:
+        """The measured yaw response τ̂ (s), at most ``YAW_PER_SURGE`` times the surge response
+        measured beside it; NaN until both are measured."""
+        tau, surge = self._yaw_response.value, self._surge_response.value
+        if math.isfinite(tau) and math.isfinite(surge):
+            return min(tau, YAW_PER_SURGE * surge)
+        return math.nan
+
     def _boost(self, cfg: BoatControlConfig) -> float:
         """b = min(τ̂/response_s, max_response_boost) for a yaw response measured clearly slower
-        than configured (τ̂ > SLOW_RATIO·response_s), else 1."""
-        tau = self._yaw_response.value
+        than configured (τ̂ > SLOW_RATIO·response_s, τ̂ from :meth:`_yaw_tau`), else 1."""
+        tau = self._yaw_tau()
         if not _clearly_slower(tau, cfg):
             return 1.0
         return min(tau / max(cfg.response_s, 1e-3), cfg.max_response_boost)
@@ -635,7 +649,7 @@ class Arbiter:
         r̂ = r; the visual loop closes around the difference). The surge speed is not boosted:
         the along-track error homing measures on open water is too weak to close a faster speed
         loop (``docs/boat.md``)."""
-        r_hat, _ = self._yaw_response.predicted()
+        r_hat, _ = self._yaw_response.predicted(self._yaw_tau())
         wz = r_hat + boost * (cmd.wz - r_hat)
         if not math.isfinite(wz):
             return cmd, ""

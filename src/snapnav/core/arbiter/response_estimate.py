@@ -132,12 +132,14 @@ class ResponseEstimate:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(vx > 1e-15, cxy / vx, math.nan)
 
-    def predicted(self) -> tuple[float, float]:
+    def predicted(self, tau_s: float | None = None) -> tuple[float, float]:
         """(r̂, K̂): the response the measured model predicts now for the commands sent so far,
-        and its gain — of the candidate nearest to τ̂; (NaN, NaN) until measured."""
-        if not math.isfinite(self._value):
+        and its gain — of the candidate nearest to τ̂ (or to ``tau_s``, a τ̂ the caller
+        bounded); (NaN, NaN) until measured."""
+        tau = self._value if tau_s is None else float(tau_s)
+        if not (math.isfinite(self._value) and math.isfinite(tau) and tau > 0.0):
             return math.nan, math.nan
-        i = int(np.argmin(np.abs(np.log(CANDIDATES_S / self._value))))
+        i = int(np.argmin(np.abs(np.log(CANDIDATES_S / tau))))
         gain = float(self.gains()[i])
         return gain * float(self._r[i]), gain
 
