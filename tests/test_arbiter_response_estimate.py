@@ -170,7 +170,10 @@ def test_a_slow_boat_holds_its_heading_when_its_response_is_measured() -> None:
     want = min(surge, MEASURED.max_response_s) - MEASURED.response_s
     assert arb.surge_lead_s == pytest.approx(want)
     rows, plain_arb, _ = run(Water.calm(), 1.0, t_end, heavy_boat(), thrusts=False)
-    assert plain_arb.surge_lead_s == 0.0  # measure_response off: no lead
+    assert plain_arb.surge_lead_s > 1.0  # the lead is on by default (measured 3.7 s)
+    no_lead = BoatControlConfig(surge_lead=False)
+    _, off_arb, _ = run(Water.calm(), 1.0, 20.0, heavy_boat(), thrusts=False, config=no_lead)
+    assert off_arb.surge_lead_s == 0.0
     assert np.degrees(np.abs(rows[rows[:, 0] > 100.0, 3])).max() > 30.0  # measured 152°
 
 

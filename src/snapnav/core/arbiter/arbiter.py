@@ -346,12 +346,12 @@ class Arbiter:
         """How far ahead on the taught path the dense feed-forward's speed is to be taken for
         this boat (s; :meth:`Supervisor.set_surge_lead`): τ̂ − ``response_s`` for a surge
         response τ̂ measured more than ``SLOW_RATIO`` times slower than ``response_s`` (τ̂ at
-        most ``max_response_s``), else 0 — also without ``measure_response``, for a ground
-        robot and before anything is measured. A boat whose speed lags the command by τ̂ then
-        gets each recorded speed change about τ̂ early."""
+        most ``max_response_s``), else 0 — also with ``BoatControlConfig.surge_lead`` off, for
+        a ground robot and before anything is measured. A boat whose speed lags the command by
+        τ̂ then gets each recorded speed change about τ̂ early."""
         cfg = self.config.boat
         tau = self._surge_response.value
-        if not (self.dense_law == "boat" and cfg.measure_response and _clearly_slower(tau, cfg)):
+        if not (self.dense_law == "boat" and cfg.surge_lead and _clearly_slower(tau, cfg)):
             return 0.0
         return max(min(tau, cfg.max_response_s) - cfg.response_s, 0.0)
 
@@ -381,7 +381,8 @@ class Arbiter:
 
         self._advance(inp, dt, note)
         operator_now = self._receive(inp, note)
-        if self.dense_law == "boat" and self.config.boat.measure_response:
+        boat = self.config.boat
+        if self.dense_law == "boat" and (boat.measure_response or boat.surge_lead):
             self._measure_response(inp)
         target, factor, stop_stage, stop_reason = self._autonomy(inp.mode, stalled, note)
 

@@ -249,6 +249,11 @@ class BoatControlConfig:
       law asks for, turned from the path), so that the speed along the path stays the
       recorded one while the boat crabs; ``"off"``: the speed through the water is the
       recorded one. ``"auto"`` as for ``drift_observer``.
+    - ``surge_lead = True``: the surge response is measured (as ``measure_response`` does,
+      from the along-track error homing measures) and a response more than 4 × ``response_s``
+      takes the dense feed-forward's speed τ̂ − ``response_s`` ahead on the taught path, so
+      that a boat slower than its model brakes in time for the dock (``docs/boat.md``). Only
+      the feed-forward's timing changes; the yaw compensation stays with ``measure_response``.
     - ``twist_output = "thrust"``: what ``ArbiterOutput.twist_robot`` (``cmd_vel``) carries for
       a boat: ``"thrust"`` the twist whose steady-state thrusts under ``BoatModel`` are the
       thrusts in ``actuators`` (:meth:`~snapnav.core.arbiter.robots.BoatStage.thrust_twist`),
@@ -276,9 +281,10 @@ class BoatControlConfig:
     drift_observer: Literal["auto", "on", "off"] = "auto"
     crab_speed: Literal["auto", "on", "off"] = "auto"
     twist_output: Literal["thrust", "setpoint"] = "thrust"
+    surge_lead: bool = True
 
     def __post_init__(self) -> None:
-        for flag in ("measure_response", "sparse"):
+        for flag in ("measure_response", "sparse", "surge_lead"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"BoatControlConfig.{flag} must be true or false")
         if self.twist_output not in ("thrust", "setpoint"):
