@@ -578,9 +578,10 @@ class Arbiter:
             note("watchdog", "homing term dropped: failed or stale, feed-forward only")
         elif usable and w < 1.0:
             note("watchdog", f"homing term × {w:.3g}: no successful homing recently")
-        yaw_s, boost = math.nan, 1.0
+        yaw_s, boost, yaw_tau = math.nan, 1.0, math.nan
         if cfg.measure_response:
-            boost = self._boost(cfg)
+            yaw_tau = self._yaw_tau()  # once a tick: the boost, the schedule and the model
+            boost = self._boost(yaw_tau, cfg)
             if boost > 1.0 and not self._boosted:
                 # the integrals were learnt by a loop now known to be too fast for this boat
                 self._boosted = True
@@ -588,7 +589,7 @@ class Arbiter:
                 self._yaw_bias.reset()
                 note("response", "slow response measured: drift estimate and yaw bias reset")
             if boost > 1.0:  # else: as configured (NaN: response_s)
-                yaw_s = self._yaw_tau() / boost
+                yaw_s = yaw_tau / boost
         timing = boat_timing(self._frames.value, cfg, self.config.control.frame_interval_s, yaw_s)
         # a sparse boat's errors are to a node ahead and jump at each node: the integral only
         cfg = heading_aided(cfg, self._aided and self._mode is ArbiterMode.DENSE)
@@ -605,7 +606,7 @@ class Arbiter:
         )  # fmt: skip
         note("tracking", reason)
         if boost > 1.0:
-            cmd, reason = self._compensate(cmd, boost)
+            cmd, reason = self._compensate(cmd, boost, yaw_tau)
             note("response", reason)
         out, f, stage, why = self._dense_tail(cmd, note)
         if f == 1.0:
@@ -635,22 +636,22 @@ class Arbiter:
             return min(tau, YAW_PER_SURGE * surge)
         return math.nan
 
-    def _boost(self, cfg: BoatControlConfig) -> float:
-        """b = min(τ̂/response_s, max_response_boost) for a yaw response measured clearly slower
-        than configured (τ̂ > SLOW_RATIO·response_s, τ̂ from :meth:`_yaw_tau`), else 1."""
-        tau = self._yaw_tau()
+    @staticmethod
+    def _boost(tau: float, cfg: BoatControlConfig) -> float:
+        """b = min(τ̂/response_s, max_response_boost) for a yaw response τ̂ (:meth:`_yaw_tau`)
+        measured clearly slower than configured (τ̂ > SLOW_RATIO·response_s), else 1."""
         if not _clearly_slower(tau, cfg):
             return 1.0
         return min(tau / max(cfg.response_s, 1e-3), cfg.max_response_boost)
 
-    def _compensate(self, cmd: Planar, boost: float) -> tuple[Planar, str]:
-        """Speed up a slow yaw response by its measured model: ωz = r̂ + b·(u − r̂) (u the law's
+    def _compensate(self, cmd: Planar, boost: float, tau: float) -> tuple[Planar, str]:
+        """Speed up a slow yaw response τ (s) by its measured model: ωz = r̂ + b·(u − r̂) (u the law's
         yaw rate, r̂ the one the model predicts now for the commands sent): a first-order boat,
         ṙ = (ωz − r)/τ, then follows u as ṙ = b·(u − r)/τ, its time constant divided by b (while
         r̂ = r; the visual loop closes around the difference). The surge speed is not boosted:
         the along-track error homing measures on open water is too weak to close a faster speed
         loop (``docs/boat.md``)."""
-        r_hat, _ = self._yaw_response.predicted(self._yaw_tau())
+        r_hat, _ = self._yaw_response.predicted(tau)
         wz = r_hat + boost * (cmd.wz - r_hat)
         if not math.isfinite(wz):
             return cmd, ""
