@@ -116,3 +116,9 @@ def test_while_teaching_a_boat_the_wanted_twist_is_the_operator_s() -> None:
 def test_a_bad_twist_output_is_a_clear_error() -> None:
     with pytest.raises(ConfigError, match="twist_output"):
         BoatControlConfig(twist_output="thrusts")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("value", ["yes", 1, None])
+def test_a_surge_lead_that_is_not_a_boolean_is_a_clear_error(value: object) -> None:
+    with pytest.raises(ConfigError, match="surge_lead"):
+        BoatControlConfig(surge_lead=value)  # type: ignore[arg-type]
