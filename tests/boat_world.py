@@ -5,7 +5,9 @@ boat law's tests and ``bench/boat_response.py``."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -58,9 +60,13 @@ def run(
     config: BoatControlConfig | None = None,
     noise: float = 0.0,
     seed: int = 0,
+    compass: bool = False,
+    on_step: Callable[[Arbiter], None] | None = None,
 ) -> tuple[np.ndarray, Arbiter, list[float]]:
     """Closed loop at 10 Hz: returns the true (t, x, y, yaw) rows, the arbiter and the sent vx.
-    ``thrusts`` False commands the boat through the twist only (its own steady-state inverse)."""
+    ``thrusts`` False commands the boat through the twist only (its own steady-state inverse);
+    ``compass``: the homing's heading counts as a heading sensor's (``sensor_yaw_rad``);
+    ``on_step`` is called with the arbiter after every tick."""
     arb = Arbiter(ArbiterConfig(boat=config or BoatControlConfig()), BoatStage())
     assert arb.dense_law == "boat"
     boat = BoatPlant(physics or BoatPhysics(seed=3), water)
@@ -74,8 +80,12 @@ def run(
         pose = boat.pose
         node_x = V * t  # the playback reference: the node of this frame, no lead
         homing = homing_from_truth(pose, node_x, rng, noise)
+        if compass:
+            homing = dataclasses.replace(homing, sensor_yaw_rad=-float(homing.twist_robot[5]))
         out = arb.step(ArbiterInput(t, ArbiterMode.DENSE, homing, recorded_twist=recorded))
         assert np.all(np.isfinite(out.actuators))
+        if on_step is not None:
+            on_step(arb)
         if thrusts:
             boat.step_thrust(float(out.actuators[0]), float(out.actuators[1]), dt)
         else:

@@ -67,7 +67,33 @@ def test_with_a_trusted_heading_the_drift_observer_holds_the_line_in_strong_wind
         rows, _, _ = run(wind, 0.0, 120.0, config=cfg, noise=0.02)
         late = rows[:, 0] > 20.0
         rms[option] = float(np.sqrt(np.mean(rows[late, 2] ** 2)))
-    assert rms["on"] < 0.6 * rms["off"]  # measured 1.32 against 2.43 m (1.18 with T_o = 2·T_θ)
+    assert rms["on"] < 0.6 * rms["off"]  # measured 1.00 against 2.43 m (1.32 at the filter's
+    # steady-state gain from the start, 1.18 with T_o = 2·T_θ)
+
+
+def test_with_a_compass_a_boat_that_meets_the_wind_as_it_sets_off_crabs_into_it_at_once() -> None:
+    """3 m/s of gusting cross wind from the first second: the drift filter starts with the
+    drift unknown and learns it within seconds (at its steady-state gain from the start the
+    wind pushed the boat 1.25–1.31 m off its line first, lateral RMS 0.71–0.75 m)."""
+    wind = Water(wind_mps=(0.0, -3.0), gust_sigma=0.2, gust_tau_s=3.0)
+    for seed in range(3):
+        rows, _, _ = run(wind, 0.0, 60.0, noise=0.05, seed=seed, compass=True)
+        y = rows[:, 2]
+        assert np.abs(y).max() < 1.0  # measured 0.80–0.90 m
+        assert float(np.sqrt(np.mean(y**2))) < 0.5  # measured 0.36–0.39 m
+
+
+def test_the_drift_filter_does_not_take_a_mismodelled_speed_for_a_drift() -> None:
+    """Calm water, started 1 m beside the path, compass: the boat model's speed through the
+    water (0.47 m/s) is not the simulated boat's (0.33 m/s); the filter uses the feed-forward
+    speed, so the approach at 20–30° is not taken for a drift (with the model's speed the
+    drift estimate reached 0.07 m/s)."""
+    for start in (1.0, -1.0):
+        seen: list[float] = []
+        run(Water.calm(), start, 40.0, noise=0.05, compass=True,
+            on_step=lambda arb, seen=seen: seen.append(abs(arb._drift.observed)))  # fmt: skip
+        biggest = max(seen)
+        assert biggest < 0.03  # measured 0.018 / 0.013 m/s
 
 
 def test_auto_turns_the_observer_on_only_for_a_heading_from_a_sensor() -> None:

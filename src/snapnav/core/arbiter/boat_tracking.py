@@ -66,6 +66,11 @@ BIAS_PER_HEADING = 9.0
 #: scatter into a drift of 0.1 m/s that held a boat started 1 m beside the path in calm water
 #: 0.5–0.7 m off it (docs/boat.md).
 OBSERVER_PER_HEADING = 12.0
+#: The homing offset's scatter (m) the drift filter assumes against its prior: it sets how much
+#: the first measurements of a run move the drift from 0 (P/R at the start; ``DriftEstimate``).
+#: Measured scatter in ``harbor``: 0.2 m a frame with the boat crabbing 20–40°; 0.1–0.4 m
+#: changed the camera-free lateral RMS by less than 3 cm.
+OBSERVER_PRIOR_NOISE_M = 0.2
 
 
 class BoatTiming(NamedTuple):
@@ -154,15 +159,25 @@ class DriftEstimate:
 
     - the integral of the cross-track error, dŵ_I/dt = d/(T_y·T_I) (slow: it learns what the
       model below gets wrong — leeway, a biased heading);
-    - with ``BoatControlConfig.drift_observer``, a Luenberger observer of the plant
-      ḋ = u·sin ψ + w (u: the boat's speed through the water, ψ its heading to the path, both
-      measured every tick), with a double pole at −1/T_o, T_o = 12·T_θ::
+    - with ``BoatControlConfig.drift_observer``, a Kalman filter of the plant
+      ḋ = v·sin ψ + w (v: the feed-forward speed, which the along-track loop makes the boat
+      keep; ψ its heading to the path, measured every tick), state (d̂, ŵ_o), the drift a
+      random walk and the measured d the homing's offset with variance R::
 
-          d̂ ← d̂ + Δt·(u·sin ψ + ŵ_o) + Δt·(2/T_o)·(d − d̂)      ŵ_o ← ŵ_o + Δt·(d − d̂)/T_o²
+          predict  d̂ ← d̂ + Δt·(v·sin ψ + ŵ_o),  P ← F·P·Fᵀ + diag(0, R·Δt²/T_o⁴)
+                   F = [[1, Δt], [0, 1]]
+          update   K = P·Hᵀ/(H·P·Hᵀ + R),  H = [1, 0];  (d̂, ŵ_o) += K·(d − d̂),  P ← (I − K·H)·P
 
-      It follows the drift the model explains (the boat crabbing into the wind) within
-      T_o (17 s by default), where the integral of d alone takes T_y·T_I and left the boat a
-      metre off its line in 3 m/s of wind.
+      P and R enter only as P/R, so R need not be known. In steady state the filter's poles
+      are those of s² + √2·s/T_o + 1/T_o² (T_o = 12·T_θ: as slow as the homing's scatter
+      needs, ``OBSERVER_PER_HEADING``); at the start ŵ_o is unknown — P/R starts at
+      diag(1, (|v|·tan ψ_crab / ``OBSERVER_PRIOR_NOISE_M``)²) — and the filter learns it as
+      fast as the measurements allow: a boat that meets 3 m/s of wind as it sets off crabs
+      into it within seconds, where an observer at its steady-state gain took T_o (17 s by
+      default) and let the wind push it a metre off its line first. The speed is the
+      feed-forward, not the boat model's estimate: the model's speed through the water was
+      0.47 m/s where the simulated catamaran (heavier, more drag) made 0.33, and the filter
+      took v·sin ψ of that difference for a drift.
 
     >>> est = DriftEstimate()
     >>> cfg, t = BoatControlConfig(drift_observer="off"), boat_timing(0.1, BoatControlConfig())
@@ -178,6 +193,7 @@ class DriftEstimate:
         self.integral = 0.0
         self.observed = 0.0
         self._d_hat: float | None = None
+        self._p: tuple[float, float, float] | None = None  # (P_dd, P_dw, P_ww) / R
         self._last_cross: float | None = None
 
     def _observe(
@@ -185,14 +201,25 @@ class DriftEstimate:
     ) -> None:
         d, psi = error.cross_m, error.heading_rad
         if self._d_hat is None or not (math.isfinite(psi) and math.isfinite(speed_mps)):
+            # (re)start from this measurement; the drift keeps what was learnt of it
             self._d_hat = d
+            p_w = (bound / OBSERVER_PRIOR_NOISE_M) ** 2 if self._p is None else self._p[2]
+            self._p = (1.0, 0.0, p_w)
             return
         t_o = timing.observer_s
         if not math.isfinite(t_o):
             t_o = OBSERVER_PER_HEADING * timing.heading_s
-        e = d - (self._d_hat + dt_s * (speed_mps * math.sin(psi) + self.observed))
-        self._d_hat = d - e + dt_s * (2.0 / t_o) * e
-        self.observed = clip(self.observed + dt_s * e / (t_o * t_o), bound)
+        p_dd, p_dw, p_ww = self._p if self._p is not None else (1.0, 0.0, 0.0)
+        # predict (covariances relative to R)
+        d_hat = self._d_hat + dt_s * (speed_mps * math.sin(psi) + self.observed)
+        p_dd, p_dw = p_dd + 2.0 * dt_s * p_dw + dt_s * dt_s * p_ww, p_dw + dt_s * p_ww
+        p_ww += (dt_s / (t_o * t_o)) ** 2
+        # update with the measured offset
+        gain_d, gain_w = p_dd / (p_dd + 1.0), p_dw / (p_dd + 1.0)
+        e = d - d_hat
+        self._d_hat = d_hat + gain_d * e
+        self.observed = clip(self.observed + gain_w * e, bound)
+        self._p = ((1.0 - gain_d) * p_dd, (1.0 - gain_d) * p_dw, p_ww - gain_w * p_dw)
 
     def update(
         self,
@@ -204,8 +231,9 @@ class DriftEstimate:
         speed_mps: float | None = None,
     ) -> str:
         """Integrate one tick of ``dt_s`` with the cross-track error of the last homing
-        (``speed_mps``: the boat's speed through the water for the observer; None: ``v``, the
-        feed-forward); the reason is not empty when anti-windup held the estimate."""
+        (``speed_mps``: the speed for the observer's v·sin ψ; None: ``v``, the feed-forward,
+        as the arbiter uses it); the reason is not empty when anti-windup held the
+        estimate."""
         c = config
         speed = abs(v)
         if not (math.isfinite(dt_s) and dt_s > 0.0 and math.isfinite(error.cross_m)):
