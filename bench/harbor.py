@@ -19,6 +19,8 @@ scale with the wind (:func:`water`):
   commanded through the twist only, its own steady-state inverse turning ``twist_robot`` into
   thrusts, with ``BoatControlConfig.twist_output`` ``"thrust"`` (the default) and
   ``"setpoint"``;
+- ``--drift-start uncertain``: every run with ``BoatControlConfig.drift_start = "uncertain"``
+  (the drift observer, on with ``--compass``, starts as a filter with the drift unknown);
 - ``--append``: keep the runs of an earlier invocation in ``--out`` (each invocation's command
   and commit are recorded), so that parts can run in parallel.
 
@@ -126,16 +128,20 @@ class TwistOnly:
 
 
 def twist_only_navigator(
-    response_s: float | None, measure: bool = False, twist_output: str = "thrust"
+    response_s: float | None,
+    measure: bool = False,
+    twist_output: str = "thrust",
+    drift_start: str = "steady",
 ) -> Any:
     """A factory of twist-only navigators, with ``arbiter.boat.response_s`` (None: default),
-    ``measure_response`` and ``twist_output``."""
+    ``measure_response``, ``twist_output`` and ``drift_start``."""
 
     def make(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
         from snapnav.core.navigator import Navigator, NavigatorConfig
 
         cfg = NavigatorConfig(variant=variant, robot=robot)
-        boat = replace(cfg.arbiter.boat, measure_response=measure, twist_output=twist_output)
+        boat = replace(cfg.arbiter.boat, measure_response=measure, twist_output=twist_output,
+                       drift_start=drift_start)  # fmt: skip
         if response_s is not None:
             boat = replace(boat, response_s=response_s)
         cfg = replace(cfg, arbiter=replace(cfg.arbiter, boat=boat))
@@ -155,9 +161,22 @@ def no_taught_depth_navigator(camera: Any, variant: Any, robot: Any) -> Navigato
     )
 
 
+def drift_start_navigator(drift_start: str) -> Any:
+    """A factory of default navigators with ``arbiter.boat.drift_start``."""
+
+    def make(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
+        from snapnav.core.navigator import Navigator, NavigatorConfig
+
+        cfg = NavigatorConfig(variant=variant, robot=robot)
+        boat = replace(cfg.arbiter.boat, drift_start=drift_start)
+        return Navigator(camera, replace(cfg, arbiter=replace(cfg.arbiter, boat=boat)))
+
+    return make
+
+
 def mismatched_run(
     sc_w: Any, taught: Any, response_s: float | None, start: str = "on_path",
-    measure: bool = False,
+    measure: bool = False, drift_start: str = "steady",
 ) -> dict[str, Any]:  # fmt: skip
     """A dense run of the mismatched boat commanded through the twist only."""
     sim = Simulation(sc_w, seed=0)
@@ -166,7 +185,7 @@ def mismatched_run(
         label = (f"dense calm {start} mismatched twist-only response_s {response_s or 'default'}"
                  + (" measure_response" if measure else ""))  # fmt: skip
         s = run_one(sim, taught, "dense", STARTS[start], label,
-                    twist_only_navigator(response_s, measure))  # fmt: skip
+                    twist_only_navigator(response_s, measure, drift_start=drift_start))  # fmt: skip
     finally:
         sim.close()
     names = {"wind_mps": 0.0, "seed": 0, "variant": "dense", "start": start,
@@ -275,6 +294,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="the boat has a compass on both runs (σ 1° a frame, bias σ 1° a run), fused",
     )
+    ap.add_argument(
+        "--drift-start",
+        choices=("steady", "uncertain"),
+        default="steady",
+        help="BoatControlConfig.drift_start (with a compass: how the drift observer starts)",
+    )
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     started = time.perf_counter()
@@ -303,6 +328,9 @@ def main(argv: list[str] | None = None) -> int:
                             "nodes": {v: len(p) for v, p in taught.paths.items()}}  # fmt: skip
     log(f"taught: {results['teach']}")
     factory = no_taught_depth_navigator if args.no_taught_depth else default_navigator
+    if args.drift_start != "steady":
+        factory = drift_start_navigator(args.drift_start)
+    results["drift_start"] = args.drift_start
     for wind in args.winds:
         every = not args.quick and wind in args.all_starts
         starts = STARTS if every else {"on_path": STARTS["on_path"]}
@@ -323,11 +351,17 @@ def main(argv: list[str] | None = None) -> int:
                     results["runs"].extend(twist_only_runs(sim, taught, wind, starts))
             if args.mismatch and seed == 0 and wind == 0.0:
                 for response in (None, 2.0):
-                    results["runs"].append(mismatched_run(sc_w, taught, response))
+                    results["runs"].append(
+                        mismatched_run(sc_w, taught, response, drift_start=args.drift_start)
+                    )
                 for name in STARTS if args.mismatch_starts else ():
                     if name != "on_path":
-                        results["runs"].append(mismatched_run(sc_w, taught, None, name))
-                    results["runs"].append(mismatched_run(sc_w, taught, None, name, True))
+                        results["runs"].append(
+                            mismatched_run(sc_w, taught, None, name, drift_start=args.drift_start)
+                        )
+                    results["runs"].append(
+                        mismatched_run(sc_w, taught, None, name, True, args.drift_start)
+                    )
     results["wall_s"] = time.perf_counter() - started
     if args.append and args.out.exists():
         results = merged(json.loads(args.out.read_text()), results)

@@ -74,9 +74,13 @@ def _harbor_calm(*more: str) -> tuple[str, ...]:
     return ("harbor.py", "--winds", "0", "1.5", "--all-starts", "0", *more)
 
 
-def _harbor_seeds(*winds: str, compass: bool = False) -> tuple[str, ...]:
-    """``harbor.py`` on the path only, three gust seeds, at ``winds`` (with ``--compass``)."""
-    out = "harbor_compass_seeds.json" if compass else "harbor_seeds.json"
+SEEDS_UNCERTAIN = "harbor_compass_seeds_uncertain.json"
+
+
+def _harbor_seeds(*winds: str, compass: bool = False, out: str = "") -> tuple[str, ...]:
+    """``harbor.py`` on the path only, three gust seeds, at ``winds`` (with ``--compass``),
+    into ``bench/results/`` ``out`` (default: by ``compass``)."""
+    out = out or ("harbor_compass_seeds.json" if compass else "harbor_seeds.json")
     flag = ("--compass",) if compass else ()
     return ("harbor.py", *flag, "--winds", *winds, "--quick", "--seeds", "3", "--out",
             f"bench/results/{out}")  # fmt: skip
@@ -249,6 +253,34 @@ JOBS: tuple[Job, ...] = (
             "bench/results/harbor_compass.json",
         ),
         ("harbor_compass.json",),
+    ),
+    Job(
+        "harbor_compass_uncertain",
+        "long",
+        (
+            "harbor.py",
+            "--compass",
+            "--drift-start",
+            "uncertain",
+            "--all-starts",
+            "0",
+            "3",
+            "--mismatch",
+            "--mismatch-starts",
+            "--out",
+            "bench/results/harbor_compass_uncertain.json",
+        ),
+        ("harbor_compass_uncertain.json",),
+    ),
+    Job(
+        "harbor_compass_seeds_uncertain",
+        "long",
+        (
+            *_harbor_seeds("0", "1.5", "3", compass=True, out=SEEDS_UNCERTAIN),
+            "--drift-start",
+            "uncertain",
+        ),
+        (SEEDS_UNCERTAIN,),
     ),
     Job(
         "harbor_compass_seeds",

@@ -67,33 +67,38 @@ def test_with_a_trusted_heading_the_drift_observer_holds_the_line_in_strong_wind
         rows, _, _ = run(wind, 0.0, 120.0, config=cfg, noise=0.02)
         late = rows[:, 0] > 20.0
         rms[option] = float(np.sqrt(np.mean(rows[late, 2] ** 2)))
-    assert rms["on"] < 0.6 * rms["off"]  # measured 1.00 against 2.43 m (1.32 at the filter's
-    # steady-state gain from the start, 1.18 with T_o = 2·T_θ)
+    assert rms["on"] < 0.6 * rms["off"]  # measured 1.32 against 2.43 m (1.18 with T_o = 2·T_θ,
+    # 1.00 with drift_start="uncertain")
 
 
-def test_with_a_compass_a_boat_that_meets_the_wind_as_it_sets_off_crabs_into_it_at_once() -> None:
-    """3 m/s of gusting cross wind from the first second: the drift filter starts with the
-    drift unknown and learns it within seconds (at its steady-state gain from the start the
-    wind pushed the boat 1.25–1.31 m off its line first, lateral RMS 0.71–0.75 m)."""
+def test_an_uncertain_drift_start_crabs_into_wind_met_on_setting_off() -> None:
+    """3 m/s of gusting cross wind from the first second, compass: ``drift_start="uncertain"``
+    (a Kalman filter whose drift is unknown at the start) learns it within seconds; the
+    default steady start lets the wind push the boat further off first."""
     wind = Water(wind_mps=(0.0, -3.0), gust_sigma=0.2, gust_tau_s=3.0)
     for seed in range(3):
-        rows, _, _ = run(wind, 0.0, 60.0, noise=0.05, seed=seed, compass=True)
-        y = rows[:, 2]
-        assert np.abs(y).max() < 1.0  # measured 0.80–0.90 m
-        assert float(np.sqrt(np.mean(y**2))) < 0.5  # measured 0.36–0.39 m
+        rms = {}
+        for start in ("steady", "uncertain"):
+            cfg = BoatControlConfig(drift_start=start)
+            rows, _, _ = run(wind, 0.0, 60.0, config=cfg, noise=0.05, seed=seed, compass=True)
+            y = rows[:, 2]
+            rms[start] = float(np.sqrt(np.mean(y**2)))
+            if start == "uncertain":
+                assert np.abs(y).max() < 1.0  # measured 0.80–0.90 m (steady: 1.25–1.31 m)
+        assert rms["uncertain"] < 0.7 * rms["steady"]  # measured 0.36–0.39 against 0.71–0.75 m
 
 
-def test_the_drift_filter_does_not_take_a_mismodelled_speed_for_a_drift() -> None:
-    """Calm water, started 1 m beside the path, compass: the boat model's speed through the
-    water (0.47 m/s) is not the simulated boat's (0.33 m/s); the filter uses the feed-forward
-    speed, so the approach at 20–30° is not taken for a drift (with the model's speed the
-    drift estimate reached 0.07 m/s)."""
+def test_the_uncertain_drift_start_does_not_take_a_mismodelled_speed_for_a_drift() -> None:
+    """Calm water, started 1 m beside the path, compass, ``drift_start="uncertain"``: the boat
+    model's speed through the water (0.47 m/s) is not the simulated boat's (0.33 m/s), so the
+    fast-starting filter runs on the feed-forward speed, and the approach at 20–30° is not
+    taken for a drift (on the model's speed its drift estimate reached 0.07 m/s)."""
+    cfg = BoatControlConfig(drift_start="uncertain")
     for start in (1.0, -1.0):
         seen: list[float] = []
-        run(Water.calm(), start, 40.0, noise=0.05, compass=True,
+        run(Water.calm(), start, 40.0, config=cfg, noise=0.05, compass=True,
             on_step=lambda arb, seen=seen: seen.append(abs(arb._drift.observed)))  # fmt: skip
-        biggest = max(seen)
-        assert biggest < 0.03  # measured 0.018 / 0.013 m/s
+        assert max(seen) < 0.03  # measured 0.018 / 0.013 m/s
 
 
 def test_auto_turns_the_observer_on_only_for_a_heading_from_a_sensor() -> None:
@@ -152,6 +157,8 @@ def test_bad_boat_control_config_is_a_clear_error() -> None:
         BoatControlConfig(drift_observer=True)  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="crab_speed"):
         BoatControlConfig(crab_speed="fast")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="drift_start"):
+        BoatControlConfig(drift_start="fast")  # type: ignore[arg-type]
 
 
 def test_theta_first_never_takes_the_steerage_away() -> None:

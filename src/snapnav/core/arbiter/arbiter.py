@@ -594,7 +594,10 @@ class Arbiter:
         # a sparse boat's errors are to a node ahead and jump at each node: the integral only
         cfg = heading_aided(cfg, self._aided and self._mode is ArbiterMode.DENSE)
         if usable and w == 1.0 and self._error is not None:
-            note("drift", self._drift.update(self._error, recorded.vx, self._dt, timing, cfg))
+            speed = self._speed_through_water()
+            note(
+                "drift", self._drift.update(self._error, recorded.vx, self._dt, timing, cfg, speed)
+            )
             psi_ref = heading_reference(self._error, recorded.vx, self._drift.value, timing, cfg)
             self._yaw_bias.update(self._error.heading_rad - psi_ref, self._dt, timing, cfg)
         cmd, reason = boat_track(
@@ -614,6 +617,16 @@ class Arbiter:
                 out = out._replace(vx=vx)
                 note("steerage", f"theta first slowed vx below the steerage: held at {vx:.3g}")
         return out, f, stage, why
+
+    def _speed_through_water(self) -> float:
+        """The boat's surge speed for the drift observer: the robot stage's model estimate
+        where it has one (``BoatStage.estimate``), else the last speed sent."""
+        estimate = getattr(self.robot, "estimate", None)
+        if isinstance(estimate, tuple) and len(estimate) == 2:
+            u = float(estimate[0])
+            if math.isfinite(u):
+                return u
+        return self._sent.vx
 
     def _yaw_tau(self) -> float:
         """The measured yaw response τ̂ (s), at most ``YAW_PER_SURGE`` times the surge response

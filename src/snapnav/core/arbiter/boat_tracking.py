@@ -66,10 +66,10 @@ BIAS_PER_HEADING = 9.0
 #: scatter into a drift of 0.1 m/s that held a boat started 1 m beside the path in calm water
 #: 0.5–0.7 m off it (docs/boat.md).
 OBSERVER_PER_HEADING = 12.0
-#: The homing offset's scatter (m) the drift filter assumes against its prior: it sets how much
-#: the first measurements of a run move the drift from 0 (P/R at the start; ``DriftEstimate``).
-#: Measured scatter in ``harbor``: 0.2 m a frame with the boat crabbing 20–40°; 0.1–0.4 m
-#: changed the camera-free lateral RMS by less than 3 cm.
+#: The homing offset's scatter (m) the ``"uncertain"`` drift start assumes against its prior:
+#: how much the first measurements of a run move the drift from 0 (``DriftEstimate``).
+#: Measured in ``harbor``: 0.2 m a frame with the boat crabbing 20–40°; 0.1–0.4 m changed the
+#: camera-free lateral RMS by less than 3 cm.
 OBSERVER_PRIOR_NOISE_M = 0.2
 
 
@@ -159,25 +159,28 @@ class DriftEstimate:
 
     - the integral of the cross-track error, dŵ_I/dt = d/(T_y·T_I) (slow: it learns what the
       model below gets wrong — leeway, a biased heading);
-    - with ``BoatControlConfig.drift_observer``, a Kalman filter of the plant
-      ḋ = v·sin ψ + w (v: the feed-forward speed, which the along-track loop makes the boat
-      keep; ψ its heading to the path, measured every tick), state (d̂, ŵ_o), the drift a
-      random walk and the measured d the homing's offset with variance R::
+    - with ``BoatControlConfig.drift_observer``, a Luenberger observer of the plant
+      ḋ = u·sin ψ + w (u: the boat's speed through the water, ψ its heading to the path, both
+      measured every tick), with a double pole at −1/T_o, T_o = 12·T_θ::
 
-          predict  d̂ ← d̂ + Δt·(v·sin ψ + ŵ_o),  P ← F·P·Fᵀ + diag(0, R·Δt²/T_o⁴)
+          d̂ ← d̂ + Δt·(u·sin ψ + ŵ_o) + Δt·(2/T_o)·(d − d̂)      ŵ_o ← ŵ_o + Δt·(d − d̂)/T_o²
+
+      It follows the drift the model explains (the boat crabbing into the wind) within
+      T_o (17 s by default), where the integral of d alone takes T_y·T_I and left the boat a
+      metre off its line in 3 m/s of wind.
+
+      With ``BoatControlConfig.drift_start = "uncertain"`` the observer is instead a Kalman
+      filter of the same plant on the feed-forward speed v, state (d̂, ŵ_o), the drift a random
+      walk, the measured d with variance R (only P/R enters, so R need not be known)::
+
+          predict  d̂ ← d̂ + Δt·(v·sin ψ + ŵ_o),  P ← F·P·Fᵀ + diag(0, Δt²/T_o⁴)·R
                    F = [[1, Δt], [0, 1]]
-          update   K = P·Hᵀ/(H·P·Hᵀ + R),  H = [1, 0];  (d̂, ŵ_o) += K·(d − d̂),  P ← (I − K·H)·P
+          update   K = P·Hᵀ/(H·P·Hᵀ + R), H = [1, 0];  (d̂, ŵ_o) += K·(d − d̂);  P ← (I − K·H)·P
 
-      P and R enter only as P/R, so R need not be known. In steady state the filter's poles
-      are those of s² + √2·s/T_o + 1/T_o² (T_o = 12·T_θ: as slow as the homing's scatter
-      needs, ``OBSERVER_PER_HEADING``); at the start ŵ_o is unknown — P/R starts at
-      diag(1, (|v|·tan ψ_crab / ``OBSERVER_PRIOR_NOISE_M``)²) — and the filter learns it as
-      fast as the measurements allow: a boat that meets 3 m/s of wind as it sets off crabs
-      into it within seconds, where an observer at its steady-state gain took T_o (17 s by
-      default) and let the wind push it a metre off its line first. The speed is the
-      feed-forward, not the boat model's estimate: the model's speed through the water was
-      0.47 m/s where the simulated catamaran (heavier, more drag) made 0.33, and the filter
-      took v·sin ψ of that difference for a drift.
+      whose P/R starts at diag(1, (|v|·tan ψ_crab / ``OBSERVER_PRIOR_NOISE_M``)²): the drift
+      unknown, learnt as fast as the measurements allow, then the steady-state poles of
+      s² + √2·s/T_o + 1/T_o². Fast where the wind meets a boat on its path, and fooled where
+      the homing's offset changes with the turn of an approach (``docs/boat.md``).
 
     >>> est = DriftEstimate()
     >>> cfg, t = BoatControlConfig(drift_observer="off"), boat_timing(0.1, BoatControlConfig())
@@ -193,33 +196,42 @@ class DriftEstimate:
         self.integral = 0.0
         self.observed = 0.0
         self._d_hat: float | None = None
-        self._p: tuple[float, float, float] | None = None  # (P_dd, P_dw, P_ww) / R
+        self._p: tuple[float, float, float] | None = None  # (P_dd, P_dw, P_ww)/R, "uncertain"
         self._last_cross: float | None = None
 
     def _observe(
-        self, error: PathError, speed_mps: float, dt_s: float, timing: BoatTiming, bound: float
+        self,
+        error: PathError,
+        speed_mps: float,
+        dt_s: float,
+        timing: BoatTiming,
+        bound: float,
+        uncertain: bool,
     ) -> None:
         d, psi = error.cross_m, error.heading_rad
         if self._d_hat is None or not (math.isfinite(psi) and math.isfinite(speed_mps)):
             # (re)start from this measurement; the drift keeps what was learnt of it
             self._d_hat = d
-            p_w = (bound / OBSERVER_PRIOR_NOISE_M) ** 2 if self._p is None else self._p[2]
-            self._p = (1.0, 0.0, p_w)
+            if uncertain:
+                p_w = (bound / OBSERVER_PRIOR_NOISE_M) ** 2 if self._p is None else self._p[2]
+                self._p = (1.0, 0.0, p_w)
             return
         t_o = timing.observer_s
         if not math.isfinite(t_o):
             t_o = OBSERVER_PER_HEADING * timing.heading_s
-        p_dd, p_dw, p_ww = self._p if self._p is not None else (1.0, 0.0, 0.0)
-        # predict (covariances relative to R)
-        d_hat = self._d_hat + dt_s * (speed_mps * math.sin(psi) + self.observed)
-        p_dd, p_dw = p_dd + 2.0 * dt_s * p_dw + dt_s * dt_s * p_ww, p_dw + dt_s * p_ww
-        p_ww += (dt_s / (t_o * t_o)) ** 2
-        # update with the measured offset
-        gain_d, gain_w = p_dd / (p_dd + 1.0), p_dw / (p_dd + 1.0)
-        e = d - d_hat
-        self._d_hat = d_hat + gain_d * e
-        self.observed = clip(self.observed + gain_w * e, bound)
-        self._p = ((1.0 - gain_d) * p_dd, (1.0 - gain_d) * p_dw, p_ww - gain_w * p_dw)
+        d_pred = self._d_hat + dt_s * (speed_mps * math.sin(psi) + self.observed)
+        e = d - d_pred
+        if uncertain and self._p is not None:
+            p_dd, p_dw, p_ww = self._p  # predict, then update (class docstring)
+            p_dd, p_dw = p_dd + 2.0 * dt_s * p_dw + dt_s * dt_s * p_ww, p_dw + dt_s * p_ww
+            p_ww += (dt_s / (t_o * t_o)) ** 2
+            gain_d, gain_w = p_dd / (p_dd + 1.0), p_dw / (p_dd + 1.0)
+            self._d_hat = d_pred + gain_d * e
+            self.observed = clip(self.observed + gain_w * e, bound)
+            self._p = ((1.0 - gain_d) * p_dd, (1.0 - gain_d) * p_dw, p_ww - gain_w * p_dw)
+            return
+        self._d_hat = d - e + dt_s * (2.0 / t_o) * e
+        self.observed = clip(self.observed + dt_s * e / (t_o * t_o), bound)
 
     def update(
         self,
@@ -231,9 +243,8 @@ class DriftEstimate:
         speed_mps: float | None = None,
     ) -> str:
         """Integrate one tick of ``dt_s`` with the cross-track error of the last homing
-        (``speed_mps``: the speed for the observer's v·sin ψ; None: ``v``, the feed-forward,
-        as the arbiter uses it); the reason is not empty when anti-windup held the
-        estimate."""
+        (``speed_mps``: the boat's speed through the water for the observer; None: ``v``, the
+        feed-forward); the reason is not empty when anti-windup held the estimate."""
         c = config
         speed = abs(v)
         if not (math.isfinite(dt_s) and dt_s > 0.0 and math.isfinite(error.cross_m)):
@@ -243,7 +254,9 @@ class DriftEstimate:
             return "drift estimate held: too slow"
         bound = speed * math.tan(c.max_crab_rad)
         if c.drift_observer == "on":
-            self._observe(error, v if speed_mps is None else speed_mps, dt_s, timing, bound)
+            uncertain = c.drift_start == "uncertain"  # on the feed-forward's speed (docstring)
+            speed_in = v if (speed_mps is None or uncertain) else speed_mps
+            self._observe(error, speed_in, dt_s, timing, bound, uncertain)
         # while the approach angle is saturated and the boat closes in (a start beside the
         # path) the offset is the approach's to remove, not a drift: integrating it would
         # overshoot. Saturated and not closing in, the drift is stronger than the approach:

@@ -249,6 +249,14 @@ class BoatControlConfig:
       law asks for, turned from the path), so that the speed along the path stays the
       recorded one while the boat crabs; ``"off"``: the speed through the water is the
       recorded one. ``"auto"`` as for ``drift_observer``.
+    - ``drift_start = "steady"``: how the observer starts a run. ``"steady"``: at its
+      steady-state gain (double pole at T_o, 17 s by default), as if there were no drift until
+      the measurements show one. ``"uncertain"``: as a Kalman filter whose drift is unknown at
+      the start, which learns it as fast as the measurements allow (on the feed-forward's
+      speed): in 3 m/s of wind the boat crabs within seconds of setting off (lateral RMS from
+      the path 30 against 64 cm), but in calm water it takes the approach's errors from a start
+      beside the path for a drift (final 0.24–0.62 m against 0.04–0.34 m; ``docs/boat.md``).
+      Only with the observer on.
     - ``surge_lead = True``: the surge response is measured (as ``measure_response`` does,
       from the along-track error homing measures) and a response more than 4 × ``response_s``
       takes the dense feed-forward's speed τ̂ − ``response_s`` ahead on the taught path, so
@@ -282,6 +290,7 @@ class BoatControlConfig:
     crab_speed: Literal["auto", "on", "off"] = "auto"
     twist_output: Literal["thrust", "setpoint"] = "thrust"
     surge_lead: bool = True
+    drift_start: Literal["steady", "uncertain"] = "steady"
 
     def __post_init__(self) -> None:
         for flag in ("measure_response", "sparse", "surge_lead"):
@@ -291,6 +300,11 @@ class BoatControlConfig:
             raise ConfigError(
                 "BoatControlConfig.twist_output must be 'thrust' or 'setpoint', "
                 f"got {self.twist_output!r}"
+            )
+        if self.drift_start not in ("steady", "uncertain"):
+            raise ConfigError(
+                "BoatControlConfig.drift_start must be 'steady' or 'uncertain', "
+                f"got {self.drift_start!r}"
             )
         for option in ("drift_observer", "crab_speed"):
             if getattr(self, option) not in ("auto", "on", "off"):
