@@ -75,6 +75,14 @@ def _harbor_calm(*more: str) -> tuple[str, ...]:
 
 
 SEEDS_UNCERTAIN = "harbor_compass_seeds_uncertain.json"
+COMPASS_UNCERTAIN = "harbor_compass_uncertain.json"
+
+
+def _harbor_compass(out: str, *more: str) -> tuple[str, ...]:
+    """``harbor.py`` with a compass, every start in calm water and at 3 m/s, the mismatched
+    boat from every start, with ``more``, into ``bench/results/`` ``out``."""
+    return ("harbor.py", "--compass", *more, "--all-starts", "0", "3", "--mismatch",
+            "--mismatch-starts", "--out", f"bench/results/{out}")  # fmt: skip
 
 
 def _harbor_seeds(*winds: str, compass: bool = False, out: str = "") -> tuple[str, ...]:
@@ -238,39 +246,12 @@ JOBS: tuple[Job, ...] = (
         _harbor_calm("--no-sparse", "--twist-only", "--out", f"bench/results/{TWIST_ONLY}"),
         (TWIST_ONLY,),
     ),
-    Job(
-        "harbor_compass",
-        "long",
-        (
-            "harbor.py",
-            "--compass",
-            "--all-starts",
-            "0",
-            "3",
-            "--mismatch",
-            "--mismatch-starts",
-            "--out",
-            "bench/results/harbor_compass.json",
-        ),
-        ("harbor_compass.json",),
-    ),
+    Job("harbor_compass", "long", _harbor_compass("harbor_compass.json"), ("harbor_compass.json",)),
     Job(
         "harbor_compass_uncertain",
         "long",
-        (
-            "harbor.py",
-            "--compass",
-            "--drift-start",
-            "uncertain",
-            "--all-starts",
-            "0",
-            "3",
-            "--mismatch",
-            "--mismatch-starts",
-            "--out",
-            "bench/results/harbor_compass_uncertain.json",
-        ),
-        ("harbor_compass_uncertain.json",),
+        _harbor_compass(COMPASS_UNCERTAIN, "--drift-start", "uncertain"),
+        (COMPASS_UNCERTAIN,),
     ),
     Job(
         "harbor_compass_seeds_uncertain",
