@@ -127,6 +127,19 @@ class TwistOnly:
         return SimpleNamespace(**{**vars(st), "command": SimpleNamespace(twist_robot=twist)})
 
 
+def boat_navigator(**boat: Any) -> Any:
+    """A factory of default navigators whose ``arbiter.boat`` has the fields ``boat``."""
+
+    def make(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
+        from snapnav.core.navigator import Navigator, NavigatorConfig
+
+        cfg = NavigatorConfig(variant=variant, robot=robot)
+        changed = replace(cfg.arbiter.boat, **boat)
+        return Navigator(camera, replace(cfg, arbiter=replace(cfg.arbiter, boat=changed)))
+
+    return make
+
+
 def twist_only_navigator(
     response_s: float | None,
     measure: bool = False,
@@ -135,17 +148,12 @@ def twist_only_navigator(
 ) -> Any:
     """A factory of twist-only navigators, with ``arbiter.boat.response_s`` (None: default),
     ``measure_response``, ``twist_output`` and ``drift_start``."""
+    response = {} if response_s is None else {"response_s": response_s}
+    navigator = boat_navigator(measure_response=measure, twist_output=twist_output,
+                               drift_start=drift_start, **response)  # fmt: skip
 
     def make(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
-        from snapnav.core.navigator import Navigator, NavigatorConfig
-
-        cfg = NavigatorConfig(variant=variant, robot=robot)
-        boat = replace(cfg.arbiter.boat, measure_response=measure, twist_output=twist_output,
-                       drift_start=drift_start)  # fmt: skip
-        if response_s is not None:
-            boat = replace(boat, response_s=response_s)
-        cfg = replace(cfg, arbiter=replace(cfg.arbiter, boat=boat))
-        return TwistOnly(Navigator(camera, cfg))
+        return TwistOnly(navigator(camera, variant, robot))
 
     return make
 
@@ -159,19 +167,6 @@ def no_taught_depth_navigator(camera: Any, variant: Any, robot: Any) -> Navigato
         camera,
         NavigatorConfig(variant=variant, robot=robot, taught_depth=TaughtDepthConfig(boat=False)),
     )
-
-
-def drift_start_navigator(drift_start: str) -> Any:
-    """A factory of default navigators with ``arbiter.boat.drift_start``."""
-
-    def make(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
-        from snapnav.core.navigator import Navigator, NavigatorConfig
-
-        cfg = NavigatorConfig(variant=variant, robot=robot)
-        boat = replace(cfg.arbiter.boat, drift_start=drift_start)
-        return Navigator(camera, replace(cfg, arbiter=replace(cfg.arbiter, boat=boat)))
-
-    return make
 
 
 def mismatched_run(
@@ -329,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     log(f"taught: {results['teach']}")
     factory = no_taught_depth_navigator if args.no_taught_depth else default_navigator
     if args.drift_start != "steady":
-        factory = drift_start_navigator(args.drift_start)
+        factory = boat_navigator(drift_start=args.drift_start)
     results["drift_start"] = args.drift_start
     for wind in args.winds:
         every = not args.quick and wind in args.all_starts
