@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from boat_world import V, heavy_boat, homing_from_truth, run
 from snapnav.core.arbiter import Arbiter, ArbiterConfig, ArbiterInput, ArbiterMode, BoatStage
@@ -124,6 +126,32 @@ def test_the_drift_estimate_is_bounded_and_held_when_too_slow() -> None:
     held = est.value
     assert est.update(PathError(0.0, -5.0, 0.0), 0.01, 0.1, timing, cfg).startswith("drift")
     assert est.value == held
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from([0.0, 0.3, -3.0, 50.0, 1e12, math.nan, math.inf, -math.inf]),
+            st.sampled_from([0.0, -0.5, 0.3, math.nan, math.inf]),
+            st.sampled_from([0.3, 0.0, -0.2, 5.0, math.nan, math.inf]),
+            st.sampled_from([0.1, 0.0, -1.0, 1e6, math.nan]),
+        ),
+        min_size=1,
+        max_size=60,
+    ),
+    st.sampled_from(["steady", "uncertain"]),
+)
+def test_the_drift_estimate_stays_finite_and_bounded_on_any_input(
+    ticks: list[tuple[float, float, float, float]], start: str
+) -> None:
+    cfg = BoatControlConfig(drift_observer="on", drift_start=start)  # type: ignore[arg-type]
+    timing = boat_timing(0.1, cfg)
+    est = DriftEstimate()
+    for cross, heading, v, dt in ticks:
+        est.update(PathError(0.0, cross, heading), v, dt, timing, cfg)
+        assert math.isfinite(est.value)
+        assert abs(est.value) <= 5.0 * math.tan(cfg.max_crab_rad) + 1e-12  # the crab bound
 
 
 def test_lag_changes_the_speed_not_whether_the_boat_moves() -> None:

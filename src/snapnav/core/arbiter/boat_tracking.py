@@ -249,6 +249,8 @@ class DriftEstimate:
         speed = abs(v)
         if not (math.isfinite(dt_s) and dt_s > 0.0 and math.isfinite(error.cross_m)):
             return ""
+        if not math.isfinite(v):  # never integrate a speed that is not one: the state stays
+            return "drift estimate held: feed-forward speed not finite"
         if speed < c.min_lookahead_speed_mps:
             self._d_hat = None  # the observer starts again from the next measurement
             return "drift estimate held: too slow"
