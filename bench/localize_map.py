@@ -67,7 +67,8 @@ from numpy.typing import NDArray
 import snapnav
 from snapnav.core.features import FeatureConfig
 from snapnav.core.frame import Frame
-from snapnav.core.localize.search import build_index
+from snapnav.core.localize.place_index import PlaceIndex
+from snapnav.core.localize.search import build_index, stored_index
 from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
 from snapnav.core.path import MapMetadata
 from snapnav.sim import runner
@@ -124,6 +125,7 @@ def build(
     file, truth_file = CACHE / f"map_{key}.snapmap", CACHE / f"map_{key}.json"
     frames_file = CACHE / f"frames_{n_nodes}_{per_world}_{drive_frames}_{seed}_{len(LIGHTS)}.npz"
     if not fresh and file.exists() and truth_file.exists() and frames_file.exists():
+        _current_index(file, cfg)
         return file, json.loads(truth_file.read_text())
     rng = np.random.default_rng(seed)
     tmp = file.with_suffix(".tmp")
@@ -340,6 +342,20 @@ def experience_map(
             "file_mb": out.stat().st_size / 2**20}  # fmt: skip
     info_file.write_text(json.dumps(info))
     return out, info
+
+
+def _current_index(file: FilePath, cfg: NavigatorConfig) -> None:
+    """Store the place index again in a cached map whose stored one was made with other glance
+    options (derived data: the index a map taught with ``cfg`` stores), so that opening the
+    map does not code its thumbnails afresh."""
+    with snapnav.PathMap.open(file) as path:
+        data = path.read_derived(PLACE_INDEX_KEY)
+    if data is not None and PlaceIndex.from_bytes(data, cfg.place_index).has_glance:
+        return  # the stored glance codes are this configuration's
+    with snapnav.PathMap.resume(file) as store:
+        index = stored_index(store, cfg.place_index) or build_index(store, cfg.place_index)
+        store.store_derived(PLACE_INDEX_KEY, index.to_bytes())
+    print(f"  {file.name}: place index stored again with the current glance options")
 
 
 def _store_experience_index(file: FilePath, cfg: NavigatorConfig) -> float:

@@ -41,7 +41,7 @@ def scene(seed: int, w: int = 80, h: int = 60) -> np.ndarray:
 def sim(a: np.ndarray, b: np.ndarray, config: GlanceConfig = CFG) -> float:
     q = query_codes(a, config)
     assert q is not None
-    return float(similarities(node_code(b, config)[None, :], q)[0])
+    return float(similarities(node_code(b, config)[None, :], q, config)[0])
 
 
 @settings(max_examples=40, deadline=None)

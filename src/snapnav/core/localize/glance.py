@@ -15,19 +15,29 @@ it (k = ``window``):
 
     n(u, v) = clip((g − μ_k(u, v)) / √(σ²_k(u, v) + ε), −3, 3),   ε = 4 grey levels²
 
-A node's code is the central crop of n, ``shift`` pixels narrower on each side, with its mean
-removed and scaled to unit length; the query's codes are the same crops moved by
-s = −shift … +shift pixels. The similarity of query q to node j is the best normalised cross
-correlation over those shifts,
+A node's code is the central crop of n, ``shift`` pixels narrower on each side, cut into
+``rows`` × ``cols`` blocks b = 1 … B, each with its mean removed and scaled to unit length;
+the query's codes are the same crops moved by s = −shift … +shift pixels. The similarity of
+query q to node j is the best, over those shifts, of the mean of the K = round(``keep``·B)
+highest block correlations,
 
-    c_j = max_s ⟨q_s, m_j⟩ ∈ [−1, 1],
+    c_j = max_s (1/K) · Σ_{b ∈ top K} ⟨q_{s,b}, m_{j,b}⟩ ∈ [−1, 1],
 
 so a turn of up to ``shift`` pixels (±5° with the defaults at a 60° field of view) costs
-nothing. :func:`fused_scores` combines it with the bag-of-words score. Pure NumPy and OpenCV.
+nothing, and a part of the picture that changed — foliage over a wall, a parked car, a
+season's new surface — costs only the blocks it covers: the worst B − K blocks do not count.
+With one block and ``keep`` = 1 it is the normalised cross correlation of the whole crop
+(the glance of maps whose index was stored before blocks: read as such). Measured on the
+10,000-node map of ``bench/localize_map.py`` under the ``season`` preset (a quarter of every
+texture covered by foliage): the true place among the glance's first 42 places for 97.0 % of
+the queries with one block, 98.5 % with 3 × 4 blocks and the best 9 kept; unchanged (99.9 %)
+under the other lights. :func:`fused_scores` combines it with the bag-of-words score. Pure
+NumPy and OpenCV.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -46,12 +56,18 @@ _CLIP: Final = 3.0
 @dataclass(frozen=True)
 class GlanceConfig:
     """Size of the normalised image (``width`` × ``height`` pixels), the normalisation window
-    ``window`` (odd, pixels) and the horizontal ``shift`` (pixels) searched at query time."""
+    ``window`` (odd, pixels), the horizontal ``shift`` (pixels) searched at query time, the
+    ``rows`` × ``cols`` blocks the code is cut into (each must divide the crop: ``height`` by
+    ``rows``, ``width`` − 2·``shift`` by ``cols``) and the share ``keep`` ∈ (0, 1] of the best
+    block correlations averaged (module docstring)."""
 
     width: int = 32
     height: int = 24
     window: int = 5
     shift: int = 2
+    rows: int = 3
+    cols: int = 4
+    keep: float = 0.75
 
     def __post_init__(self) -> None:
         if not (8 <= self.width <= 256 and 6 <= self.height <= 256):
@@ -62,11 +78,31 @@ class GlanceConfig:
             raise ConfigError(f"glance window must be odd and ≥ 3, got {self.window}")
         if not 0 <= self.shift <= (self.width - 4) // 2:
             raise ConfigError(f"glance shift must be in 0..{(self.width - 4) // 2}")
+        crop = self.width - 2 * self.shift
+        if not (1 <= self.rows <= self.height and 1 <= self.cols <= crop):
+            raise ConfigError(f"glance blocks must be 1..{self.height} × 1..{crop}")
+        if self.height % self.rows or crop % self.cols:
+            raise ConfigError(
+                f"glance blocks {self.rows}×{self.cols} must divide the crop "
+                f"{self.height}×{crop} (height × (width − 2·shift))"
+            )
+        if not (0.0 < self.keep <= 1.0):
+            raise ConfigError(f"glance keep must be in (0, 1], got {self.keep}")
 
     @property
     def code_size(self) -> int:
         """Values in one code: (width − 2·shift) × height."""
         return (self.width - 2 * self.shift) * self.height
+
+    @property
+    def blocks(self) -> int:
+        """B = rows × cols."""
+        return self.rows * self.cols
+
+    @property
+    def kept(self) -> int:
+        """K = round(keep · B), at least 1: the block correlations averaged."""
+        return max(1, round(self.keep * self.blocks))
 
 
 def normalised(grey: NDArray[Any], config: GlanceConfig) -> NDArray[np.float32] | None:
@@ -88,11 +124,17 @@ def normalised(grey: NDArray[Any], config: GlanceConfig) -> NDArray[np.float32] 
     return code
 
 
-def _unit(crop: NDArray[np.float32]) -> NDArray[np.float32]:
-    c = crop.ravel() - crop.mean()
-    norm = float(np.linalg.norm(c))
-    out = c / norm if norm > 1e-6 else np.zeros_like(c)
-    return np.asarray(out, dtype=np.float32)
+def _unit(crop: NDArray[np.float32], config: GlanceConfig) -> NDArray[np.float32]:
+    """The crop (height, width − 2·shift) as a code: block after block (row-major), each
+    block's pixels with their mean removed, unit length (zeros for a uniform block) and scaled
+    by 1/√B, so that the dot product of two codes is the mean of their block correlations."""
+    r, c = config.rows, config.cols
+    h, w = crop.shape[0] // r, crop.shape[1] // c
+    b = crop.reshape(r, h, c, w).transpose(0, 2, 1, 3).reshape(r * c, h * w)
+    b = b - b.mean(axis=1, keepdims=True)
+    norm = np.linalg.norm(b, axis=1, keepdims=True)
+    out = np.where(norm > 1e-6, b / np.maximum(norm, 1e-6), 0.0) / math.sqrt(r * c)
+    return np.asarray(out.ravel(), dtype=np.float32)
 
 
 def node_code(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.float32]:
@@ -102,7 +144,7 @@ def node_code(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.flo
     if n is None:
         return np.zeros(config.code_size, np.float32)
     s = config.shift
-    return _unit(n[:, s : config.width - s])
+    return _unit(n[:, s : config.width - s], config)
 
 
 def query_codes(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.float32] | None:
@@ -112,14 +154,27 @@ def query_codes(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.f
     if n is None:
         return None
     w = config.width - 2 * config.shift
-    return np.stack([_unit(n[:, o : o + w]) for o in range(2 * config.shift + 1)])
+    return np.stack([_unit(n[:, o : o + w], config) for o in range(2 * config.shift + 1)])
 
 
-def similarities(codes: NDArray[np.float32], query: NDArray[np.float32]) -> FloatArray:
-    """c_j = max_s ⟨q_s, m_j⟩ (N,) of the query codes (S, D) to the node codes (N, D)."""
+def similarities(
+    codes: NDArray[np.float32], query: NDArray[np.float32], config: GlanceConfig
+) -> FloatArray:
+    """c_j (N,) of the module docstring: the query codes (S, D) against the node codes (N, D),
+    both made with ``config``."""
     if codes.shape[0] == 0:
         return np.zeros(0)
-    return np.asarray((codes @ query.T).max(axis=1), dtype=np.float64)
+    nb = config.blocks
+    if nb == 1:
+        return np.asarray((codes @ query.T).max(axis=1), dtype=np.float64)
+    d = codes.shape[1] // nb
+    per = np.empty((codes.shape[0], query.shape[0], nb), np.float32)
+    for b in range(nb):  # one block's correlations with every shift: (N, d) @ (d, S)
+        per[:, :, b] = codes[:, b * d : (b + 1) * d] @ query[:, b * d : (b + 1) * d].T
+    k = config.kept
+    if k < nb:
+        per = -np.partition(-per, k - 1, axis=2)[:, :, :k]
+    return np.asarray(per.mean(axis=2).max(axis=1) * nb, dtype=np.float64)
 
 
 def robust_z(scores: FloatArray, reference: FloatArray | None = None) -> FloatArray:

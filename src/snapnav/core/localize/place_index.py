@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import itertools
 import json
 import math
 import zipfile
@@ -86,11 +87,14 @@ class PlaceIndexConfig:
     slower.
     ``glance`` ranks by the nodes' thumbnails too (step 3 of the module docstring) with a
     :class:`~snapnav.core.localize.glance.GlanceConfig` of ``glance_width`` × ``glance_height``
-    pixels, window ``glance_window`` and shift ``glance_shift``. ``second_look`` more distinct
-    places (their peak nodes only) are homed to when the shortlist's best verified place score
-    stays below ``second_look_below`` — a weak look, typically another light or season, where
-    the true place can rank beyond the shortlist (:func:`~snapnav.core.localize.search.
-    homing_curves`); 0 turns it off.
+    pixels, window ``glance_window``, shift ``glance_shift``, ``glance_rows`` ×
+    ``glance_cols`` blocks of which the best share ``glance_keep`` count (an index stored
+    before blocks existed is read as one block, all kept: the code it was made with).
+    ``second_look`` more distinct places (their peak nodes only) are homed to when the
+    shortlist's best verified place score stays below ``second_look_below`` — a weak look,
+    typically another light or season, where the true place can rank beyond the shortlist
+    (:func:`~snapnav.core.localize.search.homing_curves`); 0 turns it off. They are taken in
+    turn from the fused ranking and from the glance's own (:meth:`PlaceIndex.shortlist`).
     """
 
     branching: int = 32
@@ -107,6 +111,9 @@ class PlaceIndexConfig:
     glance_height: int = 24
     glance_window: int = 5
     glance_shift: int = 2
+    glance_rows: int = 3
+    glance_cols: int = 4
+    glance_keep: float = 0.75
     second_look: int = 42
     second_look_below: float = 0.05
 
@@ -134,7 +141,8 @@ class PlaceIndexConfig:
     def glance_config(self) -> GlanceConfig | None:
         """The glance options, None when ``glance`` is off."""
         g = GlanceConfig(self.glance_width, self.glance_height, self.glance_window,
-                         self.glance_shift)  # fmt: skip
+                         self.glance_shift, self.glance_rows, self.glance_cols,
+                         self.glance_keep)  # fmt: skip
         return g if self.glance else None
 
 
@@ -349,10 +357,34 @@ def _distinct_peaks(scores: NDArray[np.float64], k: int, separation: int) -> Int
     return np.asarray(picked, dtype=np.int64)
 
 
+def _alternated(
+    taken: IntArray, first: IntArray, second: IntArray, k: int, separation: int
+) -> IntArray:
+    """Up to ``k`` nodes taken from ``first`` and ``second`` in turn (each best first), none
+    within ``separation`` nodes of one already taken or of ``taken``.
+
+    >>> _alternated(np.array([50]), np.array([10, 30, 70]), np.array([52, 90, 11]), 4, 3).tolist()
+    [10, 30, 90, 70]
+    """
+    picked: list[int] = []
+    near = [int(t) for t in taken]
+    for pair in itertools.zip_longest(first.tolist(), second.tolist()):
+        for c in pair:
+            if c is None or any(abs(c - t) <= separation for t in near):
+                continue
+            picked.append(int(c))
+            near.append(int(c))
+            if len(picked) == k:
+                return np.asarray(picked, dtype=np.int64)
+    return np.asarray(picked, dtype=np.int64)
+
+
 #: Largest node × word table the inverted file is counted in directly (8 bytes a cell).
 _COUNTED_PAIRS = 1 << 25
 #: The stored inverted file's arrays (:meth:`PlaceIndex.to_bytes`).
 
+#: The glance block options of an index stored before they existed: one block, all kept.
+_BEFORE_BLOCKS: dict[str, Any] = {"glance_rows": 1, "glance_cols": 1, "glance_keep": 1.0}
 #: The first bytes of an index stored by :func:`_pack_arrays` (older maps store a ``.npz``).
 _PACK_MAGIC = b"SNAPIDX1"
 
@@ -635,7 +667,7 @@ class PlaceIndex:
         if self._glances is None or g is None or view.thumbnail is None:
             return None
         q = query_codes(view.thumbnail, g)
-        return None if q is None else similarities(self._glances, q)
+        return None if q is None else similarities(self._glances, q, g)
 
     @classmethod
     def build(
@@ -736,7 +768,10 @@ class PlaceIndex:
         or was built with another vocabulary configuration than ``config`` (default: any)."""
         try:
             with _arrays_of(data) as z:
-                stored = PlaceIndexConfig(**json.loads(str(z["config"])))
+                fields = json.loads(str(z["config"]))
+                for key, before in _BEFORE_BLOCKS.items():  # stored before glance blocks
+                    fields.setdefault(key, before)
+                stored = PlaceIndexConfig(**fields)
                 if config is not None and _vocabulary_fields(config) != _vocabulary_fields(stored):
                     raise InputError("the stored place index was built with another vocabulary")
                 binary = bool(z["binary"])
@@ -812,8 +847,14 @@ class PlaceIndex:
             best_e = np.full(self.n_nodes, -np.inf)
             np.maximum.at(best_e, self._experience_node, e)
             s = np.maximum(s, best_e)
-        ranked = _distinct_peaks(s, k + max(more, 0), self.config.separation)
+        sep = self.config.separation
+        ranked = _distinct_peaks(s, k + max(more, 0), sep)
         top, rest = ranked[:k], ranked[k:]
+        if more > 0 and glance is not None:
+            # the second look takes the glance's own best places in turn with the fused ranking:
+            # under a season the words' long tail of high z scores outranks, in the fused
+            # maximum, a true place that the glance alone ranks first
+            rest = _alternated(top, rest, _distinct_peaks(glance, more + k, sep), more, sep)
         h = self.config.neighbourhood
         widened = (top[:, None] + np.arange(-h, h + 1)[None, :]).ravel()
         verify = np.unique(widened[(widened >= 0) & (widened < self.n_nodes)])
