@@ -223,3 +223,88 @@ def test_a_map_indexed_before_the_glance_gets_it_from_its_thumbnails(tmp_path: P
     q = _random_view(rng, thumbs[15])
     assert int(np.argmax(index.glance_scores(q))) == 15
     m.close()
+
+
+def _covered(img: np.ndarray, seed: int) -> np.ndarray:
+    """``img`` with its upper left quarter covered by foliage: fine, high-contrast texture."""
+    rng = np.random.default_rng(seed)
+    out = img.copy()
+    h, w = img.shape
+    out[: h // 2, : w // 2] = rng.integers(0, 256, (h // 2, w // 2), dtype=np.uint8)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_covered_quarter_costs_the_blocks_it_covers_not_the_whole_glance(seed: int) -> None:
+    """A season's foliage over a quarter of the picture: the glance in blocks (the worst
+    quarter not counted) keeps the place close and far above another place; one block (the
+    glance of indexes stored before blocks) loses much of it."""
+    whole = GlanceConfig(rows=1, cols=1, keep=1.0)
+    img = scene(seed)
+    seen = _covered(img, seed)
+    assert sim(seen, img) > 0.9
+    assert sim(seen, img) > sim(seen, img, whole) + 0.2
+    assert sim(seen, img) > sim(scene(seed + 50), img) + 0.4
+
+
+def test_blocks_must_divide_the_crop_and_keep_is_a_share() -> None:
+    assert GlanceConfig(rows=1, cols=1, keep=1.0).kept == 1
+    assert GlanceConfig().blocks == 12
+    assert GlanceConfig().kept == 9
+    for bad in ({"rows": 5}, {"cols": 3}, {"rows": 0}, {"keep": 0.0}, {"keep": 1.5}):
+        with pytest.raises(ConfigError):
+            GlanceConfig(**bad)
+    with pytest.raises(ConfigError):
+        PlaceIndexConfig(glance_cols=5)
+
+
+def test_an_index_stored_before_glance_blocks_reads_its_codes_as_one_block() -> None:
+    """An index stored before blocks existed has no block options in its header: its codes
+    are one block, all kept, and are used as such; asked for blocks, it drops them (the caller
+    codes the thumbnails afresh) rather than misread them."""
+    import json
+
+    from snapnav.core.localize.place_index import _pack_arrays, _unpack_arrays
+
+    rng = np.random.default_rng(8)
+    thumbs = [scene(200 + i) for i in range(20)]
+    one = PlaceIndexConfig(branching=4, depth=2, glance_rows=1, glance_cols=1, glance_keep=1.0)
+    index = PlaceIndex.build([_random_view(rng, None) for _ in thumbs], one, thumbnails=thumbs)
+    arrays = dict(_unpack_arrays(index.to_bytes()))
+    header = json.loads(str(arrays["config"]))
+    for key in ("glance_rows", "glance_cols", "glance_keep"):
+        del header[key]
+    arrays["config"] = np.array(json.dumps(header))
+    before = _pack_arrays(arrays)
+    back = PlaceIndex.from_bytes(before)
+    assert back.config.glance_rows == back.config.glance_cols == 1
+    q = _random_view(rng, _covered(thumbs[6], 1))
+    assert np.allclose(back.glance_scores(q), index.glance_scores(q), atol=2e-3)
+    assert not PlaceIndex.from_bytes(before, PlaceIndexConfig(branching=4, depth=2)).has_glance
+
+
+def test_the_second_look_takes_the_glance_places_in_turn_with_the_fused_ranking() -> None:
+    """Words with a long tail of high scores at look-alike places bury, in the fused maximum,
+    the place the glance alone ranks first; the second look still homes to it."""
+    from snapnav.core.localize.place_index import _distinct_peaks
+
+    n, true = 2000, 1234
+    rng = np.random.default_rng(9)
+    cfg = PlaceIndexConfig(branching=4, depth=2, shortlist=2, separation=12)
+    index = PlaceIndex.build([_random_view(rng, None) for _ in range(n)], cfg,
+                             thumbnails=[scene(7)] * n)  # fmt: skip
+    words = rng.uniform(0.0, 0.01, n)
+    words[np.arange(40, 1960, 40)] = 0.5 * 1.08 ** np.arange(48)  # 48 look-alikes, heavy tail
+    glance = rng.normal(0.0, 0.05, n)
+    glance[true] = 0.16
+    index.scores = lambda view: words  # type: ignore[method-assign]
+    index.glance_scores = lambda view: glance  # type: ignore[method-assign]
+    query = _random_view(rng, scene(7))
+    fused_first = _distinct_peaks(fused_scores(words, glance), 2 + 6, 12)
+    assert not (np.abs(fused_first - true) <= 12).any()  # the fused ranking alone misses it
+    look = index.shortlist(query, more=6)
+    assert true in look.more
+    assert len(look.more) == 6
+    taken = np.concatenate([look.nodes, look.more])
+    gaps = np.abs(taken[:, None] - taken[None, :]) + 99 * np.eye(taken.size, dtype=int)
+    assert gaps.min() > 12  # distinct places
