@@ -308,3 +308,35 @@ def test_the_second_look_takes_the_glance_places_in_turn_with_the_fused_ranking(
     taken = np.concatenate([look.nodes, look.more])
     gaps = np.abs(taken[:, None] - taken[None, :]) + 99 * np.eye(taken.size, dtype=int)
     assert gaps.min() > 12  # distinct places
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    flat=st.integers(0, 255),
+    rows=st.sampled_from([1, 2, 3, 4, 6]),
+    cols=st.sampled_from([1, 2, 4, 7]),
+    keep=st.floats(0.05, 1.0),
+)
+def test_block_similarities_are_finite_and_bounded(
+    seed: int, flat: int, rows: int, cols: int, keep: float
+) -> None:
+    """Any thumbnails — textured, uniform, saturated, partly uniform — give similarities in
+    [−1, 1] for any block layout, and a picture is most similar to itself."""
+    cfg = GlanceConfig(rows=rows, cols=cols, keep=keep)
+    rng = np.random.default_rng(seed)
+    half = scene(seed).copy()
+    half[:, :40] = flat
+    thumbs = [scene(seed), np.full((60, 80), flat, np.uint8), half,
+              rng.integers(0, 256, (60, 80), dtype=np.uint8)]  # fmt: skip
+    codes = np.stack([node_code(t, cfg) for t in thumbs])
+    assert np.isfinite(codes).all()
+    for i, t in enumerate(thumbs):
+        q = query_codes(t, cfg)
+        assert q is not None
+        c = similarities(codes, q, cfg)
+        assert c.shape == (4,)
+        assert np.isfinite(c).all()
+        assert (np.abs(c) <= 1.0 + 1e-5).all()
+        if i != 1:  # the uniform picture has no code: similar to nothing, itself included
+            assert c[i] == pytest.approx(c.max())
