@@ -124,6 +124,9 @@ def _localize_rows(m: dict[str, Any]) -> list[str]:
         for light in lights
     )  # fmt: skip
     cells = f"{acc[lights[0]]['queries']} queries under each light: {cells}"
+    if all("within_2_nodes" in acc[light] for light in lights):
+        strict = "; ".join(f"{light} {_pct(acc[light]['within_2_nodes'])}" for light in lights)
+        cells += f"; within 2 nodes of the true one: {strict}"
     t = acc["all"]["localize_ms"]
     fc = m["first_command"]
     d = m["drive"]
