@@ -260,8 +260,8 @@ def test_blocks_must_divide_the_crop_and_keep_is_a_share() -> None:
 
 def test_an_index_stored_before_glance_blocks_reads_its_codes_as_one_block() -> None:
     """An index stored before blocks existed has no block options in its header: its codes
-    are one block, all kept, and are used as such; asked for blocks, it drops them (the caller
-    codes the thumbnails afresh) rather than misread them."""
+    are one block, all kept, and are used as such; asked for blocks, they are cut into blocks
+    without the thumbnails, and score as codes made in blocks from the thumbnails do."""
     import json
 
     from snapnav.core.localize.place_index import _pack_arrays, _unpack_arrays
@@ -280,7 +280,34 @@ def test_an_index_stored_before_glance_blocks_reads_its_codes_as_one_block() -> 
     assert back.config.glance_rows == back.config.glance_cols == 1
     q = _random_view(rng, _covered(thumbs[6], 1))
     assert np.allclose(back.glance_scores(q), index.glance_scores(q), atol=2e-3)
-    assert not PlaceIndex.from_bytes(before, PlaceIndexConfig(branching=4, depth=2)).has_glance
+    blocks = PlaceIndexConfig(branching=4, depth=2)
+    converted = PlaceIndex.from_bytes(before, blocks)
+    assert converted.has_glance
+    made = PlaceIndex.build([_random_view(rng, None) for _ in thumbs], blocks, thumbnails=thumbs)
+    for probe in (q, _random_view(rng, thumbs[11]), _random_view(rng, scene(999))):
+        assert np.allclose(converted.glance_scores(probe), made.glance_scores(probe), atol=0.02)
+    # codes made in blocks cannot be made one block again: dropped, not misread
+    stored_blocks = PlaceIndex.build([_random_view(rng, None) for _ in thumbs], blocks,
+                                     thumbnails=thumbs).to_bytes()  # fmt: skip
+    assert not PlaceIndex.from_bytes(stored_blocks, one).has_glance
+    other_keep = PlaceIndexConfig(branching=4, depth=2, glance_keep=0.5)
+    assert PlaceIndex.from_bytes(stored_blocks, other_keep).has_glance  # keep is not in codes
+
+
+def test_reblocked_is_exact_only_where_it_can_be() -> None:
+    """Codes made one block, cut into blocks, equal codes made in blocks from the same
+    thumbnail; other sizes, or blocks into other blocks, are refused."""
+    from snapnav.core.localize.glance import reblocked
+
+    one = GlanceConfig(rows=1, cols=1, keep=1.0)
+    codes = np.stack([node_code(scene(i), one) for i in range(5)])
+    direct = np.stack([node_code(scene(i), CFG) for i in range(5)])
+    cut = reblocked(codes, one, CFG)
+    assert cut is not None
+    assert np.allclose(cut, direct, atol=1e-5)
+    assert reblocked(codes, one, GlanceConfig(width=40, height=30, rows=1, cols=1)) is None
+    assert reblocked(direct, CFG, GlanceConfig(rows=2, cols=2)) is None
+    assert reblocked(direct, CFG, GlanceConfig(keep=0.5)) is direct
 
 
 def test_the_second_look_takes_the_glance_places_in_turn_with_the_fused_ranking() -> None:

@@ -147,6 +147,36 @@ def node_code(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.flo
     return _unit(n[:, s : config.width - s], config)
 
 
+def reblocked(
+    codes: NDArray[np.float32], made: GlanceConfig, config: GlanceConfig
+) -> NDArray[np.float32] | None:
+    """Node codes (N, D) made with ``made`` as ``config`` would make them, without the
+    thumbnails, where that is exact: both must have the same size, window and shift, and
+    ``made`` one block or the same blocks as ``config``. A one-block code is the crop's
+    normalised values c·(n − μ) with c > 0, and a block's code, zero-mean and unit length, does
+    not change when its values are scaled and offset: so each block of ``config`` is cut from
+    it and normalised. ``keep`` does not change codes. None where it is not exact (the caller
+    codes the thumbnails afresh)."""
+    same_image = (made.width, made.height, made.window, made.shift) == (
+        config.width, config.height, config.window, config.shift,
+    )  # fmt: skip
+    if not same_image or codes.ndim != 2 or codes.shape[1] != config.code_size:
+        return None
+    if (made.rows, made.cols) == (config.rows, config.cols):
+        return codes
+    if made.blocks != 1:
+        return None
+    r, c = config.rows, config.cols
+    crop_w = config.width - 2 * config.shift
+    h, w = config.height // r, crop_w // c
+    n = codes.shape[0]
+    b = codes.reshape(n, r, h, c, w).transpose(0, 1, 3, 2, 4).reshape(n, r * c, h * w)
+    b = b - b.mean(axis=2, keepdims=True)
+    norm = np.linalg.norm(b, axis=2, keepdims=True)
+    out = np.where(norm > 1e-6, b / np.maximum(norm, 1e-6), 0.0) / math.sqrt(r * c)
+    return np.asarray(out.reshape(n, -1), dtype=np.float32)
+
+
 def query_codes(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.float32] | None:
     """The query's codes (2·shift + 1, code_size): the crop moved by −shift … +shift pixels;
     None for a missing or unusable image."""

@@ -53,6 +53,7 @@ from snapnav.core.localize.glance import (
     fused_scores,
     node_code,
     query_codes,
+    reblocked,
     robust_z,
     similarities,
 )
@@ -89,7 +90,8 @@ class PlaceIndexConfig:
     :class:`~snapnav.core.localize.glance.GlanceConfig` of ``glance_width`` × ``glance_height``
     pixels, window ``glance_window``, shift ``glance_shift``, ``glance_rows`` ×
     ``glance_cols`` blocks of which the best share ``glance_keep`` count (an index stored
-    before blocks existed is read as one block, all kept: the code it was made with).
+    before blocks existed is read as one block, all kept — the code it was made with — and its
+    codes cut into the blocks asked for: :func:`~snapnav.core.localize.glance.reblocked`).
     ``second_look`` more distinct places (their peak nodes only) are homed to when the
     shortlist's best verified place score stays below ``second_look_below`` — a weak look,
     typically another light or season, where the true place can rank beyond the shortlist
@@ -505,8 +507,10 @@ def _checked_glances(
     use: PlaceIndexConfig,
     n_nodes: int,
 ) -> NDArray[np.float32] | None:
-    """The stored glance codes as float32, or None when there are none or they were made
-    with other glance options than ``use`` asks for (the caller codes the thumbnails afresh);
+    """The stored glance codes as float32 (made one block and asked for in blocks: cut into
+    them, :func:`~snapnav.core.localize.glance.reblocked`), or None when there are none or they
+    were made with other glance options than ``use`` asks for (the caller codes the thumbnails
+    afresh);
     raises :class:`InputError` when they do not fit the stored options. Codes are int8 with a
     scale per node (:func:`glance_bytes`), or float16 in an index stored before."""
     if glances is None:
@@ -521,19 +525,20 @@ def _checked_glances(
     )
     if g is None or not (legacy or packed) or glances.shape != (n_nodes, g.code_size):
         raise InputError("the stored place index has damaged glance codes")
-    if use.glance_config() != g:
+    wanted = use.glance_config()
+    if wanted is None:
         return None
     if legacy:
         out = np.asarray(glances, dtype=np.float32)
         if not np.isfinite(out).all():
             raise InputError("the stored place index has non-finite glance codes")
-        return out
-    assert scale is not None
-    if not (np.isfinite(scale).all() and (scale >= 0).all()):
-        raise InputError("the stored place index has non-finite glance codes")
-    out = glances.astype(np.float32)
-    out *= (scale / np.float32(127.0))[:, None]
-    return out
+    else:
+        assert scale is not None
+        if not (np.isfinite(scale).all() and (scale >= 0).all()):
+            raise InputError("the stored place index has non-finite glance codes")
+        out = glances.astype(np.float32)
+        out *= (scale / np.float32(127.0))[:, None]
+    return out if wanted == g else reblocked(out, g, wanted)
 
 
 class PlaceIndex:
