@@ -366,4 +366,4 @@ def test_block_similarities_are_finite_and_bounded(
         assert np.isfinite(c).all()
         assert (np.abs(c) <= 1.0 + 1e-5).all()
         if i != 1:  # the uniform picture has no code: similar to nothing, itself included
-            assert c[i] == pytest.approx(c.max())
+            assert c[i] >= c.max() - 1e-4  # float32: another picture may tie (a shared half)
