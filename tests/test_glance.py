@@ -367,3 +367,25 @@ def test_block_similarities_are_finite_and_bounded(
         assert (np.abs(c) <= 1.0 + 1e-5).all()
         if i != 1:  # the uniform picture has no code: similar to nothing, itself included
             assert c[i] >= c.max() - 1e-4  # float32: another picture may tie (a shared half)
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [{"glance_rows": 5}, {"glance_cols": "4"}, {"glance_keep": float("nan")}, {"glance_keep": 2}],
+)
+def test_a_stored_index_with_damaged_block_options_is_refused(fields: dict[str, object]) -> None:
+    """Block options in a stored header that no configuration could have written (a foreign
+    or damaged map) make the index unreadable — the caller builds it afresh — not a crash."""
+    import json
+
+    from snapnav.core.localize.place_index import _pack_arrays, _unpack_arrays
+
+    rng = np.random.default_rng(12)
+    thumbs = [scene(300 + i) for i in range(12)]
+    index = PlaceIndex.build([_random_view(rng, None) for _ in thumbs],
+                             PlaceIndexConfig(branching=4, depth=2), thumbnails=thumbs)  # fmt: skip
+    arrays = dict(_unpack_arrays(index.to_bytes()))
+    header = {**json.loads(str(arrays["config"])), **fields}
+    arrays["config"] = np.array(json.dumps(header))
+    with pytest.raises(InputError, match="not a stored place index"):
+        PlaceIndex.from_bytes(_pack_arrays(arrays))
