@@ -124,27 +124,28 @@ def normalised(grey: NDArray[Any], config: GlanceConfig) -> NDArray[np.float32] 
     return code
 
 
-def _unit(crop: NDArray[np.float32], config: GlanceConfig) -> NDArray[np.float32]:
-    """The crop (height, width − 2·shift) as a code: block after block (row-major), each
-    block's pixels with their mean removed, unit length (zeros for a uniform block) and scaled
+def _block_codes(crops: NDArray[np.float32], config: GlanceConfig) -> NDArray[np.float32]:
+    """Crops (N, height, width − 2·shift) as codes (N, D): block after block (row-major), each
+    block's values with their mean removed, unit length (zeros for a uniform block) and scaled
     by 1/√B, so that the dot product of two codes is the mean of their block correlations."""
     r, c = config.rows, config.cols
-    h, w = crop.shape[0] // r, crop.shape[1] // c
-    b = crop.reshape(r, h, c, w).transpose(0, 2, 1, 3).reshape(r * c, h * w)
-    b = b - b.mean(axis=1, keepdims=True)
-    norm = np.linalg.norm(b, axis=1, keepdims=True)
+    n, h, w = crops.shape[0], crops.shape[1] // r, crops.shape[2] // c
+    b = crops.reshape(n, r, h, c, w).transpose(0, 1, 3, 2, 4).reshape(n, r * c, h * w)
+    b = b - b.mean(axis=2, keepdims=True)
+    norm = np.linalg.norm(b, axis=2, keepdims=True)
     out = np.where(norm > 1e-6, b / np.maximum(norm, 1e-6), 0.0) / math.sqrt(r * c)
-    return np.asarray(out.ravel(), dtype=np.float32)
+    return np.asarray(out.reshape(n, -1), dtype=np.float32)
 
 
 def node_code(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.float32]:
-    """A node's code (``config.code_size``,): the central crop, unit length; zeros (similar to
-    nothing) for a missing or unusable thumbnail or a uniform one."""
+    """A node's code (``config.code_size``,): the central crop in blocks (:func:`_block_codes`);
+    zeros (similar to nothing) for a missing or unusable thumbnail or a uniform one."""
     n = None if grey is None else normalised(grey, config)
     if n is None:
         return np.zeros(config.code_size, np.float32)
     s = config.shift
-    return _unit(n[:, s : config.width - s], config)
+    code: NDArray[np.float32] = _block_codes(n[None, :, s : config.width - s], config)[0]
+    return code
 
 
 def reblocked(
@@ -166,15 +167,8 @@ def reblocked(
         return codes
     if made.blocks != 1:
         return None
-    r, c = config.rows, config.cols
     crop_w = config.width - 2 * config.shift
-    h, w = config.height // r, crop_w // c
-    n = codes.shape[0]
-    b = codes.reshape(n, r, h, c, w).transpose(0, 1, 3, 2, 4).reshape(n, r * c, h * w)
-    b = b - b.mean(axis=2, keepdims=True)
-    norm = np.linalg.norm(b, axis=2, keepdims=True)
-    out = np.where(norm > 1e-6, b / np.maximum(norm, 1e-6), 0.0) / math.sqrt(r * c)
-    return np.asarray(out.reshape(n, -1), dtype=np.float32)
+    return _block_codes(codes.reshape(codes.shape[0], config.height, crop_w), config)
 
 
 def query_codes(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.float32] | None:
@@ -184,7 +178,7 @@ def query_codes(grey: NDArray[Any] | None, config: GlanceConfig) -> NDArray[np.f
     if n is None:
         return None
     w = config.width - 2 * config.shift
-    return np.stack([_unit(n[:, o : o + w], config) for o in range(2 * config.shift + 1)])
+    return _block_codes(np.stack([n[:, o : o + w] for o in range(2 * config.shift + 1)]), config)
 
 
 def similarities(
