@@ -766,15 +766,22 @@ class Navigator:
         stop: int,
         config: LocalizationConfig,
         include: Sequence[int] = (),
-    ) -> tuple[FloatArray, FloatArray]:
-        """Homing magnitudes and place scores of ``view`` to nodes ``first..stop-1``
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Homing magnitudes, place scores and forward components (vₓ of each homing's twist,
+        NaN where none) of ``view`` to nodes ``first..stop-1``
         (:func:`~snapnav.core.localize.search.homing_curves`), ``include`` homed in any case."""
         index = self.place_index if self._uses_index(stop - first) else None
         alternatives = self._experiences.views if self._experiences.active else None
-        return homing_curves(
-            self.homing, view, self._node_view, first, stop, config, index, include=include,
-            alternatives=alternatives,
+        results: dict[int, HomingResult] = {}
+        mags, scores = homing_curves(
+            self.homing, view, self._node_view, first, stop, config, index, results,
+            include=include, alternatives=alternatives,
         )  # fmt: skip
+        forward = np.full(stop - first, math.nan)
+        for i, r in results.items():
+            if r.ok:
+                forward[i - first] = float(r.twist_robot[0])
+        return mags, scores, forward
 
     def localize(self, frame: Frame | View, path: PathLike | None = None) -> LocalizationResult:
         """Where on ``path`` (default: the path being repeated) the frame was taken, from this
@@ -795,7 +802,8 @@ class Navigator:
             nothing = np.full(n, math.inf)
             result = localize_places(nothing, np.full(n, math.nan), cfg)
             return dataclasses.replace(result, ok=False, best=None, reason=f"bad image: {why}")
-        result = localize_places(*self._curves(view, 0, n, cfg), cfg)
+        mags, scores, forward = self._curves(view, 0, n, cfg)
+        result = localize_places(mags, scores, cfg, forward=forward)
         if not result.ok:
             return result
         evidence = StartEvidence(n, self.supervisor.belief_config)
@@ -928,10 +936,12 @@ class Navigator:
         request = sup.localization_request(sstamp)
         if request is not None and view is not None:
             self._tracking = None  # a localization supersedes an observation under way
-            mags, scores = self._curves(
+            mags, scores, forward = self._curves(
                 view, request.first, request.stop, request.config, request.include
             )
-            localization = localize_places(mags, scores, request.config, first_index=request.first)
+            localization = localize_places(
+                mags, scores, request.config, first_index=request.first, forward=forward
+            )
             sstep = sup.feed_localization(sstamp, localization)
             localization = sstep.localization
         else:

@@ -38,6 +38,11 @@ class LocalizationConfig:
             slope of the best one (1.0 disables the test).
         refine_radius: after the filtered minimum is found, the raw minimum within ± this many
             nodes is reported (None: half the median window).
+        align_radius: with the homings' forward components given (``localize_places(…,
+            forward=…)``), the node reported is where the line fitted to the forward components
+            of the homings within ± this many nodes of the best place crosses zero
+            (:func:`~snapnav.core.localize.curve.along_path_node`); 0 uses the raw magnitude
+            minimum (``refine_radius``) instead.
         max_magnitude: a best candidate whose filtered magnitude exceeds this is no localization
             (``inf`` accepts any finite one).
     """
@@ -46,6 +51,7 @@ class LocalizationConfig:
     min_separation_nodes: int = 20
     ridge_ratio: float = 1.5
     refine_radius: int | None = None
+    align_radius: int = 8
     max_magnitude: float = math.inf
 
     def __post_init__(self) -> None:
@@ -57,6 +63,8 @@ class LocalizationConfig:
             raise ConfigError(f"ridge_ratio must be finite and ≥ 1.0, got {self.ridge_ratio}")
         if self.refine_radius is not None and self.refine_radius < 0:
             raise ConfigError(f"refine_radius must be ≥ 0 or None, got {self.refine_radius}")
+        if self.align_radius < 0:
+            raise ConfigError(f"align_radius must be ≥ 0, got {self.align_radius}")
         if not self.max_magnitude > 0.0:
             raise ConfigError(f"max_magnitude must be positive, got {self.max_magnitude}")
 

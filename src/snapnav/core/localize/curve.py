@@ -13,7 +13,8 @@ Rules:
    outliers"), window ``median_window``, shrinking at the ends of the curve so that the first
    and last nodes are filtered too. A window where at least half the values are +∞ gives +∞.
 3. **Best**: the minimum of the filtered curve (ties broken by the raw magnitude), then refined to
-   the raw minimum within ± ``refine_radius`` nodes, so the reported node is a real one.
+   the raw minimum within ± ``refine_radius`` nodes, so the reported node is a real one — or,
+   given the homings' forward components, to where they cross zero (:func:`along_path_node`).
 4. **Second**: the lowest local minimum of the filtered curve that is *well separated* from the
    best: at least
    ``min_separation_nodes`` away **and** with a ridge between them, the filtered curve rising to
@@ -251,12 +252,57 @@ def score_cost(magnitudes: ArrayLike, scores: ArrayLike) -> FloatArray:
     return np.where(ok, 1.0 / np.where(ok, sc, 1.0), math.inf)
 
 
+def along_path_node(
+    forward: ArrayLike, centre: int, radius: int, usable: ArrayLike | None = None
+) -> int | None:
+    """Where along the path the frame was taken, from the homings to the nodes near ``centre``:
+    the node nearest to the zero crossing of a line fitted to their forward components.
+
+    The forward component vₓ,ᵢ of the homing to node i (robot frame, m/s; ``forward`` (L,),
+    NaN where node i was not homed or the homing failed) is positive for a node ahead of the
+    frame and negative behind it, and on a stretch of path it grows with the node's distance:
+    vₓ,ᵢ ≈ a·(i − i*) with a > 0, the frame lying at i* (between nodes). With the homed nodes
+    i ∈ W = [centre − radius, centre + radius] (and ``usable``, when given), the Theil–Sen
+    estimate (the median of the pairwise slopes, then the median intercept) of vₓ = a·i + c
+    gives i* = −c/a; the reported node is the usable node of W nearest to i*. None (keep the
+    magnitude's choice) when fewer than 3 nodes of W were homed or the fitted slope is not
+    positive.
+
+    One homing's magnitude is that node's whole pose error, its smallest value the homing with
+    the least noise; under another light, with a few dozen inliers per homing, that is often a
+    node 3–8 away (nodes 3.5 cm apart on a dense path). The line uses every homing nearby.
+
+    >>> fwd = [np.nan, -0.31, -0.2, -0.12, 0.02, 0.1, 0.22, 0.3, np.nan]   # frame near node 4
+    >>> along_path_node(fwd, centre=5, radius=4)
+    4
+    >>> along_path_node([0.3, 0.1, -0.1], centre=1, radius=1) is None      # slope not positive
+    True
+    """
+    f = np.asarray(forward, dtype=np.float64).reshape(-1)
+    n = f.shape[0]
+    lo, hi = max(0, centre - radius), min(n, centre + radius + 1)
+    idx = np.arange(lo, hi)
+    ok = np.isfinite(f[lo:hi])
+    if usable is not None:
+        ok &= np.asarray(usable, dtype=bool).reshape(-1)[lo:hi]
+    x, y = idx[ok].astype(np.float64), f[lo:hi][ok]
+    if x.shape[0] < 3:
+        return None
+    i, j = np.triu_indices(x.shape[0], 1)
+    slope = float(np.median((y[j] - y[i]) / (x[j] - x[i])))
+    if not slope > 0.0:
+        return None
+    crossing = float(np.median(x - y / slope))
+    return int(idx[ok][np.argmin(np.abs(x - crossing))])
+
+
 def localize_places(
     magnitudes: ArrayLike,
     scores: ArrayLike,
     config: LocalizationConfig | None = None,
     *,
     first_index: int = 0,
+    forward: ArrayLike | None = None,
 ) -> LocalizationResult:
     """The best and second well-separated places ranked by place similarity (thesis 5.3, 8.1,
     with the score in place of the magnitude).
@@ -290,7 +336,13 @@ def localize_places(
             "no node could be homed to (every magnitude is infinite)"
             if n else "the path has no nodes", scores=sc,
         )  # fmt: skip
-    _, k, j = _pick(cost, fcost, raw, cfg)
+    i, k, j = _pick(cost, fcost, raw, cfg)
+    if forward is not None and cfg.align_radius > 0:
+        fwd = np.asarray(forward, dtype=np.float64).reshape(-1)
+        if fwd.shape != raw.shape:
+            raise InputError(f"forward has shape {fwd.shape}, the magnitudes {raw.shape}")
+        aligned = along_path_node(fwd, i, cfg.align_radius, np.isfinite(raw))
+        k = k if aligned is None else aligned
     best = Candidate(first_index + k, float(raw[k]), float(fmag[k]), float(sc[k]))
     second = (
         None
