@@ -52,7 +52,9 @@ class SparseConfig:
         double_check_tolerance_nodes: the double check accepts a localization this close to the
             expected node.
         localization: how the magnitude curve is read; sparse neighbours differ a lot, so the
-            median window is short and the separation small.
+            median window is short and the separation small, and the node within a place is
+            the magnitude's minimum (``align_radius=0``: a line through the homings to nodes
+            metres apart is not one stretch of path).
         belief: the filter over the nodes; sparse nodes are far apart, so the confidence radius
             and the tracked offsets are one node.
         passing: ``"on"``: a node other than the last also counts as reached once the robot is
@@ -78,7 +80,7 @@ class SparseConfig:
     passing: Literal["auto", "on", "off"] = "auto"
     localization: LocalizationConfig = field(
         default_factory=lambda: LocalizationConfig(
-            median_window=3, min_separation_nodes=2, ridge_ratio=1.25
+            median_window=3, min_separation_nodes=2, ridge_ratio=1.25, align_radius=0
         )
     )
     belief: BeliefConfig = field(

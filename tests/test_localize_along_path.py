@@ -1,0 +1,121 @@
+"""The node within a place: where the homings' forward components cross zero
+(``along_path_node``), against the single smallest magnitude, on ground truth."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.typing import NDArray
+
+import snapnav
+from snapnav.core.localize import LocalizationConfig, localize_places
+from snapnav.core.localize.curve import along_path_node
+from snapnav.core.navigator import Navigator, NavigatorConfig
+from snapnav.core.path import MapMetadata, TaughtPath
+from snapnav.core.supervisor.config import DenseConfig, SparseConfig, SupervisorConfig
+from snapnav.errors import ConfigError, InputError
+from synthetic_world import PointWorld
+
+STEP_M = 0.035  # a dense path taught at 30 Hz and about 1 m/s
+
+
+def test_the_crossing_of_noisy_forward_components_is_the_frame() -> None:
+    rng = np.random.default_rng(0)
+    errors = []
+    for _ in range(200):
+        true = rng.uniform(20.0, 40.0)
+        i = np.arange(60)
+        forward = 0.3 * STEP_M * (i - true) + rng.normal(0.0, 0.01, 60)
+        forward[rng.choice(60, 4, replace=False)] = rng.uniform(-1.0, 1.0, 4)  # wild homings
+        node = along_path_node(forward, round(true) + int(rng.integers(-3, 4)), 8)
+        assert node is not None
+        errors.append(abs(node - true))
+    assert np.percentile(errors, 95) <= 1.0  # the nearest node, or the one next to it
+
+
+def test_no_line_no_alignment() -> None:
+    assert along_path_node([0.3, 0.1, -0.1, -0.3], 1, 3) is None  # slope not positive
+    assert along_path_node([np.nan, 0.1, np.nan, 0.2, np.nan], 2, 2) is None  # 2 homed
+    assert along_path_node([0.0, 0.0, 0.0], 1, 1) is None  # flat
+    usable = np.array([True, False, True, True, True])
+    node = along_path_node([-0.2, -0.01, 0.0, 0.1, 0.2], 2, 2, usable)
+    assert node == 2  # the nearest usable node: node 1 failed its homing
+
+
+def test_localize_places_aligns_only_with_forward_components() -> None:
+    mags = np.array([0.9, 0.8, 0.2, 0.5, 0.6, 0.5, 0.4, 0.5, 0.8, 0.9])
+    scores = 0.3 - 0.02 * np.abs(np.arange(10) - 4)  # the place: node 4
+    forward = 0.1 * (np.arange(10) - 5.2)  # the frame: between nodes 5 and 6
+    cfg = LocalizationConfig(median_window=1, refine_radius=3)
+    off = LocalizationConfig(median_window=1, refine_radius=3, align_radius=0)
+    for config, fwd, want in ((cfg, None, 2), (cfg, forward, 5), (off, forward, 2)):
+        best = localize_places(mags, scores, config, forward=fwd).best
+        assert best is not None
+        assert best.index == want
+    with pytest.raises(InputError, match="forward"):
+        localize_places(mags, scores, cfg, forward=forward[:-1])
+    with pytest.raises(ConfigError, match="align_radius"):
+        LocalizationConfig(align_radius=-1)
+    assert SparseConfig().localization.align_radius == 0  # sparse nodes are metres apart
+    assert DenseConfig().localization.align_radius > 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.one_of(st.floats(-1e6, 1e6), st.just(math.nan)), min_size=1, max_size=40),
+    st.integers(0, 45),
+    st.integers(0, 12),
+)
+def test_along_path_node_is_a_homed_node_near_the_centre_or_none(
+    forward: list[float], centre: int, radius: int
+) -> None:
+    node = along_path_node(forward, centre, radius)
+    if node is not None:
+        assert abs(node - centre) <= radius
+        assert 0 <= node < len(forward)
+        assert math.isfinite(forward[node])
+
+
+def _noisy_corridor() -> tuple[PointWorld, TaughtPath]:
+    camera = snapnav.kinect_camera().with_(depth=snapnav.DepthModel(0.5, 40.0, 3.0))
+    # few points, 2.5 px of noise: each homing is poor, as under another light
+    world = PointWorld(camera=camera, length_m=12.0, half_width_m=1.0, points_per_m2=3.0,
+                       noise_px=2.5, seed=5)  # fmt: skip
+    path = TaughtPath(MapMetadata(camera=camera, feature_type="synthetic"))
+    for i in range(int(8.0 / STEP_M)):  # 228 nodes: the place index's shortlist, then homing
+        path.append(world.view(-2.0 + STEP_M * i, 0.0, 0.0, stamp=0.1 * i), 0.1 * i,
+                    (0.3, 0, 0, 0, 0, 0))  # fmt: skip
+    return world, path
+
+
+def _node_errors(world: PointWorld, path: TaughtPath, align_radius: int) -> NDArray[np.float64]:
+    loc = LocalizationConfig(align_radius=align_radius)
+    cfg = NavigatorConfig(
+        variant="dense", supervisor=SupervisorConfig(dense=DenseConfig(localization=loc))
+    )
+    nav = Navigator(world.camera, cfg)
+    rng = np.random.default_rng(3)
+    errors = []
+    for k, node in enumerate(rng.choice(np.arange(15, len(path) - 15), 40, replace=False)):
+        u = rng.uniform(0.1, 0.9)  # between node and node + 1
+        query = world.view(-2.0 + STEP_M * (node + u), rng.uniform(-0.05, 0.05),
+                           rng.uniform(-0.03, 0.03), 50.0 + k)  # fmt: skip
+        res = nav.localize(query, path)
+        assert res.ok
+        assert res.best is not None
+        errors.append(abs(res.best.index - (node + u)))
+    return np.asarray(errors)
+
+
+def test_dense_localization_is_within_two_nodes_where_the_magnitude_is_not() -> None:
+    world, path = _noisy_corridor()
+    aligned = _node_errors(world, path, align_radius=8)
+    by_magnitude = _node_errors(world, path, align_radius=0)
+    assert np.mean(aligned <= 2.0) >= 0.95
+    assert np.mean(aligned) < 0.7
+    # the same queries, the node of the smallest magnitude: measured 1.04 nodes off on average
+    assert np.mean(by_magnitude) > np.mean(aligned) + 0.3
