@@ -7,6 +7,7 @@ from snapnav.core.localize.config import BeliefConfig, LocalizationConfig
 from snapnav.core.localize.curve import (
     Candidate,
     LocalizationResult,
+    along_path_node,
     filtered_scores,
     localize_magnitudes,
     localize_places,
@@ -21,6 +22,7 @@ __all__ = [
     "LocalizationResult",
     "NodeBelief",
     "StartEvidence",
+    "along_path_node",
     "filtered_scores",
     "localize_magnitudes",
     "localize_places",
