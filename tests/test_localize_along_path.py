@@ -16,7 +16,8 @@ from snapnav.core.localize import LocalizationConfig, localize_places
 from snapnav.core.localize.curve import along_path_node
 from snapnav.core.navigator import Navigator, NavigatorConfig
 from snapnav.core.path import MapMetadata, TaughtPath
-from snapnav.core.supervisor.config import DenseConfig, SparseConfig, SupervisorConfig
+from snapnav.core.supervisor import Supervisor
+from snapnav.core.supervisor.config import DenseConfig, SupervisorConfig, align_nodes
 from snapnav.errors import ConfigError, InputError
 from synthetic_world import PointWorld
 
@@ -50,7 +51,7 @@ def test_localize_places_aligns_only_with_forward_components() -> None:
     mags = np.array([0.9, 0.8, 0.2, 0.5, 0.6, 0.5, 0.4, 0.5, 0.8, 0.9])
     scores = 0.3 - 0.02 * np.abs(np.arange(10) - 4)  # the place: node 4
     forward = 0.1 * (np.arange(10) - 5.2)  # the frame: between nodes 5 and 6
-    cfg = LocalizationConfig(median_window=1, refine_radius=3)
+    cfg = LocalizationConfig(median_window=1, refine_radius=3, align_radius=4)
     off = LocalizationConfig(median_window=1, refine_radius=3, align_radius=0)
     for config, fwd, want in ((cfg, None, 2), (cfg, forward, 5), (off, forward, 2)):
         best = localize_places(mags, scores, config, forward=fwd).best
@@ -60,8 +61,32 @@ def test_localize_places_aligns_only_with_forward_components() -> None:
         localize_places(mags, scores, cfg, forward=forward[:-1])
     with pytest.raises(ConfigError, match="align_radius"):
         LocalizationConfig(align_radius=-1)
-    assert SparseConfig().localization.align_radius == 0  # sparse nodes are metres apart
-    assert DenseConfig().localization.align_radius > 0
+
+
+def _path(n: int, spacing_m: float, speed: float = 0.35) -> TaughtPath:
+    camera = snapnav.kinect_camera()
+    world = PointWorld(camera=camera, length_m=4.0, half_width_m=1.0, points_per_m2=3.0, seed=1)
+    path = TaughtPath(MapMetadata(camera=camera, feature_type="synthetic"))
+    dt = spacing_m / speed if speed > 0 else 0.1
+    for i in range(n):
+        path.append(world.view(0.0, 0.0, 0.0, stamp=dt * i), dt * i, (speed, 0, 0, 0, 0, 0))
+    return path
+
+
+def test_the_stretch_that_aligns_is_metres_of_a_dense_path() -> None:
+    assert align_nodes(0.3, 0.035) == 8
+    assert align_nodes(0.3, 0.2) == 0  # one node a side: no line
+    assert align_nodes(0.3, 0.0) == 0  # no recorded speed: the spacing is unknown
+    assert align_nodes(0.3, 0.2, at_least=3) == 3  # the configured radius is a minimum
+    dense, sparse = Supervisor("dense"), Supervisor("sparse")
+    assert dense.localization_config_for(_path(30, 0.035)).align_radius == 8
+    assert dense.localization_config_for(_path(30, 1.5)).align_radius == 0  # photos metres apart
+    assert dense.localization_config_for(_path(30, 0.035, speed=0.0)).align_radius == 0
+    assert sparse.localization_config_for(_path(30, 0.035)).align_radius == 0
+    off = Supervisor("dense", SupervisorConfig(dense=DenseConfig(align_m=0.0)))
+    assert off.localization_config_for(_path(30, 0.035)).align_radius == 0
+    with pytest.raises(ConfigError, match="align_m"):
+        DenseConfig(align_m=-0.1)
 
 
 @settings(max_examples=200, deadline=None)
@@ -92,10 +117,9 @@ def _noisy_corridor() -> tuple[PointWorld, TaughtPath]:
     return world, path
 
 
-def _node_errors(world: PointWorld, path: TaughtPath, align_radius: int) -> NDArray[np.float64]:
-    loc = LocalizationConfig(align_radius=align_radius)
+def _node_errors(world: PointWorld, path: TaughtPath, align_m: float) -> NDArray[np.float64]:
     cfg = NavigatorConfig(
-        variant="dense", supervisor=SupervisorConfig(dense=DenseConfig(localization=loc))
+        variant="dense", supervisor=SupervisorConfig(dense=DenseConfig(align_m=align_m))
     )
     nav = Navigator(world.camera, cfg)
     rng = np.random.default_rng(3)
@@ -113,8 +137,8 @@ def _node_errors(world: PointWorld, path: TaughtPath, align_radius: int) -> NDAr
 
 def test_dense_localization_is_within_two_nodes_where_the_magnitude_is_not() -> None:
     world, path = _noisy_corridor()
-    aligned = _node_errors(world, path, align_radius=8)
-    by_magnitude = _node_errors(world, path, align_radius=0)
+    aligned = _node_errors(world, path, align_m=0.3)  # the default: 8 nodes either side
+    by_magnitude = _node_errors(world, path, align_m=0.0)
     assert np.mean(aligned <= 2.0) >= 0.95
     assert np.mean(aligned) < 0.7
     # the same queries, the node of the smallest magnitude: measured 1.04 nodes off on average

@@ -22,9 +22,9 @@ def long_path() -> tuple[PointWorld, TaughtPath]:
         camera=camera, length_m=32.0, half_width_m=1.0, points_per_m2=12.0, noise_px=0.2, seed=3
     )
     path = TaughtPath(MapMetadata(camera=world.camera, feature_type="synthetic"))
-    for i in range(300):  # a straight 30 m corridor, a node every 10 cm
+    for i in range(300):  # a straight 30 m corridor, a node every 10 cm, driven at 1 m/s
         x = -2.0 + 0.1 * i
-        path.append(world.view(x, 0.0, 0.0, stamp=0.1 * i), 0.1 * i, (0.3, 0, 0, 0, 0, 0))
+        path.append(world.view(x, 0.0, 0.0, stamp=0.1 * i), 0.1 * i, (1.0, 0, 0, 0, 0, 0))
     return world, path
 
 

@@ -378,6 +378,7 @@ class Navigator:
         self._thumbs: dict[float, NDArray[np.uint8]] = {}
         self._n_stored = 0
         self._index: PlaceIndex | None = None
+        self._bare_config: tuple[PathLike, LocalizationConfig] | None = None
         self._drive = Drive.STOP  # what the supervisor asked for at the last frame
         self._sup_shift = 0.0  # internal stamp − the supervisor's (grows while paused)
         self._node: int | None = None  # the supervisor's node at the last frame
@@ -783,6 +784,13 @@ class Navigator:
                 forward[i - first] = float(r.twist_robot[0])
         return mags, scores, forward
 
+    def _bare_localization_config(self, path: PathLike) -> LocalizationConfig:
+        """The supervisor's localization options for ``path`` (its node spacing read once per
+        path)."""
+        if self._bare_config is None or self._bare_config[0] is not path:
+            self._bare_config = (path, self.supervisor.localization_config_for(path))
+        return self._bare_config[1]
+
     def localize(self, frame: Frame | View, path: PathLike | None = None) -> LocalizationResult:
         """Where on ``path`` (default: the path being repeated) the frame was taken, from this
         one frame: homing to every node, places ranked by verified inliers and aligned by the
@@ -796,7 +804,7 @@ class Navigator:
             raise StateError("localize() needs a path: pass one or call start_repeat() first")
         stamp = self._stamp_of(frame)
         view, why = self._describe(frame, stamp)
-        cfg = self.supervisor.localization_config
+        cfg = self._bare_localization_config(self._path)
         n = len(self._path)
         if view is None:
             nothing = np.full(n, math.inf)

@@ -41,8 +41,9 @@ class LocalizationConfig:
         align_radius: with the homings' forward components given (``localize_places(…,
             forward=…)``), the node reported is where the line fitted to the forward components
             of the homings within ± this many nodes of the best place crosses zero
-            (:func:`~snapnav.core.localize.curve.along_path_node`); 0 uses the raw magnitude
-            minimum (``refine_radius``) instead.
+            (:func:`~snapnav.core.localize.curve.along_path_node`); 0 (the default) uses the raw
+            magnitude minimum (``refine_radius``) instead. A dense navigator sets it from the
+            path's node spacing (``DenseConfig.align_m``).
         max_magnitude: a best candidate whose filtered magnitude exceeds this is no localization
             (``inf`` accepts any finite one).
     """
@@ -51,7 +52,7 @@ class LocalizationConfig:
     min_separation_nodes: int = 20
     ridge_ratio: float = 1.5
     refine_radius: int | None = None
-    align_radius: int = 8
+    align_radius: int = 0
     max_magnitude: float = math.inf
 
     def __post_init__(self) -> None:

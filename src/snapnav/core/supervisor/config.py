@@ -52,9 +52,9 @@ class SparseConfig:
         double_check_tolerance_nodes: the double check accepts a localization this close to the
             expected node.
         localization: how the magnitude curve is read; sparse neighbours differ a lot, so the
-            median window is short and the separation small, and the node within a place is
-            the magnitude's minimum (``align_radius=0``: a line through the homings to nodes
-            metres apart is not one stretch of path).
+            median window is short and the separation small; the node within a place is the
+            magnitude's minimum (a line through the homings to nodes metres apart is not one
+            stretch of path, ``DenseConfig.align_m``).
         belief: the filter over the nodes; sparse nodes are far apart, so the confidence radius
             and the tracked offsets are one node.
         passing: ``"on"``: a node other than the last also counts as reached once the robot is
@@ -80,7 +80,7 @@ class SparseConfig:
     passing: Literal["auto", "on", "off"] = "auto"
     localization: LocalizationConfig = field(
         default_factory=lambda: LocalizationConfig(
-            median_window=3, min_separation_nodes=2, ridge_ratio=1.25, align_radius=0
+            median_window=3, min_separation_nodes=2, ridge_ratio=1.25
         )
     )
     belief: BeliefConfig = field(
@@ -161,6 +161,11 @@ class DenseConfig:
         rate_change_per_s: ``"rate"``: the largest change of the rate per second (0.5: from full
             speed to a stop in 2 s, no step in the feed-forward).
         belief: the filter over the nodes (:class:`~snapnav.core.localize.config.BeliefConfig`).
+        align_m: a localization places the frame within its place from the homings to the
+            nodes within this many metres of the taught path either side of the best place
+            (``localization.align_radius`` ≥ ⌊``align_m`` / node spacing⌋ nodes, when that is
+            at least 2: :func:`align_nodes`); 0, an unknown node spacing (no recorded forward
+            speed) or nodes too far apart keep the magnitude's minimum.
     """
 
     pause_magnitude: float = 0.25
@@ -173,6 +178,7 @@ class DenseConfig:
     double_check_tolerance_nodes: int = 10
     double_check_after_m: float = 0.6
     double_check_tolerance_m: float = 0.3
+    align_m: float = 0.3
     localization: LocalizationConfig = field(default_factory=LocalizationConfig)
     playback: Literal["auto", "rate", "pause"] = "auto"
     rate_band_m: float = 0.1
@@ -214,6 +220,7 @@ class DenseConfig:
             raise ConfigError("dense double check needs after_nodes ≥ 1 and tolerance ≥ 0")
         check_non_negative("dense.double_check_after_m", self.double_check_after_m)
         check_non_negative("dense.double_check_tolerance_m", self.double_check_tolerance_m)
+        check_non_negative("dense.align_m", self.align_m)
 
 
 @dataclass(frozen=True)
@@ -254,3 +261,18 @@ class SupervisorConfig:
         check_non_negative("direction_length_m", self.direction_length_m)
         if self.event_log_size < 1:
             raise ConfigError(f"event_log_size must be ≥ 1, got {self.event_log_size}")
+
+
+def align_nodes(align_m: float, spacing_m: float, at_least: int = 0) -> int:
+    """The nodes either side of a place whose homings place a frame along the path
+    (``LocalizationConfig.align_radius``): at least ``at_least``, and ⌊``align_m`` /
+    ``spacing_m``⌋ when that is 2 or more (5 nodes for a line); 0 added for an unknown spacing
+    (≤ 0) or nodes too far apart.
+
+    >>> align_nodes(0.3, 0.035), align_nodes(0.3, 0.2), align_nodes(0.3, 0.0)
+    (8, 0, 0)
+    """
+    if not (spacing_m > 0.0 and math.isfinite(spacing_m)):
+        return at_least
+    nodes = math.floor(align_m / spacing_m + 1e-9)
+    return max(at_least, nodes if nodes >= 2 else 0)

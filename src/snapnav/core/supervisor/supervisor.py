@@ -42,7 +42,7 @@ from snapnav.core.localize.config import BeliefConfig, LocalizationConfig, recog
 from snapnav.core.localize.curve import Candidate, LocalizationResult, filtered_scores
 from snapnav.core.path import PathLike, Variant
 from snapnav.core.supervisor.arrival import make_arrival
-from snapnav.core.supervisor.config import SupervisorConfig
+from snapnav.core.supervisor.config import SupervisorConfig, align_nodes
 from snapnav.core.supervisor.repeat import (
     DensePlayback,
     SparseFollower,
@@ -423,12 +423,25 @@ class Supervisor:
 
     @property
     def localization_config(self) -> LocalizationConfig:
-        """How this variant reads the magnitude curve."""
-        return (
-            self.config.dense.localization
-            if self.variant == "dense"
-            else self.config.sparse.localization
-        )
+        """How this variant reads the magnitude curve (dense: aligned over ``align_m`` of the
+        repeated path's node spacing, :func:`~snapnav.core.supervisor.config.align_nodes`)."""
+        return self._localization_config(self._spacing_m)
+
+    def localization_config_for(self, path: PathLike) -> LocalizationConfig:
+        """:attr:`localization_config` for a localization on ``path``, which need not be the
+        path being repeated (its own node spacing)."""
+        if self.variant != "dense" or self.config.dense.align_m <= 0.0:
+            return self._localization_config(0.0)
+        return self._localization_config(node_spacing_m(*_stamps_and_commands(path, len(path))))
+
+    def _localization_config(self, spacing_m: float) -> LocalizationConfig:
+        if self.variant != "dense":
+            return self.config.sparse.localization
+        d = self.config.dense
+        radius = align_nodes(d.align_m, spacing_m, d.localization.align_radius)
+        if radius == d.localization.align_radius:
+            return d.localization
+        return dataclasses.replace(d.localization, align_radius=radius)
 
     def localization_request(self, stamp: float) -> LocalizationRequest | None:
         """Which nodes to home to for a localization now, or None (no localization due)."""
