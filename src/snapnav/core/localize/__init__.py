@@ -7,6 +7,7 @@ from snapnav.core.localize.config import BeliefConfig, LocalizationConfig
 from snapnav.core.localize.curve import (
     Candidate,
     LocalizationResult,
+    ahead_along_node,
     along_path_node,
     filtered_scores,
     localize_magnitudes,
@@ -22,6 +23,7 @@ __all__ = [
     "LocalizationResult",
     "NodeBelief",
     "StartEvidence",
+    "ahead_along_node",
     "along_path_node",
     "filtered_scores",
     "localize_magnitudes",
