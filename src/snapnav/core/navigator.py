@@ -83,7 +83,6 @@ from snapnav.core.localize import (
     LocalizationConfig,
     LocalizationResult,
     StartEvidence,
-    ahead_along_node,
     filtered_scores,
     localize_places,
 )
@@ -769,9 +768,8 @@ class Navigator:
         config: LocalizationConfig,
         include: Sequence[int] = (),
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Homing magnitudes, place scores and how far each node lies ahead along its own
-        heading (:func:`~snapnav.core.localize.curve.ahead_along_node` of the homing's pose
-        error, NaN where none) of ``view`` to nodes ``first..stop-1``
+        """Homing magnitudes, place scores and forward components (vₓ of each homing's twist,
+        NaN where none) of ``view`` to nodes ``first..stop-1``
         (:func:`~snapnav.core.localize.search.homing_curves`), ``include`` homed in any case."""
         index = self.place_index if self._uses_index(stop - first) else None
         alternatives = self._experiences.views if self._experiences.active else None
@@ -783,7 +781,7 @@ class Navigator:
         forward = np.full(stop - first, math.nan)
         for i, r in results.items():
             if r.ok:
-                forward[i - first] = ahead_along_node(*r.pose_error())
+                forward[i - first] = float(r.twist_robot[0])
         return mags, scores, forward
 
     def _bare_localization_config(self, path: PathLike) -> LocalizationConfig:

@@ -7,7 +7,6 @@ from snapnav.core.localize.config import BeliefConfig, LocalizationConfig
 from snapnav.core.localize.curve import (
     Candidate,
     LocalizationResult,
-    ahead_along_node,
     along_path_node,
     filtered_scores,
     localize_magnitudes,
@@ -23,7 +22,6 @@ __all__ = [
     "LocalizationResult",
     "NodeBelief",
     "StartEvidence",
-    "ahead_along_node",
     "along_path_node",
     "filtered_scores",
     "localize_magnitudes",

@@ -252,35 +252,16 @@ def score_cost(magnitudes: ArrayLike, scores: ArrayLike) -> FloatArray:
     return np.where(ok, 1.0 / np.where(ok, sc, 1.0), math.inf)
 
 
-def ahead_along_node(x: float, y: float, theta: float) -> float:
-    """How far a snapshot at (x, y, θ) in the robot frame (m, m, rad: a homing's pose error)
-    lies ahead of the robot along the snapshot's own heading: x·cos θ + y·sin θ (m).
-
-    It is the path's coordinate of the node relative to the robot, whatever the robot's heading:
-    the robot-frame x alone is d·cos θ − e·sin θ for a node d ahead along the path with the
-    robot e to its side, and so is zero d = e·tan θ from the node beside the robot (18 cm at
-    0.5 m and 20°).
-
-    >>> round(ahead_along_node(0.0, 0.0, 0.3), 6)             # the node beside the robot
-    0.0
-    >>> round(ahead_along_node(0.2 * 0.94, 0.2 * 0.342, 0.349), 3)   # 0.2 m ahead, turned 20°
-    0.2
-    """
-    return x * math.cos(theta) + y * math.sin(theta)
-
-
 def along_path_node(
     forward: ArrayLike, centre: int, radius: int, usable: ArrayLike | None = None
 ) -> int | None:
     """Where along the path the frame was taken, from the homings to the nodes near ``centre``:
-    the node nearest to the zero crossing of a line fitted to how far each node lies ahead.
+    the node nearest to the zero crossing of a line fitted to their forward components.
 
-    ``forward`` (L,) is, for each node i, how far it lies ahead of the frame along the path,
-    dᵢ (:func:`ahead_along_node` of the homing's pose error; any quantity proportional to it
-    will do, such as the twist's forward component of a robot facing along the path; NaN where
-    node i was not homed or the homing failed): positive for a node ahead of the frame, negative
-    behind it, and on a stretch of path dᵢ ≈ a·(i − i*) with a > 0, the frame lying at i*
-    (between nodes). With the homed nodes
+    The forward component vₓ,ᵢ of the homing to node i (robot frame, m/s; ``forward`` (L,),
+    NaN where node i was not homed or the homing failed) is positive for a node ahead of the
+    frame and negative behind it, and on a stretch of path it grows with the node's distance:
+    vₓ,ᵢ ≈ a·(i − i*) with a > 0, the frame lying at i* (between nodes). With the homed nodes
     i ∈ W = [centre − radius, centre + radius] (and ``usable``, when given), the Theil–Sen
     estimate (the median of the pairwise slopes, then the median intercept) of vₓ = a·i + c
     gives i* = −c/a; the reported node is the usable node of W nearest to i*. None (keep the
