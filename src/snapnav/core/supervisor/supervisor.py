@@ -186,6 +186,7 @@ class Supervisor:
         self._stamps: FloatArray = np.zeros(0)
         self._commands: FloatArray = np.zeros((0, 6))
         self._spacing_m = 0.0  # median node spacing of the path (m)
+        self._loc_config = self._localization_config(0.0)  # resolved once per path
         self._surge_lead_s = 0.0  # the dense feed-forward's speed taken this far ahead
         self._localized = False
         self._best: Candidate | None = None
@@ -414,6 +415,7 @@ class Supervisor:
         if np.any(np.diff(self._stamps) <= 0.0):
             raise InputError("the path's node stamps must increase")
         self._spacing_m = node_spacing_m(self._stamps, self._commands)
+        self._loc_config = self._localization_config(self._spacing_m)
         if localize:
             self._fire(stamp, Trigger.START_LOCALIZE, f"localizing on {n} nodes")
         else:
@@ -424,8 +426,9 @@ class Supervisor:
     @property
     def localization_config(self) -> LocalizationConfig:
         """How this variant reads the magnitude curve (dense: aligned over ``align_m`` of the
-        repeated path's node spacing, :func:`~snapnav.core.supervisor.config.align_nodes`)."""
-        return self._localization_config(self._spacing_m)
+        repeated path's node spacing, :func:`~snapnav.core.supervisor.config.align_nodes`;
+        resolved when the repeat starts, not at every frame that asks)."""
+        return self._loc_config
 
     def localization_config_for(self, path: PathLike) -> LocalizationConfig:
         """:attr:`localization_config` for a localization on ``path``, which need not be the
