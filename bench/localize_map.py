@@ -42,8 +42,16 @@ and times than the queries. The copy stores the experiences' index, as a repeat 
 map does (made once: ``experience_index_s``); ``index_ready_s`` is the time the repeating
 navigator then takes to have its index with the experiences.
 
+``--weak-only`` with ``--experience``: the copy keeps only the experience views an automatic
+experience would have recorded (``ExperienceConfig.auto``, ``record_nodes = "weak"``): those
+whose homing to the node's taught view has at least ``min_inliers`` (20) and fewer than
+``weak_inliers`` (60) inliers — the taught view serves the other nodes, and a view with fewer
+than 20 inliers is not trusted. It reports how many nodes that keeps.
+
     .venv/bin/python bench/localize_map.py        # writes bench/results/localize_map.json
     .venv/bin/python bench/localize_map.py --experience season   # localize_map_experience.json
+    .venv/bin/python bench/localize_map.py --experience season --weak-only
+                                                  # localize_map_experience_weak.json
 
 A benchmark, never a test: it asserts nothing and reports what it measured.
 """
@@ -344,6 +352,52 @@ def experience_map(
     return out, info
 
 
+def weak_only_map(
+    full: FilePath, base: FilePath, cfg: NavigatorConfig, preset: str
+) -> tuple[FilePath, dict[str, Any]]:
+    """A copy of the map ``base`` with the views of experience ``preset`` of ``full`` (its copy
+    with the experience at every node) that an automatic experience records: those whose
+    homing to the node's taught view has ``min_inliers ≤ n_in < weak_inliers``
+    (``ExperienceConfig``; module docstring). Cached beside the map, made again when ``full``
+    is newer."""
+    out = full.with_name(f"{full.stem}_weak.snapmap")
+    info_file = out.with_suffix(".json")
+    if out.exists() and info_file.exists() and out.stat().st_mtime >= full.stat().st_mtime:
+        return out, json.loads(info_file.read_text())
+    rule = cfg.experiences
+    tmp = out.with_suffix(".tmp")
+    shutil.copyfile(base, tmp)
+    t0 = time.perf_counter()
+    kept = strong = untrusted = 0
+    with snapnav.PathMap.open(full) as src, snapnav.PathMap.resume(tmp) as store:
+        homing = Navigator(store.metadata.camera, cfg).homing
+        n_nodes = len(store)
+        for node in range(n_nodes):
+            e = src.experiences(node).get(preset)
+            if e is None:
+                continue
+            r = homing.home(e.view, store.view(node))
+            n_in = r.n_inliers if r.ok else 0
+            if n_in >= rule.weak_inliers:
+                strong += 1
+            elif n_in < rule.min_inliers:
+                untrusted += 1
+            else:
+                store.add_experience(preset, node, e.view, e.offset)
+                kept += 1
+    build_s = time.perf_counter() - t0
+    index_s = _store_experience_index(tmp, cfg)
+    tmp.replace(out)
+    info = {"preset": preset, "rule": "weak only (ExperienceConfig.auto)", "nodes": kept,
+            "served_by_the_taught_view": strong, "fewer_than_min_inliers": untrusted,
+            "build_s": build_s, "experience_index_s": index_s,
+            "built_at_commit": git_commit(), "file_mb": out.stat().st_size / 2**20}  # fmt: skip
+    info_file.write_text(json.dumps(info))
+    print(f"  weak-only copy: {kept} of {n_nodes} nodes kept, {strong} served by "
+          f"the taught view, {untrusted} below min_inliers ({build_s:.0f} s)")  # fmt: skip
+    return out, info
+
+
 def _current_index(file: FilePath, cfg: NavigatorConfig) -> None:
     """Store the place index again in a cached map whose stored one was made with other glance
     options (derived data: the index a map taught with ``cfg`` stores), so that opening the
@@ -439,6 +493,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--experience", choices=[p for p in PRESETS if p != "same"],
                     help="instead: the queries of this light with an experience of it "
                          "(module docstring); writes localize_map_experience.json")  # fmt: skip
+    ap.add_argument("--weak-only", action="store_true",
+                    help="with --experience: only the views an automatic experience "
+                         "records; writes localize_map_experience_weak.json")  # fmt: skip
     args = ap.parse_args(argv)
     if args.child is not None:
         file, frames_file, node = args.child
@@ -513,7 +570,11 @@ def _with_experience(
     preset = args.experience
     lights = ("same", preset)
     exp_file, info = experience_map(file, truth, cfg, preset, args.seed, args.fresh)
-    out: dict[str, Any] = {"benchmark": "localize_map_experience", "experience": info,
+    bench_name = "localize_map_experience"
+    if args.weak_only:
+        exp_file, info = weak_only_map(exp_file, file, cfg, preset)
+        bench_name = "localize_map_experience_weak"
+    out: dict[str, Any] = {"benchmark": bench_name, "experience": info,
                            "map": {"nodes": len(truth["node_world"]),
                                    "worlds": len(truth["worlds"])}}  # fmt: skip
     for name, f, repeating in (("without", file, False), ("with", exp_file, True)):
@@ -526,7 +587,7 @@ def _with_experience(
                   f"{x['wrong_world']}), median {x['localize_ms']['median']:.0f} ms, p95 "
                   f"{x['localize_ms']['p95']:.0f} ms")  # fmt: skip
     out["provenance"] = provenance(load0)
-    target = args.out if args.out != RESULTS else RESULTS.with_name("localize_map_experience.json")
+    target = args.out if args.out != RESULTS else RESULTS.with_name(f"{bench_name}.json")
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {target}")

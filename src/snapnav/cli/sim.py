@@ -91,11 +91,15 @@ def run(
     experience: str | None = None,
     another_light: str | None = None,
     compass: bool = False,
+    auto_experience: bool = False,
 ) -> tuple[Path, dict[str, Any], float]:
-    """Run a scenario and write its report; returns (report path, summary, wall seconds)."""
+    """Run a scenario and write its report; returns (report path, summary, wall seconds).
+    ``auto_experience``: every repeat records the nodes its path serves only weakly as a new
+    experience (``ExperienceConfig.auto``), so each repeat homes to what the ones before it
+    recorded."""
     from snapnav.report.simulation import write_report
     from snapnav.sim.dynamics import Water
-    from snapnav.sim.runner import run_scenario
+    from snapnav.sim.runner import default_navigator, run_scenario
     from snapnav.sim.scenarios import boat_camera, ground_camera, make_scenario, with_obstacle
 
     sc = make_scenario(scenario_name)
@@ -139,9 +143,19 @@ def run(
             monitor=monitor,
             experience=experience,
             another_light=None if another_light is None else _preset(another_light),
+            factory=_auto_experience_navigator if auto_experience else default_navigator,
         )
     report = write_report(result, out, title=title)
     return report, result.summary(), time.perf_counter() - start
+
+
+def _auto_experience_navigator(camera: Any, variant: Any, robot: Any) -> Any:
+    """The default navigator with ``experiences.auto`` on."""
+    from snapnav.core.experiences import ExperienceConfig
+    from snapnav.core.navigator import Navigator, NavigatorConfig
+
+    cfg = NavigatorConfig(variant=variant, robot=robot, experiences=ExperienceConfig(auto=True))
+    return Navigator(camera, cfg)
 
 
 def _preset(name: str) -> Any:
@@ -252,6 +266,14 @@ def register(app: typer.Typer) -> None:
                 "--appearance), then repeat homing to it (docs/appearance.md).",
             ),
         ] = None,
+        auto_experience: Annotated[
+            bool,
+            typer.Option(
+                "--auto-experience",
+                help="Every repeat records the nodes where the path's views are weak as a new "
+                "experience auto-N, and homes to those of the repeats before (docs/appearance.md).",
+            ),
+        ] = False,
         compass: Annotated[
             bool,
             typer.Option(
@@ -297,6 +319,7 @@ def register(app: typer.Typer) -> None:
                     scenario, variants, offsets, out, robot, wind, waves, not quiet,
                     record=record, monitor=runner_hook(hub), obstacle=obstacle,
                     appearance=appearance, experience=experience, compass=compass,
+                    auto_experience=auto_experience,
                 )  # fmt: skip
         except SnapnavError as exc:
             typer.echo(f"error: {' '.join(str(exc).split())}", err=True)

@@ -15,6 +15,17 @@ the node's pose relative to that frame, o = (x, y, θ) = ν_R / λ of its homing
 order: :meth:`~snapnav.core.homing.result.HomingResult.pose_error`). Only frames of the
 ``REPEATING`` state count, so a localization or a double check never records anything.
 
+**Only where the map is weak** (``ExperienceConfig.record_nodes = "weak"``): node *k* is written
+only if no frame of the run homed to it — to its taught view or to any experience of it, the
+homing :meth:`Experiences.best` chose — with at least ``weak_inliers`` inliers. A node the map
+still serves gets nothing; one whose every view has become weak, but whose homing is still good
+(``min_inliers`` ≤ n_in < ``weak_inliers``), gets this run's view. **Automatically**
+(``ExperienceConfig.auto``): a repeat of a writable path that names no experience records one
+of its own that way, ``auto-1``, ``auto-2``, … (the first free name); a read-only path records
+nothing (:attr:`Experiences.recording` is None). So the first repeat in a new season teaches the
+map the nodes the season changed, and the repeats after it home to them (VT&R3's
+multi-experience maps, recorded as the robot works instead of by a separate drive).
+
 **Homing** (:meth:`Experiences.best`). The frame is homed to the privileged view first. Only
 when that homing is *weak* — failed, or fewer than ``weak_inliers`` inliers — is it also homed to
 the node's experience views (at most ``max_per_frame`` of them, those whose past homings had the
@@ -41,9 +52,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -75,17 +86,48 @@ def shifted(
 class ExperienceConfig:
     """``min_inliers``: a frame is recorded only from a homing with at least this many inliers;
     ``weak_inliers``: experiences are homed to only when the privileged view's homing failed or
-    has fewer inliers than this; ``max_per_frame``: experience views homed to per frame then."""
+    has fewer inliers than this; ``max_per_frame``: experience views homed to per frame then;
+    ``record_nodes``: ``"all"`` (default) records every node a run can, ``"weak"`` only the
+    nodes no view of which gave the run ``weak_inliers`` inliers (module docstring); ``auto``: a
+    repeat of a writable path that names no experience records its weak nodes as a new one,
+    ``auto-N`` (off by default: a repeat then never writes to its map)."""
 
     min_inliers: int = 20
     weak_inliers: int = 60
     max_per_frame: int = 2
+    record_nodes: Literal["all", "weak"] = "all"
+    auto: bool = False
 
     def __post_init__(self) -> None:
         if self.min_inliers < 1 or self.max_per_frame < 0 or self.weak_inliers < 0:
             raise ConfigError(
                 "experiences need min_inliers ≥ 1, weak_inliers ≥ 0 and max_per_frame ≥ 0"
             )
+        if self.record_nodes not in ("all", "weak"):
+            raise ConfigError(
+                f"experiences.record_nodes must be 'all' or 'weak', got {self.record_nodes!r}"
+            )
+
+
+#: Prefix of the experiences a repeat records by itself (``ExperienceConfig.auto``).
+AUTO_PREFIX = "auto-"
+
+
+def auto_name(names: Sequence[str]) -> str:
+    """The first free automatic experience name, ``auto-N`` with N = 1, 2, … not in ``names``.
+
+    >>> auto_name(["dusk", "auto-1", "auto-3"])
+    'auto-2'
+    """
+    taken = set(names)
+    k = 1
+    while f"{AUTO_PREFIX}{k}" in taken:
+        k += 1
+    return f"{AUTO_PREFIX}{k}"
+
+
+def _writable(path: Any) -> bool:
+    return callable(getattr(path, "add_experience", None)) and getattr(path, "writable", True)
 
 
 class Experiences:
@@ -103,20 +145,27 @@ class Experiences:
         self._length = magnitude_length_m
         self._path = path
         self._record = None if record is None else check_experience_name(record)
-        if self._record is not None:
-            add = getattr(path, "add_experience", None)
-            if not callable(add) or getattr(path, "writable", True) is False:
-                raise ConfigError(
-                    f"recording experience {record!r} needs a writable path (a TaughtPath or a "
-                    "PathMap opened with PathMap.resume)"
-                )
+        if self._record is not None and not _writable(path):
+            raise ConfigError(
+                f"recording experience {record!r} needs a writable path (a TaughtPath or a "
+                "PathMap opened with PathMap.resume)"
+            )
         names = getattr(path, "experience_names", None)
         self.names: list[str] = list(names()) if callable(names) else []
+        self._weak_only = self.config.record_nodes == "weak"
+        if self._record is None and self.config.auto and path is not None and _writable(path):
+            self._record, self._weak_only = auto_name(self.names), True
+        self._served = False  # the pending node was homed with weak_inliers by some frame
         self._of: dict[int, dict[str, Experience]] = {}
         self._inliers: dict[str, float] = {}  # running mean of each experience's inliers
         #: node, magnitude, view and the node's pose relative to it
         self._pending: tuple[int, float, View, tuple[float, float, float]] | None = None
         self.recorded = 0
+
+    @property
+    def recording(self) -> str | None:
+        """The name of the experience this run records (None: none)."""
+        return self._record
 
     @property
     def active(self) -> bool:
@@ -191,6 +240,9 @@ class Experiences:
             return
         if not homing.ok or homing.n_inliers < self.config.min_inliers:
             return
+        if self._pending is None:
+            self._served = False
+        self._served |= homing.n_inliers >= self.config.weak_inliers
         if self._pending is None or homing.magnitude < self._pending[1]:
             self._pending = (index, float(homing.magnitude), view, homing.pose_error())
 
@@ -200,5 +252,7 @@ class Experiences:
             return
         index, _, view, offset = self._pending
         self._pending = None
+        if self._weak_only and self._served:
+            return  # the map still serves this node
         self._path.add_experience(self._record, index, view, offset)
         self.recorded += 1

@@ -402,6 +402,12 @@ class Navigator:
     def variant(self) -> Variant:
         return self.config.variant
 
+    @property
+    def recording_experience(self) -> str | None:
+        """The experience this repeat records (``start_repeat(experience=…)``, or the automatic
+        ``auto-N`` of ``config.experiences.auto`` on a writable path); None: none."""
+        return self._experiences.recording
+
     # -- the boundary --------------------------------------------------------------------------
     def _stamp_of(self, frame: Frame | View) -> float:
         stamp = frame.stamp
@@ -887,7 +893,9 @@ class Navigator:
         A path with experiences (:mod:`snapnav.core.experiences`) is homed to whichever of a
         node's views matches best. ``experience`` (a name) records this run as that
         experience of the path: the frame closest to each node is added to it (the path must
-        be writable: a ``TaughtPath`` or a ``PathMap`` opened with ``resume``)."""
+        be writable: a ``TaughtPath`` or a ``PathMap`` opened with ``resume``). Without a name,
+        ``config.experiences.auto`` records the nodes the map serves only weakly as a new
+        experience ``auto-N`` when the path is writable (:attr:`recording_experience`)."""
         if len(path) == 0:
             raise InputError("cannot repeat a path with no nodes")
         experiences = Experiences(
