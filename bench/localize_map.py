@@ -42,16 +42,16 @@ and times than the queries. The copy stores the experiences' index, as a repeat 
 map does (made once: ``experience_index_s``); ``index_ready_s`` is the time the repeating
 navigator then takes to have its index with the experiences.
 
-``--weak-only`` with ``--experience``: the copy keeps only the experience views an automatic
-experience would have recorded (``ExperienceConfig.auto``, ``record_nodes = "weak"``): those
-whose homing to the node's taught view has at least ``min_inliers`` (20) and fewer than
-``weak_inliers`` (60) inliers — the taught view serves the other nodes, and a view with fewer
-than 20 inliers is not trusted. It reports how many nodes that keeps.
+``--auto`` with ``--experience``: the copy keeps only what an automatic experience
+(``ExperienceConfig.auto``) records of those views when they come, node after node, as the
+frames of one repeat, each homed to its node's taught view: the weak nodes (fewer than
+``weak_inliers``, 60, but at least ``min_inliers``, 20, inliers), and every node of a stretch
+where a quarter of the last 30 nodes were weak. It reports how many nodes that keeps.
 
     .venv/bin/python bench/localize_map.py        # writes bench/results/localize_map.json
     .venv/bin/python bench/localize_map.py --experience season   # localize_map_experience.json
-    .venv/bin/python bench/localize_map.py --experience season --weak-only
-                                                  # localize_map_experience_weak.json
+    .venv/bin/python bench/localize_map.py --experience season --auto
+                                                  # localize_map_experience_auto.json
 
 A benchmark, never a test: it asserts nothing and reports what it measured.
 """
@@ -59,6 +59,7 @@ A benchmark, never a test: it asserts nothing and reports what it measured.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import math
@@ -73,6 +74,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import snapnav
+from snapnav.core.experiences import Experiences
 from snapnav.core.features import FeatureConfig
 from snapnav.core.frame import Frame
 from snapnav.core.localize.place_index import PlaceIndex
@@ -352,25 +354,27 @@ def experience_map(
     return out, info
 
 
-def weak_only_map(
+def auto_map(
     full: FilePath, base: FilePath, cfg: NavigatorConfig, preset: str
 ) -> tuple[FilePath, dict[str, Any]]:
-    """A copy of the map ``base`` with the views of experience ``preset`` of ``full`` (its copy
-    with the experience at every node) that an automatic experience records: those whose
-    homing to the node's taught view has ``min_inliers ≤ n_in < weak_inliers``
-    (``ExperienceConfig``; module docstring). Cached beside the map, made again when ``full``
-    is newer."""
-    out = full.with_name(f"{full.stem}_weak.snapmap")
+    """A copy of the map ``base`` with what an automatic experience (``ExperienceConfig.auto``)
+    records of the views of experience ``preset`` of ``full`` (its copy with the experience at
+    every node): the views go, node after node in the map's order, through
+    :class:`~snapnav.core.experiences.Experiences` as the frames of one repeat, each with its
+    homing to the node's taught view (module docstring). Cached beside the map, made again
+    when ``full`` is newer."""
+    out = full.with_name(f"{full.stem}_auto.snapmap")
     info_file = out.with_suffix(".json")
     if out.exists() and info_file.exists() and out.stat().st_mtime >= full.stat().st_mtime:
         return out, json.loads(info_file.read_text())
-    rule = cfg.experiences
     tmp = out.with_suffix(".tmp")
     shutil.copyfile(base, tmp)
     t0 = time.perf_counter()
-    kept = strong = untrusted = 0
+    rule = dataclasses.replace(cfg.experiences, auto=True)
+    strong = untrusted = 0
     with snapnav.PathMap.open(full) as src, snapnav.PathMap.resume(tmp) as store:
         homing = Navigator(store.metadata.camera, cfg).homing
+        exp = Experiences(store, None, rule)
         n_nodes = len(store)
         for node in range(n_nodes):
             e = src.experiences(node).get(preset)
@@ -378,23 +382,22 @@ def weak_only_map(
                 continue
             r = homing.home(e.view, store.view(node))
             n_in = r.n_inliers if r.ok else 0
-            if n_in >= rule.weak_inliers:
-                strong += 1
-            elif n_in < rule.min_inliers:
-                untrusted += 1
-            else:
-                store.add_experience(preset, node, e.view, e.offset)
-                kept += 1
+            strong += n_in >= rule.weak_inliers
+            untrusted += n_in < rule.min_inliers
+            exp.observe(True, node, e.view, r)
+        exp.flush()
+        name, kept, weak_share = exp.recording, exp.recorded, exp.weak_share
     build_s = time.perf_counter() - t0
     index_s = _store_experience_index(tmp, cfg)
     tmp.replace(out)
-    info = {"preset": preset, "rule": "weak only (ExperienceConfig.auto)", "nodes": kept,
-            "served_by_the_taught_view": strong, "fewer_than_min_inliers": untrusted,
+    info = {"preset": preset, "rule": "ExperienceConfig(auto=True)", "name": name,
+            "nodes": kept, "served_by_the_taught_view": strong,
+            "fewer_than_min_inliers": untrusted, "weak_share": weak_share,
             "build_s": build_s, "experience_index_s": index_s,
             "built_at_commit": git_commit(), "file_mb": out.stat().st_size / 2**20}  # fmt: skip
     info_file.write_text(json.dumps(info))
-    print(f"  weak-only copy: {kept} of {n_nodes} nodes kept, {strong} served by "
-          f"the taught view, {untrusted} below min_inliers ({build_s:.0f} s)")  # fmt: skip
+    print(f"  automatic experience {name}: {kept} of {n_nodes} nodes recorded, {strong} served "
+          f"by the taught view, {untrusted} below min_inliers ({build_s:.0f} s)")  # fmt: skip
     return out, info
 
 
@@ -493,9 +496,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--experience", choices=[p for p in PRESETS if p != "same"],
                     help="instead: the queries of this light with an experience of it "
                          "(module docstring); writes localize_map_experience.json")  # fmt: skip
-    ap.add_argument("--weak-only", action="store_true",
+    ap.add_argument("--auto", action="store_true",
                     help="with --experience: only the views an automatic experience "
-                         "records; writes localize_map_experience_weak.json")  # fmt: skip
+                         "records; writes localize_map_experience_auto.json")  # fmt: skip
     args = ap.parse_args(argv)
     if args.child is not None:
         file, frames_file, node = args.child
@@ -571,9 +574,9 @@ def _with_experience(
     lights = ("same", preset)
     exp_file, info = experience_map(file, truth, cfg, preset, args.seed, args.fresh)
     bench_name = "localize_map_experience"
-    if args.weak_only:
-        exp_file, info = weak_only_map(exp_file, file, cfg, preset)
-        bench_name = "localize_map_experience_weak"
+    if args.auto:
+        exp_file, info = auto_map(exp_file, file, cfg, preset)
+        bench_name = "localize_map_experience_auto"
     out: dict[str, Any] = {"benchmark": bench_name, "experience": info,
                            "map": {"nodes": len(truth["node_world"]),
                                    "worlds": len(truth["worlds"])}}  # fmt: skip

@@ -185,6 +185,14 @@ JOBS: tuple[Job, ...] = (
         True,
     ),
     Job(
+        "localize_map_experience_auto",
+        "appearance",
+        ("localize_map.py", "--experience", "season", "--auto"),
+        ("localize_map_experience_auto.json",),
+        True,
+        True,
+    ),
+    Job(
         "appearance_basin_default",
         "appearance",
         (

@@ -78,6 +78,34 @@ def test_auto_names_a_new_experience_on_a_writable_path_only(tmp_path: FilePath)
         ExperienceConfig(record_nodes="some")  # type: ignore[arg-type]
 
 
+def test_a_stretch_of_another_appearance_is_recorded_whole() -> None:
+    """Automatic recording: weak nodes only while the map serves the stretch; every node (the
+    served ones of the window included) where a quarter of the last 30 nodes were weak."""
+    from snapnav.core.experiences import WHOLE_RUN_WINDOW
+
+    rng = np.random.default_rng(3)
+    n = 3 * WHOLE_RUN_WINDOW
+    path = path_of(n, rng)
+    exp = Experiences(path, None, ExperienceConfig(auto=True))
+    assert exp.recording == "auto-1"
+    view = make_view(rng, 8)
+    # nodes 0..29: served but every 10th weak (10 %); 30..59: every other node weak (50 %);
+    # 60..89: served again
+    weak_nodes = {i for i in range(30) if i % 10 == 0} | {i for i in range(30, 60) if i % 2}
+    for i in range(n):
+        exp.observe(True, i, view, result(30 if i in weak_nodes else 90))
+    exp.flush()
+    got = {i for i in range(n) if path.experiences(i)}
+    assert weak_nodes <= got  # every weak node
+    assert not got & set(range(1, 10))  # served, and never in a window of the changed stretch
+    # the changed stretch from where a quarter of the window is weak, served nodes included
+    assert set(range(40, 60)) <= got
+    assert not got & set(range(80, 90))  # served again: weak nodes only
+    assert exp.weak_share == pytest.approx(len(weak_nodes) / n)
+    with pytest.raises(ConfigError, match="whole_run_share"):
+        ExperienceConfig(whole_run_share=0.0)
+
+
 def test_automatic_experiences_make_a_changed_light_strong_over_repeats() -> None:
     """Simulated corridor taught in its own light and repeated 3 EV brighter (every homing of a
     repeat without experiences is weaker than ``weak_inliers`` = 60), then with
@@ -125,7 +153,7 @@ def test_automatic_experiences_make_a_changed_light_strong_over_repeats() -> Non
     third = sum(nodes_of(n) for n in path.experience_names() if n not in names_after_glare)
     assert weak(plain.log.inliers) >= 0.9  # the taught views alone are weak everywhere
     assert first >= 0.5 * len(path)
-    assert second <= 0.2 * first, (first, second)
+    assert second <= 0.3 * first, (first, second)  # the start's stretch again, not the run
     assert third <= 0.1 * len(path), third
     for r in (plain, *runs, same):
         assert r.log.states[-1] == "FINISHED"

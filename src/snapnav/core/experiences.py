@@ -21,9 +21,16 @@ homing :meth:`Experiences.best` chose — with at least ``weak_inliers`` inliers
 still serves gets nothing; one whose every view has become weak, but whose homing is still good
 (``min_inliers`` ≤ n_in < ``weak_inliers``), gets this run's view. **Automatically**
 (``ExperienceConfig.auto``): a repeat of a writable path that names no experience records one
-of its own that way, ``auto-1``, ``auto-2``, … (the first free name); a read-only path records
-nothing (:attr:`Experiences.recording` is None). So the first repeat in a new season teaches the
-map the nodes the season changed, and the repeats after it home to them (VT&R3's
+of its own, ``auto-1``, ``auto-2``, … (the first free name); a read-only path records nothing
+(:attr:`Experiences.recording` is None). It records the weak nodes; and where at least
+``whole_run_share`` (a quarter) of the last :data:`WHOLE_RUN_WINDOW` nodes it passed were weak,
+that stretch is another appearance and it records every node of it, the served ones of the
+window included. Under the taught appearance a few per cent of the nodes are weak and only they
+are recorded; under another season whole stretches become the experience. An experience of a
+few scattered nodes under another appearance misleads localization: its views look more like
+the query than the taught views of the nodes around them, so a neighbour with such a view
+outranks the true node (measured on the 10,000-node map: ``docs/appearance.md``). So the first
+repeat in a new season teaches the map that season, and the repeats after it home to it (VT&R3's
 multi-experience maps, recorded as the robot works instead of by a separate drive).
 
 **Homing** (:meth:`Experiences.best`). The frame is homed to the privileged view first. Only
@@ -52,6 +59,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -90,18 +98,25 @@ class ExperienceConfig:
     ``record_nodes``: ``"all"`` (default) records every node a run can, ``"weak"`` only the
     nodes no view of which gave the run ``weak_inliers`` inliers (module docstring); ``auto``: a
     repeat of a writable path that names no experience records its weak nodes as a new one,
-    ``auto-N`` (off by default: a repeat then never writes to its map)."""
+    ``auto-N`` (off by default: a repeat then never writes to its map), and every node it can
+    of a stretch where ``whole_run_share`` of the last :data:`WHOLE_RUN_WINDOW` nodes were
+    weak: that stretch is another appearance (module docstring)."""
 
     min_inliers: int = 20
     weak_inliers: int = 60
     max_per_frame: int = 2
     record_nodes: Literal["all", "weak"] = "all"
     auto: bool = False
+    whole_run_share: float = 0.25
 
     def __post_init__(self) -> None:
         if self.min_inliers < 1 or self.max_per_frame < 0 or self.weak_inliers < 0:
             raise ConfigError(
                 "experiences need min_inliers ≥ 1, weak_inliers ≥ 0 and max_per_frame ≥ 0"
+            )
+        if not 0.0 < self.whole_run_share <= 1.0:
+            raise ConfigError(
+                f"experiences.whole_run_share must be in (0, 1], got {self.whole_run_share}"
             )
         if self.record_nodes not in ("all", "weak"):
             raise ConfigError(
@@ -111,6 +126,8 @@ class ExperienceConfig:
 
 #: Prefix of the experiences a repeat records by itself (``ExperienceConfig.auto``).
 AUTO_PREFIX = "auto-"
+#: An automatic experience judges the appearance over the last this many nodes the run passed.
+WHOLE_RUN_WINDOW = 30
 
 
 def auto_name(names: Sequence[str]) -> str:
@@ -153,9 +170,20 @@ class Experiences:
         names = getattr(path, "experience_names", None)
         self.names: list[str] = list(names()) if callable(names) else []
         self._weak_only = self.config.record_nodes == "weak"
+        self._whole_share: float | None = None  # auto: the share that makes it a whole run
         if self._record is None and self.config.auto and path is not None and _writable(path):
             self._record, self._weak_only = auto_name(self.names), True
-        self._served = False  # the pending node was homed with weak_inliers by some frame
+            self._whole_share = self.config.whole_run_share
+        self._node: int | None = None  # the target node the run is at
+        self._served = False  # some frame homed to it with weak_inliers
+        self._passed = 0  # nodes the run has left
+        self._weak = 0  # … of which no view served
+        self._recent: deque[bool] = deque(maxlen=WHOLE_RUN_WINDOW)  # weak, node by node
+        #: served nodes' views of the window not written, until the stretch proves another
+        #: appearance
+        self._skipped: deque[tuple[int, tuple[int, float, View, tuple[float, float, float]]]] = (
+            deque()
+        )
         self._of: dict[int, dict[str, Experience]] = {}
         self._inliers: dict[str, float] = {}  # running mean of each experience's inliers
         #: node, magnitude, view and the node's pose relative to it
@@ -234,25 +262,59 @@ class Experiences:
         """One repeat frame: its target node, view and homing (see the module docstring)."""
         if self._record is None:
             return
-        if self._pending is not None and (not repeating or index != self._pending[0]):
-            self.flush()
-        if not repeating or index is None or view is None or homing is None:
+        current = index if repeating else None
+        if self._node is not None and current != self._node:
+            self._finish_node()
+        if current is None or view is None or homing is None:
             return
+        if self._node is None:
+            self._node, self._served = current, False
+        self._served |= homing.ok and homing.n_inliers >= self.config.weak_inliers
         if not homing.ok or homing.n_inliers < self.config.min_inliers:
             return
-        if self._pending is None:
-            self._served = False
-        self._served |= homing.n_inliers >= self.config.weak_inliers
         if self._pending is None or homing.magnitude < self._pending[1]:
-            self._pending = (index, float(homing.magnitude), view, homing.pose_error())
+            self._pending = (current, float(homing.magnitude), view, homing.pose_error())
 
     def flush(self) -> None:
         """Write the pending recorded view (the run ended or moved on)."""
-        if self._pending is None or self._record is None:
+        if self._node is not None and self._record is not None:
+            self._finish_node()
+
+    @property
+    def weak_share(self) -> float:
+        """The share of the nodes this run has passed that no view served (NaN before any)."""
+        return self._weak / self._passed if self._passed else math.nan
+
+    def _finish_node(self) -> None:
+        """The run left its target node: write its view, or keep it aside when the map serves
+        the node and only weak nodes are recorded; in a stretch of another appearance
+        (``whole_run_share`` of the last :data:`WHOLE_RUN_WINDOW` nodes weak) write every
+        node, the ones kept aside included."""
+        pending, served = self._pending, self._served
+        self._node, self._pending = None, None
+        self._passed += 1
+        self._weak += not served
+        self._recent.append(not served)
+        share = self._whole_share
+        whole = (
+            share is not None
+            and len(self._recent) == WHOLE_RUN_WINDOW
+            and sum(self._recent) >= share * WHOLE_RUN_WINDOW
+        )
+        while self._skipped and self._skipped[0][0] <= self._passed - WHOLE_RUN_WINDOW:
+            self._skipped.popleft()  # left the window
+        if whole:
+            while self._skipped:  # the stretch is another appearance: every node of it
+                self._write(self._skipped.popleft()[1])
+        if pending is None:
             return
-        index, _, view, offset = self._pending
-        self._pending = None
-        if self._weak_only and self._served:
-            return  # the map still serves this node
+        if self._weak_only and served and not whole:
+            self._skipped.append((self._passed, pending))
+        else:
+            self._write(pending)
+
+    def _write(self, pending: tuple[int, float, View, tuple[float, float, float]]) -> None:
+        index, _, view, offset = pending
+        assert self._record is not None
         self._path.add_experience(self._record, index, view, offset)
         self.recorded += 1
