@@ -184,6 +184,7 @@ JOBS: tuple[Job, ...] = (
         True,
         True,
     ),
+    Job("auto_experience", "appearance", ("auto_experience.py",), ("auto_experience.json",)),
     Job(
         "localize_map_experience_auto",
         "appearance",

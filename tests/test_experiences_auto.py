@@ -160,3 +160,30 @@ def test_automatic_experiences_make_a_changed_light_strong_over_repeats() -> Non
         assert lateral_after(r.log.pose_array(), ref, 1.0).rms_m <= 0.08
     assert weak(runs[1].log.inliers) <= 0.3 * weak(plain.log.inliers), (
         weak(runs[1].log.inliers), weak(plain.log.inliers))  # fmt: skip
+
+
+def test_localization_uses_named_experiences_and_homing_every_one() -> None:
+    """An automatic experience covers only the nodes a repeat could follow, so localization
+    (the shortlist's experience views, the verification of candidates) leaves it out; homing
+    to a weak node uses it."""
+    rng = np.random.default_rng(4)
+    path = path_of(3, rng)
+    auto_view, dusk_view = make_view(rng, 9), make_view(rng, 9)
+    path.add_experience("auto-1", 1, auto_view, (0.0, 0.0, 0.0))
+    only_auto = Experiences(path)
+    assert only_auto.active and not only_auto.localizing
+    assert only_auto.views(1) == [] and only_auto.key is None
+    assert only_auto.all_views(3) == ([], [])
+    homed = []
+
+    def home(v: object) -> object:
+        homed.append(v)
+        return result(80)
+
+    best = only_auto.best(home, 1, result(10))  # type: ignore[arg-type]
+    assert homed == [auto_view] and best.n_inliers == 80
+    path.add_experience("dusk", 1, dusk_view, (0.0, 0.0, 0.0))
+    both = Experiences(path)
+    assert both.localizing and both.views(1) == [dusk_view]
+    assert both.all_views(3) == ([1], [dusk_view])
+    assert both.key == (("dusk",), None)

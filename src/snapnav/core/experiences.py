@@ -29,9 +29,14 @@ window included. Under the taught appearance a few per cent of the nodes are wea
 are recorded; under another season whole stretches become the experience. An experience of a
 few scattered nodes under another appearance misleads localization: its views look more like
 the query than the taught views of the nodes around them, so a neighbour with such a view
-outranks the true node (measured on the 10,000-node map: ``docs/appearance.md``). So the first
-repeat in a new season teaches the map that season, and the repeats after it home to it (VT&R3's
-multi-experience maps, recorded as the robot works instead of by a separate drive).
+outranks the true node (measured on the 10,000-node map: ``docs/appearance.md``), and a
+repeat cannot record the nodes the season changed most (their homing has fewer than
+``min_inliers`` inliers). So the automatic experiences serve **homing only**: a repeat homes to
+them where the taught view is weak (:meth:`Experiences.best`), while localization — the place
+index's shortlist and the verification of its candidates (:meth:`Experiences.views`) — uses
+the taught views and the named experiences, which a person drives whole. The first repeat under
+a new light teaches the map the nodes that light made weak, and the repeats after it home to
+them strongly (VT&R3's multi-experience maps, recorded as the robot works).
 
 **Homing** (:meth:`Experiences.best`). The frame is homed to the privileged view first. Only
 when that homing is *weak* — failed, or fewer than ``weak_inliers`` inliers — is it also homed to
@@ -143,6 +148,11 @@ def auto_name(names: Sequence[str]) -> str:
     return f"{AUTO_PREFIX}{k}"
 
 
+def is_auto(name: str) -> bool:
+    """Whether ``name`` is an automatic experience's (``auto-N``)."""
+    return name.startswith(AUTO_PREFIX)
+
+
 def _writable(path: Any) -> bool:
     return callable(getattr(path, "add_experience", None)) and getattr(path, "writable", True)
 
@@ -212,8 +222,14 @@ class Experiences:
         return got
 
     def views(self, index: int) -> list[View]:
-        """Node ``index``'s experience views (what localization verifies against as well)."""
-        return [e.view for e in self.of(index).values()]
+        """Node ``index``'s experience views that localization verifies against: those of the
+        named experiences, not the automatic ones (``auto-N``, module docstring)."""
+        return [e.view for name, e in self.of(index).items() if not is_auto(name)]
+
+    @property
+    def localizing(self) -> bool:
+        """Whether the path has experiences that localization uses (named ones)."""
+        return any(not is_auto(n) for n in self.names)
 
     @property
     def path(self) -> Any:
@@ -224,14 +240,15 @@ class Experiences:
     def key(self) -> tuple[tuple[str, ...], str | None] | None:
         """What :meth:`all_views` returns depends on: the names and the one being recorded
         (None without experiences)."""
-        return (tuple(self.names), self._record) if self.names else None
+        named = tuple(n for n in self.names if not is_auto(n))
+        return (named, self._record) if named else None
 
     def all_views(self, n_nodes: int) -> tuple[list[int], list[View]]:
         """Every experience view of nodes 0..n_nodes-1 with its node (for the place index's
         shortlist: :meth:`~snapnav.core.localize.place_index.PlaceIndex.attach_experiences`)."""
         nodes: list[int] = []
         views: list[View] = []
-        for i in range(n_nodes if self.names else 0):
+        for i in range(n_nodes if self.localizing else 0):
             for v in self.views(i):
                 nodes.append(i)
                 views.append(v)

@@ -778,7 +778,7 @@ class Navigator:
         NaN where none) of ``view`` to nodes ``first..stop-1``
         (:func:`~snapnav.core.localize.search.homing_curves`), ``include`` homed in any case."""
         index = self.place_index if self._uses_index(stop - first) else None
-        alternatives = self._experiences.views if self._experiences.active else None
+        alternatives = self._experiences.views if self._experiences.localizing else None
         results: dict[int, HomingResult] = {}
         mags, scores = homing_curves(
             self.homing, view, self._node_view, first, stop, config, index, results,
