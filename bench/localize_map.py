@@ -46,7 +46,9 @@ navigator then takes to have its index with the experiences.
 (``ExperienceConfig.auto``) records of those views when they come, node after node, as the
 frames of one repeat, each homed to its node's taught view: the weak nodes (fewer than
 ``weak_inliers``, 60, but at least ``min_inliers``, 20, inliers), and every node of a stretch
-where a quarter of the last 30 nodes were weak. It reports how many nodes that keeps.
+where a quarter of the last 30 nodes were weak. It reports how many nodes that keeps, and the
+queries localized on that copy as the default does (automatic experiences serve homing only:
+the same as without) and with ``ExperienceConfig.localize_auto``.
 
     .venv/bin/python bench/localize_map.py        # writes bench/results/localize_map.json
     .venv/bin/python bench/localize_map.py --experience season   # localize_map_experience.json
@@ -388,7 +390,7 @@ def auto_map(
         exp.flush()
         name, kept, weak_share = exp.recording, exp.recorded, exp.weak_share
     build_s = time.perf_counter() - t0
-    index_s = _store_experience_index(tmp, cfg)
+    index_s = _store_experience_index(tmp, _localizing_auto(cfg))
     tmp.replace(out)
     info = {"preset": preset, "rule": "ExperienceConfig(auto=True)", "name": name,
             "nodes": kept, "served_by_the_taught_view": strong,
@@ -399,6 +401,13 @@ def auto_map(
     print(f"  automatic experience {name}: {kept} of {n_nodes} nodes recorded, {strong} served "
           f"by the taught view, {untrusted} below min_inliers ({build_s:.0f} s)")  # fmt: skip
     return out, info
+
+
+def _localizing_auto(cfg: NavigatorConfig) -> NavigatorConfig:
+    """``cfg`` with localization using the automatic experiences too (``localize_auto``)."""
+    return dataclasses.replace(
+        cfg, experiences=dataclasses.replace(cfg.experiences, localize_auto=True)
+    )
 
 
 def _current_index(file: FilePath, cfg: NavigatorConfig) -> None:
@@ -580,8 +589,11 @@ def _with_experience(
     out: dict[str, Any] = {"benchmark": bench_name, "experience": info,
                            "map": {"nodes": len(truth["node_world"]),
                                    "worlds": len(truth["worlds"])}}  # fmt: skip
-    for name, f, repeating in (("without", file, False), ("with", exp_file, True)):
-        r = evaluate(f, truth, cfg, lights, repeating=repeating)
+    runs = [("without", file, False, cfg), ("with", exp_file, True, cfg)]
+    if args.auto:  # the default leaves automatic experiences out of localization: measure both
+        runs.append(("with_localize_auto", exp_file, True, _localizing_auto(cfg)))
+    for name, f, repeating, run_cfg in runs:
+        r = evaluate(f, truth, run_cfg, lights, repeating=repeating)
         out[f"{name}_experience"] = r
         for light in lights:
             x = r["per_light"][light]

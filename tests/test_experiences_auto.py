@@ -171,8 +171,10 @@ def test_localization_uses_named_experiences_and_homing_every_one() -> None:
     auto_view, dusk_view = make_view(rng, 9), make_view(rng, 9)
     path.add_experience("auto-1", 1, auto_view, (0.0, 0.0, 0.0))
     only_auto = Experiences(path)
-    assert only_auto.active and not only_auto.localizing
-    assert only_auto.views(1) == [] and only_auto.key is None
+    assert only_auto.active
+    assert not only_auto.localizing
+    assert only_auto.views(1) == []
+    assert only_auto.key is None
     assert only_auto.all_views(3) == ([], [])
     homed = []
 
@@ -181,9 +183,14 @@ def test_localization_uses_named_experiences_and_homing_every_one() -> None:
         return result(80)
 
     best = only_auto.best(home, 1, result(10))  # type: ignore[arg-type]
-    assert homed == [auto_view] and best.n_inliers == 80
+    assert homed == [auto_view]
+    assert best.n_inliers == 80
     path.add_experience("dusk", 1, dusk_view, (0.0, 0.0, 0.0))
     both = Experiences(path)
-    assert both.localizing and both.views(1) == [dusk_view]
+    assert both.localizing
+    assert both.views(1) == [dusk_view]
     assert both.all_views(3) == ([1], [dusk_view])
     assert both.key == (("dusk",), None)
+    with_auto = Experiences(path, None, ExperienceConfig(localize_auto=True))
+    assert with_auto.views(1) == [auto_view, dusk_view]
+    assert with_auto.key == (("auto-1", "dusk"), None)

@@ -105,7 +105,8 @@ class ExperienceConfig:
     repeat of a writable path that names no experience records its weak nodes as a new one,
     ``auto-N`` (off by default: a repeat then never writes to its map), and every node it can
     of a stretch where ``whole_run_share`` of the last :data:`WHOLE_RUN_WINDOW` nodes were
-    weak: that stretch is another appearance (module docstring)."""
+    weak: that stretch is another appearance (module docstring); ``localize_auto``: localization
+    uses the automatic experiences too (off: measured worse, module docstring)."""
 
     min_inliers: int = 20
     weak_inliers: int = 60
@@ -113,6 +114,7 @@ class ExperienceConfig:
     record_nodes: Literal["all", "weak"] = "all"
     auto: bool = False
     whole_run_share: float = 0.25
+    localize_auto: bool = False
 
     def __post_init__(self) -> None:
         if self.min_inliers < 1 or self.max_per_frame < 0 or self.weak_inliers < 0:
@@ -224,12 +226,15 @@ class Experiences:
     def views(self, index: int) -> list[View]:
         """Node ``index``'s experience views that localization verifies against: those of the
         named experiences, not the automatic ones (``auto-N``, module docstring)."""
-        return [e.view for name, e in self.of(index).items() if not is_auto(name)]
+        return [e.view for name, e in self.of(index).items() if self._localizes(name)]
+
+    def _localizes(self, name: str) -> bool:
+        return self.config.localize_auto or not is_auto(name)
 
     @property
     def localizing(self) -> bool:
         """Whether the path has experiences that localization uses (named ones)."""
-        return any(not is_auto(n) for n in self.names)
+        return any(self._localizes(n) for n in self.names)
 
     @property
     def path(self) -> Any:
@@ -240,7 +245,7 @@ class Experiences:
     def key(self) -> tuple[tuple[str, ...], str | None] | None:
         """What :meth:`all_views` returns depends on: the names and the one being recorded
         (None without experiences)."""
-        named = tuple(n for n in self.names if not is_auto(n))
+        named = tuple(n for n in self.names if self._localizes(n))
         return (named, self._record) if named else None
 
     def all_views(self, n_nodes: int) -> tuple[list[int], list[View]]:
