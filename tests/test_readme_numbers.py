@@ -82,3 +82,15 @@ def test_the_appearance_table_in_the_docs_is_the_one_the_results_files_give() ->
     assert table[0] in doc, "the table's header is missing from docs/appearance.md"
     at = doc.index(table[0])
     assert doc[at : at + len(table)] == table
+
+
+def test_the_automatic_experience_tables_in_the_docs_are_the_results_files() -> None:
+    """``docs/appearance.md``'s two tables of automatic experiences are
+    ``bench/auto_experience_table.py``'s output from their results files, line for line."""
+    import auto_experience_table
+
+    doc = (ROOT / "docs" / "appearance.md").read_text().splitlines()
+    for table in auto_experience_table.tables():
+        assert table[0] in doc, "a table's header is missing from docs/appearance.md"
+        rows = [i for i, line in enumerate(doc) if line == table[0]]
+        assert any(doc[i : i + len(table)] == table for i in rows), table[0]
