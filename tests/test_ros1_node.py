@@ -891,6 +891,53 @@ def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_p
     assert ticks[-1][1:] == (0.0, 0.0)
 
 
+@pytest.mark.ros
+def test_ros1_repeat_records_an_automatic_experience_of_a_blurred_run(
+    harness: Any, tmp_path: Path
+) -> None:
+    """With ``experiences.auto`` the node repeats on its map opened writable and records, as
+    experience ``auto-1``, the nodes a repeat through a blurred lens (σ 2 px: 26–61 inliers
+    where the sharp run has 180–220) homes to only weakly."""
+    import cv2
+
+    from snapnav.config import read_config
+    from snapnav.core.frame import Frame
+    from snapnav.io.bags import RunTopics, write_run_bag
+    from snapnav.io.pathmap import PathMap
+    from snapnav.offline.teach import teach_from_bag
+    from test_bags import WALL_CAM, synthetic_run
+
+    teach_bag = tmp_path / "teach"
+    frames, commands, poses = synthetic_run(n=24)
+    write_run_bag(teach_bag, frames, commands, poses, WALL_CAM)
+    cfg = tmp_path / "offline.yaml"
+    cfg.write_text(NODE_CONFIG)
+    map_path = tmp_path / "taught.snapmap"
+    teach_from_bag(teach_bag, map_path, RunTopics(), read_config(cfg))
+    before = map_path.read_bytes()
+    with PathMap.open(map_path) as m:
+        taught = len(m)
+    repeat, _, _ = synthetic_run(n=24, x_m=0.05)
+    blurred = [Frame(cv2.GaussianBlur(f.image, (0, 0), 2.0), f.stamp, f.depth) for f in repeat]
+    h = harness(map_path=map_path, image_timeout_s=0.5,
+                config_text=NODE_CONFIG + "experiences: {auto: true}\n")  # fmt: skip
+    response = h.call("start_repeat", True)
+    assert response.success, response.message
+    assert "experience auto-1" in response.message
+    h.start_pump(blurred)
+    h.wait(lambda: any(i >= 0 for i in h.indices), 30.0, "a node index")  # localized
+    h.wait(lambda: any(math.isfinite(v) for v in h.magnitudes), 10.0, "a homing magnitude")
+    _sleep(2.0)  # frames homed to their nodes while repeating
+    h.stop_pump()
+    assert h.call("stop").success
+    with PathMap.open(map_path) as m:
+        assert m.experience_names() == ["auto-1"]
+        recorded = [i for i in range(len(m)) if "auto-1" in m.experiences(i)]
+        assert recorded, "no node recorded"
+        assert len(m) == taught  # the taught nodes themselves unchanged
+    assert map_path.read_bytes() != before
+
+
 def _ros_tool(master: Any, *args: str, timeout_s: float = 60.0) -> Any:
     """Run a ROS command-line tool (rosbag, rosservice, rostopic) against the test master."""
     import shutil

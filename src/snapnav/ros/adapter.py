@@ -427,8 +427,15 @@ class NavigatorAdapter:
             if self.mode is not Mode.IDLE:
                 return False, f"cannot start repeat while {self.mode.value}; call stop first"
             path = Path(self.params.map_path)
+            # experiences.auto: the repeat may record an experience of its own into the map
+            experiences = getattr(self.settings.navigator, "experiences", None)
+            record = bool(getattr(experiences, "auto", False))
             try:
-                store = self._store_api().open(path)
+                store = (
+                    self._store_api().open(path, writable=True)
+                    if record
+                    else self._store_api().open(path)
+                )
             except (SnapnavError, OSError) as exc:
                 return False, f"cannot open map {path}: {exc}"
             camera = self._camera or store.metadata.camera
@@ -441,7 +448,9 @@ class NavigatorAdapter:
             self._navigator, self._store, self.mode = nav, store, Mode.REPEAT
             self._reset_run()
             how = "localizing first" if localize else "from the first node"
-            return True, f"repeating {path} ({len(store)} nodes), {how}"
+            name = getattr(nav, "recording_experience", None)
+            also = f"; recording the weak nodes as experience {name}" if name else ""
+            return True, f"repeating {path} ({len(store)} nodes), {how}{also}"
 
     def stop(self) -> tuple[bool, str]:
         """Stop teach (the map is closed and kept) or repeat; the robot is commanded to stop."""
@@ -808,7 +817,7 @@ class _PathMapStore:
 
         return PathMap.create(path, map_metadata(camera, getattr(navigator, "config", None)))
 
-    def open(self, path: Path) -> Any:
+    def open(self, path: Path, writable: bool = False) -> Any:
         from snapnav.io.pathmap import PathMap
 
-        return PathMap.open(path)
+        return PathMap.resume(path) if writable else PathMap.open(path)
