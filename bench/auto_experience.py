@@ -38,25 +38,24 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from provenance import load_average, provenance
-from snapnav.core.experiences import ExperienceConfig
-from snapnav.core.navigator import Navigator, NavigatorConfig
 from snapnav.sim.appearance import PRESETS
 from snapnav.sim.metrics import lateral_after
 from snapnav.sim.procedural.scenario import procedural_scenario
 from snapnav.sim.procedural.variation import Variation
-from snapnav.sim.runner import RepeatResult, repeat, repeat_start, teach, time_limit
+from snapnav.sim.runner import (
+    RepeatResult,
+    auto_experience_navigator,
+    repeat,
+    repeat_start,
+    teach,
+    time_limit,
+)
 from snapnav.sim.scenarios import make_scenario
 from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).resolve().parent / "results" / "auto_experience.json"
 LOAD_AT_START = load_average()
 OFFSET = (0.3, math.radians(10.0))
-
-
-def auto_navigator(camera: Any, variant: Any, robot: Any) -> Navigator:
-    """The default navigator with ``experiences.auto`` on."""
-    cfg = NavigatorConfig(variant=variant, robot=robot, experiences=ExperienceConfig(auto=True))
-    return Navigator(camera, cfg)
 
 
 def scenario(name: str) -> Any:
@@ -105,10 +104,10 @@ def run_world(name: str, presets: list[str]) -> list[dict[str, Any]]:
             sim.scenario = sc.with_(repeat_appearance=PRESETS[preset])
             plan = [
                 ("plain", path, None, (0.0, 0.0)),
-                ("auto 1", path, auto_navigator, (0.0, 0.0)),
-                ("auto 2", path, auto_navigator, (0.0, 0.0)),
+                ("auto 1", path, auto_experience_navigator, (0.0, 0.0)),
+                ("auto 2", path, auto_experience_navigator, (0.0, 0.0)),
                 ("offset plain", bare, None, OFFSET),
-                ("offset auto", path, auto_navigator, OFFSET),
+                ("offset auto", path, auto_experience_navigator, OFFSET),
             ]
             for label, p, factory, (lat, head) in plan:
                 before = list(p.experience_names())
@@ -129,8 +128,8 @@ def run_world(name: str, presets: list[str]) -> list[dict[str, Any]]:
                 sim.scenario = sc  # the taught light again, on the path with the experiences
                 before = list(path.experience_names())
                 t1 = time.perf_counter()
-                r = repeat(sim, path, ref, "dense", repeat_start(sc), limit, auto_navigator,
-                           label="same")  # fmt: skip
+                r = repeat(sim, path, ref, "dense", repeat_start(sc), limit,
+                           auto_experience_navigator, label="same")  # fmt: skip
                 out = row(r, ref, path, before, time.perf_counter() - t1)
                 out.update(world=sc.name, preset="same")
                 rows.append(out)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path as FilePath
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -106,27 +109,40 @@ def test_recording_needs_a_writable_path(tmp_path: FilePath) -> None:
         ExperienceConfig(min_inliers=0)
 
 
-def test_a_recorded_experience_makes_weak_homing_strong_in_closed_loop() -> None:
-    """Simulated corridor, taught in its own light, repeated 2 EV brighter (highlights clip:
-    with CLAHE, the default, the season and dusk presets leave this corridor's homing strong):
-    once as it is, once recording the experience, once homing to it. Ground truth from the
-    simulator; a homing is weak below ``ExperienceConfig.weak_inliers`` (60) inliers."""
+@contextmanager
+def glare_corridor(exposure_ev: float) -> Iterator[SimpleNamespace]:
+    """A procedural corridor (320×240, 5 m) taught densely in its own light, its simulation set
+    to repeat ``exposure_ev`` brighter: ``sim``, ``scenario``, ``path``, ``ref`` (the taught
+    trajectory) and ``limit`` (the repeat time limit)."""
     from snapnav.sim.appearance import Appearance
-    from snapnav.sim.metrics import lateral_after
     from snapnav.sim.procedural import Variation, procedural_scenario
-    from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
+    from snapnav.sim.runner import teach, time_limit
     from snapnav.sim.simulation import Simulation
 
     sc = procedural_scenario("corridor", 2, Variation.fixed(), half_resolution=True, route_m=5.0)
     with Simulation(sc) as sim:
         taught = teach(sim, ["dense"])
-        path, ref = taught.paths["dense"], taught.path_poses()
-        limit = time_limit(sc, taught.duration_s)
-        sim.scenario = sc.with_(repeat_appearance=Appearance("glare", exposure_ev=2.0))
+        sim.scenario = sc.with_(repeat_appearance=Appearance("glare", exposure_ev=exposure_ev))
+        yield SimpleNamespace(
+            sim=sim, scenario=sc, path=taught.paths["dense"], ref=taught.path_poses(),
+            limit=time_limit(sc, taught.duration_s),
+        )  # fmt: skip
+
+
+def test_a_recorded_experience_makes_weak_homing_strong_in_closed_loop() -> None:
+    """Simulated corridor, taught in its own light, repeated 2 EV brighter (highlights clip:
+    with CLAHE, the default, the season and dusk presets leave this corridor's homing strong):
+    once as it is, once recording the experience, once homing to it. Ground truth from the
+    simulator; a homing is weak below ``ExperienceConfig.weak_inliers`` (60) inliers."""
+    from snapnav.sim.metrics import lateral_after
+    from snapnav.sim.runner import repeat, repeat_start
+
+    with glare_corridor(2.0) as c:
+        path, ref = c.path, c.ref
         runs = {}
         for label, record in (("plain", None), ("record", "glare"), ("with", None)):
-            runs[label] = repeat(sim, path, ref, "dense", repeat_start(sc), limit, label=label,
-                                 experience=record)  # fmt: skip
+            runs[label] = repeat(c.sim, path, ref, "dense", repeat_start(c.scenario), c.limit,
+                                 label=label, experience=record)  # fmt: skip
     assert path.experience_names() == ["glare"]
     recorded = sum(bool(path.experiences(i)) for i in range(len(path)))
     assert recorded >= 0.8 * len(path)

@@ -10,7 +10,7 @@ import pytest
 from snapnav.core.experiences import ExperienceConfig, Experiences, auto_name
 from snapnav.errors import ConfigError
 from snapnav.io.pathmap import PathMap
-from test_experiences import path_of, result
+from test_experiences import glare_corridor, path_of, result
 from test_pathmap import make_view, metadata
 
 
@@ -112,24 +112,12 @@ def test_automatic_experiences_make_a_changed_light_strong_over_repeats() -> Non
     ``experiences.auto``: the first run records its weak nodes as ``auto-1``, the second homes
     to them and records only what is still weak, and a repeat in the taught light records
     (almost) nothing. Each run finishes on the path (ground truth from the simulator)."""
-    from snapnav.core.navigator import Navigator, NavigatorConfig
-    from snapnav.sim.appearance import Appearance
     from snapnav.sim.metrics import lateral_after
-    from snapnav.sim.procedural import Variation, procedural_scenario
-    from snapnav.sim.runner import repeat, repeat_start, teach, time_limit
-    from snapnav.sim.simulation import Simulation
+    from snapnav.sim.runner import auto_experience_navigator as auto
+    from snapnav.sim.runner import repeat, repeat_start
 
-    def auto(camera: object, variant: object, robot: object) -> Navigator:
-        cfg = NavigatorConfig(variant=variant, robot=robot,  # type: ignore[arg-type]
-                              experiences=ExperienceConfig(auto=True))  # fmt: skip
-        return Navigator(camera, cfg)  # type: ignore[arg-type]
-
-    sc = procedural_scenario("corridor", 2, Variation.fixed(), half_resolution=True, route_m=5.0)
-    with Simulation(sc) as sim:
-        taught = teach(sim, ["dense"])
-        path, ref = taught.paths["dense"], taught.path_poses()
-        limit = time_limit(sc, taught.duration_s)
-        sim.scenario = sc.with_(repeat_appearance=Appearance("glare", exposure_ev=3.0))
+    with glare_corridor(3.0) as c:
+        sim, sc, path, ref, limit = c.sim, c.scenario, c.path, c.ref, c.limit
         plain = repeat(sim, path, ref, "dense", repeat_start(sc), limit, label="plain")
         assert path.experience_names() == []
         runs = [

@@ -839,8 +839,9 @@ def test_ros1_taught_nodes_carry_the_imu_heading_of_their_frame(harness: Any) ->
         assert v.heading_rad == pytest.approx(yaw(v.stamp), abs=0.005)
 
 
-@pytest.mark.ros
-def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_path: Path) -> None:
+def _map_taught_from_a_bag(tmp_path: Path) -> Path:
+    """A map taught offline (``teach_from_bag``) from a synthetic 24-frame run towards a wall,
+    with the node's configuration."""
     from snapnav.config import read_config
     from snapnav.io.bags import RunTopics, write_run_bag
     from snapnav.offline.teach import teach_from_bag
@@ -853,6 +854,14 @@ def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_p
     cfg.write_text(NODE_CONFIG)
     map_path = tmp_path / "taught.snapmap"
     teach_from_bag(teach_bag, map_path, RunTopics(), read_config(cfg))
+    return map_path
+
+
+@pytest.mark.ros
+def test_ros1_repeat_commands_operator_priority_and_watchdog(harness: Any, tmp_path: Path) -> None:
+    from test_bags import synthetic_run
+
+    map_path = _map_taught_from_a_bag(tmp_path)
 
     h = harness(map_path=map_path, image_timeout_s=0.5)
     response = h.call("start_repeat", True)
@@ -900,20 +909,11 @@ def test_ros1_repeat_records_an_automatic_experience_of_a_blurred_run(
     where the sharp run has 180–220) homes to only weakly."""
     import cv2
 
-    from snapnav.config import read_config
     from snapnav.core.frame import Frame
-    from snapnav.io.bags import RunTopics, write_run_bag
     from snapnav.io.pathmap import PathMap
-    from snapnav.offline.teach import teach_from_bag
-    from test_bags import WALL_CAM, synthetic_run
+    from test_bags import synthetic_run
 
-    teach_bag = tmp_path / "teach"
-    frames, commands, poses = synthetic_run(n=24)
-    write_run_bag(teach_bag, frames, commands, poses, WALL_CAM)
-    cfg = tmp_path / "offline.yaml"
-    cfg.write_text(NODE_CONFIG)
-    map_path = tmp_path / "taught.snapmap"
-    teach_from_bag(teach_bag, map_path, RunTopics(), read_config(cfg))
+    map_path = _map_taught_from_a_bag(tmp_path)
     before = map_path.read_bytes()
     with PathMap.open(map_path) as m:
         taught = len(m)

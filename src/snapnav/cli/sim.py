@@ -99,7 +99,7 @@ def run(
     recorded."""
     from snapnav.report.simulation import write_report
     from snapnav.sim.dynamics import Water
-    from snapnav.sim.runner import default_navigator, run_scenario
+    from snapnav.sim.runner import auto_experience_navigator, default_navigator, run_scenario
     from snapnav.sim.scenarios import boat_camera, ground_camera, make_scenario, with_obstacle
 
     sc = make_scenario(scenario_name)
@@ -143,19 +143,10 @@ def run(
             monitor=monitor,
             experience=experience,
             another_light=None if another_light is None else _preset(another_light),
-            factory=_auto_experience_navigator if auto_experience else default_navigator,
+            factory=auto_experience_navigator if auto_experience else default_navigator,
         )
     report = write_report(result, out, title=title)
     return report, result.summary(), time.perf_counter() - start
-
-
-def _auto_experience_navigator(camera: Any, variant: Any, robot: Any) -> Any:
-    """The default navigator with ``experiences.auto`` on."""
-    from snapnav.core.experiences import ExperienceConfig
-    from snapnav.core.navigator import Navigator, NavigatorConfig
-
-    cfg = NavigatorConfig(variant=variant, robot=robot, experiences=ExperienceConfig(auto=True))
-    return Navigator(camera, cfg)
 
 
 def _preset(name: str) -> Any:

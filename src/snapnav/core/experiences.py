@@ -331,7 +331,8 @@ class Experiences:
         if pending is None:
             return
         if self._weak_only and served and not whole:
-            self._skipped.append((self._passed, pending))
+            if share is not None:  # kept until the window shows another appearance
+                self._skipped.append((self._passed, pending))
         else:
             self._write(pending)
 

@@ -82,6 +82,19 @@ def default_navigator(camera: CameraModel, variant: Variant, robot: RobotType) -
     return nav
 
 
+def auto_experience_navigator(
+    camera: CameraModel, variant: Variant, robot: RobotType
+) -> NavigatorLike:
+    """The default navigator with ``experiences.auto`` on: each repeat of a writable path
+    records the nodes it serves only weakly as a new experience (``snapnav.core.experiences``)."""
+    from snapnav.core.experiences import ExperienceConfig
+    from snapnav.core.navigator import Navigator, NavigatorConfig
+
+    cfg = NavigatorConfig(variant=variant, robot=robot, experiences=ExperienceConfig(auto=True))
+    nav: NavigatorLike = Navigator(camera, cfg)
+    return nav
+
+
 def state_name(state: Any) -> str:
     """Upper-case name of a supervisor state (enum or string)."""
     return str(getattr(state, "name", state)).upper()
