@@ -21,6 +21,9 @@ scale with the wind (:func:`water`):
   ``"setpoint"``;
 - ``--drift-start uncertain``: every run with ``BoatControlConfig.drift_start = "uncertain"``
   (the drift observer, on with ``--compass``, starts as a filter with the drift unknown);
+- ``--yaw-gain measured``: every run (but the twist-only ones) with
+  ``BoatControlConfig.yaw_gain = "measured"`` (the yaw-rate command divided by the yaw gain
+  measured online);
 - ``--append``: keep the runs of an earlier invocation in ``--out`` (each invocation's command
   and commit are recorded), so that parts can run in parallel.
 
@@ -145,12 +148,14 @@ def twist_only_navigator(
     measure: bool = False,
     twist_output: str = "thrust",
     drift_start: str = "steady",
+    yaw_gain: str = "model",
 ) -> Any:
     """A factory of twist-only navigators, with ``arbiter.boat.response_s`` (None: default),
-    ``measure_response``, ``twist_output`` and ``drift_start``."""
+    ``measure_response``, ``twist_output``, ``drift_start`` and ``yaw_gain``."""
     response = {} if response_s is None else {"response_s": response_s}
     navigator = boat_navigator(measure_response=measure, twist_output=twist_output,
-                               drift_start=drift_start, **response)  # fmt: skip
+                               drift_start=drift_start, yaw_gain=yaw_gain,
+                               **response)  # fmt: skip
 
     def make(camera: Any, variant: Any, robot: Any) -> NavigatorLike:
         return TwistOnly(navigator(camera, variant, robot))
@@ -171,7 +176,7 @@ def no_taught_depth_navigator(camera: Any, variant: Any, robot: Any) -> Navigato
 
 def mismatched_run(
     sc_w: Any, taught: Any, response_s: float | None, start: str = "on_path",
-    measure: bool = False, drift_start: str = "steady",
+    measure: bool = False, drift_start: str = "steady", yaw_gain: str = "model",
 ) -> dict[str, Any]:  # fmt: skip
     """A dense run of the mismatched boat commanded through the twist only."""
     sim = Simulation(sc_w, seed=0)
@@ -180,7 +185,8 @@ def mismatched_run(
         label = (f"dense calm {start} mismatched twist-only response_s {response_s or 'default'}"
                  + (" measure_response" if measure else ""))  # fmt: skip
         s = run_one(sim, taught, "dense", STARTS[start], label,
-                    twist_only_navigator(response_s, measure, drift_start=drift_start))  # fmt: skip
+                    twist_only_navigator(response_s, measure, drift_start=drift_start,
+                                         yaw_gain=yaw_gain))  # fmt: skip
     finally:
         sim.close()
     names = {"wind_mps": 0.0, "seed": 0, "variant": "dense", "start": start,
@@ -295,6 +301,12 @@ def main(argv: list[str] | None = None) -> int:
         default="steady",
         help="BoatControlConfig.drift_start (with a compass: how the drift observer starts)",
     )
+    ap.add_argument(
+        "--yaw-gain",
+        choices=("model", "measured"),
+        default="model",
+        help="BoatControlConfig.yaw_gain (measured: the yaw command divided by the gain measured)",
+    )
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     started = time.perf_counter()
@@ -323,9 +335,10 @@ def main(argv: list[str] | None = None) -> int:
                             "nodes": {v: len(p) for v, p in taught.paths.items()}}  # fmt: skip
     log(f"taught: {results['teach']}")
     factory = no_taught_depth_navigator if args.no_taught_depth else default_navigator
-    if args.drift_start != "steady":
-        factory = boat_navigator(drift_start=args.drift_start)
+    if args.drift_start != "steady" or args.yaw_gain != "model":
+        factory = boat_navigator(drift_start=args.drift_start, yaw_gain=args.yaw_gain)
     results["drift_start"] = args.drift_start
+    results["yaw_gain"] = args.yaw_gain
     for wind in args.winds:
         every = not args.quick and wind in args.all_starts
         starts = STARTS if every else {"on_path": STARTS["on_path"]}
@@ -347,15 +360,30 @@ def main(argv: list[str] | None = None) -> int:
             if args.mismatch and seed == 0 and wind == 0.0:
                 for response in (None, 2.0):
                     results["runs"].append(
-                        mismatched_run(sc_w, taught, response, drift_start=args.drift_start)
+                        mismatched_run(
+                            sc_w,
+                            taught,
+                            response,
+                            drift_start=args.drift_start,
+                            yaw_gain=args.yaw_gain,
+                        )
                     )
                 for name in STARTS if args.mismatch_starts else ():
                     if name != "on_path":
                         results["runs"].append(
-                            mismatched_run(sc_w, taught, None, name, drift_start=args.drift_start)
+                            mismatched_run(
+                                sc_w,
+                                taught,
+                                None,
+                                name,
+                                drift_start=args.drift_start,
+                                yaw_gain=args.yaw_gain,
+                            )
                         )
                     results["runs"].append(
-                        mismatched_run(sc_w, taught, None, name, True, args.drift_start)
+                        mismatched_run(
+                            sc_w, taught, None, name, True, args.drift_start, args.yaw_gain
+                        )
                     )
     results["wall_s"] = time.perf_counter() - started
     if args.append and args.out.exists():

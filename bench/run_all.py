@@ -76,6 +76,8 @@ def _harbor_calm(*more: str) -> tuple[str, ...]:
 
 SEEDS_UNCERTAIN = "harbor_compass_seeds_uncertain.json"
 COMPASS_UNCERTAIN = "harbor_compass_uncertain.json"
+COMPASS_YAW_GAIN = "harbor_compass_yaw_gain.json"
+SEEDS_YAW_GAIN = "harbor_compass_seeds_yaw_gain.json"
 
 
 def _harbor_compass(out: str, *more: str) -> tuple[str, ...]:
@@ -271,6 +273,22 @@ JOBS: tuple[Job, ...] = (
             "uncertain",
         ),
         (SEEDS_UNCERTAIN,),
+    ),
+    Job(
+        "harbor_compass_yaw_gain",
+        "long",
+        _harbor_compass(COMPASS_YAW_GAIN, "--yaw-gain", "measured"),
+        (COMPASS_YAW_GAIN,),
+    ),
+    Job(
+        "harbor_compass_seeds_yaw_gain",
+        "long",
+        (
+            *_harbor_seeds("0", "1.5", "3", compass=True, out=SEEDS_YAW_GAIN),
+            "--yaw-gain",
+            "measured",
+        ),
+        (SEEDS_YAW_GAIN,),
     ),
     Job(
         "harbor_compass_seeds",

@@ -174,6 +174,52 @@ def test_the_time_constants_follow_the_delay() -> None:
     assert (t.cross_s, t.drift_s) == pytest.approx((4 * t.heading_s, 16 * t.heading_s))
 
 
+def _settled_rms(rows: np.ndarray, after_s: float = 100.0) -> float:
+    return float(np.sqrt(np.mean(rows[rows[:, 0] > after_s, 2] ** 2)))
+
+
+def test_a_measured_yaw_gain_turns_a_boat_its_model_overrates_onto_its_crab_angle() -> None:
+    """The simulated catamaran's yaw drag is four times the default ``BoatModel``'s: driven by
+    the model's thrusts it turns at about a third of the commanded rate, and in 3 m/s of
+    gusting cross wind its bow reaches the crab angle late. ``yaw_gain="measured"`` divides the
+    yaw-rate command by the gain measured online (compass, 2 cm of homing noise, 3 seeds)."""
+    wind = Water(wind_mps=(0.0, -3.0), gust_sigma=0.2, gust_tau_s=3.0)
+    for seed in range(3):
+        rms, settled, gains = {}, {}, []
+        for option in ("model", "measured"):
+            cfg = BoatControlConfig(yaw_gain=option)  # type: ignore[arg-type]
+            rows, arb, _ = run(wind, 1.0, 150.0, BoatPhysics(seed=seed), config=cfg,
+                               noise=0.02, seed=seed, compass=True)  # fmt: skip
+            rms[option] = float(np.sqrt(np.mean(rows[:, 2] ** 2)))
+            settled[option] = _settled_rms(rows)
+            if option == "measured":
+                gains.append(arb.yaw_gain)
+        assert 0.25 <= gains[-1] < 0.9  # measured 0.25–0.4: the boat turns slower than modelled
+        assert settled["measured"] < 0.7 * settled["model"]  # measured ≈ 0.13 against 0.25 m
+        assert rms["measured"] < 0.8 * rms["model"]  # measured ≈ 0.26 against 0.50 m
+
+
+def test_a_measured_yaw_gain_leaves_calm_water_and_a_slow_boat_alone() -> None:
+    """Calm water from 1 m beside the path: the boat with a measured gain converges at least
+    as close (measured 0.6 against 3.7 cm settled). The heavy boat (masses × 2, drag × 0.5,
+    thrusts lagging 1 s, twist only) responds slowly, not weakly: its surge response is
+    measured slow and the gain is never applied (boosting its lag as a gain put it 10–28 m off
+    its line in 3 m/s of wind)."""
+    cfg = BoatControlConfig(yaw_gain="measured")
+    rows, _, _ = run(Water.calm(), 1.0, 150.0, config=cfg, noise=0.02, compass=True)
+    base, _, _ = run(Water.calm(), 1.0, 150.0, noise=0.02, compass=True)
+    assert _settled_rms(rows) <= _settled_rms(base) + 0.005
+    assert _settled_rms(rows) < 0.03
+    wind = Water(wind_mps=(0.0, -3.0), gust_sigma=0.2, gust_tau_s=3.0)
+    applied: list[float] = []
+    heavy, arb, _ = run(wind, 0.0, 150.0, heavy_boat(), thrusts=False, config=cfg, noise=0.02,
+                        compass=True, on_step=lambda a: applied.append(a.yaw_gain))  # fmt: skip
+    plain, _, _ = run(wind, 0.0, 150.0, heavy_boat(), thrusts=False, noise=0.02, compass=True)
+    assert max(applied) == 1.0 == min(applied)
+    assert arb.response_s[1] > 2.0  # the surge measured slow
+    np.testing.assert_allclose(heavy[:, 1:], plain[:, 1:], atol=1e-9)
+
+
 def test_bad_boat_control_config_is_a_clear_error() -> None:
     with pytest.raises(ConfigError, match="margin"):
         BoatControlConfig(margin=1.0)
@@ -187,6 +233,8 @@ def test_bad_boat_control_config_is_a_clear_error() -> None:
         BoatControlConfig(crab_speed="fast")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="drift_start"):
         BoatControlConfig(drift_start="fast")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="yaw_gain"):
+        BoatControlConfig(yaw_gain="on")  # type: ignore[arg-type]
 
 
 def test_theta_first_never_takes_the_steerage_away() -> None:

@@ -57,7 +57,7 @@ from snapnav.core.arbiter.boat_tracking import (
     steerage,
 )
 from snapnav.core.arbiter.config import ArbiterConfig, BoatControlConfig
-from snapnav.core.arbiter.response_estimate import ResponseEstimate
+from snapnav.core.arbiter.response_estimate import CANDIDATES_S, ResponseEstimate
 from snapnav.core.arbiter.robots import BoatStage, RobotModel, Unicycle
 from snapnav.core.arbiter.safety import ObstacleStage, ObstacleStatus
 from snapnav.core.arbiter.stages import (
@@ -255,6 +255,11 @@ SLOW_RATIO = 4.0
 #: surge 7–11 s); a yaw that alone looks 20× slower than the surge (15.8 s against 0.8 s, the
 #: nominal boat in 3 m/s gusts) is the wind turning the bow, not the boat's response.
 YAW_PER_SURGE = 2.0
+#: The yaw gain (``BoatControlConfig.yaw_gain = "measured"``) is used once the yaw response
+#: models rest on this many seconds of windows, and only while it is below the dead band: a
+#: boat that turns nearly as commanded is left to the yaw bias.
+YAW_GAIN_MIN_DATA_S = 4.0
+YAW_GAIN_DEADBAND = 0.9
 _AUTONOMOUS = (ArbiterMode.SPARSE, ArbiterMode.DENSE, ArbiterMode.REVERSE)
 
 
@@ -342,6 +347,32 @@ class Arbiter:
         return self._yaw_response.value, self._surge_response.value
 
     @property
+    def yaw_gain(self) -> float:
+        """The yaw gain the boat law divides its yaw-rate command by
+        (``BoatControlConfig.yaw_gain = "measured"``): K̂, the yaw rate the boat makes per unit
+        commanded at ``response_s`` (:meth:`ResponseEstimate.gain_at`), floored at
+        1/``max_response_boost``, once ``YAW_GAIN_MIN_DATA_S`` of windows are in, while K̂ <
+        ``YAW_GAIN_DEADBAND`` and the surge response is not measured clearly slower than
+        ``response_s``; else 1 (also for ``"model"``, a ground robot, a K̂ ≤ 0, and with a
+        slow yaw response compensated by ``measure_response``)."""
+        cfg = self.config.boat
+        est = self._yaw_response
+        if not (
+            self.dense_law == "boat"
+            and cfg.yaw_gain == "measured"
+            and est.informed_s >= YAW_GAIN_MIN_DATA_S
+        ):
+            return 1.0
+        if _clearly_slower(self._surge_response.value, cfg):
+            return 1.0  # a slow boat: its low gain at response_s is its lag
+        if cfg.measure_response and self._boost(self._yaw_tau(), cfg) > 1.0:
+            return 1.0
+        k = est.gain_at(max(cfg.response_s, float(CANDIDATES_S[0])))
+        if not (math.isfinite(k) and 0.0 < k < YAW_GAIN_DEADBAND):
+            return 1.0  # turns as commanded, or the fit says nothing of a response
+        return max(k, 1.0 / max(cfg.max_response_boost, 1.0))
+
+    @property
     def surge_lead_s(self) -> float:
         """How far ahead on the taught path the dense feed-forward's speed is to be taken for
         this boat (s; :meth:`Supervisor.set_surge_lead`): τ̂ − ``response_s`` for a surge
@@ -382,7 +413,9 @@ class Arbiter:
         self._advance(inp, dt, note)
         operator_now = self._receive(inp, note)
         boat = self.config.boat
-        if self.dense_law == "boat" and (boat.measure_response or boat.surge_lead):
+        if self.dense_law == "boat" and (
+            boat.measure_response or boat.surge_lead or boat.yaw_gain == "measured"
+        ):
             self._measure_response(inp)
         target, factor, stop_stage, stop_reason = self._autonomy(inp.mode, stalled, note)
 
@@ -608,6 +641,12 @@ class Arbiter:
         if boost > 1.0:
             cmd, reason = self._compensate(cmd, boost, yaw_tau)
             note("response", reason)
+        else:
+            gain = self.yaw_gain
+            if gain < 1.0:
+                wz = cmd.wz / gain
+                note("yaw_gain", f"yaw gain {gain:.2f} measured: ωz {cmd.wz:+.3g} → {wz:+.3g}")
+                cmd = cmd._replace(wz=wz)
         out, f, stage, why = self._dense_tail(cmd, note)
         if f == 1.0:
             # theta first must not take the steerage away: a boat that stops to turn drifts,

@@ -219,6 +219,20 @@ class BoatControlConfig:
       the path's end in time. Off by default: in 3 m/s gusts the wind turns the bow more
       than the commands do and the identification is sometimes fooled into 16 s
       (``docs/boat.md``).
+    - ``yaw_gain = "measured"``: the yaw-rate command is divided by the boat's measured yaw
+      gain K̂ — the yaw rate it makes per unit commanded, with the wind's and the model's
+      errors in it — ωz ← ωz/max(K̂, 1/``max_response_boost``), once the yaw response models
+      rest on ``YAW_GAIN_MIN_DATA_S`` (4 s) of windows and while K̂ < ``YAW_GAIN_DEADBAND``
+      (0.9). K̂ is the gain of the first-order model at ``response_s``
+      (:meth:`~snapnav.core.arbiter.response_estimate.ResponseEstimate.gain_at`), fitted
+      with an offset (a constant wind moment). Only while the surge response is measured and
+      not clearly slower than ``response_s``: a slow boat's low gain at ``response_s`` is its
+      lag, which ``measure_response`` answers (boosting it as a gain drove the heavy boat off
+      its line in wind). Why: the default :class:`~snapnav.core.arbiter.robots.BoatModel`
+      is a guess; the simulated catamaran turns at about a third of the rate the thrusts are
+      computed for (its yaw drag is four times the model's), and in 3 m/s of wind the bow is
+      held 20° off its wanted heading for 10 s while the yaw bias learns it. ``"model"``:
+      the model's gain is trusted (K̂ = 1). A dense repeat only (the sparse errors jump).
     - ``margin = 2.0``: T_θ ≥ 2·D (phase margin in ``docs/arbiter.md``).
     - ``min_heading_time_s = 1.0``, ``min_along_time_s = 1.0``: never faster than that.
     - ``max_approach_rad = 0.3``: the heading towards the path, as the ground robot's (the
@@ -291,6 +305,7 @@ class BoatControlConfig:
     twist_output: Literal["thrust", "setpoint"] = "thrust"
     surge_lead: bool = True
     drift_start: Literal["steady", "uncertain"] = "steady"
+    yaw_gain: Literal["measured", "model"] = "model"
 
     def __post_init__(self) -> None:
         for flag in ("measure_response", "sparse", "surge_lead"):
@@ -300,6 +315,10 @@ class BoatControlConfig:
             raise ConfigError(
                 "BoatControlConfig.twist_output must be 'thrust' or 'setpoint', "
                 f"got {self.twist_output!r}"
+            )
+        if self.yaw_gain not in ("measured", "model"):
+            raise ConfigError(
+                f"BoatControlConfig.yaw_gain must be 'measured' or 'model', got {self.yaw_gain!r}"
             )
         if self.drift_start not in ("steady", "uncertain"):
             raise ConfigError(

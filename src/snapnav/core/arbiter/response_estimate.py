@@ -132,6 +132,26 @@ class ResponseEstimate:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(vx > 1e-15, cxy / vx, math.nan)
 
+    def gain_at(self, tau_s: float) -> float:
+        """K̂ of the candidate nearest to ``tau_s`` (s): the steady-state gain, response per unit
+        command, of a first-order model with that time constant, fitted with its offset as every
+        candidate is (module docstring); NaN before any window or for a ``tau_s`` that is not a
+        positive number. Unlike :attr:`value` it is given whatever the gain.
+
+        >>> est = ResponseEstimate()
+        >>> r = 0.0; e = 0.0; t = 0.0
+        >>> for k in range(600):          # a boat that turns at a third of the commanded rate
+        ...     c = 0.2 if (k // 80) % 2 else -0.2
+        ...     r += (c / 3 - r) * (1 - math.exp(-0.1 / 0.5)); e += r * 0.1; t += 0.1
+        ...     est.update(c, 0.0, 0.1, e, t)
+        >>> round(est.gain_at(0.5), 2)
+        0.33
+        """
+        if not (math.isfinite(tau_s) and tau_s > 0.0) or self._data_s <= 0.0:
+            return math.nan
+        i = int(np.argmin(np.abs(np.log(CANDIDATES_S / tau_s))))
+        return float(self.gains()[i])
+
     def predicted(self, tau_s: float | None = None) -> tuple[float, float]:
         """(r̂, K̂): the response the measured model predicts now for the commands sent so far,
         and its gain — of the candidate nearest to τ̂ (or to ``tau_s``, a τ̂ the caller
