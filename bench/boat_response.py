@@ -1,5 +1,6 @@
 """The boat law on boats that respond slower than its model, over seeds: does measuring the
-response (``BoatControlConfig.measure_response``) help, and does it hurt the nominal boat?
+response (``BoatControlConfig.measure_response``) or the yaw gain (``yaw_gain="measured"``)
+help, and does it hurt the nominal boat?
 
 The camera-free closed loop of ``tests/boat_world.py`` (homing = the true pose of the node,
 with noise; the simulated catamaran's true dynamics): a straight path at 0.3 m/s for 150 s,
@@ -15,6 +16,8 @@ Per configuration and case: lateral RMS and max after 100 s (settled), the large
 
     .venv/bin/python bench/boat_response.py                 # → results/boat_response.json
     .venv/bin/python bench/boat_response.py --seeds 2 --out /tmp/b.json
+    .venv/bin/python bench/boat_response.py --configs configured yaw_gain \
+        --out bench/results/boat_response_yaw_gain.json
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ NOISE = 0.01  # σ of the homing's x, y (m) and heading (rad) per frame
 CONFIGS: dict[str, BoatControlConfig] = {
     "configured": BoatControlConfig(measure_response=False),  # the default: response_s alone
     "measured": BoatControlConfig(measure_response=True),  # opt-in: the response measured
+    "yaw_gain": BoatControlConfig(yaw_gain="measured"),  # opt-in: the yaw gain measured
 }
 
 
