@@ -260,6 +260,12 @@ YAW_PER_SURGE = 2.0
 #: boat that turns nearly as commanded is left to the yaw bias.
 YAW_GAIN_MIN_DATA_S = 4.0
 YAW_GAIN_DEADBAND = 0.9
+#: ... and only while the model at ``response_s`` explains the heading about as well as the
+#: best model of the bank (residual variance at most this many times the smallest): a boat
+#: slower than ``response_s`` also shows a low gain there, which is its lag (the heavy boat in
+#: ``harbor``: 9–36 times the variance of its best model at 4–16 s; the nominal boat in 3 m/s
+#: of wind 1.0–1.15 times).
+YAW_GAIN_FIT = 1.5
 _AUTONOMOUS = (ArbiterMode.SPARSE, ArbiterMode.DENSE, ArbiterMode.REVERSE)
 
 
@@ -352,7 +358,8 @@ class Arbiter:
         (``BoatControlConfig.yaw_gain = "measured"``): K̂, the yaw rate the boat makes per unit
         commanded at ``response_s`` (:meth:`ResponseEstimate.gain_at`), floored at
         1/``max_response_boost``, once ``YAW_GAIN_MIN_DATA_S`` of windows are in, while K̂ <
-        ``YAW_GAIN_DEADBAND`` and the surge response is not measured clearly slower than
+        ``YAW_GAIN_DEADBAND``, the model at ``response_s`` fits within ``YAW_GAIN_FIT`` of the
+        bank's best and the surge response is not measured clearly slower than
         ``response_s``; else 1 (also for ``"model"``, a ground robot, a K̂ ≤ 0, and with a
         slow yaw response compensated by ``measure_response``)."""
         cfg = self.config.boat
@@ -367,7 +374,10 @@ class Arbiter:
             return 1.0  # a slow boat: its low gain at response_s is its lag
         if cfg.measure_response and self._boost(self._yaw_tau(), cfg) > 1.0:
             return 1.0
-        k = est.gain_at(max(cfg.response_s, float(CANDIDATES_S[0])))
+        tau = max(cfg.response_s, float(CANDIDATES_S[0]))
+        if not est.fit_ratio(tau) <= YAW_GAIN_FIT:
+            return 1.0  # a slower model explains the heading better: lag, not gain
+        k = est.gain_at(tau)
         if not (math.isfinite(k) and 0.0 < k < YAW_GAIN_DEADBAND):
             return 1.0  # turns as commanded, or the fit says nothing of a response
         return max(k, 1.0 / max(cfg.max_response_boost, 1.0))

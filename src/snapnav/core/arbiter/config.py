@@ -225,13 +225,15 @@ class BoatControlConfig:
       rest on ``YAW_GAIN_MIN_DATA_S`` (4 s) of windows and while K̂ < ``YAW_GAIN_DEADBAND``
       (0.9). K̂ is the gain of the first-order model at ``response_s``
       (:meth:`~snapnav.core.arbiter.response_estimate.ResponseEstimate.gain_at`), fitted
-      with an offset (a constant wind moment). Only while the surge response is measured and
-      not clearly slower than ``response_s``: a slow boat's low gain at ``response_s`` is its
-      lag, which ``measure_response`` answers (boosting it as a gain drove the heavy boat off
-      its line in wind). Why: the default :class:`~snapnav.core.arbiter.robots.BoatModel`
-      is a guess; the simulated catamaran turns at about a third of the rate the thrusts are
-      computed for (its yaw drag is four times the model's), and in 3 m/s of wind the bow is
-      held 20° off its wanted heading for 10 s while the yaw bias learns it. ``"model"``:
+      with an offset (a constant wind moment). Only while that model explains the heading
+      about as well as the bank's best (``YAW_GAIN_FIT``) and the surge response is not
+      measured clearly slower than ``response_s``: a slow boat's low gain at ``response_s``
+      is its lag, which ``measure_response`` answers (boosting it as a gain drove the heavy
+      boat off its line in wind, and LOST in calm water with the camera). Why: the default
+      :class:`~snapnav.core.arbiter.robots.BoatModel` is a guess; the simulated catamaran
+      turns at about a third of the rate the thrusts are computed for (its yaw drag is four
+      times the model's), and in 3 m/s of wind the bow is held 20° off its wanted heading for
+      10 s while the yaw bias learns it. ``"model"``:
       the model's gain is trusted (K̂ = 1). A dense repeat only (the sparse errors jump).
     - ``margin = 2.0``: T_θ ≥ 2·D (phase margin in ``docs/arbiter.md``).
     - ``min_heading_time_s = 1.0``, ``min_along_time_s = 1.0``: never faster than that.

@@ -152,6 +152,27 @@ class ResponseEstimate:
         i = int(np.argmin(np.abs(np.log(CANDIDATES_S / tau_s))))
         return float(self.gains()[i])
 
+    def fit_ratio(self, tau_s: float) -> float:
+        """How much worse the candidate nearest to ``tau_s`` explains the measured motion than
+        the best candidate: its residual variance over the smallest (≥ 1; NaN before any
+        window). Near 1: a response that fast describes the boat, whatever its gain; large: the
+        boat is slower (its low gain at ``tau_s`` is lag).
+
+        >>> est = ResponseEstimate()
+        >>> r = 0.0; e = 0.0; t = 0.0
+        >>> for k in range(600):                  # a 4 s boat, as in the class's example
+        ...     c = 0.2 if (k // 80) % 2 else -0.2
+        ...     r += (c - r) * (1 - math.exp(-0.1 / 4.0)); e += r * 0.1; t += 0.1
+        ...     est.update(c, 0.0, 0.1, e, t)
+        >>> est.fit_ratio(4.0) < 1.5 < est.fit_ratio(0.5)
+        True
+        """
+        if not (math.isfinite(tau_s) and tau_s > 0.0) or self._data_s <= 0.0:
+            return math.nan
+        var = self.variances()
+        i = int(np.argmin(np.abs(np.log(CANDIDATES_S / tau_s))))
+        return float(var[i] / max(float(var.min()), 1e-15))
+
     def predicted(self, tau_s: float | None = None) -> tuple[float, float]:
         """(r̂, K̂): the response the measured model predicts now for the commands sent so far,
         and its gain — of the candidate nearest to τ̂ (or to ``tau_s``, a τ̂ the caller
