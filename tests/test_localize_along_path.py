@@ -87,6 +87,23 @@ def test_the_stretch_that_aligns_is_metres_of_a_dense_path() -> None:
     assert off.localization_config_for(_path(30, 0.035)).align_radius == 0
     with pytest.raises(ConfigError, match="align_m"):
         DenseConfig(align_m=-0.1)
+    with pytest.raises(ConfigError, match="align"):
+        DenseConfig(align="maybe")  # type: ignore[arg-type]
+    # "off" keeps the magnitude's minimum whatever the radius configured
+    none = Supervisor("dense", SupervisorConfig(dense=DenseConfig(align="off")))
+    assert none.localization_config_for(_path(30, 0.035)).align_radius == 0
+
+
+def test_a_boat_keeps_the_magnitudes_minimum_a_ground_robot_aligns() -> None:
+    """On open water the along-track translation is barely observed (features beyond the
+    depth range): the navigator resolves ``dense.align = "auto"`` off for a boat, on for a
+    ground robot (a supervisor alone reads it as on)."""
+    cam = snapnav.kinect_camera()
+    for robot, align, radius in (("boat", "off", 0), ("diff_drive", "on", 8)):
+        nav = Navigator(cam, NavigatorConfig(variant="dense", robot=robot))
+        assert nav.supervisor.config.dense.align == align
+        assert nav.supervisor.localization_config_for(_path(30, 0.035)).align_radius == radius
+    assert Supervisor("dense").localization_config_for(_path(30, 0.035)).align_radius == 8
 
 
 @settings(max_examples=200, deadline=None)

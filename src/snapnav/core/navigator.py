@@ -232,8 +232,12 @@ def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
     whether it moves). A boat on the thesis's dense law (``arbiter.control.law = "thesis"``)
     keeps the thesis's hold-and-resume playback. ``sparse.passing = "auto"`` is resolved too:
     on for a boat on the boat law with ``arbiter.boat.sparse``, which then drives through the
-    sparse nodes, off otherwise."""
+    sparse nodes, off otherwise; and ``dense.align = "auto"``: on for a ground robot, off for a
+    boat (its along-track translation is barely observed on open water)."""
     sup = config.supervisor
+    if sup.dense.align == "auto":
+        align: Literal["on", "off"] = "off" if config.robot == "boat" else "on"
+        sup = dataclasses.replace(sup, dense=dataclasses.replace(sup.dense, align=align))
     boat_law = config.robot == "boat" and config.arbiter.control.law in ("auto", "boat")
     if sup.sparse.passing == "auto":
         on = boat_law and config.arbiter.boat.sparse

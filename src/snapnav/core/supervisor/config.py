@@ -166,6 +166,14 @@ class DenseConfig:
             (``localization.align_radius`` ≥ ⌊``align_m`` / node spacing⌋ nodes, when that is
             at least 2: :func:`align_nodes`); 0, an unknown node spacing (no recorded forward
             speed) or nodes too far apart keep the magnitude's minimum.
+        align: ``"on"``: the alignment over ``align_m``; ``"off"``: the magnitude's minimum
+            within the place. ``"auto"`` (resolved by the navigator): on for a ground robot,
+            off for a boat — on open water most features lie beyond the depth range and the
+            along-track translation homing measures is metres off (``docs/boat.md``), so a
+            line through the homings' forward components misplaces the frame (traced:
+            ``harbor``, 3 m/s of wind, compass, 1 m left of the path: localized at node 0
+            for about 15, the double check failed, LOST at 4 %; docked with ``"off"``). A
+            supervisor made without a navigator reads ``"auto"`` as ``"on"``.
     """
 
     pause_magnitude: float = 0.25
@@ -179,6 +187,7 @@ class DenseConfig:
     double_check_after_m: float = 0.6
     double_check_tolerance_m: float = 0.3
     align_m: float = 0.3
+    align: Literal["auto", "on", "off"] = "auto"
     localization: LocalizationConfig = field(default_factory=LocalizationConfig)
     playback: Literal["auto", "rate", "pause"] = "auto"
     rate_band_m: float = 0.1
@@ -221,6 +230,8 @@ class DenseConfig:
         check_non_negative("dense.double_check_after_m", self.double_check_after_m)
         check_non_negative("dense.double_check_tolerance_m", self.double_check_tolerance_m)
         check_non_negative("dense.align_m", self.align_m)
+        if self.align not in ("auto", "on", "off"):
+            raise ConfigError(f"dense.align must be 'auto', 'on' or 'off', got {self.align!r}")
 
 
 @dataclass(frozen=True)

@@ -441,7 +441,11 @@ class Supervisor:
         if self.variant != "dense":
             return self.config.sparse.localization
         d = self.config.dense
-        radius = align_nodes(d.align_m, spacing_m, d.localization.align_radius)
+        radius = (
+            0
+            if d.align == "off"
+            else align_nodes(d.align_m, spacing_m, d.localization.align_radius)
+        )
         if radius == d.localization.align_radius:
             return d.localization
         return dataclasses.replace(d.localization, align_radius=radius)
