@@ -132,6 +132,19 @@ JOBS: tuple[Job, ...] = (
     Job("control_margin", "checks", ("control_margin.py",), ("control_margin.json",)),
     Job("boat_response", "checks", ("boat_response.py",), ("boat_response.json",)),
     Job(
+        "boat_response_yaw_gain",
+        "checks",
+        (
+            "boat_response.py",
+            "--configs",
+            "configured",
+            "yaw_gain",
+            "--out",
+            "bench/results/boat_response_yaw_gain.json",
+        ),
+        ("boat_response_yaw_gain.json",),
+    ),
+    Job(
         "localize_real",
         "appearance",
         ("localize_real.py", "--queries", "12"),
