@@ -194,9 +194,9 @@ def test_a_measured_yaw_gain_turns_a_boat_its_model_overrates_onto_its_crab_angl
             settled[option] = _settled_rms(rows)
             if option == "measured":
                 gains.append(arb.yaw_gain)
-        assert 0.25 <= gains[-1] < 0.9  # measured 0.25–0.4: the boat turns slower than modelled
-        assert settled["measured"] < 0.7 * settled["model"]  # measured ≈ 0.13 against 0.25 m
-        assert rms["measured"] < 0.8 * rms["model"]  # measured ≈ 0.26 against 0.50 m
+        assert 0.25 <= gains[-1] < 0.9  # measured 0.25–0.26: the boat turns slower than modelled
+        assert settled["measured"] < 0.7 * settled["model"]  # measured 0.17–0.19 vs 0.31–0.51 m
+        assert rms["measured"] < 0.8 * rms["model"]  # measured 0.24–0.34 against 0.39–0.54 m
 
 
 def test_a_measured_yaw_gain_leaves_calm_water_and_a_slow_boat_alone() -> None:
