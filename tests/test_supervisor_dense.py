@@ -188,59 +188,6 @@ def test_settling_on_the_last_node_times_out_into_finished() -> None:
     assert "timed out" in sup.log.last()[0].reason
 
 
-def _past_the_end(sup: Supervisor) -> float:
-    """Play the 3-node path (nodes 0.1 s apart: its playback ends at T0 + 0.2 s) back on small
-    magnitudes; the stamp of its last frame before the end."""
-    for k in range(2):
-        tick(sup, frame(k), m=0.02)
-    return frame(1)
-
-
-def test_a_robot_still_closing_in_on_the_last_node_is_given_time_to_arrive() -> None:
-    """``finish_closing_s``: the settle timeout runs from the magnitude's last new low (3 %
-    under the lowest so far), at most that long after the playback's end."""
-    sup = start(n=3, finish_magnitude=0.001, finish_timeout_s=0.5, finish_closing_s=5.0)
-    t, m = _past_the_end(sup), 0.2
-    for _ in range(25):  # closing in: 5 % a frame for 2.5 s after the end
-        t, m = t + 0.1, m * 0.95
-        assert tick(sup, t, m=m).state is SupervisorState.REPEATING  # past finish_timeout_s
-    for _ in range(4):  # the magnitude stops falling: 0.5 s later it is FINISHED
-        t += 0.1
-        assert tick(sup, t, m=m).state is SupervisorState.REPEATING
-    t += 0.2
-    assert tick(sup, t, m=m).state is SupervisorState.FINISHED
-    assert "after the playback's end" in sup.log.last()[0].reason
-    # bounded: closing in for ever still finishes finish_closing_s + finish_timeout_s after
-    sup = start(n=3, finish_magnitude=1e-12, finish_timeout_s=0.5, finish_closing_s=2.0)
-    end = t = _past_the_end(sup)
-    m = 0.2
-    while sup.state is not SupervisorState.FINISHED:
-        t, m = t + 0.1, m * 0.9
-        tick(sup, t, m=m)
-        assert t < end + 2.0 + 0.5 + 0.3
-    # 0 (a supervisor made alone): the thesis's settle time from the playback's end
-    plain = start(n=3, finish_magnitude=0.001, finish_timeout_s=0.5)
-    end = t = _past_the_end(plain)
-    m = 0.2
-    while plain.state is not SupervisorState.FINISHED:
-        t, m = t + 0.1, m * 0.95
-        tick(plain, t, m=m)
-    assert t < end + 0.5 + 0.2
-
-
-def test_a_boat_waits_for_the_last_node_a_ground_robot_does_not() -> None:
-    import snapnav
-    from snapnav.core.navigator import BOAT_FINISH_CLOSING_S, Navigator, NavigatorConfig
-    from snapnav.errors import ConfigError
-
-    cam = snapnav.kinect_camera()
-    for robot, closing in (("boat", BOAT_FINISH_CLOSING_S), ("diff_drive", 0.0)):
-        nav = Navigator(cam, NavigatorConfig(variant="dense", robot=robot))
-        assert nav.supervisor.config.dense.finish_closing_s == closing
-    with pytest.raises(ConfigError, match="finish_closing_s"):
-        DenseConfig(finish_closing_s=-1.0)
-
-
 def test_node_changed_flags_each_new_node_once() -> None:
     sup = start()
     flags = [tick(sup, T0 + t).node_changed for t in (0.01, 0.05, 0.11, 0.15, 0.21)]

@@ -225,11 +225,6 @@ class NavigatorStep:
         return self.command.obstacle
 
 
-#: How long after the playback's end a boat still closing in on the last node may take to
-#: settle (``DenseConfig.finish_closing_s``).
-BOAT_FINISH_CLOSING_S = 30.0
-
-
 def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
     """The supervisor's config with ``dense.playback = "auto"`` resolved: a ground robot gets
     the playback rate; so does a boat, with the rate bounded below by :data:`BOAT_MIN_RATE`
@@ -237,19 +232,12 @@ def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
     whether it moves). A boat on the thesis's dense law (``arbiter.control.law = "thesis"``)
     keeps the thesis's hold-and-resume playback. ``sparse.passing = "auto"`` is resolved too:
     on for a boat on the boat law with ``arbiter.boat.sparse``, which then drives through the
-    sparse nodes, off otherwise; ``dense.align = "auto"``: on for a ground robot, off for a
-    boat (its along-track translation is barely observed on open water); and
-    ``dense.finish_closing_s = None``: :data:`BOAT_FINISH_CLOSING_S` for a boat (it may reach
-    the path's end behind the playback, still closing in), 0 for a ground robot."""
+    sparse nodes, off otherwise; and ``dense.align = "auto"``: on for a ground robot, off for a
+    boat (its along-track translation is barely observed on open water)."""
     sup = config.supervisor
     if sup.dense.align == "auto":
         align: Literal["on", "off"] = "off" if config.robot == "boat" else "on"
         sup = dataclasses.replace(sup, dense=dataclasses.replace(sup.dense, align=align))
-    if sup.dense.finish_closing_s is None:
-        closing = BOAT_FINISH_CLOSING_S if config.robot == "boat" else 0.0
-        sup = dataclasses.replace(
-            sup, dense=dataclasses.replace(sup.dense, finish_closing_s=closing)
-        )
     boat_law = config.robot == "boat" and config.arbiter.control.law in ("auto", "boat")
     if sup.sparse.passing == "auto":
         on = boat_law and config.arbiter.boat.sparse

@@ -134,15 +134,6 @@ class DenseConfig:
             on the last node until the magnitude falls below this …
         finish_timeout_s: … or this much time has passed; then FINISHED (or, at the end of a
             reversal, the restart).
-        finish_closing_s: while the robot still closes in on the last node (the magnitude
-            reaches a new low, 3 % under the lowest so far), ``finish_timeout_s`` is counted
-            from that low instead of the playback's end — for at most this long after the
-            end. ``None`` (resolved by the navigator): 30 s for a boat, which cannot stop
-            with the playback and may reach the end behind it (traced: ``harbor``, 3 m/s,
-            1 m left of the path, the measured yaw gain: the playback ended with the boat
-            0.84 m short and the run FINISHED 3 s later, still closing in), 0 for a ground
-            robot (the thesis's settle time alone; a supervisor made without a navigator
-            reads ``None`` as 0).
         double_check_after_nodes: nodes advanced from the localized start before the double
             check (thesis: 20) — at least; see ``double_check_after_m``.
         double_check_tolerance_nodes: the double check accepts a localization this close to the
@@ -191,7 +182,6 @@ class DenseConfig:
     pause_timeout_s: float = 10.0
     finish_magnitude: float = 0.05
     finish_timeout_s: float = 3.0
-    finish_closing_s: float | None = None
     double_check_after_nodes: int = 20
     double_check_tolerance_nodes: int = 10
     double_check_after_m: float = 0.6
@@ -225,8 +215,6 @@ class DenseConfig:
         check_positive("dense.pause_timeout_s", self.pause_timeout_s)
         check_positive("dense.finish_magnitude", self.finish_magnitude)
         check_non_negative("dense.finish_timeout_s", self.finish_timeout_s)
-        if self.finish_closing_s is not None:
-            check_non_negative("dense.finish_closing_s", self.finish_closing_s)
         if self.lag_measure not in ("along_command", "magnitude"):
             raise ConfigError(
                 f"dense.lag_measure must be 'along_command' or 'magnitude', "

@@ -150,11 +150,6 @@ class SupervisorStep:
     playback_rate: float = 1.0
 
 
-#: A magnitude this far under the lowest since the playback's end counts as still closing in
-#: on the last node (``DenseConfig.finish_closing_s``).
-CLOSING_GAIN = 0.97
-
-
 def _stamps_and_commands(path: PathLike, n: int) -> tuple[FloatArray, FloatArray]:
     """All node stamps (N,) and recorded commands (N×6) of ``path``: with one query each where
     the path reads them in bulk (a ``PathMap``: ``stamps()``, ``commands()``), else node by
@@ -202,8 +197,6 @@ class Supervisor:
         self._deferred = 0  # double checks of this start deferred on a weak look
         self._playback: DensePlayback | None = None
         self._follower: SparseFollower | None = None
-        #: the lowest magnitude after the playback's end and its stamp (dense.finish_closing_s)
-        self._end_low: tuple[float, float] | None = None
         self._recording = False
         self._recovery: list[NodeRecord] = []
         self._pending: tuple[float, View, HomingResult | None] | None = None
@@ -818,7 +811,6 @@ class Supervisor:
     # -- repeat: the forward run ---------------------------------------------------------------
     def _begin_forward(self, stamp: float, start: int) -> None:
         self._start = start
-        self._end_low = None
         self._rate_at = None
         self._fail_since = None
         self._pause_since = None
@@ -1044,29 +1036,17 @@ class Supervisor:
         """After the playback's end: home on the last node until settled or timed out."""
         cfg = self.config.dense
         assert pb.ended_at is not None
-        ok = homing is not None and homing.ok and math.isfinite(homing.magnitude)
-        closing = cfg.finish_closing_s or 0.0
-        if ok and closing > 0.0 and stamp - pb.ended_at < closing:
-            assert homing is not None
-            if self._end_low is None or homing.magnitude < CLOSING_GAIN * self._end_low[0]:
-                self._end_low = (homing.magnitude, stamp)  # still closing in: wait from here
-        since = pb.ended_at if self._end_low is None else max(pb.ended_at, self._end_low[1])
         if homing is not None and homing.ok and homing.magnitude < cfg.finish_magnitude:
             self._fire(
                 stamp, Trigger.END_OF_PATH,
                 f"settled on the last node (m={homing.magnitude:.3f})", node,
             )  # fmt: skip
-        elif stamp - since >= cfg.finish_timeout_s:
+        elif stamp - pb.ended_at >= cfg.finish_timeout_s:
             m = homing.magnitude if homing is not None else math.inf
-            waited = (
-                f" ({stamp - pb.ended_at:.1f} s after the playback's end)"
-                if since > pb.ended_at
-                else ""
-            )
             self._fire(
                 stamp, Trigger.END_OF_PATH,
                 f"end of playback; settling timed out after {cfg.finish_timeout_s} s "
-                f"(m={m:.3f}){waited}", node,
+                f"(m={m:.3f})", node,
             )  # fmt: skip
         return self._step(node=node, recorded=_ZERO)
 
