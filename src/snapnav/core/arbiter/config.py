@@ -233,8 +233,8 @@ class BoatControlConfig:
       :class:`~snapnav.core.arbiter.robots.BoatModel` is a guess; the simulated catamaran
       turns at about a third of the rate the thrusts are computed for (its yaw drag is four
       times the model's), and in 3 m/s of wind the bow is held 20° off its wanted heading for
-      10 s while the yaw bias learns it. ``"model"``:
-      the model's gain is trusted (K̂ = 1). A dense repeat only (the sparse errors jump).
+      10 s while the yaw bias learns it. ``"model"``: the model's gain is trusted (K̂ = 1).
+      A dense repeat only (the sparse errors jump).
     - ``margin = 2.0``: T_θ ≥ 2·D (phase margin in ``docs/arbiter.md``).
     - ``min_heading_time_s = 1.0``, ``min_along_time_s = 1.0``: never faster than that.
     - ``max_approach_rad = 0.3``: the heading towards the path, as the ground robot's (the

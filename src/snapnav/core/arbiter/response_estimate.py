@@ -147,10 +147,8 @@ class ResponseEstimate:
         >>> round(est.gain_at(0.5), 2)
         0.33
         """
-        if not (math.isfinite(tau_s) and tau_s > 0.0) or self._data_s <= 0.0:
-            return math.nan
-        i = int(np.argmin(np.abs(np.log(CANDIDATES_S / tau_s))))
-        return float(self.gains()[i])
+        i = self._learnt_candidate(tau_s)
+        return math.nan if i is None else float(self.gains()[i])
 
     def fit_ratio(self, tau_s: float) -> float:
         """How much worse the candidate nearest to ``tau_s`` explains the measured motion than
@@ -167,11 +165,18 @@ class ResponseEstimate:
         >>> est.fit_ratio(4.0) < 1.5 < est.fit_ratio(0.5)
         True
         """
-        if not (math.isfinite(tau_s) and tau_s > 0.0) or self._data_s <= 0.0:
+        i = self._learnt_candidate(tau_s)
+        if i is None:
             return math.nan
         var = self.variances()
-        i = int(np.argmin(np.abs(np.log(CANDIDATES_S / tau_s))))
         return float(var[i] / max(float(var.min()), 1e-15))
+
+    def _learnt_candidate(self, tau_s: float) -> int | None:
+        """The candidate nearest to ``tau_s`` once a window was learnt; None before, or for a
+        ``tau_s`` that is not a positive number."""
+        if not (math.isfinite(tau_s) and tau_s > 0.0) or self._data_s <= 0.0:
+            return None
+        return _nearest(tau_s)
 
     def predicted(self, tau_s: float | None = None) -> tuple[float, float]:
         """(r̂, K̂): the response the measured model predicts now for the commands sent so far,
@@ -180,7 +185,7 @@ class ResponseEstimate:
         tau = self._value if tau_s is None else float(tau_s)
         if not (math.isfinite(self._value) and math.isfinite(tau) and tau > 0.0):
             return math.nan, math.nan
-        i = int(np.argmin(np.abs(np.log(CANDIDATES_S / tau))))
+        i = _nearest(tau)
         gain = float(self.gains()[i])
         return gain * float(self._r[i]), gain
 
@@ -236,6 +241,11 @@ class ResponseEstimate:
         step = math.log(2.0) * tick_s / self.doubling_s  # at most ×2 per doubling_s
         change = max(-step, min(step, math.log(best / self._value)))
         self._value *= math.exp(change)
+
+
+def _nearest(tau_s: float) -> int:
+    """The index of the candidate time constant nearest to ``tau_s`` > 0 (in log τ)."""
+    return int(np.argmin(np.abs(np.log(CANDIDATES_S / tau_s))))
 
 
 def _parabola_minimum(var: NDArray[np.float64], i: int) -> float:
