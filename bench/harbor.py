@@ -24,6 +24,9 @@ scale with the wind (:func:`water`):
 - ``--yaw-gain measured``: every run (but the twist-only ones) with
   ``BoatControlConfig.yaw_gain = "measured"`` (the yaw-rate command divided by the yaw gain
   measured online);
+- ``--compass-sigma-deg``, ``--compass-bias-deg``: that compass's noise a frame and bias a
+  run (σ, degrees; 1 and 1 by default; 0 and 0: an exact heading, the bound of what a better
+  heading sensor could give);
 - ``--append``: keep the runs of an earlier invocation in ``--out`` (each invocation's command
   and commit are recorded), so that parts can run in parallel.
 
@@ -296,6 +299,18 @@ def main(argv: list[str] | None = None) -> int:
         help="the boat has a compass on both runs (σ 1° a frame, bias σ 1° a run), fused",
     )
     ap.add_argument(
+        "--compass-sigma-deg",
+        type=float,
+        default=None,
+        help="with --compass: its noise σ a frame in degrees (default 1; 0: exact)",
+    )
+    ap.add_argument(
+        "--compass-bias-deg",
+        type=float,
+        default=None,
+        help="with --compass: its bias σ a run in degrees (default 1; 0: none)",
+    )
+    ap.add_argument(
         "--drift-start",
         choices=("steady", "uncertain"),
         default="steady",
@@ -314,7 +329,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.half:
         sc = sc.with_(camera=half_resolution(sc.camera))
     if args.compass:
-        sc = sc.with_(sensor=replace(sc.sensor, compass=Compass(enabled=True)))
+        compass = Compass(enabled=True)
+        if args.compass_sigma_deg is not None:
+            compass = replace(compass, sigma_rad=math.radians(args.compass_sigma_deg))
+        if args.compass_bias_deg is not None:
+            compass = replace(compass, bias_sigma_rad=math.radians(args.compass_bias_deg))
+        sc = sc.with_(sensor=replace(sc.sensor, compass=compass))
     results: dict[str, Any] = {
         "benchmark": "harbor",
         "commit": git_commit(),
@@ -323,6 +343,8 @@ def main(argv: list[str] | None = None) -> int:
         "command": " ".join(["python bench/harbor.py", *(sys.argv[1:] if argv is None else argv)]),
         "resolution": [sc.camera.width, sc.camera.height],
         "compass": sc.sensor.compass.enabled,
+        "compass_sigma_deg": math.degrees(sc.sensor.compass.sigma_rad),
+        "compass_bias_deg": math.degrees(sc.sensor.compass.bias_sigma_rad),
         "dock_radius_m": DOCK_RADIUS_M,
         "water": "wind towards -y ± U(30°) per seed (seed 0: -y), gusts σ 0.2 τ 3 s, waves "
                  "0.25 m × wind/3 m/s, period 2 s",

@@ -78,6 +78,13 @@ SEEDS_UNCERTAIN = "harbor_compass_seeds_uncertain.json"
 COMPASS_UNCERTAIN = "harbor_compass_uncertain.json"
 COMPASS_YAW_GAIN = "harbor_compass_yaw_gain.json"
 SEEDS_YAW_GAIN = "harbor_compass_seeds_yaw_gain.json"
+COMPASS_EXACT = "harbor_compass_exact.json"
+#: ``harbor.py`` with an exact compass (no noise, no bias), dense, calm and 3 m/s, every start
+EXACT_ARGV = (
+    "harbor.py", "--compass", "--compass-sigma-deg", "0", "--compass-bias-deg", "0",
+    "--winds", "0", "3", "--all-starts", "0", "3", "--no-sparse",
+    "--out", f"bench/results/{COMPASS_EXACT}",
+)  # fmt: skip
 
 
 def _harbor_compass(out: str, *more: str) -> tuple[str, ...]:
@@ -308,6 +315,12 @@ JOBS: tuple[Job, ...] = (
         "long",
         _harbor_seeds("0", "1.5", "3", compass=True),
         ("harbor_compass_seeds.json",),
+    ),
+    Job(
+        "harbor_compass_exact",
+        "long",
+        EXACT_ARGV,
+        (COMPASS_EXACT,),
     ),
     Job("boat_observability", "long", ("boat_observability.py",), ("boat_observability.json",)),
     Job(
