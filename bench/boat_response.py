@@ -12,7 +12,10 @@ starts on the path and 1 m either side, calm water and cross winds of 1.5 and 3 
   (its own steady-state inverse, as a user wiring ``cmd_vel`` to thrusters would).
 
 Per configuration and case: lateral RMS and max after 100 s (settled), the largest |y| and
-|heading| over the run; "holds" = settled max ≤ 0.3 m. This is a benchmark: it asserts nothing.
+|heading| over the run; "holds" = settled max ≤ 0.3 m; and, for the starts beside the path, the
+approach: the lateral RMS over the first 50 s (as long as a `harbor` run) and how far the boat
+overshoots to the path's other side — what a start 1 m off costs with measurements nearly
+exact (σ 1 cm and 0.01 rad a frame). This is a benchmark: it asserts nothing.
 
     .venv/bin/python bench/boat_response.py                 # → results/boat_response.json
     .venv/bin/python bench/boat_response.py --seeds 2 --out /tmp/b.json
@@ -45,6 +48,7 @@ LOAD_AT_START = load_average()
 WINDS = (0.0, 1.5, 3.0)
 STARTS = (0.0, 1.0, -1.0)
 SECONDS = 150.0
+APPROACH_S = 50.0  # the approach's window: about as long as a `harbor` repeat run
 NOISE = 0.01  # σ of the homing's x, y (m) and heading (rad) per frame
 
 CONFIGS: dict[str, BoatControlConfig] = {
@@ -71,6 +75,8 @@ def one(config: BoatControlConfig, boat: str, wind: float, start: float, seed: i
     )  # fmt: skip
     t, y, yaw = rows[:, 0], rows[:, 2], rows[:, 3]
     late = t > 100.0
+    first = t < APPROACH_S
+    overshoot = float(max(0.0, (-math.copysign(1.0, start) * y).max())) if start else 0.0
     return {
         "boat": boat, "wind_mps": wind, "start_y_m": start, "seed": seed,
         "settled_rms_m": float(np.sqrt(np.mean(y[late] ** 2))),
@@ -78,6 +84,8 @@ def one(config: BoatControlConfig, boat: str, wind: float, start: float, seed: i
         "max_m": float(np.abs(y).max()),
         "max_heading_deg": float(np.degrees(np.abs(yaw).max())),
         "holds": bool(np.abs(y[late]).max() <= 0.3),
+        "approach_rms_m": float(np.sqrt(np.mean(y[first] ** 2))),
+        "overshoot_m": overshoot,
         "measured_response_s": [None if not math.isfinite(v) else v for v in arb.response_s],
     }  # fmt: skip
 
@@ -90,6 +98,8 @@ def summary(runs: list[dict]) -> dict[str, Any]:
             if not rs:
                 continue
             rms = np.array([r["settled_rms_m"] for r in rs])
+            beside = [r for r in rs if r["start_y_m"] != 0.0]
+            approach = np.array([r["approach_rms_m"] for r in beside]) if beside else None
             out[f"{boat} wind {wind:g}"] = {
                 "runs": len(rs),
                 "holds": sum(r["holds"] for r in rs),
@@ -97,6 +107,14 @@ def summary(runs: list[dict]) -> dict[str, Any]:
                 "settled_rms_worst_m": round(float(rms.max()), 3),
                 "max_worst_m": round(max(r["max_m"] for r in rs), 3),
             }
+            if approach is not None:
+                out[f"{boat} wind {wind:g}"].update(
+                    approach_rms_median_m=round(float(np.median(approach)), 3),
+                    approach_rms_best_m=round(float(approach.min()), 3),
+                    overshoot_median_m=round(
+                        float(np.median([r["overshoot_m"] for r in beside])), 3
+                    ),
+                )
     return out
 
 
@@ -124,7 +142,10 @@ def main(argv: list[str] | None = None) -> int:
             rms, worst = row["settled_rms_median_m"], row["settled_rms_worst_m"]
             print(
                 f"{name:10s} {key:18s} holds {row['holds']}/{row['runs']}, settled RMS median "
-                f"{100 * rms:.1f} cm, worst {100 * worst:.1f} cm, max {row['max_worst_m']:.2f} m"
+                f"{100 * rms:.1f} cm, worst {100 * worst:.1f} cm, max {row['max_worst_m']:.2f} m; "
+                f"from ±1 m: RMS over {APPROACH_S:g} s median "
+                f"{100 * row.get('approach_rms_median_m', math.nan):.1f} cm, overshoot median "
+                f"{100 * row.get('overshoot_median_m', math.nan):.1f} cm"
             )
     results["wall_s"] = time.perf_counter() - started
     results["provenance"] = provenance(LOAD_AT_START)
