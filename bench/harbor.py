@@ -27,6 +27,8 @@ scale with the wind (:func:`water`):
 - ``--compass-sigma-deg``, ``--compass-bias-deg``: that compass's noise a frame and bias a
   run (σ, degrees; 1 and 1 by default; 0 and 0: an exact heading, the bound of what a better
   heading sensor could give);
+- ``--measure-response``: the simulated boat's runs (not only the mismatched boat's) with
+  ``BoatControlConfig.measure_response = True``;
 - ``--append``: keep the runs of an earlier invocation in ``--out`` (each invocation's command
   and commit are recorded), so that parts can run in parallel.
 
@@ -322,6 +324,11 @@ def main(argv: list[str] | None = None) -> int:
         default="model",
         help="BoatControlConfig.yaw_gain (measured: the yaw command divided by the gain measured)",
     )
+    ap.add_argument(
+        "--measure-response",
+        action="store_true",
+        help="BoatControlConfig.measure_response on for the simulated boat's runs too",
+    )
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     started = time.perf_counter()
@@ -357,8 +364,10 @@ def main(argv: list[str] | None = None) -> int:
                             "nodes": {v: len(p) for v, p in taught.paths.items()}}  # fmt: skip
     log(f"taught: {results['teach']}")
     factory = no_taught_depth_navigator if args.no_taught_depth else default_navigator
-    if args.drift_start != "steady" or args.yaw_gain != "model":
-        factory = boat_navigator(drift_start=args.drift_start, yaw_gain=args.yaw_gain)
+    if args.drift_start != "steady" or args.yaw_gain != "model" or args.measure_response:
+        factory = boat_navigator(drift_start=args.drift_start, yaw_gain=args.yaw_gain,
+                                 measure_response=args.measure_response)  # fmt: skip
+    results["measure_response"] = args.measure_response
     results["drift_start"] = args.drift_start
     results["yaw_gain"] = args.yaw_gain
     for wind in args.winds:

@@ -79,6 +79,10 @@ COMPASS_UNCERTAIN = "harbor_compass_uncertain.json"
 COMPASS_YAW_GAIN = "harbor_compass_yaw_gain.json"
 SEEDS_YAW_GAIN = "harbor_compass_seeds_yaw_gain.json"
 COMPASS_EXACT = "harbor_compass_exact.json"
+COMPASS_MEASURED = "harbor_compass_measured.json"
+MEASURED = "harbor_measured.json"
+#: ``harbor.py`` dense, calm and 3 m/s, every start, the default against measure_response
+DENSE_0_3 = ("--winds", "0", "3", "--all-starts", "0", "3", "--no-sparse")
 #: ``harbor.py`` with an exact compass (no noise, no bias), dense, calm and 3 m/s, every start
 EXACT_ARGV = (
     "harbor.py", "--compass", "--compass-sigma-deg", "0", "--compass-bias-deg", "0",
@@ -321,6 +325,24 @@ JOBS: tuple[Job, ...] = (
         "long",
         EXACT_ARGV,
         (COMPASS_EXACT,),
+    ),
+    Job(
+        "harbor_compass_measured",
+        "long",
+        _harbor_compass(COMPASS_MEASURED, "--measure-response"),
+        (COMPASS_MEASURED,),
+    ),
+    Job(
+        "harbor_dense",
+        "long",
+        ("harbor.py", *DENSE_0_3, "--out", "bench/results/harbor_dense.json"),
+        ("harbor_dense.json",),
+    ),
+    Job(
+        "harbor_measured",
+        "long",
+        ("harbor.py", *DENSE_0_3, "--measure-response", "--out", f"bench/results/{MEASURED}"),
+        (MEASURED,),
     ),
     Job("boat_observability", "long", ("boat_observability.py",), ("boat_observability.json",)),
     Job(
