@@ -150,12 +150,19 @@ def test_the_timing_uses_the_slower_of_configured_and_measured_within_the_bound(
 
 
 MEASURED = BoatControlConfig(measure_response=True)
+CONFIGURED = BoatControlConfig(measure_response=False)  # response_s trusted
+
+
+def test_the_response_is_measured_by_default() -> None:
+    assert BoatControlConfig().measure_response is True
+    assert BoatControlConfig() == MEASURED
 
 
 def test_a_slow_boat_holds_its_heading_when_its_response_is_measured() -> None:
     """Masses × 2, drag × 0.5, thrusts lagging 1 s, commanded through the twist only: scheduled
-    on the configured 0.5 s response (the default) its heading swings ever wider; with its
-    response measured it returns from 1 m beside the path and stays there."""
+    on the configured 0.5 s response (``measure_response=False``) its heading swings ever
+    wider; with its response measured (the default) it returns from 1 m beside the path and
+    stays there."""
     t_end = 150.0
     rows, arb, _ = run(Water.calm(), 1.0, t_end, heavy_boat(), thrusts=False, config=MEASURED)
     t, y, yaw = rows[:, 0], rows[:, 2], rows[:, 3]
@@ -169,8 +176,10 @@ def test_a_slow_boat_holds_its_heading_when_its_response_is_measured() -> None:
     assert surge > 4 * MEASURED.response_s
     want = min(surge, MEASURED.max_response_s) - MEASURED.response_s
     assert arb.surge_lead_s == pytest.approx(want)
-    rows, plain_arb, _ = run(Water.calm(), 1.0, t_end, heavy_boat(), thrusts=False)
-    assert plain_arb.surge_lead_s > 1.0  # the lead is on by default (measured 3.7 s)
+    rows, plain_arb, _ = run(
+        Water.calm(), 1.0, t_end, heavy_boat(), thrusts=False, config=CONFIGURED
+    )
+    assert plain_arb.surge_lead_s > 1.0  # the lead is on without it too (measured 3.7 s)
     no_lead = BoatControlConfig(surge_lead=False)
     _, off_arb, _ = run(Water.calm(), 1.0, 20.0, heavy_boat(), thrusts=False, config=no_lead)
     assert off_arb.surge_lead_s == 0.0
@@ -182,7 +191,7 @@ def test_the_nominal_boat_is_not_compensated_and_keeps_its_tuning() -> None:
     tau = arb.response_s[0]
     assert math.isnan(tau) or tau < 4 * MEASURED.response_s  # not slow: nothing changes
     assert arb.surge_lead_s == 0.0  # its speed responds in ≈ 1.1 s: no lead either
-    plain, _, _ = run(Water.calm(), 1.0, 150.0)
+    plain, _, _ = run(Water.calm(), 1.0, 150.0, config=CONFIGURED)
     np.testing.assert_allclose(rows, plain)
 
 
@@ -203,7 +212,7 @@ def test_a_bow_turned_by_gusts_is_not_taken_for_a_slow_boat() -> None:
     yaw_s, surge_s = arb.response_s
     assert yaw_s > 4 * MEASURED.response_s  # the models were fooled …
     assert yaw_s > YAW_PER_SURGE * surge_s  # … far beyond the surge's response
-    plain, _, _ = run(gusts, 0.0, 150.0, **kw)  # type: ignore[arg-type]
+    plain, _, _ = run(gusts, 0.0, 150.0, config=CONFIGURED, **kw)  # type: ignore[arg-type]
     late = rows[:, 0] > 100.0
     rms, rms_plain = (float(np.sqrt(np.mean(r[late, 2] ** 2))) for r in (rows, plain))
     assert rms < rms_plain + 0.05  # … and the boat holds its line as with it off

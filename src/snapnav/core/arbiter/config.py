@@ -191,7 +191,7 @@ class BoatControlConfig:
 
     put the three lateral poles (heading, cross track, drift integral) on the real axis (no
     overshoot; the slowest, the drift being learnt, at ≈ −0.095/T_θ) and a constant drift
-    leaves no lasting offset. With ``measure_response`` (opt-in) the arbiter measures how long
+    leaves no lasting offset. With ``measure_response`` (the default) the arbiter measures how long
     the boat takes to follow its yaw-rate commands (:mod:`snapnav.core.arbiter.response_estimate`)
     and, for a boat that turns far slower than ``response_s``, speeds its yaw response up
     through the measured model and schedules the heading loop on what remains
@@ -203,7 +203,7 @@ class BoatControlConfig:
     - ``response_s = 0.5``: how long the boat takes at least to follow a speed or yaw-rate
       command (the :class:`~snapnav.core.arbiter.robots.BoatStage` inverts its model with a
       proportional boost). A slower boat: its measured value, or ``measure_response``.
-    - ``measure_response = False``: True identifies the boat's yaw-rate and surge response
+    - ``measure_response = True``: identifies the boat's yaw-rate and surge response
       online (a bank of first-order models with fitted gain against the
       heading error homing measures,
       :class:`~snapnav.core.arbiter.response_estimate.ResponseEstimate`).
@@ -216,9 +216,11 @@ class BoatControlConfig:
       response measured at τ̂ > 4·``response_s`` takes the dense feed-forward's speed
       min(τ̂, ``max_response_s``) − ``response_s`` ahead on the path
       (:attr:`~snapnav.core.arbiter.arbiter.Arbiter.surge_lead_s`), so that the boat slows for
-      the path's end in time. Off by default: in 3 m/s gusts the wind turns the bow more
-      than the commands do and the identification is sometimes fooled into 16 s
-      (``docs/boat.md``).
+      the path's end in time. On by default: it changes nothing for a boat that responds
+      as configured (the simulated catamaran's runs in ``harbor`` are the same to the
+      millimetre with and without it, calm and 3 m/s, with and without a compass) and lets a
+      boat far slower than its model hold its line (``docs/boat.md``). False: trust
+      ``response_s``.
     - ``yaw_gain = "measured"``: the yaw-rate command is divided by the boat's measured yaw
       gain K̂ — the yaw rate it makes per unit commanded, with the wind's and the model's
       errors in it — ωz ← ωz/max(K̂, 1/``max_response_boost``), once the yaw response models
@@ -298,7 +300,7 @@ class BoatControlConfig:
     max_along_correction_mps: float = 0.15
     min_steerage_mps: float = 0.12
     min_lookahead_speed_mps: float = 0.1
-    measure_response: bool = False
+    measure_response: bool = True
     max_response_s: float = 12.0
     max_response_boost: float = 4.0
     sparse: bool = True
