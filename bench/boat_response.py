@@ -52,9 +52,9 @@ APPROACH_S = 50.0  # the approach's window: about as long as a `harbor` repeat r
 NOISE = 0.01  # σ of the homing's x, y (m) and heading (rad) per frame
 
 CONFIGS: dict[str, BoatControlConfig] = {
-    "configured": BoatControlConfig(measure_response=False),  # the default: response_s alone
-    "measured": BoatControlConfig(measure_response=True),  # opt-in: the response measured
-    "yaw_gain": BoatControlConfig(yaw_gain="measured"),  # opt-in: the yaw gain measured
+    "configured": BoatControlConfig(measure_response=False),  # response_s alone
+    "measured": BoatControlConfig(measure_response=True),  # the default: the response measured
+    "yaw_gain": BoatControlConfig(yaw_gain="measured"),  # the default and the yaw gain measured
 }
 
 

@@ -148,7 +148,7 @@ JOBS: tuple[Job, ...] = (
         (
             "boat_response.py",
             "--configs",
-            "configured",
+            "measured",
             "yaw_gain",
             "--out",
             "bench/results/boat_response_yaw_gain.json",
