@@ -81,6 +81,7 @@ SEEDS_YAW_GAIN = "harbor_compass_seeds_yaw_gain.json"
 COMPASS_EXACT = "harbor_compass_exact.json"
 COMPASS_MEASURED = "harbor_compass_measured.json"
 MEASURED = "harbor_measured.json"
+SEEDS_MEASURED = "harbor_compass_seeds_measured.json"
 #: ``harbor.py`` dense, calm and 3 m/s, every start, the default against measure_response
 DENSE_0_3 = ("--winds", "0", "3", "--all-starts", "0", "3", "--no-sparse")
 #: ``harbor.py`` with an exact compass (no noise, no bias), dense, calm and 3 m/s, every start
@@ -331,6 +332,12 @@ JOBS: tuple[Job, ...] = (
         "long",
         _harbor_compass(COMPASS_MEASURED, "--measure-response"),
         (COMPASS_MEASURED,),
+    ),
+    Job(
+        "harbor_compass_seeds_measured",
+        "long",
+        (*_harbor_seeds("0", "1.5", "3", compass=True, out=SEEDS_MEASURED), "--measure-response"),
+        (SEEDS_MEASURED,),
     ),
     Job(
         "harbor_dense",
