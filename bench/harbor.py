@@ -13,8 +13,10 @@ scale with the wind (:func:`water`):
   the navigator's model (mass and added mass × 2, every drag × 0.5, thrusts lagging 1 s),
   commanded through the twist only (its own steady-state inverse turns the twist into thrusts,
   as a user wiring ``cmd_vel`` to thrusters would), with the default ``response_s`` and with
-  ``response_s = 2`` s; ``--mismatch-starts``: that boat also from the other four starts, and
-  from all five with ``measure_response`` on.
+  ``response_s = 2`` s, both with ``measure_response`` off (``response_s`` trusted);
+  ``--mismatch-starts``: that boat also from the other four starts, and from all five with
+  ``measure_response`` on (the default since it measured the same for the nominal boat; these
+  runs' labels end in "measure_response").
 - ``--twist-only``: the dense runs again (seed 0, the same starts) with the simulated boat
   commanded through the twist only, its own steady-state inverse turning ``twist_robot`` into
   thrusts, with ``BoatControlConfig.twist_output`` ``"thrust"`` (the default) and
