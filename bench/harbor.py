@@ -30,7 +30,8 @@ scale with the wind (:func:`water`):
   run (σ, degrees; 1 and 1 by default; 0 and 0: an exact heading, the bound of what a better
   heading sensor could give);
 - ``--measure-response``: the simulated boat's runs (not only the mismatched boat's) with
-  ``BoatControlConfig.measure_response = True``;
+  ``BoatControlConfig.measure_response = True`` — the default since 542c635; kept so that the
+  comparison that made it the default can be run again;
 - ``--append``: keep the runs of an earlier invocation in ``--out`` (each invocation's command
   and commit are recorded), so that parts can run in parallel.
 
@@ -61,6 +62,7 @@ import numpy as np
 
 from closed_loop import git_commit, log
 from provenance import load_average, provenance
+from snapnav.core.arbiter.config import BoatControlConfig
 from snapnav.report.simulation import jsonable
 from snapnav.sim import render
 from snapnav.sim.dynamics import BoatPhysics, BoatPlant, Water
@@ -329,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--measure-response",
         action="store_true",
-        help="BoatControlConfig.measure_response on for the simulated boat's runs too",
+        help="BoatControlConfig.measure_response on for the simulated boat's runs (the default)",
     )
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
@@ -367,9 +369,10 @@ def main(argv: list[str] | None = None) -> int:
     log(f"taught: {results['teach']}")
     factory = no_taught_depth_navigator if args.no_taught_depth else default_navigator
     if args.drift_start != "steady" or args.yaw_gain != "model" or args.measure_response:
+        measured = {"measure_response": True} if args.measure_response else {}
         factory = boat_navigator(drift_start=args.drift_start, yaw_gain=args.yaw_gain,
-                                 measure_response=args.measure_response)  # fmt: skip
-    results["measure_response"] = args.measure_response
+                                 **measured)  # fmt: skip
+    results["measure_response"] = args.measure_response or BoatControlConfig().measure_response
     results["drift_start"] = args.drift_start
     results["yaw_gain"] = args.yaw_gain
     for wind in args.winds:

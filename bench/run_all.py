@@ -86,8 +86,7 @@ SEEDS_MEASURED = "harbor_compass_seeds_measured.json"
 DENSE_0_3 = ("--winds", "0", "3", "--all-starts", "0", "3", "--no-sparse")
 #: ``harbor.py`` with an exact compass (no noise, no bias), dense, calm and 3 m/s, every start
 EXACT_ARGV = (
-    "harbor.py", "--compass", "--compass-sigma-deg", "0", "--compass-bias-deg", "0",
-    "--winds", "0", "3", "--all-starts", "0", "3", "--no-sparse",
+    "harbor.py", "--compass", "--compass-sigma-deg", "0", "--compass-bias-deg", "0", *DENSE_0_3,
     "--out", f"bench/results/{COMPASS_EXACT}",
 )  # fmt: skip
 
