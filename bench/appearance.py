@@ -61,6 +61,7 @@ from snapnav.sim.appearance import (
     PRESETS,
     Appearance,
     Season,
+    appearance_preset,
     apply_appearance,
     recolour,
 )
@@ -329,7 +330,7 @@ def closed_loop_part(
             reference = taught.path_poses()
             limit = time_limit(sc, taught.duration_s)
             for name in presets:
-                sim.scenario = sc.with_(repeat_appearance=PRESETS[name])
+                sim.scenario = sc.with_(repeat_appearance=appearance_preset(name))
                 for v, (lat, deg) in ((v, st) for v in variants for st in starts):
                     start = repeat_start(sc, lat, math.radians(deg))
                     r = repeat(sim, taught.paths[v], reference, v, start, limit, factory=make,

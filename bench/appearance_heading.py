@@ -8,12 +8,16 @@ truth is exact and the scenes have parallax and depth. Worlds: procedural ground
 teach light; the current view rendered at that node moved by lateral and forward
 U(−0.03, 0.03) m and turned U(−15°, 15°) (the protocol's "same place, another time"), under one
 appearance preset (:data:`snapnav.sim.appearance.PRESETS`: exposure, gamma, hunting exposure,
-dusk, moving shadows, season) at a random time. The true shift is fx·tan(ψ* − ψ), the shift of
-a distant point at the image centre (the convention of ``HomingResult.shift_px``: a snapshot
-turned to the left gives a positive shift); a scene point 1 m away adds at most about 16 px of
-parallax to it, less than the tolerance. ``true_shift_px`` is kept too: the median over the
-snapshot's pixels with depth of u* − u (u where the same 3-D point falls in the current view),
-which the floor's parallax pulls away from the heading.
+dusk, moving shadows, season) or one of the combinations of presets
+(:data:`snapnav.sim.appearance.COMBINATIONS`, ``--combinations``: a season at dusk, a sunny
+hour with moving shadows, a hunting exposure in another season; rates per combination and
+``combinations`` over them, ``all`` stays the single presets) at a random time. The true
+shift is fx·tan(ψ* − ψ), the shift of a distant point at the image centre (the convention of
+``HomingResult.shift_px``: a snapshot turned to the left gives a positive shift); a scene point
+1 m away adds at most about 16 px of parallax to it, less than the tolerance.
+``true_shift_px`` is kept too: the median over the snapshot's pixels with depth of u* − u (u
+where the same 3-D point falls in the current view), which the floor's parallax pulls away
+from the heading.
 
 Estimates, with the navigator's default homing for a ground robot: ``vote``
 (``HomingResult.shift_px``, the histogram vote of all matches), ``inliers``
@@ -34,6 +38,7 @@ import json
 import math
 import sys
 import time
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +50,7 @@ from provenance import load_average, provenance
 from snapnav.core.camera import CameraModel
 from snapnav.core.navigator import Navigator, NavigatorConfig
 from snapnav.sim import runner
-from snapnav.sim.appearance import PRESETS
+from snapnav.sim.appearance import COMBINATIONS, PRESETS, appearance_preset
 from snapnav.sim.poses import Pose2D, wrap_angle
 from snapnav.sim.procedural.scenario import procedural_scenario
 from snapnav.sim.procedural.variation import Variation
@@ -91,9 +96,13 @@ def true_shift_px(
 
 
 def render_pairs(
-    kind: str, seed: int, n_nodes: int, rng: np.random.Generator
-) -> tuple[CameraModel, list[dict[str, Any]]]:
-    """Teach one world, then render ``n_nodes`` snapshot / current pairs under every preset."""
+    kind: str, seed: int, n_nodes: int, rng: np.random.Generator,
+    combinations: tuple[str, ...] = COMBINATIONS,
+) -> tuple[CameraModel, list[dict[str, Any]]]:  # fmt: skip
+    """Teach one world, then render ``n_nodes`` snapshot / current pairs under every preset and
+    every combination of presets in ``combinations``. The combinations draw their poses from
+    a generator of their own (seeded by the world and the combination), so the presets' pairs
+    are the same with or without them."""
     sc = procedural_scenario(kind, seed, Variation.fixed())
     pairs: list[dict[str, Any]] = []
     with Simulation(sc) as sim:
@@ -107,19 +116,19 @@ def render_pairs(
             sim.place(pose)
             frame = sim.capture(0.0)
             targets.append((int(k), pose, frame))
-        for light in PRESETS:
-            if light == "same":
-                continue
-            sim.set_appearance(PRESETS[light])
+        lights = [(name, rng) for name in PRESETS if name != "same"]
+        lights += [(name, _own_rng(sc.name, name)) for name in combinations]
+        for light, gen in lights:
+            sim.set_appearance(appearance_preset(light))
             for k, pose, target in targets:
-                turn = math.radians(float(rng.uniform(-15, 15)))
+                turn = math.radians(float(gen.uniform(-15, 15)))
                 now = pose.offset(
-                    lateral_m=float(rng.uniform(-0.03, 0.03)),
-                    forward_m=float(rng.uniform(-0.03, 0.03)),
+                    lateral_m=float(gen.uniform(-0.03, 0.03)),
+                    forward_m=float(gen.uniform(-0.03, 0.03)),
                     heading_rad=turn,
                 )
                 sim.place(now)
-                frame = sim.capture(float(rng.uniform(0.0, 10.0)))
+                frame = sim.capture(float(gen.uniform(0.0, 10.0)))
                 pairs.append(
                     {
                         "world": sc.name,
@@ -133,6 +142,11 @@ def render_pairs(
                 )
         sim.set_appearance(None)
     return sc.camera, pairs
+
+
+def _own_rng(world: str, light: str) -> np.random.Generator:
+    """A generator for one world and one combination of presets (stable across runs)."""
+    return np.random.default_rng(zlib.crc32(f"{world}:{light}".encode()))
 
 
 def evaluate(cam: CameraModel, pairs: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -165,8 +179,12 @@ def evaluate(cam: CameraModel, pairs: list[dict[str, Any]]) -> list[dict[str, An
 
 def rates(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for light in [*(k for k in PRESETS if k != "same"), "all"]:
-        sel = [r for r in rows if light in ("all", r["light"])]
+    presets = [k for k in PRESETS if k != "same"]
+    combos = sorted({r["light"] for r in rows} - set(presets))
+    groups = {k: [k] for k in presets} | {"all": presets}
+    groups |= {k: [k] for k in combos} | ({"combinations": combos} if combos else {})
+    for light, members in groups.items():
+        sel = [r for r in rows if r["light"] in members]
         if sel:
             out[light] = {"n": len(sel)} | {
                 est: float(np.mean([r[f"{est}_error"] for r in sel]))
@@ -181,15 +199,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--worlds", type=int, default=6, help="procedural worlds (kinds in turn)")
     ap.add_argument("--nodes", type=int, default=6, help="snapshots per world")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--combinations", default=",".join(COMBINATIONS),
+                    help="presets joined by '+' to measure too ('' for none)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
+    combinations = tuple(c for c in args.combinations.split(",") if c)
+    for c in combinations:
+        appearance_preset(c)  # an unknown name fails before anything is rendered
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     cam = None
     for w in range(args.worlds):
         kind, seed = KINDS[w % len(KINDS)], 100 + w // len(KINDS)
-        cam, pairs = render_pairs(kind, seed, args.nodes, rng)
+        cam, pairs = render_pairs(kind, seed, args.nodes, rng, combinations)
         rows += evaluate(cam, pairs)
         print(f"  proc:{kind}:{seed}: {len(pairs)} pairs ({time.perf_counter() - t0:.0f} s)",
               flush=True)  # fmt: skip
@@ -207,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1, default=float) + "\n", encoding="utf-8")
     for light, r in out["rates"].items():
-        print(f"{light:>8}: n {r['n']:3d}  vote {100 * r['vote']:5.1f} %  inliers "
+        print(f"{light:>14}: n {r['n']:3d}  vote {100 * r['vote']:5.1f} %  inliers "
               f"{100 * r['inliers']:5.1f} %  twist {100 * r['twist']:5.1f} %  "
               f"median inliers {r['median_inliers']:.0f}")  # fmt: skip
     return 0

@@ -55,6 +55,13 @@ the same as without) and with ``ExperienceConfig.localize_auto``.
     .venv/bin/python bench/localize_map.py --experience season --auto
                                                   # localize_map_experience_auto.json
 
+Combinations (``--combinations``, a separate results file): the queries of the teach run's light
+rendered again, same poses and times, under each combination of presets of
+``snapnav.sim.appearance.COMBINATIONS`` (a season at dusk, a sunny hour with moving shadows, a
+hunting exposure in another season) and localized on the map as above.
+
+    .venv/bin/python bench/localize_map.py --combinations   # localize_map_combinations.json
+
 A benchmark, never a test: it asserts nothing and reports what it measured.
 """
 
@@ -84,7 +91,7 @@ from snapnav.core.localize.search import build_index, stored_index
 from snapnav.core.navigator import PLACE_INDEX_KEY, Navigator, NavigatorConfig
 from snapnav.core.path import MapMetadata
 from snapnav.sim import runner
-from snapnav.sim.appearance import PRESETS
+from snapnav.sim.appearance import COMBINATIONS, PRESETS, appearance_preset
 from snapnav.sim.poses import Pose2D, wrap_angle
 from snapnav.sim.procedural.scenario import procedural_scenario
 from snapnav.sim.procedural.variation import Variation
@@ -232,11 +239,53 @@ def _render_drive(
     return {"world": world, "first_frame": start, "frames": n, "start_node": first + 20}
 
 
+def combination_queries(
+    truth: dict[str, Any], lights: tuple[str, ...], fresh: bool = False
+) -> dict[str, Any]:
+    """``truth`` with the queries of ``lights`` (presets joined by '+') added: the poses and
+    times of the teach light's queries rendered under each (cached beside the map)."""
+    key = hashlib.sha1(json.dumps([truth["frames_file"], lights]).encode()).hexdigest()[:10]
+    frames_file = CACHE / f"combinations_{key}.npz"
+    same = [q for q in truth["queries"] if q["light"] == "same"]
+    base = len(truth["queries"])
+    added = [q | {"light": light, "frame": base + i * len(same) + j}
+             for i, light in enumerate(lights) for j, q in enumerate(same)]  # fmt: skip
+    if fresh or not frames_file.exists():
+        images: list[Any] = [None] * len(added)
+        depths: list[Any] = [None] * len(added)
+        t0 = time.perf_counter()
+        for w, (kind, wseed) in zip(range(len(truth["worlds"])), _worlds(), strict=False):
+            sc = procedural_scenario(kind, wseed, Variation.fixed())
+            assert sc.name == truth["worlds"][w], (sc.name, truth["worlds"][w])
+            with Simulation(sc) as sim:
+                for light in lights:
+                    sim.set_appearance(appearance_preset(light))
+                    for m, q in enumerate(added):
+                        if q["world"] != w or q["light"] != light:
+                            continue
+                        sim.place(Pose2D(*q["pose"]))
+                        frame = sim.capture(q["stamp"])
+                        images[m] = frame.image
+                        depths[m] = np.asarray(frame.depth, np.float32)
+            print(f"  {sc.name}: {len(lights)} combinations rendered "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
+        img, img_off = _pack(images)
+        dep, dep_off = _pack(depths)
+        np.savez(frames_file, img=img, img_off=img_off, dep=dep, dep_off=dep_off)
+    return truth | {"queries": truth["queries"] + added, "extra_frames_file": frames_file.name}
+
+
 def _frames(truth: dict[str, Any]) -> tuple[list[Any], list[Any]]:
-    z = np.load(CACHE / truth["frames_file"])
     w, h = truth["size"]
-    return (list(_unpack(z["img"], z["img_off"], (h, w, 3), np.uint8)),
-            list(_unpack(z["dep"], z["dep_off"], (h, w), np.float32)))  # fmt: skip
+    images: list[Any] = []
+    depths: list[Any] = []
+    for name in (truth["frames_file"], truth.get("extra_frames_file")):
+        if name is None:
+            continue
+        z = np.load(CACHE / name)
+        images += list(_unpack(z["img"], z["img_off"], (h, w, 3), np.uint8))
+        depths += list(_unpack(z["dep"], z["dep_off"], (h, w), np.float32))
+    return images, depths
 
 
 def evaluate(
@@ -505,6 +554,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--experience", choices=[p for p in PRESETS if p != "same"],
                     help="instead: the queries of this light with an experience of it "
                          "(module docstring); writes localize_map_experience.json")  # fmt: skip
+    ap.add_argument("--combinations", action="store_true",
+                    help="instead: the queries under the combinations of presets "
+                         "(COMBINATIONS); writes localize_map_combinations.json")  # fmt: skip
     ap.add_argument("--auto", action="store_true",
                     help="with --experience: only the views an automatic experience "
                          "records; writes localize_map_experience_auto.json")  # fmt: skip
@@ -518,6 +570,8 @@ def main(argv: list[str] | None = None) -> int:
     file, truth = build(args.nodes, args.per_world, args.drive_frames, cfg, args.seed, args.fresh)
     if args.experience is not None:
         return _with_experience(args, file, truth, cfg, load0)
+    if args.combinations:
+        return _combinations(args, file, truth, cfg, load0)
     out: dict[str, Any] = {
         "benchmark": "localize_map",
         "map": {"file_mb": file.stat().st_size / 2**20, "nodes": len(truth["node_world"]),
@@ -570,6 +624,30 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {args.out}")
+    return 0
+
+
+def _combinations(
+    args: argparse.Namespace, file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig,
+    load0: Any,
+) -> int:  # fmt: skip
+    """``--combinations``: the queries under each combination of presets, on the map."""
+    lights = tuple(COMBINATIONS)
+    truth = combination_queries(truth, lights, args.fresh)
+    out: dict[str, Any] = {"benchmark": "localize_map_combinations",
+                           "map": {"nodes": len(truth["node_world"]),
+                                   "worlds": len(truth["worlds"])},
+                           "accuracy": evaluate(file, truth, cfg, lights)}  # fmt: skip
+    for light, r in out["accuracy"]["per_light"].items():
+        ms = r["localize_ms"]["median"]
+        print(f"  {light:15s}: correct {r['correct']:.1%}, within 2 nodes "
+              f"{r['within_2_nodes']:.1%} of {r['queries']} (failed {r['failed_no_node']}, "
+              f"wrong world {r['wrong_world']}), median {ms:.0f} ms")  # fmt: skip
+    out["provenance"] = provenance(load0)
+    target = args.out if args.out != RESULTS else RESULTS.with_name(f"{out['benchmark']}.json")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {target}")
     return 0
 
 

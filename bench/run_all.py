@@ -34,6 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from snapnav.sim.appearance import COMBINATIONS
+
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
 sys.path.insert(0, str(BENCH))
@@ -235,6 +237,51 @@ JOBS: tuple[Job, ...] = (
             "bench/results/appearance_basin_default.json",
         ),
         ("appearance_basin_default.json",),
+    ),
+    Job(
+        "appearance_closed_loop_combinations",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "closed_loop",
+            "--loop-features",
+            "fast_brisk+clahe",
+            "--variants",
+            "dense,sparse",
+            "--presets",
+            ",".join(COMBINATIONS),
+            "--out",
+            "bench/results/appearance_closed_loop_combinations.json",
+        ),
+        ("appearance_closed_loop_combinations.json",),
+    ),
+    Job(
+        "appearance_basin_combinations",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "closed_loop",
+            "--loop-features",
+            "fast_brisk+clahe",
+            "--variants",
+            "dense",
+            "--presets",
+            ",".join(COMBINATIONS),
+            "--starts=" + BASIN_STARTS,
+            "--out",
+            "bench/results/appearance_basin_combinations.json",
+        ),
+        ("appearance_basin_combinations.json",),
+    ),
+    Job(
+        "localize_map_combinations",
+        "appearance",
+        ("localize_map.py", "--combinations"),
+        ("localize_map_combinations.json",),
+        True,
+        True,
     ),
     _appearance_loop("brisk", "brisk", "dense"),
     _appearance_loop("upright", "orb_upright+clahe", "dense"),

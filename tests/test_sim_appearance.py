@@ -9,11 +9,13 @@ import pytest
 from snapnav.errors import InputError
 from snapnav.sim import textures
 from snapnav.sim.appearance import (
+    COMBINATIONS,
     PRESETS,
     Appearance,
     Season,
     appearance_preset,
     apply_appearance,
+    combine,
     recolour,
     season_world,
 )
@@ -103,3 +105,43 @@ def test_season_world_replaces_every_image_asset() -> None:
     assert changed.assets["notes.txt"] == b"plain"
     bgr = cv2.imdecode(np.frombuffer(changed.assets["a.png"], np.uint8), cv2.IMREAD_COLOR)
     assert bgr[..., 1].mean() > bgr[..., 2].mean()  # red rotated by 120° is green
+
+
+def test_presets_combine_into_one_pass_of_the_image_effects() -> None:
+    both = appearance_preset("dusk+season")
+    dusk, season = PRESETS["dusk"], PRESETS["season"]
+    assert both.name == "dusk+season"
+    assert both.season == season.season
+    assert both.exposure_ev == dusk.exposure_ev + season.exposure_ev
+    assert both.gamma == dusk.gamma
+    assert both.tint == dusk.tint
+    # one pass equals the two image effects one after the other where nothing clips
+    rng = np.random.default_rng(3)
+    rgb = rng.integers(20, 120, (12, 16, 3), dtype=np.uint8)
+    bright_dark = combine(PRESETS["gamma"], Appearance("half", "", exposure_ev=-1.0))
+    one = apply_appearance(rgb, bright_dark, 0.0).astype(int)
+    two = apply_appearance(
+        apply_appearance(rgb, Appearance("half", "", exposure_ev=-1.0), 0.0),
+        PRESETS["gamma"], 0.0,
+    ).astype(int)  # fmt: skip
+    assert np.abs(one - two).max() <= 2  # two roundings to uint8 against one
+    assert appearance_preset("same+bright") is PRESETS["bright"]
+    shadows = appearance_preset("bright+shadows")
+    assert shadows.shadow_depth == PRESETS["shadows"].shadow_depth
+    assert shadows.exposure_ev == 1.5
+    assert shadows.sun_gradient == PRESETS["shadows"].sun_gradient
+
+
+def test_combinations_that_mean_nothing_fail_clearly() -> None:
+    with pytest.raises(InputError, match="both have a season"):
+        combine(PRESETS["season"], Appearance("winter", "", season=Season(wash=0.5)))
+    with pytest.raises(InputError, match="both have moving shadows"):
+        combine(PRESETS["shadows"], Appearance("clouds", "", shadow_depth=0.2))
+    with pytest.raises(InputError, match="names one appearance twice"):
+        appearance_preset("dusk+dusk")
+    with pytest.raises(InputError, match="unknown appearance 'noon'"):
+        appearance_preset("dusk+noon")
+    with pytest.raises(InputError, match="sun_gradient"):
+        combine(Appearance("left", "", sun_gradient=-0.6), Appearance("far", "", sun_gradient=-0.6))
+    for name in COMBINATIONS:
+        assert appearance_preset(name).name == name

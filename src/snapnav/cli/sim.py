@@ -246,7 +246,8 @@ def register(app: typer.Typer) -> None:
             typer.Option(
                 "--appearance",
                 help="Repeat under another light or season: same, bright, dark, dusk, gamma, "
-                "hunting, shadows, season (docs/simulator.md).",
+                "hunting, shadows, season, or several joined by '+' (dusk+season; "
+                "docs/simulator.md).",
             ),
         ] = None,
         experience: Annotated[

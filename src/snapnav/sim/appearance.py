@@ -25,6 +25,9 @@ saturation scaled by ``saturation``, washed towards white by ``wash`` (snow, fad
 share ``replaced`` of its area is covered by patches of another surface (foliage, a crop of
 scikit-image's ``grass``), so some of the taught structure is simply gone.
 
+Presets combine with ``+`` (``--appearance dusk+season``, :func:`combine`): one pass of the
+equations above with the exposures and sun gradients added and the tints and gammas multiplied.
+
 Everything is deterministic: the patches are seeded, the image effects depend only on t.
 """
 
@@ -232,8 +235,77 @@ PRESETS: Mapping[str, Appearance] = {
 
 
 def appearance_preset(name: str) -> Appearance:
-    """The preset ``name`` of :data:`PRESETS`; a clear error for an unknown name."""
+    """The preset ``name`` of :data:`PRESETS`, or presets joined by ``+`` (``"dusk+season"``:
+    :func:`combine`); a clear error for an unknown name."""
+    parts = name.split("+")
+    if len(parts) > 1:
+        return combine(*(appearance_preset(p.strip()) for p in parts))
     try:
         return PRESETS[name]
     except KeyError:
-        raise InputError(f"unknown appearance {name!r}; choose from {', '.join(PRESETS)}") from None
+        raise InputError(
+            f"unknown appearance {name!r}; choose from {', '.join(PRESETS)}, "
+            "or join them with '+' (dusk+season)"
+        ) from None
+
+
+def combine(*parts: Appearance) -> Appearance:
+    """The appearances ``parts`` at once, as one pass of :func:`apply_appearance`: exposures
+    and sun gradients add, tints and gammas multiply (γ = Π γₖ, exact since clip(I)^γ₁ stays
+    in [0, 1]), and the hunting exposure, the shadows and the season come from the one part
+    that has each. Two parts that both hunt, both cast shadows or both bring a season, or one
+    appearance named twice, are an :class:`InputError`: what they would mean together is
+    not defined. ``same`` parts are dropped; one part left is returned as it is.
+
+    >>> combine(PRESETS["dusk"], PRESETS["season"]).name
+    'dusk+season'
+    >>> combine(PRESETS["bright"], PRESETS["dark"]).exposure_ev
+    0.0
+    """
+    names = [p.name for p in parts]
+    if len(set(names)) != len(names):
+        raise InputError(f"appearance {'+'.join(names)!r} names one appearance twice")
+    real = [p for p in parts if p != PRESETS["same"]]
+    if not real:
+        return PRESETS["same"]
+    if len(real) == 1:
+        return real[0]
+    name = "+".join(p.name for p in real)
+
+    def only(what: str, has: list[Appearance]) -> Appearance | None:
+        if len(has) > 1:
+            raise InputError(
+                f"appearance {name!r}: {' and '.join(p.name for p in has)} both have {what}; "
+                "combine at most one of them"
+            )
+        return has[0] if has else None
+
+    hunting = only("a hunting exposure", [p for p in real if p.hunting_ev != 0.0])
+    shadows = only("moving shadows", [p for p in real if p.shadow_depth > 0.0])
+    season = only("a season", [p for p in real if p.season is not None])
+    base = Appearance()
+    return Appearance(
+        name=name,
+        description="; ".join(p.description for p in real),
+        exposure_ev=sum(p.exposure_ev for p in real),
+        gamma=math.prod(p.gamma for p in real),
+        tint=(
+            math.prod(p.tint[0] for p in real),
+            math.prod(p.tint[1] for p in real),
+            math.prod(p.tint[2] for p in real),
+        ),
+        hunting_ev=hunting.hunting_ev if hunting else 0.0,
+        hunting_period_s=hunting.hunting_period_s if hunting else base.hunting_period_s,
+        sun_gradient=sum(p.sun_gradient for p in real),
+        shadow_depth=shadows.shadow_depth if shadows else 0.0,
+        shadow_period_px=shadows.shadow_period_px if shadows else base.shadow_period_px,
+        shadow_angle_rad=shadows.shadow_angle_rad if shadows else base.shadow_angle_rad,
+        shadow_speed_rad_s=shadows.shadow_speed_rad_s if shadows else base.shadow_speed_rad_s,
+        season=season.season if season else None,
+    )
+
+
+#: Combinations the benchmarks measure (``bench/appearance_heading.py``,
+#: ``bench/localize_map.py``, ``bench/appearance.py``): a season at dusk, a sunny hour with
+#: moving shadows, and a hunting exposure in another season.
+COMBINATIONS: tuple[str, ...] = ("dusk+season", "bright+shadows", "hunting+season")
