@@ -1,6 +1,7 @@
-"""The closed-loop table of ``docs/appearance.md`` from three ``bench/appearance.py`` files.
+"""The closed-loop tables of ``docs/appearance.md`` from ``bench/appearance.py``'s files.
 
-    .venv/bin/python bench/appearance_table.py            # prints the Markdown table
+    .venv/bin/python bench/appearance_table.py                 # the presets' table
+    .venv/bin/python bench/appearance_table.py --combinations  # the combinations' table
 
 Reads ``bench/results/appearance_closed_loop_default.json`` (dense, taught start),
 ``appearance_closed_loop_sparse_default.json`` (sparse, taught start) and
@@ -8,7 +9,8 @@ Reads ``bench/results/appearance_closed_loop_default.json`` (dense, taught start
 dense file lists them; the basin's tracking error after the first metre and after 3 m of progress
 (once the approach from 0.5 m is over; "—" for a file written before that figure existed). It
 only formats what the files hold; ``tests/test_readme_numbers.py`` checks that the table in the
-docs is this output.
+docs is this output. ``--combinations`` reads ``appearance_closed_loop_combinations.json``
+(dense and sparse, taught start) and ``appearance_basin_combinations.json`` instead.
 """
 
 from __future__ import annotations
@@ -25,6 +27,11 @@ FILES = (
     "appearance_closed_loop_sparse_default.json",
     "appearance_basin_default.json",
 )
+COMBINATION_FILES = (
+    "appearance_closed_loop_combinations.json",
+    "appearance_closed_loop_combinations.json",
+    "appearance_basin_combinations.json",
+)
 HEADER = (
     "| preset | dense, taught start: lateral RMS / max | sparse, taught start | dense basin "
     "(8 starts): completed | basin, completed runs: lateral RMS after 1 m, median / worst | "
@@ -32,8 +39,9 @@ HEADER = (
 )
 
 
-def _runs(name: str) -> list[dict[str, Any]]:
-    return list(json.loads((RESULTS / name).read_text())["closed_loop"]["runs"])
+def _runs(name: str, variant: str) -> list[dict[str, Any]]:
+    runs = json.loads((RESULTS / name).read_text())["closed_loop"]["runs"]
+    return [r for r in runs if r["variant"] == variant]
 
 
 def _cm(run: dict[str, Any]) -> str:
@@ -44,9 +52,10 @@ def _start(run: dict[str, Any]) -> str:
     return f"{run['start_lateral_m']:+.1f} m {run['start_heading_deg']:+.0f}°"
 
 
-def rows() -> list[str]:
-    """The table's lines: header, rule, one row per preset."""
-    dense, sparse, basin = (_runs(f) for f in FILES)
+def rows(files: tuple[str, str, str] = FILES) -> list[str]:
+    """The table's lines: header, rule, one row per preset (``files``: dense, sparse, basin)."""
+    variants = ("dense", "sparse", "dense")
+    dense, sparse, basin = (_runs(f, v) for f, v in zip(files, variants, strict=True))
     out = [HEADER, "| --- | --- | --- | --- | --- | --- |"]
     for run in dense:
         name = run["appearance"]
@@ -82,7 +91,7 @@ def rows() -> list[str]:
 
 
 def main() -> int:
-    print("\n".join(rows()))
+    print("\n".join(rows(COMBINATION_FILES if "--combinations" in sys.argv[1:] else FILES)))
     return 0
 
 

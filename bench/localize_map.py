@@ -247,7 +247,8 @@ def combination_queries(
     key = hashlib.sha1(json.dumps([truth["frames_file"], lights]).encode()).hexdigest()[:10]
     frames_file = CACHE / f"combinations_{key}.npz"
     same = [q for q in truth["queries"] if q["light"] == "same"]
-    base = len(truth["queries"])
+    with np.load(CACHE / truth["frames_file"]) as z:
+        base = len(z["img_off"]) - 1  # the query and drive frames rendered with the map
     added = [q | {"light": light, "frame": base + i * len(same) + j}
              for i, light in enumerate(lights) for j, q in enumerate(same)]  # fmt: skip
     if fresh or not frames_file.exists():

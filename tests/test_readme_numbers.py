@@ -74,14 +74,15 @@ def test_the_closed_loop_figures_in_the_docs_are_those_of_closed_loop_json() -> 
 
 def test_the_appearance_table_in_the_docs_is_the_one_the_results_files_give() -> None:
     """``docs/appearance.md``'s closed-loop table per preset is ``bench/appearance_table.py``'s
-    output from the three appearance results files, line for line."""
+    output from the three appearance results files, line for line; so is the combinations'."""
     import appearance_table
 
     doc = (ROOT / "docs" / "appearance.md").read_text().splitlines()
-    table = appearance_table.rows()
-    assert table[0] in doc, "the table's header is missing from docs/appearance.md"
-    at = doc.index(table[0])
-    assert doc[at : at + len(table)] == table
+    for files in (appearance_table.FILES, appearance_table.COMBINATION_FILES):
+        table = appearance_table.rows(files)
+        assert table[0] in doc, "the table's header is missing from docs/appearance.md"
+        starts = [i for i, line in enumerate(doc) if line == table[0]]
+        assert any(doc[at : at + len(table)] == table for at in starts), files[0]
 
 
 def test_the_automatic_experience_tables_in_the_docs_are_the_results_files() -> None:
