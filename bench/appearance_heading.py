@@ -23,7 +23,7 @@ Estimates, with the navigator's default homing for a ground robot: ``vote``
 (``HomingResult.shift_px``, the histogram vote of all matches), ``inliers``
 (``inlier_shift_px``, a failed homing counts as an error) and ``twist`` (the heading of the
 homing's twist, θ of ``HomingResult.pose_error()``, against the true relative yaw; an error
-when more than atan(tolerance / fx) off, 2.4° at 640 px; failed = error).
+when more than atan(tolerance / fx) off, 2.1° at 640 px with fx 589 px; failed = error).
 
     PYTHONPATH=src MUJOCO_GL=egl .venv/bin/python bench/appearance_heading.py
     PYTHONPATH=src MUJOCO_GL=egl .venv/bin/python bench/appearance_heading.py --worlds 2 --nodes 3

@@ -113,7 +113,7 @@ def _step_row(f: dict[str, Any], det: str) -> str:
     )
 
 
-def _localize_rows(m: dict[str, Any]) -> list[str]:
+def _localize_rows(m: dict[str, Any], combos: dict[str, Any] | None = None) -> list[str]:
     acc = m["accuracy"]["per_light"]
     worlds = len(m["map"]["worlds"])
     lights = [light for light in acc if light != "all"]
@@ -127,6 +127,11 @@ def _localize_rows(m: dict[str, Any]) -> list[str]:
     if all("within_2_nodes" in acc[light] for light in lights):
         strict = "; ".join(f"{light} {_pct(acc[light]['within_2_nodes'])}" for light in lights)
         cells += f"; within 2 nodes of the true one: {strict}"
+    if combos is not None:  # bench/localize_map.py --combinations
+        per = {k: v for k, v in combos["accuracy"]["per_light"].items() if k != "all"}
+        both = "; ".join(f"{k} {_pct(v['correct'])} / {_pct(v['within_2_nodes'])}"
+                         for k, v in per.items())  # fmt: skip
+        cells += f"; combinations of presets, within 0.3 m / 2 nodes: {both}"
     t = acc["all"]["localize_ms"]
     fc = m["first_command"]
     d = m["drive"]
@@ -197,6 +202,11 @@ def table(results: Path = RESULTS) -> str:
     h = _load("homing.json", results)
     f = _load("frame_rate.json", results)
     m = _load("localize_map.json", results)
+    combos = (
+        _load("localize_map_combinations.json", results)
+        if (results / "localize_map_combinations.json").exists()
+        else None
+    )
     rows = [
         "| figure | target | measured | command |",
         "| --- | --- | --- | --- |",
@@ -243,7 +253,7 @@ def table(results: Path = RESULTS) -> str:
         _accuracy_row(h, "fast_orb_half", "orb", "`fast_orb` reduced by 2 against ORB"),
         _step_row(f, "fast_brisk"),
         _step_row(f, "orb"),
-        *_localize_rows(m),
+        *_localize_rows(m, combos),
         *_pathmap_rows(_load("pathmap.json", results)),
         _strip_row(_load("localize.json", results)),
     ]
