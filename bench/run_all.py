@@ -145,6 +145,12 @@ JOBS: tuple[Job, ...] = (
     Job("control_margin", "checks", ("control_margin.py",), ("control_margin.json",)),
     Job("boat_response", "checks", ("boat_response.py",), ("boat_response.json",)),
     Job(
+        "harbor_generalize",
+        "checks",
+        ("harbor_generalize.py", "--seeds", "8", "--jobs", "2"),
+        ("harbor_generalize.json",),
+    ),
+    Job(
         "boat_response_yaw_gain",
         "checks",
         (

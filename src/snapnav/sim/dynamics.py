@@ -498,13 +498,16 @@ def make_dynamics(
     seed: int = 0,
     slip_sigma: float = 0.02,
     motor_tau_s: float = 0.0,
+    boat_physics: BoatPhysics | None = None,
 ) -> RobotDynamics:
     """``"diff_drive"`` → :class:`DiffDrivePlant` (with ``slip_sigma`` and the motor time
-    constant ``motor_tau_s``), ``"boat"`` → :class:`BoatPlant` (in ``water``)."""
+    constant ``motor_tau_s``), ``"boat"`` → :class:`BoatPlant` (in ``water``, with
+    ``boat_physics``, reseeded with ``seed``; None: the default :class:`BoatPhysics`)."""
     if robot == "diff_drive":
         return DiffDrivePlant(
             physics=DiffDrivePhysics(seed=seed, slip_sigma=slip_sigma, motor_tau_s=motor_tau_s)
         )
     if robot == "boat":
-        return BoatPlant(BoatPhysics(seed=seed), water)
+        physics = BoatPhysics() if boat_physics is None else boat_physics
+        return BoatPlant(replace(physics, seed=seed), water)
     raise ConfigError(f"unknown robot {robot!r}; choose diff_drive or boat")

@@ -31,7 +31,7 @@ from snapnav.core.camera import CameraModel, DepthModel, kinect_camera
 from snapnav.core.path import RobotType
 from snapnav.errors import InputError
 from snapnav.sim.appearance import Appearance
-from snapnav.sim.dynamics import Water
+from snapnav.sim.dynamics import BoatPhysics, Water
 from snapnav.sim.obstacles import OBSTACLE_KINDS, ObstacleScript, trigger_m
 from snapnav.sim.operator import Segment, arc, straight, turn_in_place
 from snapnav.sim.poses import Pose2D
@@ -73,7 +73,9 @@ class Scenario:
     ground-truth clearance (the defaults of the arbiter's ``ObstacleConfig``: front 0.25 m,
     width 0.45 m);
     ``repeat_appearance`` is how the repeat runs look different from the teach run (light,
-    exposure, season: :mod:`snapnav.sim.appearance`; default the same).
+    exposure, season: :mod:`snapnav.sim.appearance`; default the same). ``boat_physics`` is the
+    simulated boat's own mass, drag and thrust lag (:class:`~snapnav.sim.dynamics.BoatPhysics`;
+    None: the default catamaran), for boats the arbiter's model was not made for.
     """
 
     name: str
@@ -94,6 +96,7 @@ class Scenario:
     obstacle: ObstacleScript | None = None
     footprint_m: tuple[float, float, float] = (0.25, 0.2, 0.225)
     repeat_appearance: Appearance = field(default_factory=Appearance)
+    boat_physics: BoatPhysics | None = None
 
     def with_(self, **changes: object) -> Scenario:
         """A copy with some fields changed."""
@@ -229,11 +232,16 @@ def with_obstacle(scenario: Scenario, kind: str, **overrides: Any) -> Scenario:
 
 def make_scenario(name: str) -> Scenario:
     """The scenario ``name``: one of :data:`SCENARIOS`, or a procedural one named
-    ``proc:KIND:SEED[:VARIATION]`` (see :func:`snapnav.sim.procedural.scenario_from_name`)."""
+    ``proc:KIND:SEED[:VARIATION]`` (see :func:`snapnav.sim.procedural.scenario_from_name`), or a
+    procedural harbour ``harbor:SEED`` (:mod:`snapnav.sim.procedural.harbors`)."""
     if name.startswith("proc:"):
         from snapnav.sim.procedural import scenario_from_name
 
         return scenario_from_name(name)
+    if name.startswith("harbor:"):
+        from snapnav.sim.procedural.harbors import harbor_scenario, parse_harbor_name
+
+        return harbor_scenario(parse_harbor_name(name))
     try:
         return SCENARIOS[name]()
     except KeyError:

@@ -130,8 +130,9 @@ class Simulation:
         self.appearance = Appearance()
         self.sensor = RGBDSensor(scenario.camera, sensor or scenario.sensor)
         self.dynamics: RobotDynamics = make_dynamics(
-            scenario.robot, scenario.water, seed, scenario.slip_sigma, scenario.motor_tau_s
-        )
+            scenario.robot, scenario.water, seed, scenario.slip_sigma, scenario.motor_tau_s,
+            scenario.boat_physics,
+        )  # fmt: skip
         self.dt_s = 1.0 / scenario.camera_hz
         self.delay = CommandDelay(scenario.latency_s, idle=(np.zeros(6), None))
         self.obstacle: ObstacleRun | None = None

@@ -433,11 +433,16 @@ WORLDS: dict[str, Callable[[], World]] = {
 
 def make_world(name: str) -> World:
     """Build the world ``name``: one of :data:`WORLDS`, or a procedural one named
-    ``proc:KIND:SEED`` (see :mod:`snapnav.sim.procedural`)."""
+    ``proc:KIND:SEED`` (see :mod:`snapnav.sim.procedural`) or ``harbor:SEED``
+    (:mod:`snapnav.sim.procedural.harbors`)."""
     if name.startswith("proc:"):
         from snapnav.sim.procedural import world_from_name
 
         return world_from_name(name)
+    if name.startswith("harbor:"):
+        from snapnav.sim.procedural.harbors import harbor_world, parse_harbor_name
+
+        return harbor_world(parse_harbor_name(name))
     try:
         return WORLDS[name]()
     except KeyError:

@@ -1,0 +1,142 @@
+"""The boat in harbours nobody tuned it to: procedural harbours, each with its own boat.
+
+``harbor`` is one lake, one boathouse and one boat; the boat controller was built beside it.
+Here every seed is another harbour (``snapnav.sim.procedural.harbors``): another S-shaped
+approach of 14–25 m, another boathouse and far shore, a camera of 10, 15 or 30 Hz, and another
+boat — masses × 0.8–2.5, drag × 0.5–1.5, thrust limit × 0.8–1.5, thrust lag 0–1 s — that the
+arbiter's ``BoatModel`` was not made for. Each harbour is taught once (dense, the default
+navigator, calm water), then repeated with the defaults:
+
+- calm water from the taught start and from 1 m left and right of it (thrust commands,
+  ``command.actuators``);
+- calm water from the taught start commanded through the twist only (``twist_robot``, which
+  the boat's own steady-state inverse turns into thrusts: a user wiring ``cmd_vel`` to the
+  thrusters);
+- 1.5 m/s of gusting cross wind with its waves (``bench/harbor.py``'s ``water``, its direction
+  drawn from the seed) from the taught start.
+
+Per run, as ``bench/harbor.py``: docked (FINISHED, final position error ≤ 0.5 m), lateral RMS
+and max, final error, progress; per harbour its plan (the boat's factors, the camera rate, the
+approach's length). A benchmark, never a test: it asserts nothing.
+
+    .venv/bin/python bench/harbor_generalize.py --seeds 8 --jobs 2  # results/harbor_generalize.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from closed_loop import log
+from harbor import STARTS, run_one, twist_only_navigator, water
+from provenance import load_average, provenance
+from snapnav.report.simulation import jsonable
+from snapnav.sim.procedural.harbors import harbor_plan, harbor_scenario
+from snapnav.sim.runner import teach
+from snapnav.sim.simulation import Simulation
+
+RESULTS = Path(__file__).resolve().parent / "results" / "harbor_generalize.json"
+LOAD_AT_START = load_average()
+#: (name, wind m/s, start, twist only)
+RUNS = (
+    ("calm on_path", 0.0, "on_path", False),
+    ("calm left_1m", 0.0, "left_1m", False),
+    ("calm right_1m", 0.0, "right_1m", False),
+    ("calm on_path twist-only", 0.0, "on_path", True),
+    ("wind 1.5 on_path", 1.5, "on_path", False),
+)
+
+
+def one_harbour(seed: int, half: bool) -> dict[str, Any]:
+    """Teach harbour ``seed`` and run :data:`RUNS` in it."""
+    plan = harbor_plan(seed)
+    sc = harbor_scenario(seed, half_resolution=half)
+    t0 = time.perf_counter()
+    with Simulation(sc, seed=seed) as sim:
+        taught = teach(sim, ["dense"])
+    poses = np.asarray(taught.path_poses())
+    length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
+    log(f"harbor:{seed}: taught {len(taught.paths['dense'])} nodes, {length:.1f} m, camera "
+        f"{plan.camera_hz:g} Hz, boat ×{plan.mass_factor:.2f} mass ×{plan.drag_factor:.2f} drag, "
+        f"lag {plan.thrust_lag_s:.2f} s ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    runs = []
+    for name, wind, start, twist_only in RUNS:
+        sc_w = sc.with_(water=water(wind, seed + 1))
+        factory = twist_only_navigator(None) if twist_only else None
+        with Simulation(sc_w, seed=seed) as sim:
+            kw = {} if factory is None else {"factory": factory}
+            s = run_one(sim, taught, "dense", STARTS[start], f"harbor:{seed} {name}", **kw)
+        runs.append({**s, "start_pose": s.get("start"), "run": name, "wind_mps": wind,
+                     "start": start, "twist_only": twist_only})  # fmt: skip
+    keep = ("camera_hz", "mass_factor", "drag_factor", "thrust_factor", "thrust_lag_s")
+    return {"seed": seed, "path_m": length, "nodes": len(taught.paths["dense"]),
+            "teach_s": taught.duration_s, **{k: asdict(plan)[k] for k in keep},
+            "runs": runs}  # fmt: skip
+
+
+def table(results: dict[str, Any]) -> list[str]:
+    """Per run kind: docked, final error median / worst, lateral RMS median / worst."""
+    lines = ["| run | docked | final error median / worst | lateral RMS median / worst |",
+             "| --- | --- | --- | --- |"]  # fmt: skip
+    for name, *_ in RUNS:
+        rs = [r for h in results["harbours"] for r in h["runs"] if r["run"] == name]
+        if not rs:
+            continue
+        fin = [r.get("final_position_error_m", math.inf) for r in rs]
+        rms = [r.get("lateral_rms_m", math.inf) for r in rs]
+        lines.append(
+            f"| {name} | {sum(r.get('docked', False) for r in rs)} of {len(rs)} | "
+            f"{np.median(fin):.2f} / {max(fin):.2f} m | "
+            f"{100 * np.median(rms):.0f} / {100 * max(rms):.0f} cm |"
+        )
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=8, help="harbours 0 … N−1 (with --first)")
+    ap.add_argument("--first", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (one harbour each)")
+    ap.add_argument("--half", action="store_true", help="320×240 instead of 640×480")
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--markdown", type=Path, help="only print the table of a results file")
+    args = ap.parse_args(argv)
+    if args.markdown is not None:
+        print("\n".join(table(json.loads(args.markdown.read_text()))))
+        return 0
+    seeds = list(range(args.first, args.first + args.seeds))
+    t0 = time.perf_counter()
+    tasks = [(s, args.half) for s in seeds]
+    if args.jobs > 1:
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(args.jobs, maxtasksperchild=1) as pool:
+            harbours = pool.starmap(one_harbour, tasks)
+    else:
+        harbours = [one_harbour(*t) for t in tasks]
+    results = {
+        "benchmark": "harbor_generalize",
+        "command": " ".join(["python bench/harbor_generalize.py", *(argv or sys.argv[1:])]),
+        "size": "320x240" if args.half else "640x480",
+        "harbours": harbours,
+        "wall_s": time.perf_counter() - t0,
+        "provenance": provenance(LOAD_AT_START),
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(jsonable(results), indent=1) + "\n")
+    print("\n".join(table(results)))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
