@@ -17,8 +17,9 @@ there is tuned to it. A procedural harbour ``harbor:SEED`` is a pure function of
 - the **boathouse**, placed where the taught approach ends (the approach is driven through
   the boat's dynamics, camera-free, to find that pose: :meth:`HarborPlan.end_pose`), its axis
   along the boat's heading there, the boat stopping 1–2 m before its back wall: 3.2–5 m wide,
-  4–6 m deep, 2.5–3.5 m high, its inside darker (× 0.35–0.8) than its brick-like facade, its
-  inner walls photo mosaics of the plan's own seeds;
+  4–6 m deep, 2.5–3.5 m high, its inside darker (× 0.35–0.8) than its facade (a photograph
+  of brick, grass, gravel, coffee beans or text), its inner walls photo mosaics of the plan's
+  own seeds in rows of about 0.5 m;
 - the **far shore**: 10–18 buildings and hills 40–150 m away at random bearings (beyond the
   depth sensor's range), each a photo mosaic, and 0–4 moored boats (boxes) 8–20 m beside the
   start's heading, so the scenery differs in layout, distance and texture from seed to seed.
@@ -227,10 +228,14 @@ def build_harbor(plan: HarborPlan) -> World:
     back, hw, h = plan.house_gap_m, plan.house_half_width_m, plan.house_height_m
     front = back - plan.house_depth_m
     dark = (plan.darkness, plan.darkness, plan.darkness, 1.0)
-    width_px = int(min(1200, 200 * plan.house_depth_m))
+    # photo mosaics in rows of about 0.5 m, so that a view from a metre away (about 1.1 m of
+    # wall) holds several tiles: with rows of 1.5 m one flat tile can fill the whole view
+    px_m = 800 / h
+    width_px = int(min(1600, px_m * plan.house_depth_m))
     seeds = [plan.seed * 10 + k for k in range(3)]
-    inside = [sb.material(f"bh_{k}", textures.mosaic(w, 600, seed=s), rgba=dark)
-              for k, (w, s) in enumerate(zip((int(400 * hw), width_px, width_px), seeds,
+    inside = [sb.material(f"bh_{k}", textures.mosaic(w, 800, seed=s, row_height_px=int(px_m / 2)),
+                          rgba=dark)
+              for k, (w, s) in enumerate(zip((int(px_m * 2 * hw), width_px, width_px), seeds,
                                              strict=True))]  # fmt: skip
     facade = sb.material("bh_out", textures.photo(plan.facade), texrepeat=(0.5, 0.5),
                          texuniform=True)  # fmt: skip
