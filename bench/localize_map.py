@@ -628,6 +628,17 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _write(args: argparse.Namespace, out: dict[str, Any], load0: Any) -> int:
+    """Write ``out`` (with its provenance) to ``--out``, or beside the default results file
+    under the name of its ``benchmark``."""
+    out["provenance"] = provenance(load0)
+    target = args.out if args.out != RESULTS else RESULTS.with_name(f"{out['benchmark']}.json")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {target}")
+    return 0
+
+
 def _combinations(
     args: argparse.Namespace, file: FilePath, truth: dict[str, Any], cfg: NavigatorConfig,
     load0: Any,
@@ -644,12 +655,7 @@ def _combinations(
         print(f"  {light:15s}: correct {r['correct']:.1%}, within 2 nodes "
               f"{r['within_2_nodes']:.1%} of {r['queries']} (failed {r['failed_no_node']}, "
               f"wrong world {r['wrong_world']}), median {ms:.0f} ms")  # fmt: skip
-    out["provenance"] = provenance(load0)
-    target = args.out if args.out != RESULTS else RESULTS.with_name(f"{out['benchmark']}.json")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(json.dumps(out, indent=1) + "\n")
-    print(f"wrote {target}")
-    return 0
+    return _write(args, out, load0)
 
 
 def _with_experience(
@@ -680,12 +686,7 @@ def _with_experience(
                   f"{x['queries']} (failed {x['failed_no_node']}, wrong world "
                   f"{x['wrong_world']}), median {x['localize_ms']['median']:.0f} ms, p95 "
                   f"{x['localize_ms']['p95']:.0f} ms")  # fmt: skip
-    out["provenance"] = provenance(load0)
-    target = args.out if args.out != RESULTS else RESULTS.with_name(f"{bench_name}.json")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(json.dumps(out, indent=1) + "\n")
-    print(f"wrote {target}")
-    return 0
+    return _write(args, out, load0)
 
 
 if __name__ == "__main__":

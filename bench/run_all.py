@@ -64,6 +64,15 @@ def _appearance_loop(label: str, features: str, variant: str, presets: str = "")
     return Job(f"appearance_closed_loop_{label}", "appearance", argv, (out,))
 
 
+def _default_loop(name: str, variants: str, presets: str, *more: str) -> Job:
+    """``appearance.py``'s closed loop with the default detector (``fast_brisk`` + CLAHE) into
+    ``bench/results/NAME.json``: ``variants``, ``presets`` ("": every preset) and ``more``."""
+    argv = ("appearance.py", "--parts", "closed_loop", "--loop-features", "fast_brisk+clahe",
+            "--variants", variants, *(("--presets", presets) if presets else ()), *more,
+            "--out", f"bench/results/{name}.json")  # fmt: skip
+    return Job(name, "appearance", argv, (f"{name}.json",))
+
+
 #: The office basin's corners and sides (the taught start is ``appearance_closed_loop_default``)
 BASIN_STARTS = "-0.5:-20,-0.5:0,-0.5:20,0:-20,0:20,0.5:-20,0.5:0,0.5:20"
 
@@ -227,59 +236,10 @@ JOBS: tuple[Job, ...] = (
         True,
         True,
     ),
-    Job(
-        "appearance_basin_default",
-        "appearance",
-        (
-            "appearance.py",
-            "--parts",
-            "closed_loop",
-            "--loop-features",
-            "fast_brisk+clahe",
-            "--variants",
-            "dense",
-            "--starts=" + BASIN_STARTS,
-            "--out",
-            "bench/results/appearance_basin_default.json",
-        ),
-        ("appearance_basin_default.json",),
-    ),
-    Job(
-        "appearance_closed_loop_combinations",
-        "appearance",
-        (
-            "appearance.py",
-            "--parts",
-            "closed_loop",
-            "--loop-features",
-            "fast_brisk+clahe",
-            "--variants",
-            "dense,sparse",
-            "--presets",
-            ",".join(COMBINATIONS),
-            "--out",
-            "bench/results/appearance_closed_loop_combinations.json",
-        ),
-        ("appearance_closed_loop_combinations.json",),
-    ),
-    Job(
-        "appearance_basin_combinations",
-        "appearance",
-        (
-            "appearance.py",
-            "--parts",
-            "closed_loop",
-            "--loop-features",
-            "fast_brisk+clahe",
-            "--variants",
-            "dense",
-            "--presets",
-            ",".join(COMBINATIONS),
-            "--starts=" + BASIN_STARTS,
-            "--out",
-            "bench/results/appearance_basin_combinations.json",
-        ),
-        ("appearance_basin_combinations.json",),
+    _default_loop("appearance_basin_default", "dense", "", "--starts=" + BASIN_STARTS),
+    _default_loop("appearance_closed_loop_combinations", "dense,sparse", ",".join(COMBINATIONS)),
+    _default_loop(
+        "appearance_basin_combinations", "dense", ",".join(COMBINATIONS), "--starts=" + BASIN_STARTS
     ),
     Job(
         "localize_map_combinations",
