@@ -212,6 +212,22 @@ JOBS: tuple[Job, ...] = (
         ("appearance_localize.json",),
     ),
     Job(
+        "appearance_localize_default",
+        "appearance",
+        (
+            "appearance.py",
+            "--parts",
+            "localize",
+            "--queries",
+            "30",
+            "--features",
+            "fast_brisk+clahe,fast_brisk,orb_upright+clahe",
+            "--out",
+            "bench/results/appearance_localize_default.json",
+        ),
+        ("appearance_localize_default.json",),
+    ),
+    Job(
         "appearance_heading_rendered",
         "appearance",
         ("appearance_heading.py",),
