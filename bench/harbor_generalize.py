@@ -10,16 +10,22 @@ navigator, calm water), then repeated with the defaults:
 - calm water from the taught start and from 1 m left and right of it (thrust commands,
   ``command.actuators``);
 - calm water from the taught start commanded through the twist only (``twist_robot``, which
-  the boat's own steady-state inverse turns into thrusts: a user wiring ``cmd_vel`` to the
-  thrusters);
+  the boat's own steady-state inverse turns into thrusts) on the path taught through the
+  thrusts: a map taught with one wiring, repeated with the other;
 - 1.5 m/s of gusting cross wind with its waves (``bench/harbor.py``'s ``water``, its direction
   drawn from the seed) from the taught start.
+
+``--twist`` (a separate results file, ``harbor_generalize_twist.json``): each harbour's
+``cmd_vel`` version (``harbor:SEED:twist``, ``Scenario.twist_only``): the boat taught and
+repeated through the twist only, as a user wiring ``cmd_vel`` to the thrusters does — calm water
+from the taught start and from 1 m left, and 1.5 m/s of wind from the taught start.
 
 Per run, as ``bench/harbor.py``: docked (FINISHED, final position error ≤ 0.5 m), lateral RMS
 and max, final error, progress; per harbour its plan (the boat's factors, the camera rate, the
 approach's length). A benchmark, never a test: it asserts nothing.
 
     .venv/bin/python bench/harbor_generalize.py --seeds 8 --jobs 2  # results/harbor_generalize.json
+    .venv/bin/python bench/harbor_generalize.py --seeds 8 --jobs 2 --twist    # …_twist.json
 """
 
 from __future__ import annotations
@@ -46,6 +52,7 @@ from snapnav.sim.runner import teach
 from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).resolve().parent / "results" / "harbor_generalize.json"
+TWIST_RESULTS = RESULTS.with_name("harbor_generalize_twist.json")
 LOAD_AT_START = load_average()
 #: (name, wind m/s, start, twist only)
 RUNS = (
@@ -55,27 +62,34 @@ RUNS = (
     ("calm on_path twist-only", 0.0, "on_path", True),
     ("wind 1.5 on_path", 1.5, "on_path", False),
 )
+#: ``--twist``: the runs in the ``cmd_vel`` harbours (taught and repeated through the twist)
+TWIST_RUNS = (
+    ("cmd_vel calm on_path", 0.0, "on_path", False),
+    ("cmd_vel calm left_1m", 0.0, "left_1m", False),
+    ("cmd_vel wind 1.5 on_path", 1.5, "on_path", False),
+)
 
 
-def one_harbour(seed: int, half: bool) -> dict[str, Any]:
-    """Teach harbour ``seed`` and run :data:`RUNS` in it."""
-    plan = harbor_plan(seed)
-    sc = harbor_scenario(seed, half_resolution=half)
+def one_harbour(seed: int, half: bool, twist: bool = False) -> dict[str, Any]:
+    """Teach harbour ``seed`` and run :data:`RUNS` in it (``twist``: its ``cmd_vel`` version,
+    ``harbor:SEED:twist``, and :data:`TWIST_RUNS`)."""
+    plan = harbor_plan(seed, twist)
+    sc = harbor_scenario(seed, half_resolution=half, twist_only=twist)
     t0 = time.perf_counter()
     with Simulation(sc, seed=seed) as sim:
         taught = teach(sim, ["dense"])
     poses = np.asarray(taught.path_poses())
     length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
-    log(f"harbor:{seed}: taught {len(taught.paths['dense'])} nodes, {length:.1f} m, camera "
+    log(f"{plan.name}: taught {len(taught.paths['dense'])} nodes, {length:.1f} m, camera "
         f"{plan.camera_hz:g} Hz, boat ×{plan.mass_factor:.2f} mass ×{plan.drag_factor:.2f} drag, "
         f"lag {plan.thrust_lag_s:.2f} s ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
     runs = []
-    for name, wind, start, twist_only in RUNS:
+    for name, wind, start, twist_only in TWIST_RUNS if twist else RUNS:
         sc_w = sc.with_(water=water(wind, seed + 1))
         factory = twist_only_navigator(None) if twist_only else None
         with Simulation(sc_w, seed=seed) as sim:
             kw = {} if factory is None else {"factory": factory}
-            s = run_one(sim, taught, "dense", STARTS[start], f"harbor:{seed} {name}", **kw)
+            s = run_one(sim, taught, "dense", STARTS[start], f"{plan.name} {name}", **kw)
         runs.append({**s, "start_pose": s.get("start"), "run": name, "wind_mps": wind,
                      "start": start, "twist_only": twist_only})  # fmt: skip
     keep = ("camera_hz", "mass_factor", "drag_factor", "thrust_factor", "thrust_lag_s")
@@ -88,7 +102,7 @@ def table(results: dict[str, Any]) -> list[str]:
     """Per run kind: docked, final error median / worst, lateral RMS median / worst."""
     lines = ["| run | docked | final error median / worst | lateral RMS median / worst |",
              "| --- | --- | --- | --- |"]  # fmt: skip
-    for name, *_ in RUNS:
+    for name, *_ in (*RUNS, *TWIST_RUNS):
         rs = [r for h in results["harbours"] for r in h["runs"] if r["run"] == name]
         if not rs:
             continue
@@ -108,7 +122,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (one harbour each)")
     ap.add_argument("--half", action="store_true", help="320×240 instead of 640×480")
-    ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument(
+        "--twist",
+        action="store_true",
+        help="the cmd_vel harbours instead (writes harbor_generalize_twist.json)",
+    )
+    ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--markdown", type=Path, help="only print the table of a results file")
     args = ap.parse_args(argv)
     if args.markdown is not None:
@@ -116,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     seeds = list(range(args.first, args.first + args.seeds))
     t0 = time.perf_counter()
-    tasks = [(s, args.half) for s in seeds]
+    tasks = [(s, args.half, args.twist) for s in seeds]
     if args.jobs > 1:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(args.jobs, maxtasksperchild=1) as pool:
@@ -131,10 +150,11 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": time.perf_counter() - t0,
         "provenance": provenance(LOAD_AT_START),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(jsonable(results), indent=1) + "\n")
+    out = args.out or (TWIST_RESULTS if args.twist else RESULTS)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(jsonable(results), indent=1) + "\n")
     print("\n".join(table(results)))
-    print(f"wrote {args.out}")
+    print(f"wrote {out}")
     return 0
 
 

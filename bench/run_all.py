@@ -160,6 +160,12 @@ JOBS: tuple[Job, ...] = (
         ("harbor_generalize.json",),
     ),
     Job(
+        "harbor_generalize_twist",
+        "checks",
+        ("harbor_generalize.py", "--seeds", "8", "--jobs", "2", "--twist"),
+        ("harbor_generalize_twist.json",),
+    ),
+    Job(
         "boat_response_yaw_gain",
         "checks",
         (

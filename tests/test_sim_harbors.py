@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -72,10 +73,32 @@ def test_the_simulated_teach_ends_where_the_plan_put_the_boathouse() -> None:
     assert c * dx + s * dy < plan.house_gap_m
 
 
+def test_a_twist_only_scenario_drives_the_boat_by_its_twist_and_ignores_thrusts() -> None:
+    """``Scenario.twist_only``: the thrusts a navigator sends are not applied; the boat's own
+    inverse turns the twist into thrusts (ground truth: the plant's pose)."""
+    twist = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.1])
+    poses = []
+    for twist_only, thrusts in ((True, (20.0, -20.0)), (True, None), (False, None)):
+        sc = harbor_scenario(4, half_resolution=True, twist_only=twist_only)
+        with Simulation(sc) as sim:
+            sim.place(sc.start)
+            for _ in range(30):
+                sim.actuate(SimpleNamespace(twist_robot=twist, actuators=thrusts))
+            poses.append(sim.dynamics.pose)
+    assert poses[0] == poses[1]  # the thrusts were ignored
+    assert poses[0] == poses[2]  # as a boat that was sent no thrusts
+    assert poses[0].x > 0.01  # and it moved ahead on the twist
+
+
 def test_harbour_names_parse_and_bad_names_fail_clearly() -> None:
-    assert parse_harbor_name("harbor:12") == 12
+    assert parse_harbor_name("harbor:12") == (12, False)
+    assert parse_harbor_name("harbor:12:twist") == (12, True)
     assert make_scenario("harbor:2").boat_physics == harbor_plan(2).physics()
-    for bad in ("harbor", "harbor:x", "harbor:-1", "harbour:3", "harbor:1:2"):
+    assert make_scenario("harbor:2:twist").twist_only
+    assert make_world("harbor:2:twist").name == "harbor:2:twist"
+    # the cmd_vel version is another approach (the boat turns as much as it is asked)
+    assert harbor_plan(2, twist_only=True).end_pose() != harbor_plan(2).end_pose()
+    for bad in ("harbor", "harbor:x", "harbor:-1", "harbour:3", "harbor:1:2", "harbor:1:twist:2"):
         with pytest.raises(InputError):
             parse_harbor_name(bad)
     with pytest.raises(InputError):

@@ -75,7 +75,10 @@ class Scenario:
     ``repeat_appearance`` is how the repeat runs look different from the teach run (light,
     exposure, season: :mod:`snapnav.sim.appearance`; default the same). ``boat_physics`` is the
     simulated boat's own mass, drag and thrust lag (:class:`~snapnav.sim.dynamics.BoatPhysics`;
-    None: the default catamaran), for boats the arbiter's model was not made for.
+    None: the default catamaran), for boats the arbiter's model was not made for;
+    ``twist_only`` drives the robot by ``twist_robot`` alone, ignoring ``actuators`` (a boat
+    wired through ``cmd_vel``, its driver's steady-state inverse making the thrusts), in the
+    teach run as in the repeats.
     """
 
     name: str
@@ -97,6 +100,7 @@ class Scenario:
     footprint_m: tuple[float, float, float] = (0.25, 0.2, 0.225)
     repeat_appearance: Appearance = field(default_factory=Appearance)
     boat_physics: BoatPhysics | None = None
+    twist_only: bool = False
 
     def with_(self, **changes: object) -> Scenario:
         """A copy with some fields changed."""
@@ -241,7 +245,8 @@ def make_scenario(name: str) -> Scenario:
     if name.startswith("harbor:"):
         from snapnav.sim.procedural.harbors import harbor_scenario, parse_harbor_name
 
-        return harbor_scenario(parse_harbor_name(name))
+        seed, twist_only = parse_harbor_name(name)
+        return harbor_scenario(seed, twist_only=twist_only)
     try:
         return SCENARIOS[name]()
     except KeyError:

@@ -212,7 +212,8 @@ class Simulation:
 
     def actuate(self, command: Any, fallback_twist: FloatArray | None = None) -> None:
         """Issue a navigator command (``.twist_robot``, ``.actuators``) and run the robot for
-        one frame period (the command takes effect after the scenario's ``latency_s``)."""
+        one frame period (the command takes effect after the scenario's ``latency_s``). A
+        scenario with ``twist_only`` ignores ``.actuators``."""
         dyn = self.dynamics
         twist = getattr(command, "twist_robot", None) if command is not None else None
         if twist is None:
@@ -221,6 +222,8 @@ class Simulation:
         if self.recorder is not None:
             self.recorder.commanded(twist)
         actuators = getattr(command, "actuators", None) if command is not None else None
+        if self.scenario.twist_only:
+            actuators = None  # the robot takes cmd_vel only: its own inverse makes the thrusts
         thrusts = None
         if isinstance(dyn, BoatPlant) and actuators is not None and np.size(actuators) == 2:
             thrusts = np.asarray(actuators, dtype=np.float64)

@@ -442,7 +442,7 @@ def make_world(name: str) -> World:
     if name.startswith("harbor:"):
         from snapnav.sim.procedural.harbors import harbor_world, parse_harbor_name
 
-        return harbor_world(parse_harbor_name(name))
+        return harbor_world(*parse_harbor_name(name))
     try:
         return WORLDS[name]()
     except KeyError:

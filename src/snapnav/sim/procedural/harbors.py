@@ -92,18 +92,21 @@ class HarborPlan:
     shore: tuple[Shore, ...]
     moored: tuple[tuple[float, float, float], ...]  # (along m, beside m, yaw rad) from the start
     camera_hz: float
+    twist_only: bool = False  # taught and repeated through cmd_vel (Scenario.twist_only)
 
     @property
     def name(self) -> str:
-        return f"harbor:{self.seed}"
+        return f"harbor:{self.seed}" + (":twist" if self.twist_only else "")
 
     def script(self) -> tuple[Segment, ...]:
-        """The operator's approach (stick segments)."""
+        """The operator's approach (stick segments). Through ``cmd_vel`` (``twist_only``) the
+        boat turns as much as the stick asks, so the operator asks a third of the turns."""
         v = self.speed_mps
+        k = 1.0 / 3.0 if self.twist_only else 1.0
         return (
             straight(self.lead_m, v),
-            arc(self.turn1_rad, self.radius1_m, v),
-            arc(self.turn2_rad, self.radius2_m, v),
+            arc(k * self.turn1_rad, self.radius1_m, v),
+            arc(k * self.turn2_rad, self.radius2_m, v),
             straight(self.run_in_m, v),
         )
 
@@ -127,7 +130,8 @@ class HarborPlan:
     def end_pose(self) -> Pose2D:
         """Where the taught approach ends: the script driven through this boat's dynamics in calm
         water from the start, one camera frame at a time and through the default navigator's
-        arbiter (its thrusts), as the simulator's teach run does."""
+        arbiter — its thrusts, or with ``twist_only`` its twist turned into thrusts by the
+        boat's own steady-state inverse — as the simulator's teach run does."""
         return _end_pose(self)
 
 
@@ -148,7 +152,7 @@ def _end_pose(plan: HarborPlan) -> Pose2D:
     while not operator.done(t := k * dt):
         stick = operator.command(t)
         command = arbiter.step(ArbiterInput(t, ArbiterMode.TEACH, operator_twist=stick))
-        thrusts = command.actuators
+        thrusts = None if plan.twist_only else command.actuators
         if thrusts is not None and np.size(thrusts) == 2:
             plant.step_thrust(float(thrusts[0]), float(thrusts[1]), dt)
         else:
@@ -161,8 +165,10 @@ def _end_pose(plan: HarborPlan) -> Pose2D:
 START = Pose2D(0.0, 0.0, 0.0)
 
 
-def harbor_plan(seed: int) -> HarborPlan:
-    """The plan of harbour ``seed`` (any integer ≥ 0; the same seed, the same harbour)."""
+def harbor_plan(seed: int, twist_only: bool = False) -> HarborPlan:
+    """The plan of harbour ``seed`` (any integer ≥ 0; the same seed, the same harbour);
+    ``twist_only``: the same harbour for a boat wired through ``cmd_vel`` (the teach run drives
+    it by the twist, so its approach, and the boathouse at its end, lie elsewhere)."""
     if seed < 0:
         raise InputError(f"a harbour's seed must be ≥ 0, got {seed}")
     rng = np.random.default_rng((int(seed), _HARBOR_STREAM))
@@ -207,6 +213,7 @@ def harbor_plan(seed: int) -> HarborPlan:
         shore=shore,
         moored=moored,
         camera_hz=float(rng.choice(CAMERA_HZ)),
+        twist_only=twist_only,
     )
 
 
@@ -270,36 +277,39 @@ def build_harbor(plan: HarborPlan) -> World:
 
 
 @functools.lru_cache(maxsize=8)
-def harbor_world(seed: int) -> World:
-    """The world ``harbor:SEED`` (cached)."""
-    return build_harbor(harbor_plan(seed))
+def harbor_world(seed: int, twist_only: bool = False) -> World:
+    """The world ``harbor:SEED`` (``harbor:SEED:twist`` with ``twist_only``; cached)."""
+    return build_harbor(harbor_plan(seed, twist_only))
 
 
-def parse_harbor_name(name: str) -> int:
-    """``harbor:SEED`` → SEED; a clear error for anything else."""
+def parse_harbor_name(name: str) -> tuple[int, bool]:
+    """``harbor:SEED`` → (SEED, False), ``harbor:SEED:twist`` → (SEED, True); a clear error
+    for anything else."""
     parts = name.split(":")
-    if len(parts) != 2 or parts[0] != "harbor":
-        raise InputError(f"a procedural harbour is named harbor:SEED, got {name!r}")
+    if len(parts) not in (2, 3) or parts[0] != "harbor" or parts[2:] not in ([], ["twist"]):
+        raise InputError(f"a procedural harbour is named harbor:SEED[:twist], got {name!r}")
     try:
         seed = int(parts[1])
     except ValueError:
         raise InputError(f"the seed of {name!r} must be an integer") from None
     if seed < 0:
         raise InputError(f"the seed of {name!r} must be ≥ 0")
-    return seed
+    return seed, len(parts) == 3
 
 
-def harbor_scenario(seed: int, half_resolution: bool = False) -> Scenario:
+def harbor_scenario(seed: int, half_resolution: bool = False, twist_only: bool = False) -> Scenario:
     """The boat :class:`~snapnav.sim.scenarios.Scenario` of harbour ``seed``: its world, approach,
-    boat (``boat_physics``) and camera rate; ``half_resolution`` renders at 320×240."""
+    boat (``boat_physics``) and camera rate; ``half_resolution`` renders at 320×240;
+    ``twist_only``: the boat wired through ``cmd_vel`` (``Scenario.twist_only``), taught and
+    repeated so, in its own version of the harbour (``harbor:SEED:twist``)."""
     from snapnav.sim.scenarios import Scenario, boat_camera
     from snapnav.sim.scenarios import half_resolution as half
 
-    plan = harbor_plan(seed)
+    plan = harbor_plan(seed, twist_only)
     cam = boat_camera()
     return Scenario(
         name=plan.name, world=plan.name, robot="boat", camera=half(cam) if half_resolution else cam,
         start=START, script=plan.script(), camera_hz=plan.camera_hz,
-        boat_physics=plan.physics(),
+        boat_physics=plan.physics(), twist_only=twist_only,
         description=f"procedural harbour {seed}: an S-shaped approach into a boathouse",
     )  # fmt: skip
