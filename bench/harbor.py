@@ -109,19 +109,7 @@ def water(wind_mps: float, seed: int) -> Water:
 
 def mismatched_physics(seed: int) -> BoatPhysics:
     """The simulated boat with its masses × 2, every drag × 0.5 and a 1 s thrust lag."""
-    p = BoatPhysics(seed=seed)
-    p = replace(
-        p,
-        mass_kg=2 * p.mass_kg, inertia_kgm2=2 * p.inertia_kgm2,
-        added_mass_surge_kg=2 * p.added_mass_surge_kg, added_mass_sway_kg=2 * p.added_mass_sway_kg,
-        added_inertia_kgm2=2 * p.added_inertia_kgm2,
-        drag_surge_lin=0.5 * p.drag_surge_lin, drag_surge_quad=0.5 * p.drag_surge_quad,
-        drag_sway_lin=0.5 * p.drag_sway_lin, drag_sway_quad=0.5 * p.drag_sway_quad,
-        drag_yaw_lin=0.5 * p.drag_yaw_lin, drag_yaw_quad=0.5 * p.drag_yaw_quad,
-    )  # fmt: skip
-    if hasattr(p, "thrust_lag_s"):
-        p = replace(p, thrust_lag_s=1.0)
-    return p
+    return replace(BoatPhysics(seed=seed).scaled(mass=2.0, drag=0.5), thrust_lag_s=1.0)
 
 
 class TwistOnly:

@@ -48,7 +48,7 @@ from harbor import STARTS, run_one, twist_only_navigator, water
 from provenance import load_average, provenance
 from snapnav.report.simulation import jsonable
 from snapnav.sim.procedural.harbors import harbor_plan, harbor_scenario
-from snapnav.sim.runner import teach
+from snapnav.sim.runner import default_navigator, teach
 from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).resolve().parent / "results" / "harbor_generalize.json"
@@ -86,10 +86,9 @@ def one_harbour(seed: int, half: bool, twist: bool = False) -> dict[str, Any]:
     runs = []
     for name, wind, start, twist_only in TWIST_RUNS if twist else RUNS:
         sc_w = sc.with_(water=water(wind, seed + 1))
-        factory = twist_only_navigator(None) if twist_only else None
+        factory = twist_only_navigator(None) if twist_only else default_navigator
         with Simulation(sc_w, seed=seed) as sim:
-            kw = {} if factory is None else {"factory": factory}
-            s = run_one(sim, taught, "dense", STARTS[start], f"{plan.name} {name}", **kw)
+            s = run_one(sim, taught, "dense", STARTS[start], f"{plan.name} {name}", factory)
         runs.append({**s, "start_pose": s.get("start"), "run": name, "wind_mps": wind,
                      "start": start, "twist_only": twist_only})  # fmt: skip
     keep = ("camera_hz", "mass_factor", "drag_factor", "thrust_factor", "thrust_lag_s")

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from snapnav.errors import InputError
+from snapnav.errors import ConfigError, InputError
 from snapnav.sim import runner
 from snapnav.sim.dynamics import BoatPhysics
 from snapnav.sim.procedural.harbors import (
@@ -88,6 +88,19 @@ def test_a_twist_only_scenario_drives_the_boat_by_its_twist_and_ignores_thrusts(
     assert poses[0] == poses[1]  # the thrusts were ignored
     assert poses[0] == poses[2]  # as a boat that was sent no thrusts
     assert poses[0].x > 0.01  # and it moved ahead on the twist
+
+
+def test_a_scaled_hull_scales_masses_drags_and_thrust_and_refuses_bad_factors() -> None:
+    p = BoatPhysics()
+    assert p.scaled() == p
+    q = p.scaled(mass=2.0, drag=0.5, thrust=1.5)
+    assert q.added_mass_sway_kg == 2.0 * p.added_mass_sway_kg
+    assert q.drag_yaw_quad == 0.5 * p.drag_yaw_quad
+    assert q.thrust_limit_n == 1.5 * p.thrust_limit_n
+    assert q.wind_area_y_m2 == p.wind_area_y_m2  # the rest unchanged
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ConfigError, match="factors must be > 0"):
+            p.scaled(mass=bad)
 
 
 def test_harbour_names_parse_and_bad_names_fail_clearly() -> None:

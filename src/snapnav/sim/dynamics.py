@@ -271,6 +271,23 @@ class BoatPhysics:
         if not self.thrust_limit_n > 0:
             raise ConfigError("BoatPhysics: the thrust limit must be positive")
 
+    def scaled(self, mass: float = 1.0, drag: float = 1.0, thrust: float = 1.0) -> BoatPhysics:
+        """Another hull: masses, inertia and added masses × ``mass``, every drag coefficient
+        × ``drag``, the thrust limit × ``thrust`` (the rest unchanged)."""
+        if not all(f > 0 and math.isfinite(f) for f in (mass, drag, thrust)):
+            raise ConfigError(f"BoatPhysics.scaled: factors must be > 0, got {mass, drag, thrust}")
+        return replace(
+            self,
+            mass_kg=mass * self.mass_kg, inertia_kgm2=mass * self.inertia_kgm2,
+            added_mass_surge_kg=mass * self.added_mass_surge_kg,
+            added_mass_sway_kg=mass * self.added_mass_sway_kg,
+            added_inertia_kgm2=mass * self.added_inertia_kgm2,
+            drag_surge_lin=drag * self.drag_surge_lin, drag_surge_quad=drag * self.drag_surge_quad,
+            drag_sway_lin=drag * self.drag_sway_lin, drag_sway_quad=drag * self.drag_sway_quad,
+            drag_yaw_lin=drag * self.drag_yaw_lin, drag_yaw_quad=drag * self.drag_yaw_quad,
+            thrust_limit_n=thrust * self.thrust_limit_n,
+        )  # fmt: skip
+
 
 @dataclass(frozen=True)
 class Water:

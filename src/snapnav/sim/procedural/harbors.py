@@ -112,20 +112,8 @@ class HarborPlan:
 
     def physics(self) -> BoatPhysics:
         """This harbour's boat: the default catamaran scaled (module docstring)."""
-        p = BoatPhysics()
-        m, d = self.mass_factor, self.drag_factor
-        return replace(
-            p,
-            mass_kg=m * p.mass_kg, inertia_kgm2=m * p.inertia_kgm2,
-            added_mass_surge_kg=m * p.added_mass_surge_kg,
-            added_mass_sway_kg=m * p.added_mass_sway_kg,
-            added_inertia_kgm2=m * p.added_inertia_kgm2,
-            drag_surge_lin=d * p.drag_surge_lin, drag_surge_quad=d * p.drag_surge_quad,
-            drag_sway_lin=d * p.drag_sway_lin, drag_sway_quad=d * p.drag_sway_quad,
-            drag_yaw_lin=d * p.drag_yaw_lin, drag_yaw_quad=d * p.drag_yaw_quad,
-            thrust_limit_n=self.thrust_factor * p.thrust_limit_n,
-            thrust_lag_s=self.thrust_lag_s,
-        )  # fmt: skip
+        hull = BoatPhysics().scaled(self.mass_factor, self.drag_factor, self.thrust_factor)
+        return replace(hull, thrust_lag_s=self.thrust_lag_s)
 
     def end_pose(self) -> Pose2D:
         """Where the taught approach ends: the script driven through this boat's dynamics in calm
