@@ -385,3 +385,30 @@ def test_a_weak_look_elsewhere_is_not_deferred() -> None:
     step = sup.feed_localization(stamp, weakly_located(90, sup))
     assert Trigger.DOUBLE_CHECK_DEFERRED not in [e.trigger for e in step.events]
     assert sup.state is S.REVERSING
+
+
+@pytest.mark.parametrize(("seen_at", "passes"), [(7, True), (0, True), (45, False)])
+def test_a_robot_behind_its_playback_passes_the_double_check(seen_at: int, passes: bool) -> None:
+    """A dense playback runs on the taught clock; a heavy boat gathering speed lags it. At the
+    check (20 nodes played back) the robot has made 7: a look that puts it between its start and
+    the played-back node confirms the start. A look well ahead of the playback does not."""
+    sup = Supervisor("dense")
+    sup.start_repeat(0.0, scripted_path(N), localize=True)
+    sup.feed_localization(0.0, located(scores_at(0), sup))
+    assert sup.state is S.REPEATING
+
+    def lagging(t: int) -> NDArray[np.float64]:
+        return scores_at(t // 3)  # the robot makes a third of the playback's progress
+
+    stamp = drive(sup, 0.0, {"start": 0, "played_from": 0}, lagging, {S.DOUBLE_CHECK})
+    expected = list(sup.log)[-1].node_index
+    assert expected == 20
+    step = sup.feed_localization(stamp + 0.5, located(scores_at(seen_at), sup))
+    triggers = [e.trigger for e in step.events]
+    reasons = [e.reason for e in step.events]
+    if passes:
+        assert triggers[-1] is Trigger.DOUBLE_CHECK_PASSED, reasons
+        assert sup.state is S.REPEATING
+        assert "nodes 0–30 accepted" in reasons[-1]
+    else:
+        assert Trigger.DOUBLE_CHECK_PASSED not in triggers, reasons

@@ -194,6 +194,7 @@ class Supervisor:
         self._attempt = 0
         self._start = 0
         self._check_index: int | None = None
+        self._check_from = 0  # the node the due double check's N nodes were counted from
         self._deferred = 0  # double checks of this start deferred on a weak look
         self._playback: DensePlayback | None = None
         self._follower: SparseFollower | None = None
@@ -249,6 +250,34 @@ class Supervisor:
         if self.variant == "dense":
             return self._dense_nodes(d.double_check_tolerance_nodes, d.double_check_tolerance_m)
         return self.config.sparse.double_check_tolerance_nodes
+
+    def _check_window(self, expected: int) -> tuple[int, int]:
+        """The nodes a double check accepts, as (centre, radius): ``expected`` ± the tolerance,
+        and for a dense repeat also every node back to where its N nodes were counted from.
+
+        A dense playback runs on the taught clock and may run ahead of a robot that lags it — a
+        heavy boat gathering speed for seconds after its start (a boat cannot pause while
+        lagging), or a ground robot whose speed is capped. A fresh look that puts the robot
+        between the start and the played-back node says the start was right and the robot is
+        behind; only a place ahead of the playback by more than the tolerance, or behind its
+        start, speaks against the start. A sparse repeat advances node by node on arrival and
+        keeps the symmetric window.
+
+        >>> sup = Supervisor("sparse")
+        >>> sup._check_window(20)
+        (20, 1)
+        """
+        tol = self._tolerance
+        if self.variant != "dense":
+            return expected, tol
+        lo, hi = min(self._check_from, expected) - tol, expected + tol
+        centre = (lo + hi + 1) // 2
+        return centre, max(centre - lo, hi - centre)
+
+    @staticmethod
+    def _window_text(expected: int, centre: int, radius: int) -> str:
+        lo, hi = centre - radius, centre + radius
+        return f"expected node {expected} (nodes {max(lo, 0)}–{hi} accepted)"
 
     @property
     def taught_motion(self) -> tuple[FloatArray, FloatArray]:
@@ -468,15 +497,16 @@ class Supervisor:
         return None
 
     def _check_nodes(self, expected: int) -> tuple[int, ...]:
-        """The nodes a double check judges: ± the tolerance around the expected node and around
-        each tracked mode of the belief (where a re-anchoring would go)."""
+        """The nodes a double check judges: the window it accepts (:meth:`_check_window`) and ±
+        the tolerance around each tracked mode of the belief (where a re-anchoring would go)."""
         tol = self._tolerance
-        centres = {expected}
+        centre, radius = self._check_window(expected)
+        nodes = {k for k in range(centre - radius, centre + radius + 1) if 0 <= k < self._n_nodes}
         prior = self._predicted(expected)
         if prior is not None:
             sep = max(self.localization_config.min_separation_nodes, 1)
-            centres.update(prior.modes(self.belief_config.track_modes, sep))
-        nodes = {k for c in centres for k in range(c - tol, c + tol + 1) if 0 <= k < self._n_nodes}
+            for c in prior.modes(self.belief_config.track_modes, sep):
+                nodes.update(k for k in range(c - tol, c + tol + 1) if 0 <= k < self._n_nodes)
         return tuple(sorted(nodes))
 
     def feed_localization(self, stamp: float, result: LocalizationResult) -> SupervisorStep:
@@ -651,24 +681,25 @@ class Supervisor:
 
     def _double_checked(self, stamp: float, result: LocalizationResult) -> LocalizationResult:
         expected = self._current_node()
-        tol = self._tolerance
+        centre, radius = self._check_window(expected)
+        window = self._window_text(expected, centre, radius)
         prior = self._predicted(expected) if result.scores is not None else None
         if prior is None or result.scores is None:  # thesis 5.3: a fresh localization
             found = result.index
-            passed = found is not None and abs(found - expected) <= tol
+            passed = found is not None and abs(found - centre) <= radius
             detail = ""
         else:
             fs = filtered_scores(result, self.localization_config)
             first = result.first_index
             nodes = np.arange(first, first + fs.shape[0])
             post = NodeBelief(prior.posterior(nodes, fs, magnitudes=result.filtered), prior.config)
-            mass = post.mass_near(expected, tol)
+            mass = post.mass_near(centre, radius)
             bcfg = self.belief_config
-            known, s_exp, s_far = recognised(result.scores, first, expected, tol, bcfg)
+            known, s_exp, s_far = recognised(result.scores, first, centre, radius, bcfg)
             passed = result.ok and mass >= bcfg.check_mass and known
             found = post.map_index if result.ok else None
             detail = (
-                f"; posterior mass {mass:.2f} within ± {tol} (need {bcfg.check_mass:.2f}), "
+                f"; posterior mass {mass:.2f} there (need {bcfg.check_mass:.2f}), "
                 f"place score {s_exp:.2f} there (need {bcfg.check_min_score:.2f}, or "
                 f"{bcfg.check_distinct_score:.2f} and {bcfg.check_distinct_ratio:g}× the "
                 f"{s_far:.2f} elsewhere)"
@@ -686,7 +717,7 @@ class Supervisor:
         if passed:
             self._fire(
                 stamp, Trigger.DOUBLE_CHECK_PASSED,
-                f"localized at node {found}, expected {expected} (± {tol}){detail}", expected,
+                f"localized at node {found}, {window}{detail}", expected,
             )  # fmt: skip
             self._check_index = None
             self._recording = False
@@ -695,7 +726,7 @@ class Supervisor:
             self._resume_forward(stamp)
             return result
         what = f"node {found}" if found is not None else f"nothing ({result.reason})"
-        why = f"double check found {what}, expected node {expected} (± {tol}){detail}"
+        why = f"double check found {what}, {window}{detail}"
         if self._attempt > 0:
             self._fire(stamp, Trigger.SECOND_FAILED, f"{why}; the second candidate failed too")
         elif self._second is None:
@@ -726,11 +757,12 @@ class Supervisor:
         another light or season), prefers the expected place to every place well away from it
         and homed to it for real (s_near > s_far and s_near ≥ ``check_distinct_score``, with
         s_near and s_far of :func:`recognised`, if not by its ratio) and the posterior's most
-        likely node lies within the tolerance of the expected one. Such a look says nothing
+        likely node lies in the window the check accepts. Such a look says nothing
         against where the robot believes it is, so the robot goes on (its way back still being
         recorded) instead of reversing on it; a later check decides. Returns False (nothing
         done) otherwise."""
-        bcfg, tol = self.belief_config, self._tolerance
+        bcfg = self.belief_config
+        centre, radius = self._check_window(expected)
         scores = result.scores
         weak = scores is None or not bool(np.nanmax(scores, initial=0.0) >= bcfg.check_min_score)
         preferred = s_near > s_far and s_near >= bcfg.check_distinct_score
@@ -738,7 +770,7 @@ class Supervisor:
         if (
             self._deferred >= bcfg.check_defer_max
             or not (weak and preferred)
-            or abs(found - expected) > tol
+            or abs(found - centre) > radius
         ):
             return False
         check = min(expected + self._check_after(), self._n_nodes - 1)
@@ -747,13 +779,14 @@ class Supervisor:
         self._deferred += 1
         self._fire(
             stamp, Trigger.DOUBLE_CHECK_DEFERRED,
-            f"double check inconclusive at node {expected} (± {tol}): the posterior's most "
+            f"double check inconclusive at node {expected} (nodes {max(centre - radius, 0)}–"
+            f"{centre + radius} accepted): the posterior's most "
             f"likely node is {found}, but no place scores {bcfg.check_min_score:.2f}{detail}; "
             f"checking again at node {check} ({self._deferred} of {bcfg.check_defer_max})",
             expected,
         )  # fmt: skip
         self._belief, self._belief_node = post, expected
-        self._check_index = check
+        self._check_index, self._check_from = check, expected
         self._recording = self._attempt == 0 and self._second is not None and self._rule is not None
         self._resume_forward(stamp)
         return True
@@ -810,7 +843,7 @@ class Supervisor:
 
     # -- repeat: the forward run ---------------------------------------------------------------
     def _begin_forward(self, stamp: float, start: int) -> None:
-        self._start = start
+        self._start = self._check_from = start
         self._rate_at = None
         self._fail_since = None
         self._pause_since = None
