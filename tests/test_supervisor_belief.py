@@ -22,7 +22,14 @@ from snapnav.core.localize import (
     localize_places,
 )
 from snapnav.core.localize.belief import magnitude_penalty
-from snapnav.core.supervisor import Supervisor, SupervisorState, TrackingRequest, Trigger
+from snapnav.core.supervisor import (
+    DenseConfig,
+    Supervisor,
+    SupervisorConfig,
+    SupervisorState,
+    TrackingRequest,
+    Trigger,
+)
 from snapnav.errors import ConfigError
 from synthetic_world import homing_ok, scripted_path, tiny_view
 
@@ -387,28 +394,44 @@ def test_a_weak_look_elsewhere_is_not_deferred() -> None:
     assert sup.state is S.REVERSING
 
 
-@pytest.mark.parametrize(("seen_at", "passes"), [(7, True), (0, True), (45, False)])
-def test_a_robot_behind_its_playback_passes_the_double_check(seen_at: int, passes: bool) -> None:
-    """A dense playback runs on the taught clock; a heavy boat gathering speed lags it. At the
-    check (20 nodes played back) the robot has made 7: a look that puts it between its start and
-    the played-back node confirms the start. A look well ahead of the playback does not."""
-    sup = Supervisor("dense")
+def _lagging_check(config: SupervisorConfig, seen_at: int) -> tuple[list[Trigger], list[str]]:
+    """Start confidently at node 0, let the robot make a tenth of the playback's progress, and
+    feed the double check (due 20 nodes on) a look from node ``seen_at``."""
+    sup = Supervisor("dense", config)
     sup.start_repeat(0.0, scripted_path(N), localize=True)
     sup.feed_localization(0.0, located(scores_at(0), sup))
     assert sup.state is S.REPEATING
 
     def lagging(t: int) -> NDArray[np.float64]:
-        return scores_at(t // 3)  # the robot makes a third of the playback's progress
+        return scores_at(t // 10)
 
     stamp = drive(sup, 0.0, {"start": 0, "played_from": 0}, lagging, {S.DOUBLE_CHECK})
-    expected = list(sup.log)[-1].node_index
-    assert expected == 20
+    assert list(sup.log)[-1].node_index == 20
     step = sup.feed_localization(stamp + 0.5, located(scores_at(seen_at), sup))
-    triggers = [e.trigger for e in step.events]
-    reasons = [e.reason for e in step.events]
+    return [e.trigger for e in step.events], [e.reason for e in step.events]
+
+
+#: A boat's dense playback: the rate bounded below, so it never stops to wait (the Navigator's).
+NEVER_STOPS = SupervisorConfig(dense=DenseConfig(min_rate=0.3))
+
+
+@pytest.mark.parametrize(("seen_at", "passes"), [(2, True), (0, True), (45, False)])
+def test_a_boat_behind_its_playback_passes_the_double_check(seen_at: int, passes: bool) -> None:
+    """A playback that never stops runs on the taught clock ahead of a heavy boat gathering
+    speed. At the check (20 nodes played back) the boat has made 2: a look that puts it between
+    its start and the played-back node confirms the start; one well ahead of the playback does
+    not."""
+    triggers, reasons = _lagging_check(NEVER_STOPS, seen_at)
     if passes:
         assert triggers[-1] is Trigger.DOUBLE_CHECK_PASSED, reasons
-        assert sup.state is S.REPEATING
         assert "nodes 0–30 accepted" in reasons[-1]
     else:
         assert Trigger.DOUBLE_CHECK_PASSED not in triggers, reasons
+
+
+def test_a_playback_that_may_stop_keeps_the_symmetric_double_check() -> None:
+    """A ground robot's playback waits for a robot that lags (min_rate 0): the thesis's ± the
+    tolerance around the played-back node, so the same look 18 nodes behind does not pass."""
+    triggers, reasons = _lagging_check(SupervisorConfig(), 2)
+    assert Trigger.DOUBLE_CHECK_PASSED not in triggers, reasons
+    assert "nodes 10–30 accepted" in reasons[-1], reasons

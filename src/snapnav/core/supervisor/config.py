@@ -146,8 +146,9 @@ class DenseConfig:
             a start 0.3 m beside the path localizes within about that), so the metres only
             count on paths with nodes closer than 3 cm.
         playback: how the playback copes with a robot behind or ahead of it: ``"auto"``
-            (default) is ``"rate"``, except that the :class:`~snapnav.Navigator` of a boat makes
-            it ``"pause"`` (a boat keeps the thesis's dense behaviour); ``"rate"`` changes the
+            (default) is ``"rate"``; the :class:`~snapnav.Navigator` of a boat bounds its rate
+            below (a drifting boat must not stop to wait) and gives a boat on the thesis's
+            dense law ``"pause"``; ``"rate"`` changes the
             playback speed smoothly with the along-track lag measured by homing
             (:func:`~snapnav.core.supervisor.repeat.playback_rate`), entering PAUSED only once
             the rate has come down to zero; ``"pause"`` holds and resumes the playback on the

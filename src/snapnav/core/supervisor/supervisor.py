@@ -253,22 +253,23 @@ class Supervisor:
 
     def _check_window(self, expected: int) -> tuple[int, int]:
         """The nodes a double check accepts, as (centre, radius): ``expected`` ± the tolerance,
-        and for a dense repeat also every node back to where its N nodes were counted from.
+        and for a dense playback that never stops (``dense.playback`` ``"rate"`` or
+        ``"auto"`` with ``min_rate`` > 0, a boat's) also every node back to where its N nodes were counted from.
 
-        A dense playback runs on the taught clock and may run ahead of a robot that lags it — a
-        heavy boat gathering speed for seconds after its start (a boat cannot pause while
-        lagging), or a ground robot whose speed is capped. A fresh look that puts the robot
-        between the start and the played-back node says the start was right and the robot is
-        behind; only a place ahead of the playback by more than the tolerance, or behind its
-        start, speaks against the start. A sparse repeat advances node by node on arrival and
-        keeps the symmetric window.
+        Such a playback runs on, at least at ``min_rate``, ahead of a robot that lags it — a
+        heavy boat gathering speed for seconds after its start (it cannot pause while it
+        lags). A fresh look that puts the robot between the start and the played-back node
+        says the start was right and the robot is behind; only a place ahead of the playback
+        by more than the tolerance, or behind its start, speaks against the start. A playback
+        that may stop waits for a robot that lags (a ground robot's), and a sparse repeat
+        advances node by node on arrival: both keep the symmetric window (thesis 5.3).
 
         >>> sup = Supervisor("sparse")
         >>> sup._check_window(20)
         (20, 1)
         """
-        tol = self._tolerance
-        if self.variant != "dense":
+        tol, d = self._tolerance, self.config.dense
+        if self.variant != "dense" or d.playback == "pause" or not d.min_rate > 0.0:
             return expected, tol
         lo, hi = min(self._check_from, expected) - tol, expected + tol
         centre = (lo + hi + 1) // 2
