@@ -253,8 +253,9 @@ class Supervisor:
 
     def _check_window(self, expected: int) -> tuple[int, int]:
         """The nodes a double check accepts, as (centre, radius): ``expected`` ± the tolerance,
-        and for a dense playback that never stops (``dense.playback`` ``"rate"`` or
-        ``"auto"`` with ``min_rate`` > 0, a boat's) also every node back to where its N nodes were counted from.
+        and for a dense playback that never stops (``dense.playback`` ``"rate"`` or ``"auto"``
+        with ``min_rate`` > 0, a boat's) also every node back to where its N nodes were counted
+        from.
 
         Such a playback runs on, at least at ``min_rate``, ahead of a robot that lags it — a
         heavy boat gathering speed for seconds after its start (it cannot pause while it
