@@ -12,13 +12,13 @@ navigator, calm water), then repeated with the defaults:
 - calm water from the taught start commanded through the twist only (``twist_robot``, which
   the boat's own steady-state inverse turns into thrusts) on the path taught through the
   thrusts: a map taught with one wiring, repeated with the other;
-- 1.5 m/s of gusting cross wind with its waves (``bench/harbor.py``'s ``water``, its direction
-  drawn from the seed) from the taught start.
+- 1.5 and 3 m/s of gusting cross wind with their waves (``bench/harbor.py``'s ``water``, the
+  direction drawn from the seed) from the taught start.
 
 ``--twist`` (a separate results file, ``harbor_generalize_twist.json``): each harbour's
 ``cmd_vel`` version (``harbor:SEED:twist``, ``Scenario.twist_only``): the boat taught and
 repeated through the twist only, as a user wiring ``cmd_vel`` to the thrusters does — calm water
-from the taught start and from 1 m left, and 1.5 m/s of wind from the taught start.
+from the taught start and from 1 m left, and 1.5 and 3 m/s of wind from the taught start.
 
 Per run, as ``bench/harbor.py``: docked (FINISHED, final position error ≤ 0.5 m), lateral RMS
 and max, final error, progress; per harbour its plan (the boat's factors, the camera rate, the
@@ -61,12 +61,14 @@ RUNS = (
     ("calm right_1m", 0.0, "right_1m", False),
     ("calm on_path twist-only", 0.0, "on_path", True),
     ("wind 1.5 on_path", 1.5, "on_path", False),
+    ("wind 3 on_path", 3.0, "on_path", False),
 )
 #: ``--twist``: the runs in the ``cmd_vel`` harbours (taught and repeated through the twist)
 TWIST_RUNS = (
     ("cmd_vel calm on_path", 0.0, "on_path", False),
     ("cmd_vel calm left_1m", 0.0, "left_1m", False),
     ("cmd_vel wind 1.5 on_path", 1.5, "on_path", False),
+    ("cmd_vel wind 3 on_path", 3.0, "on_path", False),
 )
 
 
