@@ -81,6 +81,11 @@ from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).parent / "results" / "harbor.json"
 DOCK_RADIUS_M = 0.5
+#: After FINISHED the simulation goes on this long at most, until the boat is at rest: a boat
+#: coasts on after its stop command, and "docked" at the end's moment may be a boat still moving
+#: (``docked_at_rest``: docked, and at rest within the dock radius too; in wind a stopped boat
+#: drifts, so there it is where the wind took it after this long).
+COAST_S = 30.0
 STARTS = {
     "on_path": (0.0, 0.0),
     "left_1m": (1.0, 0.0),
@@ -230,6 +235,10 @@ def summary(r: RepeatResult | dict[str, Any], wall_s: float) -> dict[str, Any]:
     s["docked"] = bool(
         s["final_state"] == "FINISHED" and s["final_position_error_m"] <= DOCK_RADIUS_M
     )
+    rest = s.get("rest")
+    s["docked_at_rest"] = bool(
+        s["docked"] and rest is not None and rest["rest_position_error_m"] <= DOCK_RADIUS_M
+    )
     return s
 
 
@@ -240,7 +249,19 @@ def short(s: dict[str, Any]) -> str:
         f"{'DOCKED' if s['docked'] else 'not docked'} ({s['final_state'].lower()}), lateral RMS "
         f"{100 * s['lateral_rms_m']:.1f} cm, max {100 * s['lateral_max_m']:.1f} cm, final "
         f"{100 * s['final_position_error_m']:.1f} cm, progress {100 * s['progress_fraction']:.0f} "
-        f"%, {s['duration_s']:.0f} s sim, {s['wall_s']:.0f} s wall"
+        f"%, {s['duration_s']:.0f} s sim, {s['wall_s']:.0f} s wall{at_rest(s)}"
+    )
+
+
+def at_rest(s: dict[str, Any]) -> str:
+    """Where the boat came to rest after FINISHED (``repeat(coast_s=…)``), for the log line."""
+    rest = s.get("rest")
+    if rest is None:
+        return ""
+    still = "at rest" if rest["at_rest"] else f"still moving after {rest['coast_s']:.0f} s"
+    return (
+        f"; ended at {rest['finish_speed_mps']:.2f} m/s, coasted {100 * rest['coast_m']:.0f} cm, "
+        f"{100 * rest['rest_position_error_m']:.0f} cm from the dock {still}"
     )
 
 
@@ -252,7 +273,7 @@ def run_one(sim: Simulation, taught: Any, variant: str, start: tuple[float, floa
         r: RepeatResult | dict[str, Any] = repeat(
             sim, taught.paths[variant], taught.path_poses(), variant,  # type: ignore[arg-type]
             repeat_start(sc, *start), time_limit(sc, taught.duration_s), factory=factory,
-            label=label,
+            label=label, coast_s=COAST_S,
         )  # fmt: skip
     except Exception as exc:  # the benchmark reports failures instead of stopping
         r = {"label": label, "error": repr(exc), "trace": traceback.format_exc()}

@@ -21,8 +21,10 @@ repeated through the twist only, as a user wiring ``cmd_vel`` to the thrusters d
 from the taught start and from 1 m left, and 1.5 and 3 m/s of wind from the taught start.
 
 Per run, as ``bench/harbor.py``: docked (FINISHED, final position error ≤ 0.5 m), lateral RMS
-and max, final error, progress; per harbour its plan (the boat's factors, the camera rate, the
-approach's length). A benchmark, never a test: it asserts nothing.
+and max, final error, progress, and where the boat came to rest after FINISHED (the simulation
+goes on with the navigator's commands: its speed at the end, how far it coasted, its error at
+rest; docked at rest: docked, and at rest within 0.5 m too); per harbour its plan (the boat's
+factors, the camera rate, the approach's length). A benchmark, never a test: it asserts nothing.
 
     .venv/bin/python bench/harbor_generalize.py --seeds 8 --jobs 2  # results/harbor_generalize.json
     .venv/bin/python bench/harbor_generalize.py --seeds 8 --jobs 2 --twist    # …_twist.json
@@ -100,20 +102,33 @@ def one_harbour(seed: int, half: bool, twist: bool = False) -> dict[str, Any]:
 
 
 def table(results: dict[str, Any]) -> list[str]:
-    """Per run kind: docked, final error median / worst, lateral RMS median / worst."""
-    lines = ["| run | docked | final error median / worst | lateral RMS median / worst |",
-             "| --- | --- | --- | --- |"]  # fmt: skip
+    """Per run kind: docked, final error median / worst, lateral RMS median / worst; where the
+    runs measured it, docked at rest too, the speed at the end and the error at rest."""
+    rest = any("rest" in r for h in results["harbours"] for r in h["runs"])
+    extra = " docked at rest | speed at the end median / max | error at rest median / worst |"
+    lines = ["| run | docked | final error median / worst | lateral RMS median / worst |"
+             + (extra if rest else ""),
+             "| --- | --- | --- | --- |" + (" --- | --- | --- |" if rest else "")]  # fmt: skip
     for name, *_ in (*RUNS, *TWIST_RUNS):
         rs = [r for h in results["harbours"] for r in h["runs"] if r["run"] == name]
         if not rs:
             continue
         fin = [r.get("final_position_error_m", math.inf) for r in rs]
         rms = [r.get("lateral_rms_m", math.inf) for r in rs]
-        lines.append(
+        line = (
             f"| {name} | {sum(r.get('docked', False) for r in rs)} of {len(rs)} | "
             f"{np.median(fin):.2f} / {max(fin):.2f} m | "
             f"{100 * np.median(rms):.0f} / {100 * max(rms):.0f} cm |"
         )
+        if rest:
+            speed = [r["rest"]["finish_speed_mps"] if "rest" in r else math.nan for r in rs]
+            err = [r["rest"]["rest_position_error_m"] if "rest" in r else math.inf for r in rs]
+            line += (
+                f" {sum(r.get('docked_at_rest', False) for r in rs)} of {len(rs)} | "
+                f"{np.nanmedian(speed):.2f} / {np.nanmax(speed):.2f} m/s | "
+                f"{np.median(err):.2f} / {max(err):.2f} m |"
+            )
+        lines.append(line)
     return lines
 
 

@@ -175,3 +175,20 @@ def test_a_repeat_sees_the_same_noise_whichever_runs_came_before_it() -> None:
     assert np.abs(drift_a[: len(drift_b)] - drift_b[: len(drift_a)]).max() > 1e-4
     np.testing.assert_array_equal(one, one_again)
     assert np.any(one != two)
+
+
+def test_after_the_end_a_ground_robot_is_at_rest_at_once() -> None:
+    """``repeat(coast_s=…)`` goes on after FINISHED with the navigator's commands until the robot
+    is at rest: a ground robot told to stop stops where the run ended."""
+    sc = make_scenario("mini")
+    with Simulation(sc) as sim:
+        taught = teach(sim, ["dense"])
+        r = repeat(sim, taught.paths["dense"], taught.path_poses(), "dense", sc.start,
+                   time_limit(sc, taught.duration_s), coast_s=10.0)  # fmt: skip
+    assert r.log.states[-1] == "FINISHED"
+    assert r.rest is not None
+    assert r.rest.at_rest
+    assert r.rest.coast_m < 0.01
+    assert r.rest.coast_s <= 1.5  # the first second-long window at rest
+    assert abs(r.rest.rest_position_error_m - r.metrics.final_position_error_m) < 0.01
+    assert r.summary()["rest"]["at_rest"] is True

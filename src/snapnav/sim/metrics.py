@@ -161,6 +161,79 @@ def repeat_metrics(
 
 
 @dataclass(frozen=True)
+class RestMetrics:
+    """Where a robot comes to rest after the navigator reported the end of the path.
+
+    A ground robot told to stop stops; a boat coasts on — through the water at the speed it had
+    when the run ended, by its surge time constant τ about v·τ — and a run measured at the
+    moment it ends reports a boat docked that is still moving. The simulation goes on with the
+    navigator's commands after the end (:func:`rest_metrics`): the speed over ground at the
+    end, the distance coasted, and the position error where the robot is at rest (speed over
+    ground below ``rest_speed_mps`` over one second) or, in wind or current, where it is when
+    the time given runs out.
+    """
+
+    finish_speed_mps: float  # speed over ground when the run ended
+    coast_m: float  # distance from the end's position to the rest position
+    coast_s: float  # time from the end to rest (or to the limit)
+    rest_position_error_m: float  # distance of the rest position from the path's last pose
+    at_rest: bool  # False: still moving when the time given ran out
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def ground_speed(trajectory: Any, stamps: Any) -> float:
+    """The speed over ground (m/s) between the last two poses of ``trajectory`` (N×3).
+
+    >>> ground_speed([[0.0, 0.0, 0.0], [0.03, 0.04, 0.0]], [0.0, 0.1])
+    0.5
+    """
+    traj = _poses(trajectory, "trajectory")
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    if traj.shape[0] < 2 or t.shape[0] != traj.shape[0] or not t[-1] > t[-2]:
+        return math.nan
+    return round(float(np.hypot(*(traj[-1, :2] - traj[-2, :2])) / (t[-1] - t[-2])), 12)
+
+
+def rest_metrics(
+    trajectory: Any, stamps: Any, path: Any, rest_speed_mps: float = 0.02
+) -> RestMetrics:
+    """:class:`RestMetrics` from the poses after a run's end: ``trajectory`` (N×3) and
+    ``stamps`` (N,) start with the end's pose; at rest once the speed over ground, averaged over
+    the last second, is below ``rest_speed_mps`` (the first such pose is the rest pose).
+
+    >>> traj = [[1.0, 0.0, 0.0], [1.2, 0.0, 0.0], [1.3, 0.0, 0.0]] + [[1.3, 0.0, 0.0]] * 11
+    >>> r = rest_metrics(traj, [0.1 * k for k in range(14)], [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    >>> round(r.coast_m, 3), round(r.rest_position_error_m, 3), r.at_rest
+    (0.3, 0.3, True)
+    """
+    traj = _poses(trajectory, "trajectory")
+    pth = _poses(path, "path")
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    if t.shape[0] != traj.shape[0] or traj.shape[0] == 0:
+        raise InputError(f"need one stamp per pose: {t.shape[0]} stamps, {traj.shape[0]} poses")
+    speed0 = ground_speed(traj[:2], t[:2]) if traj.shape[0] >= 2 else 0.0
+    rest = traj.shape[0] - 1
+    at_rest = False
+    for k in range(1, traj.shape[0]):
+        j = int(np.searchsorted(t, t[k] - 1.0, side="left"))
+        if t[k] - t[j] < 1.0 - 1e-9:
+            continue
+        moved = float(np.hypot(*(traj[k, :2] - traj[j, :2])))
+        if moved / (t[k] - t[j]) < rest_speed_mps:
+            rest, at_rest = j, True
+            break
+    return RestMetrics(
+        finish_speed_mps=speed0,
+        coast_m=float(np.hypot(*(traj[rest, :2] - traj[0, :2]))),
+        coast_s=float(t[rest] - t[0]),
+        rest_position_error_m=float(np.linalg.norm(traj[rest, :2] - pth[-1, :2])),
+        at_rest=at_rest,
+    )
+
+
+@dataclass(frozen=True)
 class LateralAfter:
     """Lateral error over the poses whose progress is at least ``after_m`` (m; NaN if none)."""
 

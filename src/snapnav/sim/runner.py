@@ -43,7 +43,14 @@ from snapnav.core.localize.search import magnitude_curve
 from snapnav.core.path import MapMetadata, RobotType, TaughtPath, Variant
 from snapnav.errors import InputError
 from snapnav.sim.appearance import Appearance
-from snapnav.sim.metrics import ObstacleMetrics, RepeatMetrics, obstacle_metrics, repeat_metrics
+from snapnav.sim.metrics import (
+    ObstacleMetrics,
+    RepeatMetrics,
+    RestMetrics,
+    obstacle_metrics,
+    repeat_metrics,
+    rest_metrics,
+)
 from snapnav.sim.operator import Operator
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.scenarios import Scenario
@@ -321,6 +328,7 @@ class RepeatResult:
     metrics: RepeatMetrics
     localization_curve: list[float] | None = None
     obstacle: ObstacleMetrics | None = None
+    rest: RestMetrics | None = None  # where the robot came to rest after the end (``coast_s``)
 
     def events(self, trigger: str) -> list[EventRecord]:
         return [e for e in self.log.events if e.trigger == trigger]
@@ -340,6 +348,8 @@ class RepeatResult:
         )  # fmt: skip
         if self.obstacle is not None:
             d["obstacle"] = self.obstacle.to_dict()
+        if self.rest is not None:
+            d["rest"] = self.rest.to_dict()
         return d
 
 
@@ -366,9 +376,14 @@ def repeat(
     completion_radius_m: float = 0.3,
     monitor: StepHook | None = None,
     experience: str | None = None,
+    coast_s: float = 0.0,
 ) -> RepeatResult:
     """Repeat ``path`` from ``start`` and measure against ``reference`` (the taught poses, N×3).
-    ``experience``: record the run as that experience of ``path`` (a writable path)."""
+    ``experience``: record the run as that experience of ``path`` (a writable path).
+    ``coast_s`` > 0: after a FINISHED run the simulation goes on with the navigator's commands
+    for up to that long, until the robot is at rest (:class:`~snapnav.sim.metrics.RestMetrics`,
+    ``RepeatResult.rest``; a boat coasts on after its end); the run's log and metrics end where
+    the navigator reported the end."""
     sc = sim.scenario
     label = label or variant
     nav = factory(sc.camera, variant, sc.robot)
@@ -409,17 +424,36 @@ def repeat(
             break
         sim.actuate(getattr(step, "command", None))
         k += 1
+    finished = log.states[-1] == "FINISHED"
+    rest = _coast(sim, nav, step, t, coast_s, reference) if finished and coast_s > 0 else None
     sim.stop_obstacle()
     stop = getattr(nav, "stop", None)
     if experience is not None and callable(stop):
         stop("the run ended")  # writes what the experience recorded last
-    finished = log.states[-1] == "FINISHED"
     metrics = repeat_metrics(
         log.pose_array(), reference, log.stamps, finished, len(path), completion_radius_m
     )
     slowed = [z == "slow" for z in log.obstacle_zone]
     obstacle = obstacle_metrics(log.clearance, log.obstacle_hold, slowed, sim.dt_s)
-    return RepeatResult(label, variant, start, log, metrics, curve, obstacle)
+    return RepeatResult(label, variant, start, log, metrics, curve, obstacle, rest)
+
+
+def _coast(
+    sim: Simulation, nav: Any, step: Any, t_end: float, limit_s: float, reference: FloatArray
+) -> RestMetrics:
+    """Go on after the end with the navigator's commands until at rest or ``limit_s``."""
+    poses, stamps = [_pose_tuple(sim.dynamics.pose)], [t_end]
+    k, t = 0, t_end
+    while t - t_end < limit_s:
+        sim.actuate(getattr(step, "command", None))
+        k += 1
+        t = t_end + k * sim.dt_s
+        poses.append(_pose_tuple(sim.dynamics.pose))
+        stamps.append(t)
+        if k * sim.dt_s >= 1.0 and rest_metrics(poses, stamps, reference).at_rest:
+            break
+        step = nav.step(sim.capture(t))
+    return rest_metrics(poses, stamps, reference)
 
 
 def time_limit(scenario: Scenario, teach_duration_s: float) -> float:
