@@ -11,6 +11,7 @@ import pytest
 from snapnav.errors import ConfigError, InputError
 from snapnav.sim import runner
 from snapnav.sim.dynamics import BoatPhysics
+from snapnav.sim.operator import BRAKE_LIMIT_S, REST_SPEED_MPS, Operator
 from snapnav.sim.procedural.harbors import (
     START,
     build_harbor,
@@ -54,13 +55,16 @@ def test_the_approach_is_an_s_of_metres_and_the_boathouse_is_built_around_its_en
 
 def test_the_simulated_teach_ends_where_the_plan_put_the_boathouse() -> None:
     """Ground truth: the simulator's teach run (rendered, the default navigator's thrusts) ends
-    where :meth:`HarborPlan.end_pose` predicted, so the boat stops inside the boathouse."""
+    where :meth:`HarborPlan.end_pose` predicted, so the boat stops inside the boathouse — at
+    rest: the operator brakes after the script (``Scenario.teach_to_rest``)."""
     seed = 21  # a 10 Hz camera and one of the shortest approaches
     sc = harbor_scenario(seed, half_resolution=True)
     assert sc.boat_physics == harbor_plan(seed).physics()
     with Simulation(sc, seed=seed) as sim:
         taught = runner.teach(sim, ["dense"])
         end = sim.dynamics.pose
+        assert abs(sim.dynamics.speed) < REST_SPEED_MPS
+    assert taught.duration_s < Operator(sc.script).duration_s + BRAKE_LIMIT_S
     predicted = harbor_plan(seed).end_pose()
     assert math.hypot(end.x - predicted.x, end.y - predicted.y) < 0.05
     poses = np.asarray(taught.path_poses())

@@ -49,6 +49,33 @@ def turn_in_place(angle_rad: float, rate_radps: float) -> Segment:
     return Segment(abs(angle_rad / rate_radps), 0.0, math.copysign(rate_radps, angle_rad))
 
 
+#: ``brake_stick``: the robot counts as at rest below this speed (m/s) …
+REST_SPEED_MPS = 0.02
+#: … and the operator brakes at most this long after the script (s).
+BRAKE_LIMIT_S = 20.0
+
+
+def brake_stick(speed_mps: float, limit_mps: float = 0.3) -> FloatArray:
+    """The stick of an operator bringing a coasting robot to rest after the script: backwards
+    at the speed it still makes, at most ``limit_mps``, vx = −clip(u, −limit, limit); through
+    a boat's steady-state inverse that is the reverse thrust which would hold that speed
+    astern, a brake that fades as the boat slows.
+
+    >>> [float(brake_stick(u)[0]) for u in (0.5, 0.1, -0.05)]
+    [-0.3, -0.1, 0.05]
+    """
+    v = float(speed_mps) if math.isfinite(speed_mps) else 0.0
+    out = np.zeros(6)
+    out[0] = -max(-limit_mps, min(limit_mps, v))
+    return out
+
+
+def braking(speed_mps: float, braked_s: float) -> bool:
+    """Whether the operator of :func:`brake_stick` still brakes: the robot moves at least
+    :data:`REST_SPEED_MPS` and the brake has not yet lasted :data:`BRAKE_LIMIT_S`."""
+    return abs(speed_mps) >= REST_SPEED_MPS and braked_s < BRAKE_LIMIT_S
+
+
 class Operator:
     """Joystick commands (6,) from a script of segments, smoothed (see the module docstring)."""
 

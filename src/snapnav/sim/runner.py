@@ -51,7 +51,7 @@ from snapnav.sim.metrics import (
     repeat_metrics,
     rest_metrics,
 )
-from snapnav.sim.operator import Operator
+from snapnav.sim.operator import Operator, brake_stick, braking
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.scenarios import Scenario
 from snapnav.sim.sensors import SensorConfig
@@ -261,9 +261,13 @@ def teach(
     while True:
         t = k * sim.dt_s
         if operator.done(t):
-            break
+            braked = t - operator.duration_s
+            if not (sc.teach_to_rest and braking(sim.dynamics.speed, braked)):
+                break
+            joystick = brake_stick(sim.dynamics.speed)
+        else:
+            joystick = operator.command(t)
         frame = sim.capture(t)
-        joystick = operator.command(t)
         first: Any = None
         given: Any = frame
         if describer is not None:

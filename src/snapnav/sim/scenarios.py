@@ -78,7 +78,10 @@ class Scenario:
     None: the default catamaran), for boats the arbiter's model was not made for;
     ``twist_only`` drives the robot by ``twist_robot`` alone, ignoring ``actuators`` (a boat
     wired through ``cmd_vel``, its driver's steady-state inverse making the thrusts), in the
-    teach run as in the repeats.
+    teach run as in the repeats. ``teach_to_rest``: after the script the operator brakes until
+    the robot is at rest (:func:`~snapnav.sim.operator.brake_stick`) before the teach run
+    stops, as a person docking a boat does — a boat told to stop coasts on, and a path taught
+    while it still moves ends short of where the boat comes to rest.
     """
 
     name: str
@@ -101,6 +104,7 @@ class Scenario:
     repeat_appearance: Appearance = field(default_factory=Appearance)
     boat_physics: BoatPhysics | None = None
     twist_only: bool = False
+    teach_to_rest: bool = False
 
     def with_(self, **changes: object) -> Scenario:
         """A copy with some fields changed."""

@@ -41,7 +41,7 @@ import numpy as np
 from snapnav.errors import InputError
 from snapnav.sim import textures
 from snapnav.sim.dynamics import BoatPhysics, BoatPlant, Water
-from snapnav.sim.operator import Operator, Segment, arc, straight
+from snapnav.sim.operator import Operator, Segment, arc, brake_stick, braking, straight
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.worlds import SceneBuilder, World
 
@@ -137,8 +137,14 @@ def _end_pose(plan: HarborPlan) -> Pose2D:
     operator = Operator(plan.script())
     dt = 1.0 / plan.camera_hz
     k = 0
-    while not operator.done(t := k * dt):
-        stick = operator.command(t)
+    while True:
+        t = k * dt
+        if operator.done(t):  # then brakes to rest, as the teach run (Scenario.teach_to_rest)
+            if not braking(plant.speed, t - operator.duration_s):
+                break
+            stick = brake_stick(plant.speed)
+        else:
+            stick = operator.command(t)
         command = arbiter.step(ArbiterInput(t, ArbiterMode.TEACH, operator_twist=stick))
         thrusts = None if plan.twist_only else command.actuators
         if thrusts is not None and np.size(thrusts) == 2:
@@ -298,6 +304,6 @@ def harbor_scenario(seed: int, half_resolution: bool = False, twist_only: bool =
     return Scenario(
         name=plan.name, world=plan.name, robot="boat", camera=half(cam) if half_resolution else cam,
         start=START, script=plan.script(), camera_hz=plan.camera_hz,
-        boat_physics=plan.physics(), twist_only=twist_only,
+        boat_physics=plan.physics(), twist_only=twist_only, teach_to_rest=True,
         description=f"procedural harbour {seed}: an S-shaped approach into a boathouse",
     )  # fmt: skip
