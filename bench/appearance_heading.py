@@ -196,8 +196,8 @@ def rates(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--worlds", type=int, default=6, help="procedural worlds (kinds in turn)")
-    ap.add_argument("--nodes", type=int, default=6, help="snapshots per world")
+    ap.add_argument("--worlds", type=int, default=12, help="procedural worlds (kinds in turn)")
+    ap.add_argument("--nodes", type=int, default=12, help="snapshots per world")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--combinations", default=",".join(COMBINATIONS),
                     help="presets joined by '+' to measure too ('' for none)")  # fmt: skip
