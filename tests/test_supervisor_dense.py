@@ -181,6 +181,21 @@ def test_end_of_playback_homes_on_the_last_node_then_finishes() -> None:
     assert sup.target(frame(8)) is None
 
 
+def test_a_finish_hold_needs_the_magnitude_low_for_that_long_not_a_pass() -> None:
+    """``finish_hold_s``: a boat coasting past its last node is near it for a frame or two; the
+    run finishes only once the magnitude has stayed below ``finish_magnitude`` that long."""
+    sup = start(n=5, finish_magnitude=0.05, finish_hold_s=0.3, finish_timeout_s=5.0)
+    for k in range(6):
+        tick(sup, frame(k), m=0.2)
+    # passing the node: one frame below, then above again (the default finishes on the first)
+    assert tick(sup, frame(6), m=0.03).state is SupervisorState.REPEATING
+    assert tick(sup, frame(7), m=0.2).state is SupervisorState.REPEATING
+    states = [tick(sup, frame(k), m=0.03).state for k in range(8, 13)]
+    assert states[:3] == [SupervisorState.REPEATING] * 3  # 0, 0.1 and 0.2 s below
+    assert SupervisorState.FINISHED in states[3:]
+    assert "for 0.3 s" in sup.log.last()[0].reason
+
+
 def test_settling_on_the_last_node_times_out_into_finished() -> None:
     sup = start(n=3, finish_magnitude=0.01, finish_timeout_s=0.5)
     states = [tick(sup, frame(k), m=0.2).state for k in range(12)]

@@ -134,6 +134,10 @@ class DenseConfig:
             on the last node until the magnitude falls below this …
         finish_timeout_s: … or this much time has passed; then FINISHED (or, at the end of a
             reversal, the restart).
+        finish_hold_s: the magnitude must stay below ``finish_magnitude`` on every frame for
+            this long before FINISHED (0: the first frame below it, thesis 5.2): a robot
+            that passes its last node moving — a boat coasting — is below it only for the
+            moment it passes.
         double_check_after_nodes: nodes advanced from the localized start before the double
             check (thesis: 20) — at least; see ``double_check_after_m``.
         double_check_tolerance_nodes: the double check accepts a localization this close to the
@@ -183,6 +187,7 @@ class DenseConfig:
     pause_timeout_s: float = 10.0
     finish_magnitude: float = 0.05
     finish_timeout_s: float = 3.0
+    finish_hold_s: float = 0.0
     double_check_after_nodes: int = 20
     double_check_tolerance_nodes: int = 10
     double_check_after_m: float = 0.6
@@ -216,6 +221,7 @@ class DenseConfig:
         check_positive("dense.pause_timeout_s", self.pause_timeout_s)
         check_positive("dense.finish_magnitude", self.finish_magnitude)
         check_non_negative("dense.finish_timeout_s", self.finish_timeout_s)
+        check_non_negative("dense.finish_hold_s", self.finish_hold_s)
         if self.lag_measure not in ("along_command", "magnitude"):
             raise ConfigError(
                 f"dense.lag_measure must be 'along_command' or 'magnitude', "

@@ -204,6 +204,7 @@ class Supervisor:
         self._reverse_end_stamp = 0.0
         self._fail_since: float | None = None
         self._pause_since: float | None = None
+        self._settled_since: float | None = None  # first frame of the end's settle below m
         self._rate_at: float | None = None  # stamp of the last playback-rate update
         self._dc_since: float | None = None
         self._last_node: int | None = None
@@ -846,6 +847,7 @@ class Supervisor:
     # -- repeat: the forward run ---------------------------------------------------------------
     def _begin_forward(self, stamp: float, start: int) -> None:
         self._start = self._check_from = start
+        self._settled_since = None
         self._rate_at = None
         self._fail_since = None
         self._pause_since = None
@@ -1068,13 +1070,21 @@ class Supervisor:
     def _dense_end(
         self, stamp: float, homing: HomingResult | None, pb: DensePlayback, node: int
     ) -> SupervisorStep:
-        """After the playback's end: home on the last node until settled or timed out."""
+        """After the playback's end: home on the last node until settled (the magnitude below
+        ``finish_magnitude`` for ``finish_hold_s``) or timed out."""
         cfg = self.config.dense
         assert pb.ended_at is not None
-        if homing is not None and homing.ok and homing.magnitude < cfg.finish_magnitude:
+        near = homing is not None and homing.ok and homing.magnitude < cfg.finish_magnitude
+        if not near:
+            self._settled_since = None
+        elif self._settled_since is None:
+            self._settled_since = stamp
+        if near and stamp - (self._settled_since or stamp) >= cfg.finish_hold_s:
+            assert homing is not None
+            held = f" for {cfg.finish_hold_s:g} s" if cfg.finish_hold_s > 0 else ""
             self._fire(
                 stamp, Trigger.END_OF_PATH,
-                f"settled on the last node (m={homing.magnitude:.3f})", node,
+                f"settled on the last node (m={homing.magnitude:.3f}{held})", node,
             )  # fmt: skip
         elif stamp - pb.ended_at >= cfg.finish_timeout_s:
             m = homing.magnitude if homing is not None else math.inf
