@@ -103,7 +103,8 @@ def one_harbour(seed: int, half: bool, twist: bool = False) -> dict[str, Any]:
 
 def table(results: dict[str, Any]) -> list[str]:
     """Per run kind: docked, final error median / worst, lateral RMS median / worst; where the
-    runs measured it, docked at rest too, the speed at the end and the error at rest."""
+    runs measured it, docked at rest too, and over the FINISHED runs the speed at the end and
+    the error at rest."""
     rest = any("rest" in r for h in results["harbours"] for r in h["runs"])
     extra = " docked at rest | speed at the end median / max | error at rest median / worst |"
     lines = ["| run | docked | final error median / worst | lateral RMS median / worst |"
@@ -121,13 +122,20 @@ def table(results: dict[str, Any]) -> list[str]:
             f"{100 * np.median(rms):.0f} / {100 * max(rms):.0f} cm |"
         )
         if rest:
-            speed = [r["rest"]["finish_speed_mps"] if "rest" in r else math.nan for r in rs]
-            err = [r["rest"]["rest_position_error_m"] if "rest" in r else math.inf for r in rs]
-            line += (
-                f" {sum(r.get('docked_at_rest', False) for r in rs)} of {len(rs)} | "
-                f"{np.nanmedian(speed):.2f} / {np.nanmax(speed):.2f} m/s | "
-                f"{np.median(err):.2f} / {max(err):.2f} m |"
-            )
+            ended = [r["rest"] for r in rs if "rest" in r]  # FINISHED runs only
+            line += f" {sum(r.get('docked_at_rest', False) for r in rs)} of {len(rs)} |"
+            if ended:
+                speed = [e["finish_speed_mps"] for e in ended]
+                err = [e["rest_position_error_m"] for e in ended]
+                still = sum(not e["at_rest"] for e in ended)
+                line += (
+                    f" {np.median(speed):.2f} / {max(speed):.2f} m/s |"
+                    f" {np.median(err):.2f} / {max(err):.2f} m"
+                    f"{f' ({still} still moving after 30 s)' if still else ''}"
+                    f"{f', {len(rs) - len(ended)} not finished' if len(ended) < len(rs) else ''} |"
+                )
+            else:
+                line += " — | — (none finished) |"
         lines.append(line)
     return lines
 
