@@ -216,7 +216,8 @@ def test_through_cmd_vel_alone_the_boat_docks_and_does_not_coast_past_the_end(
     """Calm water, the boat driven through the twist only. With the twist of the thrusts it
     wants (``twist_output="thrust"``, the default) its own inverse brakes it at the dock; with
     the wanted speed itself a command of 0 gives no thrust at all, and the boat coasts past
-    the end of the path."""
+    the end of the path. After FINISHED the simulation goes on (``coast_s``) until the boat is
+    at rest: the distance it coasted is what the true poses say."""
     sc = make_scenario("harbor_short")
     final = {}
     for option in ("thrust", "setpoint"):
@@ -224,33 +225,19 @@ def test_through_cmd_vel_alone_the_boat_docks_and_does_not_coast_past_the_end(
             r = repeat(
                 sim, taught.paths["dense"], taught.path_poses(), "dense", repeat_start(sc),
                 time_limit(sc, taught.duration_s), factory=_through_cmd_vel(option),
+                coast_s=30.0 if option == "thrust" else 0.0,
             )  # fmt: skip
         final[option] = (r.log.states[-1], r.metrics.final_position_error_m)
-        print(option, final[option], r.metrics.lateral_rms_m)
+        print(option, final[option], r.metrics.lateral_rms_m, r.rest)
+        if option == "thrust":
+            m, rest = r.metrics, r.rest
+            assert rest is not None
+            assert rest.at_rest  # calm water: the boat stops
+            assert 0.0 < rest.coast_s <= 30.0
+            # the triangle: end → rest is coast_m, end → last node is the final error
+            assert abs(m.final_position_error_m - rest.coast_m) - 1e-9 <= rest.rest_position_error_m
+            assert rest.rest_position_error_m <= m.final_position_error_m + rest.coast_m + 1e-9
+            assert rest.rest_position_error_m <= DOCK_RADIUS_M  # docked where it stopped too
     assert final["thrust"][0] == "FINISHED"
     assert final["thrust"][1] <= DOCK_RADIUS_M
     assert final["setpoint"][1] > final["thrust"][1] + 0.2
-
-
-def test_after_the_end_the_boat_coasts_and_where_it_comes_to_rest_is_measured(
-    taught: Any,
-) -> None:
-    """A boat told to stop at the end of its path coasts on: the simulation goes on after
-    FINISHED (``coast_s``) until the boat is at rest, and the distance it coasted is what the
-    true poses say (the rest position lies that far from where the run ended)."""
-    sc = make_scenario("harbor_short")
-    with Simulation(sc) as sim:
-        result = repeat(
-            sim, taught.paths["dense"], taught.path_poses(), "dense", repeat_start(sc),
-            time_limit(sc, taught.duration_s), coast_s=30.0,
-        )  # fmt: skip
-    m, rest = result.metrics, result.rest
-    assert result.log.states[-1] == "FINISHED"
-    assert rest is not None
-    assert rest.at_rest  # calm water: the boat stops
-    assert 0.0 < rest.coast_s <= 30.0
-    # the triangle: end → rest is coast_m, end → last node is the final error
-    assert abs(m.final_position_error_m - rest.coast_m) - 1e-9 <= rest.rest_position_error_m
-    assert rest.rest_position_error_m <= m.final_position_error_m + rest.coast_m + 1e-9
-    if rest.finish_speed_mps > 0.05:  # moving at the end: it coasts a measurable distance
-        assert rest.coast_m > 0.02
