@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.errors import InputError
+from snapnav.sim.operator import REST_SPEED_MPS
 
 FloatArray = NDArray[np.float64]
 
@@ -186,18 +187,18 @@ class RestMetrics:
 def ground_speed(trajectory: Any, stamps: Any) -> float:
     """The speed over ground (m/s) between the last two poses of ``trajectory`` (N×3).
 
-    >>> ground_speed([[0.0, 0.0, 0.0], [0.03, 0.04, 0.0]], [0.0, 0.1])
+    >>> round(ground_speed([[0.0, 0.0, 0.0], [0.03, 0.04, 0.0]], [0.0, 0.1]), 9)
     0.5
     """
     traj = _poses(trajectory, "trajectory")
     t = np.asarray(stamps, dtype=np.float64).reshape(-1)
     if traj.shape[0] < 2 or t.shape[0] != traj.shape[0] or not t[-1] > t[-2]:
         return math.nan
-    return round(float(np.hypot(*(traj[-1, :2] - traj[-2, :2])) / (t[-1] - t[-2])), 12)
+    return float(np.hypot(*(traj[-1, :2] - traj[-2, :2])) / (t[-1] - t[-2]))
 
 
 def rest_metrics(
-    trajectory: Any, stamps: Any, path: Any, rest_speed_mps: float = 0.02
+    trajectory: Any, stamps: Any, path: Any, rest_speed_mps: float = REST_SPEED_MPS
 ) -> RestMetrics:
     """:class:`RestMetrics` from the poses after a run's end: ``trajectory`` (N×3) and
     ``stamps`` (N,) start with the end's pose; at rest once the speed over ground, averaged over

@@ -447,6 +447,7 @@ def _coast(
 ) -> RestMetrics:
     """Go on after the end with the navigator's commands until at rest or ``limit_s``."""
     poses, stamps = [_pose_tuple(sim.dynamics.pose)], [t_end]
+    window = math.ceil(1.0 / sim.dt_s - 1e-9)  # frames in rest_metrics' one-second window
     k, t = 0, t_end
     while t - t_end < limit_s:
         sim.actuate(getattr(step, "command", None))
@@ -454,7 +455,9 @@ def _coast(
         t = t_end + k * sim.dt_s
         poses.append(_pose_tuple(sim.dynamics.pose))
         stamps.append(t)
-        if k * sim.dt_s >= 1.0 and rest_metrics(poses, stamps, reference).at_rest:
+        # rest_metrics' judgement of the last second alone: not the whole coast every frame
+        tail = slice(-1 - window, None)
+        if k >= window and rest_metrics(poses[tail], stamps[tail], reference).at_rest:
             break
         step = nav.step(sim.capture(t))
     return rest_metrics(poses, stamps, reference)
