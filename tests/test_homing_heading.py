@@ -126,3 +126,72 @@ def test_bad_heading_options_are_refused() -> None:
         HomingConfig(heading_prior="vote")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="heading_window"):
         HomingConfig(heading_window=0.0)
+    with pytest.raises(ConfigError, match="heading_check_tolerance"):
+        HomingConfig(heading_check_tolerance=0.0)
+    with pytest.raises(ConfigError, match="heading_check_max_inliers"):
+        HomingConfig(heading_check_max_inliers=-1)
+
+
+def _seen_from(x: np.ndarray, y: np.ndarray, z: np.ndarray, turn: float, step: float) -> np.ndarray:
+    """Pixels of camera points (x right, y down, z forward) in a camera stepped ``step`` m to
+    the left and turned ``turn`` rad to the left: X₁ = X + t, then X' = X₁ cos Δ + Z sin Δ,
+    Z' = −X₁ sin Δ + Z cos Δ (every azimuth grows by Δ)."""
+    x1 = x + step
+    xt, zt = x1 * math.cos(turn) + z * math.sin(turn), -x1 * math.sin(turn) + z * math.cos(turn)
+    return np.stack([CAM.cx + CAM.fx * xt / zt, CAM.cy + CAM.fy * y / zt], 1)
+
+
+def weak_wrong_consensus(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Matches (current uv, target uv, current depth) where RANSAC's largest consensus is wrong:
+    14 far points (8–12 m) of a snapshot turned 8° to the left, every one shifted fx·tan 8° ≈
+    74 px at the centre (a sharp vote), and 20 near points of a snapshot turned 6° to the right
+    and stepped 0.3 m to the left, whose centre shifts −fx·tan 6° + fx·t/Z scatter over
+    −5…395 px (no mode). Returns the turn's shift too."""
+    rng = np.random.default_rng(seed)
+    u, v, z = rng.uniform(80, 560, 14), rng.uniform(40, 440, 14), rng.uniform(8.0, 12.0, 14)
+    far = np.stack([u, v], 1)
+    far_t = _seen_from((u - CAM.cx) / CAM.fx * z, (v - CAM.cy) / CAM.fy * z, z, math.radians(8), 0)
+    zs = CAM.fx * 0.3 / rng.uniform(50.0, 450.0, 20)
+    us, vs = rng.uniform(150, 500, 20), rng.uniform(40, 440, 20)
+    near = np.stack([us, vs], 1)
+    xs, ys = (us - CAM.cx) / CAM.fx * zs, (vs - CAM.cy) / CAM.fy * zs
+    near_t = _seen_from(xs, ys, zs, math.radians(-6), 0.3)
+    return (
+        np.concatenate([far, near]),
+        np.concatenate([far_t, near_t]),
+        np.concatenate([z, zs]),
+        CAM.fx * math.tan(math.radians(8)),
+    )
+
+
+def test_the_vote_checks_a_weak_twist_it_contradicts() -> None:
+    cur, tgt, depth, turn_px = weak_wrong_consensus()
+    valid = np.ones(depth.size, dtype=bool)
+    plain = VisualHoming(CAM, HomingConfig()).home_matches(cur, tgt, depth, valid)
+    checked = VisualHoming(CAM, HomingConfig(heading_prior="check")).home_matches(
+        cur, tgt, depth, valid
+    )
+    assert plain.ok
+    assert checked.ok
+    assert plain.shift_px == pytest.approx(turn_px, abs=3.0)  # the vote is right …
+    assert math.degrees(plain.pose_error()[2]) < -4.0  # … RANSAC's larger consensus is not
+    assert not plain.heading_checked
+    assert checked.heading_checked
+    assert math.degrees(checked.pose_error()[2]) == pytest.approx(8.0, abs=1.0)
+    assert checked.n_inliers >= 14
+    # a homing with at least heading_check_max_inliers inliers is never second-guessed
+    strong = VisualHoming(CAM, HomingConfig(heading_prior="check", heading_check_max_inliers=20))
+    kept = strong.home_matches(cur, tgt, depth, valid)
+    assert not kept.heading_checked
+    np.testing.assert_allclose(kept.twist_robot, plain.twist_robot)
+
+
+def test_the_check_leaves_a_twist_that_agrees_with_the_vote() -> None:
+    img = photo()
+    homing = VisualHoming(CAM, HomingConfig(heading_prior="check"))
+    plain = VisualHoming(CAM, HomingConfig())
+    target, current = homing.describe(window(img, 100)), homing.describe(turned(img, 40.0))
+    a, b = homing.home(current=current, target=target), plain.home(current=current, target=target)
+    assert a.ok
+    assert not a.heading_checked
+    np.testing.assert_allclose(a.twist_robot, b.twist_robot)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,10 +58,11 @@ from snapnav.errors import ConfigError, InputError
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
 DepthSource = Literal["current", "current_then_target"]
 Motion = Literal["free", "planar", "planar_tilt"]
 FarPoints = Literal["fallback", "infinity"]
-HeadingPrior = Literal["report", "seed"]
+HeadingPrior = Literal["report", "seed", "check"]
 Derotate = Literal["on", "off"]
 RefinePose = Literal["on", "off"]
 HeadingSensor = Literal["hold", "fuse", "off"]
@@ -123,10 +124,21 @@ class HomingConfig:
             (:mod:`~snapnav.core.homing.heading`) is always reported (``HomingResult.shift_px``);
             ``"seed"`` also restricts RANSAC to the matches within ``heading_window`` of the
             vote, when at least ``heading_min_support`` of the matches voted for it.
+            ``"check"``: the vote checks a weak twist — where RANSAC kept fewer than
+            ``heading_check_max_inliers`` and the twist's heading moves the image centre by more
+            than ``heading_check_tolerance`` of the image width from the vote's shift, RANSAC
+            runs again on the matches within ``heading_window`` of the vote, and that consensus
+            is taken when its heading agrees with the vote (``HomingResult.heading_checked``).
+            A strong homing is never second-guessed: beside the path the parallax of a
+            translation moves the vote, which the twist separates from the turn.
         heading_bin_px: the vote's bin width at 640 px image width (scaled with the image).
         heading_window: half-width of the seed window, a fraction of the image width (the
             parallax of a translation widens the spread of correct shifts).
-        heading_min_support: least share of the matches in the winning bins for seeding.
+        heading_min_support: least share of the matches in the winning bins for seeding or
+            checking.
+        heading_check_max_inliers: ``"check"`` only looks at homings with fewer inliers.
+        heading_check_tolerance: the disagreement (a fraction of the image width; 0.034 is the
+            cross-season protocol's 35 px at 1024 px) beyond which ``"check"`` solves again.
         derotate: ``"on"``: when the first solve finds a heading difference of at least
             ``derotate_min_rad``, remove that rotation from the current points exactly and solve
             again (:mod:`~snapnav.core.homing.derotate`; planar motion models only). ``"off"``
@@ -184,6 +196,8 @@ class HomingConfig:
     heading_bin_px: float = DEFAULT_BIN_PX
     heading_window: float = 0.1
     heading_min_support: float = 0.1
+    heading_check_max_inliers: int = 30
+    heading_check_tolerance: float = 0.034
     derotate: Derotate = "off"
     derotate_min_rad: float = 0.05
     refine_pose: RefinePose = "off"
@@ -247,8 +261,13 @@ class HomingConfig:
             f"refine_min_rad must be >= 0, got {self.refine_min_rad}",
         )
         need(
-            self.heading_prior in ("report", "seed"),
-            f"heading_prior must be 'report' or 'seed', got {self.heading_prior!r}",
+            self.heading_prior in ("report", "seed", "check"),
+            f"heading_prior must be 'report', 'seed' or 'check', got {self.heading_prior!r}",
+        )
+        need(self.heading_check_max_inliers >= 0, "heading_check_max_inliers must be >= 0")
+        need(
+            0 < self.heading_check_tolerance <= 1,
+            f"heading_check_tolerance must be in (0, 1], got {self.heading_check_tolerance}",
         )
         need(
             self.heading_sensor in ("hold", "fuse", "off"),
@@ -300,6 +319,25 @@ def _check_views(cam: CameraModel, current: View, target: View) -> None:
             f"views' descriptors are not comparable: current {dc.shape[1]}×{dc.dtype}, target "
             f"{dt.shape[1]}×{dt.dtype} (same feature type with different parameters?)"
         )
+
+
+class _Consensus(NamedTuple):
+    """RANSAC's inliers (indices into the matches) and eq. 4.6 solved on them."""
+
+    inliers: IntArray
+    J: FloatArray
+    b: FloatArray
+    q: FloatArray
+    twist_camera: FloatArray
+    twist_robot: FloatArray
+
+
+class _Failed(NamedTuple):
+    """Why a consensus could not be had (a :class:`HomingResult` failure's fields)."""
+
+    reason: FailureReason
+    detail: str
+    n_inliers: int = 0
 
 
 def _minor_spread(uv: FloatArray) -> float:
@@ -534,6 +572,68 @@ class VisualHoming:
         yaw = self._sensor_yaw(as_heading(sensor_yaw_rad, "sensor_yaw_rad"))
         return self._solve_matches(p, p_star, Z, valid, n, counts, Z_star, yaw)
 
+    def _consensus(
+        self, p: FloatArray, p_star: FloatArray, Zs: FloatArray, idx: IntArray
+    ) -> _Consensus | _Failed:
+        """RANSAC on the matches ``idx``, then eq. 4.6 on exactly its inliers: the inliers, the
+        solve and the twist in both frames, or why there is none."""
+        cam, cfg = self.camera, self.config
+        ransac = ransac_twist(
+            cam,
+            p[idx],
+            p_star[idx],
+            Zs[idx],
+            gain=cfg.gain,
+            threshold_px=cfg.ransac_threshold_px,
+            threshold_rel=cfg.ransac_threshold_rel,
+            max_iterations=cfg.ransac_max_iterations,
+            confidence=cfg.ransac_confidence,
+            seed=cfg.ransac_seed,
+            basis=self._basis,
+            prior=self._prior,
+        )
+        if ransac.twist_camera is None:
+            return _Failed(
+                FailureReason.DEGENERATE_GEOMETRY,
+                f"no non-degenerate 3-point sample among {idx.size} matches "
+                "(coincident or collinear points)",
+            )
+        inl = idx[ransac.inliers]
+        n_inliers = int(inl.size)
+        if n_inliers < cfg.min_inliers:
+            return _Failed(
+                FailureReason.TOO_FEW_INLIERS,
+                f"RANSAC kept {n_inliers} of {idx.size} matches; need {cfg.min_inliers}",
+                n_inliers,
+            )
+        spread = _minor_spread(p[inl])
+        if spread < cfg.min_spread_px:
+            return _Failed(
+                FailureReason.DEGENERATE_GEOMETRY,
+                f"inlier points are collinear or coincident (minor spread {spread:.2g} px)",
+                n_inliers,
+            )
+        J, b, q, cond = self._solve(p[inl], p_star[inl], Zs[inl])
+        if not cond <= cfg.max_condition:
+            return _Failed(
+                FailureReason.DEGENERATE_GEOMETRY,
+                f"ill-conditioned image Jacobian (condition {cond:.3g} > {cfg.max_condition:.3g})",
+                n_inliers,
+            )
+        twist_camera = q if self._basis is None else np.asarray(self._basis @ q)
+        twist_robot = camera_to_robot(cam, twist_camera)
+        twist_robot[self._absent] = 0.0  # exact zeros where the motion model has none
+        if not (np.all(np.isfinite(twist_camera)) and np.all(np.isfinite(twist_robot))):
+            return _Failed(FailureReason.NOT_FINITE, "the solved twist is not finite", n_inliers)
+        return _Consensus(inl, J, b, q, twist_camera, twist_robot)
+
+    def _disagrees(self, twist_robot: FloatArray, shift_px: float) -> bool:
+        """Whether the twist's heading θ = ω_z/λ moves the image centre, fx·tan θ, by more than
+        ``heading_check_tolerance`` of the width from the vote's ``shift_px``."""
+        cam, cfg = self.camera, self.config
+        theta = float(np.clip(twist_robot[5] / cfg.gain, -1.5, 1.5))
+        return abs(cam.fx * math.tan(theta) - shift_px) > cfg.heading_check_tolerance * cam.width
+
     def _solve_matches(
         self,
         p: FloatArray,
@@ -589,55 +689,27 @@ class VisualHoming:
             )
         idx = np.flatnonzero(keep)
         Zs = np.where(depth_valid, Z, np.inf) if cfg.far_points == "infinity" else Z
-        ransac = ransac_twist(
-            cam,
-            p[idx],
-            p_star[idx],
-            Zs[idx],
-            gain=cfg.gain,
-            threshold_px=cfg.ransac_threshold_px,
-            threshold_rel=cfg.ransac_threshold_rel,
-            max_iterations=cfg.ransac_max_iterations,
-            confidence=cfg.ransac_confidence,
-            seed=cfg.ransac_seed,
-            basis=self._basis,
-            prior=self._prior,
-        )
-        if ransac.twist_camera is None:
-            return fail(
-                FailureReason.DEGENERATE_GEOMETRY,
-                f"no non-degenerate 3-point sample among {idx.size} matches "
-                "(coincident or collinear points)",
-            )
-        inl = idx[ransac.inliers]
+        got = self._consensus(p, p_star, Zs, idx)
+        if isinstance(got, _Failed):
+            return fail(got.reason, got.detail, got.n_inliers)
+        checked = False
+        if (
+            cfg.heading_prior == "check"
+            and vote is not None
+            and vote.support >= cfg.heading_min_support
+            and got.inliers.size < cfg.heading_check_max_inliers
+            and self._disagrees(got.twist_robot, vote.shift_px)
+        ):  # a weak twist the vote contradicts: the consensus among the matches near the vote
+            near = idx[np.abs(du[idx] - vote.shift_px) <= cfg.heading_window * cam.width]
+            if near.size >= cfg.min_inliers:
+                again = self._consensus(p, p_star, Zs, near)
+                if not isinstance(again, _Failed) and not self._disagrees(
+                    again.twist_robot, vote.shift_px
+                ):
+                    got, checked = again, True
+        inl, J, b, q, twist_camera, twist_robot = got
         n_inliers = int(inl.size)
-        if n_inliers < cfg.min_inliers:
-            return fail(
-                FailureReason.TOO_FEW_INLIERS,
-                f"RANSAC kept {n_inliers} of {idx.size} matches; need {cfg.min_inliers}",
-                n_inliers,
-            )
         p_in, ps_in, Z_in = p[inl], p_star[inl], Z[inl]
-        spread = _minor_spread(p_in)
-        if spread < cfg.min_spread_px:
-            return fail(
-                FailureReason.DEGENERATE_GEOMETRY,
-                f"inlier points are collinear or coincident (minor spread {spread:.2g} px)",
-                n_inliers,
-            )
-        # eq. 4.6 on exactly the reported inliers
-        J, b, q, cond = self._solve(p_in, ps_in, Zs[inl])
-        if not cond <= cfg.max_condition:
-            return fail(
-                FailureReason.DEGENERATE_GEOMETRY,
-                f"ill-conditioned image Jacobian (condition {cond:.3g} > {cfg.max_condition:.3g})",
-                n_inliers,
-            )
-        twist_camera = q if self._basis is None else np.asarray(self._basis @ q)
-        twist_robot = camera_to_robot(cam, twist_camera)
-        twist_robot[self._absent] = 0.0  # exact zeros where the motion model has none
-        if not (np.all(np.isfinite(twist_camera)) and np.all(np.isfinite(twist_robot))):
-            return fail(FailureReason.NOT_FINITE, "the solved twist is not finite", n_inliers)
         yaw0 = float(twist_robot[5]) / cfg.gain
         fused = None
         if sensor_yaw is not None:  # a compass / IMU heading (HomingConfig.heading_sensor)
@@ -693,4 +765,5 @@ class VisualHoming:
             shift_support=shift_support,
             sensor_yaw_rad=math.nan if fused is None or sensor_yaw is None else sensor_yaw,
             image_yaw_rad=yaw0,
+            heading_checked=checked,
         )

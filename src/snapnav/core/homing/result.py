@@ -79,7 +79,9 @@ class HomingResult:
     ``sensor_yaw_rad`` is the heading sensors' θ_s = ψ_snapshot − ψ_robot that the solve
     fused (``HomingConfig.heading_sensor``); NaN when the image alone was used.
     ``image_yaw_rad`` is the image's own first-order heading of the snapshot (the first solve,
-    before any heading sensor or derotation; NaN on failure).
+    before any heading sensor or derotation; NaN on failure). ``heading_checked``: the vote
+    contradicted a weak twist and the twist was solved again on the matches near the vote
+    (``HomingConfig.heading_prior = "check"``).
     """
 
     ok: bool
@@ -105,6 +107,7 @@ class HomingResult:
     inlier_shift_px: float = math.nan
     sensor_yaw_rad: float = math.nan
     image_yaw_rad: float = math.nan
+    heading_checked: bool = False
 
     @classmethod
     def failure(
