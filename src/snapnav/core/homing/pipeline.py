@@ -192,7 +192,7 @@ class HomingConfig:
     far_points: FarPoints = "fallback"
     translation_prior: float = 0.02
     water_features: Literal["keep", "drop"] = "keep"
-    heading_prior: HeadingPrior = "report"
+    heading_prior: HeadingPrior = "check"
     heading_bin_px: float = DEFAULT_BIN_PX
     heading_window: float = 0.1
     heading_min_support: float = 0.1
