@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from skimage import data
 
+from snapnav import Navigator, NavigatorConfig
 from snapnav.core.camera import CameraModel
 from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.core.homing.heading import centre_shifts, vote_horizontal_shift
@@ -167,7 +168,9 @@ def weak_wrong_consensus(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndar
 def test_the_vote_checks_a_weak_twist_it_contradicts() -> None:
     cur, tgt, depth, turn_px = weak_wrong_consensus()
     valid = np.ones(depth.size, dtype=bool)
-    plain = VisualHoming(CAM, HomingConfig()).home_matches(cur, tgt, depth, valid)
+    plain = VisualHoming(CAM, HomingConfig(heading_prior="report")).home_matches(
+        cur, tgt, depth, valid
+    )
     checked = VisualHoming(CAM, HomingConfig(heading_prior="check")).home_matches(
         cur, tgt, depth, valid
     )
@@ -189,9 +192,20 @@ def test_the_vote_checks_a_weak_twist_it_contradicts() -> None:
 def test_the_check_leaves_a_twist_that_agrees_with_the_vote() -> None:
     img = photo()
     homing = VisualHoming(CAM, HomingConfig(heading_prior="check"))
-    plain = VisualHoming(CAM, HomingConfig())
+    plain = VisualHoming(CAM, HomingConfig(heading_prior="report"))
     target, current = homing.describe(window(img, 100)), homing.describe(turned(img, 40.0))
     a, b = homing.home(current=current, target=target), plain.home(current=current, target=target)
     assert a.ok
     assert not a.heading_checked
     np.testing.assert_allclose(a.twist_robot, b.twist_robot)
+
+
+def test_the_navigator_checks_a_ground_robots_twists_and_reports_a_boats() -> None:
+    ground = Navigator(CAM, NavigatorConfig(variant="dense"))
+    boat = Navigator(CAM, NavigatorConfig(variant="dense", robot="boat"))
+    assert ground.homing.config.heading_prior == "check"
+    assert boat.homing.config.heading_prior == "report"
+    cur, tgt, depth, _ = weak_wrong_consensus()
+    valid = np.ones(depth.size, dtype=bool)
+    assert ground.homing.home_matches(cur, tgt, depth, valid).heading_checked
+    assert not boat.homing.home_matches(cur, tgt, depth, valid).heading_checked

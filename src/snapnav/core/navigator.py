@@ -77,7 +77,7 @@ from snapnav.core.features import (
     thumbnail,
 )
 from snapnav.core.frame import Frame
-from snapnav.core.homing import HomingConfig, VisualHoming
+from snapnav.core.homing import HomingConfig, VisualHoming, resolved_heading_prior
 from snapnav.core.homing.result import FailureReason, HomingResult
 from snapnav.core.localize import (
     LocalizationConfig,
@@ -256,13 +256,16 @@ def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
 
 
 def _homing_config(config: NavigatorConfig) -> HomingConfig:
-    """The homing config with ``features.normalize = "auto"`` resolved: CLAHE for a ground
-    robot, none for a boat (:class:`~snapnav.core.features.FeatureConfig`)."""
+    """The homing config with ``features.normalize = "auto"`` resolved (CLAHE for a ground
+    robot, none for a boat: :class:`~snapnav.core.features.FeatureConfig`) and
+    ``heading_prior = "auto"`` (the vote checks weak twists of a ground robot; a boat's vote is
+    reported only)."""
     h = config.homing
     norm = resolved_normalize(h.features.normalize, config.robot)
-    if norm == h.features.normalize:
-        return h
-    return dataclasses.replace(h, features=dataclasses.replace(h.features, normalize=norm))
+    if norm != h.features.normalize:
+        h = dataclasses.replace(h, features=dataclasses.replace(h.features, normalize=norm))
+    prior = resolved_heading_prior(h.heading_prior, config.robot)
+    return h if prior == h.heading_prior else dataclasses.replace(h, heading_prior=prior)
 
 
 #: The lowest playback rate of a boat's dense repeat (``dense.playback = "auto"``).

@@ -19,7 +19,7 @@ import numpy as np
 from snapnav.config import Settings
 from snapnav.core.features import resolved_normalize
 from snapnav.core.frame import Frame
-from snapnav.core.homing import HomingConfig, HomingResult, VisualHoming
+from snapnav.core.homing import HomingConfig, HomingResult, VisualHoming, resolved_heading_prior
 from snapnav.core.localize import LocalizationConfig
 from snapnav.core.localize.search import homing_curves, magnitude_curve
 from snapnav.errors import SnapnavError
@@ -47,7 +47,7 @@ class AlongRun:
 
 def homing_for_map(pathmap: PathMap, settings: Settings) -> VisualHoming:
     """The homing a navigator would repeat ``pathmap`` with: the config's options with the
-    map's own detector and the normalisation for the map's robot."""
+    map's own detector, and the normalisation and heading prior for the map's robot."""
     homing_cfg = getattr(settings.navigator, "homing", None) or HomingConfig()
     meta = pathmap.metadata
     norm = resolved_normalize(homing_cfg.features.normalize, meta.robot)  # as the navigator
@@ -57,7 +57,10 @@ def homing_for_map(pathmap: PathMap, settings: Settings) -> VisualHoming:
         params=dict(meta.feature_params),
         normalize=norm,
     )  # the map's detector, whatever the config says: descriptors must be comparable
-    return VisualHoming(meta.camera, dataclasses.replace(homing_cfg, features=features))
+    prior = resolved_heading_prior(homing_cfg.heading_prior, meta.robot)
+    return VisualHoming(
+        meta.camera, dataclasses.replace(homing_cfg, features=features, heading_prior=prior)
+    )
 
 
 def evaluate_run(

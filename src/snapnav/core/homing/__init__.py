@@ -14,7 +14,12 @@ from snapnav.core.homing.control_law import (
     image_jacobian,
     jacobian_condition,
 )
-from snapnav.core.homing.pipeline import DepthSource, HomingConfig, VisualHoming
+from snapnav.core.homing.pipeline import (
+    DepthSource,
+    HomingConfig,
+    VisualHoming,
+    resolved_heading_prior,
+)
 from snapnav.core.homing.ransac import (
     Prefilter,
     RansacResult,
@@ -45,4 +50,5 @@ __all__ = [
     "image_jacobian",
     "jacobian_condition",
     "ransac_twist",
+    "resolved_heading_prior",
 ]

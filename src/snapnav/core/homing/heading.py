@@ -29,7 +29,17 @@ its azimuth difference means:
 :func:`vote_horizontal_shift` is pure and costs one ``np.bincount``. The pipeline reports the
 vote in :class:`~snapnav.core.homing.result.HomingResult` (``shift_px``, ``shift_support``) and,
 with ``HomingConfig.heading_prior = "seed"``, hands RANSAC only the matches that agree with the
-vote within ``seed_window`` of the image width (the motion model still solves on them).
+vote within ``heading_window`` of the image width (the motion model still solves on them). With
+``"check"`` (a ground robot's default) the vote checks a weak twist instead: where RANSAC kept
+fewer than ``heading_check_max_inliers`` matches and the twist's heading θ = ω_z/λ disagrees,
+
+    |fx·tan θ − s| > ``heading_check_tolerance`` · W,
+
+RANSAC runs again on the matches within ``heading_window``·W of s, and its consensus replaces
+the first when it agrees with the vote. With a dozen inliers a twist can share the shift
+between a turn and a sideways step, or rest on a chance consensus of wrong matches; the mode of
+all matches is the better judge then, and a strong homing (where beside the path the parallax
+of a translation moves the vote) is never second-guessed.
 """
 
 from __future__ import annotations

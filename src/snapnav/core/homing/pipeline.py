@@ -62,10 +62,22 @@ IntArray = NDArray[np.intp]
 DepthSource = Literal["current", "current_then_target"]
 Motion = Literal["free", "planar", "planar_tilt"]
 FarPoints = Literal["fallback", "infinity"]
-HeadingPrior = Literal["report", "seed", "check"]
+HeadingPrior = Literal["auto", "report", "seed", "check"]
 Derotate = Literal["on", "off"]
 RefinePose = Literal["on", "off"]
 HeadingSensor = Literal["hold", "fuse", "off"]
+
+
+def resolved_heading_prior(prior: HeadingPrior, robot: str) -> HeadingPrior:
+    """``prior`` with ``"auto"`` resolved for a robot type: ``"report"`` for a boat (the check
+    was measured on ground robots only), ``"check"`` otherwise.
+
+    >>> resolved_heading_prior("auto", "boat"), resolved_heading_prior("auto", "diff_drive")
+    ('report', 'check')
+    """
+    if prior != "auto":
+        return prior
+    return "report" if robot == "boat" else "check"
 
 
 # -- configuration and the pipeline -----------------------------------------------------------
@@ -130,7 +142,9 @@ class HomingConfig:
             runs again on the matches within ``heading_window`` of the vote, and that consensus
             is taken when its heading agrees with the vote (``HomingResult.heading_checked``).
             A strong homing is never second-guessed: beside the path the parallax of a
-            translation moves the vote, which the twist separates from the turn.
+            translation moves the vote, which the twist separates from the turn. ``"auto"``
+            (default): ``"check"``; the navigator resolves it per robot (``"report"`` for a
+            boat, whose water and swell were not measured with it: ``docs/appearance.md``).
         heading_bin_px: the vote's bin width at 640 px image width (scaled with the image).
         heading_window: half-width of the seed window, a fraction of the image width (the
             parallax of a translation widens the spread of correct shifts).
@@ -192,7 +206,7 @@ class HomingConfig:
     far_points: FarPoints = "fallback"
     translation_prior: float = 0.02
     water_features: Literal["keep", "drop"] = "keep"
-    heading_prior: HeadingPrior = "check"
+    heading_prior: HeadingPrior = "auto"
     heading_bin_px: float = DEFAULT_BIN_PX
     heading_window: float = 0.1
     heading_min_support: float = 0.1
@@ -261,8 +275,9 @@ class HomingConfig:
             f"refine_min_rad must be >= 0, got {self.refine_min_rad}",
         )
         need(
-            self.heading_prior in ("report", "seed", "check"),
-            f"heading_prior must be 'report', 'seed' or 'check', got {self.heading_prior!r}",
+            self.heading_prior in ("auto", "report", "seed", "check"),
+            f"heading_prior must be 'auto', 'report', 'seed' or 'check', got "
+            f"{self.heading_prior!r}",
         )
         need(self.heading_check_max_inliers >= 0, "heading_check_max_inliers must be >= 0")
         need(
@@ -694,7 +709,7 @@ class VisualHoming:
             return fail(got.reason, got.detail, got.n_inliers)
         checked = False
         if (
-            cfg.heading_prior == "check"
+            cfg.heading_prior in ("check", "auto")
             and vote is not None
             and vote.support >= cfg.heading_min_support
             and got.inliers.size < cfg.heading_check_max_inliers
