@@ -19,11 +19,19 @@ shift is fx·tan(ψ* − ψ), the shift of a distant point at the image centre (
 where the same 3-D point falls in the current view), which the floor's parallax pulls away
 from the heading.
 
+``--beside`` (on by default; ``--no-beside``) renders every pair a second time beside the
+path: the current view moved by lateral U(−0.3, 0.3) m and forward U(−0.2, 0.2) m and turned
+U(−15°, 15°), from generators of its own. There the parallax of the translation moves the vote
+and only the twist separates the turn from the sideways step; its rates are ``rates_beside``.
+
 Estimates, with the navigator's default homing for a ground robot: ``vote``
 (``HomingResult.shift_px``, the histogram vote of all matches), ``inliers``
 (``inlier_shift_px``, a failed homing counts as an error) and ``twist`` (the heading of the
 homing's twist, θ of ``HomingResult.pose_error()``, against the true relative yaw; an error
-when more than atan(tolerance / fx) off, 2.1° at 640 px with fx 589 px; failed = error).
+when more than atan(tolerance / fx) off, 2.1° at 640 px with fx 589 px; failed = error), and
+``twist_unchecked``, the same with ``heading_prior = "report"`` (the vote does not check a
+weak twist; ``HomingConfig.heading_prior``). ``checked``: the share of homings whose twist the
+vote made solve again.
 
     PYTHONPATH=src MUJOCO_GL=egl .venv/bin/python bench/appearance_heading.py
     PYTHONPATH=src MUJOCO_GL=egl .venv/bin/python bench/appearance_heading.py --worlds 2 --nodes 3
@@ -39,6 +47,7 @@ import math
 import sys
 import time
 import zlib
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +57,7 @@ from numpy.typing import NDArray
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from provenance import load_average, provenance
 from snapnav.core.camera import CameraModel
+from snapnav.core.homing import HomingResult, VisualHoming
 from snapnav.core.navigator import Navigator, NavigatorConfig
 from snapnav.sim import runner
 from snapnav.sim.appearance import COMBINATIONS, PRESETS, appearance_preset
@@ -97,12 +107,13 @@ def true_shift_px(
 
 def render_pairs(
     kind: str, seed: int, n_nodes: int, rng: np.random.Generator,
-    combinations: tuple[str, ...] = COMBINATIONS,
+    combinations: tuple[str, ...] = COMBINATIONS, beside: bool = False,
 ) -> tuple[CameraModel, list[dict[str, Any]]]:  # fmt: skip
     """Teach one world, then render ``n_nodes`` snapshot / current pairs under every preset and
-    every combination of presets in ``combinations``. The combinations draw their poses from
-    a generator of their own (seeded by the world and the combination), so the presets' pairs
-    are the same with or without them."""
+    every combination of presets in ``combinations`` (``"set": "spot"``) and, with ``beside``,
+    the same again beside the path (``"set": "beside"``). The combinations and the pairs beside
+    the path draw their poses from generators of their own (seeded by the world and the light),
+    so the presets' pairs on the spot are the same with or without them."""
     sc = procedural_scenario(kind, seed, Variation.fixed())
     pairs: list[dict[str, Any]] = []
     with Simulation(sc) as sim:
@@ -116,15 +127,21 @@ def render_pairs(
             sim.place(pose)
             frame = sim.capture(0.0)
             targets.append((int(k), pose, frame))
-        lights = [(name, rng) for name in PRESETS if name != "same"]
-        lights += [(name, _own_rng(sc.name, name)) for name in combinations]
-        for light, gen in lights:
+        lights = [(name, rng, "spot") for name in PRESETS if name != "same"]
+        lights += [(name, _own_rng(sc.name, name), "spot") for name in combinations]
+        if beside:
+            lights += [
+                (name, _own_rng(sc.name, "beside:" + name), "beside")
+                for name in (*PRESETS, *combinations)
+            ]
+        for light, gen, where in lights:
             sim.set_appearance(appearance_preset(light))
+            side, ahead = (0.3, 0.2) if where == "beside" else (0.03, 0.03)
             for k, pose, target in targets:
                 turn = math.radians(float(gen.uniform(-15, 15)))
                 now = pose.offset(
-                    lateral_m=float(gen.uniform(-0.03, 0.03)),
-                    forward_m=float(gen.uniform(-0.03, 0.03)),
+                    lateral_m=float(gen.uniform(-side, side)),
+                    forward_m=float(gen.uniform(-ahead, ahead)),
                     heading_rad=turn,
                 )
                 sim.place(now)
@@ -134,6 +151,7 @@ def render_pairs(
                         "world": sc.name,
                         "node": k,
                         "light": light,
+                        "set": where,
                         "target": target,
                         "current": frame,
                         "pixels_shift_px": true_shift_px(sc.camera, pose, now, target.depth),
@@ -150,48 +168,71 @@ def _own_rng(world: str, light: str) -> np.random.Generator:
 
 
 def evaluate(cam: CameraModel, pairs: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Home every pair with the navigator's default homing; one row per pair."""
+    """Home every pair with the navigator's default homing, and with the vote's check off
+    (``heading_prior = "report"``) for comparison; one row per pair."""
     nav = Navigator(cam, NavigatorConfig(variant="dense"))
     homing = nav.homing
+    unchecked = VisualHoming(cam, replace(homing.config, heading_prior="report"))
     tol = tolerance_px(cam.width)
+    yaw_tol = math.degrees(math.atan(tol / cam.fx))
+
+    def yaw_error(r: HomingResult, true_deg: float) -> bool:
+        yaw = math.degrees(r.pose_error()[2]) if r.ok else math.nan
+        return not (abs(yaw - true_deg) <= yaw_tol)
+
     rows = []
     for p in pairs:
         t, c = p["target"], p["current"]
         tv = homing.describe(t.image, t.depth)
         cv = homing.describe(c.image, c.depth)
         r = homing.home(current=cv, target=tv)
+        r0 = unchecked.home(current=cv, target=tv)
         true = cam.fx * math.tan(math.radians(p["true_yaw_deg"]))
         yaw = math.degrees(r.pose_error()[2]) if r.ok else math.nan
-        yaw_tol = math.degrees(math.atan(tol / cam.fx))
 
         def err(v: float, ok: bool = True, true: float = true) -> bool:
             return not ok or not math.isfinite(v) or abs(v - true) > tol
 
         rows.append({"world": p["world"], "node": p["node"], "light": p["light"],
+                     "set": p.get("set", "spot"),
                      "true_shift_px": true, "pixels_shift_px": p["pixels_shift_px"],
                      "true_yaw_deg": p["true_yaw_deg"],
                      "vote_px": r.shift_px, "inliers_px": r.inlier_shift_px,
                      "twist_yaw_deg": yaw, "ok": r.ok, "n_inliers": r.n_inliers,
+                     "checked": r.heading_checked,
                      "vote_error": err(r.shift_px), "inliers_error": err(r.inlier_shift_px, r.ok),
-                     "twist_error": not (abs(yaw - p["true_yaw_deg"]) <= yaw_tol)})  # fmt: skip
+                     "twist_error": yaw_error(r, p["true_yaw_deg"]),
+                     "twist_unchecked_error": yaw_error(r0, p["true_yaw_deg"])})  # fmt: skip
     return rows
 
 
 def rates(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    presets = [k for k in PRESETS if k != "same"]
-    combos = sorted({r["light"] for r in rows} - set(presets))
-    groups = {k: [k] for k in presets} | {"all": presets}
+    lights = {r["light"] for r in rows}
+    presets = [k for k in PRESETS if k in lights]
+    singles = [k for k in presets if k != "same"]
+    combos = sorted(lights - set(presets))
+    groups = {k: [k] for k in presets} | {"all": singles}
     groups |= {k: [k] for k in combos} | ({"combinations": combos} if combos else {})
     for light, members in groups.items():
         sel = [r for r in rows if r["light"] in members]
         if sel:
             out[light] = {"n": len(sel)} | {
                 est: float(np.mean([r[f"{est}_error"] for r in sel]))
-                for est in ("vote", "inliers", "twist")
+                for est in ("vote", "inliers", "twist", "twist_unchecked")
             }
+            out[light]["checked"] = float(np.mean([r["checked"] for r in sel]))
             out[light]["median_inliers"] = float(np.median([r["n_inliers"] for r in sel]))
     return out
+
+
+def _print_rates(title: str, table: dict[str, Any]) -> None:
+    print(title)
+    for light, r in table.items():
+        print(f"{light:>14}: n {r['n']:3d}  vote {100 * r['vote']:5.1f} %  inliers "
+              f"{100 * r['inliers']:5.1f} %  twist {100 * r['twist']:5.1f} % (unchecked "
+              f"{100 * r['twist_unchecked']:5.1f} %, checked {100 * r['checked']:4.1f} %)  "
+              f"median inliers {r['median_inliers']:.0f}")  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -201,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--combinations", default=",".join(COMBINATIONS),
                     help="presets joined by '+' to measure too ('' for none)")  # fmt: skip
+    ap.add_argument("--beside", action=argparse.BooleanOptionalAction, default=True,
+                    help="also pairs 0.3 m beside the path (rates_beside)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
@@ -212,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     cam = None
     for w in range(args.worlds):
         kind, seed = KINDS[w % len(KINDS)], 100 + w // len(KINDS)
-        cam, pairs = render_pairs(kind, seed, args.nodes, rng, combinations)
+        cam, pairs = render_pairs(kind, seed, args.nodes, rng, combinations, args.beside)
         rows += evaluate(cam, pairs)
         print(f"  proc:{kind}:{seed}: {len(pairs)} pairs ({time.perf_counter() - t0:.0f} s)",
               flush=True)  # fmt: skip
@@ -222,17 +265,17 @@ def main(argv: list[str] | None = None) -> int:
         "tolerance_px": tolerance_px(cam.width),
         "size": [cam.width, cam.height],
         "pairs": len(rows),
-        "rates": rates(rows),
+        "rates": rates([r for r in rows if r["set"] == "spot"]),
+        "rates_beside": rates([r for r in rows if r["set"] == "beside"]),
         "rows": rows,
         "wall_s": time.perf_counter() - t0,
         "provenance": provenance(LOAD_AT_START),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1, default=float) + "\n", encoding="utf-8")
-    for light, r in out["rates"].items():
-        print(f"{light:>14}: n {r['n']:3d}  vote {100 * r['vote']:5.1f} %  inliers "
-              f"{100 * r['inliers']:5.1f} %  twist {100 * r['twist']:5.1f} %  "
-              f"median inliers {r['median_inliers']:.0f}")  # fmt: skip
+    _print_rates("on the spot (±3 cm):", out["rates"])
+    if args.beside:
+        _print_rates("beside the path (±0.3 m):", out["rates_beside"])
     return 0
 
 
