@@ -72,12 +72,11 @@ from snapnav.core.camera import CameraModel
 from snapnav.core.experiences import ExperienceConfig, Experiences
 from snapnav.core.features import (
     detector_names,
-    resolved_normalize,
     taught_downscale,
     thumbnail,
 )
 from snapnav.core.frame import Frame
-from snapnav.core.homing import HomingConfig, VisualHoming, resolved_heading_prior
+from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.core.homing.result import FailureReason, HomingResult
 from snapnav.core.localize import (
     LocalizationConfig,
@@ -256,16 +255,10 @@ def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
 
 
 def _homing_config(config: NavigatorConfig) -> HomingConfig:
-    """The homing config with ``features.normalize = "auto"`` resolved (CLAHE for a ground
-    robot, none for a boat: :class:`~snapnav.core.features.FeatureConfig`) and
-    ``heading_prior = "auto"`` (the vote checks weak twists of a ground robot; a boat's vote is
-    reported only)."""
-    h = config.homing
-    norm = resolved_normalize(h.features.normalize, config.robot)
-    if norm != h.features.normalize:
-        h = dataclasses.replace(h, features=dataclasses.replace(h.features, normalize=norm))
-    prior = resolved_heading_prior(h.heading_prior, config.robot)
-    return h if prior == h.heading_prior else dataclasses.replace(h, heading_prior=prior)
+    """The homing config with its per-robot ``"auto"`` options resolved
+    (:meth:`HomingConfig.for_robot`: CLAHE and the vote checking weak twists for a ground
+    robot, neither for a boat)."""
+    return config.homing.for_robot(config.robot)
 
 
 #: The lowest playback rate of a boat's dense repeat (``dense.playback = "auto"``).

@@ -17,9 +17,8 @@ from typing import Any
 import numpy as np
 
 from snapnav.config import Settings
-from snapnav.core.features import resolved_normalize
 from snapnav.core.frame import Frame
-from snapnav.core.homing import HomingConfig, HomingResult, VisualHoming, resolved_heading_prior
+from snapnav.core.homing import HomingConfig, HomingResult, VisualHoming
 from snapnav.core.localize import LocalizationConfig
 from snapnav.core.localize.search import homing_curves, magnitude_curve
 from snapnav.errors import SnapnavError
@@ -50,17 +49,11 @@ def homing_for_map(pathmap: PathMap, settings: Settings) -> VisualHoming:
     map's own detector, and the normalisation and heading prior for the map's robot."""
     homing_cfg = getattr(settings.navigator, "homing", None) or HomingConfig()
     meta = pathmap.metadata
-    norm = resolved_normalize(homing_cfg.features.normalize, meta.robot)  # as the navigator
+    resolved = homing_cfg.for_robot(meta.robot)  # as the navigator
     features = dataclasses.replace(
-        homing_cfg.features,
-        type=meta.feature_type,
-        params=dict(meta.feature_params),
-        normalize=norm,
+        resolved.features, type=meta.feature_type, params=dict(meta.feature_params)
     )  # the map's detector, whatever the config says: descriptors must be comparable
-    prior = resolved_heading_prior(homing_cfg.heading_prior, meta.robot)
-    return VisualHoming(
-        meta.camera, dataclasses.replace(homing_cfg, features=features, heading_prior=prior)
-    )
+    return VisualHoming(meta.camera, dataclasses.replace(resolved, features=features))
 
 
 def evaluate_run(

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from snapnav.core.camera import CameraModel
-from snapnav.core.features import FeatureConfig, create_detector, describe
+from snapnav.core.features import FeatureConfig, create_detector, describe, resolved_normalize
 from snapnav.core.frame import as_heading
 from snapnav.core.homing.control_law import (
     MIN_POINTS,
@@ -305,6 +305,22 @@ class HomingConfig:
         need(0 < self.heading_window <= 1, "heading_window must be in (0, 1]")
         need(0 <= self.heading_min_support <= 1, "heading_min_support must be in [0, 1]")
         MatchConfig(self.match_ratio, self.cross_check, None, self.match_backend)  # validates
+
+    def for_robot(self, robot: str) -> HomingConfig:
+        """This config with its per-robot ``"auto"`` options resolved for ``robot``: the
+        features' normalisation (:func:`~snapnav.core.features.resolved_normalize`) and the
+        heading prior (:func:`resolved_heading_prior`). What the navigator homes with.
+
+        >>> c = HomingConfig().for_robot("boat")
+        >>> c.features.normalize, c.heading_prior
+        ('none', 'report')
+        """
+        norm = resolved_normalize(self.features.normalize, robot)
+        prior = resolved_heading_prior(self.heading_prior, robot)
+        if norm == self.features.normalize and prior == self.heading_prior:
+            return self
+        features = replace(self.features, normalize=norm)
+        return replace(self, features=features, heading_prior=prior)
 
     @property
     def match(self) -> MatchConfig:
