@@ -19,6 +19,8 @@ navigator, calm water), then repeated with the defaults:
 ``cmd_vel`` version (``harbor:SEED:twist``, ``Scenario.twist_only``): the boat taught and
 repeated through the twist only, as a user wiring ``cmd_vel`` to the thrusters does — calm water
 from the taught start and from 1 m left, and 1.5 and 3 m/s of wind from the taught start.
+``--twist --starts`` (``harbor_generalize_starts.json``): the same harbours in calm water from
+the other starts of ``bench/harbor.py`` — 1 m right, and turned 5° left and right on the path.
 
 Per run, as ``bench/harbor.py``: docked (FINISHED, final position error ≤ 0.5 m), lateral RMS
 and max, final error, progress, and where the boat came to rest after FINISHED (the simulation
@@ -28,6 +30,7 @@ factors, the camera rate, the approach's length). A benchmark, never a test: it 
 
     .venv/bin/python bench/harbor_generalize.py --seeds 8 --jobs 2  # results/harbor_generalize.json
     .venv/bin/python bench/harbor_generalize.py --seeds 8 --jobs 2 --twist    # …_twist.json
+    .venv/bin/python bench/harbor_generalize.py --seeds 8 --jobs 2 --twist --starts  # …_starts
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).resolve().parent / "results" / "harbor_generalize.json"
 TWIST_RESULTS = RESULTS.with_name("harbor_generalize_twist.json")
+STARTS_RESULTS = RESULTS.with_name("harbor_generalize_starts.json")
 LOAD_AT_START = load_average()
 #: (name, wind m/s, start, twist only)
 RUNS = (
@@ -72,11 +76,18 @@ TWIST_RUNS = (
     ("cmd_vel wind 1.5 on_path", 1.5, "on_path", False),
     ("cmd_vel wind 3 on_path", 3.0, "on_path", False),
 )
+#: ``--twist --starts``: the other starts of ``bench/harbor.py`` in the ``cmd_vel`` harbours, calm
+START_RUNS = (
+    ("cmd_vel calm right_1m", 0.0, "right_1m", False),
+    ("cmd_vel calm turned_left_5deg", 0.0, "turned_left_5deg", False),
+    ("cmd_vel calm turned_right_5deg", 0.0, "turned_right_5deg", False),
+)
 
 
-def one_harbour(seed: int, half: bool, twist: bool = False) -> dict[str, Any]:
+def one_harbour(seed: int, half: bool, twist: bool = False, starts: bool = False) -> dict[str, Any]:
     """Teach harbour ``seed`` and run :data:`RUNS` in it (``twist``: its ``cmd_vel`` version,
-    ``harbor:SEED:twist``, and :data:`TWIST_RUNS`)."""
+    ``harbor:SEED:twist``, and :data:`TWIST_RUNS`; with ``starts`` :data:`START_RUNS`
+    instead)."""
     plan = harbor_plan(seed, twist)
     sc = harbor_scenario(seed, half_resolution=half, twist_only=twist)
     t0 = time.perf_counter()
@@ -88,7 +99,7 @@ def one_harbour(seed: int, half: bool, twist: bool = False) -> dict[str, Any]:
         f"{plan.camera_hz:g} Hz, boat ×{plan.mass_factor:.2f} mass ×{plan.drag_factor:.2f} drag, "
         f"lag {plan.thrust_lag_s:.2f} s ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
     runs = []
-    for name, wind, start, twist_only in TWIST_RUNS if twist else RUNS:
+    for name, wind, start, twist_only in (START_RUNS if starts else TWIST_RUNS) if twist else RUNS:
         sc_w = sc.with_(water=water(wind, seed + 1))
         factory = twist_only_navigator(None) if twist_only else default_navigator
         with Simulation(sc_w, seed=seed) as sim:
@@ -110,7 +121,7 @@ def table(results: dict[str, Any]) -> list[str]:
     lines = ["| run | docked | final error median / worst | lateral RMS median / worst |"
              + (extra if rest else ""),
              "| --- | --- | --- | --- |" + (" --- | --- | --- |" if rest else "")]  # fmt: skip
-    for name, *_ in (*RUNS, *TWIST_RUNS):
+    for name, *_ in (*RUNS, *TWIST_RUNS, *START_RUNS):
         rs = [r for h in results["harbours"] for r in h["runs"] if r["run"] == name]
         if not rs:
             continue
@@ -151,6 +162,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="the cmd_vel harbours instead (writes harbor_generalize_twist.json)",
     )
+    ap.add_argument(
+        "--starts",
+        action="store_true",
+        help="with --twist: the other starts instead, calm (writes harbor_generalize_starts.json)",
+    )
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--markdown", type=Path, help="only print the table of a results file")
     args = ap.parse_args(argv)
@@ -159,7 +175,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     seeds = list(range(args.first, args.first + args.seeds))
     t0 = time.perf_counter()
-    tasks = [(s, args.half, args.twist) for s in seeds]
+    if args.starts and not args.twist:
+        ap.error("--starts is for the cmd_vel harbours: add --twist")
+    tasks = [(s, args.half, args.twist, args.starts) for s in seeds]
     if args.jobs > 1:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(args.jobs, maxtasksperchild=1) as pool:
@@ -174,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": time.perf_counter() - t0,
         "provenance": provenance(LOAD_AT_START),
     }
-    out = args.out or (TWIST_RESULTS if args.twist else RESULTS)
+    out = args.out or (STARTS_RESULTS if args.starts else TWIST_RESULTS if args.twist else RESULTS)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(jsonable(results), indent=1) + "\n")
     print("\n".join(table(results)))
