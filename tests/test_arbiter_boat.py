@@ -154,6 +154,35 @@ def test_the_drift_estimate_stays_finite_and_bounded_on_any_input(
         assert abs(est.value) <= 5.0 * math.tan(cfg.max_crab_rad) + 1e-12  # the crab bound
 
 
+@pytest.mark.parametrize("thrusts", [False, True])
+def test_a_boat_behind_a_played_back_braking_comes_on_to_the_end(thrusts: bool) -> None:
+    """The taught run braked at the dock with reverse (recorded vx −0.05 m/s); a boat that fell
+    1.5 m behind its playback gets that braking while still short of the end. The along-track
+    correction must bring it on: the steerage floor used to turn the correction into the
+    braking's reverse, and the boat stood 1.5 m short (``harbor:6:twist`` from 1 m right)."""
+    end_x = 10.0
+    arb = Arbiter(ArbiterConfig(boat=BoatControlConfig()), BoatStage())
+    boat = BoatPlant(BoatPhysics(seed=3), Water.calm())
+    boat.reset(Pose2D(end_x - 1.5, 0.0, 0.0))
+    braking = np.array([-0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
+    xs, sent = [], []
+    for k in range(300):  # 30 s of the braking played back at the end node
+        pose = boat.pose
+        h = homing_from_truth(pose, end_x)
+        out = arb.step(ArbiterInput(0.1 * k, ArbiterMode.DENSE, h, recorded_twist=braking))
+        assert np.all(np.isfinite(out.actuators))
+        if thrusts:
+            boat.step_thrust(float(out.actuators[0]), float(out.actuators[1]), 0.1)
+        else:
+            boat.step(out.twist_robot, 0.1)
+        xs.append(pose.x)
+        sent.append(float(out.setpoint[0]) if out.setpoint is not None else math.nan)
+    assert sent[5] > 0.0  # forward, towards the end, not the braking's reverse
+    assert abs(xs[-1] - end_x) < 0.3  # measured 0.07 / 0.09 m short; before the boat backed
+    # off with the braking's reverse and ended 3.0 / 2.2 m short
+    assert max(xs) < end_x + 0.5  # it does not overrun the end
+
+
 def test_lag_changes_the_speed_not_whether_the_boat_moves() -> None:
     cfg = BoatControlConfig()
     timing = boat_timing(0.1, cfg)

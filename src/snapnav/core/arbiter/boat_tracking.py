@@ -321,12 +321,17 @@ def heading_reference(
 def steerage(vx: float, v_ff: float, config: BoatControlConfig) -> float:
     """vx held at least at the steerage speed while the feed-forward v_ff moves:
     |vx| ≥ min(v_steer, |v_ff|), in v_ff's direction (a boat that stops drifts); vx itself when
-    v_ff = 0.
+    v_ff = 0, and when the feed-forward is slower than v_steer and vx goes the other way — a
+    recorded braking (the teacher's reverse thrust at the dock) played back while the boat is
+    still behind it: the along-track correction brings the boat on instead of the floor
+    turning it into the braking's reverse.
 
     >>> steerage(0.02, 0.3, BoatControlConfig()), steerage(-0.1, 0.3, BoatControlConfig())
     (0.12, 0.12)
+    >>> steerage(0.1, -0.05, BoatControlConfig())  # braking played back, the boat behind
+    0.1
     """
-    if v_ff == 0.0:
+    if v_ff == 0.0 or (vx * v_ff < 0.0 and abs(v_ff) < config.min_steerage_mps):
         return vx
     floor = min(config.min_steerage_mps, abs(v_ff))
     return math.copysign(max(abs(vx) if vx * v_ff > 0 else 0.0, floor), v_ff)
