@@ -166,6 +166,12 @@ JOBS: tuple[Job, ...] = (
         ("harbor_generalize_twist.json",),
     ),
     Job(
+        "harbor_generalize_starts",
+        "checks",
+        ("harbor_generalize.py", "--seeds", "8", "--jobs", "2", "--twist", "--starts"),
+        ("harbor_generalize_starts.json",),
+    ),
+    Job(
         "boat_response_yaw_gain",
         "checks",
         (
@@ -418,6 +424,7 @@ JOBS: tuple[Job, ...] = (
 
 #: Results of earlier code, kept as the "before" of a comparison the docs make; not regenerated.
 HISTORICAL = {
+    "harbor_generalize_starts_before.json": "cmd_vel harbours' other starts before the braking fix",
     "closed_loop_before_layout.json": "closed loop before the dense-repeat layout change",
     "closed_loop_after_layout.json": "closed loop right after that change",
     "closed_loop_belief.json": "closed loop before the planar homing solve",
