@@ -62,12 +62,17 @@ def run(
     seed: int = 0,
     compass: bool = False,
     on_step: Callable[[Arbiter], None] | None = None,
+    gyro_sigma: float | None = None,
 ) -> tuple[np.ndarray, Arbiter, list[float]]:
     """Closed loop at 10 Hz: returns the true (t, x, y, yaw) rows, the arbiter and the sent vx.
     ``thrusts`` False commands the boat through the twist only (its own steady-state inverse);
     ``compass``: the homing's heading counts as a heading sensor's (``sensor_yaw_rad``);
-    ``on_step`` is called with the arbiter after every tick."""
-    arb = Arbiter(ArbiterConfig(boat=config or BoatControlConfig()), BoatStage())
+    ``on_step`` is called with the arbiter after every tick; ``gyro_sigma`` (rad/s; None: no
+    gyro): every tick carries the boat's true yaw rate with that noise."""
+    config = config or BoatControlConfig()
+    if gyro_sigma is not None:
+        config = dataclasses.replace(config, gyro=True)
+    arb = Arbiter(ArbiterConfig(boat=config), BoatStage())
     assert arb.dense_law == "boat"
     boat = BoatPlant(physics or BoatPhysics(seed=3), water)
     boat.reset(Pose2D(0.0, start_y, 0.0))
@@ -82,7 +87,12 @@ def run(
         homing = homing_from_truth(pose, node_x, rng, noise)
         if compass:
             homing = dataclasses.replace(homing, sensor_yaw_rad=-float(homing.twist_robot[5]))
-        out = arb.step(ArbiterInput(t, ArbiterMode.DENSE, homing, recorded_twist=recorded))
+        rate = None
+        if gyro_sigma is not None:
+            rate = float(boat.velocity_body[2]) + gyro_sigma * float(rng.normal())
+        out = arb.step(
+            ArbiterInput(t, ArbiterMode.DENSE, homing, recorded_twist=recorded, yaw_rate_radps=rate)
+        )
         assert np.all(np.isfinite(out.actuators))
         if on_step is not None:
             on_step(arb)

@@ -324,6 +324,42 @@ def test_frames_take_the_heading_of_the_imu_message_nearest_their_stamp(tmp_path
     assert d["frames_with_heading"] == "2"
 
 
+def test_frames_and_the_repeat_step_take_the_yaw_rate_of_the_imu_message_nearest(
+    tmp_path: Path,
+) -> None:
+    """An IMU at 100 Hz whose gyro turns at 0.1 + 0.2·t rad/s: a frame carries the yaw rate
+    (``angular_velocity.z``) stamped nearest it, the repeat step gets it beside the view
+    described on the other thread, and an IMU that says it has no angular velocity gives none."""
+    adapter, clock, navs = make_adapter(tmp_path, imu_max_age_s=0.02)
+    adapter.start_repeat()
+    navs[0].homing = SimpleNamespace(describe=lambda image, depth, stamp, **kw: ("view", stamp))
+    seen: list[Any] = []
+    original = navs[0].step
+
+    def step(frame: Any, operator: Any = None, **kw: Any) -> Any:
+        seen.append(kw.get("yaw_rate_radps"))
+        return original(frame, operator)
+
+    navs[0].step = step  # type: ignore[method-assign]
+    for k in range(101):  # 1.000 … 2.000 s
+        t = 1.0 + 0.01 * k
+        msg = imu_msg(t, 0.0)
+        msg.angular_velocity = SimpleNamespace(x=0.0, y=0.0, z=0.1 + 0.2 * t)
+        known = k < 90  # the last ten say they have no angular velocity
+        msg.angular_velocity_covariance = [0.0] * 9 if known else [-1.0] + [0.0] * 8
+        adapter.on_imu(msg)
+    for t in (1.503, 1.8, 1.95, 2.5):
+        adapter.on_image(image_msg(t))
+        assert adapter.describe_stage(0.0)
+        clock.t += 0.1
+        assert adapter.process(0.0) is not None
+    assert seen[0] == pytest.approx(0.1 + 0.2 * 1.50)
+    assert seen[1] == pytest.approx(0.1 + 0.2 * 1.80)
+    assert seen[2] is None  # the messages near it had no angular velocity
+    assert seen[3] is None  # the nearest IMU message is 0.5 s away
+    assert dict(adapter.diagnostics().values)["frames_with_yaw_rate"] == "2"
+
+
 def test_frames_wait_for_their_depth(tmp_path: Path) -> None:
     """Image first, depth first, or no depth at all: each frame gets the depth of its stamp."""
     adapter, clock, _navs = make_adapter(tmp_path, sync_roles=("depth",))

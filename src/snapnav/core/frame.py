@@ -25,6 +25,21 @@ def as_heading(value: Any, what: str = "heading_rad") -> float | None:
     return out if math.isfinite(out) else None
 
 
+def as_rate(value: Any, what: str = "yaw_rate_radps") -> float | None:
+    """A gyro's yaw rate as a float in rad/s, or None (no rate): a real number, not a string, a
+    bool or another object (:class:`~snapnav.errors.InputError`). A non-finite rate is None.
+
+    >>> as_rate(0.1), as_rate(float("nan")), as_rate(None)
+    (0.1, None, None)
+    """
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{what} must be a real number of rad/s or None, got {describe(value)}")
+    out = float(value)
+    return out if math.isfinite(out) else None
+
+
 def as_stamp(value: Any, what: str = "stamp") -> float:
     """A timestamp as a float: any real number (int, float, NumPy scalar), not a string, a bool
     or another object (:class:`~snapnav.errors.InputError`). NaN and ±inf pass: whether a stamp
@@ -49,13 +64,20 @@ class Frame:
     radians, counter-clockwise about the robot's z axis in any fixed frame (the same on the
     teach and the repeat run); homing fuses it with the image's (``HomingConfig.heading_sensor``).
     None (or not finite): no heading.
+    ``yaw_rate_radps``: optional yaw rate r of the robot from a gyro (an IMU's angular velocity
+    about the robot's z axis, counter-clockwise positive) at the capture, rad/s. A boat's
+    thrust allocation closes a yaw-rate loop on it (:class:`~snapnav.core.arbiter.robots.
+    BoatStage`); a ground robot ignores it. None (or not finite): no yaw rate.
     """
 
     image: NDArray[Any]
     stamp: float
     depth: NDArray[Any] | None = None
     heading_rad: float | None = None
+    yaw_rate_radps: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "stamp", as_stamp(self.stamp, "Frame.stamp"))
         object.__setattr__(self, "heading_rad", as_heading(self.heading_rad, "Frame.heading_rad"))
+        rate = as_rate(self.yaw_rate_radps, "Frame.yaw_rate_radps")
+        object.__setattr__(self, "yaw_rate_radps", rate)

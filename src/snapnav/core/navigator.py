@@ -75,7 +75,7 @@ from snapnav.core.features import (
     taught_downscale,
     thumbnail,
 )
-from snapnav.core.frame import Frame
+from snapnav.core.frame import Frame, as_rate
 from snapnav.core.homing import HomingConfig, VisualHoming
 from snapnav.core.homing.result import FailureReason, HomingResult
 from snapnav.core.localize import (
@@ -525,9 +525,14 @@ class Navigator:
             return ()
         return self.supervisor.start_teach(stamp)
 
-    def teach_step(self, frame: Frame | View, operator_twist: Any) -> NavigatorStep:
+    def teach_step(
+        self, frame: Frame | View, operator_twist: Any, yaw_rate_radps: float | None = None
+    ) -> NavigatorStep:
         """One teach frame: the operator's command goes through the arbiter (TEACH mode) and the
-        frame is stored as a node when the teach rule says so, with the command sent."""
+        frame is stored as a node when the teach rule says so, with the command sent. A gyro's
+        yaw rate (``Frame.yaw_rate_radps``, or ``yaw_rate_radps`` for a :class:`View`) closes
+        a boat's yaw-rate loop while teaching too, so that the recorded commands are the rates
+        the boat turned at (:class:`~snapnav.core.arbiter.robots.BoatStage`)."""
         stamp, bad = self._accept(self._stamp_of(frame))
         if bad != "":
             return self._rejected(stamp, bad)
@@ -535,8 +540,17 @@ class Navigator:
         if self.state is not SupervisorState.TEACHING or self._store is None:
             raise StateError(f"teach_step() needs start_teach() first (state {self.state.name})")
         depth = frame.depth if isinstance(frame, Frame) else None
+        rate = as_rate(yaw_rate_radps, "Navigator.teach_step yaw_rate_radps")
+        if rate is None and isinstance(frame, Frame):
+            rate = frame.yaw_rate_radps
         command = self.arbiter.step(
-            ArbiterInput(stamp, ArbiterMode.TEACH, operator_twist=operator_twist, depth_m=depth)
+            ArbiterInput(
+                stamp,
+                ArbiterMode.TEACH,
+                operator_twist=operator_twist,
+                depth_m=depth,
+                yaw_rate_radps=rate,
+            )
         )  # ArbiterInput checks the shape; NaN/inf values are data the arbiter ignores
         view, why = self._describe(frame, stamp)
         homing: HomingResult | None = None
@@ -927,8 +941,16 @@ class Navigator:
         self._pending = None
         return self.supervisor.start_repeat(stamp, path, localize=localize, start_index=start_index)
 
-    def step(self, frame: Frame | View, operator_twist: Any | None = None) -> NavigatorStep:
-        """One repeat frame in, the command to send out (see the module docstring)."""
+    def step(
+        self,
+        frame: Frame | View,
+        operator_twist: Any | None = None,
+        yaw_rate_radps: float | None = None,
+    ) -> NavigatorStep:
+        """One repeat frame in, the command to send out (see the module docstring).
+        ``yaw_rate_radps``: a gyro's yaw rate at the frame (rad/s) when ``frame`` is a
+        :class:`View` (a :class:`Frame` carries its own, ``Frame.yaw_rate_radps``); a boat
+        closes its yaw-rate loop on it (:class:`~snapnav.core.arbiter.robots.BoatStage`)."""
         previous = self._last_stamp
         stamp, bad = self._accept(self._stamp_of(frame))
         if bad != "":
@@ -938,11 +960,14 @@ class Navigator:
         if sup.state is SupervisorState.TEACHING:
             raise StateError("step() is for repeat; use teach_step() while teaching")
         depth = frame.depth if isinstance(frame, Frame) else None
+        rate = as_rate(yaw_rate_radps, "Navigator.step yaw_rate_radps")  # a gyro's, for a boat
+        if rate is None and isinstance(frame, Frame):
+            rate = frame.yaw_rate_radps
         if sup.state.moving and self.arbiter.obstacle.status.stopped:
             if math.isfinite(previous):
                 self._sup_shift += stamp - previous  # the supervisor's clock stands still
             self._end_if_blocked(stamp, events)
-            return self._obstacle_step(stamp, depth, operator_twist, events)
+            return self._obstacle_step(stamp, depth, operator_twist, events, rate)
         sstamp = stamp - self._sup_shift  # the supervisor's clock
         view, why = self._describe(frame, stamp)
         if view is None:
@@ -1003,6 +1028,7 @@ class Navigator:
                 reference_lead_m=sstep.reference_lead_m,
                 depth_m=depth,
                 path_ahead=self._ahead(sstep.drive, sstep.node_index, homing),
+                yaw_rate_radps=rate,
             )
         )
         events.extend(sup.commanded(sstamp, command.wanted))
@@ -1084,7 +1110,12 @@ class Navigator:
         events.extend(dataclasses.replace(e, stamp=stamp) for e in ended)
 
     def _obstacle_step(
-        self, stamp: float, depth: Any, operator_twist: Any, events: list[Event]
+        self,
+        stamp: float,
+        depth: Any,
+        operator_twist: Any,
+        events: list[Event],
+        yaw_rate: float | None = None,
     ) -> NavigatorStep:
         """A frame of a run paused for an obstacle: the arbiter alone, in the last frame's mode,
         without homing (the command ramps to zero); the supervisor waits."""
@@ -1092,6 +1123,7 @@ class Navigator:
             ArbiterInput(
                 stamp, ArbiterMode[self._drive.name], operator_twist=operator_twist,
                 depth_m=depth, path_ahead=self._ahead(self._drive, self._node),
+                yaw_rate_radps=yaw_rate,
             )
         )  # fmt: skip
         events.extend(self._obstacle_events(stamp, command))

@@ -419,6 +419,33 @@ def joy_to_twist(msg: Any, mapping: JoyMapping | None = None) -> FloatArray | No
     return np.array([m.scale_linear_mps * lin, 0.0, 0.0, 0.0, 0.0, m.scale_angular_radps * ang])
 
 
+def imu_to_yaw_rate(msg: Any) -> float | None:
+    """The yaw rate r (rad/s, about z, counter-clockwise) of a ``sensor_msgs/Imu`` message: its
+    ``angular_velocity.z`` (the IMU mounted z up, REP 103). None when the message says it has
+    no angular velocity (``angular_velocity_covariance[0] = −1``, REP 145), lacks the field, or
+    the value is not finite.
+
+    >>> from types import SimpleNamespace as N
+    >>> imu_to_yaw_rate(N(angular_velocity=N(x=0.0, y=0.0, z=0.25)))
+    0.25
+    >>> imu_to_yaw_rate(N(angular_velocity=N(x=0.0, y=0.0, z=0.25),
+    ...                   angular_velocity_covariance=[-1.0] + [0.0] * 8)) is None
+    True
+    """
+    cov = getattr(msg, "angular_velocity_covariance", None)
+    if cov is not None and len(cov) > 0 and float(cov[0]) == -1.0:
+        return None
+    w = getattr(msg, "angular_velocity", None)
+    z = getattr(w, "z", None)
+    if z is None:
+        return None
+    try:
+        r = float(z)
+    except (TypeError, ValueError):
+        return None
+    return r if math.isfinite(r) else None
+
+
 def imu_to_heading(msg: Any) -> float | None:
     """The heading ψ (radians, about z, counter-clockwise) of a ``sensor_msgs/Imu`` message's
     orientation quaternion (x, y, z, w):

@@ -55,6 +55,7 @@ from snapnav.io.messages import (
     depth_to_metres,
     image_to_bgr_or_gray,
     imu_to_heading,
+    imu_to_yaw_rate,
     joy_to_twist,
     stamp_to_seconds,
     twist_to_array,
@@ -243,6 +244,7 @@ class AdapterStats:
     imu_messages: int = 0
     imu_without_orientation: int = 0
     frames_with_heading: int = 0
+    frames_with_yaw_rate: int = 0
     step_errors: int = 0
     watchdog_trips: int = 0
     idle_ticks: int = 0
@@ -321,12 +323,15 @@ class NavigatorAdapter:
         self._smoother = CommandSmoother(limits if isinstance(limits, LimitsConfig) else None)
         self._last_emit_t = -math.inf
         self._headings = HeadingBuffer(p.imu_max_age_s)
+        self._yaw_rates = HeadingBuffer(p.imu_max_age_s)  # the gyro's, for a boat's rate loop
 
     # -- inputs (called from middleware threads) ------------------------------------------------
     def on_imu(self, msg: Any) -> None:
-        """A ``sensor_msgs/Imu`` message: its orientation's heading, kept for the frames stamped
-        near it (:mod:`snapnav.ros.headings`); one without orientation is counted, not kept."""
+        """A ``sensor_msgs/Imu`` message: its orientation's heading and its yaw rate
+        (``angular_velocity.z``), kept for the frames stamped near it
+        (:mod:`snapnav.ros.headings`); one without orientation is counted, not kept."""
         heading = imu_to_heading(msg)
+        rate = imu_to_yaw_rate(msg)
         stamp = _msg_stamp(msg)
         with self._lock:
             self.stats.imu_messages += 1
@@ -334,6 +339,7 @@ class NavigatorAdapter:
                 self.stats.imu_without_orientation += 1
         if stamp is not None:
             self._headings.add(stamp, heading)
+            self._yaw_rates.add(stamp, rate)
 
     def on_image(self, msg: Any) -> None:
         """A camera image message; queued for synchronization (converted in :meth:`process`)."""
@@ -568,7 +574,12 @@ class NavigatorAdapter:
         heading = self._headings.at(item.stamp)
         if heading is not None:
             self.stats.frames_with_heading += 1
-        return Frame(image=image, stamp=item.stamp, depth=depth, heading_rad=heading)
+        rate = self._yaw_rates.at(item.stamp)
+        if rate is not None:
+            self.stats.frames_with_yaw_rate += 1
+        return Frame(
+            image=image, stamp=item.stamp, depth=depth, heading_rad=heading, yaw_rate_radps=rate
+        )
 
     def _frame_tick(self, prepared: _Prepared) -> TickOutput | None:
         item = prepared.item
@@ -600,7 +611,10 @@ class NavigatorAdapter:
                 step = nav.teach_step(frame, held if held is not None else ZERO)
             else:
                 view = prepared.view
-                step = nav.step(view if view is not None else frame, operator_new)
+                gyro = (
+                    {} if frame.yaw_rate_radps is None else {"yaw_rate_radps": frame.yaw_rate_radps}
+                )
+                step = nav.step(view if view is not None else frame, operator_new, **gyro)
             twist = self._read_step(step)
             if self.monitor is not None:
                 self.monitor.publish(step, frame, _snapshot(nav, step))
@@ -754,6 +768,7 @@ class NavigatorAdapter:
                 "busy_ticks": st.busy_ticks, "imu_messages": st.imu_messages,
                 "imu_without_orientation": st.imu_without_orientation,
                 "frames_with_heading": st.frames_with_heading,
+                "frames_with_yaw_rate": st.frames_with_yaw_rate,
             }  # fmt: skip
             state = f"{self.mode.value}:{self._state}"
             depth = "depth" in self.params.sync_roles

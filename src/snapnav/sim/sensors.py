@@ -37,6 +37,10 @@ white noise per frame,
     ψ_meas = ψ + b + ε,   b ~ N(0, σ_b²) per run,   ε ~ N(0, σ²) per frame,
 
 from a random stream of its own, so that switching it on leaves the image noise as it was.
+
+Gyro (off by default; an IMU's angular velocity about the robot's z axis, :class:`Gyro`): the
+frame's ``yaw_rate_radps`` is the true yaw rate plus a bias per run and white noise per frame,
+r_meas = r + b_r + ε_r, from a stream of its own as well.
 """
 
 from __future__ import annotations
@@ -95,12 +99,29 @@ class Compass:
 
 
 @dataclass(frozen=True)
+class Gyro:
+    """A yaw-rate sensor (see module docstring): off by default; σ per frame, σ_b per run
+    (rad/s; an IMU's MEMS gyro: about 0.5°/s of noise at a camera's rate, 0.2°/s of bias)."""
+
+    enabled: bool = False
+    sigma_radps: float = math.radians(0.5)
+    bias_sigma_radps: float = math.radians(0.2)
+
+    def __post_init__(self) -> None:
+        for name in ("sigma_radps", "bias_sigma_radps"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"Gyro.{name} must be finite and >= 0, got {v}")
+
+
+@dataclass(frozen=True)
 class SensorConfig:
     """All sensor effects. ``image_noise_sigma`` in grey levels; ``exposure_time_s`` for blur."""
 
     depth: DepthNoise = field(default_factory=DepthNoise)
     exposure: AutoExposure = field(default_factory=AutoExposure)
     compass: Compass = field(default_factory=Compass)
+    gyro: Gyro = field(default_factory=Gyro)
     image_noise_sigma: float = 2.0
     motion_blur: bool = False
     exposure_time_s: float = 0.02
@@ -143,7 +164,9 @@ class RGBDSensor:
         self.config = config or SensorConfig()
         self._rng = np.random.default_rng(self.config.seed)
         self._compass_rng = np.random.default_rng([self.config.seed, 0x43])
+        self._gyro_rng = np.random.default_rng([self.config.seed, 0x47])
         self._bias = 0.0
+        self._rate_bias = 0.0
         self._gain = 1.0
         self._last_stamp: float | None = None
         self._banks: dict[tuple[int, ...], NDArray[np.float32]] = {}
@@ -170,6 +193,7 @@ class RGBDSensor:
         """Restart the random stream from ``seed`` (the noise fields already drawn are kept)."""
         self._rng = np.random.default_rng(seed)
         self._compass_rng = np.random.default_rng([seed, 0x43])
+        self._gyro_rng = np.random.default_rng([seed, 0x47])
 
     def reset(self) -> None:
         """Forget the exposure state and draw the compass's bias of a new run (keeps the random
@@ -177,6 +201,15 @@ class RGBDSensor:
         self._gain = 1.0
         self._last_stamp = None
         self._bias = float(self._compass_rng.normal(0.0, self.config.compass.bias_sigma_rad))
+        self._rate_bias = float(self._gyro_rng.normal(0.0, self.config.gyro.bias_sigma_radps))
+
+    def measure_yaw_rate(self, yaw_rate_radps: float) -> float | None:
+        """The gyro's yaw rate for the robot's true one: r + b_r + ε_r (None when it is off)."""
+        cfg = self.config.gyro
+        if not cfg.enabled:
+            return None
+        noise = float(self._gyro_rng.normal(0.0, cfg.sigma_radps))
+        return float(yaw_rate_radps) + self._rate_bias + noise
 
     def measure_heading(self, yaw_rad: float) -> float | None:
         """The compass's heading for the robot's true yaw: ψ + b + ε (None when it is off)."""
@@ -251,12 +284,14 @@ class RGBDSensor:
         pitch_rate: float = 0.0,
         yaw_rad: float = 0.0,
     ) -> Frame:
-        """A :class:`Frame` (BGR image, float32 depth in m with invalid pixels, stamp, and the
-        compass's heading for the true ``yaw_rad`` when it is on)."""
+        """A :class:`Frame` (BGR image, float32 depth in m with invalid pixels, stamp, the
+        compass's heading for the true ``yaw_rad`` and the gyro's rate for the true
+        ``yaw_rate`` when they are on)."""
         image = self.measure_image(rgb, stamp, yaw_rate, pitch_rate)
         return Frame(
             image=image,
             stamp=float(stamp),
             depth=self.measure_depth(depth_m),
             heading_rad=self.measure_heading(yaw_rad),
+            yaw_rate_radps=self.measure_yaw_rate(yaw_rate),
         )

@@ -75,6 +75,7 @@ from snapnav.core.arbiter.stages import (
 )
 from snapnav.core.arbiter.tracking import FrameInterval, PathError, loop_timing, path_error, track
 from snapnav.core.camera import CameraModel
+from snapnav.core.frame import as_rate
 from snapnav.core.homing.result import HomingResult
 from snapnav.errors import ConfigError, InputError
 
@@ -126,9 +127,11 @@ class ArbiterInput:
     ``path_ahead`` (K×2, robot frame, from the origin; None: unknown) is the path the robot is
     about to follow — in a dense repeat the recorded commands ahead — along which the obstacle
     stage lays its corridor instead of along the arc of the command sent; one that is not
-    finite or has fewer than two points counts as unknown. Wrong shapes or types of the other
-    fields raise :class:`InputError` here (a programming error); NaN/inf *values* are accepted
-    and handled by the arbiter.
+    finite or has fewer than two points counts as unknown. ``yaw_rate_radps`` (rad/s; None: no
+    gyro) is the robot's yaw rate measured at this tick, for a boat's yaw-rate loop
+    (:meth:`BoatStage.observe_yaw_rate`); a non-finite one counts as none. Wrong shapes or types
+    of the other fields raise :class:`InputError` here (a programming error); NaN/inf *values*
+    are accepted and handled by the arbiter.
     """
 
     stamp: float
@@ -140,8 +143,12 @@ class ArbiterInput:
     reference_lead_m: float = 0.0
     depth_m: Any = None
     path_ahead: FloatArray | None = None
+    yaw_rate_radps: float | None = None
 
     def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "yaw_rate_radps", as_rate(self.yaw_rate_radps, "ArbiterInput.yaw_rate_radps")
+        )
         try:
             stamp = float(self.stamp)
         except (TypeError, ValueError) as exc:
@@ -421,6 +428,8 @@ class Arbiter:
         stalled = self._clock.stalled >= self.config.safety.max_stalled_ticks
 
         self._advance(inp, dt, note)
+        if isinstance(self.robot, BoatStage):  # the gyro's rate loop only when asked for
+            self.robot.observe_yaw_rate(inp.yaw_rate_radps if self.config.boat.gyro else None)
         operator_now = self._receive(inp, note)
         boat = self.config.boat
         if self.dense_law == "boat" and (

@@ -280,6 +280,14 @@ class BoatControlConfig:
       takes the dense feed-forward's speed τ̂ − ``response_s`` ahead on the taught path, so
       that a boat slower than its model brakes in time for the dock (``docs/boat.md``). Only
       the feed-forward's timing changes; the yaw compensation stays with ``measure_response``.
+    - ``gyro = False``: True closes the robot stage's yaw-rate loop on a gyro's rate
+      (``Frame.yaw_rate_radps``, an IMU's ``angular_velocity.z``;
+      :meth:`~snapnav.core.arbiter.robots.BoatStage.observe_yaw_rate`), while teaching and
+      repeating. Without a camera (the true pose, 1 cm of noise) it halves the simulated
+      catamaran's lateral RMS in 3 m/s of cross wind; with the camera, in a harbour it was not
+      built in, it made the heading loop oscillate (lateral RMS 23 → 85 cm in 1.5 m/s, the
+      calm docks short by 0.2–0.6 m): off until that is understood (``docs/boat.md``, *A
+      gyro*). Frames without a rate leave the stage on its model.
     - ``twist_output = "thrust"``: what ``ArbiterOutput.twist_robot`` (``cmd_vel``) carries for
       a boat: ``"thrust"`` the twist whose steady-state thrusts under ``BoatModel`` are the
       thrusts in ``actuators`` (:meth:`~snapnav.core.arbiter.robots.BoatStage.thrust_twist`),
@@ -310,9 +318,10 @@ class BoatControlConfig:
     surge_lead: bool = True
     drift_start: Literal["steady", "uncertain"] = "steady"
     yaw_gain: Literal["measured", "model"] = "model"
+    gyro: bool = False
 
     def __post_init__(self) -> None:
-        for flag in ("measure_response", "sparse", "surge_lead"):
+        for flag in ("measure_response", "sparse", "surge_lead", "gyro"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"BoatControlConfig.{flag} must be true or false")
         if self.twist_output not in ("thrust", "setpoint"):

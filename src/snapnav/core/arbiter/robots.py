@@ -285,8 +285,23 @@ class BoatStage:
     The feed-forward holds the desired speed against drag; the proportional term (gains in 1/s:
     the inverse time constant of the speed error) accelerates towards it. Allocation gives yaw
     priority: the differential is kept and the common thrust shifted to fit the limits, then
-    each thruster is rate limited. A mismatch between this model and the real boat is not
-    corrected (no speed measurement); the visual homing loop closes around it.
+    each thruster is rate limited. Without a measured yaw rate a mismatch between this model
+    and the real boat is not corrected; the visual homing loop closes around it.
+
+    **With a gyro** (:meth:`observe_yaw_rate` before the tick's :meth:`command`, from
+    ``Frame.yaw_rate_radps``) the yaw moment closes a PI loop on the measured rate r_m::
+
+        r̂ = r_m,   N = d_r·r*·|r*| + d_r1·r* + I·k_r·(r* − r_m) + N_I,
+        Ṅ_I = k_I·I·(r* − r_m)                         (held while the thrusts saturate)
+
+    with k_I = ``yaw_integral_per_s`` (0.5/s: a time constant of 2 s, slower than a thrust lag
+    of 1 s, with which 2/s made a heavy boat overshoot its line by 1.3 m in calm water), N_I
+    bounded by the moment the thrusters can make and cleared by a stop command (zero speed
+    and rate: the stage never holds a rate on its own). The integral learns what the
+    model lacks — the simulated catamaran's yaw drag is four times the default model's, and
+    in 3 m/s of cross wind the bow otherwise turns into the wind at an eighth of the rate asked
+    for (``docs/boat.md``, *A gyro*). A tick without a measurement falls back to the model's
+    estimate and holds N_I.
 
     ``actuators`` are ``(thrust_left_N, thrust_right_N)``; the returned twist is the desired one
     (what the thrusts track), ``estimate`` the modelled speed, and :meth:`thrust_twist` the
@@ -299,12 +314,14 @@ class BoatStage:
         model: BoatModel | None = None,
         surge_gain_per_s: float = 1.0,
         yaw_gain_per_s: float = 2.0,
+        yaw_integral_per_s: float = 0.5,
     ) -> None:
         self.model = model if model is not None else BoatModel()
         if not isinstance(self.model, BoatModel):
             raise ConfigError(f"BoatStage.model must be a BoatModel, got {type(model).__name__}")
         self.surge_gain_per_s = _require("BoatStage", "surge_gain_per_s", surge_gain_per_s)
         self.yaw_gain_per_s = _require("BoatStage", "yaw_gain_per_s", yaw_gain_per_s)
+        self.yaw_integral_per_s = _require("BoatStage", "yaw_integral_per_s", yaw_integral_per_s)
         self.reset()
 
     @property
@@ -324,6 +341,24 @@ class BoatStage:
     def reset(self) -> None:
         self._u, self._r = 0.0, 0.0
         self._thrusts = (0.0, 0.0)
+        self._r_measured: float | None = None
+        self._moment_integral = 0.0
+
+    def observe_yaw_rate(self, yaw_rate_radps: float | None) -> None:
+        """The gyro's yaw rate (rad/s) for the next :meth:`command`; None or non-finite: none.
+
+        >>> st = BoatStage(); st.observe_yaw_rate(0.0)
+        >>> for _ in range(50): _ = st.command(0.3, 0.2, 0.1); st.observe_yaw_rate(0.0)
+        >>> st.yaw_moment_integral_nm > 0   # a boat that does not turn: the integral grows
+        True
+        """
+        ok = yaw_rate_radps is not None and math.isfinite(yaw_rate_radps)
+        self._r_measured = float(yaw_rate_radps) if ok and yaw_rate_radps is not None else None
+
+    @property
+    def yaw_moment_integral_nm(self) -> float:
+        """N_I, the yaw moment the gyro's rate loop has learnt (N·m; 0 without a gyro)."""
+        return self._moment_integral
 
     def thrust_twist(self) -> tuple[float, float]:
         """(vx, ωz) whose steady state needs the thrusts sent last, under the model:
@@ -360,11 +395,24 @@ class BoatStage:
     def command(self, vx_mps: float, wz_radps: float, dt_s: float) -> RobotCommand:
         m, dt = self.model, _time_step(dt_s)
         self._u, self._r = m.step(self._u, self._r, *self._thrusts, dt)
+        measured, self._r_measured = self._r_measured, None
+        if vx_mps == 0.0 and wz_radps == 0.0:
+            self._moment_integral = 0.0  # a stop: never hold a rate on the integral's behalf
+        if measured is not None:
+            self._r = measured
         force = m.surge_force_n(vx_mps) + m.mass_kg * self.surge_gain_per_s * (vx_mps - self._u)
-        moment = m.yaw_moment_nm(wz_radps) + m.inertia_kgm2 * self.yaw_gain_per_s * (
-            wz_radps - self._r
+        moment = (
+            m.yaw_moment_nm(wz_radps)
+            + m.inertia_kgm2 * self.yaw_gain_per_s * (wz_radps - self._r)
+            + self._moment_integral
         )
         tl, tr, saturated = self.allocate(force, moment)
+        if measured is not None and not saturated and (vx_mps != 0.0 or wz_radps != 0.0):
+            most = (m.max_thrust_n + m.max_reverse_thrust_n) * m.thruster_separation_m / 2.0
+            grown = self._moment_integral + (
+                self.yaw_integral_per_s * m.inertia_kgm2 * (wz_radps - measured) * dt
+            )
+            self._moment_integral = max(-most, min(most, grown))
         reasons = ["thrust limit (yaw first)"] if saturated else []
         step = m.max_thrust_rate_nps * dt
         pl, pr = self._thrusts
@@ -406,12 +454,17 @@ class BoatParams:
     Attributes:
         model: the surge/yaw model the arbiter inverts (:class:`BoatModel`).
         surge_gain_per_s, yaw_gain_per_s: the speed loops' gains (1/time constant).
+        yaw_integral_per_s: k_I, the gain of the gyro's yaw-rate integral (1/s; used only
+            with a measured yaw rate, :meth:`BoatStage.observe_yaw_rate`).
     """
 
     model: BoatModel = field(default_factory=BoatModel)
     surge_gain_per_s: float = 1.0
     yaw_gain_per_s: float = 2.0
+    yaw_integral_per_s: float = 0.5
 
     def stage(self) -> BoatStage:
         """The arbiter's last stage for this robot."""
-        return BoatStage(self.model, self.surge_gain_per_s, self.yaw_gain_per_s)
+        return BoatStage(
+            self.model, self.surge_gain_per_s, self.yaw_gain_per_s, self.yaw_integral_per_s
+        )
