@@ -25,6 +25,10 @@ Configurations (``--configs``, all by default):
   (:func:`~snapnav.core.homing.derotate.pose_with_known_yaw`, the true relative yaw: what a
   compass on both runs would give); ``compass_2deg``: that yaw with 2° of noise (σ, seeded).
 
+``--waves M``: the boat placed in the waves of M m/s of wind (``Water.windy``: 0.25 m, 2 s;
+the camera rolls, pitches and heaves), ``--draws`` random wave states per placement;
+``--motion``: the homing's unknowns (``HomingConfig.motion``), e.g. ``planar_tilt``.
+
 This is a benchmark, never a test: it asserts nothing and reports what it measured.
 
     .venv/bin/python bench/boat_observability.py                 # → results/boat_observability.json
@@ -57,6 +61,7 @@ from snapnav.core.taught_depth import (
     triangulate_view,
 )
 from snapnav.core.view import View
+from snapnav.sim.dynamics import BoatPlant, Water
 from snapnav.sim.poses import Pose2D
 from snapnav.sim.runner import teach
 from snapnav.sim.scenarios import half_resolution, make_scenario
@@ -153,6 +158,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="turns of the boat from the node's heading (rad)")  # fmt: skip
     ap.add_argument("--derotate", choices=("on", "off"), default="off",
                     help="HomingConfig.derotate (default off, as the navigator's)")  # fmt: skip
+    ap.add_argument("--motion", choices=("planar", "planar_tilt"), default=None,
+                    help="HomingConfig.motion (default: the navigator's)")  # fmt: skip
+    ap.add_argument("--waves", type=float, default=0.0,
+                    help="place the boat in the waves of this wind (m/s; 0: level)")  # fmt: skip
+    ap.add_argument("--draws", type=int, default=1, help="wave states per placement")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -162,6 +172,8 @@ def main(argv: list[str] | None = None) -> int:
         sc = replace(sc, camera=half_resolution(sc.camera))
     nav_cfg = NavigatorConfig(variant="dense", robot="boat")
     base = replace(Navigator(sc.camera, nav_cfg).homing.config, derotate=args.derotate)
+    if args.motion is not None:
+        base = replace(base, motion=args.motion)
     with Simulation(sc) as sim:
         taught = teach(sim, ["dense"])
         path = taught.paths["dense"]
@@ -183,15 +195,21 @@ def main(argv: list[str] | None = None) -> int:
             homings[c] = VisualHoming(sc.camera, replace(base, far_points=far))
         rows: list[dict[str, Any]] = []
         rng = np.random.default_rng(0)  # the compass noise
+        if args.waves > 0:  # the taught snapshots are level; the placed boat rolls in waves
+            sim.dynamics = BoatPlant(sim.dynamics.physics, Water.windy(args.waves),
+                                     sim.dynamics.robot)  # fmt: skip
+            sim.dynamics.reseed(0)
         for i in nodes:
             node = tuple(float(v) for v in poses[i])
             targets = {
                 c: target_view(c, sc.camera, path, i, poses, odometry, scale, sim)
                 for c in args.configs
             }
-            for dy, dth in ((dy, dth) for dy in args.lateral for dth in args.turns):
+            placements = ((dy, dth) for dy in args.lateral for dth in args.turns
+                          for _ in range(max(args.draws, 1)))  # fmt: skip
+            for dy, dth in placements:
                 here = Pose2D(*node).offset(lateral_m=dy, heading_rad=dth)
-                sim.place(here)
+                sim.place(here)  # a new random wave state
                 frame = sim.capture(0.0)
                 truth = relative(node, here)
                 row: dict[str, Any] = {
@@ -242,6 +260,9 @@ def main(argv: list[str] | None = None) -> int:
         "benchmark": "boat_observability",
         **provenance(),
         "resolution": [sc.camera.width, sc.camera.height],
+        "motion": base.motion,
+        "waves_wind_mps": args.waves,
+        "draws": args.draws,
         "nodes": nodes,
         "command_scale": scale,
         "true_scale_end_to_end": true_scale,

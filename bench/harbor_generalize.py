@@ -41,7 +41,7 @@ import math
 import multiprocessing
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,11 +49,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from closed_loop import log
-from harbor import STARTS, run_one, twist_only_navigator, water
+from harbor import STARTS, TwistOnly, run_one, twist_only_navigator, water
 from provenance import load_average, provenance
 from snapnav.report.simulation import jsonable
 from snapnav.sim.procedural.harbors import harbor_plan, harbor_scenario
 from snapnav.sim.runner import default_navigator, teach
+from snapnav.sim.sensors import Gyro
 from snapnav.sim.simulation import Simulation
 
 RESULTS = Path(__file__).resolve().parent / "results" / "harbor_generalize.json"
@@ -84,12 +85,43 @@ START_RUNS = (
 )
 
 
-def one_harbour(seed: int, half: bool, twist: bool = False, starts: bool = False) -> dict[str, Any]:
+def motion_navigator(motion: str | None, twist_only: bool, gyro: bool = False) -> Any:
+    """A factory of default navigators whose homing solves for ``motion``
+    (``HomingConfig.motion``; None: the default) and whose boat law closes the gyro's
+    yaw-rate loop if ``gyro`` (``BoatControlConfig.gyro``), wrapped to command through the
+    twist only if ``twist_only``."""
+
+    def make(camera: Any, variant: Any, robot: Any) -> Any:
+        from snapnav.core.navigator import Navigator, NavigatorConfig
+
+        cfg = NavigatorConfig(variant=variant, robot=robot)
+        if motion is not None:
+            cfg = replace(cfg, homing=replace(cfg.homing, motion=motion))
+        if gyro:
+            boat = replace(cfg.arbiter.boat, gyro=True)
+            cfg = replace(cfg, arbiter=replace(cfg.arbiter, boat=boat))
+        nav = Navigator(camera, cfg)
+        return TwistOnly(nav) if twist_only else nav
+
+    return make
+
+
+def one_harbour(
+    seed: int,
+    half: bool,
+    twist: bool = False,
+    starts: bool = False,
+    motion: str | None = None,
+    gyro: bool = False,
+) -> dict[str, Any]:
     """Teach harbour ``seed`` and run :data:`RUNS` in it (``twist``: its ``cmd_vel`` version,
     ``harbor:SEED:twist``, and :data:`TWIST_RUNS`; with ``starts`` :data:`START_RUNS`
-    instead)."""
+    instead; ``motion``: the homing's unknowns, None for the default; ``gyro``: the boat
+    has a gyro, ``sim.sensors.Gyro``, whose yaw rate every frame carries)."""
     plan = harbor_plan(seed, twist)
     sc = harbor_scenario(seed, half_resolution=half, twist_only=twist)
+    if gyro:
+        sc = sc.with_(sensor=replace(sc.sensor, gyro=Gyro(enabled=True)))
     t0 = time.perf_counter()
     with Simulation(sc, seed=seed) as sim:
         taught = teach(sim, ["dense"])
@@ -102,6 +134,8 @@ def one_harbour(seed: int, half: bool, twist: bool = False, starts: bool = False
     for name, wind, start, twist_only in (START_RUNS if starts else TWIST_RUNS) if twist else RUNS:
         sc_w = sc.with_(water=water(wind, seed + 1))
         factory = twist_only_navigator(None) if twist_only else default_navigator
+        if motion is not None or gyro:
+            factory = motion_navigator(motion, twist_only, gyro)
         with Simulation(sc_w, seed=seed) as sim:
             s = run_one(sim, taught, "dense", STARTS[start], f"{plan.name} {name}", factory)
         runs.append({**s, "start_pose": s.get("start"), "run": name, "wind_mps": wind,
@@ -167,6 +201,17 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="with --twist: the other starts instead, calm (writes harbor_generalize_starts.json)",
     )
+    ap.add_argument(
+        "--motion",
+        choices=("planar", "planar_tilt"),
+        default=None,
+        help="HomingConfig.motion of the repeats (default: the navigator's)",
+    )
+    ap.add_argument(
+        "--gyro",
+        action="store_true",
+        help="a gyro (σ 0.5°/s a frame, bias σ 0.2°/s a run) and BoatControlConfig.gyro on",
+    )
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--markdown", type=Path, help="only print the table of a results file")
     args = ap.parse_args(argv)
@@ -177,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     if args.starts and not args.twist:
         ap.error("--starts is for the cmd_vel harbours: add --twist")
-    tasks = [(s, args.half, args.twist, args.starts) for s in seeds]
+    tasks = [(s, args.half, args.twist, args.starts, args.motion, args.gyro) for s in seeds]
     if args.jobs > 1:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(args.jobs, maxtasksperchild=1) as pool:

@@ -420,6 +420,19 @@ JOBS: tuple[Job, ...] = (
         ),
         ("boat_observability_crab.json",),
     ),
+    *(
+        Job(
+            f"boat_observability_waves_{motion}",
+            "long",
+            (
+                *("boat_observability.py", "--configs", "taught", "--lateral", "-1", "0", "1"),
+                *("--turns", "0", "0.35", "--draws", "4", "--waves", "3", "--motion", motion),
+                *("--out", f"bench/results/boat_observability_waves_{motion}.json"),
+            ),
+            (f"boat_observability_waves_{motion}.json",),
+        )
+        for motion in ("planar", "planar_tilt")
+    ),
 )
 
 #: Results of earlier code, kept as the "before" of a comparison the docs make; not regenerated.
