@@ -12,17 +12,23 @@ from numpy.typing import NDArray
 from snapnav.errors import InputError, describe
 
 
+def _optional_real(value: Any, what: str, unit: str) -> float | None:
+    """``value`` as a float, None for None or a non-finite number; anything but a real number
+    (a string, a bool, another object) is an :class:`~snapnav.errors.InputError`."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{what} must be a real number of {unit} or None, got {describe(value)}")
+    out = float(value)
+    return out if math.isfinite(out) else None
+
+
 def as_heading(value: Any, what: str = "heading_rad") -> float | None:
     """A heading from a compass or IMU as a float in radians, or None (no heading): a real
     number, not a string, a bool or another object (:class:`~snapnav.errors.InputError`). A
     non-finite heading (an IMU that has not settled) is None: homing then uses the image alone.
     """
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InputError(f"{what} must be a real number of radians or None, got {describe(value)}")
-    out = float(value)
-    return out if math.isfinite(out) else None
+    return _optional_real(value, what, "radians")
 
 
 def as_rate(value: Any, what: str = "yaw_rate_radps") -> float | None:
@@ -32,12 +38,7 @@ def as_rate(value: Any, what: str = "yaw_rate_radps") -> float | None:
     >>> as_rate(0.1), as_rate(float("nan")), as_rate(None)
     (0.1, None, None)
     """
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InputError(f"{what} must be a real number of rad/s or None, got {describe(value)}")
-    out = float(value)
-    return out if math.isfinite(out) else None
+    return _optional_real(value, what, "rad/s")
 
 
 def as_stamp(value: Any, what: str = "stamp") -> float:
