@@ -123,8 +123,9 @@ def one_harbour(
     if gyro:
         sc = sc.with_(sensor=replace(sc.sensor, gyro=Gyro(enabled=True)))
     t0 = time.perf_counter()
-    with Simulation(sc, seed=seed) as sim:
-        taught = teach(sim, ["dense"])
+    with Simulation(sc, seed=seed) as sim:  # a boat with the gyro's loop is taught with it
+        taught = teach(sim, ["dense"], factory=motion_navigator(None, False, True) if gyro
+                       else default_navigator)  # fmt: skip
     poses = np.asarray(taught.path_poses())
     length = float(np.sum(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
     log(f"{plan.name}: taught {len(taught.paths['dense'])} nodes, {length:.1f} m, camera "

@@ -172,6 +172,24 @@ JOBS: tuple[Job, ...] = (
         ("harbor_generalize_starts.json",),
     ),
     Job(
+        "harbor_generalize_twist_gyro",
+        "long",
+        (
+            *("harbor_generalize.py", "--seeds", "1", "--twist", "--gyro"),
+            *("--out", "bench/results/harbor_generalize_twist_gyro.json"),
+        ),
+        ("harbor_generalize_twist_gyro.json",),
+    ),
+    Job(
+        "harbor_generalize_twist_tilt",
+        "long",
+        (
+            *("harbor_generalize.py", "--seeds", "4", "--jobs", "2", "--twist", "--motion"),
+            *("planar_tilt", "--out", "bench/results/harbor_generalize_twist_tilt.json"),
+        ),
+        ("harbor_generalize_twist_tilt.json",),
+    ),
+    Job(
         "boat_response_yaw_gain",
         "checks",
         (

@@ -295,7 +295,7 @@ class BoatStage:
         Ṅ_I = k_I·I·(r* − r_m)                         (held while the thrusts saturate)
 
     with k_I = ``yaw_integral_per_s`` (0.5/s: a time constant of 2 s, slower than a thrust lag
-    of 1 s, with which 2/s made a heavy boat overshoot its line by 1.3 m in calm water), N_I
+    of 1 s, with which 2/s left a heavy boat 1.3 m off its line in calm water), N_I
     bounded by the moment the thrusters can make and cleared by a stop command (zero speed
     and rate: the stage never holds a rate on its own). The integral learns what the
     model lacks — the simulated catamaran's yaw drag is four times the default model's, and
