@@ -820,7 +820,8 @@ def test_ros1_teach_run_produces_a_map(harness: Any) -> None:
 @pytest.mark.ros
 def test_ros1_taught_nodes_carry_the_imu_heading_of_their_frame(harness: Any) -> None:
     """An IMU driver at 100 Hz (sensor_msgs/Imu, its own stamps, the heading turning 0.05
-    rad/s), a camera at 10 Hz: every taught node stores the heading of its frame's stamp."""
+    rad/s and its gyro saying so), a camera at 10 Hz: every taught node stores the heading of
+    its frame's stamp, and the frames carry the gyro's yaw rate (diagnostics)."""
     import threading
 
     from sensor_msgs.msg import Imu
@@ -846,6 +847,7 @@ def test_ros1_taught_nodes_carry_the_imu_heading_of_their_frame(harness: Any) ->
             now = h.now()
             msg.header.stamp = rospy.Time.from_sec(now)
             msg.orientation.z, msg.orientation.w = math.sin(yaw(now) / 2), math.cos(yaw(now) / 2)
+            msg.angular_velocity.z = 0.05  # the gyro: the yaw's rate
             imu_pub.publish(msg)
             _sleep(0.01)
 
@@ -865,6 +867,8 @@ def test_ros1_taught_nodes_carry_the_imu_heading_of_their_frame(harness: Any) ->
         running.clear()
         thread.join(timeout=5.0)
         imu_pub.unregister()
+    h.wait(lambda: bool(h.diagnostics) and int(h.diagnostics[-1]["frames_with_yaw_rate"]) >= 2,
+           10.0, "frames to carry the gyro's yaw rate")  # fmt: skip
     with PathMap.open(h.map_path) as m:
         assert m.format_version == 3
         views = m.views()
