@@ -254,6 +254,15 @@ def _supervisor_config(config: NavigatorConfig) -> SupervisorConfig:
     return dataclasses.replace(sup, dense=dense)
 
 
+def _gyro_rate(frame: Frame | View, given: Any, what: str) -> float | None:
+    """The gyro's yaw rate of a step: ``given`` (checked, :func:`~snapnav.core.frame.as_rate`)
+    or else the frame's own (``Frame.yaw_rate_radps``; a :class:`View` has none)."""
+    rate = as_rate(given, what)
+    if rate is None and isinstance(frame, Frame):
+        rate = frame.yaw_rate_radps
+    return rate
+
+
 def _homing_config(config: NavigatorConfig) -> HomingConfig:
     """The homing config with its per-robot ``"auto"`` options resolved
     (:meth:`HomingConfig.for_robot`: CLAHE and the vote checking weak twists for a ground
@@ -540,9 +549,7 @@ class Navigator:
         if self.state is not SupervisorState.TEACHING or self._store is None:
             raise StateError(f"teach_step() needs start_teach() first (state {self.state.name})")
         depth = frame.depth if isinstance(frame, Frame) else None
-        rate = as_rate(yaw_rate_radps, "Navigator.teach_step yaw_rate_radps")
-        if rate is None and isinstance(frame, Frame):
-            rate = frame.yaw_rate_radps
+        rate = _gyro_rate(frame, yaw_rate_radps, "Navigator.teach_step yaw_rate_radps")
         command = self.arbiter.step(
             ArbiterInput(
                 stamp,
@@ -960,9 +967,7 @@ class Navigator:
         if sup.state is SupervisorState.TEACHING:
             raise StateError("step() is for repeat; use teach_step() while teaching")
         depth = frame.depth if isinstance(frame, Frame) else None
-        rate = as_rate(yaw_rate_radps, "Navigator.step yaw_rate_radps")  # a gyro's, for a boat
-        if rate is None and isinstance(frame, Frame):
-            rate = frame.yaw_rate_radps
+        rate = _gyro_rate(frame, yaw_rate_radps, "Navigator.step yaw_rate_radps")  # for a boat
         if sup.state.moving and self.arbiter.obstacle.status.stopped:
             if math.isfinite(previous):
                 self._sup_shift += stamp - previous  # the supervisor's clock stands still

@@ -83,6 +83,15 @@ class AutoExposure:
     hunting_period_s: float = 2.0
 
 
+def _require_nonnegative(config: object, names: tuple[str, ...]) -> None:
+    """Each of ``config``'s fields ``names`` finite and >= 0, else a clear
+    :class:`~snapnav.errors.InputError` naming it."""
+    for name in names:
+        v = getattr(config, name)
+        if not (math.isfinite(v) and v >= 0.0):
+            raise InputError(f"{type(config).__name__}.{name} must be finite and >= 0, got {v}")
+
+
 @dataclass(frozen=True)
 class Compass:
     """A heading sensor (see module docstring): off by default; σ per frame, σ_b per run."""
@@ -92,10 +101,7 @@ class Compass:
     bias_sigma_rad: float = math.radians(1.0)
 
     def __post_init__(self) -> None:
-        for name in ("sigma_rad", "bias_sigma_rad"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise InputError(f"Compass.{name} must be finite and >= 0, got {v}")
+        _require_nonnegative(self, ("sigma_rad", "bias_sigma_rad"))
 
 
 @dataclass(frozen=True)
@@ -108,10 +114,7 @@ class Gyro:
     bias_sigma_radps: float = math.radians(0.2)
 
     def __post_init__(self) -> None:
-        for name in ("sigma_radps", "bias_sigma_radps"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise InputError(f"Gyro.{name} must be finite and >= 0, got {v}")
+        _require_nonnegative(self, ("sigma_radps", "bias_sigma_radps"))
 
 
 @dataclass(frozen=True)

@@ -352,8 +352,8 @@ class BoatStage:
         >>> st.yaw_moment_integral_nm > 0   # a boat that does not turn: the integral grows
         True
         """
-        ok = yaw_rate_radps is not None and math.isfinite(yaw_rate_radps)
-        self._r_measured = float(yaw_rate_radps) if ok and yaw_rate_radps is not None else None
+        r = None if yaw_rate_radps is None else float(yaw_rate_radps)
+        self._r_measured = r if r is not None and math.isfinite(r) else None
 
     @property
     def yaw_moment_integral_nm(self) -> float:
@@ -396,8 +396,9 @@ class BoatStage:
         m, dt = self.model, _time_step(dt_s)
         self._u, self._r = m.step(self._u, self._r, *self._thrusts, dt)
         measured, self._r_measured = self._r_measured, None
-        if vx_mps == 0.0 and wz_radps == 0.0:
-            self._moment_integral = 0.0  # a stop: never hold a rate on the integral's behalf
+        stop = vx_mps == 0.0 and wz_radps == 0.0
+        if stop:
+            self._moment_integral = 0.0  # never hold a rate on the integral's behalf
         if measured is not None:
             self._r = measured
         force = m.surge_force_n(vx_mps) + m.mass_kg * self.surge_gain_per_s * (vx_mps - self._u)
@@ -407,7 +408,7 @@ class BoatStage:
             + self._moment_integral
         )
         tl, tr, saturated = self.allocate(force, moment)
-        if measured is not None and not saturated and (vx_mps != 0.0 or wz_radps != 0.0):
+        if measured is not None and not saturated and not stop:
             most = (m.max_thrust_n + m.max_reverse_thrust_n) * m.thruster_separation_m / 2.0
             grown = self._moment_integral + (
                 self.yaw_integral_per_s * m.inertia_kgm2 * (wz_radps - measured) * dt
