@@ -181,3 +181,13 @@ def test_the_navigator_hands_the_gyro_to_the_boat_stage_while_teaching() -> None
         off.teach_step(Frame(image, 0.1 * (k + 1), yaw_rate_radps=0.0), turn)
     assert isinstance(off.arbiter.robot, BoatStage)
     assert off.arbiter.robot.yaw_moment_integral_nm == 0.0
+
+
+def test_a_bad_yaw_rate_into_the_arbiter_is_a_clear_error_and_a_nan_one_is_none() -> None:
+    from snapnav.core.arbiter import ArbiterInput, ArbiterMode
+
+    assert ArbiterInput(0.0, ArbiterMode.STOP, yaw_rate_radps=math.nan).yaw_rate_radps is None
+    assert ArbiterInput(0.0, ArbiterMode.STOP, yaw_rate_radps=np.float64(0.1)).yaw_rate_radps == 0.1
+    for bad in ("0.1", True, np.zeros(2)):
+        with pytest.raises(InputError, match=r"ArbiterInput\.yaw_rate_radps"):
+            ArbiterInput(0.0, ArbiterMode.STOP, yaw_rate_radps=bad)  # type: ignore[arg-type]
